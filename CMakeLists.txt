@@ -1,0 +1,42 @@
+cmake_minimum_required(VERSION 3.25)
+project(qbeam VERSION 0.1.0 LANGUAGES CXX
+        DESCRIPTION "Hard-real-time ball-and-beam Q-learning control daemon")
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+option(QBEAM_BUILD_TESTS "Build the test suite" ON)
+option(QBEAM_BUILD_BENCH "Build the benchmarks in tests/bench" ON)
+set(QBEAM_SANITIZE "" CACHE STRING "Sanitizers: empty, 'address,undefined' or 'thread'")
+
+list(APPEND CMAKE_MODULE_PATH ${CMAKE_CURRENT_SOURCE_DIR}/cmake)
+include(QbeamWarnings)
+
+# Every third-party dependency comes from Debian's packages; nothing is fetched.
+find_package(Eigen3 3.3 REQUIRED NO_MODULE)
+find_package(nlohmann_json 3.10 REQUIRED)
+find_package(CLI11 REQUIRED)
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
+pkg_check_modules(SERIALPORT REQUIRED IMPORTED_TARGET libserialport)
+pkg_check_modules(SYSTEMD REQUIRED IMPORTED_TARGET libsystemd)
+
+if(QBEAM_SANITIZE)
+  add_compile_options(-fsanitize=${QBEAM_SANITIZE} -fno-omit-frame-pointer -g)
+  add_link_options(-fsanitize=${QBEAM_SANITIZE})
+endif()
+
+add_subdirectory(core)
+add_subdirectory(api)
+add_subdirectory(daemon)
+
+if(QBEAM_BUILD_TESTS)
+  enable_testing()
+  find_package(GTest REQUIRED)
+  add_subdirectory(tests)
+endif()

@@ -1,0 +1,20 @@
+#pragma once
+/// @file JSON forms of core types, in the edge units (cm, degrees) with the unit in every name.
+
+#include <nlohmann/json.hpp>
+
+#include "qbeam/core/experiment.hpp"
+#include "qbeam/core/mlp.hpp"
+
+namespace qbeam::api {
+
+/// Every declared key with its value in the edge unit ({"plant.beam_length_cm": 40, ...}).
+nlohmann::json config_to_json(const ExperimentConfig& config);
+/// The metrics of one run; settling fields are null when the run did not settle.
+nlohmann::json metrics_to_json(const StepMetrics& metrics);
+/// The network with its normalisation (schema in docs/EXPERIMENT.md).
+nlohmann::json network_to_json(const Mlp& net);
+/// The whole experiment result (schema in docs/EXPERIMENT.md); trajectories are left to the CSVs.
+nlohmann::json experiment_to_json(const ExperimentResult& result);
+
+}  // namespace qbeam::api

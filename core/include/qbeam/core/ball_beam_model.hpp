@@ -1,0 +1,82 @@
+#pragma once
+/// @file The ball-and-beam plant: a solid ball rolling without slip on a servo-driven beam.
+
+#include <span>
+#include <string_view>
+
+#include "qbeam/core/params.hpp"
+
+namespace qbeam {
+
+inline constexpr double kPi = 3.14159265358979323846;
+inline constexpr double kRadPerDeg = kPi / 180.0;
+inline constexpr double kMPerCm = 0.01;
+
+// clang-format off
+/// Plant parameters. Friction defaults are calibrated so that the paper's protocol behaves as the
+/// paper reports (see docs/MODEL.md for how).
+#define QBEAM_PLANT_PARAMS(X) \
+  X(double, beam_length_m, "beam_length_cm", "cm", kMPerCm, 40.0, 10.0, 200.0, \
+    "Length of the ball's travel; the sensor reads 0 at one end stop and this at the other.") \
+  X(double, gravity_m_s2, "gravity_m_s2", "m/s^2", 1.0, 9.81, 1.0, 20.0, \
+    "Gravitational acceleration.") \
+  X(double, viscous_friction_per_s, "viscous_friction_per_s", "1/s", 1.0, 2.0, 0.0, 100.0, \
+    "Viscous rolling resistance c: deceleration c*v.") \
+  X(double, coulomb_friction_m_s2, "coulomb_friction_cm_s2", "cm/s^2", kMPerCm, 30.0, 0.0, 1000.0, \
+    "Coulomb rolling resistance: a constant deceleration against motion; a resting ball stays put while the push is smaller.") \
+  X(double, servo_time_constant_s, "servo_time_constant_s", "s", 1.0, 0.05, 0.0, 2.0, \
+    "First-order lag of the servo and linkage from commanded to actual beam angle; 0 = none.") \
+  X(double, servo_rate_limit_rad_s, "servo_rate_limit_deg_s", "deg/s", kRadPerDeg, 300.0, 1.0, 100000.0, \
+    "Largest beam angular speed the servo can drive.") \
+  X(double, angle_limit_rad, "angle_limit_deg", "deg", kRadPerDeg, 20.0, 1.0, 45.0, \
+    "Mechanical beam angle limit, symmetric about level; commands beyond it are clipped.") \
+  X(double, step_s, "step_s", "s", 1.0, 0.001, 1e-5, 0.05, \
+    "Largest fixed RK4 integration step.")
+// clang-format on
+
+struct BallBeamParams {
+  QBEAM_PLANT_PARAMS(QBEAM_PARAM_MEMBER)
+};
+
+/// The plant's true state, SI, position measured from the x = 0 end stop.
+struct BallBeamState {
+  double position_m = 0.0;
+  double velocity_m_s = 0.0;
+  double angle_rad = 0.0;       ///< actual beam angle; positive rolls the ball towards +x
+  double angle_rate_rad_s = 0.0;
+};
+
+/// Ball on a beam, beam driven by a lagged, rate-limited servo.
+///
+/// Ball (solid sphere, J = 2/5 m r^2, rolling without slip), with r_p = x - L/2 the distance
+/// from the pivot:
+/// @f[ (J/r^2 + m)\,\ddot r_p = m g \sin\alpha - m r_p \dot\alpha^2
+///     \;\Rightarrow\; \ddot x = \tfrac{5}{7}(g\sin\alpha - r_p\dot\alpha^2) - c\dot x
+///     - \mu\,\mathrm{sgn}(\dot x) @f]
+/// Servo: @f[ \dot\alpha = \mathrm{clamp}((u - \alpha)/\tau, \pm\dot\alpha_{max}) @f], u clipped
+/// to the angle limit. End stops at 0 and L are inelastic. The ball is integrated with RK4 at a
+/// fixed step; the servo is advanced exactly per step and held linear within it.
+/// @note step() is real-time safe.
+class BallBeamModel {
+ public:
+  explicit BallBeamModel(const BallBeamParams& params);
+
+  [[nodiscard]] const BallBeamParams& params() const { return params_; }
+  [[nodiscard]] const BallBeamState& state() const { return state_; }
+  void set_state(const BallBeamState& state);
+
+  /// The number of equal steps, none longer than params().step_s, that cover `duration_s`.
+  [[nodiscard]] int steps_for(double duration_s) const;
+  /// One integration step of `h_s` (at most params().step_s for the stated accuracy).
+  void step(double h_s, double command_rad);
+
+  /// The ball's acceleration for a given state (drive, friction and stiction included).
+  [[nodiscard]] double acceleration(double position_m, double velocity_m_s, double angle_rad,
+                                    double angle_rate_rad_s) const;
+
+ private:
+  BallBeamParams params_;
+  BallBeamState state_;
+};
+
+}  // namespace qbeam

@@ -1,0 +1,70 @@
+#pragma once
+/// @file The offline experiment: the paper's Table 2 end to end on the simulated rig, faster than
+/// real time, and the Table 3 comparison with the PID and LQR baselines.
+
+#include <Eigen/Core>
+#include <string>
+#include <vector>
+
+#include "qbeam/core/experiment_config.hpp"
+#include "qbeam/core/mlp.hpp"
+#include "qbeam/core/network_fit.hpp"
+#include "qbeam/core/policy.hpp"
+#include "qbeam/core/step_metrics.hpp"
+#include "qbeam/core/trial_learner.hpp"
+
+namespace qbeam {
+
+struct TrajectoryPoint {
+  double time_s = 0.0;      ///< from the start of the run
+  double position_m = 0.0;  ///< measured
+  double velocity_m_s = 0.0;  ///< estimated
+  double angle_rad = 0.0;   ///< commanded for the coming period
+  int state = -1;           ///< learning state of the observation
+};
+
+struct TrialRecord {
+  int index = 0;
+  double start_m = 0.0;
+  int iterations = 0;
+  TrialEnd ended = TrialEnd::kRunning;
+  double trial_return = 0.0;
+  double epsilon = 0.0;
+  std::vector<TrajectoryPoint> trajectory;  ///< the paper's Fig. 5
+};
+
+struct ControllerEvaluation {
+  std::string name;  ///< tabular, network, pid, lqr
+  StepMetrics goal_band;   ///< band = the goal state (the paper's Table 3)
+  StepMetrics tight_band;  ///< band = setpoint ± eval.band_percent of the beam
+  std::vector<TrajectoryPoint> response;  ///< the paper's Fig. 9
+};
+
+struct ExperimentResult {
+  ExperimentConfig config;
+  std::vector<double> action_angles_rad;
+  std::vector<double> state_edges_m;  ///< position edges
+  double goal_lo_m = 0.0;  ///< the goal state's position band
+  double goal_hi_m = 0.0;
+  std::vector<TrialRecord> trials;
+  int settled_trials = 0;
+  Eigen::MatrixXd q;  ///< rows = states (the paper's Fig. 6)
+  Eigen::MatrixXi visits;
+  int model_sweeps = 0;
+  TabularPolicy policy;  ///< Fig. 7
+  Mlp network;
+  FitReport fit;
+  std::vector<std::array<double, 2>> network_curve;  ///< (position m, angle rad) at v = 0, Fig. 8
+  std::vector<ControllerEvaluation> evaluations;
+};
+
+/// Learns, extracts the policy, fits the network and evaluates all controllers. Deterministic for
+/// config.run.seed. The config must have passed validate().
+ExperimentResult run_experiment(const ExperimentConfig& config);
+
+/// One closed-loop run of `controller` on a fresh rig from eval.start_cm, with the evaluation's
+/// noise stream, so every controller faces the same start and the same noise.
+ControllerEvaluation evaluate_controller(const ExperimentConfig& config, const LearningSpace& space,
+                                         Controller& controller, std::string name);
+
+}  // namespace qbeam

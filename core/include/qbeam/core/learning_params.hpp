@@ -1,0 +1,110 @@
+#pragma once
+/// @file The learning setup: discretisation, reward, update rule, exploration and the trial
+/// protocol of the paper's Table 2.
+
+#include <array>
+#include <span>
+#include <string_view>
+
+#include "qbeam/core/ball_beam_model.hpp"
+#include "qbeam/core/params.hpp"
+
+namespace qbeam {
+
+/// How a sample updates Q.
+enum class UpdateRule {
+  kPaper,  ///< eq. (8) as printed: Q(x,θ) := R(x) + γ max Q(x',θ')
+  kAlpha,  ///< Q += α (R + γ max Q(x',θ') − Q)
+};
+/// How an action is chosen while learning.
+enum class Selection {
+  kGreedy,         ///< the paper: argmax Q (Table 2, step 4.iii.b)
+  kEpsilonGreedy,  ///< random action with probability ε, decayed per trial
+  kBoltzmann,      ///< softmax of Q / temperature (the paper's introduction, [9])
+};
+/// Which action wins when several share the largest Q.
+enum class TieBreak { kFirst, kRandom };
+/// Use of a transition model estimated from the samples (the paper's eqs. (3)–(4)).
+enum class ModelUse {
+  kOff,
+  kSeed,    ///< value iteration after every trial, so the next trial starts from it
+  kRefine,  ///< value iteration once, after the last trial
+};
+
+constexpr std::array<std::string_view, 2> kUpdateRuleNames{"paper", "alpha"};
+constexpr std::array<std::string_view, 3> kSelectionNames{"greedy", "epsilon_greedy", "boltzmann"};
+constexpr std::array<std::string_view, 2> kTieBreakNames{"first", "random"};
+constexpr std::array<std::string_view, 3> kModelUseNames{"off", "seed", "refine"};
+constexpr std::span<const std::string_view> choice_names(UpdateRule) { return kUpdateRuleNames; }
+constexpr std::span<const std::string_view> choice_names(Selection) { return kSelectionNames; }
+constexpr std::span<const std::string_view> choice_names(TieBreak) { return kTieBreakNames; }
+constexpr std::span<const std::string_view> choice_names(ModelUse) { return kModelUseNames; }
+
+inline constexpr double kPerCmToPerM = 1.0 / kMPerCm;
+inline constexpr double kPerDegToPerRad = 1.0 / kRadPerDeg;
+
+// clang-format off
+#define QBEAM_LEARNING_PARAMS(X) \
+  X(int, position_levels, "position_levels", "", 1.0, 5.0, 2.0, 401.0, \
+    "Levels of the ball-position state over the beam (paper: 5 of 8 cm).") \
+  X(int, velocity_levels, "velocity_levels", "", 1.0, 1.0, 1.0, 401.0, \
+    "Levels of the ball-velocity state; 1 leaves velocity out of the state (the paper).") \
+  X(double, velocity_limit_m_s, "velocity_limit_cm_s", "cm/s", kMPerCm, 30.0, 0.1, 1000.0, \
+    "Velocity grid range ±this; faster balls clamp to the end levels.") \
+  X(int, action_levels, "action_levels", "", 1.0, 10.0, 2.0, 201.0, \
+    "Beam angles, evenly spaced over ±action_limit_deg inclusive (paper: 10).") \
+  X(double, action_limit_rad, "action_limit_deg", "deg", kRadPerDeg, 20.0, 0.1, 45.0, \
+    "Largest beam angle the learner commands (paper: 20).") \
+  X(double, setpoint_m, "setpoint_cm", "cm", kMPerCm, 20.0, 0.0, 200.0, \
+    "Desired ball position x_desired; its position level is the goal state (paper: 20).") \
+  X(double, gamma, "gamma", "", 1.0, 0.99, 0.0, 1.0, \
+    "Discount factor γ (paper: 0.99).") \
+  X(UpdateRule, update, "update", "", 1.0, 0.0, 0.0, 1.0, \
+    "Update rule: paper = eq. (8) as printed, alpha = Q += α(target − Q).") \
+  X(double, alpha, "alpha", "", 1.0, 0.5, 0.0, 1.0, \
+    "Learning rate α of the alpha rule.") \
+  X(Selection, selection, "selection", "", 1.0, 0.0, 0.0, 2.0, \
+    "Action selection while learning: greedy (paper), epsilon_greedy or boltzmann.") \
+  X(TieBreak, tie_break, "tie_break", "", 1.0, 0.0, 0.0, 1.0, \
+    "Which of several equal-best actions is taken: first (lowest angle) or random.") \
+  X(double, epsilon_start, "epsilon_start", "", 1.0, 0.3, 0.0, 1.0, \
+    "ε of ε-greedy in the first trial.") \
+  X(double, epsilon_end, "epsilon_end", "", 1.0, 0.01, 0.0, 1.0, \
+    "Floor of ε.") \
+  X(double, epsilon_decay, "epsilon_decay", "", 1.0, 0.95, 0.0, 1.0, \
+    "Factor on ε after each trial.") \
+  X(double, temperature_start, "temperature_start", "", 1.0, 200.0, 1e-6, 1e9, \
+    "Boltzmann temperature in the first trial, in reward units.") \
+  X(double, temperature_end, "temperature_end", "", 1.0, 1.0, 1e-6, 1e9, \
+    "Floor of the Boltzmann temperature.") \
+  X(double, temperature_decay, "temperature_decay", "", 1.0, 0.9, 0.0, 1.0, \
+    "Factor on the temperature after each trial.") \
+  X(double, reward_per_m, "reward_per_cm", "1/cm", kPerCmToPerM, 100.0, 0.0, 1e6, \
+    "Eq. (7): R = −this·|x_desired − x| with x in cm (paper: 100).") \
+  X(double, angle_penalty_per_rad, "angle_penalty_per_deg", "1/deg", kPerDegToPerRad, 0.0, 0.0, 1e6, \
+    "Extra reward term −this·|θ| (0 in the paper).") \
+  X(double, angle_change_penalty_per_rad, "angle_change_penalty_per_deg", "1/deg", kPerDegToPerRad, 0.0, 0.0, 1e6, \
+    "Extra reward term −this·|θ − θ_previous| (0 in the paper).") \
+  X(int, trials, "trials", "", 1.0, 20.0, 1.0, 1e6, \
+    "Learning trials; Q is carried over from one to the next (paper: 20).") \
+  X(int, max_iterations, "max_iterations", "", 1.0, 1000.0, 1.0, 1e7, \
+    "Iterations after which a trial ends (paper: 1000).") \
+  X(int, settle_iterations, "settle_iterations", "", 1.0, 10.0, 1.0, 1e6, \
+    "A trial also ends once the ball has been in the goal state this many iterations in a row.") \
+  X(double, period_s, "period_s", "s", 1.0, 0.3192, 0.0005, 10.0, \
+    "Control and learning period (paper: 0.3192).") \
+  X(double, start_min_m, "start_min_cm", "cm", kMPerCm, 0.0, 0.0, 200.0, \
+    "Each trial places the ball uniformly at random in [start_min_cm, start_max_cm].") \
+  X(double, start_max_m, "start_max_cm", "cm", kMPerCm, 40.0, 0.0, 200.0, \
+    "Upper end of the random start range.") \
+  X(ModelUse, model, "model", "", 1.0, 0.0, 0.0, 2.0, \
+    "Value iteration on the transition model estimated from the samples: off, seed or refine.") \
+  X(int, model_sweeps, "model_sweeps", "", 1.0, 500.0, 1.0, 1e6, \
+    "Largest number of value-iteration sweeps (stops earlier at a change below 1e-6).")
+// clang-format on
+
+struct LearningParams {
+  QBEAM_LEARNING_PARAMS(QBEAM_PARAM_MEMBER)
+};
+
+}  // namespace qbeam

@@ -1,0 +1,51 @@
+#pragma once
+/// @file Fitting the network to (state → policy angle) pairs: Levenberg–Marquardt and Adam.
+
+#include <Eigen/Core>
+#include <array>
+#include <cstdint>
+#include <string_view>
+
+#include "qbeam/core/mlp.hpp"
+#include "qbeam/core/params.hpp"
+
+namespace qbeam {
+
+enum class Trainer {
+  kLevenbergMarquardt,  ///< what MATLAB's fitting tools use by default for such nets
+  kAdam,                ///< first-order, for larger data sets
+};
+constexpr std::array<std::string_view, 2> kTrainerNames{"lm", "adam"};
+constexpr std::span<const std::string_view> choice_names(Trainer) { return kTrainerNames; }
+
+// clang-format off
+#define QBEAM_NETWORK_PARAMS(X) \
+  X(int, hidden_units, "hidden_units", "", 1.0, 10.0, 1.0, 256.0, \
+    "tanh units in the hidden layer.") \
+  X(Trainer, trainer, "trainer", "", 1.0, 0.0, 0.0, 1.0, \
+    "Fitting method: lm (Levenberg–Marquardt) or adam.") \
+  X(int, iterations, "iterations", "", 1.0, 300.0, 1.0, 1e6, \
+    "Levenberg–Marquardt iterations, or Adam epochs (full batch).") \
+  X(double, learning_rate, "learning_rate", "", 1.0, 0.01, 1e-8, 1.0, \
+    "Adam step size.") \
+  X(double, weight_decay, "weight_decay", "", 1.0, 1e-4, 0.0, 10.0, \
+    "L2 penalty on the parameters, relative to the mean squared error in normalised units.")
+// clang-format on
+
+struct NetworkParams {
+  QBEAM_NETWORK_PARAMS(QBEAM_PARAM_MEMBER)
+};
+
+struct FitReport {
+  int iterations = 0;
+  double rmse = 0.0;           ///< root-mean-square error over the data, output units
+  double max_abs_error = 0.0;  ///< output units
+};
+
+/// Fits `net` (its ranges already set) to inputs (rows = samples) → targets, starting from a
+/// seeded Nguyen–Widrow initialisation. Minimises mean squared error in normalised units plus
+/// weight_decay·|p|²/P.
+FitReport fit_network(Mlp& net, const Eigen::MatrixXd& inputs, const Eigen::VectorXd& targets,
+                      const NetworkParams& params, std::uint64_t seed);
+
+}  // namespace qbeam

@@ -1,0 +1,35 @@
+#pragma once
+/// @file The whole simulated rig: plant, servo and sensor, stepped together.
+
+#include "qbeam/core/ball_beam_model.hpp"
+#include "qbeam/core/sensor_model.hpp"
+
+namespace qbeam {
+
+/// What a controller gets from the rig each period, SI.
+struct Measurement {
+  double time_s = 0.0;
+  double position_m = 0.0;
+};
+
+/// The in-process rig that stands in for the hardware. Deterministic for a seed.
+/// @note advance() and measure() are real-time safe.
+class SimulatedRig {
+ public:
+  SimulatedRig(const BallBeamParams& plant, const SensorParams& sensor, std::uint64_t seed);
+
+  /// Places the ball at rest with the beam level (what a person does before a trial).
+  void place_ball(double position_m);
+  void advance(double duration_s, double command_rad);
+  [[nodiscard]] Measurement measure();
+
+  [[nodiscard]] const BallBeamModel& model() const { return model_; }
+  [[nodiscard]] double time_s() const { return time_s_; }
+
+ private:
+  BallBeamModel model_;
+  SensorModel sensor_;
+  double time_s_ = 0.0;
+};
+
+}  // namespace qbeam

@@ -1,0 +1,92 @@
+#include "qbeam/core/ball_beam_model.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+namespace qbeam {
+
+BallBeamModel::BallBeamModel(const BallBeamParams& params) : params_(params) {
+  state_.position_m = params_.beam_length_m / 2.0;
+}
+
+void BallBeamModel::set_state(const BallBeamState& state) {
+  state_ = state;
+  state_.position_m = std::clamp(state_.position_m, 0.0, params_.beam_length_m);
+  state_.angle_rad = std::clamp(state_.angle_rad, -params_.angle_limit_rad,
+                                params_.angle_limit_rad);
+}
+
+double BallBeamModel::acceleration(double position_m, double velocity_m_s, double angle_rad,
+                                   double angle_rate_rad_s) const {
+  constexpr double kRollingFactor = 5.0 / 7.0;  // m / (J/r^2 + m) for a solid sphere
+  const double from_pivot_m = position_m - params_.beam_length_m / 2.0;
+  const double drive = kRollingFactor * (params_.gravity_m_s2 * std::sin(angle_rad) -
+                                         from_pivot_m * angle_rate_rad_s * angle_rate_rad_s);
+  const double mu = params_.coulomb_friction_m_s2;
+  if (velocity_m_s == 0.0) {
+    // Static: friction cancels a push up to mu.
+    if (std::abs(drive) <= mu) {
+      return 0.0;
+    }
+    return drive - std::copysign(mu, drive);
+  }
+  return drive - params_.viscous_friction_per_s * velocity_m_s - std::copysign(mu, velocity_m_s);
+}
+
+int BallBeamModel::steps_for(double duration_s) const {
+  return std::max(1, static_cast<int>(std::ceil(duration_s / params_.step_s - 1e-9)));
+}
+
+void BallBeamModel::step(double h_s, double command_rad) {
+  const double limit = params_.angle_limit_rad;
+  const double target = std::clamp(command_rad, -limit, limit);
+
+  // Servo: exact first-order response over the step, then the rate limit.
+  double delta = target - state_.angle_rad;
+  if (params_.servo_time_constant_s > 0.0) {
+    delta *= -std::expm1(-h_s / params_.servo_time_constant_s);
+  }
+  const double max_delta = params_.servo_rate_limit_rad_s * h_s;
+  delta = std::clamp(delta, -max_delta, max_delta);
+  const double alpha0 = state_.angle_rad;
+  const double rate = delta / h_s;
+
+  // Ball: RK4 with the beam angle linear within the step.
+  const double x0 = state_.position_m;
+  const double v0 = state_.velocity_m_s;
+  const double a1 = acceleration(x0, v0, alpha0, rate);
+  if (v0 == 0.0 && a1 == 0.0 && delta == 0.0) {
+    state_.angle_rate_rad_s = 0.0;
+    return;  // at rest and held by friction
+  }
+  const double half = 0.5 * h_s;
+  const double alpha_mid = alpha0 + rate * half;
+  const double v1 = v0 + half * a1;
+  const double a2 = acceleration(x0 + half * v0, v1, alpha_mid, rate);
+  const double v2 = v0 + half * a2;
+  const double a3 = acceleration(x0 + half * v1, v2, alpha_mid, rate);
+  const double v3 = v0 + h_s * a3;
+  const double a4 = acceleration(x0 + h_s * v2, v3, alpha0 + delta, rate);
+
+  double x = x0 + h_s / 6.0 * (v0 + 2.0 * v1 + 2.0 * v2 + v3);
+  double v = v0 + h_s / 6.0 * (a1 + 2.0 * a2 + 2.0 * a3 + a4);
+
+  // Coulomb friction stops the ball within the step rather than reversing it.
+  if (params_.coulomb_friction_m_s2 > 0.0 && v0 != 0.0 && (v * v0 < 0.0)) {
+    v = 0.0;
+  }
+  // Inelastic end stops.
+  if (x <= 0.0) {
+    x = 0.0;
+    v = std::max(v, 0.0);
+  } else if (x >= params_.beam_length_m) {
+    x = params_.beam_length_m;
+    v = std::min(v, 0.0);
+  }
+  state_.position_m = x;
+  state_.velocity_m_s = v;
+  state_.angle_rad = alpha0 + delta;
+  state_.angle_rate_rad_s = rate;
+}
+
+}  // namespace qbeam

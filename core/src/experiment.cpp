@@ -1,0 +1,167 @@
+#include "qbeam/core/experiment.hpp"
+
+#include "qbeam/core/network_controller.hpp"
+#include "qbeam/core/random.hpp"
+#include "qbeam/core/simulated_rig.hpp"
+
+namespace qbeam {
+namespace {
+
+// Independent random streams of one experiment seed.
+enum Stream : std::uint64_t { kStarts = 1, kAgent, kLearnNoise, kEvalNoise, kNetInit };
+
+std::uint64_t stream_seed(const ExperimentConfig& config, Stream stream) {
+  return derive_seed(static_cast<std::uint64_t>(config.run.seed), stream);
+}
+
+std::vector<TrialRecord> run_trials(const ExperimentConfig& config, const LearningSpace& space,
+                                    QAgent& agent, int& model_sweeps) {
+  const auto& learn = config.learn;
+  SimulatedRig rig(config.plant, config.sensor, stream_seed(config, kLearnNoise));
+  StateEstimator estimator(config.estimator);
+  TrialLearner learner(space, agent, learn);
+  Rng starts(stream_seed(config, kStarts));
+  std::vector<TrialRecord> trials;
+  trials.reserve(static_cast<std::size_t>(learn.trials));
+  for (int k = 0; k < learn.trials; ++k) {
+    TrialRecord record;
+    record.index = k;
+    // Table 2, step 4.i: leave the ball randomly on the beam.
+    record.start_m = starts.uniform(learn.start_min_m, learn.start_max_m);
+    rig.place_ball(record.start_m);
+    estimator.reset();
+    learner.begin_trial(k);
+    record.epsilon = learner.epsilon();
+    const double t0 = rig.time_s();
+    while (true) {
+      const Observation obs = estimator.update(rig.measure());
+      const double angle = learner.step(obs);
+      record.trajectory.push_back(
+          TrajectoryPoint{obs.time_s - t0, obs.position_m, obs.velocity_m_s, angle,
+                          space.state_of(obs)});
+      if (learner.ended() != TrialEnd::kRunning) {
+        break;
+      }
+      rig.advance(learn.period_s, angle);
+    }
+    record.iterations = learner.iterations();
+    record.ended = learner.ended();
+    record.trial_return = learner.trial_return();
+    trials.push_back(std::move(record));
+    if (learn.model == ModelUse::kSeed) {
+      model_sweeps += agent.model_value_iteration(learn.model_sweeps, 1e-6);
+    }
+  }
+  if (learn.model == ModelUse::kRefine) {
+    model_sweeps += agent.model_value_iteration(learn.model_sweeps, 1e-6);
+  }
+  return trials;
+}
+
+/// Table 2, step 6: (state centre → policy angle) for every visited state.
+void fit_policy_network(const ExperimentConfig& config, const LearningSpace& space,
+                        ExperimentResult& result) {
+  const int dims = space.grid().dims();
+  std::vector<int> visited;
+  for (int s = 0; s < space.states(); ++s) {
+    if (result.policy.action[static_cast<std::size_t>(s)] >= 0) {
+      visited.push_back(s);
+    }
+  }
+  Eigen::MatrixXd inputs(static_cast<Eigen::Index>(visited.size()), dims);
+  Eigen::VectorXd targets(static_cast<Eigen::Index>(visited.size()));
+  for (std::size_t k = 0; k < visited.size(); ++k) {
+    const auto row = static_cast<Eigen::Index>(k);
+    for (int d = 0; d < dims; ++d) {
+      inputs(row, d) = space.grid().centre(visited[k], d);
+    }
+    targets(row) = result.policy.angle_rad[static_cast<std::size_t>(visited[k])];
+  }
+  result.network = Mlp(dims, config.net.hidden_units);
+  for (int d = 0; d < dims; ++d) {
+    result.network.set_input_range(d, space.grid().dim(d).lo(), space.grid().dim(d).hi());
+  }
+  result.network.set_output_range(-config.learn.action_limit_rad, config.learn.action_limit_rad);
+  if (!visited.empty()) {
+    result.fit = fit_network(result.network, inputs, targets, config.net,
+                             stream_seed(config, kNetInit));
+  }
+  constexpr int kCurvePoints = 81;
+  const double length = config.plant.beam_length_m;
+  for (int i = 0; i < kCurvePoints; ++i) {
+    const std::array<double, 2> x{length * i / (kCurvePoints - 1), 0.0};
+    result.network_curve.push_back(
+        {x[0], result.network.forward(std::span<const double>(x.data(),
+                                                              static_cast<std::size_t>(dims)))});
+  }
+}
+
+}  // namespace
+
+ControllerEvaluation evaluate_controller(const ExperimentConfig& config, const LearningSpace& space,
+                                         Controller& controller, std::string name) {
+  SimulatedRig rig(config.plant, config.sensor, stream_seed(config, kEvalNoise));
+  StateEstimator estimator(config.estimator);
+  rig.place_ball(config.eval.start_m);
+  controller.reset();
+  const double period = config.learn.period_s;
+  ControllerEvaluation evaluation;
+  evaluation.name = std::move(name);
+  evaluation.response.reserve(static_cast<std::size_t>(config.eval.iterations));
+  std::vector<double> time;
+  std::vector<double> position;
+  for (int i = 0; i < config.eval.iterations; ++i) {
+    const Observation obs = estimator.update(rig.measure());
+    const double angle = controller.update(obs, period);
+    evaluation.response.push_back(
+        TrajectoryPoint{obs.time_s, obs.position_m, obs.velocity_m_s, angle, space.state_of(obs)});
+    time.push_back(obs.time_s);
+    position.push_back(obs.position_m);
+    rig.advance(period, angle);
+  }
+  const double setpoint = config.learn.setpoint_m;
+  const double half_band = config.eval.band_fraction * config.plant.beam_length_m;
+  evaluation.goal_band = step_metrics(time, position, config.eval.start_m, setpoint,
+                                      Band{space.goal_lo_m(), space.goal_hi_m()},
+                                      config.eval.settle_window_s);
+  evaluation.tight_band =
+      step_metrics(time, position, config.eval.start_m, setpoint,
+                   Band{setpoint - half_band, setpoint + half_band}, config.eval.settle_window_s);
+  return evaluation;
+}
+
+ExperimentResult run_experiment(const ExperimentConfig& config) {
+  ExperimentResult result;
+  result.config = config;
+  const LearningSpace space(config.learn, config.plant.beam_length_m);
+  result.action_angles_rad = space.action_angles_rad();
+  result.goal_lo_m = space.goal_lo_m();
+  result.goal_hi_m = space.goal_hi_m();
+  for (int i = 0; i <= space.grid().dim(0).levels(); ++i) {
+    result.state_edges_m.push_back(space.grid().dim(0).edge(i));
+  }
+
+  QAgent agent(space.states(), space.actions(), config.learn, stream_seed(config, kAgent));
+  result.trials = run_trials(config, space, agent, result.model_sweeps);
+  for (const auto& trial : result.trials) {
+    result.settled_trials += trial.ended == TrialEnd::kSettled ? 1 : 0;
+  }
+  result.q = agent.q();
+  result.visits = agent.visits();
+  result.policy = extract_policy(space, agent);  // eq. (9)
+  fit_policy_network(config, space, result);
+
+  const double limit = config.learn.action_limit_rad;
+  TabularController tabular(space, result.policy);
+  NetworkController network(result.network, limit);
+  PidController pid(config.pid, config.learn.setpoint_m, config.plant.angle_limit_rad);
+  LqrController lqr(config.lqr, config.plant, config.learn.period_s, config.learn.setpoint_m,
+                    config.plant.angle_limit_rad);
+  result.evaluations.push_back(evaluate_controller(config, space, tabular, "tabular"));
+  result.evaluations.push_back(evaluate_controller(config, space, network, "network"));
+  result.evaluations.push_back(evaluate_controller(config, space, pid, "pid"));
+  result.evaluations.push_back(evaluate_controller(config, space, lqr, "lqr"));
+  return result;
+}
+
+}  // namespace qbeam

@@ -1,0 +1,131 @@
+#include "qbeam/core/experiment_config.hpp"
+
+#include <array>
+#include <vector>
+
+namespace qbeam {
+namespace {
+
+using Binding = ParamBinding<ExperimentConfig>;
+
+#define QBEAM_BIND(group, prefix, type, member, key, unit, scale, def, lo, hi, doc)        \
+  Binding{ParamSpec{prefix key, unit, param_kind<type>(), def, lo, hi, scale, doc,         \
+                    param_choices<type>()},                                                \
+          [](ExperimentConfig& c, double si) { c.group.member = param_from_si<type>(si); }, \
+          [](const ExperimentConfig& c) { return param_to_si(c.group.member); }},
+
+#define QBEAM_BIND_PLANT(...) QBEAM_BIND(plant, "plant.", __VA_ARGS__)
+#define QBEAM_BIND_SENSOR(...) QBEAM_BIND(sensor, "sensor.", __VA_ARGS__)
+#define QBEAM_BIND_ESTIMATOR(...) QBEAM_BIND(estimator, "estimator.", __VA_ARGS__)
+#define QBEAM_BIND_LEARN(...) QBEAM_BIND(learn, "learn.", __VA_ARGS__)
+#define QBEAM_BIND_NET(...) QBEAM_BIND(net, "net.", __VA_ARGS__)
+#define QBEAM_BIND_PID(...) QBEAM_BIND(pid, "pid.", __VA_ARGS__)
+#define QBEAM_BIND_LQR(...) QBEAM_BIND(lqr, "lqr.", __VA_ARGS__)
+#define QBEAM_BIND_EVAL(...) QBEAM_BIND(eval, "eval.", __VA_ARGS__)
+#define QBEAM_BIND_RUN(...) QBEAM_BIND(run, "", __VA_ARGS__)
+
+const std::vector<Binding> kBindings{
+    QBEAM_PLANT_PARAMS(QBEAM_BIND_PLANT) QBEAM_SENSOR_PARAMS(QBEAM_BIND_SENSOR)
+        QBEAM_ESTIMATOR_PARAMS(QBEAM_BIND_ESTIMATOR) QBEAM_LEARNING_PARAMS(QBEAM_BIND_LEARN)
+            QBEAM_NETWORK_PARAMS(QBEAM_BIND_NET) QBEAM_PID_PARAMS(QBEAM_BIND_PID)
+                QBEAM_LQR_PARAMS(QBEAM_BIND_LQR) QBEAM_EVALUATION_PARAMS(QBEAM_BIND_EVAL)
+                    QBEAM_RUN_PARAMS(QBEAM_BIND_RUN)};
+
+const ParamTable<ExperimentConfig> kTable{kBindings};
+
+// The paper's protocol is the declared defaults.
+constexpr std::array<std::string_view, 0> kPaper{};
+
+// Velocity in the state, finer grids, a shorter period, ε-greedy exploration with the alpha
+// rule, the transition model refining Q, and a small penalty on angle changes.
+constexpr std::array<std::string_view, 22> kFine{
+    "learn.position_levels=21",        "learn.velocity_levels=15",
+    "learn.velocity_limit_cm_s=30",    "learn.action_levels=11",
+    "learn.action_limit_deg=10",       "learn.period_s=0.05",
+    "learn.update=alpha",              "learn.alpha=0.3",
+    "learn.selection=epsilon_greedy",  "learn.epsilon_start=0.5",
+    "learn.epsilon_end=0.05",          "learn.epsilon_decay=0.995",
+    "learn.tie_break=random",          "learn.trials=400",
+    "learn.max_iterations=400",        "learn.settle_iterations=60",
+    "learn.model=refine",              "learn.angle_change_penalty_per_deg=2",
+    "net.hidden_units=10",             "eval.start_cm=15",
+    "eval.iterations=200",             "eval.settle_window_s=2"};
+
+// The paper's scheme on a lightly damped rig: what five position-only states cannot do.
+constexpr std::array<std::string_view, 2> kLightFriction{"plant.viscous_friction_per_s=0.5",
+                                                         "plant.coulomb_friction_cm_s2=0"};
+
+const std::array<Preset, 3> kPresets{
+    Preset{"paper", "The paper's protocol: 5 states, 10 angles, greedy, eq. (8), 20 trials.",
+           kPaper},
+    Preset{"fine", "Position and velocity state, finer grids, 50 ms period, ε-greedy, model.",
+           kFine},
+    Preset{"light-friction", "The paper's protocol on a lightly damped, frictionless rail.",
+           kLightFriction},
+};
+
+}  // namespace
+
+const ParamTable<ExperimentConfig>& experiment_params() { return kTable; }
+
+std::span<const Preset> presets() { return kPresets; }
+
+const Preset* find_preset(std::string_view name) {
+  for (const auto& preset : kPresets) {
+    if (preset.name == name) {
+      return &preset;
+    }
+  }
+  return nullptr;
+}
+
+std::optional<std::string> apply_preset(ExperimentConfig& config, std::string_view name) {
+  const Preset* preset = find_preset(name);
+  if (preset == nullptr) {
+    std::string known;
+    for (const auto& p : kPresets) {
+      known += (known.empty() ? "" : ", ") + std::string(p.name);
+    }
+    return "unknown preset '" + std::string(name) + "' (known: " + known + ")";
+  }
+  config = ExperimentConfig{};
+  for (const auto& assignment : preset->overrides) {
+    const auto eq = assignment.find('=');
+    if (auto error = kTable.set(config, assignment.substr(0, eq), assignment.substr(eq + 1))) {
+      return "preset " + std::string(name) + ": " + *error;
+    }
+  }
+  return std::nullopt;
+}
+
+std::optional<std::string> validate(const ExperimentConfig& config) {
+  const double length = config.plant.beam_length_m;
+  const auto cm = [](double m) { return std::to_string(m / kMPerCm); };
+  if (config.learn.setpoint_m > length) {
+    return "learn.setpoint_cm: " + cm(config.learn.setpoint_m) + " is beyond the beam (" +
+           cm(length) + " cm)";
+  }
+  if (config.learn.start_min_m > config.learn.start_max_m) {
+    return "learn.start_min_cm: larger than learn.start_max_cm";
+  }
+  if (config.learn.start_max_m > length) {
+    return "learn.start_max_cm: beyond the beam (" + cm(length) + " cm)";
+  }
+  if (config.eval.start_m > length) {
+    return "eval.start_cm: beyond the beam (" + cm(length) + " cm)";
+  }
+  if (config.learn.epsilon_end > config.learn.epsilon_start) {
+    return "learn.epsilon_end: larger than learn.epsilon_start";
+  }
+  const double states = static_cast<double>(config.learn.position_levels) *
+                        static_cast<double>(config.learn.velocity_levels);
+  if (states * config.learn.action_levels > 1e7) {
+    return "learn.position_levels: the Q table would exceed 10^7 entries";
+  }
+  if (config.learn.model != ModelUse::kOff && states * states * config.learn.action_levels > 5e7) {
+    return "learn.model: the transition model would exceed 5·10^7 counts; use fewer levels";
+  }
+  return std::nullopt;
+}
+
+}  // namespace qbeam

@@ -1,0 +1,10 @@
+# daemon/: the qbeamd executable (CLI, and the I/O the core never does).
+add_library(qbeam_daemon_lib STATIC src/cli.cpp src/experiment_report.cpp)
+target_include_directories(qbeam_daemon_lib PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/src)
+target_link_libraries(qbeam_daemon_lib PUBLIC qbeam::core qbeam::api)
+qbeam_set_warnings(qbeam_daemon_lib)
+
+add_executable(qbeamd src/main.cpp)
+target_link_libraries(qbeamd PRIVATE qbeam_daemon_lib CLI11::CLI11)
+qbeam_set_warnings(qbeamd)
+install(TARGETS qbeamd RUNTIME DESTINATION bin)

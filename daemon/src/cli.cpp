@@ -1,0 +1,199 @@
+#include "cli.hpp"
+
+#include <cmath>
+#include <fstream>
+#include <iostream>
+#include <sstream>
+
+#include "experiment_report.hpp"
+#include "qbeam/api/json_codec.hpp"
+#include "qbeam/core/experiment.hpp"
+#include "qbeam/core/simulated_rig.hpp"
+
+namespace qbeam::daemon {
+namespace {
+
+constexpr double kCmPerM = 100.0;
+constexpr double kDegPerRad = 180.0 / kPi;
+
+std::string number(double value) {
+  std::ostringstream out;
+  out.precision(9);
+  out << value;
+  return out.str();
+}
+
+/// Rows of (t_s, angle_deg) from a profile CSV; an optional header line; times increasing.
+std::vector<std::array<double, 2>> read_profile(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) {
+    throw UsageError{"--profile: cannot open '" + path + "'"};
+  }
+  std::vector<std::array<double, 2>> rows;
+  std::string line;
+  int line_number = 0;
+  while (std::getline(in, line)) {
+    ++line_number;
+    if (!line.empty() && line.back() == '\r') {
+      line.pop_back();
+    }
+    if (line.empty() || (line_number == 1 && line.find_first_of("0123456789") != 0 &&
+                         line[0] != '-' && line[0] != '.')) {
+      continue;  // blank line or header
+    }
+    const auto comma = line.find(',');
+    double values[2] = {0.0, 0.0};  // NOLINT(cppcoreguidelines-avoid-c-arrays)
+    bool ok = comma != std::string::npos;
+    for (int k = 0; ok && k < 2; ++k) {
+      const std::string field =
+          k == 0 ? line.substr(0, comma) : line.substr(comma + 1, line.find(',', comma + 1) - comma - 1);
+      char* end = nullptr;
+      values[k] = std::strtod(field.c_str(), &end);
+      ok = end != field.c_str() && *end == '\0' && std::isfinite(values[k]);
+    }
+    if (!ok) {
+      throw UsageError{"--profile: " + path + " line " + std::to_string(line_number) +
+                       ": expected t_s,angle_deg numbers, got '" + line + "'"};
+    }
+    if (!rows.empty() && values[0] <= rows.back()[0]) {
+      throw UsageError{"--profile: " + path + " line " + std::to_string(line_number) +
+                       ": times must increase"};
+    }
+    rows.push_back({values[0], values[1]});
+  }
+  if (rows.empty()) {
+    throw UsageError{"--profile: " + path + " has no rows"};
+  }
+  return rows;
+}
+
+}  // namespace
+
+ExperimentConfig build_config(const std::string& preset, std::optional<std::int64_t> seed,
+                              const std::vector<std::string>& assignments) {
+  ExperimentConfig config;
+  if (auto error = apply_preset(config, preset)) {
+    throw UsageError{"--preset: " + *error};
+  }
+  if (seed) {
+    if (*seed < 0) {
+      throw UsageError{"--seed: " + std::to_string(*seed) + " is negative"};
+    }
+    config.run.seed = *seed;
+  }
+  if (auto error = experiment_params().apply(config, assignments)) {
+    throw UsageError{"--set " + *error};
+  }
+  if (auto error = validate(config)) {
+    throw UsageError{*error};
+  }
+  return config;
+}
+
+int run_experiment_command(const ExperimentOptions& options, std::ostream& out) {
+  const ExperimentConfig config = build_config(options.preset, options.seed, options.assignments);
+  const ExperimentResult result = run_experiment(config);
+  if (!options.out_dir.empty()) {
+    write_outputs(result, options.out_dir);
+  }
+  if (options.json) {
+    out << api::experiment_to_json(result).dump(2) << "\n";
+  } else {
+    print_report(result, options.preset, out);
+    if (!options.out_dir.empty()) {
+      out << "\nWrote fig5_trials.csv, fig6_q.csv, fig7_policy.csv, fig8_network.csv, "
+             "fig9_response.csv and result.json to "
+          << options.out_dir << "\n";
+    }
+  }
+  return 0;
+}
+
+int run_simulate_command(const SimulateOptions& options, std::ostream& out) {
+  std::vector<std::string> assignments;
+  if (options.ideal) {
+    assignments = {"plant.viscous_friction_per_s=0", "plant.coulomb_friction_cm_s2=0",
+                   "plant.servo_time_constant_s=0",  "plant.servo_rate_limit_deg_s=100000",
+                   "sensor.noise_cm=0",              "sensor.adc_bits=0"};
+  }
+  assignments.insert(assignments.end(), options.assignments.begin(), options.assignments.end());
+  const ExperimentConfig config = build_config("paper", options.seed, assignments);
+  const double length_cm = config.plant.beam_length_m * kCmPerM;
+  if (!(options.x0_cm >= 0.0 && options.x0_cm <= length_cm)) {
+    throw UsageError{"--x0-cm: " + number(options.x0_cm) + " is outside [0, " + number(length_cm) +
+                     "] cm"};
+  }
+  const double limit_deg = config.plant.angle_limit_rad * kDegPerRad;
+  if (!(std::abs(options.angle_deg) <= limit_deg)) {
+    throw UsageError{"--angle-deg: " + number(options.angle_deg) + " is beyond the +/-" +
+                     number(limit_deg) + " deg limit"};
+  }
+  if (!(options.seconds > 0.0 && options.seconds <= 1e5)) {
+    throw UsageError{"--seconds: " + number(options.seconds) + " is outside (0, 100000]"};
+  }
+  if (!(options.dt_s >= 1e-4 && options.dt_s <= options.seconds)) {
+    throw UsageError{"--dt-s: " + number(options.dt_s) + " is outside [0.0001, seconds]"};
+  }
+  std::vector<std::array<double, 2>> profile;
+  if (!options.profile.empty()) {
+    profile = read_profile(options.profile);
+  }
+
+  SimulatedRig rig(config.plant, config.sensor, static_cast<std::uint64_t>(config.run.seed));
+  rig.place_ball(options.x0_cm / kCmPerM);
+  const auto angle_at = [&](double t) {
+    if (profile.empty()) {
+      return options.angle_deg;
+    }
+    double angle = profile.front()[0] <= t ? profile.front()[1] : 0.0;
+    for (const auto& row : profile) {
+      if (row[0] <= t) {
+        angle = row[1];
+      }
+    }
+    return angle;
+  };
+  out << "t_s,position_cm,velocity_cm_s,angle_deg\n";
+  const auto samples = static_cast<long>(std::floor(options.seconds / options.dt_s + 1e-9));
+  for (long i = 0; i <= samples; ++i) {
+    const double t = static_cast<double>(i) * options.dt_s;
+    const auto& s = rig.model().state();
+    out << number(t) << ',' << number(s.position_m * kCmPerM) << ','
+        << number(s.velocity_m_s * kCmPerM) << ',' << number(s.angle_rad * kDegPerRad) << '\n';
+    if (i < samples) {
+      rig.advance(options.dt_s, angle_at(t) / kDegPerRad);
+    }
+  }
+  return 0;
+}
+
+int run_params_command(bool markdown, std::ostream& out) {
+  const auto& table = experiment_params();
+  if (markdown) {
+    out << "| key | unit | default | min | max | meaning |\n|---|---|---|---|---|---|\n";
+  }
+  for (const auto& binding : table.bindings()) {
+    const auto& spec = binding.spec;
+    std::string range;
+    std::string lo = format_param_value(spec, spec.min_value);
+    std::string hi = format_param_value(spec, spec.max_value);
+    if (spec.kind == ParamKind::kChoice) {
+      lo.clear();
+      for (const auto& choice : spec.choices) {
+        lo += (lo.empty() ? "" : ", ") + std::string(choice);
+      }
+      hi.clear();
+    }
+    const std::string def = format_param_value(spec, spec.default_value);
+    if (markdown) {
+      out << "| `" << spec.key << "` | " << spec.unit << " | " << def << " | " << lo << " | " << hi
+          << " | " << spec.doc << " |\n";
+    } else {
+      out << spec.key << " = " << def << (spec.unit.empty() ? "" : " " + std::string(spec.unit))
+          << "  [" << lo << (hi.empty() ? "" : " .. " + hi) << "]  " << spec.doc << "\n";
+    }
+  }
+  return 0;
+}
+
+}  // namespace qbeam::daemon

@@ -1,0 +1,81 @@
+// qbeamd: the ball-and-beam Q-learning daemon and its offline tools.
+#include <CLI/CLI.hpp>
+#include <iostream>
+
+#include "cli.hpp"
+
+namespace {
+
+constexpr const char* kVersion = "0.1.0";
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  using qbeam::daemon::UsageError;
+  CLI::App app{"qbeamd: learns to balance a ball on a beam (Q-learning, policy network)"};
+  app.set_version_flag("--version", kVersion);
+  app.require_subcommand(1);
+
+  qbeam::daemon::ExperimentOptions experiment;
+  auto* exp_cmd = app.add_subcommand(
+      "experiment", "Run the paper's protocol on the simulated plant, faster than real time");
+  exp_cmd->add_option("--preset", experiment.preset, "Learning setup: paper, fine, light-friction")
+      ->capture_default_str();
+  exp_cmd->add_option("--seed", experiment.seed, "Seed of every random stream (default 1)");
+  exp_cmd->add_option("--set", experiment.assignments,
+                      "Override a parameter, key=value in its unit (see 'qbeamd params')")
+      ->take_all();
+  exp_cmd->add_flag("--json", experiment.json, "Print result.json on stdout instead of the report");
+  exp_cmd->add_option("--out", experiment.out_dir,
+                      "Write one CSV per figure and result.json into this directory");
+
+  qbeam::daemon::SimulateOptions simulate;
+  auto* sim_cmd = app.add_subcommand(
+      "simulate", "Print an open-loop trajectory of the plant model as CSV");
+  sim_cmd->add_option("--x0-cm", simulate.x0_cm, "Where the ball rests at t = 0")
+      ->capture_default_str();
+  sim_cmd->add_option("--angle-deg", simulate.angle_deg, "Constant commanded beam angle")
+      ->capture_default_str();
+  sim_cmd->add_option("--profile", simulate.profile,
+                      "CSV of t_s,angle_deg: the commanded angle from each time on");
+  sim_cmd->add_option("--seconds", simulate.seconds, "Duration")->capture_default_str();
+  sim_cmd->add_option("--dt-s", simulate.dt_s, "Output sample interval")->capture_default_str();
+  sim_cmd->add_flag("--ideal", simulate.ideal,
+                    "No friction, servo lag, noise or quantisation: the bare rolling ball");
+  sim_cmd->add_option("--seed", simulate.seed, "Seed of the sensor noise");
+  sim_cmd->add_option("--set", simulate.assignments, "Override a parameter, key=value")
+      ->take_all();
+
+  bool markdown = false;
+  auto* params_cmd = app.add_subcommand("params", "List every parameter with unit, default, bounds");
+  params_cmd->add_flag("--markdown", markdown, "As the Markdown table of docs/PARAMETERS.md");
+
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::CallForHelp& e) {
+    return app.exit(e);
+  } catch (const CLI::CallForAllHelp& e) {
+    return app.exit(e);
+  } catch (const CLI::CallForVersion& e) {
+    return app.exit(e);
+  } catch (const CLI::ParseError& e) {
+    std::cerr << "qbeamd: error: " << e.what() << " (see qbeamd --help)\n";
+    return 2;
+  }
+
+  try {
+    if (exp_cmd->parsed()) {
+      return qbeam::daemon::run_experiment_command(experiment, std::cout);
+    }
+    if (sim_cmd->parsed()) {
+      return qbeam::daemon::run_simulate_command(simulate, std::cout);
+    }
+    return qbeam::daemon::run_params_command(markdown, std::cout);
+  } catch (const UsageError& e) {
+    std::cerr << "qbeamd: error: " << e.message << "\n";
+    return 2;
+  } catch (const std::exception& e) {
+    std::cerr << "qbeamd: error: " << e.what() << "\n";
+    return 1;
+  }
+}
