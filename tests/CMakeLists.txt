@@ -1,1 +1,49 @@
-# tests
+include(GoogleTest)
+
+# One test file per unit, same stem as the unit; one binary so the suite links once.
+add_executable(qbeam_unit_tests
+  unit/ball_beam_model_test.cpp
+  unit/experiment_test.cpp
+  unit/grid_test.cpp
+  unit/json_codec_test.cpp
+  unit/lqr_controller_test.cpp
+  unit/mlp_test.cpp
+  unit/network_fit_test.cpp
+  unit/params_test.cpp
+  unit/pid_controller_test.cpp
+  unit/q_agent_test.cpp
+  unit/random_test.cpp
+  unit/sensor_model_test.cpp
+  unit/step_metrics_test.cpp
+  unit/trial_learner_test.cpp)
+target_link_libraries(qbeam_unit_tests PRIVATE qbeam::core qbeam::api GTest::gtest GTest::gtest_main)
+qbeam_set_warnings(qbeam_unit_tests)
+gtest_discover_tests(qbeam_unit_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS unit)
+
+# Counts every heap allocation: a binary of its own because it replaces operator new.
+add_executable(qbeam_allocation_tests unit/allocation_test.cpp)
+target_link_libraries(qbeam_allocation_tests PRIVATE qbeam::core GTest::gtest GTest::gtest_main)
+qbeam_set_warnings(qbeam_allocation_tests)
+gtest_discover_tests(qbeam_allocation_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS unit)
+
+# The real qbeamd binary, driven as a user drives it.
+add_executable(qbeam_cli_tests cli/cli_test.cpp)
+target_link_libraries(qbeam_cli_tests PRIVATE nlohmann_json::nlohmann_json GTest::gtest GTest::gtest_main)
+target_compile_definitions(qbeam_cli_tests PRIVATE
+  QBEAMD_PATH="$<TARGET_FILE:qbeamd>" QBEAM_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+add_dependencies(qbeam_cli_tests qbeamd)
+qbeam_set_warnings(qbeam_cli_tests)
+gtest_discover_tests(qbeam_cli_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS cli)
+
+# Lint: the checked-in .clang-format holds for every source file.
+find_program(CLANG_FORMAT clang-format)
+if(CLANG_FORMAT)
+  add_test(NAME lint.clang_format
+           COMMAND ${CMAKE_COMMAND} -DCLANG_FORMAT=${CLANG_FORMAT} -DSOURCE_DIR=${PROJECT_SOURCE_DIR}
+                   -P ${PROJECT_SOURCE_DIR}/cmake/CheckFormat.cmake)
+  set_tests_properties(lint.clang_format PROPERTIES LABELS lint)
+endif()
+
+if(QBEAM_BUILD_BENCH)
+  add_subdirectory(bench)
+endif()

@@ -119,8 +119,7 @@ json experiment_to_json(const ExperimentResult& result) {
   for (std::size_t s = 0; s < result.policy.action.size(); ++s) {
     const bool visited = result.policy.action[s] >= 0;
     policy_action.push_back(visited ? json(result.policy.action[s]) : json(nullptr));
-    policy_angle.push_back(visited ? json(result.policy.angle_rad[s] * kDegPerRad)
-                                   : json(nullptr));
+    policy_angle.push_back(visited ? json(result.policy.angle_rad[s] * kDegPerRad) : json(nullptr));
   }
   json curve_x = json::array();
   json curve_angle = json::array();

@@ -12,25 +12,32 @@ BallBeamModel::BallBeamModel(const BallBeamParams& params) : params_(params) {
 void BallBeamModel::set_state(const BallBeamState& state) {
   state_ = state;
   state_.position_m = std::clamp(state_.position_m, 0.0, params_.beam_length_m);
-  state_.angle_rad = std::clamp(state_.angle_rad, -params_.angle_limit_rad,
-                                params_.angle_limit_rad);
+  state_.angle_rad =
+      std::clamp(state_.angle_rad, -params_.angle_limit_rad, params_.angle_limit_rad);
+}
+
+double BallBeamModel::drive(double position_m, double sin_angle, double angle_rate_rad_s) const {
+  constexpr double kRollingFactor = 5.0 / 7.0;  // m / (J/r^2 + m) for a solid sphere
+  const double from_pivot_m = position_m - params_.beam_length_m / 2.0;
+  return kRollingFactor *
+         (params_.gravity_m_s2 * sin_angle - from_pivot_m * angle_rate_rad_s * angle_rate_rad_s);
+}
+
+double BallBeamModel::moving_acceleration(double position_m, double velocity_m_s, double sin_angle,
+                                          double angle_rate_rad_s, double direction) const {
+  return drive(position_m, sin_angle, angle_rate_rad_s) -
+         params_.viscous_friction_per_s * velocity_m_s - direction * params_.coulomb_friction_m_s2;
 }
 
 double BallBeamModel::acceleration(double position_m, double velocity_m_s, double angle_rad,
                                    double angle_rate_rad_s) const {
-  constexpr double kRollingFactor = 5.0 / 7.0;  // m / (J/r^2 + m) for a solid sphere
-  const double from_pivot_m = position_m - params_.beam_length_m / 2.0;
-  const double drive = kRollingFactor * (params_.gravity_m_s2 * std::sin(angle_rad) -
-                                         from_pivot_m * angle_rate_rad_s * angle_rate_rad_s);
+  const double push = drive(position_m, std::sin(angle_rad), angle_rate_rad_s);
   const double mu = params_.coulomb_friction_m_s2;
   if (velocity_m_s == 0.0) {
     // Static: friction cancels a push up to mu.
-    if (std::abs(drive) <= mu) {
-      return 0.0;
-    }
-    return drive - std::copysign(mu, drive);
+    return std::abs(push) <= mu ? 0.0 : push - std::copysign(mu, push);
   }
-  return drive - params_.viscous_friction_per_s * velocity_m_s - std::copysign(mu, velocity_m_s);
+  return push - params_.viscous_friction_per_s * velocity_m_s - std::copysign(mu, velocity_m_s);
 }
 
 int BallBeamModel::steps_for(double duration_s) const {
@@ -50,29 +57,44 @@ void BallBeamModel::step(double h_s, double command_rad) {
   delta = std::clamp(delta, -max_delta, max_delta);
   const double alpha0 = state_.angle_rad;
   const double rate = delta / h_s;
+  // sin α at the step's start, middle and end (the angle is linear within the step): a single
+  // sine while the servo rests.
+  const double sin0 = std::sin(alpha0);
+  const double sin_mid = delta == 0.0 ? sin0 : std::sin(alpha0 + 0.5 * delta);
+  const double sin1 = delta == 0.0 ? sin0 : std::sin(alpha0 + delta);
 
-  // Ball: RK4 with the beam angle linear within the step.
+  // Ball: RK4 with the Coulomb term's direction held from the start of the step (the direction
+  // of motion, or of the push that breaks stiction), so the right-hand side is smooth.
   const double x0 = state_.position_m;
   const double v0 = state_.velocity_m_s;
-  const double a1 = acceleration(x0, v0, alpha0, rate);
-  if (v0 == 0.0 && a1 == 0.0 && delta == 0.0) {
-    state_.angle_rate_rad_s = 0.0;
-    return;  // at rest and held by friction
+  const double mu = params_.coulomb_friction_m_s2;
+  double direction = 0.0;
+  if (v0 != 0.0) {
+    direction = std::copysign(1.0, v0);
+  } else {
+    const double push = drive(x0, sin0, rate);
+    if (std::abs(push) <= mu) {
+      // At rest and held by friction; only the beam moves.
+      state_.angle_rad = alpha0 + delta;
+      state_.angle_rate_rad_s = rate;
+      return;
+    }
+    direction = std::copysign(1.0, push);
   }
   const double half = 0.5 * h_s;
-  const double alpha_mid = alpha0 + rate * half;
+  const double a1 = moving_acceleration(x0, v0, sin0, rate, direction);
   const double v1 = v0 + half * a1;
-  const double a2 = acceleration(x0 + half * v0, v1, alpha_mid, rate);
+  const double a2 = moving_acceleration(x0 + half * v0, v1, sin_mid, rate, direction);
   const double v2 = v0 + half * a2;
-  const double a3 = acceleration(x0 + half * v1, v2, alpha_mid, rate);
+  const double a3 = moving_acceleration(x0 + half * v1, v2, sin_mid, rate, direction);
   const double v3 = v0 + h_s * a3;
-  const double a4 = acceleration(x0 + h_s * v2, v3, alpha0 + delta, rate);
+  const double a4 = moving_acceleration(x0 + h_s * v2, v3, sin1, rate, direction);
 
   double x = x0 + h_s / 6.0 * (v0 + 2.0 * v1 + 2.0 * v2 + v3);
   double v = v0 + h_s / 6.0 * (a1 + 2.0 * a2 + 2.0 * a3 + a4);
 
   // Coulomb friction stops the ball within the step rather than reversing it.
-  if (params_.coulomb_friction_m_s2 > 0.0 && v0 != 0.0 && (v * v0 < 0.0)) {
+  if (mu > 0.0 && v * direction <= 0.0) {
     v = 0.0;
   }
   // Inelastic end stops.

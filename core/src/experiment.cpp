@@ -36,9 +36,8 @@ std::vector<TrialRecord> run_trials(const ExperimentConfig& config, const Learni
     while (true) {
       const Observation obs = estimator.update(rig.measure());
       const double angle = learner.step(obs);
-      record.trajectory.push_back(
-          TrajectoryPoint{obs.time_s - t0, obs.position_m, obs.velocity_m_s, angle,
-                          space.state_of(obs)});
+      record.trajectory.push_back(TrajectoryPoint{obs.time_s - t0, obs.position_m, obs.velocity_m_s,
+                                                  angle, space.state_of(obs)});
       if (learner.ended() != TrialEnd::kRunning) {
         break;
       }
@@ -49,11 +48,11 @@ std::vector<TrialRecord> run_trials(const ExperimentConfig& config, const Learni
     record.trial_return = learner.trial_return();
     trials.push_back(std::move(record));
     if (learn.model == ModelUse::kSeed) {
-      model_sweeps += agent.model_value_iteration(learn.model_sweeps, 1e-6);
+      model_sweeps += agent.model_value_iteration(learn.model_sweeps, learn.model_tolerance);
     }
   }
   if (learn.model == ModelUse::kRefine) {
-    model_sweeps += agent.model_value_iteration(learn.model_sweeps, 1e-6);
+    model_sweeps += agent.model_value_iteration(learn.model_sweeps, learn.model_tolerance);
   }
   return trials;
 }
@@ -64,7 +63,8 @@ void fit_policy_network(const ExperimentConfig& config, const LearningSpace& spa
   const int dims = space.grid().dims();
   std::vector<int> visited;
   for (int s = 0; s < space.states(); ++s) {
-    if (result.policy.action[static_cast<std::size_t>(s)] >= 0) {
+    if (result.policy.action[static_cast<std::size_t>(s)] >= 0 &&
+        result.visits.row(s).sum() >= config.net.min_visits) {
       visited.push_back(s);
     }
   }
@@ -83,16 +83,15 @@ void fit_policy_network(const ExperimentConfig& config, const LearningSpace& spa
   }
   result.network.set_output_range(-config.learn.action_limit_rad, config.learn.action_limit_rad);
   if (!visited.empty()) {
-    result.fit = fit_network(result.network, inputs, targets, config.net,
-                             stream_seed(config, kNetInit));
+    result.fit =
+        fit_network(result.network, inputs, targets, config.net, stream_seed(config, kNetInit));
   }
   constexpr int kCurvePoints = 81;
   const double length = config.plant.beam_length_m;
   for (int i = 0; i < kCurvePoints; ++i) {
     const std::array<double, 2> x{length * i / (kCurvePoints - 1), 0.0};
-    result.network_curve.push_back(
-        {x[0], result.network.forward(std::span<const double>(x.data(),
-                                                              static_cast<std::size_t>(dims)))});
+    result.network_curve.push_back({x[0], result.network.forward(std::span<const double>(
+                                              x.data(), static_cast<std::size_t>(dims)))});
   }
 }
 
@@ -121,9 +120,9 @@ ControllerEvaluation evaluate_controller(const ExperimentConfig& config, const L
   }
   const double setpoint = config.learn.setpoint_m;
   const double half_band = config.eval.band_fraction * config.plant.beam_length_m;
-  evaluation.goal_band = step_metrics(time, position, config.eval.start_m, setpoint,
-                                      Band{space.goal_lo_m(), space.goal_hi_m()},
-                                      config.eval.settle_window_s);
+  evaluation.goal_band =
+      step_metrics(time, position, config.eval.start_m, setpoint,
+                   Band{space.goal_lo_m(), space.goal_hi_m()}, config.eval.settle_window_s);
   evaluation.tight_band =
       step_metrics(time, position, config.eval.start_m, setpoint,
                    Band{setpoint - half_band, setpoint + half_band}, config.eval.settle_window_s);

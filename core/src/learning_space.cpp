@@ -7,9 +7,9 @@ namespace qbeam {
 namespace {
 
 StateGrid make_grid(const LearningParams& params, double beam_length_m) {
-  std::array<Grid1D, 2> dims{Grid1D(0.0, beam_length_m, params.position_levels),
-                             Grid1D(-params.velocity_limit_m_s, params.velocity_limit_m_s,
-                                    params.velocity_levels)};
+  std::array<Grid1D, 2> dims{
+      Grid1D(0.0, beam_length_m, params.position_levels),
+      Grid1D(-params.velocity_limit_m_s, params.velocity_limit_m_s, params.velocity_levels)};
   return StateGrid(std::span<const Grid1D>(dims.data(), params.velocity_levels > 1 ? 2U : 1U));
 }
 

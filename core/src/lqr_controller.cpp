@@ -42,7 +42,8 @@ LinearModel discretise_ball_beam(const BallBeamParams& plant, double period_s) {
   return LinearModel{e.topLeftCorner<3, 3>(), e.topRightCorner<3, 1>()};
 }
 
-Eigen::RowVector3d solve_discrete_lqr(const LinearModel& model, const Eigen::Matrix3d& q, double r) {
+Eigen::RowVector3d solve_discrete_lqr(const LinearModel& model, const Eigen::Matrix3d& q,
+                                      double r) {
   const Eigen::Matrix3d& a = model.a;
   const Eigen::Vector3d& b = model.b;
   Eigen::Matrix3d p = q;

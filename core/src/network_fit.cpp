@@ -9,9 +9,9 @@ namespace qbeam {
 namespace {
 
 struct Problem {
-  Eigen::MatrixXd x_hat;   ///< normalised inputs, rows = samples
-  Eigen::VectorXd t_hat;   ///< normalised targets
-  double decay = 0.0;      ///< weight on |p|²/P
+  Eigen::MatrixXd x_hat;  ///< normalised inputs, rows = samples
+  Eigen::VectorXd t_hat;  ///< normalised targets
+  double decay = 0.0;     ///< weight on |p|²/P
 };
 
 /// Residuals r (samples, then one per parameter for the decay) and optionally their Jacobian.

@@ -18,6 +18,8 @@ QAgent::QAgent(int states, int actions, const LearningParams& params, std::uint6
     throw std::invalid_argument("QAgent needs at least one state and one action");
   }
   if (params_.model != ModelUse::kOff) {
+    next_lo_ = Eigen::MatrixXi::Constant(states, actions, states);
+    next_hi_ = Eigen::MatrixXi::Constant(states, actions, -1);
     transition_counts_.assign(static_cast<std::size_t>(states) * static_cast<std::size_t>(actions) *
                                   static_cast<std::size_t>(states),
                               0U);
@@ -36,6 +38,8 @@ void QAgent::reset() {
   visits_.setZero();
   reward_sum_.setZero();
   std::fill(transition_counts_.begin(), transition_counts_.end(), 0U);
+  next_lo_.setConstant(states());
+  next_hi_.setConstant(-1);
   updates_ = 0;
 }
 
@@ -118,6 +122,8 @@ void QAgent::update(int state, int action, double reward, int next_state) {
                            static_cast<std::size_t>(states()) +
                        static_cast<std::size_t>(next_state);
     ++transition_counts_[index];
+    next_lo_(state, action) = std::min(next_lo_(state, action), next_state);
+    next_hi_(state, action) = std::max(next_hi_(state, action), next_state);
   }
   ++updates_;
 }
@@ -128,37 +134,61 @@ int QAgent::model_value_iteration(int max_sweeps, double tolerance) {
   }
   const int n = states();
   const int m = actions();
-  Eigen::VectorXd v(n);
-  int sweep = 0;
-  for (; sweep < max_sweeps; ++sweep) {
-    for (int s = 0; s < n; ++s) {
-      v(s) = max_q(s);
+  // The counts are dense for O(1) updates; sweeps run over their non-zeros only.
+  struct Pair {
+    int state;
+    int action;
+    std::size_t begin;
+    std::size_t end;
+  };
+  std::vector<Pair> pairs;
+  std::vector<std::pair<int, double>> next;  // (s', count)
+  for (int s = 0; s < n; ++s) {
+    for (int a = 0; a < m; ++a) {
+      if (visits_(s, a) == 0) {
+        continue;
+      }
+      const auto base = (static_cast<std::size_t>(s) * static_cast<std::size_t>(m) +
+                         static_cast<std::size_t>(a)) *
+                        static_cast<std::size_t>(n);
+      const std::size_t begin = next.size();
+      for (int s2 = next_lo_(s, a); s2 <= next_hi_(s, a); ++s2) {
+        const auto count = transition_counts_[base + static_cast<std::size_t>(s2)];
+        if (count != 0U) {
+          next.emplace_back(s2, static_cast<double>(count));
+        }
+      }
+      pairs.push_back(Pair{s, a, begin, next.size()});
     }
+  }
+  // Gauss–Seidel by state: V(s) = max Q(s,·) is refreshed as soon as a state's actions are
+  // updated, which converges in far fewer sweeps than updating from the previous sweep's V.
+  Eigen::VectorXd v(n);
+  for (int s = 0; s < n; ++s) {
+    v(s) = max_q(s);
+  }
+  int sweep = 0;
+  while (sweep < max_sweeps) {
+    ++sweep;
     double change = 0.0;
-    for (int s = 0; s < n; ++s) {
-      for (int a = 0; a < m; ++a) {
-        const int seen = visits_(s, a);
-        if (seen == 0) {
-          continue;
-        }
-        const auto base = (static_cast<std::size_t>(s) * static_cast<std::size_t>(m) +
-                           static_cast<std::size_t>(a)) *
-                          static_cast<std::size_t>(n);
-        double expected = 0.0;
-        for (int s2 = 0; s2 < n; ++s2) {
-          const auto count = transition_counts_[base + static_cast<std::size_t>(s2)];
-          if (count != 0U) {
-            expected += static_cast<double>(count) * v(s2);
-          }
-        }
-        // Eq. (3) in Q form, with T̂ = counts / visits and R̄ = mean reward seen.
-        const double updated = (reward_sum_(s, a) + params_.gamma * expected) / seen;
-        change = std::max(change, std::abs(updated - q_(s, a)));
-        q_(s, a) = updated;
+    for (std::size_t p = 0; p < pairs.size(); ++p) {
+      const Pair& pair = pairs[p];
+      double expected = 0.0;
+      for (std::size_t k = pair.begin; k < pair.end; ++k) {
+        expected += next[k].second * v(next[k].first);
+      }
+      // Eq. (3) in Q form, with T̂ = counts / visits and R̄ = mean reward seen.
+      const double seen = visits_(pair.state, pair.action);
+      const double updated =
+          (reward_sum_(pair.state, pair.action) + params_.gamma * expected) / seen;
+      double& q = q_(pair.state, pair.action);
+      change = std::max(change, std::abs(updated - q));
+      q = updated;
+      if (p + 1 == pairs.size() || pairs[p + 1].state != pair.state) {
+        v(pair.state) = max_q(pair.state);
       }
     }
-    if (change < tolerance) {
-      ++sweep;
+    if (change < tolerance * std::max(1.0, q_.cwiseAbs().maxCoeff())) {
       break;
     }
   }

@@ -13,7 +13,9 @@ SensorModel::SensorModel(const SensorParams& params, double beam_length_m, doubl
 }
 
 void SensorModel::sample(double true_position_m) {
-  head_ = (head_ + 1) % delay_line_.size();
+  if (++head_ == delay_line_.size()) {
+    head_ = 0;
+  }
   delay_line_[head_] = true_position_m;
 }
 
@@ -23,7 +25,8 @@ void SensorModel::reset(double true_position_m) {
 
 double SensorModel::read() {
   // The oldest entry is delay_steps behind the newest.
-  const double delayed = delay_line_[(head_ + 1) % delay_line_.size()];
+  const std::size_t oldest = head_ + 1 == delay_line_.size() ? 0 : head_ + 1;
+  const double delayed = delay_line_[oldest];
   double reading = delayed;
   if (params_.noise_m > 0.0) {
     reading += params_.noise_m * rng_.normal();

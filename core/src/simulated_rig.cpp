@@ -11,9 +11,10 @@ SimulatedRig::SimulatedRig(const BallBeamParams& plant, const SensorParams& sens
   sensor_.reset(model_.state().position_m);
 }
 
-void SimulatedRig::place_ball(double position_m) {
+void SimulatedRig::place_ball(double position_m, double angle_rad) {
   BallBeamState state;
   state.position_m = position_m;
+  state.angle_rad = angle_rad;
   model_.set_state(state);
   sensor_.reset(model_.state().position_m);
 }

@@ -27,8 +27,8 @@ StepMetrics step_metrics(std::span<const double> time_s, std::span<const double>
   if (m.settled) {
     m.settle_index = static_cast<int>(first_inside);
     m.settling_time_s = time_s[first_inside] - t0;
-    const auto [lo, hi] = std::minmax_element(position_m.begin() + static_cast<long>(first_inside),
-                                              position_m.end());
+    const auto [lo, hi] =
+        std::minmax_element(position_m.begin() + static_cast<long>(first_inside), position_m.end());
     m.oscillation_pp_m = *hi - *lo;
   }
 

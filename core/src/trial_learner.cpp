@@ -18,7 +18,8 @@ void TrialLearner::begin_trial(int trial_index) {
   angle_rad_ = 0.0;
   return_ = 0.0;
   const double k = static_cast<double>(trial_index);
-  epsilon_ = std::max(params_.epsilon_end, params_.epsilon_start * std::pow(params_.epsilon_decay, k));
+  epsilon_ =
+      std::max(params_.epsilon_end, params_.epsilon_start * std::pow(params_.epsilon_decay, k));
   const double temperature = std::max(
       params_.temperature_end, params_.temperature_start * std::pow(params_.temperature_decay, k));
   agent_.set_exploration(epsilon_, temperature);

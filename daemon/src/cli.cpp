@@ -45,8 +45,9 @@ std::vector<std::array<double, 2>> read_profile(const std::string& path) {
     double values[2] = {0.0, 0.0};  // NOLINT(cppcoreguidelines-avoid-c-arrays)
     bool ok = comma != std::string::npos;
     for (int k = 0; ok && k < 2; ++k) {
-      const std::string field =
-          k == 0 ? line.substr(0, comma) : line.substr(comma + 1, line.find(',', comma + 1) - comma - 1);
+      const std::string field = k == 0
+                                    ? line.substr(0, comma)
+                                    : line.substr(comma + 1, line.find(',', comma + 1) - comma - 1);
       char* end = nullptr;
       values[k] = std::strtod(field.c_str(), &end);
       ok = end != field.c_str() && *end == '\0' && std::isfinite(values[k]);
@@ -112,9 +113,12 @@ int run_experiment_command(const ExperimentOptions& options, std::ostream& out) 
 int run_simulate_command(const SimulateOptions& options, std::ostream& out) {
   std::vector<std::string> assignments;
   if (options.ideal) {
-    assignments = {"plant.viscous_friction_per_s=0", "plant.coulomb_friction_cm_s2=0",
-                   "plant.servo_time_constant_s=0",  "plant.servo_rate_limit_deg_s=100000",
-                   "sensor.noise_cm=0",              "sensor.adc_bits=0"};
+    assignments = {"plant.viscous_friction_per_s=0",
+                   "plant.coulomb_friction_cm_s2=0",
+                   "plant.servo_time_constant_s=0",
+                   "plant.servo_rate_limit_deg_s=100000",
+                   "sensor.noise_cm=0",
+                   "sensor.adc_bits=0"};
   }
   assignments.insert(assignments.end(), options.assignments.begin(), options.assignments.end());
   const ExperimentConfig config = build_config("paper", options.seed, assignments);
@@ -140,7 +144,6 @@ int run_simulate_command(const SimulateOptions& options, std::ostream& out) {
   }
 
   SimulatedRig rig(config.plant, config.sensor, static_cast<std::uint64_t>(config.run.seed));
-  rig.place_ball(options.x0_cm / kCmPerM);
   const auto angle_at = [&](double t) {
     if (profile.empty()) {
       return options.angle_deg;
@@ -153,6 +156,8 @@ int run_simulate_command(const SimulateOptions& options, std::ostream& out) {
     }
     return angle;
   };
+  // The beam is held at the first commanded angle when the ball is let go.
+  rig.place_ball(options.x0_cm / kCmPerM, angle_at(0.0) / kDegPerRad);
   out << "t_s,position_cm,velocity_cm_s,angle_deg\n";
   const auto samples = static_cast<long>(std::floor(options.seconds / options.dt_s + 1e-9));
   for (long i = 0; i <= samples; ++i) {

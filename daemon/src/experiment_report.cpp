@@ -32,7 +32,8 @@ std::string state_label(const ExperimentResult& result, int state) {
   const int velocity_levels = result.config.learn.velocity_levels;
   const int position_level = state / velocity_levels;
   return "[" + fixed(result.state_edges_m[static_cast<std::size_t>(position_level)] * kCmPerM, 0) +
-         "," + fixed(result.state_edges_m[static_cast<std::size_t>(position_level) + 1] * kCmPerM, 0) +
+         "," +
+         fixed(result.state_edges_m[static_cast<std::size_t>(position_level) + 1] * kCmPerM, 0) +
          ")";
 }
 
@@ -77,8 +78,8 @@ void print_report(const ExperimentResult& result, std::string_view preset, std::
     out << pad(std::to_string(t.index + 1), 7) << pad(fixed(t.start_m * kCmPerM, 1), 10)
         << pad(std::to_string(t.iterations), 12) << "  "
         << std::string(kTrialEndNames[static_cast<std::size_t>(t.ended)])
-        << std::string(t.ended == TrialEnd::kSettled ? 10 : 2, ' ')
-        << fixed(t.trial_return, 0) << "\n";
+        << std::string(t.ended == TrialEnd::kSettled ? 10 : 2, ' ') << fixed(t.trial_return, 0)
+        << "\n";
   }
   out << "  settled: " << result.settled_trials << " of " << result.trials.size() << "\n\n";
 
@@ -101,9 +102,9 @@ void print_report(const ExperimentResult& result, std::string_view preset, std::
     for (Eigen::Index s = 0; s < states; ++s) {
       const auto k = static_cast<std::size_t>(s);
       out << "  " << pad(state_label(result, static_cast<int>(s)), 8) << " cm -> "
-          << (result.policy.action[k] >= 0 ? fixed(result.policy.angle_rad[k] * kDegPerRad, 2) +
-                                                 " deg"
-                                           : std::string("never visited (level)"))
+          << (result.policy.action[k] >= 0
+                  ? fixed(result.policy.angle_rad[k] * kDegPerRad, 2) + " deg"
+                  : std::string("never visited (level)"))
           << "\n";
     }
   } else {
@@ -118,8 +119,8 @@ void print_report(const ExperimentResult& result, std::string_view preset, std::
 
   out << "\nNetwork (Fig. 8): " << result.network.inputs() << "-" << result.network.hidden()
       << "-1 tanh, fit RMSE " << fixed(result.fit.rmse * kDegPerRad, 3) << " deg (max "
-      << fixed(result.fit.max_abs_error * kDegPerRad, 3) << " deg) after "
-      << result.fit.iterations << " iterations";
+      << fixed(result.fit.max_abs_error * kDegPerRad, 3) << " deg) after " << result.fit.iterations
+      << " iterations";
   out << (result.network.inputs() > 1 ? "; curve at zero velocity\n" : "\n");
   out << "  position_cm ";
   for (std::size_t i = 0; i < result.network_curve.size(); i += 8) {
@@ -136,7 +137,8 @@ void print_report(const ExperimentResult& result, std::string_view preset, std::
       << cfg.eval.iterations << " iterations; settled = stays in the goal state ["
       << fixed(result.goal_lo_m * kCmPerM, 1) << ", " << fixed(result.goal_hi_m * kCmPerM, 1)
       << "] cm\n";
-  out << "  controller            iteration  settling    settled   overshoot  osc_pp_cm  IAE_cm_s\n";
+  out << "  controller            iteration  settling    settled   overshoot  osc_pp_cm  "
+         "IAE_cm_s\n";
   out << "  paper: un-approximated        32     10.21 s      18 cm\n";
   for (const auto& e : result.evaluations) {
     if (e.name == "network") {

@@ -22,16 +22,17 @@ int main(int argc, char** argv) {
   exp_cmd->add_option("--preset", experiment.preset, "Learning setup: paper, fine, light-friction")
       ->capture_default_str();
   exp_cmd->add_option("--seed", experiment.seed, "Seed of every random stream (default 1)");
-  exp_cmd->add_option("--set", experiment.assignments,
-                      "Override a parameter, key=value in its unit (see 'qbeamd params')")
+  exp_cmd
+      ->add_option("--set", experiment.assignments,
+                   "Override a parameter, key=value in its unit (see 'qbeamd params')")
       ->take_all();
   exp_cmd->add_flag("--json", experiment.json, "Print result.json on stdout instead of the report");
   exp_cmd->add_option("--out", experiment.out_dir,
                       "Write one CSV per figure and result.json into this directory");
 
   qbeam::daemon::SimulateOptions simulate;
-  auto* sim_cmd = app.add_subcommand(
-      "simulate", "Print an open-loop trajectory of the plant model as CSV");
+  auto* sim_cmd =
+      app.add_subcommand("simulate", "Print an open-loop trajectory of the plant model as CSV");
   sim_cmd->add_option("--x0-cm", simulate.x0_cm, "Where the ball rests at t = 0")
       ->capture_default_str();
   sim_cmd->add_option("--angle-deg", simulate.angle_deg, "Constant commanded beam angle")
@@ -43,11 +44,11 @@ int main(int argc, char** argv) {
   sim_cmd->add_flag("--ideal", simulate.ideal,
                     "No friction, servo lag, noise or quantisation: the bare rolling ball");
   sim_cmd->add_option("--seed", simulate.seed, "Seed of the sensor noise");
-  sim_cmd->add_option("--set", simulate.assignments, "Override a parameter, key=value")
-      ->take_all();
+  sim_cmd->add_option("--set", simulate.assignments, "Override a parameter, key=value")->take_all();
 
   bool markdown = false;
-  auto* params_cmd = app.add_subcommand("params", "List every parameter with unit, default, bounds");
+  auto* params_cmd =
+      app.add_subcommand("params", "List every parameter with unit, default, bounds");
   params_cmd->add_flag("--markdown", markdown, "As the Markdown table of docs/PARAMETERS.md");
 
   try {

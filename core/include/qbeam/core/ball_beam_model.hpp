@@ -22,7 +22,7 @@ inline constexpr double kMPerCm = 0.01;
     "Gravitational acceleration.") \
   X(double, viscous_friction_per_s, "viscous_friction_per_s", "1/s", 1.0, 2.0, 0.0, 100.0, \
     "Viscous rolling resistance c: deceleration c*v.") \
-  X(double, coulomb_friction_m_s2, "coulomb_friction_cm_s2", "cm/s^2", kMPerCm, 30.0, 0.0, 1000.0, \
+  X(double, coulomb_friction_m_s2, "coulomb_friction_cm_s2", "cm/s^2", kMPerCm, 22.5, 0.0, 1000.0, \
     "Coulomb rolling resistance: a constant deceleration against motion; a resting ball stays put while the push is smaller.") \
   X(double, servo_time_constant_s, "servo_time_constant_s", "s", 1.0, 0.05, 0.0, 2.0, \
     "First-order lag of the servo and linkage from commanded to actual beam angle; 0 = none.") \
@@ -42,7 +42,7 @@ struct BallBeamParams {
 struct BallBeamState {
   double position_m = 0.0;
   double velocity_m_s = 0.0;
-  double angle_rad = 0.0;       ///< actual beam angle; positive rolls the ball towards +x
+  double angle_rad = 0.0;  ///< actual beam angle; positive rolls the ball towards +x
   double angle_rate_rad_s = 0.0;
 };
 
@@ -75,6 +75,13 @@ class BallBeamModel {
                                     double angle_rate_rad_s) const;
 
  private:
+  /// Gravity and centripetal terms only: (5/7)(g sin α − r_p α̇²), given sin α.
+  [[nodiscard]] double drive(double position_m, double sin_angle, double angle_rate_rad_s) const;
+  /// Acceleration with the Coulomb term's direction given (+1, −1), so that RK4 sees a smooth
+  /// right-hand side within a step; a zero crossing of the velocity ends the motion.
+  [[nodiscard]] double moving_acceleration(double position_m, double velocity_m_s, double sin_angle,
+                                           double angle_rate_rad_s, double direction) const;
+
   BallBeamParams params_;
   BallBeamState state_;
 };

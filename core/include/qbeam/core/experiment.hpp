@@ -16,11 +16,11 @@
 namespace qbeam {
 
 struct TrajectoryPoint {
-  double time_s = 0.0;      ///< from the start of the run
-  double position_m = 0.0;  ///< measured
+  double time_s = 0.0;        ///< from the start of the run
+  double position_m = 0.0;    ///< measured
   double velocity_m_s = 0.0;  ///< estimated
-  double angle_rad = 0.0;   ///< commanded for the coming period
-  int state = -1;           ///< learning state of the observation
+  double angle_rad = 0.0;     ///< commanded for the coming period
+  int state = -1;             ///< learning state of the observation
 };
 
 struct TrialRecord {
@@ -34,9 +34,9 @@ struct TrialRecord {
 };
 
 struct ControllerEvaluation {
-  std::string name;  ///< tabular, network, pid, lqr
-  StepMetrics goal_band;   ///< band = the goal state (the paper's Table 3)
-  StepMetrics tight_band;  ///< band = setpoint ± eval.band_percent of the beam
+  std::string name;                       ///< tabular, network, pid, lqr
+  StepMetrics goal_band;                  ///< band = the goal state (the paper's Table 3)
+  StepMetrics tight_band;                 ///< band = setpoint ± eval.band_percent of the beam
   std::vector<TrajectoryPoint> response;  ///< the paper's Fig. 9
 };
 
@@ -44,7 +44,7 @@ struct ExperimentResult {
   ExperimentConfig config;
   std::vector<double> action_angles_rad;
   std::vector<double> state_edges_m;  ///< position edges
-  double goal_lo_m = 0.0;  ///< the goal state's position band
+  double goal_lo_m = 0.0;             ///< the goal state's position band
   double goal_hi_m = 0.0;
   std::vector<TrialRecord> trials;
   int settled_trials = 0;

@@ -100,7 +100,9 @@ inline constexpr double kPerDegToPerRad = 1.0 / kRadPerDeg;
   X(ModelUse, model, "model", "", 1.0, 0.0, 0.0, 2.0, \
     "Value iteration on the transition model estimated from the samples: off, seed or refine.") \
   X(int, model_sweeps, "model_sweeps", "", 1.0, 500.0, 1.0, 1e6, \
-    "Largest number of value-iteration sweeps (stops earlier at a change below 1e-6).")
+    "Largest number of value-iteration sweeps per run of the model.") \
+  X(double, model_tolerance, "model_tolerance", "", 1.0, 1e-6, 1e-12, 1.0, \
+    "Value iteration stops once no Q moved by more than this share of the largest |Q| in a sweep.")
 // clang-format on
 
 struct LearningParams {

@@ -29,7 +29,9 @@ constexpr std::span<const std::string_view> choice_names(Trainer) { return kTrai
   X(double, learning_rate, "learning_rate", "", 1.0, 0.01, 1e-8, 1.0, \
     "Adam step size.") \
   X(double, weight_decay, "weight_decay", "", 1.0, 1e-4, 0.0, 10.0, \
-    "L2 penalty on the parameters, relative to the mean squared error in normalised units.")
+    "L2 penalty on the parameters, relative to the mean squared error in normalised units.") \
+  X(int, min_visits, "min_visits", "", 1.0, 1.0, 1.0, 1e9, \
+    "A state enters the fit only if it was updated at least this often while learning.")
 // clang-format on
 
 struct NetworkParams {

@@ -133,8 +133,7 @@ class ParamTable {
   }
 
   /// Applies "key=value" assignments in order; stops at the first bad one.
-  std::optional<std::string> apply(Config& config,
-                                   std::span<const std::string> assignments) const {
+  std::optional<std::string> apply(Config& config, std::span<const std::string> assignments) const {
     for (const auto& assignment : assignments) {
       const auto eq = assignment.find('=');
       if (eq == std::string::npos || eq == 0) {

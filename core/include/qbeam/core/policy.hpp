@@ -11,7 +11,7 @@ namespace qbeam {
 
 /// π*(s) = argmax_θ Q(s, θ) per state (ties to the lowest angle).
 struct TabularPolicy {
-  std::vector<int> action;       ///< per state; -1 where the state was never visited
+  std::vector<int> action;        ///< per state; -1 where the state was never visited
   std::vector<double> angle_rad;  ///< per state; 0 (level) where never visited
 };
 
@@ -34,9 +34,7 @@ class TabularController final : public Controller {
 class ConstantController final : public Controller {
  public:
   explicit ConstantController(double angle_rad) : angle_rad_(angle_rad) {}
-  double update(const Observation& /*observation*/, double /*dt_s*/) override {
-    return angle_rad_;
-  }
+  double update(const Observation& /*observation*/, double /*dt_s*/) override { return angle_rad_; }
 
  private:
   double angle_rad_;

@@ -44,7 +44,8 @@ class QAgent {
 
   /// Value iteration on the transition model estimated from the samples seen (eqs. (3)–(4) in
   /// Q form): Q(s,a) = R̄(s,a) + γ Σ T̂(s'|s,a) max Q(s',·) for every (s,a) seen; unseen pairs
-  /// keep their Q. Needs params.model != off. Returns the sweeps run.
+  /// keep their Q. Needs params.model != off. Stops after `max_sweeps`, or once no Q moved by
+  /// more than `tolerance` × max(1, max |Q|) in a sweep. Returns the sweeps run.
   int model_value_iteration(int max_sweeps, double tolerance);
 
  private:
@@ -53,10 +54,12 @@ class QAgent {
   LearningParams params_;
   Eigen::MatrixXd q_;
   Eigen::MatrixXi visits_;
-  Eigen::MatrixXd reward_sum_;                ///< per (s,a), for R̄ of the model
+  Eigen::MatrixXd reward_sum_;                    ///< per (s,a), for R̄ of the model
   std::vector<std::uint32_t> transition_counts_;  ///< [s][a][s'] when the model is on
-  std::vector<int> ties_;                     ///< scratch for random tie-breaking
-  std::vector<double> weights_;               ///< scratch for Boltzmann
+  Eigen::MatrixXi next_lo_;  ///< per (s,a): the lowest s' seen, so sweeps scan only [lo, hi]
+  Eigen::MatrixXi next_hi_;
+  std::vector<int> ties_;        ///< scratch for random tie-breaking
+  std::vector<double> weights_;  ///< scratch for Boltzmann
   Rng rng_;
   double epsilon_ = 0.0;
   double temperature_ = 1.0;

@@ -18,8 +18,9 @@ class SimulatedRig {
  public:
   SimulatedRig(const BallBeamParams& plant, const SensorParams& sensor, std::uint64_t seed);
 
-  /// Places the ball at rest with the beam level (what a person does before a trial).
-  void place_ball(double position_m);
+  /// Places the ball at rest with the beam at `angle_rad` (level by default: what a person does
+  /// before a trial).
+  void place_ball(double position_m, double angle_rad = 0.0);
   void advance(double duration_s, double command_rad);
   [[nodiscard]] Measurement measure();
 

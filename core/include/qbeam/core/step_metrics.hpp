@@ -13,15 +13,15 @@ struct Band {
 };
 
 struct StepMetrics {
-  bool settled = false;        ///< the last sample is in the band
-  int settle_index = -1;       ///< first sample after which every sample stays in the band
-  double settling_time_s = 0;  ///< time of that sample from the first; meaningful if settled
-  double settled_position_m = 0;  ///< mean position over the final window
+  bool settled = false;             ///< the last sample is in the band
+  int settle_index = -1;            ///< first sample after which every sample stays in the band
+  double settling_time_s = 0;       ///< time of that sample from the first; meaningful if settled
+  double settled_position_m = 0;    ///< mean position over the final window
   double steady_state_error_m = 0;  ///< setpoint − settled position
-  double overshoot_pct = 0;    ///< largest excursion past the setpoint, % of the step
-  double oscillation_pp_m = 0;  ///< peak-to-peak position after settling; meaningful if settled
-  double iae_m_s = 0;          ///< ∫|e| dt
-  double itae_m_s2 = 0;        ///< ∫ t·|e| dt
+  double overshoot_pct = 0;         ///< largest excursion past the setpoint, % of the step
+  double oscillation_pp_m = 0;      ///< peak-to-peak position after settling; meaningful if settled
+  double iae_m_s = 0;               ///< ∫|e| dt
+  double itae_m_s2 = 0;             ///< ∫ t·|e| dt
 };
 
 /// Metrics of a sampled response from `start_m` towards `setpoint_m`. `window_s` is the final

@@ -1,0 +1,5 @@
+# Benchmarks: built with the tree, run by hand or by tests/bench/run, never in the test suite.
+find_package(benchmark REQUIRED)
+add_executable(qbeam_core_bench core_bench.cpp)
+target_link_libraries(qbeam_core_bench PRIVATE qbeam::core benchmark::benchmark)
+qbeam_set_warnings(qbeam_core_bench)

@@ -1,0 +1,207 @@
+// Drives the real qbeamd binary as a user does, and checks what it prints, writes and returns.
+#include <gtest/gtest.h>
+#include <sys/wait.h>
+
+#include <cmath>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <sstream>
+#include <string>
+
+namespace {
+
+namespace fs = std::filesystem;
+
+struct Outcome {
+  int status = -1;
+  std::string out;
+  std::string err;
+};
+
+std::string slurp(const fs::path& path) {
+  std::ifstream in(path);
+  std::stringstream buffer;
+  buffer << in.rdbuf();
+  return buffer.str();
+}
+
+class Cli : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = fs::temp_directory_path() /
+           ("qbeam_cli_" + std::to_string(::getpid()) + "_" +
+            ::testing::UnitTest::GetInstance()->current_test_info()->name());
+    fs::remove_all(dir_);
+    fs::create_directories(dir_);
+  }
+  void TearDown() override { fs::remove_all(dir_); }
+
+  Outcome qbeamd(const std::string& args) {
+    const fs::path out = dir_ / "stdout";
+    const fs::path err = dir_ / "stderr";
+    const std::string command = std::string(QBEAMD_PATH) + " " + args + " >" + out.string() +
+                                " 2>" + err.string() + " </dev/null";
+    const int raw = std::system(command.c_str());  // NOLINT(cert-env33-c): the binary under test
+    Outcome run;
+    run.status = WIFEXITED(raw) ? WEXITSTATUS(raw) : -1;
+    run.out = slurp(out);
+    run.err = slurp(err);
+    return run;
+  }
+
+  fs::path dir_;
+};
+
+int lines(const std::string& text) {
+  int n = 0;
+  for (char c : text) {
+    n += c == '\n' ? 1 : 0;
+  }
+  return n;
+}
+
+TEST_F(Cli, BadPresetIsOneLineNamingItExitTwoAndNothingWritten) {
+  const fs::path out = dir_ / "results";
+  const Outcome run = qbeamd("experiment --preset nope --out " + out.string());
+  EXPECT_EQ(run.status, 2);
+  EXPECT_EQ(run.err,
+            "qbeamd: error: --preset: unknown preset 'nope' (known: paper, fine, "
+            "light-friction)\n");
+  EXPECT_TRUE(run.out.empty());
+  EXPECT_FALSE(fs::exists(out));
+}
+
+TEST_F(Cli, BadKeyAndBadValueAreNamed) {
+  Outcome run = qbeamd("experiment --set learn.nope=3");
+  EXPECT_EQ(run.status, 2);
+  EXPECT_EQ(run.err, "qbeamd: error: --set unknown key 'learn.nope'\n");
+  run = qbeamd("experiment --set learn.gamma=2");
+  EXPECT_EQ(run.status, 2);
+  EXPECT_EQ(run.err, "qbeamd: error: --set learn.gamma: 2 is outside [0, 1]\n");
+  run = qbeamd("experiment --set learn.trials");
+  EXPECT_EQ(run.status, 2);
+  EXPECT_EQ(lines(run.err), 1);
+  EXPECT_NE(run.err.find("key=value"), std::string::npos);
+  run = qbeamd("experiment --set learn.setpoint_cm=45");
+  EXPECT_EQ(run.status, 2);
+  EXPECT_NE(run.err.find("learn.setpoint_cm"), std::string::npos);
+  run = qbeamd("experiment --seed -4");
+  EXPECT_EQ(run.status, 2);
+  EXPECT_EQ(lines(run.err), 1);
+  run = qbeamd("experiment --bogus");
+  EXPECT_EQ(run.status, 2);
+  EXPECT_EQ(lines(run.err), 1);
+}
+
+TEST_F(Cli, JsonOutputIsThePapersExperiment) {
+  const Outcome run = qbeamd("experiment --preset paper --seed 1 --json");
+  ASSERT_EQ(run.status, 0) << run.err;
+  const auto j = nlohmann::json::parse(run.out);
+  EXPECT_EQ(j.at("trials").size(), 20U);
+  int settled = 0;
+  for (const auto& t : j.at("trials")) {
+    settled += t.at("ended") == "settled" ? 1 : 0;
+  }
+  EXPECT_EQ(j.at("settled_trials"), settled);
+  EXPECT_EQ(j.at("q").at("values").size(), 5U);
+  EXPECT_EQ(j.at("config").at("learn.period_s"), 0.3192);
+  EXPECT_TRUE(j.at("evaluation").contains("network"));
+}
+
+TEST_F(Cli, ReportShowsTheTablesBesideThePapersFigures) {
+  const Outcome run = qbeamd("experiment --preset paper");
+  ASSERT_EQ(run.status, 0) << run.err;
+  for (const char* text :
+       {" of 20\n", "Q matrix (Fig. 6)", "Policy (Fig. 7", "Network (Fig. 8)", "Table 3",
+        "paper: un-approximated        32", "paper: approximated           35", "  lqr", "  pid"}) {
+    EXPECT_NE(run.out.find(text), std::string::npos) << text;
+  }
+}
+
+TEST_F(Cli, OutWritesOneCsvPerFigureAndTheResult) {
+  const fs::path out = dir_ / "results";
+  const Outcome run = qbeamd("experiment --preset paper --json --out " + out.string());
+  ASSERT_EQ(run.status, 0) << run.err;
+  EXPECT_EQ(nlohmann::json::parse(slurp(out / "result.json")), nlohmann::json::parse(run.out));
+  const auto result = nlohmann::json::parse(run.out);
+  std::size_t expected_rows = 1;
+  for (const auto& t : result.at("trials")) {
+    expected_rows += t.at("iterations").get<std::size_t>() + 1;
+  }
+  EXPECT_EQ(static_cast<std::size_t>(lines(slurp(out / "fig5_trials.csv"))), expected_rows);
+  EXPECT_EQ(slurp(out / "fig6_q.csv").substr(0, 36), "state,position_lo_cm,position_hi_cm,");
+  EXPECT_EQ(lines(slurp(out / "fig6_q.csv")), 6);
+  EXPECT_EQ(lines(slurp(out / "fig7_policy.csv")), 6);
+  EXPECT_EQ(lines(slurp(out / "fig8_network.csv")), 82);
+  EXPECT_EQ(lines(slurp(out / "fig9_response.csv")), 1 + 4 * 120);
+  for (const auto& entry : fs::directory_iterator(out)) {
+    EXPECT_NE(entry.path().extension(), ".tmp") << entry.path();
+  }
+}
+
+TEST_F(Cli, IdealSimulationIsTheRollingBallEquation) {
+  const Outcome run = qbeamd("simulate --ideal --x0-cm 5 --angle-deg 2 --seconds 1 --dt-s 0.1");
+  ASSERT_EQ(run.status, 0) << run.err;
+  std::istringstream in(run.out);
+  std::string line;
+  std::getline(in, line);
+  EXPECT_EQ(line, "t_s,position_cm,velocity_cm_s,angle_deg");
+  const double a_cm = 5.0 / 7.0 * 981.0 * std::sin(2.0 * M_PI / 180.0);
+  int rows = 0;
+  while (std::getline(in, line)) {
+    double t = 0;
+    double x = 0;
+    double v = 0;
+    double angle = 0;
+    ASSERT_EQ(std::sscanf(line.c_str(), "%lf,%lf,%lf,%lf", &t, &x, &v, &angle), 4) << line;
+    EXPECT_NEAR(x, 5.0 + 0.5 * a_cm * t * t, 1e-6) << line;
+    EXPECT_NEAR(v, a_cm * t, 1e-6) << line;
+    EXPECT_NEAR(angle, 2.0, 1e-9);
+    ++rows;
+  }
+  EXPECT_EQ(rows, 11);
+}
+
+TEST_F(Cli, SimulateFollowsAnAngleProfile) {
+  std::ofstream(dir_ / "profile.csv") << "t_s,angle_deg\n0,0\n0.5,3\n";
+  const Outcome run = qbeamd("simulate --ideal --x0-cm 10 --seconds 1 --dt-s 0.5 --profile " +
+                             (dir_ / "profile.csv").string());
+  ASSERT_EQ(run.status, 0) << run.err;
+  EXPECT_NE(run.out.find("\n0.5,10,0,0\n"), std::string::npos) << run.out;
+  EXPECT_NE(run.out.find(",3\n"), std::string::npos) << run.out;
+}
+
+TEST_F(Cli, SimulateRefusesBadInputWithOneLine) {
+  for (const char* args :
+       {"simulate --x0-cm 50", "simulate --angle-deg 30", "simulate --seconds 0",
+        "simulate --dt-s 0", "simulate --profile /nonexistent.csv", "simulate --set plant.x=1"}) {
+    const Outcome run = qbeamd(args);
+    EXPECT_EQ(run.status, 2) << args;
+    EXPECT_EQ(lines(run.err), 1) << args << ": " << run.err;
+    EXPECT_TRUE(run.out.empty()) << args;
+  }
+  std::ofstream(dir_ / "bad.csv") << "t_s,angle_deg\n0,1\nzero,2\n";
+  const Outcome run = qbeamd("simulate --profile " + (dir_ / "bad.csv").string());
+  EXPECT_EQ(run.status, 2);
+  EXPECT_NE(run.err.find("line 3"), std::string::npos) << run.err;
+}
+
+TEST_F(Cli, DocsParameterTableIsWhatTheBinaryDeclares) {
+  const Outcome run = qbeamd("params --markdown");
+  ASSERT_EQ(run.status, 0);
+  const std::string doc = slurp(fs::path(QBEAM_SOURCE_DIR) / "docs" / "PARAMETERS.md");
+  EXPECT_NE(doc.find(run.out), std::string::npos)
+      << "docs/PARAMETERS.md is stale: regenerate with 'qbeamd params --markdown'";
+}
+
+TEST_F(Cli, HelpAndVersionExitZero) {
+  EXPECT_EQ(qbeamd("--help").status, 0);
+  EXPECT_EQ(qbeamd("experiment --help").status, 0);
+  const Outcome version = qbeamd("--version");
+  EXPECT_EQ(version.status, 0);
+  EXPECT_EQ(version.out, "0.1.0\n");
+}
+
+}  // namespace

@@ -1,0 +1,151 @@
+#include "qbeam/core/ball_beam_model.hpp"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "test_support.hpp"
+
+namespace qbeam {
+namespace {
+
+constexpr double kG = 9.81;
+
+BallBeamState resting_at(double x_m, double angle_rad = 0.0) {
+  BallBeamState s;
+  s.position_m = x_m;
+  s.angle_rad = angle_rad;
+  return s;
+}
+
+void run(BallBeamModel& model, double seconds, double command_rad) {
+  const int n = model.steps_for(seconds);
+  for (int i = 0; i < n; ++i) {
+    model.step(seconds / n, command_rad);
+  }
+}
+
+TEST(BallBeamModel, FrictionlessBallAcceleratesAtFiveSeventhsGSinAlpha) {
+  // A constant tilt with α̇ = 0: x(t) = x0 + ½·(5/7)·g·sin α·t², exactly (RK4 is exact for it).
+  const double alpha = 3.0 * kRadPerDeg;
+  BallBeamModel model(test::ideal_plant());
+  model.set_state(resting_at(0.10, alpha));
+  run(model, 0.5, alpha);
+  const double a = 5.0 / 7.0 * kG * std::sin(alpha);
+  EXPECT_NEAR(model.state().position_m, 0.10 + 0.5 * a * 0.25, 1e-12);
+  EXPECT_NEAR(model.state().velocity_m_s, a * 0.5, 1e-12);
+}
+
+TEST(BallBeamModel, AccelerationMatchesTheRollingBallEquation) {
+  BallBeamModel model(test::ideal_plant());
+  const double alpha = -7.0 * kRadPerDeg;
+  const double rate = 0.8;
+  const double x = 0.31;
+  const double from_pivot = x - 0.20;
+  EXPECT_NEAR(model.acceleration(x, 0.05, alpha, rate),
+              5.0 / 7.0 * (kG * std::sin(alpha) - from_pivot * rate * rate), 1e-12);
+}
+
+TEST(BallBeamModel, LevelBeamKeepsARestingBallAtRest) {
+  for (const auto& params : {test::ideal_plant(), BallBeamParams{}}) {
+    BallBeamModel model(params);
+    model.set_state(resting_at(0.137));
+    run(model, 10.0, 0.0);
+    EXPECT_EQ(model.state().position_m, 0.137);
+    EXPECT_EQ(model.state().velocity_m_s, 0.0);
+  }
+}
+
+TEST(BallBeamModel, EndStopsKeepTheBallOnTheBeam) {
+  BallBeamModel model(BallBeamParams{});
+  model.set_state(resting_at(0.2));
+  const double limit = model.params().angle_limit_rad;
+  for (int k = 0; k < 20; ++k) {
+    const double command = (k % 2 == 0 ? 1.0 : -1.0) * limit;
+    for (int i = 0; i < 1500; ++i) {
+      model.step(0.001, command);
+      ASSERT_GE(model.state().position_m, 0.0);
+      ASSERT_LE(model.state().position_m, model.params().beam_length_m);
+    }
+  }
+}
+
+TEST(BallBeamModel, InelasticEndStopStopsTheBall) {
+  BallBeamModel model(test::ideal_plant());
+  model.set_state(resting_at(0.35, 10.0 * kRadPerDeg));
+  run(model, 3.0, 10.0 * kRadPerDeg);
+  EXPECT_EQ(model.state().position_m, model.params().beam_length_m);
+  EXPECT_EQ(model.state().velocity_m_s, 0.0);
+}
+
+TEST(BallBeamModel, CoulombFrictionHoldsTheBallBelowItsThreshold) {
+  BallBeamParams params = test::ideal_plant();
+  params.coulomb_friction_m_s2 = 0.225;
+  // (5/7)·g·sin α < 0.225 m/s² for α < 1.84°.
+  BallBeamModel held(params);
+  held.set_state(resting_at(0.2, 1.5 * kRadPerDeg));
+  run(held, 5.0, 1.5 * kRadPerDeg);
+  EXPECT_EQ(held.state().position_m, 0.2);
+
+  BallBeamModel rolls(params);
+  rolls.set_state(resting_at(0.2, 3.0 * kRadPerDeg));
+  run(rolls, 0.5, 3.0 * kRadPerDeg);
+  const double net = 5.0 / 7.0 * kG * std::sin(3.0 * kRadPerDeg) - 0.225;
+  EXPECT_NEAR(rolls.state().position_m, 0.2 + 0.5 * net * 0.25, 1e-9);
+}
+
+TEST(BallBeamModel, CoulombFrictionStopsARollingBallOnALevelBeam) {
+  BallBeamParams params = test::ideal_plant();
+  params.coulomb_friction_m_s2 = 0.2;
+  BallBeamModel model(params);
+  BallBeamState s = resting_at(0.1);
+  s.velocity_m_s = 0.1;
+  model.set_state(s);
+  run(model, 2.0, 0.0);
+  // v²/(2μ) = 0.01/0.4 = 2.5 cm, and it stays stopped rather than rolling back.
+  EXPECT_NEAR(model.state().position_m, 0.125, 1e-4);
+  EXPECT_EQ(model.state().velocity_m_s, 0.0);
+}
+
+TEST(BallBeamModel, ViscousFrictionDecaysVelocityExponentially) {
+  BallBeamParams params = test::ideal_plant();
+  params.viscous_friction_per_s = 2.0;
+  BallBeamModel model(params);
+  BallBeamState s = resting_at(0.1);
+  s.velocity_m_s = 0.05;
+  model.set_state(s);
+  run(model, 1.0, 0.0);
+  EXPECT_NEAR(model.state().velocity_m_s, 0.05 * std::exp(-2.0), 1e-9);
+}
+
+TEST(BallBeamModel, ServoFollowsAFirstOrderLagWithinItsRateLimit) {
+  BallBeamParams params = test::ideal_plant();
+  params.servo_time_constant_s = 0.1;
+  BallBeamModel lag(params);
+  lag.set_state(resting_at(0.2));
+  run(lag, 0.1, 10.0 * kRadPerDeg);
+  EXPECT_NEAR(lag.state().angle_rad, 10.0 * kRadPerDeg * (1.0 - std::exp(-1.0)), 1e-12);
+
+  params.servo_time_constant_s = 0.0;
+  params.servo_rate_limit_rad_s = 50.0 * kRadPerDeg;
+  BallBeamModel rate(params);
+  rate.set_state(resting_at(0.2));
+  run(rate, 0.1, 20.0 * kRadPerDeg);
+  EXPECT_NEAR(rate.state().angle_rad, 5.0 * kRadPerDeg, 1e-12);
+}
+
+TEST(BallBeamModel, CommandsBeyondTheAngleLimitAreClipped) {
+  BallBeamModel model(test::ideal_plant());
+  run(model, 0.01, 1.0);
+  EXPECT_DOUBLE_EQ(model.state().angle_rad, model.params().angle_limit_rad);
+}
+
+TEST(BallBeamModel, StepsForCoversTheDurationWithStepsNoLongerThanTheStep) {
+  BallBeamModel model(BallBeamParams{});
+  EXPECT_EQ(model.steps_for(0.3192), 320);
+  EXPECT_EQ(model.steps_for(0.001), 1);
+  EXPECT_EQ(model.steps_for(0.05), 50);
+}
+
+}  // namespace
+}  // namespace qbeam

@@ -1,0 +1,92 @@
+#include "qbeam/core/experiment.hpp"
+
+#include <gtest/gtest.h>
+
+#include "qbeam/api/json_codec.hpp"
+
+namespace qbeam {
+namespace {
+
+ExperimentConfig preset(const char* name, std::int64_t seed) {
+  ExperimentConfig config;
+  EXPECT_FALSE(apply_preset(config, name));
+  config.run.seed = seed;
+  return config;
+}
+
+TEST(Experiment, SameSeedGivesIdenticalResults) {
+  const auto a = api::experiment_to_json(run_experiment(preset("paper", 4))).dump();
+  const auto b = api::experiment_to_json(run_experiment(preset("paper", 4))).dump();
+  const auto c = api::experiment_to_json(run_experiment(preset("paper", 5))).dump();
+  EXPECT_EQ(a, b);
+  EXPECT_NE(a, c);
+}
+
+TEST(Experiment, PaperPresetSettlesAboutFourteenOfTwentyTrialsAsThePaperReports) {
+  // The paper: 14 of 20 trials ended by settling, 6 ran the full 1000 iterations. The simulated
+  // rig's friction was calibrated to that over seeds 1–20 (docs/MODEL.md).
+  int settled = 0;
+  int full_length = 0;
+  for (int seed = 1; seed <= 20; ++seed) {
+    const ExperimentResult r = run_experiment(preset("paper", seed));
+    ASSERT_EQ(r.trials.size(), 20U);
+    for (const auto& t : r.trials) {
+      ASSERT_TRUE(t.ended == TrialEnd::kSettled || t.iterations == 1000);
+      ASSERT_EQ(t.trajectory.size(), static_cast<std::size_t>(t.iterations) + 1);
+      full_length += t.ended == TrialEnd::kMaxIterations ? 1 : 0;
+    }
+    settled += r.settled_trials;
+  }
+  EXPECT_NEAR(settled / 20.0, 14.0, 1.0);
+  EXPECT_NEAR(full_length / 20.0, 6.0, 1.0);
+}
+
+TEST(Experiment, PaperQValuesAreHighestAroundTheDesiredState) {
+  // The paper (Fig. 6): "the Q-values are high around the desired state".
+  const ExperimentResult r = run_experiment(preset("paper", 1));
+  const double goal = r.q.row(2).maxCoeff();
+  for (int s : {0, 1, 3, 4}) {
+    EXPECT_GT(goal, r.q.row(s).maxCoeff()) << "state " << s;
+  }
+  // The network was fitted to those five points.
+  EXPECT_LT(r.fit.rmse, 0.5 * kRadPerDeg);
+}
+
+TEST(Experiment, EveryControllerIsEvaluatedFromTheSameStart) {
+  const ExperimentResult r = run_experiment(preset("paper", 1));
+  ASSERT_EQ(r.evaluations.size(), 4U);
+  for (const auto& e : r.evaluations) {
+    ASSERT_EQ(e.response.size(), 120U);
+    EXPECT_NEAR(e.response.front().position_m, 0.05, 0.003) << e.name;
+  }
+  // Same noise stream: identical first readings.
+  EXPECT_EQ(r.evaluations[0].response[0].position_m, r.evaluations[1].response[0].position_m);
+}
+
+TEST(Experiment, FinePresetNetworkMeetsItsTargetOnMostSeeds) {
+  // Target: from a 15 cm start to 20 cm, within ±1 cm in under 3 s with under 5 % overshoot.
+  // Over seeds 1–8 the network settles within ±1 cm in under 3 s on all 8 and meets the whole
+  // target on 7 (seed 8 overshoots by 5.1 %); the README has the figures over 16 seeds.
+  int settled_in_time = 0;
+  int met = 0;
+  for (int seed = 1; seed <= 8; ++seed) {
+    const ExperimentResult r = run_experiment(preset("fine", seed));
+    const auto& network = r.evaluations[1];
+    ASSERT_EQ(network.name, "network");
+    const bool in_time = network.tight_band.settled && network.tight_band.settling_time_s < 3.0;
+    settled_in_time += in_time ? 1 : 0;
+    met += in_time && network.tight_band.overshoot_pct < 5.0 ? 1 : 0;
+    EXPECT_NEAR(network.tight_band.settled_position_m, 0.20, 0.01) << "seed " << seed;
+  }
+  EXPECT_GE(settled_in_time, 7);
+  EXPECT_GE(met, 6);
+}
+
+TEST(Experiment, LightFrictionRigDefeatsThePapersScheme) {
+  // Five position-only states cannot hold a lightly damped ball in the 8 cm goal state.
+  const ExperimentResult r = run_experiment(preset("light-friction", 1));
+  EXPECT_LE(r.settled_trials, 2);
+}
+
+}  // namespace
+}  // namespace qbeam
