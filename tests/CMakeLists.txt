@@ -44,6 +44,15 @@ if(CLANG_FORMAT)
   set_tests_properties(lint.clang_format PROPERTIES LABELS lint)
 endif()
 
+# Lint: the checked-in .clang-tidy holds, as errors, for the project's sources.
+find_program(RUN_CLANG_TIDY NAMES run-clang-tidy run-clang-tidy-14)
+if(RUN_CLANG_TIDY)
+  add_test(NAME lint.clang_tidy
+           COMMAND ${RUN_CLANG_TIDY} -p ${CMAKE_BINARY_DIR} -quiet
+                   "${PROJECT_SOURCE_DIR}/(core|api|daemon)/src/")
+  set_tests_properties(lint.clang_tidy PROPERTIES LABELS lint TIMEOUT 900)
+endif()
+
 if(QBEAM_BUILD_BENCH)
   add_subdirectory(bench)
 endif()

@@ -4,6 +4,21 @@
 #include <cmath>
 
 namespace qbeam {
+namespace {
+
+/// sin(α + d) from sin α and cos α, with d's sine and cosine by their series when |d| is as small
+/// as a servo moves in one step (terms left out are below 1e-17); std::sin otherwise.
+double sin_shifted(double alpha, double sin_alpha, double cos_alpha, double d) {
+  if (std::abs(d) > 0.01) {
+    return std::sin(alpha + d);
+  }
+  const double d2 = d * d;
+  const double sin_d = d * (1.0 - d2 / 6.0 * (1.0 - d2 / 20.0));
+  const double cos_d = 1.0 - d2 / 2.0 * (1.0 - d2 / 12.0 * (1.0 - d2 / 30.0));
+  return sin_alpha * cos_d + cos_alpha * sin_d;
+}
+
+}  // namespace
 
 BallBeamModel::BallBeamModel(const BallBeamParams& params) : params_(params) {
   state_.position_m = params_.beam_length_m / 2.0;
@@ -48,10 +63,15 @@ void BallBeamModel::step(double h_s, double command_rad) {
   const double limit = params_.angle_limit_rad;
   const double target = std::clamp(command_rad, -limit, limit);
 
-  // Servo: exact first-order response over the step, then the rate limit.
+  // Servo: exact first-order response over the step, then the rate limit. Within 1e-9 rad of
+  // the command it is there (an exponential never arrives, and a resting servo saves two sines).
   double delta = target - state_.angle_rad;
-  if (params_.servo_time_constant_s > 0.0) {
-    delta *= -std::expm1(-h_s / params_.servo_time_constant_s);
+  if (params_.servo_time_constant_s > 0.0 && std::abs(delta) > 1e-9) {
+    if (h_s != servo_step_s_) {
+      servo_step_s_ = h_s;
+      servo_follow_ = -std::expm1(-h_s / params_.servo_time_constant_s);
+    }
+    delta *= servo_follow_;
   }
   const double max_delta = params_.servo_rate_limit_rad_s * h_s;
   delta = std::clamp(delta, -max_delta, max_delta);
@@ -60,8 +80,13 @@ void BallBeamModel::step(double h_s, double command_rad) {
   // sin α at the step's start, middle and end (the angle is linear within the step): a single
   // sine while the servo rests.
   const double sin0 = std::sin(alpha0);
-  const double sin_mid = delta == 0.0 ? sin0 : std::sin(alpha0 + 0.5 * delta);
-  const double sin1 = delta == 0.0 ? sin0 : std::sin(alpha0 + delta);
+  double sin_mid = sin0;
+  double sin1 = sin0;
+  if (delta != 0.0) {
+    const double cos0 = std::cos(alpha0);
+    sin_mid = sin_shifted(alpha0, sin0, cos0, 0.5 * delta);
+    sin1 = sin_shifted(alpha0, sin0, cos0, delta);
+  }
 
   // Ball: RK4 with the Coulomb term's direction held from the start of the step (the direction
   // of motion, or of the push that breaks stiction), so the right-hand side is smooth.

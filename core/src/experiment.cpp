@@ -86,12 +86,13 @@ void fit_policy_network(const ExperimentConfig& config, const LearningSpace& spa
     result.fit =
         fit_network(result.network, inputs, targets, config.net, stream_seed(config, kNetInit));
   }
+  // Fig. 8: what the network controller commands over the beam (at zero velocity).
+  NetworkController controller(result.network, config.learn.action_limit_rad);
   constexpr int kCurvePoints = 81;
   const double length = config.plant.beam_length_m;
   for (int i = 0; i < kCurvePoints; ++i) {
-    const std::array<double, 2> x{length * i / (kCurvePoints - 1), 0.0};
-    result.network_curve.push_back({x[0], result.network.forward(std::span<const double>(
-                                              x.data(), static_cast<std::size_t>(dims)))});
+    const double x = length * i / (kCurvePoints - 1);
+    result.network_curve.push_back({x, controller.update(Observation{0.0, x, 0.0}, 0.0)});
   }
 }
 

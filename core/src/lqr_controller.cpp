@@ -42,23 +42,47 @@ LinearModel discretise_ball_beam(const BallBeamParams& plant, double period_s) {
   return LinearModel{e.topLeftCorner<3, 3>(), e.topRightCorner<3, 1>()};
 }
 
-Eigen::RowVector3d solve_discrete_lqr(const LinearModel& model, const Eigen::Matrix3d& q,
-                                      double r) {
-  const Eigen::Matrix3d& a = model.a;
-  const Eigen::Vector3d& b = model.b;
-  Eigen::Matrix3d p = q;
-  Eigen::RowVector3d k = Eigen::RowVector3d::Zero();
+IntegralModel with_integral_state(const LinearModel& model, double period_s) {
+  IntegralModel out;
+  out.a.setZero();
+  out.a.topLeftCorner<3, 3>() = model.a;
+  out.a(3, 0) = period_s;
+  out.a(3, 3) = 1.0;
+  out.b << model.b, 0.0;
+  return out;
+}
+
+namespace {
+
+template <int N>
+Eigen::Matrix<double, 1, N> riccati(const Eigen::Matrix<double, N, N>& a,
+                                    const Eigen::Matrix<double, N, 1>& b,
+                                    const Eigen::Matrix<double, N, N>& q, double r) {
+  Eigen::Matrix<double, N, N> p = q;
+  Eigen::Matrix<double, 1, N> k = Eigen::Matrix<double, 1, N>::Zero();
   for (int i = 0; i < 100000; ++i) {
     const double s = r + b.dot(p * b);
     k = (b.transpose() * p * a) / s;
-    const Eigen::Matrix3d next = q + a.transpose() * p * (a - b * k);
-    const double change = (next - p).lpNorm<Eigen::Infinity>();
+    const Eigen::Matrix<double, N, N> next = q + a.transpose() * p * (a - b * k);
+    const double change = (next - p).template lpNorm<Eigen::Infinity>();
     p = next;
-    if (change <= 1e-10 * std::max(1.0, p.lpNorm<Eigen::Infinity>())) {
+    if (change <= 1e-10 * std::max(1.0, p.template lpNorm<Eigen::Infinity>())) {
       break;
     }
   }
   return k;
+}
+
+}  // namespace
+
+Eigen::RowVector3d solve_discrete_lqr(const LinearModel& model, const Eigen::Matrix3d& q,
+                                      double r) {
+  return riccati<3>(model.a, model.b, q, r);
+}
+
+Eigen::RowVector4d solve_discrete_lqr(const IntegralModel& model, const Eigen::Matrix4d& q,
+                                      double r) {
+  return riccati<4>(model.a, model.b, q, r);
 }
 
 LqrController::LqrController(const LqrParams& params, const BallBeamParams& plant, double period_s,
@@ -66,16 +90,28 @@ LqrController::LqrController(const LqrParams& params, const BallBeamParams& plan
     : servo_time_constant_s_(plant.servo_time_constant_s),
       setpoint_m_(setpoint_m),
       limit_rad_(limit_rad) {
-  Eigen::Matrix3d q = Eigen::Matrix3d::Zero();
-  q(0, 0) = params.q_position_per_m2;
-  q(1, 1) = params.q_velocity_per_m2_s2;
-  gain_ = solve_discrete_lqr(discretise_ball_beam(plant, period_s), q, params.r_angle_per_rad2);
+  const LinearModel model = discretise_ball_beam(plant, period_s);
+  if (params.q_integral_per_m2_s2 > 0.0) {
+    Eigen::Matrix4d q = Eigen::Matrix4d::Zero();
+    q(0, 0) = params.q_position_per_m2;
+    q(1, 1) = params.q_velocity_per_m2_s2;
+    q(3, 3) = params.q_integral_per_m2_s2;
+    gain_ = solve_discrete_lqr(with_integral_state(model, period_s), q, params.r_angle_per_rad2);
+    integral_limit_m_s_ = params.integral_limit_rad / std::abs(gain_(3));
+  } else {
+    Eigen::Matrix3d q = Eigen::Matrix3d::Zero();
+    q(0, 0) = params.q_position_per_m2;
+    q(1, 1) = params.q_velocity_per_m2_s2;
+    gain_ << solve_discrete_lqr(model, q, params.r_angle_per_rad2), 0.0;
+  }
 }
 
 double LqrController::update(const Observation& observation, double dt_s) {
-  const Eigen::Vector3d z(observation.position_m - setpoint_m_, observation.velocity_m_s,
-                          angle_estimate_rad_);
+  const double error = observation.position_m - setpoint_m_;
+  const Eigen::Vector4d z(error, observation.velocity_m_s, angle_estimate_rad_, integral_m_s_);
   const double u = std::clamp(-gain_.dot(z), -limit_rad_, limit_rad_);
+  integral_m_s_ =
+      std::clamp(integral_m_s_ + dt_s * error, -integral_limit_m_s_, integral_limit_m_s_);
   // Servo model: the beam approaches u with the plant's time constant over the coming period.
   const double follow =
       servo_time_constant_s_ > 0.0 ? -std::expm1(-dt_s / servo_time_constant_s_) : 1.0;

@@ -17,7 +17,7 @@ void TrialLearner::begin_trial(int trial_index) {
   pending_reward_ = 0.0;
   angle_rad_ = 0.0;
   return_ = 0.0;
-  const double k = static_cast<double>(trial_index);
+  const auto k = static_cast<double>(trial_index);
   epsilon_ =
       std::max(params_.epsilon_end, params_.epsilon_start * std::pow(params_.epsilon_decay, k));
   const double temperature = std::max(

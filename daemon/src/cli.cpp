@@ -1,5 +1,6 @@
 #include "cli.hpp"
 
+#include <charconv>
 #include <cmath>
 #include <fstream>
 #include <iostream>
@@ -23,7 +24,28 @@ std::string number(double value) {
   return out.str();
 }
 
-/// Rows of (t_s, angle_deg) from a profile CSV; an optional header line; times increasing.
+std::optional<double> parse_number(std::string_view text) {
+  double value = 0.0;
+  const auto [end, ec] = std::from_chars(text.data(), text.data() + text.size(), value);
+  if (text.empty() || ec != std::errc() || end != text.data() + text.size() ||
+      !std::isfinite(value)) {
+    return std::nullopt;
+  }
+  return value;
+}
+
+UsageError profile_error(const std::string& path, int line_number, const std::string& what) {
+  std::string message = "--profile: ";
+  message += path;
+  message += " line ";
+  message += std::to_string(line_number);
+  message += ": ";
+  message += what;
+  return UsageError{message};
+}
+
+/// Rows of (t_s, angle_deg) from a profile CSV: an optional header line, then two numbers a line
+/// with times increasing.
 std::vector<std::array<double, 2>> read_profile(const std::string& path) {
   std::ifstream in(path);
   if (!in) {
@@ -37,30 +59,23 @@ std::vector<std::array<double, 2>> read_profile(const std::string& path) {
     if (!line.empty() && line.back() == '\r') {
       line.pop_back();
     }
-    if (line.empty() || (line_number == 1 && line.find_first_of("0123456789") != 0 &&
-                         line[0] != '-' && line[0] != '.')) {
-      continue;  // blank line or header
+    if (line.empty() || (line_number == 1 && line == "t_s,angle_deg")) {
+      continue;
     }
     const auto comma = line.find(',');
-    double values[2] = {0.0, 0.0};  // NOLINT(cppcoreguidelines-avoid-c-arrays)
-    bool ok = comma != std::string::npos;
-    for (int k = 0; ok && k < 2; ++k) {
-      const std::string field = k == 0
-                                    ? line.substr(0, comma)
-                                    : line.substr(comma + 1, line.find(',', comma + 1) - comma - 1);
-      char* end = nullptr;
-      values[k] = std::strtod(field.c_str(), &end);
-      ok = end != field.c_str() && *end == '\0' && std::isfinite(values[k]);
+    const auto t = comma == std::string::npos
+                       ? std::nullopt
+                       : parse_number(std::string_view(line).substr(0, comma));
+    const auto angle = comma == std::string::npos
+                           ? std::nullopt
+                           : parse_number(std::string_view(line).substr(comma + 1));
+    if (!t || !angle) {
+      throw profile_error(path, line_number, "expected t_s,angle_deg numbers, got '" + line + "'");
     }
-    if (!ok) {
-      throw UsageError{"--profile: " + path + " line " + std::to_string(line_number) +
-                       ": expected t_s,angle_deg numbers, got '" + line + "'"};
+    if (!rows.empty() && *t <= rows.back()[0]) {
+      throw profile_error(path, line_number, "times must increase");
     }
-    if (!rows.empty() && values[0] <= rows.back()[0]) {
-      throw UsageError{"--profile: " + path + " line " + std::to_string(line_number) +
-                       ": times must increase"};
-    }
-    rows.push_back({values[0], values[1]});
+    rows.push_back({*t, *angle});
   }
   if (rows.empty()) {
     throw UsageError{"--profile: " + path + " has no rows"};

@@ -8,9 +8,7 @@ namespace {
 
 constexpr const char* kVersion = "0.1.0";
 
-}  // namespace
-
-int main(int argc, char** argv) {
+int run(int argc, char** argv) {
   using qbeam::daemon::UsageError;
   CLI::App app{"qbeamd: learns to balance a ball on a beam (Q-learning, policy network)"};
   app.set_version_flag("--version", kVersion);
@@ -79,4 +77,17 @@ int main(int argc, char** argv) {
     std::cerr << "qbeamd: error: " << e.what() << "\n";
     return 1;
   }
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  try {
+    return run(argc, argv);
+  } catch (const std::exception& e) {
+    std::cerr << "qbeamd: error: " << e.what() << "\n";
+  } catch (...) {
+    std::cerr << "qbeamd: error: unknown failure\n";
+  }
+  return 1;
 }

@@ -50,12 +50,34 @@ TEST(Lqr, ClosedLoopIsStableAtThePapersAndAFastPeriod) {
   for (double period : {0.3192, 0.1, 0.01}) {
     const LqrController lqr(LqrParams{}, BallBeamParams{}, period, 0.2, 0.35);
     const LinearModel m = discretise_ball_beam(BallBeamParams{}, period);
-    const Eigen::Matrix3d closed = m.a - m.b * lqr.gain();
+    const Eigen::Matrix4d closed =
+        with_integral_state(m, period).a - with_integral_state(m, period).b * lqr.gain();
     const auto eigenvalues = closed.eigenvalues();
-    for (Eigen::Index i = 0; i < 3; ++i) {
+    for (Eigen::Index i = 0; i < 4; ++i) {
       EXPECT_LT(std::abs(eigenvalues(i)), 1.0) << "period " << period;
     }
   }
+}
+
+TEST(Lqr, PlainLqrLeavesTheIntegralOut) {
+  LqrParams params;
+  params.q_integral_per_m2_s2 = 0.0;
+  const LqrController lqr(params, BallBeamParams{}, 0.1, 0.2, 0.35);
+  EXPECT_EQ(lqr.gain()(3), 0.0);
+  EXPECT_GT(lqr.gain()(0), 0.0);
+}
+
+TEST(Lqr, IntegralActionRemovesAFrictionOffset) {
+  // A ball held by Coulomb friction short of the setpoint: the integral tilts the beam further
+  // each period until the push breaks the friction.
+  LqrController lqr(LqrParams{}, BallBeamParams{}, 0.1, 0.2, 0.35);
+  const Observation stuck{0.0, 0.19, 0.0};
+  const double first = lqr.update(stuck, 0.1);
+  double later = first;
+  for (int i = 0; i < 20; ++i) {
+    later = lqr.update(stuck, 0.1);
+  }
+  EXPECT_GT(later, first);
 }
 
 TEST(Lqr, PushesTheBallTowardsTheSetpoint) {

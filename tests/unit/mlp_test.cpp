@@ -24,7 +24,7 @@ TEST(Mlp, GradientMatchesFiniteDifferences) {
   Mlp net = random_net(2, 5, 3);
   const std::array<double, 2> x{0.3, -0.7};
   Eigen::VectorXd grad(net.parameter_count());
-  net.gradient(x, grad);
+  EXPECT_DOUBLE_EQ(net.gradient(x, grad), net.forward_normalised(x));
   const Eigen::VectorXd p = net.parameters();
   constexpr double kH = 1e-6;
   for (Eigen::Index i = 0; i < p.size(); ++i) {
@@ -74,7 +74,7 @@ TEST(Mlp, ForwardIsTheDocumentedFormula) {
   net.set_parameters(p);
   const double x = 0.4;
   const double expected = 2.0 * (0.3 + std::tanh(0.1 + 0.5 * x) + 2.0 * std::tanh(0.2 - x));
-  EXPECT_NEAR(net.forward(std::array<double, 1>{x}), expected, 1e-15);
+  EXPECT_NEAR(net.forward(std::array<double, 1>{x}), expected, 1e-14);
 }
 
 }  // namespace

@@ -7,13 +7,27 @@ namespace {
 
 Observation at(double x_m) { return Observation{0.0, x_m, 0.0}; }
 
+/// A learner on the paper's 40 cm beam with its space and agent, trial 0 begun.
+struct Learning {
+  explicit Learning(const LearningParams& params)
+      : p(params),
+        space(p, 0.4),
+        agent(space.states(), space.actions(), p, 1),
+        learner(space, agent, p) {
+    learner.begin_trial(0);
+  }
+  LearningParams p;
+  LearningSpace space;
+  QAgent agent;
+  TrialLearner learner;
+};
+
 TEST(TrialLearner, SettlesAfterKIterationsInTheGoalState) {
   LearningParams p;
   p.settle_iterations = 3;
-  const LearningSpace space(p, 0.4);
-  QAgent agent(space.states(), space.actions(), p, 1);
-  TrialLearner learner(space, agent, p);
-  learner.begin_trial(0);
+  Learning l(p);
+  auto& learner = l.learner;
+  auto& agent = l.agent;
   learner.step(at(0.05));
   learner.step(at(0.19));
   learner.step(at(0.21));
@@ -28,10 +42,8 @@ TEST(TrialLearner, SettlesAfterKIterationsInTheGoalState) {
 TEST(TrialLearner, LeavingTheGoalRestartsTheCount) {
   LearningParams p;
   p.settle_iterations = 2;
-  const LearningSpace space(p, 0.4);
-  QAgent agent(space.states(), space.actions(), p, 1);
-  TrialLearner learner(space, agent, p);
-  learner.begin_trial(0);
+  Learning l(p);
+  auto& learner = l.learner;
   learner.step(at(0.20));
   learner.step(at(0.30));
   learner.step(at(0.20));
@@ -43,10 +55,8 @@ TEST(TrialLearner, LeavingTheGoalRestartsTheCount) {
 TEST(TrialLearner, EndsAtTheIterationLimit) {
   LearningParams p;
   p.max_iterations = 5;
-  const LearningSpace space(p, 0.4);
-  QAgent agent(space.states(), space.actions(), p, 1);
-  TrialLearner learner(space, agent, p);
-  learner.begin_trial(0);
+  Learning l(p);
+  auto& learner = l.learner;
   for (int i = 0; i < 6; ++i) {
     learner.step(at(0.02));
   }
@@ -56,10 +66,9 @@ TEST(TrialLearner, EndsAtTheIterationLimit) {
 
 TEST(TrialLearner, UpdatesWithTheRewardOfTheStateTheActionWasTakenIn) {
   LearningParams p;
-  const LearningSpace space(p, 0.4);
-  QAgent agent(space.states(), space.actions(), p, 1);
-  TrialLearner learner(space, agent, p);
-  learner.begin_trial(0);
+  Learning l(p);
+  auto& learner = l.learner;
+  auto& agent = l.agent;
   const double angle = learner.step(at(0.04));  // state 0, first action (−20°)
   EXPECT_DOUBLE_EQ(angle, -20.0 * kRadPerDeg);
   learner.step(at(0.12));  // s' = state 1, whose Q is still 0
@@ -74,10 +83,8 @@ TEST(TrialLearner, ExplorationDecaysPerTrialToItsFloor) {
   p.epsilon_start = 0.5;
   p.epsilon_decay = 0.5;
   p.epsilon_end = 0.1;
-  const LearningSpace space(p, 0.4);
-  QAgent agent(space.states(), space.actions(), p, 1);
-  TrialLearner learner(space, agent, p);
-  learner.begin_trial(0);
+  Learning l(p);
+  auto& learner = l.learner;
   EXPECT_DOUBLE_EQ(learner.epsilon(), 0.5);
   learner.begin_trial(1);
   EXPECT_DOUBLE_EQ(learner.epsilon(), 0.25);

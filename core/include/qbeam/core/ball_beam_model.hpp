@@ -84,6 +84,8 @@ class BallBeamModel {
 
   BallBeamParams params_;
   BallBeamState state_;
+  double servo_step_s_ = 0.0;  ///< the step servo_follow_ was computed for
+  double servo_follow_ = 0.0;  ///< 1 − e^(−h/τ)
 };
 
 }  // namespace qbeam

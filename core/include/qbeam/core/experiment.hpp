@@ -54,7 +54,8 @@ struct ExperimentResult {
   TabularPolicy policy;  ///< Fig. 7
   Mlp network;
   FitReport fit;
-  std::vector<std::array<double, 2>> network_curve;  ///< (position m, angle rad) at v = 0, Fig. 8
+  /// (position m, angle rad) at v = 0 as the network controller commands it (clipped), Fig. 8.
+  std::vector<std::array<double, 2>> network_curve;
   std::vector<ControllerEvaluation> evaluations;
 };
 

@@ -37,7 +37,8 @@ class Mlp {
   /// Normalises raw inputs into `x_hat` (inputs() values).
   void normalise(std::span<const double> x, std::span<double> x_hat) const;
   /// Normalised output and its gradient with respect to every parameter, for normalised inputs.
-  double gradient(std::span<const double> x_hat, Eigen::Ref<Eigen::VectorXd> grad) const;
+  [[nodiscard]] double gradient(std::span<const double> x_hat,
+                                Eigen::Ref<Eigen::VectorXd> grad) const;
   /// Normalised output for normalised inputs.
   [[nodiscard]] double forward_normalised(std::span<const double> x_hat) const;
   /// Maps a raw target to the normalised output scale and back.

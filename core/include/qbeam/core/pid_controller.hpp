@@ -10,11 +10,11 @@ inline constexpr double kRadPerDegPerCm = kRadPerDeg / kMPerCm;
 
 // clang-format off
 #define QBEAM_PID_PARAMS(X) \
-  X(double, kp_rad_per_m, "kp_deg_per_cm", "deg/cm", kRadPerDegPerCm, 1.2, 0.0, 100.0, \
+  X(double, kp_rad_per_m, "kp_deg_per_cm", "deg/cm", kRadPerDegPerCm, 0.7, 0.0, 100.0, \
     "Proportional gain: beam degrees per cm of position error.") \
-  X(double, ki_rad_per_m_s, "ki_deg_per_cm_s", "deg/(cm*s)", kRadPerDegPerCm, 0.3, 0.0, 100.0, \
+  X(double, ki_rad_per_m_s, "ki_deg_per_cm_s", "deg/(cm*s)", kRadPerDegPerCm, 0.1, 0.0, 100.0, \
     "Integral gain.") \
-  X(double, kd_rad_s_per_m, "kd_deg_s_per_cm", "deg*s/cm", kRadPerDegPerCm, 0.8, 0.0, 100.0, \
+  X(double, kd_rad_s_per_m, "kd_deg_s_per_cm", "deg*s/cm", kRadPerDegPerCm, 0.3, 0.0, 100.0, \
     "Derivative gain, on the filtered measured velocity (no derivative kick on setpoint steps).") \
   X(double, integral_limit_rad, "integral_limit_deg", "deg", kRadPerDeg, 5.0, 0.0, 45.0, \
     "Largest angle the integral term may contribute (anti-windup).")
