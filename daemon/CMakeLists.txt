@@ -1,5 +1,5 @@
 # daemon/: the qbeamd executable (CLI, and the I/O the core never does).
-add_library(qbeam_daemon_lib STATIC src/cli.cpp src/experiment_report.cpp)
+add_library(qbeam_daemon_lib STATIC src/cli.cpp src/control_loop.cpp src/experiment_report.cpp)
 target_include_directories(qbeam_daemon_lib PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/src)
 target_link_libraries(qbeam_daemon_lib PUBLIC qbeam::core qbeam::api)
 qbeam_set_warnings(qbeam_daemon_lib)

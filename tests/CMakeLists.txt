@@ -26,6 +26,27 @@ target_link_libraries(qbeam_allocation_tests PRIVATE qbeam::core GTest::gtest GT
 qbeam_set_warnings(qbeam_allocation_tests)
 gtest_discover_tests(qbeam_allocation_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS unit)
 
+# The real-time hand-offs and histograms, with threads (run under TSan by the tsan preset).
+find_package(Threads REQUIRED)
+add_executable(qbeam_rt_tests rt/spsc_ring_test.cpp rt/seqlock_test.cpp rt/latency_histogram_test.cpp)
+target_link_libraries(qbeam_rt_tests PRIVATE qbeam_daemon_lib GTest::gtest GTest::gtest_main
+                                             Threads::Threads)
+qbeam_set_warnings(qbeam_rt_tests)
+gtest_discover_tests(qbeam_rt_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS rt)
+
+# The daemon's loop on the simulated plant, in-process.
+add_executable(qbeam_daemon_tests daemon/control_loop_test.cpp)
+target_link_libraries(qbeam_daemon_tests PRIVATE qbeam_daemon_lib GTest::gtest GTest::gtest_main
+                                                 Threads::Threads)
+qbeam_set_warnings(qbeam_daemon_tests)
+gtest_discover_tests(qbeam_daemon_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS daemon)
+
+add_executable(qbeam_loop_allocation_tests daemon/loop_allocation_test.cpp)
+target_link_libraries(qbeam_loop_allocation_tests PRIVATE qbeam_daemon_lib GTest::gtest
+                                                          GTest::gtest_main)
+qbeam_set_warnings(qbeam_loop_allocation_tests)
+gtest_discover_tests(qbeam_loop_allocation_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS daemon)
+
 # The real qbeamd binary, driven as a user drives it.
 add_executable(qbeam_cli_tests cli/cli_test.cpp)
 target_link_libraries(qbeam_cli_tests PRIVATE nlohmann_json::nlohmann_json GTest::gtest GTest::gtest_main)

@@ -57,14 +57,17 @@ std::vector<TrialRecord> run_trials(const ExperimentConfig& config, const Learni
   return trials;
 }
 
-/// Table 2, step 6: (state centre → policy angle) for every visited state.
-void fit_policy_network(const ExperimentConfig& config, const LearningSpace& space,
-                        ExperimentResult& result) {
+}  // namespace
+
+Mlp fit_policy_network(const ExperimentConfig& config, const LearningSpace& space,
+                       const TabularPolicy& policy, const Eigen::MatrixXi& visits,
+                       FitReport& report) {
+  // Table 2, step 6: (state centre → policy angle) for every state visited often enough.
   const int dims = space.grid().dims();
   std::vector<int> visited;
   for (int s = 0; s < space.states(); ++s) {
-    if (result.policy.action[static_cast<std::size_t>(s)] >= 0 &&
-        result.visits.row(s).sum() >= config.net.min_visits) {
+    if (policy.action[static_cast<std::size_t>(s)] >= 0 &&
+        visits.row(s).sum() >= config.net.min_visits) {
       visited.push_back(s);
     }
   }
@@ -75,28 +78,19 @@ void fit_policy_network(const ExperimentConfig& config, const LearningSpace& spa
     for (int d = 0; d < dims; ++d) {
       inputs(row, d) = space.grid().centre(visited[k], d);
     }
-    targets(row) = result.policy.angle_rad[static_cast<std::size_t>(visited[k])];
+    targets(row) = policy.angle_rad[static_cast<std::size_t>(visited[k])];
   }
-  result.network = Mlp(dims, config.net.hidden_units);
+  Mlp network(dims, config.net.hidden_units);
   for (int d = 0; d < dims; ++d) {
-    result.network.set_input_range(d, space.grid().dim(d).lo(), space.grid().dim(d).hi());
+    network.set_input_range(d, space.grid().dim(d).lo(), space.grid().dim(d).hi());
   }
-  result.network.set_output_range(-config.learn.action_limit_rad, config.learn.action_limit_rad);
+  network.set_output_range(-config.learn.action_limit_rad, config.learn.action_limit_rad);
+  report = FitReport{};
   if (!visited.empty()) {
-    result.fit =
-        fit_network(result.network, inputs, targets, config.net, stream_seed(config, kNetInit));
+    report = fit_network(network, inputs, targets, config.net, stream_seed(config, kNetInit));
   }
-  // Fig. 8: what the network controller commands over the beam (at zero velocity).
-  NetworkController controller(result.network, config.learn.action_limit_rad);
-  constexpr int kCurvePoints = 81;
-  const double length = config.plant.beam_length_m;
-  for (int i = 0; i < kCurvePoints; ++i) {
-    const double x = length * i / (kCurvePoints - 1);
-    result.network_curve.push_back({x, controller.update(Observation{0.0, x, 0.0}, 0.0)});
-  }
+  return network;
 }
-
-}  // namespace
 
 ControllerEvaluation evaluate_controller(const ExperimentConfig& config, const LearningSpace& space,
                                          Controller& controller, std::string name) {
@@ -149,7 +143,17 @@ ExperimentResult run_experiment(const ExperimentConfig& config) {
   result.q = agent.q();
   result.visits = agent.visits();
   result.policy = extract_policy(space, agent);  // eq. (9)
-  fit_policy_network(config, space, result);
+  result.network = fit_policy_network(config, space, result.policy, result.visits, result.fit);
+  // Fig. 8: what the network controller commands over the beam (at zero velocity).
+  {
+    NetworkController controller(result.network, config.learn.action_limit_rad);
+    constexpr int kCurvePoints = 81;
+    const double length = config.plant.beam_length_m;
+    for (int i = 0; i < kCurvePoints; ++i) {
+      const double x = length * i / (kCurvePoints - 1);
+      result.network_curve.push_back({x, controller.update(Observation{0.0, x, 0.0}, 0.0)});
+    }
+  }
 
   const double limit = config.learn.action_limit_rad;
   TabularController tabular(space, result.policy);

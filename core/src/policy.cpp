@@ -2,20 +2,30 @@
 
 namespace qbeam {
 
-TabularPolicy extract_policy(const LearningSpace& space, const QAgent& agent) {
+TabularPolicy extract_policy(const LearningSpace& space, const Eigen::MatrixXd& q,
+                             const Eigen::MatrixXi& visits) {
   TabularPolicy policy;
   const auto n = static_cast<std::size_t>(space.states());
   policy.action.assign(n, -1);
   policy.angle_rad.assign(n, 0.0);
   for (int s = 0; s < space.states(); ++s) {
-    if (agent.visits().row(s).sum() == 0) {
+    if (visits.row(s).sum() == 0) {
       continue;
     }
-    const int best = agent.greedy_first(s);  // eq. (9)
+    int best = 0;  // eq. (9), ties to the lowest angle
+    for (int a = 1; a < static_cast<int>(q.cols()); ++a) {
+      if (q(s, a) > q(s, best)) {
+        best = a;
+      }
+    }
     policy.action[static_cast<std::size_t>(s)] = best;
     policy.angle_rad[static_cast<std::size_t>(s)] = space.action_rad(best);
   }
   return policy;
+}
+
+TabularPolicy extract_policy(const LearningSpace& space, const QAgent& agent) {
+  return extract_policy(space, agent.q(), agent.visits());
 }
 
 double TabularController::update(const Observation& observation, double /*dt_s*/) {

@@ -33,6 +33,14 @@ void QAgent::set_q(const Eigen::MatrixXd& q) {
   q_ = q;
 }
 
+void QAgent::load(const Eigen::MatrixXd& q, const Eigen::MatrixXi& visits) {
+  if (visits.rows() != visits_.rows() || visits.cols() != visits_.cols()) {
+    throw std::invalid_argument("visit counts' shape does not match the agent");
+  }
+  set_q(q);
+  visits_ = visits;
+}
+
 void QAgent::reset() {
   q_.setZero();
   visits_.setZero();

@@ -14,6 +14,9 @@
 #include "qbeam/core/simulated_rig.hpp"
 #include "qbeam/core/trial_learner.hpp"
 
+// The replacements below pair malloc with free on purpose; GCC sees operator new/delete and warns.
+#pragma GCC diagnostic ignored "-Wmismatched-new-delete"
+
 namespace {
 std::atomic<long> g_allocations{0};
 std::atomic<bool> g_counting{false};

@@ -63,6 +63,12 @@ struct ExperimentResult {
 /// config.run.seed. The config must have passed validate().
 ExperimentResult run_experiment(const ExperimentConfig& config);
 
+/// Table 2, step 6: fits the policy network to (state centre → policy angle) for every state
+/// visited at least net.min_visits times; `report` gets the fit error.
+Mlp fit_policy_network(const ExperimentConfig& config, const LearningSpace& space,
+                       const TabularPolicy& policy, const Eigen::MatrixXi& visits,
+                       FitReport& report);
+
 /// One closed-loop run of `controller` on a fresh rig from eval.start_cm, with the evaluation's
 /// noise stream, so every controller faces the same start and the same noise.
 ControllerEvaluation evaluate_controller(const ExperimentConfig& config, const LearningSpace& space,

@@ -17,6 +17,8 @@ struct TabularPolicy {
 
 /// Paper eq. (9): π*(x) := argmax_θ Q(x, θ). States never visited get no action and a level beam.
 TabularPolicy extract_policy(const LearningSpace& space, const QAgent& agent);
+TabularPolicy extract_policy(const LearningSpace& space, const Eigen::MatrixXd& q,
+                             const Eigen::MatrixXi& visits);
 
 /// Applies a tabular policy: the angle of the state the observation falls in.
 class TabularController final : public Controller {

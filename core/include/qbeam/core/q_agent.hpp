@@ -23,6 +23,8 @@ class QAgent {
   [[nodiscard]] const Eigen::MatrixXd& q() const { return q_; }
   /// Replaces Q (same shape) and keeps the counts.
   void set_q(const Eigen::MatrixXd& q);
+  /// Replaces Q and the visit counts (same shapes), e.g. from a saved table.
+  void load(const Eigen::MatrixXd& q, const Eigen::MatrixXi& visits);
   /// Q to zero and every count cleared.
   void reset();
   /// Number of updates of each (state, action).

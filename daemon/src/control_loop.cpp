@@ -1,0 +1,308 @@
+#include "control_loop.hpp"
+
+#include <time.h>
+
+#include <algorithm>
+#include <cerrno>
+#include <cmath>
+
+namespace qbeam::daemon {
+namespace {
+
+constexpr int kStatusEveryPeriods = 16;
+
+std::int64_t monotonic_ns() {
+  timespec ts{};
+  clock_gettime(CLOCK_MONOTONIC, &ts);
+  return static_cast<std::int64_t>(ts.tv_sec) * 1'000'000'000 + ts.tv_nsec;
+}
+
+timespec to_timespec(std::int64_t ns) {
+  timespec ts{};
+  ts.tv_sec = static_cast<time_t>(ns / 1'000'000'000);
+  ts.tv_nsec = static_cast<long>(ns % 1'000'000'000);
+  return ts;
+}
+
+}  // namespace
+
+ControlLoop::ControlLoop(const ExperimentConfig& config, std::unique_ptr<Plant> plant)
+    : config_(config),
+      plant_(std::move(plant)),
+      space_(config.learn, config.plant.beam_length_m),
+      agent_(space_.states(), space_.actions(), config.learn,
+             derive_seed(static_cast<std::uint64_t>(config.run.seed), 2)),
+      learner_(space_, agent_, config.learn),
+      estimator_(config.estimator),
+      starts_(derive_seed(static_cast<std::uint64_t>(config.run.seed), 1)),
+      pid_(config.pid, config.learn.setpoint_m, config.plant.angle_limit_rad),
+      lqr_(config.lqr, config.plant, config.learn.period_s, config.learn.setpoint_m,
+           config.plant.angle_limit_rad),
+      period_s_(config.learn.period_s),
+      q_snapshot_(static_cast<std::size_t>(space_.states() * space_.actions())),
+      visits_snapshot_(static_cast<std::size_t>(space_.states() * space_.actions())) {
+  publish_q();
+  publish_status();
+}
+
+ControlLoop::~ControlLoop() {
+  delete tabular_;  // NOLINT(cppcoreguidelines-owning-memory): handed over by pointer
+  delete network_;  // NOLINT(cppcoreguidelines-owning-memory)
+  while (auto r = retired_.try_pop()) {
+    delete r->tabular;  // NOLINT(cppcoreguidelines-owning-memory)
+    delete r->network;  // NOLINT(cppcoreguidelines-owning-memory)
+  }
+  while (auto c = commands_.try_pop()) {
+    delete c->tabular;  // NOLINT(cppcoreguidelines-owning-memory)
+    delete c->network;  // NOLINT(cppcoreguidelines-owning-memory)
+  }
+}
+
+bool ControlLoop::post(const Command& command) {
+  const std::lock_guard<std::mutex> lock(producers_);
+  return commands_.try_push(command);
+}
+
+LoopStatus ControlLoop::status() const {
+  // The writer publishes every few periods; a reader that keeps losing the race gets the
+  // constructor's snapshot rather than waiting.
+  return status_.try_read().value_or(LoopStatus{});
+}
+
+void ControlLoop::load_q(const Eigen::MatrixXd& q) {
+  agent_.set_q(q);
+  publish_q();
+}
+
+void ControlLoop::publish_q() {
+  const auto& q = agent_.q();
+  const auto& visits = agent_.visits();
+  const std::uint64_t seq = q_sequence_.load(std::memory_order_relaxed);
+  q_sequence_.store(seq + 1, std::memory_order_relaxed);
+  std::atomic_thread_fence(std::memory_order_release);
+  std::size_t k = 0;
+  for (Eigen::Index s = 0; s < q.rows(); ++s) {
+    for (Eigen::Index a = 0; a < q.cols(); ++a, ++k) {
+      q_snapshot_[k].store(q(s, a), std::memory_order_relaxed);
+      visits_snapshot_[k].store(visits(s, a), std::memory_order_relaxed);
+    }
+  }
+  q_sequence_.store(seq + 2, std::memory_order_release);
+}
+
+bool ControlLoop::copy_q(Eigen::MatrixXd& out, Eigen::MatrixXi& visits,
+                         std::uint64_t& version) const {
+  const auto rows = static_cast<Eigen::Index>(space_.states());
+  const auto cols = static_cast<Eigen::Index>(space_.actions());
+  out.resize(rows, cols);
+  visits.resize(rows, cols);
+  for (int attempt = 0; attempt < 1000; ++attempt) {
+    const std::uint64_t before = q_sequence_.load(std::memory_order_acquire);
+    if ((before & 1U) != 0U) {
+      continue;
+    }
+    std::size_t k = 0;
+    for (Eigen::Index s = 0; s < rows; ++s) {
+      for (Eigen::Index a = 0; a < cols; ++a, ++k) {
+        out(s, a) = q_snapshot_[k].load(std::memory_order_relaxed);
+        visits(s, a) = visits_snapshot_[k].load(std::memory_order_relaxed);
+      }
+    }
+    std::atomic_thread_fence(std::memory_order_acquire);
+    if (q_sequence_.load(std::memory_order_relaxed) == before) {
+      const bool changed = before / 2 != version;
+      version = before / 2;
+      return changed;
+    }
+  }
+  return false;
+}
+
+void ControlLoop::publish_status() {
+  state_.q_updates = static_cast<std::uint64_t>(agent_.updates());
+  state_.has_tabular = tabular_ != nullptr;
+  state_.has_network = network_ != nullptr;
+  status_.write(state_);
+}
+
+void ControlLoop::retire(TabularController* tabular, NetworkController* network) {
+  if (tabular == nullptr && network == nullptr) {
+    return;
+  }
+  if (!retired_.try_push(Retired{tabular, network})) {
+    ++state_.rejected_commands;  // housekeeping has stalled: leak rather than free here
+  }
+}
+
+void ControlLoop::set_mode(Mode mode) {
+  if (state_.mode == Mode::kSafe && mode != Mode::kSafe) {
+    ++state_.rejected_commands;  // latched until an explicit reset
+    return;
+  }
+  if ((mode == Mode::kTabular && tabular_ == nullptr) ||
+      (mode == Mode::kNetwork && network_ == nullptr)) {
+    ++state_.rejected_commands;
+    return;
+  }
+  if (mode == Mode::kLearn) {
+    Command start;
+    start.kind = Command::Kind::kStartLearning;
+    start.count = config_.learn.trials;
+    apply(start);
+    return;
+  }
+  if (state_.mode == Mode::kLearn) {
+    state_.trial = -1;
+  }
+  pid_.reset();
+  lqr_.reset();
+  state_.mode = mode;
+}
+
+void ControlLoop::begin_trial() {
+  // Table 2, step 4.i: the simulation places the ball at random; on a rig the trial starts
+  // wherever the ball is.
+  const double x0 = starts_.uniform(config_.learn.start_min_m, config_.learn.start_max_m);
+  trial_start_m_ = plant_->place_ball(x0) ? x0 : state_.position_m;
+  estimator_.reset();
+  learner_.begin_trial(state_.trial);
+  state_.iteration = 0;
+}
+
+double ControlLoop::update_learning(const Observation& obs) {
+  const double angle = learner_.step(obs);
+  state_.iteration = learner_.iterations();
+  if (learner_.ended() == TrialEnd::kRunning) {
+    return angle;
+  }
+  const TrialSummary summary{state_.trial, learner_.iterations(), learner_.ended(),
+                             learner_.trial_return(), trial_start_m_};
+  (void)trials_.try_push(summary);  // a full ring counts the drop
+  state_.settled_trials += learner_.ended() == TrialEnd::kSettled ? 1 : 0;
+  publish_q();
+  if (++state_.trial >= session_trials_) {
+    state_.trial = -1;
+    ++state_.sessions_completed;
+    state_.mode = Mode::kIdle;
+  } else {
+    begin_trial();
+  }
+  return 0.0;
+}
+
+void ControlLoop::apply(const Command& command) {
+  switch (command.kind) {
+    case Command::Kind::kSetMode:
+      set_mode(command.mode);
+      break;
+    case Command::Kind::kSetManualAngle:
+      state_.manual_angle_rad =
+          std::clamp(command.value, -config_.plant.angle_limit_rad, config_.plant.angle_limit_rad);
+      break;
+    case Command::Kind::kStartLearning:
+      if (state_.mode == Mode::kSafe || command.count < 1) {
+        ++state_.rejected_commands;
+        break;
+      }
+      session_trials_ = command.count;
+      state_.trials = command.count;
+      state_.trial = 0;
+      state_.settled_trials = 0;
+      state_.mode = Mode::kLearn;
+      begin_trial();
+      break;
+    case Command::Kind::kStopLearning:
+      if (state_.mode == Mode::kLearn) {
+        state_.trial = -1;
+        state_.mode = Mode::kIdle;
+        publish_q();
+      }
+      break;
+    case Command::Kind::kEstop:
+      state_.trial = -1;
+      state_.mode = Mode::kSafe;
+      break;
+    case Command::Kind::kResetFault:
+      if (state_.mode == Mode::kSafe) {
+        state_.mode = Mode::kIdle;
+      }
+      break;
+    case Command::Kind::kInstallTabular:
+      retire(tabular_, nullptr);
+      tabular_ = command.tabular;
+      break;
+    case Command::Kind::kInstallNetwork:
+      retire(nullptr, network_);
+      network_ = command.network;
+      break;
+  }
+}
+
+void ControlLoop::step() {
+  // read → update → write → telemetry → commands
+  const Observation obs = estimator_.update(plant_->read());
+  double angle = 0.0;
+  switch (state_.mode) {
+    case Mode::kIdle:
+    case Mode::kSafe:
+      break;
+    case Mode::kLearn:
+      angle = update_learning(obs);
+      break;
+    case Mode::kTabular:
+      angle = tabular_->update(obs, period_s_);
+      break;
+    case Mode::kNetwork:
+      angle = network_->update(obs, period_s_);
+      break;
+    case Mode::kPid:
+      angle = pid_.update(obs, period_s_);
+      break;
+    case Mode::kLqr:
+      angle = lqr_.update(obs, period_s_);
+      break;
+    case Mode::kManual:
+      angle = state_.manual_angle_rad;
+      break;
+  }
+  plant_->write(angle);
+
+  state_.position_m = obs.position_m;
+  state_.angle_rad = angle;
+  (void)telemetry_.try_push(TelemetrySample{sequence_++, obs.time_s, obs.position_m,
+                                            obs.velocity_m_s, angle, state_.mode, state_.trial,
+                                            state_.iteration});
+  while (auto command = commands_.try_pop()) {
+    apply(*command);
+  }
+  if (++state_.periods % kStatusEveryPeriods == 0) {
+    publish_status();
+  }
+}
+
+void ControlLoop::run(double wall_period_s) {
+  const auto period_ns = static_cast<std::int64_t>(std::llround(wall_period_s * 1e9));
+  std::int64_t deadline = monotonic_ns();
+  while (!stop_.load(std::memory_order_acquire)) {
+    deadline += period_ns;
+    const timespec wake_at = to_timespec(deadline);
+    while (clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &wake_at, nullptr) == EINTR) {
+    }
+    const std::int64_t woke = monotonic_ns();
+    state_.wakeup.record(woke - deadline);
+    step();
+    const std::int64_t done = monotonic_ns();
+    state_.compute.record(done - woke);
+    if (done - deadline > period_ns) {
+      // Overrun: skip the periods already missed rather than running them in a burst.
+      ++state_.overruns;
+      const std::int64_t missed = (done - deadline) / period_ns;
+      state_.missed_periods += static_cast<std::uint64_t>(missed);
+      deadline += missed * period_ns;
+    }
+    heartbeat_ns_.store(done, std::memory_order_release);
+  }
+  publish_status();
+}
+
+}  // namespace qbeam::daemon

@@ -1,0 +1,183 @@
+#pragma once
+/// @file The real-time control loop: read → update → write → telemetry → commands, every period.
+
+#include <array>
+#include <atomic>
+#include <cstdint>
+#include <memory>
+#include <mutex>
+#include <string_view>
+#include <vector>
+
+#include "plant.hpp"
+#include "qbeam/core/experiment_config.hpp"
+#include "qbeam/core/lqr_controller.hpp"
+#include "qbeam/core/network_controller.hpp"
+#include "qbeam/core/pid_controller.hpp"
+#include "qbeam/core/policy.hpp"
+#include "qbeam/core/trial_learner.hpp"
+#include "rt/latency_histogram.hpp"
+#include "rt/seqlock.hpp"
+#include "rt/spsc_ring.hpp"
+
+namespace qbeam::daemon {
+
+enum class Mode : std::uint8_t { kIdle, kLearn, kTabular, kNetwork, kPid, kLqr, kManual, kSafe };
+constexpr std::array<std::string_view, 8> kModeNames{"idle", "learn", "tabular", "network",
+                                                     "pid",  "lqr",   "manual",  "safe"};
+constexpr std::span<const std::string_view> choice_names(Mode) { return kModeNames; }
+
+/// A request into the loop. Plain, so it crosses threads by value.
+struct Command {
+  enum class Kind : std::uint8_t {
+    kSetMode,         ///< mode; refused (counted) for network/tabular with nothing installed
+    kSetManualAngle,  ///< value = angle, rad
+    kStartLearning,   ///< count = trials; Q is carried over
+    kStopLearning,
+    kEstop,           ///< latch safe
+    kResetFault,      ///< safe → idle
+    kInstallTabular,  ///< tabular takes ownership; the old one is retired
+    kInstallNetwork,  ///< network takes ownership; the old one is retired
+  };
+  Kind kind = Kind::kSetMode;
+  Mode mode = Mode::kIdle;
+  double value = 0.0;
+  int count = 0;
+  TabularController* tabular = nullptr;
+  NetworkController* network = nullptr;
+};
+
+/// One period, as the loop saw it.
+struct TelemetrySample {
+  std::uint64_t sequence = 0;
+  double time_s = 0.0;  ///< plant time
+  double position_m = 0.0;
+  double velocity_m_s = 0.0;
+  double angle_rad = 0.0;  ///< commanded
+  Mode mode = Mode::kIdle;
+  std::int32_t trial = -1;  ///< 0-based, while learning
+  std::int32_t iteration = 0;
+};
+
+/// How one learning trial ended.
+struct TrialSummary {
+  std::int32_t trial = 0;  ///< 0-based within the session
+  std::int32_t iterations = 0;
+  TrialEnd ended = TrialEnd::kRunning;
+  double trial_return = 0.0;
+  double start_m = 0.0;
+};
+
+/// Objects replaced in the loop, freed by the housekeeping thread.
+struct Retired {
+  TabularController* tabular = nullptr;
+  NetworkController* network = nullptr;
+};
+
+inline constexpr std::size_t kHistogramBuckets = 1000;  // 1 µs each, up to 1 ms
+
+/// What other threads may read about the loop, republished every few periods.
+struct LoopStatus {
+  Mode mode = Mode::kIdle;
+  std::uint64_t periods = 0;
+  std::uint64_t overruns = 0;        ///< periods whose work ended after the next deadline
+  std::uint64_t missed_periods = 0;  ///< periods skipped to catch up after an overrun
+  std::uint64_t rejected_commands = 0;
+  std::uint64_t q_updates = 0;
+  std::int32_t trial = -1;  ///< current trial, 0-based; -1 when not learning
+  std::int32_t trials = 0;  ///< of the running (or last) session
+  std::int32_t iteration = 0;
+  std::int32_t settled_trials = 0;
+  std::int32_t sessions_completed = 0;
+  bool has_tabular = false;
+  bool has_network = false;
+  double position_m = 0.0;
+  double angle_rad = 0.0;
+  double manual_angle_rad = 0.0;
+  rt::LatencyHistogram<kHistogramBuckets> wakeup;   ///< deadline → wake
+  rt::LatencyHistogram<kHistogramBuckets> compute;  ///< wake → work done
+};
+
+/// The loop. Construct and hand over objects on any thread; then run() (or step()) belongs to the
+/// real-time thread alone. Every buffer is sized here: after construction nothing the loop calls
+/// allocates, frees, locks, logs or blocks.
+class ControlLoop {
+ public:
+  ControlLoop(const ExperimentConfig& config, std::unique_ptr<Plant> plant);
+  ControlLoop(const ControlLoop&) = delete;
+  ControlLoop& operator=(const ControlLoop&) = delete;
+  ControlLoop(ControlLoop&&) = delete;
+  ControlLoop& operator=(ControlLoop&&) = delete;
+  ~ControlLoop();
+
+  // --- real-time side ---
+  /// One period's work. @note Real-time safe.
+  void step();
+  /// Runs step() on a fixed grid of `wall_period_s` (clock_nanosleep, absolute deadlines) until
+  /// request_stop(); after an overrun the missed periods are skipped, not made up.
+  void run(double wall_period_s);
+
+  // --- any other thread ---
+  void request_stop() { stop_.store(true, std::memory_order_release); }
+  /// Queues a command; false when the queue is full. Many producers may call it (a mutex orders
+  /// them; the loop never takes it).
+  bool post(const Command& command);
+  rt::SpscRing<TelemetrySample, 8192>& telemetry() { return telemetry_; }
+  rt::SpscRing<TrialSummary, 1024>& trial_summaries() { return trials_; }
+  rt::SpscRing<Retired, 64>& retired() { return retired_; }
+  [[nodiscard]] LoopStatus status() const;
+  /// The Q table as of the last trial end (rows = states), and whether it changed since `version`.
+  bool copy_q(Eigen::MatrixXd& out, Eigen::MatrixXi& visits, std::uint64_t& version) const;
+  /// Replaces Q and visit counts before the loop starts (loaded state). Not while running.
+  void load_q(const Eigen::MatrixXd& q);
+  [[nodiscard]] const LearningSpace& space() const { return space_; }
+  [[nodiscard]] const ExperimentConfig& config() const { return config_; }
+  /// Time the loop last finished a period (CLOCK_MONOTONIC ns); the watchdog's heartbeat.
+  [[nodiscard]] std::int64_t heartbeat_ns() const {
+    return heartbeat_ns_.load(std::memory_order_acquire);
+  }
+
+ private:
+  void apply(const Command& command);
+  void set_mode(Mode mode);
+  double update_learning(const Observation& obs);
+  void begin_trial();
+  void publish_q();
+  void publish_status();
+  void retire(TabularController* tabular, NetworkController* network);
+
+  ExperimentConfig config_;
+  std::unique_ptr<Plant> plant_;
+  LearningSpace space_;
+  QAgent agent_;
+  TrialLearner learner_;
+  StateEstimator estimator_;
+  Rng starts_;
+  PidController pid_;
+  LqrController lqr_;
+  TabularController* tabular_ = nullptr;
+  NetworkController* network_ = nullptr;
+
+  LoopStatus state_;  ///< owned by the loop; copied out through status_
+  rt::Seqlock<LoopStatus> status_;
+  double period_s_;
+  std::uint64_t sequence_ = 0;
+  std::int32_t session_trials_ = 0;
+  double trial_start_m_ = 0.0;
+
+  std::mutex producers_;  ///< orders post() callers; never taken by the loop
+  rt::SpscRing<Command, 256> commands_;
+  rt::SpscRing<TelemetrySample, 8192> telemetry_;
+  rt::SpscRing<TrialSummary, 1024> trials_;
+  rt::SpscRing<Retired, 64> retired_;
+
+  // Q snapshot: a sequence count around a preallocated copy (readers retry on a torn copy).
+  std::vector<std::atomic<double>> q_snapshot_;
+  std::vector<std::atomic<int>> visits_snapshot_;
+  std::atomic<std::uint64_t> q_sequence_{0};
+
+  std::atomic<bool> stop_{false};
+  std::atomic<std::int64_t> heartbeat_ns_{0};
+};
+
+}  // namespace qbeam::daemon

@@ -1,0 +1,59 @@
+#pragma once
+/// @file A bounded single-producer single-consumer ring of plain values.
+
+#include <array>
+#include <atomic>
+#include <cstddef>
+#include <cstdint>
+#include <optional>
+#include <type_traits>
+
+namespace qbeam::rt {
+
+/// Lock-free, wait-free ring for one producer thread and one consumer thread. Capacity is
+/// `Capacity` − 1 items (one slot tells full from empty). A push into a full ring fails and is
+/// counted; nothing ever blocks or allocates.
+/// @note try_push() and try_pop() are real-time safe.
+template <class T, std::size_t Capacity>
+class SpscRing {
+  static_assert(std::is_trivially_copyable_v<T>, "ring items are plain values");
+  static_assert(Capacity >= 2 && (Capacity & (Capacity - 1)) == 0, "capacity: a power of two");
+
+ public:
+  /// Producer side. Returns false, and counts a drop, when the ring is full.
+  [[nodiscard]] bool try_push(const T& item) {
+    const std::size_t head = head_.load(std::memory_order_relaxed);
+    const std::size_t next = (head + 1) & kMask;
+    if (next == tail_.load(std::memory_order_acquire)) {
+      drops_.fetch_add(1, std::memory_order_relaxed);
+      return false;
+    }
+    slots_[head] = item;
+    head_.store(next, std::memory_order_release);
+    return true;
+  }
+
+  /// Consumer side.
+  [[nodiscard]] std::optional<T> try_pop() {
+    const std::size_t tail = tail_.load(std::memory_order_relaxed);
+    if (tail == head_.load(std::memory_order_acquire)) {
+      return std::nullopt;
+    }
+    T item = slots_[tail];
+    tail_.store((tail + 1) & kMask, std::memory_order_release);
+    return item;
+  }
+
+  /// Pushes that failed because the ring was full (read from any thread).
+  [[nodiscard]] std::uint64_t drops() const { return drops_.load(std::memory_order_relaxed); }
+  static constexpr std::size_t capacity() { return Capacity - 1; }
+
+ private:
+  static constexpr std::size_t kMask = Capacity - 1;
+  alignas(64) std::atomic<std::size_t> head_{0};
+  alignas(64) std::atomic<std::size_t> tail_{0};
+  alignas(64) std::atomic<std::uint64_t> drops_{0};
+  std::array<T, Capacity> slots_{};
+};
+
+}  // namespace qbeam::rt
