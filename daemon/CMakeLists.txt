@@ -1,7 +1,9 @@
 # daemon/: the qbeamd executable (CLI, and the I/O the core never does).
-add_library(qbeam_daemon_lib STATIC src/cli.cpp src/control_loop.cpp src/experiment_report.cpp)
+add_library(qbeam_daemon_lib STATIC src/cli.cpp src/control_loop.cpp src/experiment_report.cpp
+                                   src/serve.cpp)
 target_include_directories(qbeam_daemon_lib PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/src)
-target_link_libraries(qbeam_daemon_lib PUBLIC qbeam::core qbeam::api)
+find_package(Threads REQUIRED)
+target_link_libraries(qbeam_daemon_lib PUBLIC qbeam::core qbeam::api PkgConfig::SYSTEMD Threads::Threads)
 qbeam_set_warnings(qbeam_daemon_lib)
 
 add_executable(qbeamd src/main.cpp)

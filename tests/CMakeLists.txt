@@ -48,7 +48,7 @@ qbeam_set_warnings(qbeam_loop_allocation_tests)
 gtest_discover_tests(qbeam_loop_allocation_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS daemon)
 
 # The real qbeamd binary, driven as a user drives it.
-add_executable(qbeam_cli_tests cli/cli_test.cpp)
+add_executable(qbeam_cli_tests cli/cli_test.cpp cli/serve_test.cpp)
 target_link_libraries(qbeam_cli_tests PRIVATE nlohmann_json::nlohmann_json GTest::gtest GTest::gtest_main)
 target_compile_definitions(qbeam_cli_tests PRIVATE
   QBEAMD_PATH="$<TARGET_FILE:qbeamd>" QBEAM_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

@@ -8,11 +8,8 @@ namespace {
 
 using Binding = ParamBinding<ExperimentConfig>;
 
-#define QBEAM_BIND(group, prefix, type, member, key, unit, scale, def, lo, hi, doc)         \
-  Binding{ParamSpec{prefix key, unit, param_kind<type>(), def, lo, hi, scale, doc,          \
-                    param_choices<type>()},                                                 \
-          [](ExperimentConfig& c, double si) { c.group.member = param_from_si<type>(si); }, \
-          [](const ExperimentConfig& c) { return param_to_si(c.group.member); }},
+#define QBEAM_BIND(group, prefix, ...) \
+  QBEAM_PARAM_BIND(ExperimentConfig, group., prefix, __VA_ARGS__)
 
 #define QBEAM_BIND_PLANT(...) QBEAM_BIND(plant, "plant.", __VA_ARGS__)
 #define QBEAM_BIND_SENSOR(...) QBEAM_BIND(sensor, "sensor.", __VA_ARGS__)

@@ -10,6 +10,7 @@
 #include "qbeam/api/json_codec.hpp"
 #include "qbeam/core/experiment.hpp"
 #include "qbeam/core/simulated_rig.hpp"
+#include "serve.hpp"
 
 namespace qbeam::daemon {
 namespace {
@@ -187,14 +188,12 @@ int run_simulate_command(const SimulateOptions& options, std::ostream& out) {
   return 0;
 }
 
-int run_params_command(bool markdown, std::ostream& out) {
-  const auto& table = experiment_params();
-  if (markdown) {
-    out << "| key | unit | default | min | max | meaning |\n|---|---|---|---|---|---|\n";
-  }
+namespace {
+
+template <class Config>
+void print_params(const ParamTable<Config>& table, bool markdown, std::ostream& out) {
   for (const auto& binding : table.bindings()) {
     const auto& spec = binding.spec;
-    std::string range;
     std::string lo = format_param_value(spec, spec.min_value);
     std::string hi = format_param_value(spec, spec.max_value);
     if (spec.kind == ParamKind::kChoice) {
@@ -213,6 +212,16 @@ int run_params_command(bool markdown, std::ostream& out) {
           << "  [" << lo << (hi.empty() ? "" : " .. " + hi) << "]  " << spec.doc << "\n";
     }
   }
+}
+
+}  // namespace
+
+int run_params_command(bool markdown, std::ostream& out) {
+  if (markdown) {
+    out << "| key | unit | default | min | max | meaning |\n|---|---|---|---|---|---|\n";
+  }
+  print_params(experiment_params(), markdown, out);
+  print_params(serve_params(), markdown, out);
   return 0;
 }
 

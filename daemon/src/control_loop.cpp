@@ -1,10 +1,9 @@
 #include "control_loop.hpp"
 
-#include <time.h>
-
 #include <algorithm>
 #include <cerrno>
 #include <cmath>
+#include <ctime>
 
 namespace qbeam::daemon {
 namespace {
@@ -69,8 +68,8 @@ LoopStatus ControlLoop::status() const {
   return status_.try_read().value_or(LoopStatus{});
 }
 
-void ControlLoop::load_q(const Eigen::MatrixXd& q) {
-  agent_.set_q(q);
+void ControlLoop::load_state(const Eigen::MatrixXd& q, const Eigen::MatrixXi& visits) {
+  agent_.load(q, visits);
   publish_q();
 }
 

@@ -129,7 +129,7 @@ class ControlLoop {
   /// The Q table as of the last trial end (rows = states), and whether it changed since `version`.
   bool copy_q(Eigen::MatrixXd& out, Eigen::MatrixXi& visits, std::uint64_t& version) const;
   /// Replaces Q and visit counts before the loop starts (loaded state). Not while running.
-  void load_q(const Eigen::MatrixXd& q);
+  void load_state(const Eigen::MatrixXd& q, const Eigen::MatrixXi& visits);
   [[nodiscard]] const LearningSpace& space() const { return space_; }
   [[nodiscard]] const ExperimentConfig& config() const { return config_; }
   /// Time the loop last finished a period (CLOCK_MONOTONIC ns); the watchdog's heartbeat.

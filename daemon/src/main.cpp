@@ -3,6 +3,7 @@
 #include <iostream>
 
 #include "cli.hpp"
+#include "serve.hpp"
 
 namespace {
 
@@ -44,6 +45,21 @@ int run(int argc, char** argv) {
   sim_cmd->add_option("--seed", simulate.seed, "Seed of the sensor noise");
   sim_cmd->add_option("--set", simulate.assignments, "Override a parameter, key=value")->take_all();
 
+  qbeam::daemon::ServeOptions serve;
+  auto* serve_cmd = app.add_subcommand(
+      "serve", "Run the real-time control loop on the simulated plant until SIGTERM or SIGINT");
+  serve_cmd->add_option("--config", serve.config_file,
+                        R"(JSON object of "preset", "state_dir" and parameter keys)");
+  serve_cmd->add_option("--preset", serve.preset, "Learning setup: paper, fine, light-friction");
+  serve_cmd->add_option("--state-dir", serve.state_dir,
+                        "Where Q and the network persist (default $STATE_DIRECTORY, else ./state)");
+  serve_cmd->add_option("--sim-speed", serve.sim_speed,
+                        "Plant time runs this many times faster than the wall clock");
+  serve_cmd
+      ->add_option("--set", serve.assignments,
+                   "Override a parameter, key=value (serve.* keys too; see 'qbeamd params')")
+      ->take_all();
+
   bool markdown = false;
   auto* params_cmd =
       app.add_subcommand("params", "List every parameter with unit, default, bounds");
@@ -68,6 +84,9 @@ int run(int argc, char** argv) {
     }
     if (sim_cmd->parsed()) {
       return qbeam::daemon::run_simulate_command(simulate, std::cout);
+    }
+    if (serve_cmd->parsed()) {
+      return qbeam::daemon::run_serve_command(serve);
     }
     return qbeam::daemon::run_params_command(markdown, std::cout);
   } catch (const UsageError& e) {

@@ -83,7 +83,17 @@ constexpr std::span<const std::string_view> param_choices() {
 #define QBEAM_PARAM_MEMBER(type, member, key, unit, si_per_unit, def, lo, hi, doc) \
   type member = ::qbeam::param_from_si<type>((def) * (si_per_unit));
 
-/// Binds one declared parameter of the group `group` (a member of Config) to its spec.
+/// One binding of a declared parameter: `access` is the member path to the group inside Config
+/// with its trailing dot (`plant.`), or nothing for a member of Config itself; `prefix` is the
+/// key's group prefix ("plant.").
+#define QBEAM_PARAM_BIND(Config, access, prefix, type, member, key, unit, scale, def, lo, hi, doc) \
+  ::qbeam::ParamBinding<Config>{                                                                   \
+      ::qbeam::ParamSpec{prefix key, unit, ::qbeam::param_kind<type>(), def, lo, hi, scale, doc,   \
+                         ::qbeam::param_choices<type>()},                                          \
+      [](Config& c, double si) { c.access member = ::qbeam::param_from_si<type>(si); },            \
+      [](const Config& c) { return ::qbeam::param_to_si(c.access member); }},
+
+/// Binds one declared parameter to its spec, for a table over Config.
 template <class Config>
 struct ParamBinding {
   ParamSpec spec;

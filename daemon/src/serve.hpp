@@ -1,0 +1,64 @@
+#pragma once
+/// @file `qbeamd serve`: the real-time loop on a plant, with housekeeping, until SIGTERM/SIGINT.
+
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "control_loop.hpp"
+#include "qbeam/core/experiment_config.hpp"
+
+namespace qbeam::daemon {
+
+// clang-format off
+#define QBEAM_SERVE_PARAMS(X) \
+  X(double, sim_speed, "sim_speed", "", 1.0, 1.0, 0.01, 10000.0, \
+    "Plant time runs this many times faster than the wall clock (the simulated plant only).") \
+  X(int, rt_priority, "rt_priority", "", 1.0, 80.0, 1.0, 99.0, \
+    "SCHED_FIFO priority of the control thread.") \
+  X(int, cpu, "cpu", "", 1.0, -1.0, -1.0, 1023.0, \
+    "CPU the control thread is pinned to; -1 = any.") \
+  X(bool, lock_memory, "lock_memory", "", 1.0, 1.0, 0.0, 1.0, \
+    "mlockall(MCL_CURRENT|MCL_FUTURE) so that the loop never page-faults.") \
+  X(Mode, start_mode, "start_mode", "", 1.0, 1.0, 0.0, 7.0, \
+    "Mode at start: learn runs a session of learn.trials trials (Q carried over from the state directory).") \
+  X(Mode, after_learning, "after_learning", "", 1.0, 3.0, 0.0, 7.0, \
+    "Mode once a learning session ends and its policy and network are installed.") \
+  X(double, duration_s, "duration_s", "s", 1.0, 0.0, 0.0, 1e9, \
+    "Stop by itself after this long (wall clock); 0 = run until SIGTERM or SIGINT.") \
+  X(int, history_samples, "history_samples", "", 1.0, 30000.0, 100.0, 10000000.0, \
+    "Telemetry samples kept in memory by the housekeeping thread.")
+// clang-format on
+
+struct ServeParams {
+  QBEAM_SERVE_PARAMS(QBEAM_PARAM_MEMBER)
+};
+
+/// Everything `serve` runs with.
+struct ServeConfig {
+  std::string preset = "paper";
+  std::string state_dir;  ///< empty: $STATE_DIRECTORY, else ./state
+  ExperimentConfig experiment;
+  ServeParams serve;
+};
+
+/// The serve.* keys.
+const ParamTable<ServeParams>& serve_params();
+
+struct ServeOptions {
+  std::string config_file;
+  std::optional<std::string> preset;
+  std::optional<std::string> state_dir;
+  std::optional<double> sim_speed;
+  std::vector<std::string> assignments;  ///< key=value, experiment or serve.* keys
+};
+
+/// The config file (JSON object of "preset", "state_dir" and declared keys), then the command
+/// line over it. Throws UsageError naming the first bad key or value.
+ServeConfig build_serve_config(const ServeOptions& options);
+
+/// Runs the daemon; returns the exit status.
+int run_serve_command(const ServeOptions& options);
+
+}  // namespace qbeam::daemon

@@ -1,0 +1,178 @@
+// `qbeamd serve` as systemd and a person run it: the real binary, real signals, a real
+// NOTIFY_SOCKET, a real state directory.
+#include <gtest/gtest.h>
+#include <signal.h>
+#include <sys/socket.h>
+#include <sys/un.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <sstream>
+#include <string>
+#include <thread>
+#include <vector>
+
+namespace {
+
+namespace fs = std::filesystem;
+
+std::string slurp(const fs::path& path) {
+  std::ifstream in(path);
+  std::stringstream buffer;
+  buffer << in.rdbuf();
+  return buffer.str();
+}
+
+class Serve : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = fs::temp_directory_path() /
+           ("qbeam_serve_" + std::to_string(::getpid()) + "_" +
+            ::testing::UnitTest::GetInstance()->current_test_info()->name());
+    fs::remove_all(dir_);
+    fs::create_directories(dir_);
+  }
+  void TearDown() override { fs::remove_all(dir_); }
+
+  /// Starts qbeamd with `args`; stderr goes to dir_/stderr.
+  pid_t spawn(const std::vector<std::string>& args, const std::vector<std::string>& env = {}) {
+    const pid_t pid = fork();
+    if (pid == 0) {
+      const std::string err = (dir_ / "stderr").string();
+      (void)freopen(err.c_str(), "w", stderr);
+      (void)freopen("/dev/null", "r", stdin);
+      for (const auto& e : env) {
+        putenv(const_cast<char*>(e.c_str()));  // NOLINT: the child's own copy
+      }
+      std::vector<char*> argv{const_cast<char*>(QBEAMD_PATH)};  // NOLINT
+      for (const auto& a : args) {
+        argv.push_back(const_cast<char*>(a.c_str()));  // NOLINT
+      }
+      argv.push_back(nullptr);
+      execv(QBEAMD_PATH, argv.data());
+      _exit(127);
+    }
+    return pid;
+  }
+
+  /// Waits for exit up to `timeout`; returns the exit status, or -1 (and kills it) on timeout.
+  static int wait_exit(pid_t pid, std::chrono::milliseconds timeout) {
+    const auto deadline = std::chrono::steady_clock::now() + timeout;
+    int status = 0;
+    while (std::chrono::steady_clock::now() < deadline) {
+      if (waitpid(pid, &status, WNOHANG) == pid) {
+        return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    }
+    kill(pid, SIGKILL);
+    waitpid(pid, &status, 0);
+    return -1;
+  }
+
+  std::string state() const { return (dir_ / "state").string(); }
+  fs::path dir_;
+};
+
+TEST_F(Serve, LearnsAtSimSpeedAndPersistsQAndTheNetwork) {
+  const pid_t pid = spawn({"serve", "--sim-speed", "400", "--state-dir", state(), "--set",
+                           "learn.trials=3", "serve.duration_s=4"});
+  ASSERT_EQ(wait_exit(pid, std::chrono::seconds(20)), 0) << slurp(dir_ / "stderr");
+  const std::string log = slurp(dir_ / "stderr");
+  EXPECT_NE(log.find("trial 3:"), std::string::npos) << log;
+  EXPECT_NE(log.find("learning session done"), std::string::npos) << log;
+  const auto q = nlohmann::json::parse(slurp(dir_ / "state" / "q.json"));
+  EXPECT_EQ(q.at("format"), "qbeam-q-1");
+  EXPECT_EQ(q.at("values").size(), 5U);
+  const auto net = nlohmann::json::parse(slurp(dir_ / "state" / "network.json"));
+  EXPECT_EQ(net.at("format"), "qbeam-mlp-1");
+}
+
+TEST_F(Serve, SigtermLevelsStopsAndExitsZeroWithinASecond) {
+  const pid_t pid = spawn({"serve", "--sim-speed", "20", "--state-dir", state()});
+  std::this_thread::sleep_for(std::chrono::milliseconds(1500));
+  const auto sent = std::chrono::steady_clock::now();
+  ASSERT_EQ(kill(pid, SIGTERM), 0);
+  EXPECT_EQ(wait_exit(pid, std::chrono::seconds(5)), 0) << slurp(dir_ / "stderr");
+  EXPECT_LT(std::chrono::steady_clock::now() - sent, std::chrono::seconds(1));
+  EXPECT_TRUE(fs::exists(dir_ / "state" / "q.json"));
+  EXPECT_NE(slurp(dir_ / "stderr").find("stopped on"), std::string::npos);
+}
+
+TEST_F(Serve, ACorruptQTableIsReportedAndMovedAsideNeverOverwrittenSilently) {
+  fs::create_directories(dir_ / "state");
+  std::ofstream(dir_ / "state" / "q.json") << "{\"format\": \"qbeam-q-1\", \"states\": 7}";
+  const pid_t pid = spawn({"serve", "--sim-speed", "100", "--state-dir", state(), "--set",
+                           "serve.duration_s=1", "serve.start_mode=idle"});
+  ASSERT_EQ(wait_exit(pid, std::chrono::seconds(10)), 0);
+  const std::string log = slurp(dir_ / "stderr");
+  EXPECT_NE(log.find("does not match the grid"), std::string::npos) << log;
+  bool aside = false;
+  for (const auto& entry : fs::directory_iterator(dir_ / "state")) {
+    if (entry.path().filename().string().rfind("q.json.corrupt-", 0) == 0) {
+      aside = slurp(entry.path()).find("\"states\": 7") != std::string::npos;
+    }
+  }
+  EXPECT_TRUE(aside);
+}
+
+TEST_F(Serve, BadConfigIsOneLineNamingTheKeyAndExitTwo) {
+  std::ofstream(dir_ / "bad.json") << R"({"preset": "paper", "serve.rt_priority": 120})";
+  pid_t pid = spawn({"serve", "--config", (dir_ / "bad.json").string(), "--state-dir", state()});
+  EXPECT_EQ(wait_exit(pid, std::chrono::seconds(5)), 2);
+  EXPECT_EQ(slurp(dir_ / "stderr"),
+            "qbeamd: error: config: serve.rt_priority: 120 is outside [1, 99]\n");
+  std::ofstream(dir_ / "unknown.json") << R"({"learn.nope": 1})";
+  pid = spawn({"serve", "--config", (dir_ / "unknown.json").string()});
+  EXPECT_EQ(wait_exit(pid, std::chrono::seconds(5)), 2);
+  EXPECT_EQ(slurp(dir_ / "stderr"), "qbeamd: error: config: unknown key 'learn.nope'\n");
+  pid = spawn({"serve", "--set", "serve.sim_speed=0"});
+  EXPECT_EQ(wait_exit(pid, std::chrono::seconds(5)), 2);
+  EXPECT_NE(slurp(dir_ / "stderr").find("serve.sim_speed"), std::string::npos);
+}
+
+TEST_F(Serve, TellsSystemdReadyStatusAndStopping) {
+  const std::string socket_path = (dir_ / "notify").string();
+  const int fd = socket(AF_UNIX, SOCK_DGRAM | SOCK_CLOEXEC, 0);
+  ASSERT_GE(fd, 0);
+  sockaddr_un addr{};
+  addr.sun_family = AF_UNIX;
+  std::snprintf(addr.sun_path, sizeof addr.sun_path, "%s", socket_path.c_str());
+  ASSERT_EQ(bind(fd, reinterpret_cast<sockaddr*>(&addr), sizeof addr), 0);  // NOLINT
+  timeval timeout{0, 100000};
+  setsockopt(fd, SOL_SOCKET, SO_RCVTIMEO, &timeout, sizeof timeout);
+  const pid_t pid = spawn({"serve", "--sim-speed", "50", "--state-dir", state()},
+                          {"NOTIFY_SOCKET=" + socket_path});
+  std::string messages;
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(3);
+  bool stopped = false;
+  while (std::chrono::steady_clock::now() < deadline || !stopped) {
+    char buffer[512];  // NOLINT(cppcoreguidelines-avoid-c-arrays)
+    const ssize_t n = recv(fd, buffer, sizeof buffer, 0);
+    if (n > 0) {
+      messages.append(buffer, static_cast<std::size_t>(n)).append("\n");
+    }
+    if (!stopped && std::chrono::steady_clock::now() >= deadline) {
+      kill(pid, SIGTERM);
+      stopped = true;
+      for (int i = 0; i < 20; ++i) {  // collect STOPPING=1
+        const ssize_t m = recv(fd, buffer, sizeof buffer, 0);
+        if (m > 0) {
+          messages.append(buffer, static_cast<std::size_t>(m)).append("\n");
+        }
+      }
+    }
+  }
+  EXPECT_EQ(wait_exit(pid, std::chrono::seconds(5)), 0);
+  close(fd);
+  EXPECT_NE(messages.find("READY=1"), std::string::npos) << messages;
+  EXPECT_NE(messages.find("STATUS=mode learn"), std::string::npos) << messages;
+  EXPECT_NE(messages.find("STOPPING=1"), std::string::npos) << messages;
+  EXPECT_LT(messages.find("READY=1"), messages.find("STOPPING=1"));
+}
+
+}  // namespace
