@@ -77,13 +77,12 @@ void ControlLoop::publish_q() {
   const auto& q = agent_.q();
   const auto& visits = agent_.visits();
   const std::uint64_t seq = q_sequence_.load(std::memory_order_relaxed);
-  q_sequence_.store(seq + 1, std::memory_order_relaxed);
-  std::atomic_thread_fence(std::memory_order_release);
+  q_sequence_.store(seq + 1, std::memory_order_relaxed);  // odd: copy in progress
   std::size_t k = 0;
   for (Eigen::Index s = 0; s < q.rows(); ++s) {
     for (Eigen::Index a = 0; a < q.cols(); ++a, ++k) {
-      q_snapshot_[k].store(q(s, a), std::memory_order_relaxed);
-      visits_snapshot_[k].store(visits(s, a), std::memory_order_relaxed);
+      q_snapshot_[k].store(q(s, a), std::memory_order_release);
+      visits_snapshot_[k].store(visits(s, a), std::memory_order_release);
     }
   }
   q_sequence_.store(seq + 2, std::memory_order_release);
@@ -103,11 +102,10 @@ bool ControlLoop::copy_q(Eigen::MatrixXd& out, Eigen::MatrixXi& visits,
     std::size_t k = 0;
     for (Eigen::Index s = 0; s < rows; ++s) {
       for (Eigen::Index a = 0; a < cols; ++a, ++k) {
-        out(s, a) = q_snapshot_[k].load(std::memory_order_relaxed);
-        visits(s, a) = visits_snapshot_[k].load(std::memory_order_relaxed);
+        out(s, a) = q_snapshot_[k].load(std::memory_order_acquire);
+        visits(s, a) = visits_snapshot_[k].load(std::memory_order_acquire);
       }
     }
-    std::atomic_thread_fence(std::memory_order_acquire);
     if (q_sequence_.load(std::memory_order_relaxed) == before) {
       const bool changed = before / 2 != version;
       version = before / 2;
@@ -171,6 +169,8 @@ void ControlLoop::begin_trial() {
 double ControlLoop::update_learning(const Observation& obs) {
   const double angle = learner_.step(obs);
   state_.iteration = learner_.iterations();
+  sample_trial_ = state_.trial;  // the sample of a trial's last period belongs to that trial
+  sample_iteration_ = state_.iteration;
   if (learner_.ended() == TrialEnd::kRunning) {
     return angle;
   }
@@ -241,6 +241,9 @@ void ControlLoop::step() {
   // read → update → write → telemetry → commands
   const Observation obs = estimator_.update(plant_->read());
   double angle = 0.0;
+  const Mode mode = state_.mode;
+  sample_trial_ = -1;
+  sample_iteration_ = 0;
   switch (state_.mode) {
     case Mode::kIdle:
     case Mode::kSafe:
@@ -269,8 +272,8 @@ void ControlLoop::step() {
   state_.position_m = obs.position_m;
   state_.angle_rad = angle;
   (void)telemetry_.try_push(TelemetrySample{sequence_++, obs.time_s, obs.position_m,
-                                            obs.velocity_m_s, angle, state_.mode, state_.trial,
-                                            state_.iteration});
+                                            obs.velocity_m_s, angle, mode, sample_trial_,
+                                            sample_iteration_});
   while (auto command = commands_.try_pop()) {
     apply(*command);
   }

@@ -163,6 +163,8 @@ class ControlLoop {
   double period_s_;
   std::uint64_t sequence_ = 0;
   std::int32_t session_trials_ = 0;
+  std::int32_t sample_trial_ = -1;  ///< trial and iteration the period's telemetry belongs to
+  std::int32_t sample_iteration_ = 0;
   double trial_start_m_ = 0.0;
 
   std::mutex producers_;  ///< orders post() callers; never taken by the loop

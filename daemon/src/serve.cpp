@@ -15,6 +15,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iostream>
+#include <map>
 #include <nlohmann/json.hpp>
 #include <sstream>
 #include <thread>
@@ -308,12 +309,21 @@ class Housekeeper {
       if (std::ssize(history_) > config_.serve.history_samples) {
         history_.pop_front();
       }
+      if (sample->mode == Mode::kLearn && sample->trial >= 0) {
+        std::string& csv = trial_rows_[sample->trial];
+        if (csv.empty()) {
+          csv = "iteration,t_s,position_cm,velocity_cm_s,angle_deg\n";
+        }
+        std::ostringstream row;
+        row << sample->iteration << ',' << number(sample->time_s, 4) << ','
+            << number(sample->position_m * kCmPerM, 3) << ','
+            << number(sample->velocity_m_s * kCmPerM, 3) << ','
+            << number(sample->angle_rad * 180.0 / kPi, 3) << '\n';
+        csv += row.str();
+      }
     }
     while (auto trial = loop_.trial_summaries().try_pop()) {
-      log(kInfo, "trial " + std::to_string(trial->trial + 1) + ": " +
-                     std::to_string(trial->iterations) + " iterations, " +
-                     std::string(kTrialEndNames[static_cast<std::size_t>(trial->ended)]) +
-                     " (start " + number(trial->start_m * kCmPerM, 1) + " cm)");
+      write_trial_log(*trial);
     }
     while (auto retired = loop_.retired().try_pop()) {
       delete retired->tabular;  // NOLINT(cppcoreguidelines-owning-memory)
@@ -330,6 +340,44 @@ class Housekeeper {
   [[nodiscard]] const Mlp* network() const { return have_network_ ? &fitted_ : nullptr; }
 
  private:
+  /// trials/<session>-<trial>.csv with the trial's samples, and trials/index.csv, both atomic.
+  void write_trial_log(const TrialSummary& trial) {
+    const std::string ended(kTrialEndNames[static_cast<std::size_t>(trial.ended)]);
+    log(kInfo, "trial " + std::to_string(trial.trial + 1) + ": " +
+                   std::to_string(trial.iterations) + " iterations, " + ended + " (start " +
+                   number(trial.start_m * kCmPerM, 1) + " cm)");
+    if (trial.trial == 0) {
+      ++session_;
+    }
+    char name[64];  // NOLINT(cppcoreguidelines-avoid-c-arrays)
+    std::snprintf(name, sizeof name, "s%04d-t%04d.csv", session_, trial.trial + 1);
+    try {
+      const fs::path dir = state_dir_ / "trials";
+      fs::create_directories(dir);
+      write_file_atomically(dir / name, trial_rows_[trial.trial]);
+      if (index_.empty()) {
+        index_ = fs::exists(dir / "index.csv")
+                     ? slurp_file(dir / "index.csv")
+                     : "file,session,trial,iterations,ended,return,start_cm\n";
+      }
+      index_ += std::string(name) + ',' + std::to_string(session_) + ',' +
+                std::to_string(trial.trial + 1) + ',' + std::to_string(trial.iterations) + ',' +
+                ended + ',' + number(trial.trial_return, 1) + ',' +
+                number(trial.start_m * kCmPerM, 2) + '\n';
+      write_file_atomically(dir / "index.csv", index_);
+    } catch (const std::exception& e) {
+      log(kErr, std::string("cannot write the trial log: ") + e.what());
+    }
+    trial_rows_.erase(trial.trial);
+  }
+
+  static std::string slurp_file(const fs::path& path) {
+    std::ifstream in(path);
+    std::stringstream buffer;
+    buffer << in.rdbuf();
+    return buffer.str();
+  }
+
   void finish_session(const LoopStatus& status) {
     Eigen::MatrixXd q;
     Eigen::MatrixXi visits;
@@ -378,6 +426,9 @@ class Housekeeper {
   std::int64_t last_ping_ = 0;
   int sessions_seen_ = 0;
   Mode last_mode_ = Mode::kIdle;
+  std::map<std::int32_t, std::string> trial_rows_;  ///< samples of trials not yet ended
+  int session_ = 0;
+  std::string index_;
 };
 
 }  // namespace

@@ -3,3 +3,7 @@ find_package(benchmark REQUIRED)
 add_executable(qbeam_core_bench core_bench.cpp)
 target_link_libraries(qbeam_core_bench PRIVATE qbeam::core benchmark::benchmark)
 qbeam_set_warnings(qbeam_core_bench)
+
+add_executable(loop_latency loop_latency.cpp)
+target_link_libraries(loop_latency PRIVATE qbeam_daemon_lib)
+qbeam_set_warnings(loop_latency)

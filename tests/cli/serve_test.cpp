@@ -7,6 +7,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <filesystem>
 #include <fstream>
@@ -90,6 +91,28 @@ TEST_F(Serve, LearnsAtSimSpeedAndPersistsQAndTheNetwork) {
   EXPECT_EQ(q.at("values").size(), 5U);
   const auto net = nlohmann::json::parse(slurp(dir_ / "state" / "network.json"));
   EXPECT_EQ(net.at("format"), "qbeam-mlp-1");
+  // One CSV per trial plus an index whose iteration counts match the files.
+  std::istringstream index(slurp(dir_ / "state" / "trials" / "index.csv"));
+  std::string line;
+  std::getline(index, line);
+  EXPECT_EQ(line, "file,session,trial,iterations,ended,return,start_cm");
+  int rows = 0;
+  while (std::getline(index, line)) {
+    const std::string file = line.substr(0, line.find(','));
+    std::stringstream fields(line);
+    std::string field;
+    std::vector<std::string> cells;
+    while (std::getline(fields, field, ',')) {
+      cells.push_back(field);
+    }
+    ASSERT_EQ(cells.size(), 7U) << line;
+    const std::string csv = slurp(dir_ / "state" / "trials" / file);
+    const auto csv_lines = std::count(csv.begin(), csv.end(), '\n');
+    // A header, the first observation, then one row per iteration.
+    EXPECT_EQ(csv_lines, std::stol(cells[3]) + 2) << file;
+    ++rows;
+  }
+  EXPECT_EQ(rows, 3);
 }
 
 TEST_F(Serve, SigtermLevelsStopsAndExitsZeroWithinASecond) {

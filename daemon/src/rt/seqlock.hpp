@@ -11,8 +11,9 @@
 namespace qbeam::rt {
 
 /// Sequence lock over a plain value. The one writer (the real-time loop) never waits; readers
-/// retry while a write is in progress. The value is stored as relaxed atomic words so that a
-/// torn read is detected by the sequence number rather than being a data race.
+/// retry while a write is in progress. The value is stored as atomic words (release stores,
+/// acquire loads: plain moves on x86) so that a torn read is detected by the sequence number
+/// rather than being a data race.
 /// @note write() is real-time safe.
 template <class T>
 class Seqlock {
@@ -29,9 +30,10 @@ class Seqlock {
     std::memcpy(words.data(), &value, sizeof(T));
     const std::uint64_t seq = sequence_.load(std::memory_order_relaxed);
     sequence_.store(seq + 1, std::memory_order_relaxed);  // odd: write in progress
-    std::atomic_thread_fence(std::memory_order_release);
+    // Release on each word keeps the odd sequence ahead of it (no standalone fences, which
+    // ThreadSanitizer does not model).
     for (std::size_t i = 0; i < kWords; ++i) {
-      data_[i].store(words[i], std::memory_order_relaxed);
+      data_[i].store(words[i], std::memory_order_release);
     }
     sequence_.store(seq + 2, std::memory_order_release);
   }
@@ -44,10 +46,10 @@ class Seqlock {
       if ((before & 1U) != 0U) {
         continue;
       }
+      // Acquire on each word keeps the re-check of the sequence behind it.
       for (std::size_t i = 0; i < kWords; ++i) {
-        words[i] = data_[i].load(std::memory_order_relaxed);
+        words[i] = data_[i].load(std::memory_order_acquire);
       }
-      std::atomic_thread_fence(std::memory_order_acquire);
       if (sequence_.load(std::memory_order_relaxed) == before) {
         T value;
         std::memcpy(static_cast<void*>(&value), words.data(), sizeof(T));
