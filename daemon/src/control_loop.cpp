@@ -10,6 +10,13 @@ namespace {
 
 constexpr int kStatusEveryPeriods = 16;
 
+/// The loop learns model-free (value iteration does not fit in a period), so its agent keeps no
+/// transition counts: for the fine preset that is 20 MB less locked memory.
+LearningParams model_free(LearningParams params) {
+  params.model = ModelUse::kOff;
+  return params;
+}
+
 std::int64_t monotonic_ns() {
   timespec ts{};
   clock_gettime(CLOCK_MONOTONIC, &ts);
@@ -29,7 +36,7 @@ ControlLoop::ControlLoop(const ExperimentConfig& config, std::unique_ptr<Plant> 
     : config_(config),
       plant_(std::move(plant)),
       space_(config.learn, config.plant.beam_length_m),
-      agent_(space_.states(), space_.actions(), config.learn,
+      agent_(space_.states(), space_.actions(), model_free(config.learn),
              derive_seed(static_cast<std::uint64_t>(config.run.seed), 2)),
       learner_(space_, agent_, config.learn),
       estimator_(config.estimator),

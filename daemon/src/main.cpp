@@ -55,6 +55,9 @@ int run(int argc, char** argv) {
                         "Where Q and the network persist (default $STATE_DIRECTORY, else ./state)");
   serve_cmd->add_option("--sim-speed", serve.sim_speed,
                         "Plant time runs this many times faster than the wall clock");
+  serve_cmd->footer(
+      "Every key (experiment and serve.*) with unit, default and bounds: qbeamd params.\n"
+      "Configuration order: defaults, preset, --config file, --set, --sim-speed/--state-dir.");
   serve_cmd
       ->add_option("--set", serve.assignments,
                    "Override a parameter, key=value (serve.* keys too; see 'qbeamd params')")

@@ -115,9 +115,25 @@ TEST_F(Serve, LearnsAtSimSpeedAndPersistsQAndTheNetwork) {
   EXPECT_EQ(rows, 3);
 }
 
+/// Resident memory of a process in KiB, from /proc.
+long resident_kib(pid_t pid) {
+  std::ifstream in("/proc/" + std::to_string(pid) + "/status");
+  std::string line;
+  while (std::getline(in, line)) {
+    if (line.rfind("VmRSS:", 0) == 0) {
+      return std::stol(line.substr(6));
+    }
+  }
+  return -1;
+}
+
 TEST_F(Serve, SigtermLevelsStopsAndExitsZeroWithinASecond) {
-  const pid_t pid = spawn({"serve", "--sim-speed", "20", "--state-dir", state()});
+  const pid_t pid =
+      spawn({"serve", "--preset", "fine", "--sim-speed", "20", "--state-dir", state()});
   std::this_thread::sleep_for(std::chrono::milliseconds(1500));
+  const long rss = resident_kib(pid);
+  EXPECT_GT(rss, 0);
+  EXPECT_LT(rss, 64 * 1024) << "resident memory target: under 64 MiB";
   const auto sent = std::chrono::steady_clock::now();
   ASSERT_EQ(kill(pid, SIGTERM), 0);
   EXPECT_EQ(wait_exit(pid, std::chrono::seconds(5)), 0) << slurp(dir_ / "stderr");
