@@ -23,6 +23,7 @@ gtest_discover_tests(qbeam_unit_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS uni
 # Counts every heap allocation: a binary of its own because it replaces operator new.
 add_executable(qbeam_allocation_tests unit/allocation_test.cpp)
 target_link_libraries(qbeam_allocation_tests PRIVATE qbeam::core GTest::gtest GTest::gtest_main)
+target_include_directories(qbeam_allocation_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 qbeam_set_warnings(qbeam_allocation_tests)
 gtest_discover_tests(qbeam_allocation_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS unit)
 
@@ -44,6 +45,7 @@ gtest_discover_tests(qbeam_daemon_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS d
 add_executable(qbeam_loop_allocation_tests daemon/loop_allocation_test.cpp)
 target_link_libraries(qbeam_loop_allocation_tests PRIVATE qbeam_daemon_lib GTest::gtest
                                                           GTest::gtest_main)
+target_include_directories(qbeam_loop_allocation_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 qbeam_set_warnings(qbeam_loop_allocation_tests)
 gtest_discover_tests(qbeam_loop_allocation_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS daemon)
 
@@ -53,6 +55,7 @@ target_link_libraries(qbeam_cli_tests PRIVATE nlohmann_json::nlohmann_json GTest
 target_compile_definitions(qbeam_cli_tests PRIVATE
   QBEAMD_PATH="$<TARGET_FILE:qbeamd>" QBEAM_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_dependencies(qbeam_cli_tests qbeamd)
+target_include_directories(qbeam_cli_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 qbeam_set_warnings(qbeam_cli_tests)
 gtest_discover_tests(qbeam_cli_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS cli)
 

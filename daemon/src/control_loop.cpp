@@ -5,6 +5,8 @@
 #include <cmath>
 #include <ctime>
 
+#include "qbeam/core/experiment.hpp"
+
 namespace qbeam::daemon {
 namespace {
 
@@ -287,6 +289,35 @@ void ControlLoop::step() {
   if (++state_.periods % kStatusEveryPeriods == 0) {
     publish_status();
   }
+}
+
+FitReport install_learned(ControlLoop& loop, const Eigen::MatrixXd& q,
+                          const Eigen::MatrixXi& visits, Mlp& fitted) {
+  const TabularPolicy policy = extract_policy(loop.space(), q, visits);
+  FitReport report;
+  fitted = fit_policy_network(loop.config(), loop.space(), policy, visits, report);
+  Command tabular;
+  tabular.kind = Command::Kind::kInstallTabular;
+  tabular.tabular = new TabularController(loop.space(), policy);  // NOLINT: owned by the loop
+  Command network;
+  network.kind = Command::Kind::kInstallNetwork;
+  network.network =
+      new NetworkController(fitted, loop.config().learn.action_limit_rad);  // NOLINT: the loop's
+  if (!loop.post(tabular)) {
+    delete tabular.tabular;  // NOLINT(cppcoreguidelines-owning-memory)
+  }
+  if (!loop.post(network)) {
+    delete network.network;  // NOLINT(cppcoreguidelines-owning-memory)
+  }
+  return report;
+}
+
+FitReport install_learned(ControlLoop& loop, Mlp& fitted) {
+  Eigen::MatrixXd q;
+  Eigen::MatrixXi visits;
+  std::uint64_t version = 0;
+  loop.copy_q(q, visits, version);
+  return install_learned(loop, q, visits, fitted);
 }
 
 void ControlLoop::run(double wall_period_s) {

@@ -182,4 +182,12 @@ class ControlLoop {
   std::atomic<std::int64_t> heartbeat_ns_{0};
 };
 
+/// Off the loop: extracts the greedy policy (eq. 9) from Q, fits the network to it (Table 2,
+/// step 6), and hands both to the loop by pointer. `fitted` receives the network; returns the
+/// fit. Objects the loop's queue refuses are freed here.
+FitReport install_learned(ControlLoop& loop, const Eigen::MatrixXd& q,
+                          const Eigen::MatrixXi& visits, Mlp& fitted);
+/// The same from the loop's latest Q snapshot.
+FitReport install_learned(ControlLoop& loop, Mlp& fitted);
+
 }  // namespace qbeam::daemon

@@ -232,25 +232,9 @@ RtThread start_rt_thread(std::pair<ControlLoop*, double>& job, const ServeParams
   return out;
 }
 
-/// Off the loop: policy (eq. 9), network fit (Table 2, step 6), handed in by pointer.
-void install_learned(ControlLoop& loop, const Eigen::MatrixXd& q, const Eigen::MatrixXi& visits,
+void install_and_log(ControlLoop& loop, const Eigen::MatrixXd& q, const Eigen::MatrixXi& visits,
                      Mlp& fitted) {
-  const TabularPolicy policy = extract_policy(loop.space(), q, visits);
-  FitReport report;
-  fitted = fit_policy_network(loop.config(), loop.space(), policy, visits, report);
-  Command tabular;
-  tabular.kind = Command::Kind::kInstallTabular;
-  tabular.tabular = new TabularController(loop.space(), policy);  // NOLINT: owned by the loop
-  Command network;
-  network.kind = Command::Kind::kInstallNetwork;
-  network.network =
-      new NetworkController(fitted, loop.config().learn.action_limit_rad);  // NOLINT: the loop's
-  if (!loop.post(tabular)) {
-    delete tabular.tabular;  // NOLINT(cppcoreguidelines-owning-memory)
-  }
-  if (!loop.post(network)) {
-    delete network.network;  // NOLINT(cppcoreguidelines-owning-memory)
-  }
+  const FitReport report = install_learned(loop, q, visits, fitted);
   log(kInfo,
       "policy installed; network fitted (RMSE " + number(report.rmse * 180.0 / kPi, 3) + " deg)");
 }
@@ -298,7 +282,7 @@ class Housekeeper {
       return;
     }
     loop_.load_state(q, visits);
-    install_learned(loop_, q, visits, fitted_);
+    install_and_log(loop_, q, visits, fitted_);
     have_network_ = true;
     log(kInfo, "loaded Q from " + q_file.string());
   }
@@ -385,7 +369,7 @@ class Housekeeper {
     loop_.copy_q(q, visits, version);
     log(kInfo, "learning session done: " + std::to_string(status.settled_trials) + " of " +
                    std::to_string(status.trials) + " trials settled");
-    install_learned(loop_, q, visits, fitted_);
+    install_and_log(loop_, q, visits, fitted_);
     have_network_ = true;
     persist(state_dir_, q, visits, &fitted_);
     Command after;

@@ -10,6 +10,9 @@
 #include <sstream>
 #include <string>
 
+#include "support/temp_dir.hpp"
+
+namespace qbeam {
 namespace {
 
 namespace fs = std::filesystem;
@@ -20,24 +23,10 @@ struct Outcome {
   std::string err;
 };
 
-std::string slurp(const fs::path& path) {
-  std::ifstream in(path);
-  std::stringstream buffer;
-  buffer << in.rdbuf();
-  return buffer.str();
-}
+using test::slurp;
 
-class Cli : public ::testing::Test {
+class Cli : public test::TempDirTest {
  protected:
-  void SetUp() override {
-    dir_ = fs::temp_directory_path() /
-           ("qbeam_cli_" + std::to_string(::getpid()) + "_" +
-            ::testing::UnitTest::GetInstance()->current_test_info()->name());
-    fs::remove_all(dir_);
-    fs::create_directories(dir_);
-  }
-  void TearDown() override { fs::remove_all(dir_); }
-
   Outcome qbeamd(const std::string& args) {
     const fs::path out = dir_ / "stdout";
     const fs::path err = dir_ / "stderr";
@@ -50,8 +39,6 @@ class Cli : public ::testing::Test {
     run.err = slurp(err);
     return run;
   }
-
-  fs::path dir_;
 };
 
 int lines(const std::string& text) {
@@ -205,3 +192,4 @@ TEST_F(Cli, HelpAndVersionExitZero) {
 }
 
 }  // namespace
+}  // namespace qbeam

@@ -17,28 +17,17 @@
 #include <thread>
 #include <vector>
 
+#include "support/temp_dir.hpp"
+
+namespace qbeam {
 namespace {
 
 namespace fs = std::filesystem;
 
-std::string slurp(const fs::path& path) {
-  std::ifstream in(path);
-  std::stringstream buffer;
-  buffer << in.rdbuf();
-  return buffer.str();
-}
+using test::slurp;
 
-class Serve : public ::testing::Test {
+class Serve : public test::TempDirTest {
  protected:
-  void SetUp() override {
-    dir_ = fs::temp_directory_path() /
-           ("qbeam_serve_" + std::to_string(::getpid()) + "_" +
-            ::testing::UnitTest::GetInstance()->current_test_info()->name());
-    fs::remove_all(dir_);
-    fs::create_directories(dir_);
-  }
-  void TearDown() override { fs::remove_all(dir_); }
-
   /// Starts qbeamd with `args`; stderr goes to dir_/stderr.
   pid_t spawn(const std::vector<std::string>& args, const std::vector<std::string>& env = {}) {
     const pid_t pid = fork();
@@ -76,7 +65,6 @@ class Serve : public ::testing::Test {
   }
 
   std::string state() const { return (dir_ / "state").string(); }
-  fs::path dir_;
 };
 
 TEST_F(Serve, LearnsAtSimSpeedAndPersistsQAndTheNetwork) {
@@ -215,3 +203,4 @@ TEST_F(Serve, TellsSystemdReadyStatusAndStopping) {
 }
 
 }  // namespace
+}  // namespace qbeam

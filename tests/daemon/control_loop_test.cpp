@@ -49,22 +49,8 @@ void learn(ControlLoop& loop, int trials) {
 
 /// Off the loop: extract the policy, fit the network, hand both in by pointer.
 void install_controllers(ControlLoop& loop) {
-  Eigen::MatrixXd q;
-  Eigen::MatrixXi visits;
-  std::uint64_t version = 0;
-  loop.copy_q(q, visits, version);
-  const TabularPolicy policy = extract_policy(loop.space(), q, visits);
-  FitReport report;
-  Mlp net = fit_policy_network(loop.config(), loop.space(), policy, visits, report);
-  Command tabular;
-  tabular.kind = Command::Kind::kInstallTabular;
-  tabular.tabular = new TabularController(loop.space(), policy);  // NOLINT: ownership handed over
-  Command network;
-  network.kind = Command::Kind::kInstallNetwork;
-  network.network =
-      new NetworkController(std::move(net), loop.config().learn.action_limit_rad);  // NOLINT
-  ASSERT_TRUE(loop.post(tabular));
-  ASSERT_TRUE(loop.post(network));
+  Mlp fitted;
+  install_learned(loop, fitted);
   loop.step();
 }
 

@@ -2,10 +2,6 @@
 // operator new in this binary is counted while a test's steady-state loop runs.
 #include <gtest/gtest.h>
 
-#include <atomic>
-#include <cstdlib>
-#include <new>
-
 #include "qbeam/core/experiment.hpp"
 #include "qbeam/core/lqr_controller.hpp"
 #include "qbeam/core/network_controller.hpp"
@@ -13,41 +9,12 @@
 #include "qbeam/core/policy.hpp"
 #include "qbeam/core/simulated_rig.hpp"
 #include "qbeam/core/trial_learner.hpp"
-
-// The replacements below pair malloc with free on purpose; GCC sees operator new/delete and warns.
-#pragma GCC diagnostic ignored "-Wmismatched-new-delete"
-
-namespace {
-std::atomic<long> g_allocations{0};
-std::atomic<bool> g_counting{false};
-}  // namespace
-
-void* operator new(std::size_t size) {
-  if (g_counting.load(std::memory_order_relaxed)) {
-    g_allocations.fetch_add(1, std::memory_order_relaxed);
-  }
-  if (void* p = std::malloc(size == 0 ? 1 : size)) {
-    return p;
-  }
-  throw std::bad_alloc();
-}
-void operator delete(void* p) noexcept { std::free(p); }
-void operator delete(void* p, std::size_t /*size*/) noexcept { std::free(p); }
+#include "support/count_allocations.hpp"
 
 namespace qbeam {
 namespace {
 
-class CountAllocations {
- public:
-  CountAllocations() {
-    g_allocations = 0;
-    g_counting = true;
-  }
-  CountAllocations(const CountAllocations&) = delete;
-  CountAllocations& operator=(const CountAllocations&) = delete;
-  ~CountAllocations() { g_counting = false; }
-  static long count() { return g_allocations.load(); }
-};
+using test::CountAllocations;
 
 constexpr int kPeriods = 5000;
 
@@ -61,7 +28,7 @@ long allocations_of(Controller& controller, const ExperimentConfig& config) {
     const Observation obs = estimator.update(rig.measure());
     rig.advance(0.01, controller.update(obs, 0.01));
   }
-  return CountAllocations::count();
+  return CountAllocations::allocations();
 }
 
 TEST(Allocation, TheCounterSeesAnAllocation) {
@@ -69,7 +36,7 @@ TEST(Allocation, TheCounterSeesAnAllocation) {
   static int* volatile sink = nullptr;  // volatile: the new cannot be elided
   sink = new int(3);                    // NOLINT(cppcoreguidelines-owning-memory)
   delete sink;                          // NOLINT(cppcoreguidelines-owning-memory)
-  EXPECT_EQ(CountAllocations::count(), 1);
+  EXPECT_EQ(CountAllocations::allocations(), 1);
 }
 
 TEST(Allocation, ControllersAndThePlantAllocateNothingPerPeriod) {
@@ -117,7 +84,7 @@ TEST(Allocation, LearningAllocatesNothingPerPeriodUnderEverySelectionRule) {
         rig.advance(config.learn.period_s, learner.step(estimator.update(rig.measure())));
       }
     }
-    EXPECT_EQ(CountAllocations::count(), 0) << "selection " << static_cast<int>(selection);
+    EXPECT_EQ(CountAllocations::allocations(), 0) << "selection " << static_cast<int>(selection);
     EXPECT_GT(agent.updates(), 1000);
   }
 }
