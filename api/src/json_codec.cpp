@@ -84,6 +84,107 @@ json network_to_json(const Mlp& net) {
               {"b2", net.b2()}};
 }
 
+namespace {
+
+/// Thrown inside network_from_json with the sentence for `error`.
+struct Invalid {
+  std::string message;
+};
+
+const json& member(const json& j, const char* name) {
+  if (!j.contains(name)) {
+    throw Invalid{std::string(name) + ": missing"};
+  }
+  return j.at(name);
+}
+
+double finite(const json& v, const std::string& where) {
+  if (!v.is_number() || !std::isfinite(v.get<double>())) {
+    throw Invalid{where + ": not a finite number"};
+  }
+  return v.get<double>();
+}
+
+const json& array_of(const json& v, std::size_t size, const std::string& where) {
+  if (!v.is_array() || v.size() != size) {
+    throw Invalid{where + ": expected an array of " + std::to_string(size)};
+  }
+  return v;
+}
+
+std::pair<double, double> range(const json& v, const std::string& where) {
+  array_of(v, 2, where);
+  const double lo = finite(v[0], where + "[0]");
+  const double hi = finite(v[1], where + "[1]");
+  if (!(hi > lo)) {
+    throw Invalid{where + ": the upper end must exceed the lower"};
+  }
+  return {lo, hi};
+}
+
+}  // namespace
+
+std::optional<Mlp> network_from_json(const json& j, int expected_inputs, std::string& error) {
+  constexpr int kMaxHidden = 256;
+  try {
+    if (!j.is_object()) {
+      throw Invalid{"the network must be a JSON object"};
+    }
+    if (member(j, "format") != "qbeam-mlp-1") {
+      throw Invalid{"format: expected \"qbeam-mlp-1\""};
+    }
+    if (member(j, "activation") != "tanh") {
+      throw Invalid{"activation: only \"tanh\" is supported"};
+    }
+    if (member(j, "output") != "angle_rad") {
+      throw Invalid{"output: expected \"angle_rad\""};
+    }
+    const json expected_names =
+        expected_inputs > 1 ? json{"position_m", "velocity_m_s"} : json{"position_m"};
+    if (member(j, "inputs") != expected_names) {
+      throw Invalid{"inputs: expected " + expected_names.dump() + " for this grid"};
+    }
+    const json& hidden_json = member(j, "hidden_units");
+    if (!hidden_json.is_number_integer() || hidden_json.get<std::int64_t>() < 1 ||
+        hidden_json.get<std::int64_t>() > kMaxHidden) {
+      throw Invalid{"hidden_units: expected a whole number from 1 to 256"};
+    }
+    const int hidden = hidden_json.get<int>();
+    const auto n_in = static_cast<std::size_t>(expected_inputs);
+    const auto n_h = static_cast<std::size_t>(hidden);
+    Mlp net(expected_inputs, hidden);
+    const json& ranges = array_of(member(j, "input_ranges"), n_in, "input_ranges");
+    for (std::size_t i = 0; i < n_in; ++i) {
+      const auto [lo, hi] = range(ranges[i], "input_ranges[" + std::to_string(i) + "]");
+      net.set_input_range(static_cast<int>(i), lo, hi);
+    }
+    const auto [out_lo, out_hi] = range(member(j, "output_range"), "output_range");
+    net.set_output_range(out_lo, out_hi);
+    Eigen::VectorXd p(net.parameter_count());
+    Eigen::Index k = 0;
+    const json& w1 = array_of(member(j, "w1"), n_h, "w1");
+    for (std::size_t r = 0; r < n_h; ++r) {
+      const std::string row = "w1[" + std::to_string(r) + "]";
+      array_of(w1[r], n_in, row);
+      for (std::size_t c = 0; c < n_in; ++c) {
+        p(k++) = finite(w1[r][c], row + "[" + std::to_string(c) + "]");
+      }
+    }
+    for (const char* name : {"b1", "w2"}) {
+      const json& v = array_of(member(j, name), n_h, name);
+      for (std::size_t r = 0; r < n_h; ++r) {
+        p(k++) = finite(v[r], std::string(name) + "[" + std::to_string(r) + "]");
+      }
+    }
+    p(k) = finite(member(j, "b2"), "b2");
+    net.set_parameters(p);
+    return net;
+  } catch (const Invalid& e) {
+    error = e.message;
+  }
+  return std::nullopt;
+}
+
 json experiment_to_json(const ExperimentResult& result) {
   json trials = json::array();
   for (const auto& trial : result.trials) {

@@ -291,24 +291,32 @@ void ControlLoop::step() {
   }
 }
 
+void install_tabular(ControlLoop& loop, TabularPolicy policy) {
+  Command command;
+  command.kind = Command::Kind::kInstallTabular;
+  command.tabular = new TabularController(loop.space(), std::move(policy));  // NOLINT: the loop's
+  if (!loop.post(command)) {
+    delete command.tabular;  // NOLINT(cppcoreguidelines-owning-memory)
+  }
+}
+
+void install_network(ControlLoop& loop, const Mlp& network) {
+  Command command;
+  command.kind = Command::Kind::kInstallNetwork;
+  command.network =
+      new NetworkController(network, loop.config().learn.action_limit_rad);  // NOLINT: the loop's
+  if (!loop.post(command)) {
+    delete command.network;  // NOLINT(cppcoreguidelines-owning-memory)
+  }
+}
+
 FitReport install_learned(ControlLoop& loop, const Eigen::MatrixXd& q,
                           const Eigen::MatrixXi& visits, Mlp& fitted) {
-  const TabularPolicy policy = extract_policy(loop.space(), q, visits);
+  TabularPolicy policy = extract_policy(loop.space(), q, visits);
   FitReport report;
   fitted = fit_policy_network(loop.config(), loop.space(), policy, visits, report);
-  Command tabular;
-  tabular.kind = Command::Kind::kInstallTabular;
-  tabular.tabular = new TabularController(loop.space(), policy);  // NOLINT: owned by the loop
-  Command network;
-  network.kind = Command::Kind::kInstallNetwork;
-  network.network =
-      new NetworkController(fitted, loop.config().learn.action_limit_rad);  // NOLINT: the loop's
-  if (!loop.post(tabular)) {
-    delete tabular.tabular;  // NOLINT(cppcoreguidelines-owning-memory)
-  }
-  if (!loop.post(network)) {
-    delete network.network;  // NOLINT(cppcoreguidelines-owning-memory)
-  }
+  install_tabular(loop, std::move(policy));
+  install_network(loop, fitted);
   return report;
 }
 

@@ -182,6 +182,11 @@ class ControlLoop {
   std::atomic<std::int64_t> heartbeat_ns_{0};
 };
 
+/// Hands a tabular policy or a network to the loop by pointer (built here, off the loop). What the
+/// loop's queue refuses is freed here.
+void install_tabular(ControlLoop& loop, TabularPolicy policy);
+void install_network(ControlLoop& loop, const Mlp& network);
+
 /// Off the loop: extracts the greedy policy (eq. 9) from Q, fits the network to it (Table 2,
 /// step 6), and hands both to the loop by pointer. `fitted` receives the network; returns the
 /// fit. Objects the loop's queue refuses are freed here.

@@ -261,7 +261,8 @@ class Housekeeper {
     watchdog_ = sd_watchdog_enabled(0, &watchdog_usec_) > 0;
   }
 
-  /// Loads q.json if there is one; a file that does not load is moved aside.
+  /// Loads q.json and network.json if they are there; a file that does not load is moved aside.
+  /// Without a valid network.json the network is refitted from Q.
   void load_saved_state() {
     const fs::path q_file = state_dir_ / "q.json";
     if (!fs::exists(q_file)) {
@@ -282,9 +283,35 @@ class Housekeeper {
       return;
     }
     loop_.load_state(q, visits);
-    install_and_log(loop_, q, visits, fitted_);
-    have_network_ = true;
     log(kInfo, "loaded Q from " + q_file.string());
+    if (auto network = load_network()) {
+      install_tabular(loop_, extract_policy(loop_.space(), q, visits));
+      fitted_ = std::move(*network);
+      install_network(loop_, fitted_);
+    } else {
+      install_and_log(loop_, q, visits, fitted_);
+    }
+    have_network_ = true;
+  }
+
+  std::optional<Mlp> load_network() {
+    const fs::path file = state_dir_ / "network.json";
+    if (!fs::exists(file)) {
+      return std::nullopt;
+    }
+    std::string error;
+    try {
+      std::ifstream in(file);
+      if (auto network =
+              api::network_from_json(json::parse(in), loop_.space().grid().dims(), error)) {
+        log(kInfo, "loaded the network from " + file.string());
+        return network;
+      }
+    } catch (const std::exception& e) {
+      error = e.what();
+    }
+    move_aside(file, error);
+    return std::nullopt;
   }
 
   void tick(std::int64_t now, double wall_period_s) {

@@ -147,6 +147,30 @@ TEST_F(Serve, ACorruptQTableIsReportedAndMovedAsideNeverOverwrittenSilently) {
   EXPECT_TRUE(aside);
 }
 
+TEST_F(Serve, TheSavedNetworkIsLoadedAndABrokenOneMovedAside) {
+  pid_t pid = spawn({"serve", "--sim-speed", "400", "--state-dir", state(), "--set",
+                     "learn.trials=2", "serve.duration_s=3"});
+  ASSERT_EQ(wait_exit(pid, std::chrono::seconds(15)), 0) << slurp(dir_ / "stderr");
+  const fs::path file = dir_ / "state" / "network.json";
+  auto net = nlohmann::json::parse(slurp(file));
+  net["b2"] = 0.125;  // a network that is ours, not the one a refit would give
+  std::ofstream(file) << net.dump();
+  pid = spawn({"serve", "--sim-speed", "100", "--state-dir", state(), "--set",
+               "serve.start_mode=network", "serve.duration_s=1"});
+  ASSERT_EQ(wait_exit(pid, std::chrono::seconds(10)), 0) << slurp(dir_ / "stderr");
+  EXPECT_NE(slurp(dir_ / "stderr").find("loaded the network"), std::string::npos);
+  EXPECT_EQ(nlohmann::json::parse(slurp(file)).at("b2"), 0.125);  // persisted as loaded
+
+  net["w2"] = "broken";
+  std::ofstream(file) << net.dump();
+  pid = spawn({"serve", "--sim-speed", "100", "--state-dir", state(), "--set",
+               "serve.start_mode=network", "serve.duration_s=1"});
+  ASSERT_EQ(wait_exit(pid, std::chrono::seconds(10)), 0);
+  const std::string log = slurp(dir_ / "stderr");
+  EXPECT_NE(log.find("w2: expected an array of 10; moved to"), std::string::npos) << log;
+  EXPECT_NE(log.find("policy installed; network fitted"), std::string::npos) << log;
+}
+
 TEST_F(Serve, BadConfigIsOneLineNamingTheKeyAndExitTwo) {
   std::ofstream(dir_ / "bad.json") << R"({"preset": "paper", "serve.rt_priority": 120})";
   pid_t pid = spawn({"serve", "--config", (dir_ / "bad.json").string(), "--state-dir", state()});

@@ -2,6 +2,9 @@
 
 #include <gtest/gtest.h>
 
+#include <array>
+#include <functional>
+
 namespace qbeam {
 namespace {
 
@@ -41,6 +44,67 @@ TEST(JsonCodec, ExperimentResultHasTheDocumentedFields) {
   EXPECT_EQ(net.at("hidden_units"), 10);
   EXPECT_EQ(net.at("w1").size(), 10U);
   EXPECT_EQ(net.at("inputs").size(), 1U);
+}
+
+}  // namespace
+}  // namespace qbeam
+
+namespace qbeam {
+namespace {
+
+Mlp sample_net(int inputs) {
+  Mlp net(inputs, 4);
+  Rng rng(5);
+  net.initialise(rng);
+  for (int i = 0; i < inputs; ++i) {
+    net.set_input_range(i, -0.1 * (i + 1), 0.4);
+  }
+  net.set_output_range(-0.3, 0.35);
+  return net;
+}
+
+TEST(NetworkJson, RoundTrips) {
+  for (int inputs : {1, 2}) {
+    const Mlp net = sample_net(inputs);
+    std::string error;
+    // Through text, as a file or an upload would carry it.
+    const auto back = api::network_from_json(
+        nlohmann::json::parse(api::network_to_json(net).dump()), inputs, error);
+    ASSERT_TRUE(back.has_value()) << error;
+    EXPECT_EQ(back->parameters(), net.parameters());
+    const std::array<double, 2> x{0.13, -0.02};
+    const auto in = std::span<const double>(x.data(), static_cast<std::size_t>(inputs));
+    // Ranges are stored as [lo, hi], so the normalisation is recomputed: equal to rounding.
+    EXPECT_NEAR(back->forward(in), net.forward(in), 1e-12);
+  }
+}
+
+TEST(NetworkJson, EveryDefectIsNamed) {
+  const nlohmann::json good = api::network_to_json(sample_net(1));
+  const auto error_of = [&](const std::function<void(nlohmann::json&)>& spoil, int inputs = 1) {
+    nlohmann::json j = good;
+    spoil(j);
+    std::string error;
+    EXPECT_FALSE(api::network_from_json(j, inputs, error).has_value());
+    return error;
+  };
+  EXPECT_EQ(error_of([](auto& j) { j["format"] = "x"; }), "format: expected \"qbeam-mlp-1\"");
+  EXPECT_EQ(error_of([](auto& j) { j.erase("b2"); }), "b2: missing");
+  EXPECT_EQ(error_of([](auto& j) { j["b2"] = "1"; }), "b2: not a finite number");
+  EXPECT_EQ(error_of([](auto& j) { j["w1"][3][0] = nullptr; }), "w1[3][0]: not a finite number");
+  EXPECT_EQ(error_of([](auto& j) { j["w2"].push_back(1.0); }), "w2: expected an array of 4");
+  EXPECT_EQ(error_of([](auto& j) { j["hidden_units"] = 1000; }),
+            "hidden_units: expected a whole number from 1 to 256");
+  EXPECT_EQ(error_of([](auto& j) {
+              j["input_ranges"][0] = {0.4, 0.1};
+            }),
+            "input_ranges[0]: the upper end must exceed the lower");
+  EXPECT_EQ(error_of([](auto& j) { j["activation"] = "relu"; }),
+            "activation: only \"tanh\" is supported");
+  EXPECT_EQ(error_of([](auto&) {}, 2),
+            "inputs: expected [\"position_m\",\"velocity_m_s\"] for this grid");
+  EXPECT_EQ(error_of([](auto& j) { j = nlohmann::json::array(); }),
+            "the network must be a JSON object");
 }
 
 }  // namespace

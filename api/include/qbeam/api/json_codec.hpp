@@ -2,6 +2,8 @@
 /// @file JSON forms of core types, in the edge units (cm, degrees) with the unit in every name.
 
 #include <nlohmann/json.hpp>
+#include <optional>
+#include <string>
 
 #include "qbeam/core/experiment.hpp"
 #include "qbeam/core/mlp.hpp"
@@ -14,6 +16,13 @@ nlohmann::json config_to_json(const ExperimentConfig& config);
 nlohmann::json metrics_to_json(const StepMetrics& metrics);
 /// The network with its normalisation (schema in docs/EXPERIMENT.md).
 nlohmann::json network_to_json(const Mlp& net);
+/// Reads a network written by network_to_json, checking everything: the format, the input names
+/// (`expected_inputs` of them), sizes (1–256 hidden units), ranges (finite, hi > lo) and that every
+/// weight is a finite number. On failure returns nothing and sets `error` to a sentence naming
+/// the field, e.g. "w1[3][0]: not a finite number".
+std::optional<Mlp> network_from_json(const nlohmann::json& j, int expected_inputs,
+                                     std::string& error);
+
 /// The whole experiment result (schema in docs/EXPERIMENT.md); trajectories are left to the CSVs.
 nlohmann::json experiment_to_json(const ExperimentResult& result);
 
