@@ -346,6 +346,15 @@ class Housekeeper {
       finish_session(status);
     }
     notify(status, now, wall_period_s);
+    // Progress on long learning sessions: a line every 10 s.
+    if (status.mode == Mode::kLearn && now - last_progress_ > 10'000'000'000) {
+      last_progress_ = now;
+      log(kInfo, "learning: trial " + std::to_string(status.trial + 1) + " of " +
+                     std::to_string(status.trials) + ", iteration " +
+                     std::to_string(status.iteration) + " of " +
+                     std::to_string(loop_.config().learn.max_iterations) + ", " +
+                     std::to_string(status.settled_trials) + " settled so far");
+    }
   }
 
   [[nodiscard]] const Mlp* network() const { return have_network_ ? &fitted_ : nullptr; }
@@ -437,6 +446,7 @@ class Housekeeper {
   std::int64_t last_ping_ = 0;
   int sessions_seen_ = 0;
   Mode last_mode_ = Mode::kIdle;
+  std::int64_t last_progress_ = 0;
   std::map<std::int32_t, std::string> trial_rows_;  ///< samples of trials not yet ended
   int session_ = 0;
   std::string index_;
@@ -538,8 +548,9 @@ int run_serve_command(const ServeOptions& options) {
   }
   log(kInfo, "serving preset " + config.preset + " on the simulated plant: period " +
                  number(experiment.learn.period_s, 4) + " s at sim speed " +
-                 number(config.serve.sim_speed, 1) + (rt.realtime ? ", SCHED_FIFO " : ", ") +
-                 "state in " + state_dir.string());
+                 number(config.serve.sim_speed, 1) +
+                 (rt.realtime ? ", SCHED_FIFO" : ", SCHED_OTHER") + "; state in " +
+                 state_dir.string());
 
   Command start;
   start.kind = config.serve.start_mode == Mode::kLearn ? Command::Kind::kStartLearning

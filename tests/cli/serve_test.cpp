@@ -9,6 +9,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
@@ -169,6 +170,38 @@ TEST_F(Serve, TheSavedNetworkIsLoadedAndABrokenOneMovedAside) {
   const std::string log = slurp(dir_ / "stderr");
   EXPECT_NE(log.find("w2: expected an array of 10; moved to"), std::string::npos) << log;
   EXPECT_NE(log.find("policy installed; network fitted"), std::string::npos) << log;
+}
+
+TEST_F(Serve, WithoutThePrivilegeItWarnsOnceAndRunsOnSchedOther) {
+  if (geteuid() != 0 || !fs::exists("/usr/bin/setpriv")) {
+    GTEST_SKIP() << "needs root to drop to an unprivileged user with setpriv";
+  }
+  const std::string as_nobody = "/usr/bin/setpriv --reuid=nobody --regid=nogroup --clear-groups ";
+  // NOLINTNEXTLINE(cert-env33-c): probing whether the unprivileged user can run the binary here
+  if (std::system((as_nobody + "test -x " + std::string(QBEAMD_PATH)).c_str()) != 0) {
+    GTEST_SKIP() << "the build tree is not reachable by user nobody";
+  }
+  const fs::path state_dir = dir_ / "unprivileged";
+  fs::create_directories(state_dir);
+  fs::permissions(state_dir, fs::perms::all);
+  const std::string command = as_nobody + std::string(QBEAMD_PATH) +
+                              " serve --sim-speed 100 --state-dir " + state_dir.string() +
+                              " --set serve.duration_s=1 2>" + (dir_ / "stderr").string();
+  const int raw = std::system(command.c_str());  // NOLINT(cert-env33-c): the binary under test
+  ASSERT_TRUE(WIFEXITED(raw));
+  EXPECT_EQ(WEXITSTATUS(raw), 0);
+  const std::string log = slurp(dir_ / "stderr");
+  const auto count = [&](const std::string& text) {
+    int n = 0;
+    for (auto at = log.find(text); at != std::string::npos; at = log.find(text, at + 1)) {
+      ++n;
+    }
+    return n;
+  };
+  EXPECT_EQ(count("no SCHED_FIFO for the control thread"), 1) << log;
+  EXPECT_EQ(count("running it on SCHED_OTHER"), 1) << log;
+  EXPECT_NE(log.find("SCHED_OTHER; state in"), std::string::npos) << log;
+  EXPECT_TRUE(fs::exists(state_dir / "q.json"));
 }
 
 TEST_F(Serve, BadConfigIsOneLineNamingTheKeyAndExitTwo) {
