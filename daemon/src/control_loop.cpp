@@ -59,10 +59,12 @@ ControlLoop::~ControlLoop() {
   while (auto r = retired_.try_pop()) {
     delete r->tabular;  // NOLINT(cppcoreguidelines-owning-memory)
     delete r->network;  // NOLINT(cppcoreguidelines-owning-memory)
+    delete r->q;        // NOLINT(cppcoreguidelines-owning-memory)
   }
   while (auto c = commands_.try_pop()) {
     delete c->tabular;  // NOLINT(cppcoreguidelines-owning-memory)
     delete c->network;  // NOLINT(cppcoreguidelines-owning-memory)
+    delete c->q;        // NOLINT(cppcoreguidelines-owning-memory)
   }
 }
 
@@ -242,6 +244,18 @@ void ControlLoop::apply(const Command& command) {
     case Command::Kind::kInstallNetwork:
       retire(nullptr, network_);
       network_ = command.network;
+      break;
+    case Command::Kind::kReplaceQ:
+      if (command.q != nullptr && command.q->rows() == agent_.q().rows() &&
+          command.q->cols() == agent_.q().cols()) {
+        agent_.set_q(*command.q);  // same shape: Eigen copies in place
+        publish_q();
+      } else {
+        ++state_.rejected_commands;
+      }
+      if (!retired_.try_push(Retired{nullptr, nullptr, command.q})) {
+        ++state_.rejected_commands;
+      }
       break;
   }
 }

@@ -38,6 +38,7 @@ struct Command {
     kResetFault,      ///< safe → idle
     kInstallTabular,  ///< tabular takes ownership; the old one is retired
     kInstallNetwork,  ///< network takes ownership; the old one is retired
+    kReplaceQ,        ///< q (same shape) is copied into the table (no allocation); q is retired
   };
   Kind kind = Kind::kSetMode;
   Mode mode = Mode::kIdle;
@@ -45,6 +46,7 @@ struct Command {
   int count = 0;
   TabularController* tabular = nullptr;
   NetworkController* network = nullptr;
+  Eigen::MatrixXd* q = nullptr;
 };
 
 /// One period, as the loop saw it.
@@ -72,6 +74,7 @@ struct TrialSummary {
 struct Retired {
   TabularController* tabular = nullptr;
   NetworkController* network = nullptr;
+  Eigen::MatrixXd* q = nullptr;
 };
 
 inline constexpr std::size_t kHistogramBuckets = 1000;  // 1 µs each, up to 1 ms

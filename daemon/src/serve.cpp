@@ -321,6 +321,7 @@ class Housekeeper {
         history_.pop_front();
       }
       if (sample->mode == Mode::kLearn && sample->trial >= 0) {
+        record_transition(*sample);
         std::string& csv = trial_rows_[sample->trial];
         if (csv.empty()) {
           csv = "iteration,t_s,position_cm,velocity_cm_s,angle_deg\n";
@@ -339,6 +340,7 @@ class Housekeeper {
     while (auto retired = loop_.retired().try_pop()) {
       delete retired->tabular;  // NOLINT(cppcoreguidelines-owning-memory)
       delete retired->network;  // NOLINT(cppcoreguidelines-owning-memory)
+      delete retired->q;        // NOLINT(cppcoreguidelines-owning-memory)
     }
     const LoopStatus status = loop_.status();
     if (status.sessions_completed > sessions_seen_) {
@@ -398,11 +400,63 @@ class Housekeeper {
     return buffer.str();
   }
 
+  /// The learner's sample (s, a, R, s') rebuilt from two consecutive periods of a trial, for the
+  /// model-based refinement the loop itself does not run.
+  void record_transition(const TelemetrySample& sample) {
+    const bool follows = have_previous_ && sample.sequence == previous_.sequence + 1 &&
+                         sample.trial == previous_.trial &&
+                         sample.iteration == previous_.iteration + 1;
+    if (follows && config_.experiment.learn.model != ModelUse::kOff) {
+      const LearningSpace& space = loop_.space();
+      const Observation before{previous_.time_s, previous_.position_m, previous_.velocity_m_s};
+      const Observation after{sample.time_s, sample.position_m, sample.velocity_m_s};
+      int action = -1;
+      for (int a = 0; a < space.actions(); ++a) {
+        action = space.action_rad(a) == previous_.angle_rad ? a : action;
+      }
+      if (action >= 0) {
+        // The same reward the learner paid: eq. (7) plus the penalties on the angle taken.
+        const double reward = space.reward(before, previous_.angle_rad, angle_before_previous_);
+        transitions_.push_back(
+            Transition{space.state_of(before), action, reward, space.state_of(after)});
+      }
+    }
+    angle_before_previous_ =
+        have_previous_ && sample.trial == previous_.trial ? previous_.angle_rad : 0.0;
+    previous_ = sample;
+    have_previous_ = true;
+  }
+
+  /// learn.model: value iteration on the transition model estimated from every sample so far,
+  /// starting from the loop's Q; the refined table goes back into the loop.
+  void refine_with_model(Eigen::MatrixXd& q, Eigen::MatrixXi& visits) {
+    const auto& learn = config_.experiment.learn;
+    QAgent model(loop_.space().states(), loop_.space().actions(), learn, 1);
+    for (const auto& t : transitions_) {
+      model.update(t.state, t.action, t.reward, t.next_state);
+    }
+    model.set_q(q);
+    const int sweeps = model.model_value_iteration(learn.model_sweeps, learn.model_tolerance);
+    q = model.q();
+    visits = model.visits();
+    Command replace;
+    replace.kind = Command::Kind::kReplaceQ;
+    replace.q = new Eigen::MatrixXd(q);  // NOLINT(cppcoreguidelines-owning-memory): the loop's
+    if (!loop_.post(replace)) {
+      delete replace.q;  // NOLINT(cppcoreguidelines-owning-memory)
+    }
+    log(kInfo, "model: value iteration on " + std::to_string(transitions_.size()) + " samples, " +
+                   std::to_string(sweeps) + " sweeps");
+  }
+
   void finish_session(const LoopStatus& status) {
     Eigen::MatrixXd q;
     Eigen::MatrixXi visits;
     std::uint64_t version = 0;
     loop_.copy_q(q, visits, version);
+    if (config_.experiment.learn.model != ModelUse::kOff) {
+      refine_with_model(q, visits);
+    }
     log(kInfo, "learning session done: " + std::to_string(status.settled_trials) + " of " +
                    std::to_string(status.trials) + " trials settled");
     install_and_log(loop_, q, visits, fitted_);
@@ -447,6 +501,16 @@ class Housekeeper {
   int sessions_seen_ = 0;
   Mode last_mode_ = Mode::kIdle;
   std::int64_t last_progress_ = 0;
+  struct Transition {
+    int state;
+    int action;
+    double reward;
+    int next_state;
+  };
+  std::vector<Transition> transitions_;
+  TelemetrySample previous_;
+  bool have_previous_ = false;
+  double angle_before_previous_ = 0.0;
   std::map<std::int32_t, std::string> trial_rows_;  ///< samples of trials not yet ended
   int session_ = 0;
   std::string index_;

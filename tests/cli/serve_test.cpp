@@ -204,6 +204,40 @@ TEST_F(Serve, WithoutThePrivilegeItWarnsOnceAndRunsOnSchedOther) {
   EXPECT_TRUE(fs::exists(state_dir / "q.json"));
 }
 
+TEST_F(Serve, TheModelRefinementSeesEverySampleTheLearnerUpdatedWith) {
+  // learn.model: housekeeping rebuilds (s, a, R, s') from the telemetry, runs value iteration and
+  // hands the refined Q back. It must have rebuilt exactly the learner's updates.
+  const pid_t pid = spawn({"serve", "--preset", "fine", "--sim-speed", "100", "--state-dir",
+                           state(), "--set", "learn.trials=5", "serve.duration_s=4"});
+  ASSERT_EQ(wait_exit(pid, std::chrono::seconds(20)), 0) << slurp(dir_ / "stderr");
+  const std::string log = slurp(dir_ / "stderr");
+  const auto at = log.find("model: value iteration on ");
+  ASSERT_NE(at, std::string::npos) << log;
+  const long samples = std::stol(log.substr(at + 26));
+  std::istringstream index(slurp(dir_ / "state" / "trials" / "index.csv"));
+  std::string line;
+  std::getline(index, line);
+  long iterations = 0;
+  while (std::getline(index, line)) {
+    std::stringstream fields(line);
+    std::string cell;
+    for (int k = 0; k < 4; ++k) {
+      std::getline(fields, cell, ',');
+    }
+    iterations += std::stol(cell);
+  }
+  EXPECT_EQ(samples, iterations);
+  EXPECT_GT(samples, 100);
+  const auto q = nlohmann::json::parse(slurp(dir_ / "state" / "q.json"));
+  long visits = 0;
+  for (const auto& row : q.at("visits")) {
+    for (const auto& v : row) {
+      visits += v.get<long>();
+    }
+  }
+  EXPECT_EQ(visits, iterations);
+}
+
 TEST_F(Serve, BadConfigIsOneLineNamingTheKeyAndExitTwo) {
   std::ofstream(dir_ / "bad.json") << R"({"preset": "paper", "serve.rt_priority": 120})";
   pid_t pid = spawn({"serve", "--config", (dir_ / "bad.json").string(), "--state-dir", state()});

@@ -56,6 +56,18 @@ TEST_P(LoopAllocation, NoneInAnyModeOverThousandsOfPeriods) {
   EXPECT_EQ(learning.frees, 0);
   EXPECT_GT(loop.status().q_updates, 1000U);
   install(loop);
+  // Replacing Q (the model refinement's hand-back) copies in place.
+  Command replace;
+  replace.kind = Command::Kind::kReplaceQ;
+  replace.q = new Eigen::MatrixXd(Eigen::MatrixXd::Constant(  // NOLINT: handed to the loop
+      loop.space().states(), loop.space().actions(), -1.0));
+  ASSERT_TRUE(loop.post(replace));
+  const Counts replacing = count_steps(loop, 10);
+  EXPECT_EQ(replacing.allocations, 0);
+  EXPECT_EQ(replacing.frees, 0);
+  while (auto r = loop.retired().try_pop()) {
+    delete r->q;  // NOLINT(cppcoreguidelines-owning-memory)
+  }
   for (const Mode m : {Mode::kIdle, Mode::kTabular, Mode::kNetwork, Mode::kPid, Mode::kLqr,
                        Mode::kManual, Mode::kSafe}) {
     ASSERT_TRUE(loop.post(mode(m)));
