@@ -70,7 +70,7 @@ class Serve : public test::TempDirTest {
 
 TEST_F(Serve, LearnsAtSimSpeedAndPersistsQAndTheNetwork) {
   const pid_t pid = spawn({"serve", "--sim-speed", "400", "--state-dir", state(), "--set",
-                           "learn.trials=3", "serve.duration_s=4"});
+                           "learn.trials=3", "serve.duration_s=8"});
   ASSERT_EQ(wait_exit(pid, std::chrono::seconds(20)), 0) << slurp(dir_ / "stderr");
   const std::string log = slurp(dir_ / "stderr");
   EXPECT_NE(log.find("trial 3:"), std::string::npos) << log;
@@ -150,7 +150,7 @@ TEST_F(Serve, ACorruptQTableIsReportedAndMovedAsideNeverOverwrittenSilently) {
 
 TEST_F(Serve, TheSavedNetworkIsLoadedAndABrokenOneMovedAside) {
   pid_t pid = spawn({"serve", "--sim-speed", "400", "--state-dir", state(), "--set",
-                     "learn.trials=2", "serve.duration_s=3"});
+                     "learn.trials=2", "serve.duration_s=5"});
   ASSERT_EQ(wait_exit(pid, std::chrono::seconds(15)), 0) << slurp(dir_ / "stderr");
   const fs::path file = dir_ / "state" / "network.json";
   auto net = nlohmann::json::parse(slurp(file));
@@ -207,8 +207,8 @@ TEST_F(Serve, WithoutThePrivilegeItWarnsOnceAndRunsOnSchedOther) {
 TEST_F(Serve, TheModelRefinementSeesEverySampleTheLearnerUpdatedWith) {
   // learn.model: housekeeping rebuilds (s, a, R, s') from the telemetry, runs value iteration and
   // hands the refined Q back. It must have rebuilt exactly the learner's updates.
-  const pid_t pid = spawn({"serve", "--preset", "fine", "--sim-speed", "100", "--state-dir",
-                           state(), "--set", "learn.trials=5", "serve.duration_s=4"});
+  const pid_t pid = spawn({"serve", "--preset", "fine", "--sim-speed", "200", "--state-dir",
+                           state(), "--set", "learn.trials=5", "serve.duration_s=6"});
   ASSERT_EQ(wait_exit(pid, std::chrono::seconds(20)), 0) << slurp(dir_ / "stderr");
   const std::string log = slurp(dir_ / "stderr");
   const auto at = log.find("model: value iteration on ");

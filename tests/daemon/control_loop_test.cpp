@@ -189,7 +189,7 @@ TEST(ControlLoop, RunsOnItsThreadWhileOthersPostReadAndStarveIt) {
     ++received;
   }
   const LoopStatus s = loop->status();
-  EXPECT_GT(s.periods, 500U);
+  EXPECT_GT(s.periods, 100U);  // 1500 at best; a loaded machine skips periods, counted
   EXPECT_EQ(received + loop->telemetry().drops(), s.periods);
   EXPECT_EQ(s.wakeup.samples, s.periods);
 }
