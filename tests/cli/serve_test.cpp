@@ -238,6 +238,22 @@ TEST_F(Serve, TheModelRefinementSeesEverySampleTheLearnerUpdatedWith) {
   EXPECT_EQ(visits, iterations);
 }
 
+TEST_F(Serve, LogLinesCarryJournalPrioritiesUnderSystemd) {
+  const pid_t pid =
+      spawn({"serve", "--sim-speed", "100", "--state-dir", state(), "--set", "serve.duration_s=1"},
+            {"JOURNAL_STREAM=8:12345"});
+  ASSERT_EQ(wait_exit(pid, std::chrono::seconds(10)), 0);
+  std::istringstream log(slurp(dir_ / "stderr"));
+  std::string line;
+  int lines = 0;
+  while (std::getline(log, line)) {
+    ++lines;
+    EXPECT_TRUE(line.rfind("<6>", 0) == 0 || line.rfind("<4>", 0) == 0 || line.rfind("<3>", 0) == 0)
+        << line;
+  }
+  EXPECT_GE(lines, 2);
+}
+
 TEST_F(Serve, BadConfigIsOneLineNamingTheKeyAndExitTwo) {
   std::ofstream(dir_ / "bad.json") << R"({"preset": "paper", "serve.rt_priority": 120})";
   pid_t pid = spawn({"serve", "--config", (dir_ / "bad.json").string(), "--state-dir", state()});
