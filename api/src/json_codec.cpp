@@ -185,6 +185,68 @@ std::optional<Mlp> network_from_json(const json& j, int expected_inputs, std::st
   return std::nullopt;
 }
 
+json q_table_to_json(const Eigen::MatrixXd& q, const Eigen::MatrixXi& visits) {
+  json values = json::array();
+  json counts = json::array();
+  for (Eigen::Index s = 0; s < q.rows(); ++s) {
+    json row = json::array();
+    json count_row = json::array();
+    for (Eigen::Index a = 0; a < q.cols(); ++a) {
+      row.push_back(q(s, a));
+      count_row.push_back(visits(s, a));
+    }
+    values.push_back(row);
+    counts.push_back(count_row);
+  }
+  return json{{"format", "qbeam-q-1"},
+              {"states", q.rows()},
+              {"actions", q.cols()},
+              {"values", values},
+              {"visits", counts}};
+}
+
+std::optional<std::string> q_table_from_json(const json& j, Eigen::Index states,
+                                             Eigen::Index actions, Eigen::MatrixXd& q,
+                                             Eigen::MatrixXi& visits) {
+  if (!j.is_object() || j.value("format", "") != "qbeam-q-1") {
+    return "not a qbeam-q-1 document";
+  }
+  if (j.value("states", -1) != states || j.value("actions", -1) != actions) {
+    return "shape " + std::to_string(j.value("states", -1)) + "x" +
+           std::to_string(j.value("actions", -1)) + " does not match the grid's " +
+           std::to_string(states) + "x" + std::to_string(actions);
+  }
+  const auto& values = j.at("values");
+  const auto& counts = j.at("visits");
+  if (!values.is_array() || !counts.is_array() || std::ssize(values) != states ||
+      std::ssize(counts) != states) {
+    return "values/visits must have one row per state";
+  }
+  q.resize(states, actions);
+  visits.resize(states, actions);
+  for (Eigen::Index s = 0; s < states; ++s) {
+    const auto& row = values[static_cast<std::size_t>(s)];
+    const auto& count_row = counts[static_cast<std::size_t>(s)];
+    if (!row.is_array() || std::ssize(row) != actions || !count_row.is_array() ||
+        std::ssize(count_row) != actions) {
+      return "row " + std::to_string(s) + " does not have " + std::to_string(actions) + " entries";
+    }
+    for (Eigen::Index a = 0; a < actions; ++a) {
+      const auto& v = row[static_cast<std::size_t>(a)];
+      const auto& c = count_row[static_cast<std::size_t>(a)];
+      if (!v.is_number() || !std::isfinite(v.get<double>()) || !c.is_number_integer() ||
+          c.get<std::int64_t>() < 0 || c.get<std::int64_t>() > INT32_MAX) {
+        return "entry (" + std::to_string(s) + ", " + std::to_string(a) +
+               ") is not a finite "
+               "value with a non-negative whole visit count";
+      }
+      q(s, a) = v.get<double>();
+      visits(s, a) = static_cast<int>(c.get<std::int64_t>());
+    }
+  }
+  return std::nullopt;
+}
+
 json experiment_to_json(const ExperimentResult& result) {
   json trials = json::array();
   for (const auto& trial : result.trials) {

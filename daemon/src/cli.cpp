@@ -11,19 +11,13 @@
 #include "qbeam/core/experiment.hpp"
 #include "qbeam/core/simulated_rig.hpp"
 #include "serve.hpp"
+#include "text_format.hpp"
 
 namespace qbeam::daemon {
 namespace {
 
 constexpr double kCmPerM = 100.0;
 constexpr double kDegPerRad = 180.0 / kPi;
-
-std::string number(double value) {
-  std::ostringstream out;
-  out.precision(9);
-  out << value;
-  return out.str();
-}
 
 std::optional<double> parse_number(std::string_view text) {
   double value = 0.0;
@@ -140,19 +134,19 @@ int run_simulate_command(const SimulateOptions& options, std::ostream& out) {
   const ExperimentConfig config = build_config("paper", options.seed, assignments);
   const double length_cm = config.plant.beam_length_m * kCmPerM;
   if (!(options.x0_cm >= 0.0 && options.x0_cm <= length_cm)) {
-    throw UsageError{"--x0-cm: " + number(options.x0_cm) + " is outside [0, " + number(length_cm) +
-                     "] cm"};
+    throw UsageError{"--x0-cm: " + shortest(options.x0_cm) + " is outside [0, " +
+                     shortest(length_cm) + "] cm"};
   }
   const double limit_deg = config.plant.angle_limit_rad * kDegPerRad;
   if (!(std::abs(options.angle_deg) <= limit_deg)) {
-    throw UsageError{"--angle-deg: " + number(options.angle_deg) + " is beyond the +/-" +
-                     number(limit_deg) + " deg limit"};
+    throw UsageError{"--angle-deg: " + shortest(options.angle_deg) + " is beyond the +/-" +
+                     shortest(limit_deg) + " deg limit"};
   }
   if (!(options.seconds > 0.0 && options.seconds <= 1e5)) {
-    throw UsageError{"--seconds: " + number(options.seconds) + " is outside (0, 100000]"};
+    throw UsageError{"--seconds: " + shortest(options.seconds) + " is outside (0, 100000]"};
   }
   if (!(options.dt_s >= 1e-4 && options.dt_s <= options.seconds)) {
-    throw UsageError{"--dt-s: " + number(options.dt_s) + " is outside [0.0001, seconds]"};
+    throw UsageError{"--dt-s: " + shortest(options.dt_s) + " is outside [0.0001, seconds]"};
   }
   std::vector<std::array<double, 2>> profile;
   if (!options.profile.empty()) {
@@ -179,8 +173,8 @@ int run_simulate_command(const SimulateOptions& options, std::ostream& out) {
   for (long i = 0; i <= samples; ++i) {
     const double t = static_cast<double>(i) * options.dt_s;
     const auto& s = rig.model().state();
-    out << number(t) << ',' << number(s.position_m * kCmPerM) << ','
-        << number(s.velocity_m_s * kCmPerM) << ',' << number(s.angle_rad * kDegPerRad) << '\n';
+    out << shortest(t) << ',' << shortest(s.position_m * kCmPerM) << ','
+        << shortest(s.velocity_m_s * kCmPerM) << ',' << shortest(s.angle_rad * kDegPerRad) << '\n';
     if (i < samples) {
       rig.advance(options.dt_s, angle_at(t) / kDegPerRad);
     }

@@ -11,18 +11,13 @@
 #include <stdexcept>
 
 #include "qbeam/api/json_codec.hpp"
+#include "text_format.hpp"
 
 namespace qbeam::daemon {
 namespace {
 
 constexpr double kCmPerM = 100.0;
 constexpr double kDegPerRad = 180.0 / kPi;
-
-std::string fixed(double value, int decimals) {
-  char buffer[64];  // NOLINT(cppcoreguidelines-avoid-c-arrays)
-  std::snprintf(buffer, sizeof buffer, "%.*f", decimals, value);
-  return buffer;
-}
 
 std::string pad(const std::string& text, std::size_t width) {
   return text.size() >= width ? text : std::string(width - text.size(), ' ') + text;
@@ -49,13 +44,6 @@ void print_metrics_row(std::ostream& out, const std::string& name, const StepMet
       << pad(fixed(m.overshoot_pct, 1) + " %", 10)
       << pad(metric_or_dash(m.settled, m.oscillation_pp_m * kCmPerM, 2), 10)
       << pad(fixed(m.iae_m_s * kCmPerM, 1), 10) << "\n";
-}
-
-std::string csv_number(double value) {
-  std::ostringstream out;
-  out.precision(9);
-  out << value;
-  return out.str();
 }
 
 }  // namespace
@@ -202,9 +190,9 @@ void write_outputs(const ExperimentResult& result, const std::filesystem::path& 
   for (const auto& trial : result.trials) {
     for (std::size_t i = 0; i < trial.trajectory.size(); ++i) {
       const auto& p = trial.trajectory[i];
-      fig5 << trial.index + 1 << ',' << i << ',' << csv_number(p.time_s) << ','
-           << csv_number(p.position_m * kCmPerM) << ',' << csv_number(p.velocity_m_s * kCmPerM)
-           << ',' << csv_number(p.angle_rad * kDegPerRad) << ',' << p.state << '\n';
+      fig5 << trial.index + 1 << ',' << i << ',' << shortest(p.time_s) << ','
+           << shortest(p.position_m * kCmPerM) << ',' << shortest(p.velocity_m_s * kCmPerM) << ','
+           << shortest(p.angle_rad * kDegPerRad) << ',' << p.state << '\n';
     }
   }
   write_file_atomically(dir / "fig5_trials.csv", fig5.str());
@@ -212,16 +200,16 @@ void write_outputs(const ExperimentResult& result, const std::filesystem::path& 
   std::ostringstream fig6;
   fig6 << "state,position_lo_cm,position_hi_cm";
   for (double a : result.action_angles_rad) {
-    fig6 << ",q_" << csv_number(a * kDegPerRad) << "_deg";
+    fig6 << ",q_" << shortest(a * kDegPerRad) << "_deg";
   }
   fig6 << '\n';
   const int velocity_levels = result.config.learn.velocity_levels;
   for (Eigen::Index s = 0; s < result.q.rows(); ++s) {
     const auto level = static_cast<std::size_t>(s / velocity_levels);
-    fig6 << s << ',' << csv_number(result.state_edges_m[level] * kCmPerM) << ','
-         << csv_number(result.state_edges_m[level + 1] * kCmPerM);
+    fig6 << s << ',' << shortest(result.state_edges_m[level] * kCmPerM) << ','
+         << shortest(result.state_edges_m[level + 1] * kCmPerM);
     for (Eigen::Index a = 0; a < result.q.cols(); ++a) {
-      fig6 << ',' << csv_number(result.q(s, a));
+      fig6 << ',' << shortest(result.q(s, a));
     }
     fig6 << '\n';
   }
@@ -231,17 +219,17 @@ void write_outputs(const ExperimentResult& result, const std::filesystem::path& 
   fig7 << "state,position_lo_cm,position_hi_cm,visited,action,angle_deg\n";
   for (std::size_t s = 0; s < result.policy.action.size(); ++s) {
     const auto level = s / static_cast<std::size_t>(velocity_levels);
-    fig7 << s << ',' << csv_number(result.state_edges_m[level] * kCmPerM) << ','
-         << csv_number(result.state_edges_m[level + 1] * kCmPerM) << ','
+    fig7 << s << ',' << shortest(result.state_edges_m[level] * kCmPerM) << ','
+         << shortest(result.state_edges_m[level + 1] * kCmPerM) << ','
          << (result.policy.action[s] >= 0 ? 1 : 0) << ',' << result.policy.action[s] << ','
-         << csv_number(result.policy.angle_rad[s] * kDegPerRad) << '\n';
+         << shortest(result.policy.angle_rad[s] * kDegPerRad) << '\n';
   }
   write_file_atomically(dir / "fig7_policy.csv", fig7.str());
 
   std::ostringstream fig8;
   fig8 << "position_cm,angle_deg\n";
   for (const auto& [x, angle] : result.network_curve) {
-    fig8 << csv_number(x * kCmPerM) << ',' << csv_number(angle * kDegPerRad) << '\n';
+    fig8 << shortest(x * kCmPerM) << ',' << shortest(angle * kDegPerRad) << '\n';
   }
   write_file_atomically(dir / "fig8_network.csv", fig8.str());
 
@@ -250,9 +238,8 @@ void write_outputs(const ExperimentResult& result, const std::filesystem::path& 
   for (const auto& e : result.evaluations) {
     for (std::size_t i = 0; i < e.response.size(); ++i) {
       const auto& p = e.response[i];
-      fig9 << e.name << ',' << i << ',' << csv_number(p.time_s) << ','
-           << csv_number(p.position_m * kCmPerM) << ',' << csv_number(p.angle_rad * kDegPerRad)
-           << '\n';
+      fig9 << e.name << ',' << i << ',' << shortest(p.time_s) << ','
+           << shortest(p.position_m * kCmPerM) << ',' << shortest(p.angle_rad * kDegPerRad) << '\n';
     }
   }
   write_file_atomically(dir / "fig9_response.csv", fig9.str());

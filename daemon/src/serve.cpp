@@ -24,6 +24,7 @@
 #include "experiment_report.hpp"
 #include "qbeam/api/json_codec.hpp"
 #include "qbeam/core/experiment.hpp"
+#include "text_format.hpp"
 
 namespace qbeam::daemon {
 namespace {
@@ -36,14 +37,6 @@ const std::vector<ParamBinding<ServeParams>> kServeBindings{QBEAM_SERVE_PARAMS(Q
 const ParamTable<ServeParams> kServeTable{kServeBindings};
 
 constexpr double kCmPerM = 100.0;
-
-std::string number(double value, int decimals) {
-  std::ostringstream out;
-  out.setf(std::ios::fixed);
-  out.precision(decimals);
-  out << value;
-  return out.str();
-}
 
 /// Log lines for the journal: sd-daemon priority prefixes when stderr is the journal.
 void log(int priority, const std::string& line) {
@@ -58,7 +51,14 @@ constexpr int kErr = 3;
 constexpr int kWarning = 4;
 constexpr int kInfo = 6;
 
-/// Sets `key` from a JSON value through whichever table declares it.
+/// Sets `key` from text through whichever table declares it (serve.* or the experiment's).
+std::optional<std::string> set_key(ServeConfig& config, const std::string& key,
+                                   const std::string& text) {
+  return kServeTable.find(key) != nullptr ? kServeTable.set(config.serve, key, text)
+                                          : experiment_params().set(config.experiment, key, text);
+}
+
+/// Sets `key` from a JSON value.
 void set_from_json(ServeConfig& config, const std::string& key, const json& value) {
   std::string text;
   if (value.is_string()) {
@@ -73,13 +73,7 @@ void set_from_json(ServeConfig& config, const std::string& key, const json& valu
   } else {
     throw UsageError{"config: " + key + ": expected a number, boolean or string"};
   }
-  std::optional<std::string> error;
-  if (kServeTable.find(key) != nullptr) {
-    error = kServeTable.set(config.serve, key, text);
-  } else {
-    error = experiment_params().set(config.experiment, key, text);
-  }
-  if (error) {
+  if (auto error = set_key(config, key, text)) {
     throw UsageError{"config: " + *error};
   }
 }
@@ -91,10 +85,7 @@ void set_from_text(ServeConfig& config, const std::string& assignment) {
   }
   const std::string key = assignment.substr(0, eq);
   const std::string value = assignment.substr(eq + 1);
-  const auto error = kServeTable.find(key) != nullptr
-                         ? kServeTable.set(config.serve, key, value)
-                         : experiment_params().set(config.experiment, key, value);
-  if (error) {
+  if (auto error = set_key(config, key, value)) {
     throw UsageError{"--set " + *error};
   }
 }
@@ -103,69 +94,6 @@ std::int64_t monotonic_ns() {
   timespec ts{};
   clock_gettime(CLOCK_MONOTONIC, &ts);
   return static_cast<std::int64_t>(ts.tv_sec) * 1'000'000'000 + ts.tv_nsec;
-}
-
-/// The Q table file: {"format": "qbeam-q-1", "states", "actions", "values", "visits"}.
-json q_to_json(const Eigen::MatrixXd& q, const Eigen::MatrixXi& visits) {
-  json values = json::array();
-  json counts = json::array();
-  for (Eigen::Index s = 0; s < q.rows(); ++s) {
-    json row = json::array();
-    json count_row = json::array();
-    for (Eigen::Index a = 0; a < q.cols(); ++a) {
-      row.push_back(q(s, a));
-      count_row.push_back(visits(s, a));
-    }
-    values.push_back(row);
-    counts.push_back(count_row);
-  }
-  return json{{"format", "qbeam-q-1"},
-              {"states", q.rows()},
-              {"actions", q.cols()},
-              {"values", values},
-              {"visits", counts}};
-}
-
-/// Reads a saved Q table of the expected shape; the error names what was wrong.
-std::optional<std::string> q_from_json(const json& j, Eigen::Index states, Eigen::Index actions,
-                                       Eigen::MatrixXd& q, Eigen::MatrixXi& visits) {
-  if (!j.is_object() || j.value("format", "") != "qbeam-q-1") {
-    return "not a qbeam-q-1 document";
-  }
-  if (j.value("states", -1) != states || j.value("actions", -1) != actions) {
-    return "shape " + std::to_string(j.value("states", -1)) + "x" +
-           std::to_string(j.value("actions", -1)) + " does not match the grid's " +
-           std::to_string(states) + "x" + std::to_string(actions);
-  }
-  const auto& values = j.at("values");
-  const auto& counts = j.at("visits");
-  if (!values.is_array() || !counts.is_array() || std::ssize(values) != states ||
-      std::ssize(counts) != states) {
-    return "values/visits must have one row per state";
-  }
-  q.resize(states, actions);
-  visits.resize(states, actions);
-  for (Eigen::Index s = 0; s < states; ++s) {
-    const auto& row = values[static_cast<std::size_t>(s)];
-    const auto& count_row = counts[static_cast<std::size_t>(s)];
-    if (!row.is_array() || std::ssize(row) != actions || !count_row.is_array() ||
-        std::ssize(count_row) != actions) {
-      return "row " + std::to_string(s) + " does not have " + std::to_string(actions) + " entries";
-    }
-    for (Eigen::Index a = 0; a < actions; ++a) {
-      const auto& v = row[static_cast<std::size_t>(a)];
-      const auto& c = count_row[static_cast<std::size_t>(a)];
-      if (!v.is_number() || !std::isfinite(v.get<double>()) || !c.is_number_integer() ||
-          c.get<std::int64_t>() < 0 || c.get<std::int64_t>() > INT32_MAX) {
-        return "entry (" + std::to_string(s) + ", " + std::to_string(a) +
-               ") is not a finite "
-               "value with a non-negative whole visit count";
-      }
-      q(s, a) = v.get<double>();
-      visits(s, a) = static_cast<int>(c.get<std::int64_t>());
-    }
-  }
-  return std::nullopt;
 }
 
 /// Moves a file that does not load out of the way, so it is never overwritten silently.
@@ -236,13 +164,13 @@ void install_and_log(ControlLoop& loop, const Eigen::MatrixXd& q, const Eigen::M
                      Mlp& fitted) {
   const FitReport report = install_learned(loop, q, visits, fitted);
   log(kInfo,
-      "policy installed; network fitted (RMSE " + number(report.rmse * 180.0 / kPi, 3) + " deg)");
+      "policy installed; network fitted (RMSE " + fixed(report.rmse * 180.0 / kPi, 3) + " deg)");
 }
 
 void persist(const fs::path& dir, const Eigen::MatrixXd& q, const Eigen::MatrixXi& visits,
              const Mlp* network) {
   try {
-    write_file_atomically(dir / "q.json", q_to_json(q, visits).dump() + "\n");
+    write_file_atomically(dir / "q.json", api::q_table_to_json(q, visits).dump() + "\n");
     if (network != nullptr) {
       write_file_atomically(dir / "network.json", api::network_to_json(*network).dump() + "\n");
     }
@@ -273,8 +201,8 @@ class Housekeeper {
     std::optional<std::string> error;
     try {
       std::ifstream in(q_file);
-      error =
-          q_from_json(json::parse(in), loop_.space().states(), loop_.space().actions(), q, visits);
+      error = api::q_table_from_json(json::parse(in), loop_.space().states(),
+                                     loop_.space().actions(), q, visits);
     } catch (const std::exception& e) {
       error = e.what();
     }
@@ -327,10 +255,10 @@ class Housekeeper {
           csv = "iteration,t_s,position_cm,velocity_cm_s,angle_deg\n";
         }
         std::ostringstream row;
-        row << sample->iteration << ',' << number(sample->time_s, 4) << ','
-            << number(sample->position_m * kCmPerM, 3) << ','
-            << number(sample->velocity_m_s * kCmPerM, 3) << ','
-            << number(sample->angle_rad * 180.0 / kPi, 3) << '\n';
+        row << sample->iteration << ',' << fixed(sample->time_s, 4) << ','
+            << fixed(sample->position_m * kCmPerM, 3) << ','
+            << fixed(sample->velocity_m_s * kCmPerM, 3) << ','
+            << fixed(sample->angle_rad * 180.0 / kPi, 3) << '\n';
         csv += row.str();
       }
     }
@@ -367,7 +295,7 @@ class Housekeeper {
     const std::string ended(kTrialEndNames[static_cast<std::size_t>(trial.ended)]);
     log(kInfo, "trial " + std::to_string(trial.trial + 1) + ": " +
                    std::to_string(trial.iterations) + " iterations, " + ended + " (start " +
-                   number(trial.start_m * kCmPerM, 1) + " cm)");
+                   fixed(trial.start_m * kCmPerM, 1) + " cm)");
     if (trial.trial == 0) {
       ++session_;
     }
@@ -384,8 +312,8 @@ class Housekeeper {
       }
       index_ += std::string(name) + ',' + std::to_string(session_) + ',' +
                 std::to_string(trial.trial + 1) + ',' + std::to_string(trial.iterations) + ',' +
-                ended + ',' + number(trial.trial_return, 1) + ',' +
-                number(trial.start_m * kCmPerM, 2) + '\n';
+                ended + ',' + fixed(trial.trial_return, 1) + ',' +
+                fixed(trial.start_m * kCmPerM, 2) + '\n';
       write_file_atomically(dir / "index.csv", index_);
     } catch (const std::exception& e) {
       log(kErr, std::string("cannot write the trial log: ") + e.what());
@@ -611,8 +539,8 @@ int run_serve_command(const ServeOptions& options) {
     log(kWarning, rt.warning);
   }
   log(kInfo, "serving preset " + config.preset + " on the simulated plant: period " +
-                 number(experiment.learn.period_s, 4) + " s at sim speed " +
-                 number(config.serve.sim_speed, 1) +
+                 fixed(experiment.learn.period_s, 4) + " s at sim speed " +
+                 fixed(config.serve.sim_speed, 1) +
                  (rt.realtime ? ", SCHED_FIFO" : ", SCHED_OTHER") + "; state in " +
                  state_dir.string());
 
@@ -660,7 +588,7 @@ int run_serve_command(const ServeOptions& options) {
                  (exit_signal != 0 ? std::string(" on ") + strsignal(exit_signal) : "") +
                  " after " + std::to_string(status.periods) + " periods, " +
                  std::to_string(status.overruns) + " overruns; wake-up latency p99 " +
-                 number(status.wakeup.quantile_us(0.99), 0) + " us, max " +
+                 fixed(status.wakeup.quantile_us(0.99), 0) + " us, max " +
                  std::to_string(status.wakeup.max_ns / 1000) + " us");
   return 0;
 }

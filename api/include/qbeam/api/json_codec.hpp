@@ -23,6 +23,15 @@ nlohmann::json network_to_json(const Mlp& net);
 std::optional<Mlp> network_from_json(const nlohmann::json& j, int expected_inputs,
                                      std::string& error);
 
+/// A Q table with its visit counts: {"format": "qbeam-q-1", "states", "actions", "values",
+/// "visits"}, rows = states.
+nlohmann::json q_table_to_json(const Eigen::MatrixXd& q, const Eigen::MatrixXi& visits);
+/// Reads a Q table of the expected shape, every entry a finite value with a whole, non-negative
+/// visit count; returns the sentence naming what was wrong, or nothing.
+std::optional<std::string> q_table_from_json(const nlohmann::json& j, Eigen::Index states,
+                                             Eigen::Index actions, Eigen::MatrixXd& q,
+                                             Eigen::MatrixXi& visits);
+
 /// The whole experiment result (schema in docs/EXPERIMENT.md); trajectories are left to the CSVs.
 nlohmann::json experiment_to_json(const ExperimentResult& result);
 
