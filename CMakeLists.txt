@@ -16,11 +16,13 @@ set(QBEAM_SANITIZE "" CACHE STRING "Sanitizers: empty, 'address,undefined' or 't
 
 list(APPEND CMAKE_MODULE_PATH ${CMAKE_CURRENT_SOURCE_DIR}/cmake)
 include(QbeamWarnings)
+include(GNUInstallDirs)
 
 # Every third-party dependency comes from Debian's packages; nothing is fetched.
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 find_package(nlohmann_json 3.10 REQUIRED)
 find_package(CLI11 REQUIRED)
+find_package(Threads REQUIRED)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
 pkg_check_modules(SERIALPORT REQUIRED IMPORTED_TARGET libserialport)

@@ -16,26 +16,7 @@ json nullable(bool present, double value) { return present ? json(value) : json(
 }  // namespace
 
 json config_to_json(const ExperimentConfig& config) {
-  json out = json::object();
-  const auto& table = experiment_params();
-  for (const auto& binding : table.bindings()) {
-    const double value = table.get_edge(config, binding);
-    switch (binding.spec.kind) {
-      case ParamKind::kBoolean:
-        out[std::string(binding.spec.key)] = value != 0.0;
-        break;
-      case ParamKind::kChoice:
-        out[std::string(binding.spec.key)] = format_param_value(binding.spec, value);
-        break;
-      case ParamKind::kInteger:
-        out[std::string(binding.spec.key)] = static_cast<std::int64_t>(std::llround(value));
-        break;
-      case ParamKind::kReal:
-        out[std::string(binding.spec.key)] = value;
-        break;
-    }
-  }
-  return out;
+  return params_to_json(experiment_params(), config);
 }
 
 json metrics_to_json(const StepMetrics& m) {

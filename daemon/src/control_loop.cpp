@@ -10,7 +10,7 @@
 namespace qbeam::daemon {
 namespace {
 
-constexpr int kStatusEveryPeriods = 16;
+constexpr double kStatusInterval_s = 0.016;  ///< between status snapshots while nothing changes
 
 /// The loop learns model-free (value iteration does not fit in a period), so its agent keeps no
 /// transition counts: for the fine preset that is 20 MB less locked memory.
@@ -49,6 +49,9 @@ ControlLoop::ControlLoop(const ExperimentConfig& config, std::unique_ptr<Plant> 
       period_s_(config.learn.period_s),
       q_snapshot_(static_cast<std::size_t>(space_.states() * space_.actions())),
       visits_snapshot_(static_cast<std::size_t>(space_.states() * space_.actions())) {
+  state_.setpoint_m = config.learn.setpoint_m;
+  state_.max_iterations = config.learn.max_iterations;
+  state_.settle_iterations = config.learn.settle_iterations;
   publish_q();
   publish_status();
 }
@@ -60,11 +63,13 @@ ControlLoop::~ControlLoop() {
     delete r->tabular;  // NOLINT(cppcoreguidelines-owning-memory)
     delete r->network;  // NOLINT(cppcoreguidelines-owning-memory)
     delete r->q;        // NOLINT(cppcoreguidelines-owning-memory)
+    delete r->visits;   // NOLINT(cppcoreguidelines-owning-memory)
   }
   while (auto c = commands_.try_pop()) {
     delete c->tabular;  // NOLINT(cppcoreguidelines-owning-memory)
     delete c->network;  // NOLINT(cppcoreguidelines-owning-memory)
     delete c->q;        // NOLINT(cppcoreguidelines-owning-memory)
+    delete c->visits;   // NOLINT(cppcoreguidelines-owning-memory)
   }
 }
 
@@ -130,6 +135,7 @@ void ControlLoop::publish_status() {
   state_.q_updates = static_cast<std::uint64_t>(agent_.updates());
   state_.has_tabular = tabular_ != nullptr;
   state_.has_network = network_ != nullptr;
+  state_.telemetry_drops = telemetry_.drops();
   status_.write(state_);
 }
 
@@ -138,6 +144,12 @@ void ControlLoop::retire(TabularController* tabular, NetworkController* network)
     return;
   }
   if (!retired_.try_push(Retired{tabular, network})) {
+    ++state_.rejected_commands;  // housekeeping has stalled: leak rather than free here
+  }
+}
+
+void ControlLoop::retire_q(Eigen::MatrixXd* q, Eigen::MatrixXi* visits) {
+  if ((q != nullptr || visits != nullptr) && !retired_.try_push(Retired{nullptr, nullptr, q, visits})) {
     ++state_.rejected_commands;  // housekeeping has stalled: leak rather than free here
   }
 }
@@ -187,8 +199,12 @@ double ControlLoop::update_learning(const Observation& obs) {
   }
   const TrialSummary summary{state_.trial, learner_.iterations(), learner_.ended(),
                              learner_.trial_return(), trial_start_m_};
-  (void)trials_.try_push(summary);  // a full ring counts the drop
-  state_.settled_trials += learner_.ended() == TrialEnd::kSettled ? 1 : 0;
+  pending_summary_ = summary;  // pushed after this period's sample, so readers see it first
+  have_pending_summary_ = true;
+  const bool settled = learner_.ended() == TrialEnd::kSettled;
+  state_.settled_trials += settled ? 1 : 0;
+  state_.trials_settled_total += settled ? 1U : 0U;
+  state_.trials_max_iterations_total += settled ? 0U : 1U;
   publish_q();
   if (++state_.trial >= session_trials_) {
     state_.trial = -1;
@@ -214,6 +230,17 @@ void ControlLoop::apply(const Command& command) {
         ++state_.rejected_commands;
         break;
       }
+      if (command.seed != 0) {
+        starts_ = Rng(derive_seed(command.seed, 1));
+        agent_.reseed(derive_seed(command.seed, 2));
+      }
+      learner_.set_limits(
+          command.max_iterations > 0 ? command.max_iterations : learner_.max_iterations(),
+          command.settle_iterations > 0 ? command.settle_iterations
+                                        : learner_.settle_iterations());
+      state_.max_iterations = learner_.max_iterations();
+      state_.settle_iterations = learner_.settle_iterations();
+      ++state_.sessions_started;
       session_trials_ = command.count;
       state_.trials = command.count;
       state_.trial = 0;
@@ -229,12 +256,17 @@ void ControlLoop::apply(const Command& command) {
       }
       break;
     case Command::Kind::kEstop:
+      if (state_.mode == Mode::kLearn) {
+        publish_q();
+      }
       state_.trial = -1;
       state_.mode = Mode::kSafe;
+      state_.fault = Fault::kEstop;
       break;
     case Command::Kind::kResetFault:
       if (state_.mode == Mode::kSafe) {
         state_.mode = Mode::kIdle;
+        state_.fault = Fault::kNone;
       }
       break;
     case Command::Kind::kInstallTabular:
@@ -245,17 +277,38 @@ void ControlLoop::apply(const Command& command) {
       retire(nullptr, network_);
       network_ = command.network;
       break;
-    case Command::Kind::kReplaceQ:
-      if (command.q != nullptr && command.q->rows() == agent_.q().rows() &&
-          command.q->cols() == agent_.q().cols()) {
-        agent_.set_q(*command.q);  // same shape: Eigen copies in place
+    case Command::Kind::kReplaceQ: {
+      const auto& q = agent_.q();
+      const bool fits = command.q != nullptr && command.q->rows() == q.rows() &&
+                        command.q->cols() == q.cols() &&
+                        (command.visits == nullptr ||
+                         (command.visits->rows() == q.rows() && command.visits->cols() == q.cols()));
+      if (fits) {
+        // Same shapes: Eigen copies in place.
+        if (command.visits != nullptr) {
+          agent_.load(*command.q, *command.visits);
+        } else {
+          agent_.set_q(*command.q);
+        }
         publish_q();
       } else {
         ++state_.rejected_commands;
       }
-      if (!retired_.try_push(Retired{nullptr, nullptr, command.q})) {
+      retire_q(command.q, command.visits);
+      break;
+    }
+    case Command::Kind::kResetQ:
+      if (state_.mode == Mode::kLearn) {
         ++state_.rejected_commands;
+      } else {
+        agent_.reset();
+        publish_q();
       }
+      break;
+    case Command::Kind::kSetSetpoint:
+      state_.setpoint_m = command.value;
+      pid_.set_setpoint(command.value);
+      lqr_.set_setpoint(command.value);
       break;
   }
 }
@@ -294,13 +347,23 @@ void ControlLoop::step() {
 
   state_.position_m = obs.position_m;
   state_.angle_rad = angle;
+  const double setpoint_m =
+      mode == Mode::kPid || mode == Mode::kLqr ? state_.setpoint_m : config_.learn.setpoint_m;
   (void)telemetry_.try_push(TelemetrySample{sequence_++, obs.time_s, obs.position_m,
-                                            obs.velocity_m_s, angle, mode, sample_trial_,
-                                            sample_iteration_});
+                                            obs.velocity_m_s, angle, setpoint_m, mode,
+                                            sample_trial_, sample_iteration_});
+  if (have_pending_summary_) {
+    have_pending_summary_ = false;
+    (void)trials_.try_push(pending_summary_);  // a full ring counts the drop
+  }
+  bool applied = false;
   while (auto command = commands_.try_pop()) {
     apply(*command);
+    ++state_.applied_commands;
+    applied = true;
   }
-  if (++state_.periods % kStatusEveryPeriods == 0) {
+  // A command's effect is visible at once; otherwise a snapshot about every 16 ms.
+  if (++state_.periods % publish_every_ == 0 || applied) {
     publish_status();
   }
 }
@@ -344,6 +407,9 @@ FitReport install_learned(ControlLoop& loop, Mlp& fitted) {
 
 void ControlLoop::run(double wall_period_s) {
   const auto period_ns = static_cast<std::int64_t>(std::llround(wall_period_s * 1e9));
+  state_.wall_period_s = wall_period_s;
+  publish_every_ = static_cast<std::uint64_t>(
+      std::clamp(std::llround(kStatusInterval_s / wall_period_s), 1LL, 16LL));
   std::int64_t deadline = monotonic_ns();
   while (!stop_.load(std::memory_order_acquire)) {
     deadline += period_ns;

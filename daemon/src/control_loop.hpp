@@ -38,16 +38,27 @@ struct Command {
     kResetFault,      ///< safe → idle
     kInstallTabular,  ///< tabular takes ownership; the old one is retired
     kInstallNetwork,  ///< network takes ownership; the old one is retired
-    kReplaceQ,        ///< q (same shape) is copied into the table (no allocation); q is retired
+    kReplaceQ,  ///< q (and visits, when given; same shapes) copied into the table; both retired
+    kResetQ,    ///< Q and every count to zero; refused while learning
+    kSetSetpoint,  ///< value = setpoint, m, for the PID and LQR baselines
   };
   Kind kind = Kind::kSetMode;
   Mode mode = Mode::kIdle;
   double value = 0.0;
   int count = 0;
+  /// kStartLearning: 0 keeps the learner's streams; otherwise they restart from this seed.
+  std::uint64_t seed = 0;
+  int max_iterations = 0;     ///< kStartLearning: 0 keeps the configured value
+  int settle_iterations = 0;  ///< kStartLearning: 0 keeps the configured value
   TabularController* tabular = nullptr;
   NetworkController* network = nullptr;
   Eigen::MatrixXd* q = nullptr;
+  Eigen::MatrixXi* visits = nullptr;
 };
+
+/// Why the loop is in `safe`.
+enum class Fault : std::uint8_t { kNone, kEstop };
+constexpr std::array<std::string_view, 2> kFaultNames{"none", "estop"};
 
 /// One period, as the loop saw it.
 struct TelemetrySample {
@@ -56,6 +67,7 @@ struct TelemetrySample {
   double position_m = 0.0;
   double velocity_m_s = 0.0;
   double angle_rad = 0.0;  ///< commanded
+  double setpoint_m = 0.0;  ///< the active controller's
   Mode mode = Mode::kIdle;
   std::int32_t trial = -1;  ///< 0-based, while learning
   std::int32_t iteration = 0;
@@ -75,6 +87,7 @@ struct Retired {
   TabularController* tabular = nullptr;
   NetworkController* network = nullptr;
   Eigen::MatrixXd* q = nullptr;
+  Eigen::MatrixXi* visits = nullptr;
 };
 
 inline constexpr std::size_t kHistogramBuckets = 1000;  // 1 µs each, up to 1 ms
@@ -86,17 +99,27 @@ struct LoopStatus {
   std::uint64_t overruns = 0;        ///< periods whose work ended after the next deadline
   std::uint64_t missed_periods = 0;  ///< periods skipped to catch up after an overrun
   std::uint64_t rejected_commands = 0;
+  std::uint64_t applied_commands = 0;
   std::uint64_t q_updates = 0;
+  std::uint64_t telemetry_drops = 0;  ///< samples the housekeeping ring had no room for
+  std::uint64_t trials_settled_total = 0;  ///< since start, over every session
+  std::uint64_t trials_max_iterations_total = 0;
+  Fault fault = Fault::kNone;
   std::int32_t trial = -1;  ///< current trial, 0-based; -1 when not learning
   std::int32_t trials = 0;  ///< of the running (or last) session
   std::int32_t iteration = 0;
   std::int32_t settled_trials = 0;
   std::int32_t sessions_completed = 0;
+  std::int32_t sessions_started = 0;
+  std::int32_t max_iterations = 0;     ///< of the running (or last) session
+  std::int32_t settle_iterations = 0;  ///< of the running (or last) session
   bool has_tabular = false;
   bool has_network = false;
   double position_m = 0.0;
   double angle_rad = 0.0;
   double manual_angle_rad = 0.0;
+  double setpoint_m = 0.0;  ///< of the baselines
+  double wall_period_s = 0.0;  ///< 0 until run()
   rt::LatencyHistogram<kHistogramBuckets> wakeup;   ///< deadline → wake
   rt::LatencyHistogram<kHistogramBuckets> compute;  ///< wake → work done
 };
@@ -147,6 +170,7 @@ class ControlLoop {
   void begin_trial();
   void publish_q();
   void publish_status();
+  void retire_q(Eigen::MatrixXd* q, Eigen::MatrixXi* visits);
   void retire(TabularController* tabular, NetworkController* network);
 
   ExperimentConfig config_;
@@ -164,11 +188,14 @@ class ControlLoop {
   LoopStatus state_;  ///< owned by the loop; copied out through status_
   rt::Seqlock<LoopStatus> status_;
   double period_s_;
+  std::uint64_t publish_every_ = 16;  ///< periods between status snapshots (about 16 ms)
   std::uint64_t sequence_ = 0;
   std::int32_t session_trials_ = 0;
   std::int32_t sample_trial_ = -1;  ///< trial and iteration the period's telemetry belongs to
   std::int32_t sample_iteration_ = 0;
   double trial_start_m_ = 0.0;
+  TrialSummary pending_summary_;
+  bool have_pending_summary_ = false;
 
   std::mutex producers_;  ///< orders post() callers; never taken by the loop
   rt::SpscRing<Command, 256> commands_;

@@ -55,6 +55,13 @@ int run(int argc, char** argv) {
                         "Where Q and the network persist (default $STATE_DIRECTORY, else ./state)");
   serve_cmd->add_option("--sim-speed", serve.sim_speed,
                         "Plant time runs this many times faster than the wall clock");
+  serve_cmd->add_option("--http", serve.http,
+                        "Address and port of the API and dashboard (default 127.0.0.1:8080; "
+                        "port 0 = any free one), or off");
+  serve_cmd->add_option("--token-file", serve.token_file,
+                        "File holding the bearer token for mutating API requests "
+                        "(or set QBEAM_API_TOKEN)");
+  serve_cmd->add_option("--web-dir", serve.web_dir, "Directory of the dashboard's files");
   serve_cmd->footer(
       "Every key (experiment and serve.*) with unit, default and bounds: qbeamd params.\n"
       "Configuration order: defaults, preset, --config file, --set, --sim-speed/--state-dir.");

@@ -2,6 +2,7 @@
 /// @file `qbeamd serve`: the real-time loop on a plant, with housekeeping, until SIGTERM/SIGINT.
 
 #include <cstdint>
+#include <nlohmann/json.hpp>
 #include <optional>
 #include <string>
 #include <vector>
@@ -41,22 +42,36 @@ struct ServeConfig {
   std::string state_dir;  ///< empty: $STATE_DIRECTORY, else ./state
   ExperimentConfig experiment;
   ServeParams serve;
+  std::string http = "127.0.0.1:8080";  ///< ADDRESS:PORT of the API and dashboard, or "off"
+  std::string token;    ///< bearer token for mutating requests; empty = none
+  std::string web_dir;  ///< the dashboard's files; empty = the installed or built ones
 };
 
 /// The serve.* keys.
 const ParamTable<ServeParams>& serve_params();
+
+/// Sets a declared key (serve.* or the experiment's) from a JSON number, boolean or string;
+/// returns the sentence naming what was wrong, or nothing.
+std::optional<std::string> set_config_key(ServeConfig& config, const std::string& key,
+                                          const nlohmann::json& value);
 
 struct ServeOptions {
   std::string config_file;
   std::optional<std::string> preset;
   std::optional<std::string> state_dir;
   std::optional<double> sim_speed;
+  std::optional<std::string> http;
+  std::optional<std::string> token_file;
+  std::optional<std::string> web_dir;
   std::vector<std::string> assignments;  ///< key=value, experiment or serve.* keys
 };
 
 /// The config file (JSON object of "preset", "state_dir" and declared keys), then the command
 /// line over it. Throws UsageError naming the first bad key or value.
 ServeConfig build_serve_config(const ServeOptions& options);
+
+/// "ADDRESS:PORT" ("[::1]:8080" for IPv6) → address and port; nothing when malformed.
+std::optional<std::pair<std::string, int>> parse_listen_address(const std::string& text);
 
 /// Runs the daemon; returns the exit status.
 int run_serve_command(const ServeOptions& options);

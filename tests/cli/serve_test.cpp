@@ -43,6 +43,14 @@ class Serve : public test::TempDirTest {
       for (const auto& a : args) {
         argv.push_back(const_cast<char*>(a.c_str()));  // NOLINT
       }
+      // Tests run in parallel: no fixed port unless a test asks for one.
+      static std::string http = "--http";
+      static std::string off = "off";
+      if (std::find(args.begin(), args.end(), "--http") == args.end() && !args.empty() &&
+          args[0] == "serve") {
+        argv.push_back(http.data());
+        argv.push_back(off.data());
+      }
       argv.push_back(nullptr);
       execv(QBEAMD_PATH, argv.data());
       _exit(127);

@@ -1,6 +1,7 @@
 #pragma once
 /// @file JSON forms of core types, in the edge units (cm, degrees) with the unit in every name.
 
+#include <cmath>
 #include <nlohmann/json.hpp>
 #include <optional>
 #include <string>
@@ -9,6 +10,31 @@
 #include "qbeam/core/mlp.hpp"
 
 namespace qbeam::api {
+
+/// Every key of `table` with its value in the edge unit: numbers, booleans, choice names.
+template <class Config>
+nlohmann::json params_to_json(const ParamTable<Config>& table, const Config& config) {
+  nlohmann::json out = nlohmann::json::object();
+  for (const auto& binding : table.bindings()) {
+    const double value = table.get_edge(config, binding);
+    auto& slot = out[std::string(binding.spec.key)];
+    switch (binding.spec.kind) {
+      case ParamKind::kBoolean:
+        slot = value != 0.0;
+        break;
+      case ParamKind::kChoice:
+        slot = format_param_value(binding.spec, value);
+        break;
+      case ParamKind::kInteger:
+        slot = static_cast<std::int64_t>(std::llround(value));
+        break;
+      case ParamKind::kReal:
+        slot = value;
+        break;
+    }
+  }
+  return out;
+}
 
 /// Every declared key with its value in the edge unit ({"plant.beam_length_cm": 40, ...}).
 nlohmann::json config_to_json(const ExperimentConfig& config);

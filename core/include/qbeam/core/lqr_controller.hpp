@@ -63,6 +63,7 @@ class LqrController final : public Controller {
     angle_estimate_rad_ = 0.0;
     integral_m_s_ = 0.0;
   }
+  void set_setpoint(double setpoint_m) { setpoint_m_ = setpoint_m; }
   /// K over [x − x_d, v, α, ξ]; the last entry is 0 for plain LQR.
   [[nodiscard]] const Eigen::RowVector4d& gain() const { return gain_; }
 

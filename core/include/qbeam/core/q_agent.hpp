@@ -31,6 +31,8 @@ class QAgent {
   [[nodiscard]] const Eigen::MatrixXi& visits() const { return visits_; }
   [[nodiscard]] std::int64_t updates() const { return updates_; }
 
+  /// Restarts the exploration and tie-break stream from `seed`. @note Real-time safe.
+  void reseed(std::uint64_t seed) { rng_ = Rng(seed); }
   /// Exploration now (set per trial by the caller's schedule).
   void set_exploration(double epsilon, double temperature);
   /// The action to take in `state` under the configured selection rule.

@@ -23,6 +23,13 @@ class TrialLearner {
   /// state (eq. 8), then b. select the next action. Returns the beam angle to command, rad
   /// (level once the trial has ended).
   double step(const Observation& observation);
+  /// Table 2's trial limits for the trials begun from now on. @note Real-time safe.
+  void set_limits(int max_iterations, int settle_iterations) {
+    params_.max_iterations = max_iterations;
+    params_.settle_iterations = settle_iterations;
+  }
+  [[nodiscard]] int max_iterations() const { return params_.max_iterations; }
+  [[nodiscard]] int settle_iterations() const { return params_.settle_iterations; }
 
   [[nodiscard]] TrialEnd ended() const { return ended_; }
   /// Q updates so far in this trial (= actions whose outcome was seen).

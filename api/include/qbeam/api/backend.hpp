@@ -1,0 +1,84 @@
+#pragma once
+/// @file What the REST server asks of the daemon, in JSON and edge units. The server owns HTTP
+/// (routing, limits, auth, errors, streams); a Backend owns the meaning of each request.
+
+#include <chrono>
+#include <cstdint>
+#include <nlohmann/json.hpp>
+#include <optional>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+namespace qbeam::api {
+
+class MetricsWriter;
+
+/// A request the backend refuses: the HTTP status, a stable code, and a sentence naming what was
+/// wrong (the field and the rule it broke).
+class ApiError : public std::runtime_error {
+ public:
+  ApiError(int status, std::string code, const std::string& message)
+      : std::runtime_error(message), status_(status), code_(std::move(code)) {}
+  [[nodiscard]] int status() const { return status_; }
+  [[nodiscard]] const std::string& code() const { return code_; }
+
+ private:
+  int status_;
+  std::string code_;
+};
+
+/// One telemetry sample, already rendered as a JSON object.
+struct TelemetryEvent {
+  std::uint64_t sequence = 0;
+  std::string json;
+};
+
+/// The daemon behind the routes. Every method may be called from several server threads at once
+/// and must never delay a control period. Methods throw ApiError for requests they refuse.
+class Backend {
+ public:
+  Backend() = default;
+  Backend(const Backend&) = delete;
+  Backend& operator=(const Backend&) = delete;
+  Backend(Backend&&) = delete;
+  Backend& operator=(Backend&&) = delete;
+  virtual ~Backend() = default;
+
+  virtual nlohmann::json status() = 0;
+  virtual nlohmann::json config() = 0;
+  virtual nlohmann::json patch_config(const nlohmann::json& changes) = 0;
+
+  /// Starts a learning session; returns its id and parameters.
+  virtual nlohmann::json start_trials(const nlohmann::json& request) = 0;
+  virtual nlohmann::json stop_trials() = 0;
+  virtual nlohmann::json trials(std::size_t offset, std::size_t limit) = 0;
+  virtual nlohmann::json trial(const std::string& id) = 0;
+  virtual std::string trial_csv(const std::string& id) = 0;
+
+  virtual nlohmann::json q() = 0;
+  virtual nlohmann::json put_q(const nlohmann::json& table) = 0;
+  virtual nlohmann::json delete_q() = 0;
+  virtual nlohmann::json policy() = 0;
+
+  virtual nlohmann::json train_network() = 0;
+  virtual nlohmann::json network() = 0;
+  virtual nlohmann::json put_network(const nlohmann::json& network) = 0;
+
+  virtual nlohmann::json set_mode(const nlohmann::json& request) = 0;
+  virtual nlohmann::json estop() = 0;
+  virtual nlohmann::json reset_fault() = 0;
+
+  /// Samples with a sequence number above `after` (without it: the newest `limit`), oldest first,
+  /// at most `limit`; waits up to `wait` for the first one when there is none yet.
+  virtual std::vector<TelemetryEvent> telemetry(std::optional<std::uint64_t> after,
+                                                std::size_t limit,
+                                                std::chrono::milliseconds wait) = 0;
+  /// Sequence number of the newest sample (0 with none yet).
+  virtual std::uint64_t newest_sequence() = 0;
+
+  /// The daemon's metric families, in the Prometheus text format.
+  virtual void write_metrics(MetricsWriter& out) = 0;
+};
+
+}  // namespace qbeam::api

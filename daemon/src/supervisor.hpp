@@ -1,0 +1,168 @@
+#pragma once
+/// @file Everything off the real-time loop: the housekeeping tick (history, trial logs, sessions,
+/// persistence, sd_notify) and the REST backend, sharing one state under one mutex that the loop
+/// never takes.
+
+#include <condition_variable>
+#include <cstdint>
+#include <deque>
+#include <filesystem>
+#include <functional>
+#include <map>
+#include <mutex>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "control_loop.hpp"
+#include "qbeam/api/backend.hpp"
+#include "serve.hpp"
+
+namespace qbeam::daemon {
+
+/// One learning session, as the API lists it.
+struct SessionRecord {
+  int id = 0;
+  std::string state;  ///< pending, running, completed, stopped, rejected
+  int trials = 0;     ///< requested
+  std::uint64_t seed = 0;
+  int max_iterations = 0;
+  int settle_iterations = 0;
+  std::string started_at;  ///< UTC, ISO 8601
+  int ended_trials = 0;
+  int settled_trials = 0;
+  std::uint64_t ordinal = 0;  ///< the loop's sessions_started once it runs
+  int completed_before = 0;   ///< the loop's sessions_completed when it was posted
+};
+
+/// One ended trial, as trials/index.csv records it.
+struct TrialRecord {
+  std::string id;  ///< sNNNN-tNNNN, also its CSV's name
+  int session = 0;
+  int trial = 0;  ///< 1-based
+  int iterations = 0;
+  std::string ended;
+  double trial_return = 0.0;
+  double start_cm = 0.0;
+};
+
+/// What a session is asked to do; zero fields take the configured defaults.
+struct SessionRequest {
+  int trials = 0;
+  int max_iterations = 0;
+  int settle_iterations = 0;
+  std::uint64_t seed = 0;
+};
+
+class Supervisor final : public api::Backend {
+ public:
+  Supervisor(ControlLoop& loop, const ServeConfig& config);
+
+  // --- the housekeeping thread ---
+  /// Loads q.json, network.json and the trial index; a file that does not load is moved aside.
+  void load_saved_state();
+  /// Drains the loop's rings, follows sessions, persists, frees retired objects, feeds sd_notify.
+  void tick(std::int64_t now_ns, double wall_period_s);
+  /// Persists Q and the network (at shutdown, after the loop stopped).
+  void persist_all();
+  /// Ends waits of telemetry readers (shutdown).
+  void shut_down();
+  void set_realtime(bool realtime) { realtime_ = realtime; }
+
+  /// Starts a learning session (the API's POST /trials, and serve.start_mode=learn); waits until
+  /// the loop runs it. Throws api::ApiError when it cannot.
+  nlohmann::json start_session(const SessionRequest& request);
+
+  // --- api::Backend (server threads) ---
+  nlohmann::json status() override;
+  nlohmann::json config() override;
+  nlohmann::json patch_config(const nlohmann::json& changes) override;
+  nlohmann::json start_trials(const nlohmann::json& request) override;
+  nlohmann::json stop_trials() override;
+  nlohmann::json trials(std::size_t offset, std::size_t limit) override;
+  nlohmann::json trial(const std::string& id) override;
+  std::string trial_csv(const std::string& id) override;
+  nlohmann::json q() override;
+  nlohmann::json put_q(const nlohmann::json& table) override;
+  nlohmann::json delete_q() override;
+  nlohmann::json policy() override;
+  nlohmann::json train_network() override;
+  nlohmann::json network() override;
+  nlohmann::json put_network(const nlohmann::json& network) override;
+  nlohmann::json set_mode(const nlohmann::json& request) override;
+  nlohmann::json estop() override;
+  nlohmann::json reset_fault() override;
+  std::vector<api::TelemetryEvent> telemetry(std::optional<std::uint64_t> after,
+                                             std::size_t limit,
+                                             std::chrono::milliseconds wait) override;
+  std::uint64_t newest_sequence() override;
+  void write_metrics(api::MetricsWriter& out) override;
+
+ private:
+  struct Transition {
+    int state;
+    int action;
+    double reward;
+    int next_state;
+  };
+
+  // housekeeping
+  void take_samples(std::vector<TelemetrySample>& samples);
+  void record_trial(const TrialSummary& trial);
+  void follow_sessions(const LoopStatus& status);
+  /// Marks the running session stopped once the loop left learning without completing it.
+  void note_stopped_locked(const LoopStatus& status);
+  void finish_session(const LoopStatus& status);
+  void record_transition(const TelemetrySample& sample);
+  void refine_with_model(Eigen::MatrixXd& q, Eigen::MatrixXi& visits);
+  void notify(const LoopStatus& status, std::int64_t now, double wall_period_s);
+  void write_sessions_locked();
+  void load_trial_index();
+  std::optional<Mlp> load_network();
+  void persist_q(const Eigen::MatrixXd& q, const Eigen::MatrixXi& visits);
+  void persist_network(const std::string& document);
+  void set_network(const Mlp& network, std::string document);
+
+  // server side
+  /// Posts a command; 503 when the loop's queue is full.
+  void post(const Command& command);
+  /// Polls the loop's status until `done` holds; false after `timeout`.
+  bool wait_for(const std::function<bool(const LoopStatus&)>& done) const;
+  void refuse_while_learning(const char* what) const;
+  [[nodiscard]] nlohmann::json session_json(const SessionRecord& session) const;
+  [[nodiscard]] std::optional<std::string> trial_rows(const std::string& id);
+
+  ControlLoop& loop_;
+  const std::filesystem::path state_dir_;
+  const std::int64_t started_ns_;
+  bool realtime_ = false;
+
+  mutable std::mutex mutex_;  ///< guards everything below; never taken by the loop
+  std::condition_variable telemetry_cv_;
+  ServeConfig config_;  ///< the runtime keys change through PATCH /config
+  std::deque<TelemetrySample> history_;
+  std::uint64_t newest_sequence_ = 0;
+  bool shutting_down_ = false;
+  std::vector<SessionRecord> sessions_;
+  std::vector<TrialRecord> trials_;
+  std::map<std::int32_t, std::string> trial_rows_;  ///< samples of trials not yet ended
+  std::optional<Mlp> network_;
+  std::string network_document_;  ///< served as is, so download → upload → download is identical
+  std::uint64_t sessions_posted_ = 0;
+
+  // housekeeping thread only
+  std::vector<Transition> transitions_;
+  TelemetrySample previous_;
+  bool have_previous_ = false;
+  double angle_before_previous_ = 0.0;
+  int completed_seen_ = 0;
+  bool ready_ = false;
+  bool watchdog_ = false;
+  std::uint64_t watchdog_usec_ = 0;
+  std::int64_t last_ping_ = 0;
+  Mode last_mode_ = Mode::kIdle;
+  std::int64_t last_progress_ = 0;
+  std::string index_;
+};
+
+}  // namespace qbeam::daemon
