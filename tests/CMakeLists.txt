@@ -59,6 +59,29 @@ target_include_directories(qbeam_cli_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 qbeam_set_warnings(qbeam_cli_tests)
 gtest_discover_tests(qbeam_cli_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS cli)
 
+# The REST API: the OpenAPI document against the routes, and the real daemon over HTTP.
+add_executable(qbeam_api_unit_tests api/openapi_test.cpp)
+target_link_libraries(qbeam_api_unit_tests PRIVATE qbeam::api GTest::gtest GTest::gtest_main)
+qbeam_set_warnings(qbeam_api_unit_tests)
+gtest_discover_tests(qbeam_api_unit_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS unit)
+
+add_executable(qbeam_api_tests api/rest_api_test.cpp)
+target_link_libraries(qbeam_api_tests PRIVATE PkgConfig::HTTPLIB nlohmann_json::nlohmann_json
+                                              GTest::gtest GTest::gtest_main Threads::Threads)
+target_compile_definitions(qbeam_api_tests PRIVATE QBEAMD_PATH="$<TARGET_FILE:qbeamd>")
+add_dependencies(qbeam_api_tests qbeamd)
+target_include_directories(qbeam_api_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+qbeam_set_warnings(qbeam_api_tests)
+gtest_discover_tests(qbeam_api_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS api TIMEOUT 120)
+
+# Lint: the OpenAPI document passes Redocly's recommended rules (web/'s npm tools).
+find_program(REDOCLY redocly PATHS ${PROJECT_SOURCE_DIR}/web/node_modules/.bin NO_DEFAULT_PATH)
+if(REDOCLY)
+  add_test(NAME lint.openapi COMMAND ${REDOCLY} lint --format=stylish
+                                     ${PROJECT_SOURCE_DIR}/api/openapi.json)
+  set_tests_properties(lint.openapi PROPERTIES LABELS lint)
+endif()
+
 # Lint: the checked-in .clang-format holds for every source file.
 find_program(CLANG_FORMAT clang-format)
 if(CLANG_FORMAT)

@@ -215,9 +215,9 @@ struct RestServer::Impl {
         send_error(res, 404, "not_found", "no such resource");
       }
     } else if (res.status == 413) {
-      send_error(res, 413, "body_too_large",
-                 "the body is over the limit of " + std::to_string(options.body_limit_bytes) +
-                     " bytes");
+      send_error(
+          res, 413, "body_too_large",
+          "the body is over the limit of " + std::to_string(options.body_limit_bytes) + " bytes");
     } else {
       send_error(res, res.status, "http_error", "HTTP error " + std::to_string(res.status));
     }
@@ -225,9 +225,9 @@ struct RestServer::Impl {
   }
 
   /// Runs a handler with the error mapping every route shares.
-  Handler wrap(const Route& route, std::function<void(const httplib::Request&, httplib::Response&,
-                                                      const json&)>
-                                       handler) {
+  Handler wrap(
+      const Route& route,
+      std::function<void(const httplib::Request&, httplib::Response&, const json&)> handler) {
     return [this, route, handler = std::move(handler)](const httplib::Request& req,
                                                        httplib::Response& res) {
       try {
@@ -429,8 +429,8 @@ void RestServer::Impl::metrics(httplib::Response& res) {
   backend.write_metrics(out);
   out.family("qbeam_http_requests_total", "counter", "HTTP requests answered, by status code.");
   for (std::size_t i = 0; i < requests.size(); ++i) {
-    const std::string code = i < kCountedStatuses.size() ? std::to_string(kCountedStatuses[i])
-                                                         : std::string("other");
+    const std::string code =
+        i < kCountedStatuses.size() ? std::to_string(kCountedStatuses[i]) : std::string("other");
     out.sample("qbeam_http_requests_total", "code=\"" + code + "\"",
                static_cast<double>(requests[i].load(std::memory_order_relaxed)));
   }
@@ -464,10 +464,9 @@ void RestServer::start() {
   impl.server.set_read_timeout(5, 0);
   impl.server.set_write_timeout(5, 0);
   impl.server.set_keep_alive_timeout(5);
-  impl.server.set_pre_routing_handler(
-      [&impl](const httplib::Request& req, httplib::Response& res) {
-        return impl.pre_route(req, res);
-      });
+  impl.server.set_pre_routing_handler([&impl](const httplib::Request& req, httplib::Response& res) {
+    return impl.pre_route(req, res);
+  });
   impl.server.set_error_handler(httplib::Server::HandlerWithResponse(
       [&impl](const httplib::Request& req, httplib::Response& res) {
         return impl.on_error(req, res);

@@ -149,7 +149,8 @@ void ControlLoop::retire(TabularController* tabular, NetworkController* network)
 }
 
 void ControlLoop::retire_q(Eigen::MatrixXd* q, Eigen::MatrixXi* visits) {
-  if ((q != nullptr || visits != nullptr) && !retired_.try_push(Retired{nullptr, nullptr, q, visits})) {
+  if ((q != nullptr || visits != nullptr) &&
+      !retired_.try_push(Retired{nullptr, nullptr, q, visits})) {
     ++state_.rejected_commands;  // housekeeping has stalled: leak rather than free here
   }
 }
@@ -236,8 +237,7 @@ void ControlLoop::apply(const Command& command) {
       }
       learner_.set_limits(
           command.max_iterations > 0 ? command.max_iterations : learner_.max_iterations(),
-          command.settle_iterations > 0 ? command.settle_iterations
-                                        : learner_.settle_iterations());
+          command.settle_iterations > 0 ? command.settle_iterations : learner_.settle_iterations());
       state_.max_iterations = learner_.max_iterations();
       state_.settle_iterations = learner_.settle_iterations();
       ++state_.sessions_started;
@@ -279,10 +279,10 @@ void ControlLoop::apply(const Command& command) {
       break;
     case Command::Kind::kReplaceQ: {
       const auto& q = agent_.q();
-      const bool fits = command.q != nullptr && command.q->rows() == q.rows() &&
-                        command.q->cols() == q.cols() &&
-                        (command.visits == nullptr ||
-                         (command.visits->rows() == q.rows() && command.visits->cols() == q.cols()));
+      const bool fits =
+          command.q != nullptr && command.q->rows() == q.rows() && command.q->cols() == q.cols() &&
+          (command.visits == nullptr ||
+           (command.visits->rows() == q.rows() && command.visits->cols() == q.cols()));
       if (fits) {
         // Same shapes: Eigen copies in place.
         if (command.visits != nullptr) {

@@ -38,8 +38,8 @@ struct Command {
     kResetFault,      ///< safe → idle
     kInstallTabular,  ///< tabular takes ownership; the old one is retired
     kInstallNetwork,  ///< network takes ownership; the old one is retired
-    kReplaceQ,  ///< q (and visits, when given; same shapes) copied into the table; both retired
-    kResetQ,    ///< Q and every count to zero; refused while learning
+    kReplaceQ,     ///< q (and visits, when given; same shapes) copied into the table; both retired
+    kResetQ,       ///< Q and every count to zero; refused while learning
     kSetSetpoint,  ///< value = setpoint, m, for the PID and LQR baselines
   };
   Kind kind = Kind::kSetMode;
@@ -66,7 +66,7 @@ struct TelemetrySample {
   double time_s = 0.0;  ///< plant time
   double position_m = 0.0;
   double velocity_m_s = 0.0;
-  double angle_rad = 0.0;  ///< commanded
+  double angle_rad = 0.0;   ///< commanded
   double setpoint_m = 0.0;  ///< the active controller's
   Mode mode = Mode::kIdle;
   std::int32_t trial = -1;  ///< 0-based, while learning
@@ -101,7 +101,7 @@ struct LoopStatus {
   std::uint64_t rejected_commands = 0;
   std::uint64_t applied_commands = 0;
   std::uint64_t q_updates = 0;
-  std::uint64_t telemetry_drops = 0;  ///< samples the housekeeping ring had no room for
+  std::uint64_t telemetry_drops = 0;       ///< samples the housekeeping ring had no room for
   std::uint64_t trials_settled_total = 0;  ///< since start, over every session
   std::uint64_t trials_max_iterations_total = 0;
   Fault fault = Fault::kNone;
@@ -118,8 +118,8 @@ struct LoopStatus {
   double position_m = 0.0;
   double angle_rad = 0.0;
   double manual_angle_rad = 0.0;
-  double setpoint_m = 0.0;  ///< of the baselines
-  double wall_period_s = 0.0;  ///< 0 until run()
+  double setpoint_m = 0.0;                          ///< of the baselines
+  double wall_period_s = 0.0;                       ///< 0 until run()
   rt::LatencyHistogram<kHistogramBuckets> wakeup;   ///< deadline → wake
   rt::LatencyHistogram<kHistogramBuckets> compute;  ///< wake → work done
 };

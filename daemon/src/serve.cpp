@@ -22,12 +22,12 @@
 #include <thread>
 
 #include "cli.hpp"
-#include "log.hpp"
-#include "qbeam/api/rest_server.hpp"
-#include "supervisor.hpp"
 #include "experiment_report.hpp"
+#include "log.hpp"
 #include "qbeam/api/json_codec.hpp"
+#include "qbeam/api/rest_server.hpp"
 #include "qbeam/core/experiment.hpp"
+#include "supervisor.hpp"
 #include "text_format.hpp"
 
 namespace qbeam::daemon {
@@ -39,7 +39,6 @@ using nlohmann::json;
 #define QBEAM_BIND_SERVE(...) QBEAM_PARAM_BIND(ServeParams, , "serve.", __VA_ARGS__)
 const std::vector<ParamBinding<ServeParams>> kServeBindings{QBEAM_SERVE_PARAMS(QBEAM_BIND_SERVE)};
 const ParamTable<ServeParams> kServeTable{kServeBindings};
-
 
 /// Sets `key` from text through whichever table declares it (serve.* or the experiment's).
 std::optional<std::string> set_key(ServeConfig& config, const std::string& key,
@@ -221,7 +220,8 @@ ServeConfig build_serve_config(const ServeOptions& options) {
   config.web_dir = options.web_dir.value_or(config.web_dir);
   token_file = options.token_file.value_or(token_file);
   if (config.http != "off" && !parse_listen_address(config.http)) {
-    throw UsageError{"http: '" + config.http + "' is not ADDRESS:PORT (e.g. 127.0.0.1:8080) or off"};
+    throw UsageError{"http: '" + config.http +
+                     "' is not ADDRESS:PORT (e.g. 127.0.0.1:8080) or off"};
   }
   if (const char* env = std::getenv("QBEAM_API_TOKEN"); env != nullptr && *env != '\0') {
     config.token = env;
@@ -288,6 +288,8 @@ int run_serve_command(const ServeOptions& options) {
   sigaddset(&signals, SIGTERM);
   sigaddset(&signals, SIGINT);
   pthread_sigmask(SIG_BLOCK, &signals, nullptr);
+  // A client that hangs up mid-response must not end the daemon.
+  std::signal(SIGPIPE, SIG_IGN);
 
   const ExperimentConfig& experiment = config.experiment;
   ControlLoop loop(
@@ -304,6 +306,17 @@ int run_serve_command(const ServeOptions& options) {
   pthread_setattr_default_np(&defaults);
   pthread_attr_destroy(&defaults);
 
+  if (config.serve.lock_memory && mlockall(MCL_CURRENT | MCL_FUTURE) != 0) {
+    log(kLogWarning,
+        std::string("mlockall failed (") + std::strerror(errno) + "); the loop may page-fault");
+  }
+  const double wall_period_s = experiment.learn.period_s / config.serve.sim_speed;
+  std::pair<ControlLoop*, double> job{&loop, wall_period_s};
+  const RtThread rt = start_rt_thread(job, config.serve);
+  supervisor.set_realtime(rt.realtime);
+  if (!rt.warning.empty()) {
+    log(kLogWarning, rt.warning);
+  }
   std::unique_ptr<api::RestServer> rest;
   if (config.http != "off") {
     const auto [host, port] = *parse_listen_address(config.http);
@@ -318,21 +331,12 @@ int run_serve_command(const ServeOptions& options) {
       rest->start();
     } catch (const std::exception& e) {
       log(kLogErr, std::string("API: ") + e.what());
+      loop.request_stop();
+      pthread_join(rt.thread, nullptr);
       return 1;
     }
   }
 
-  if (config.serve.lock_memory && mlockall(MCL_CURRENT | MCL_FUTURE) != 0) {
-    log(kLogWarning,
-        std::string("mlockall failed (") + std::strerror(errno) + "); the loop may page-fault");
-  }
-  const double wall_period_s = experiment.learn.period_s / config.serve.sim_speed;
-  std::pair<ControlLoop*, double> job{&loop, wall_period_s};
-  const RtThread rt = start_rt_thread(job, config.serve);
-  supervisor.set_realtime(rt.realtime);
-  if (!rt.warning.empty()) {
-    log(kLogWarning, rt.warning);
-  }
   log(kLogInfo, "serving preset " + config.preset + " on the simulated plant: period " +
                     fixed(experiment.learn.period_s, 4) + " s at sim speed " +
                     fixed(config.serve.sim_speed, 1) +

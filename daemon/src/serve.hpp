@@ -43,7 +43,7 @@ struct ServeConfig {
   ExperimentConfig experiment;
   ServeParams serve;
   std::string http = "127.0.0.1:8080";  ///< ADDRESS:PORT of the API and dashboard, or "off"
-  std::string token;    ///< bearer token for mutating requests; empty = none
+  std::string token;                    ///< bearer token for mutating requests; empty = none
   std::string web_dir;  ///< the dashboard's files; empty = the installed or built ones
 };
 

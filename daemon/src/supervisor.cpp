@@ -78,8 +78,8 @@ void Supervisor::load_saved_state() {
   std::optional<std::string> error;
   try {
     std::ifstream in(q_file);
-    error = api::q_table_from_json(json::parse(in), loop_.space().states(),
-                                   loop_.space().actions(), q, visits);
+    error = api::q_table_from_json(json::parse(in), loop_.space().states(), loop_.space().actions(),
+                                   q, visits);
   } catch (const std::exception& e) {
     error = e.what();
   }
@@ -97,8 +97,8 @@ void Supervisor::load_saved_state() {
     Mlp fitted;
     const FitReport report = install_learned(loop_, q, visits, fitted);
     set_network(fitted, api::network_to_json(fitted).dump());
-    log(kLogInfo, "policy installed; network fitted (RMSE " +
-                      fixed(report.rmse * kDegPerRad, 3) + " deg)");
+    log(kLogInfo,
+        "policy installed; network fitted (RMSE " + fixed(report.rmse * kDegPerRad, 3) + " deg)");
   }
 }
 
@@ -142,8 +142,12 @@ void Supervisor::load_trial_index() {
           if (cells.size() != 7 || cells[0].size() != 15) {
             throw std::invalid_argument("7 fields");
           }
-          TrialRecord r{cells[0].substr(0, 11), std::stoi(cells[1]), std::stoi(cells[2]),
-                        std::stoi(cells[3]),    cells[4],             std::stod(cells[5]),
+          TrialRecord r{cells[0].substr(0, 11),
+                        std::stoi(cells[1]),
+                        std::stoi(cells[2]),
+                        std::stoi(cells[3]),
+                        cells[4],
+                        std::stod(cells[5]),
                         std::stod(cells[6])};
           trials_.push_back(r);
           index_ += line + "\n";
@@ -275,8 +279,8 @@ void Supervisor::record_trial(const TrialSummary& trial) {
     std::array<char, 32> name{};
     std::snprintf(name.data(), name.size(), "s%04d-t%04d", session.id, trial.trial + 1);
     id = name.data();
-    const TrialRecord record{id,           session.id,        trial.trial + 1,
-                             trial.iterations, ended, trial.trial_return, trial.start_m * kCmPerM};
+    const TrialRecord record{id,    session.id,         trial.trial + 1,        trial.iterations,
+                             ended, trial.trial_return, trial.start_m * kCmPerM};
     trials_.push_back(record);
     ++session.ended_trials;
     session.settled_trials += trial.ended == TrialEnd::kSettled ? 1 : 0;
@@ -385,8 +389,8 @@ void Supervisor::refine_with_model(Eigen::MatrixXd& q, Eigen::MatrixXi& visits) 
   if (!loop_.post(replace)) {
     delete replace.q;  // NOLINT(cppcoreguidelines-owning-memory)
   }
-  log(kLogInfo, "model: value iteration on " + std::to_string(transitions_.size()) +
-                    " samples, " + std::to_string(sweeps) + " sweeps");
+  log(kLogInfo, "model: value iteration on " + std::to_string(transitions_.size()) + " samples, " +
+                    std::to_string(sweeps) + " sweeps");
 }
 
 void Supervisor::finish_session(const LoopStatus& status) {
@@ -401,8 +405,8 @@ void Supervisor::finish_session(const LoopStatus& status) {
                     std::to_string(status.trials) + " trials settled");
   Mlp fitted;
   const FitReport report = install_learned(loop_, q, visits, fitted);
-  log(kLogInfo, "policy installed; network fitted (RMSE " + fixed(report.rmse * kDegPerRad, 3) +
-                    " deg)");
+  log(kLogInfo,
+      "policy installed; network fitted (RMSE " + fixed(report.rmse * kDegPerRad, 3) + " deg)");
   std::string document = api::network_to_json(fitted).dump();
   persist_q(q, visits);
   persist_network(document);

@@ -92,8 +92,7 @@ class Supervisor final : public api::Backend {
   nlohmann::json set_mode(const nlohmann::json& request) override;
   nlohmann::json estop() override;
   nlohmann::json reset_fault() override;
-  std::vector<api::TelemetryEvent> telemetry(std::optional<std::uint64_t> after,
-                                             std::size_t limit,
+  std::vector<api::TelemetryEvent> telemetry(std::optional<std::uint64_t> after, std::size_t limit,
                                              std::chrono::milliseconds wait) override;
   std::uint64_t newest_sequence() override;
   void write_metrics(api::MetricsWriter& out) override;

@@ -73,8 +73,8 @@ void only_keys(const json& body, std::initializer_list<std::string_view> allowed
       for (auto a : allowed) {
         list += (list.empty() ? "" : ", ") + std::string(a);
       }
-      throw ApiError(400, "unknown_field", key + ": not a field of this request (fields: " + list +
-                                               ")");
+      throw ApiError(400, "unknown_field",
+                     key + ": not a field of this request (fields: " + list + ")");
     }
   }
 }
@@ -98,9 +98,9 @@ double number_field(const json& body, const char* key, double lo, double hi) {
   const json& v = body.at(key);
   if (!v.is_number() || !std::isfinite(v.get<double>()) || v.get<double>() < lo ||
       v.get<double>() > hi) {
-    throw ApiError(400, "invalid_field",
-                   std::string(key) + ": expected a number from " + fixed(lo, 1) + " to " +
-                       fixed(hi, 1));
+    throw ApiError(
+        400, "invalid_field",
+        std::string(key) + ": expected a number from " + fixed(lo, 1) + " to " + fixed(hi, 1));
   }
   return v.get<double>();
 }
@@ -147,8 +147,9 @@ bool Supervisor::wait_for(const std::function<bool(const LoopStatus&)>& done) co
 void Supervisor::refuse_while_learning(const char* what) const {
   if (loop_.status().mode == Mode::kLearn) {
     throw ApiError(409, "learning",
-                   std::string(what) + " is refused while a learning session runs; "
-                                       "POST /api/v1/trials/stop first");
+                   std::string(what) +
+                       " is refused while a learning session runs; "
+                       "POST /api/v1/trials/stop first");
   }
 }
 
@@ -196,8 +197,9 @@ json Supervisor::status() {
       {"plant", {{"kind", "simulated"}, {"sim_speed", config_.serve.sim_speed}}},
       {"fault",
        {{"latched", st.mode == Mode::kSafe},
-        {"reason", st.fault == Fault::kNone ? json(nullptr)
-                                            : json(kFaultNames[static_cast<std::size_t>(st.fault)])}}},
+        {"reason", st.fault == Fault::kNone
+                       ? json(nullptr)
+                       : json(kFaultNames[static_cast<std::size_t>(st.fault)])}}},
       {"controllers", {{"tabular", st.has_tabular}, {"network", st.has_network}}},
       {"loop",
        {{"period_s", learn.period_s},
@@ -251,8 +253,9 @@ json Supervisor::patch_config(const json& changes) {
         const bool known =
             serve_params().find(key) != nullptr || experiment_params().find(key) != nullptr;
         throw ApiError(400, known ? "not_runtime" : "unknown_key",
-                       known ? key + ": fixed while the daemon runs; set it in the config file "
-                                     "or with --set and restart"
+                       known ? key +
+                                   ": fixed while the daemon runs; set it in the config file "
+                                   "or with --set and restart"
                              : key + ": no such key (GET /api/v1/config lists them)");
       }
       if (auto error = set_config_key(next, key, value)) {
@@ -274,8 +277,7 @@ json Supervisor::start_trials(const json& request) {
   SessionRequest r;
   r.trials = static_cast<int>(int_field(request, "trials", 0, 1, 1'000'000));
   r.max_iterations = static_cast<int>(int_field(request, "max_iterations", 0, 1, 10'000'000));
-  r.settle_iterations =
-      static_cast<int>(int_field(request, "settle_iterations", 0, 1, 1'000'000));
+  r.settle_iterations = static_cast<int>(int_field(request, "settle_iterations", 0, 1, 1'000'000));
   r.seed = static_cast<std::uint64_t>(int_field(request, "seed", 0, 1, INT64_MAX));
   return start_session(r);
 }
@@ -286,9 +288,8 @@ json Supervisor::start_session(const SessionRequest& request) {
   {
     const std::lock_guard<std::mutex> lock(mutex_);
     const LoopStatus st = loop_.status();
-    if (st.mode == Mode::kLearn ||
-        (!sessions_.empty() && (sessions_.back().state == "pending" ||
-                                sessions_.back().state == "running"))) {
+    if (st.mode == Mode::kLearn || (!sessions_.empty() && (sessions_.back().state == "pending" ||
+                                                           sessions_.back().state == "running"))) {
       throw ApiError(409, "learning", "a learning session is running; stop it first");
     }
     if (st.mode == Mode::kSafe) {
@@ -299,7 +300,8 @@ json Supervisor::start_session(const SessionRequest& request) {
     record.id = sessions_.empty() ? 1 : sessions_.back().id + 1;
     record.state = "pending";
     record.trials = request.trials > 0 ? request.trials : learn.trials;
-    record.max_iterations = request.max_iterations > 0 ? request.max_iterations : learn.max_iterations;
+    record.max_iterations =
+        request.max_iterations > 0 ? request.max_iterations : learn.max_iterations;
     record.settle_iterations =
         request.settle_iterations > 0 ? request.settle_iterations : learn.settle_iterations;
     record.seed = request.seed;
@@ -410,9 +412,12 @@ json Supervisor::trial(const std::string& id) {
     const std::lock_guard<std::mutex> lock(mutex_);
     for (const auto& t : trials_) {
       if (t.id == id) {
-        summary = json{{"id", t.id},         {"session", t.session},
-                       {"trial", t.trial},   {"iterations", t.iterations},
-                       {"ended", t.ended},   {"return", t.trial_return},
+        summary = json{{"id", t.id},
+                       {"session", t.session},
+                       {"trial", t.trial},
+                       {"iterations", t.iterations},
+                       {"ended", t.ended},
+                       {"return", t.trial_return},
                        {"start_cm", t.start_cm}};
       }
     }
@@ -548,15 +553,16 @@ json Supervisor::policy() {
   const Grid1D& position = space.grid().dim(0);
   for (int s = 0; s < space.states(); ++s) {
     const int level = space.grid().level(s, 0);
-    json entry{{"state", s},
-               {"position_cm", {position.edge(level) * kCmPerM, position.edge(level + 1) * kCmPerM}},
-               {"action", policy.action[static_cast<std::size_t>(s)] >= 0
-                              ? json(policy.action[static_cast<std::size_t>(s)])
-                              : json(nullptr)},
-               {"angle_deg", policy.action[static_cast<std::size_t>(s)] >= 0
-                                 ? json(policy.angle_rad[static_cast<std::size_t>(s)] * kDegPerRad)
-                                 : json(nullptr)},
-               {"visits", visits.row(s).sum()}};
+    json entry{
+        {"state", s},
+        {"position_cm", {position.edge(level) * kCmPerM, position.edge(level + 1) * kCmPerM}},
+        {"action", policy.action[static_cast<std::size_t>(s)] >= 0
+                       ? json(policy.action[static_cast<std::size_t>(s)])
+                       : json(nullptr)},
+        {"angle_deg", policy.action[static_cast<std::size_t>(s)] >= 0
+                          ? json(policy.angle_rad[static_cast<std::size_t>(s)] * kDegPerRad)
+                          : json(nullptr)},
+        {"visits", visits.row(s).sum()}};
     if (space.uses_velocity()) {
       const Grid1D& velocity = space.grid().dim(1);
       const int v = space.grid().level(s, 1);
@@ -610,7 +616,8 @@ json Supervisor::train_network() {
 json Supervisor::network() {
   const std::lock_guard<std::mutex> lock(mutex_);
   if (network_document_.empty()) {
-    throw ApiError(404, "no_network", "no network yet: learn, POST /api/v1/network/train or PUT one");
+    throw ApiError(404, "no_network",
+                   "no network yet: learn, POST /api/v1/network/train or PUT one");
   }
   return json::parse(network_document_);
 }
@@ -634,15 +641,17 @@ json Supervisor::put_network(const json& document) {
 json Supervisor::set_mode(const json& request) {
   only_keys(request, {"mode", "setpoint_cm", "angle_deg"});
   if (!request.contains("mode") || !request.at("mode").is_string()) {
-    throw ApiError(400, "invalid_field", "mode: required, one of idle, learn, tabular, network, "
-                                         "pid, lqr, manual, safe");
+    throw ApiError(400, "invalid_field",
+                   "mode: required, one of idle, learn, tabular, network, "
+                   "pid, lqr, manual, safe");
   }
   const std::string name = request.at("mode").get<std::string>();
   const auto it = std::find(kModeNames.begin(), kModeNames.end(), name);
   if (it == kModeNames.end()) {
-    throw ApiError(400, "invalid_field", "mode: '" + name +
-                                             "' is not one of idle, learn, tabular, network, pid, "
-                                             "lqr, manual, safe");
+    throw ApiError(400, "invalid_field",
+                   "mode: '" + name +
+                       "' is not one of idle, learn, tabular, network, pid, "
+                       "lqr, manual, safe");
   }
   const auto mode = static_cast<Mode>(it - kModeNames.begin());
   const auto& config = loop_.config();
@@ -672,7 +681,8 @@ json Supervisor::set_mode(const json& request) {
   }
   json out{{"mode", name}};
   if (request.contains("setpoint_cm")) {
-    const double cm = number_field(request, "setpoint_cm", 0.0, config.plant.beam_length_m * kCmPerM);
+    const double cm =
+        number_field(request, "setpoint_cm", 0.0, config.plant.beam_length_m * kCmPerM);
     Command setpoint;
     setpoint.kind = Command::Kind::kSetSetpoint;
     setpoint.value = cm / kCmPerM;
@@ -731,8 +741,8 @@ std::string sample_json(const TelemetrySample& s) {
       "{\"seq\":%llu,\"t_s\":%.4f,\"position_cm\":%.3f,\"velocity_cm_s\":%.3f,"
       "\"angle_deg\":%.3f,\"setpoint_cm\":%.3f,\"mode\":\"%s\",\"trial\":%d,\"iteration\":%d}",
       static_cast<unsigned long long>(s.sequence), s.time_s, s.position_m * kCmPerM,  // NOLINT
-      s.velocity_m_s * kCmPerM, s.angle_rad * kDegPerRad, s.setpoint_m * kCmPerM,
-      mode_name(s.mode), s.trial >= 0 ? s.trial + 1 : 0, s.iteration);
+      s.velocity_m_s * kCmPerM, s.angle_rad * kDegPerRad, s.setpoint_m * kCmPerM, mode_name(s.mode),
+      s.trial >= 0 ? s.trial + 1 : 0, s.iteration);
   return std::string(text.data(), static_cast<std::size_t>(std::max(n, 0)));
 }
 
@@ -749,10 +759,9 @@ std::vector<api::TelemetryEvent> Supervisor::telemetry(std::optional<std::uint64
   }
   auto first = history_.begin();
   if (after) {
-    first = std::upper_bound(history_.begin(), history_.end(), *after,
-                             [](std::uint64_t seq, const TelemetrySample& s) {
-                               return seq < s.sequence;
-                             });
+    first = std::upper_bound(
+        history_.begin(), history_.end(), *after,
+        [](std::uint64_t seq, const TelemetrySample& s) { return seq < s.sequence; });
   } else if (history_.size() > limit) {
     first = history_.end() - static_cast<std::ptrdiff_t>(limit);
   }
@@ -797,8 +806,8 @@ void Supervisor::write_metrics(api::MetricsWriter& out) {
   };
   histogram("qbeam_loop_wakeup_latency_seconds",
             "Control loop: from the period's deadline to the thread running.", st.wakeup);
-  histogram("qbeam_loop_compute_seconds",
-            "Control loop: one period's work, from wake-up to done.", st.compute);
+  histogram("qbeam_loop_compute_seconds", "Control loop: one period's work, from wake-up to done.",
+            st.compute);
   out.counter("qbeam_loop_periods_total", "Control periods run.", static_cast<double>(st.periods));
   out.counter("qbeam_loop_overruns_total", "Periods whose work ended after the next deadline.",
               static_cast<double>(st.overruns));

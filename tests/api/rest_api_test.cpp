@@ -1,0 +1,722 @@
+// The REST API of the real qbeamd: httplib's client against the daemon on an ephemeral loopback
+// port, on the simulated plant.
+#include <arpa/inet.h>
+#include <gtest/gtest.h>
+#include <httplib.h>
+#include <netinet/in.h>
+#include <sys/socket.h>
+
+#include <array>
+#include <atomic>
+#include <chrono>
+#include <csignal>
+#include <nlohmann/json.hpp>
+#include <regex>
+#include <set>
+#include <sstream>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "support/daemon_process.hpp"
+#include "support/temp_dir.hpp"
+
+namespace qbeam {
+namespace {
+
+using nlohmann::json;
+using namespace std::chrono_literals;
+
+class Api : public test::TempDirTest {
+ protected:
+  /// Starts the daemon idle (no learning at start) with `args` on top.
+  void start(std::vector<std::string> args = {}, const std::vector<std::string>& env = {}) {
+    // A request the daemon answers before reading its whole body ends in a closed socket.
+    std::signal(SIGPIPE, SIG_IGN);
+    std::vector<std::string> all{"serve",
+                                 "--http",
+                                 "127.0.0.1:0",
+                                 "--state-dir",
+                                 (dir_ / "state").string(),
+                                 "--set",
+                                 "serve.start_mode=idle"};
+    all.insert(all.end(), args.begin(), args.end());
+    daemon_.start(all, dir_ / "stderr", env);
+    const auto port = daemon_.wait_for_port();
+    ASSERT_TRUE(port.has_value()) << daemon_.log();
+    port_ = *port;
+  }
+
+  httplib::Client client() const {
+    httplib::Client c("127.0.0.1", port_);
+    c.set_read_timeout(20, 0);
+    return c;
+  }
+
+  json get_json(const std::string& path) {
+    auto res = client().Get(path);
+    EXPECT_TRUE(res) << path;
+    if (!res) {
+      return nullptr;
+    }
+    EXPECT_EQ(res->status, 200) << path << ": " << res->body;
+    return json::parse(res->body);
+  }
+
+  httplib::Result send(const std::string& method, const std::string& path, const json& body,
+                       const httplib::Headers& headers = {}) {
+    auto c = client();
+    const std::string text = body.is_null() ? std::string() : body.dump();
+    if (method == "POST") {
+      return c.Post(path, headers, text, "application/json");
+    }
+    if (method == "PUT") {
+      return c.Put(path, headers, text, "application/json");
+    }
+    if (method == "PATCH") {
+      return c.Patch(path, headers, text, "application/json");
+    }
+    return c.Delete(path, headers, text, "application/json");
+  }
+
+  /// The error body's code, checking its shape.
+  static std::string error_code(const httplib::Result& res) {
+    if (!res) {
+      return "no response";
+    }
+    const json body = json::parse(res->body);
+    EXPECT_TRUE(body.at("error").at("message").is_string()) << res->body;
+    EXPECT_FALSE(body.at("error").at("message").get<std::string>().empty());
+    return body.at("error").at("code").get<std::string>();
+  }
+
+  /// Polls status until `done` or `timeout`.
+  template <class Pred>
+  json wait_status(Pred done, std::chrono::milliseconds timeout) {
+    const auto deadline = std::chrono::steady_clock::now() + timeout;
+    json status;
+    while (std::chrono::steady_clock::now() < deadline) {
+      status = get_json("/api/v1/status");
+      if (done(status)) {
+        return status;
+      }
+      std::this_thread::sleep_for(50ms);
+    }
+    ADD_FAILURE() << "status never reached the condition: " << status.dump();
+    return status;
+  }
+
+  /// Sends `request` as is on a new connection; returns what comes back until the server closes
+  /// or 2 s pass.
+  std::string raw_request(const std::string& request) const {
+    const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
+    sockaddr_in addr{};
+    addr.sin_family = AF_INET;
+    addr.sin_port = htons(static_cast<std::uint16_t>(port_));
+    addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+    if (::connect(fd, reinterpret_cast<sockaddr*>(&addr), sizeof addr) != 0) {  // NOLINT
+      ::close(fd);
+      return "connect failed";
+    }
+    (void)::send(fd, request.data(), request.size(), MSG_NOSIGNAL);
+    timeval timeout{2, 0};
+    setsockopt(fd, SOL_SOCKET, SO_RCVTIMEO, &timeout, sizeof timeout);
+    std::string out;
+    std::array<char, 4096> buffer{};
+    ssize_t n = 0;
+    while ((n = ::recv(fd, buffer.data(), buffer.size(), 0)) > 0) {
+      out.append(buffer.data(), static_cast<std::size_t>(n));
+    }
+    ::close(fd);
+    return out;
+  }
+
+  test::DaemonProcess daemon_;
+  int port_ = 0;
+};
+
+TEST_F(Api, StatusReportsModeLoopStatisticsAndVersion) {
+  start({"--sim-speed", "10"});
+  const json s =
+      wait_status([](const json& st) { return st.at("loop").at("periods").get<int>() > 0; }, 5s);
+  EXPECT_EQ(s.at("mode"), "idle");
+  EXPECT_EQ(s.at("version"), "0.1.0");
+  EXPECT_EQ(s.at("plant").at("kind"), "simulated");
+  EXPECT_FALSE(s.at("fault").at("latched").get<bool>());
+  EXPECT_GT(s.at("loop").at("periods").get<int>(), 0);
+  EXPECT_EQ(s.at("loop").at("overruns"), 0);
+  EXPECT_GE(s.at("loop").at("wakeup_latency_us").at("max").get<double>(),
+            s.at("loop").at("wakeup_latency_us").at("p50").get<double>() - 1.0);
+  EXPECT_DOUBLE_EQ(s.at("loop").at("period_s").get<double>(), 0.3192);
+  EXPECT_FALSE(s.at("learning").at("active").get<bool>());
+}
+
+TEST_F(Api, ALearningSessionDrivenEntirelyThroughTheApi) {
+  start({"--sim-speed", "400"});
+  auto res =
+      send("POST", "/api/v1/trials",
+           json{{"trials", 3}, {"max_iterations", 150}, {"settle_iterations", 10}, {"seed", 5}});
+  ASSERT_TRUE(res);
+  ASSERT_EQ(res->status, 202) << res->body;
+  const json session = json::parse(res->body);
+  EXPECT_EQ(session.at("state"), "running");
+  EXPECT_EQ(session.at("trials"), 3);
+  const int id = session.at("id").get<int>();
+  // A second session while one runs is a conflict.
+  res = send("POST", "/api/v1/trials", json::object());
+  EXPECT_EQ(res->status, 409);
+  EXPECT_EQ(error_code(res), "learning");
+
+  const json running =
+      wait_status([](const json& s) { return s.at("learning").at("active").get<bool>(); }, 5s);
+  EXPECT_EQ(running.at("learning").at("max_iterations"), 150);
+  const json done = wait_status(
+      [](const json& s) {
+        return s.at("learning").at("session").at("state") == "completed" &&
+               s.at("controllers").at("network").get<bool>();
+      },
+      60s);
+  EXPECT_EQ(done.at("learning").at("ended").size(), 3U);
+  EXPECT_EQ(done.at("mode"), "network");  // serve.after_learning
+
+  const json list = get_json("/api/v1/trials");
+  ASSERT_EQ(list.at("total"), 3);
+  int iterations = 0;
+  for (const auto& t : list.at("trials")) {
+    EXPECT_EQ(t.at("session"), id);
+    EXPECT_LE(t.at("iterations").get<int>(), 150);
+    iterations += t.at("iterations").get<int>();
+  }
+  const json first = get_json("/api/v1/trials/" + list.at("trials")[0].at("id").get<std::string>());
+  // The first observation, then one row per iteration.
+  EXPECT_EQ(first.at("trajectory").at("position_cm").size(),
+            static_cast<std::size_t>(first.at("iterations").get<int>() + 1));
+  auto csv =
+      client().Get("/api/v1/trials/" + first.at("id").get<std::string>(), {{"Accept", "text/csv"}});
+  ASSERT_TRUE(csv);
+  EXPECT_EQ(csv->get_header_value("Content-Type"), "text/csv");
+  EXPECT_EQ(csv->body.rfind("iteration,t_s,position_cm,velocity_cm_s,angle_deg\n", 0), 0U);
+
+  const json q = get_json("/api/v1/q");
+  long visits = 0;
+  for (const auto& row : q.at("visits")) {
+    for (const auto& v : row) {
+      visits += v.get<long>();
+    }
+  }
+  EXPECT_EQ(visits, iterations);  // one Q update per iteration
+  EXPECT_EQ(q.at("state_edges_cm"), json({0.0, 8.0, 16.0, 24.0, 32.0, 40.0}));
+  EXPECT_EQ(q.at("action_angles_deg").size(), 10U);
+
+  const json policy = get_json("/api/v1/policy");
+  EXPECT_EQ(policy.at("states").size(), 5U);
+  ASSERT_TRUE(policy.at("network").is_object());
+  EXPECT_EQ(policy.at("network").at("position_cm").size(), 81U);
+  for (const auto& a : policy.at("network").at("angle_deg")) {
+    EXPECT_LE(std::abs(a.get<double>()), 20.0 + 1e-9);
+  }
+}
+
+TEST_F(Api, StopEndsTheSessionAndKeepsWhatWasLearned) {
+  start({"--sim-speed", "100"});
+  ASSERT_EQ(send("POST", "/api/v1/trials", json{{"trials", 50}})->status, 202);
+  wait_status([](const json& s) { return s.at("loop").at("q_updates").get<int>() > 20; }, 20s);
+  // Q is refused to change under a running session.
+  EXPECT_EQ(send("DELETE", "/api/v1/q", nullptr)->status, 409);
+  auto res = send("POST", "/api/v1/trials/stop", nullptr);
+  ASSERT_EQ(res->status, 200) << res->body;
+  EXPECT_EQ(json::parse(res->body).at("state"), "stopped");
+  EXPECT_EQ(get_json("/api/v1/status").at("mode"), "idle");
+  EXPECT_EQ(send("POST", "/api/v1/trials/stop", nullptr)->status, 409);
+  const json q = get_json("/api/v1/q");
+  bool any = false;
+  for (const auto& row : q.at("visits")) {
+    for (const auto& v : row) {
+      any = any || v.get<int>() > 0;
+    }
+  }
+  EXPECT_TRUE(any);
+  res = send("DELETE", "/api/v1/q", nullptr);
+  ASSERT_EQ(res->status, 200) << res->body;
+  for (const auto& row : get_json("/api/v1/q").at("values")) {
+    for (const auto& v : row) {
+      EXPECT_EQ(v.get<double>(), 0.0);
+    }
+  }
+}
+
+TEST_F(Api, NetworkDownloadUploadDownloadIsByteIdentical) {
+  start({"--sim-speed", "400"});
+  ASSERT_EQ(send("POST", "/api/v1/trials", json{{"trials", 2}, {"max_iterations", 100}})->status,
+            202);
+  wait_status([](const json& s) { return s.at("controllers").at("network").get<bool>(); }, 30s);
+  auto first = client().Get("/api/v1/network");
+  ASSERT_EQ(first->status, 200);
+  auto put = client().Put("/api/v1/network", first->body, "application/json");
+  ASSERT_EQ(put->status, 200) << put->body;
+  auto second = client().Get("/api/v1/network");
+  EXPECT_EQ(second->body, first->body);
+  // The file the daemon persisted holds the same document.
+  EXPECT_EQ(test::slurp(dir_ / "state" / "network.json"), first->body + "\n");
+}
+
+TEST_F(Api, AnUploadedNetworkIsValidatedAndNamesTheBrokenField) {
+  start();
+  EXPECT_EQ(client().Get("/api/v1/network")->status, 404);
+  auto res = send("POST", "/api/v1/network/train", nullptr);
+  EXPECT_EQ(res->status, 409);
+  EXPECT_EQ(error_code(res), "nothing_learned");
+  res = send("PUT", "/api/v1/network", json{{"format", "qbeam-mlp-1"}});
+  EXPECT_EQ(res->status, 400);
+  EXPECT_EQ(error_code(res), "invalid_network");
+  // A valid network of one input and 3 hidden units, then a NaN weight in it.
+  json net{{"format", "qbeam-mlp-1"},
+           {"inputs", {"position_m"}},
+           {"output", "angle_rad"},
+           {"hidden_units", 3},
+           {"activation", "tanh"},
+           {"input_ranges", {{0.0, 0.4}}},
+           {"output_range", {-0.349, 0.349}},
+           {"w1", {{0.5}, {-0.5}, {1.0}}},
+           {"b1", {0.0, 0.1, -0.1}},
+           {"w2", {0.3, -0.2, 0.1}},
+           {"b2", 0.0}};
+  res = send("PUT", "/api/v1/network", net);
+  ASSERT_EQ(res->status, 200) << res->body;
+  EXPECT_TRUE(get_json("/api/v1/status").at("controllers").at("network").get<bool>());
+  EXPECT_EQ(send("PUT", "/api/v1/mode", json{{"mode", "network"}})->status, 200);
+  net["w2"][1] = "x";
+  res = send("PUT", "/api/v1/network", net);
+  EXPECT_EQ(res->status, 400);
+  EXPECT_NE(json::parse(res->body).at("error").at("message").get<std::string>().find("w2"),
+            std::string::npos)
+      << res->body;
+}
+
+TEST_F(Api, QUploadMustMatchTheGridAndInstallsItsPolicy) {
+  start();
+  json q = get_json("/api/v1/q");
+  EXPECT_FALSE(get_json("/api/v1/status").at("controllers").at("tabular").get<bool>());
+  for (std::size_t s = 0; s < 5; ++s) {
+    q["values"][s][s] = 1.0;
+    q["visits"][s][s] = 1;
+  }
+  auto res = send("PUT", "/api/v1/q", q);
+  ASSERT_EQ(res->status, 200) << res->body;
+  const json back = get_json("/api/v1/q");
+  EXPECT_EQ(back.at("values"), q.at("values"));
+  EXPECT_EQ(back.at("visits"), q.at("visits"));
+  const json policy = get_json("/api/v1/policy");
+  for (std::size_t s = 0; s < 5; ++s) {
+    EXPECT_EQ(policy.at("states")[s].at("action"), static_cast<int>(s));
+  }
+  wait_status([](const json& s) { return s.at("controllers").at("tabular").get<bool>(); }, 5s);
+  EXPECT_EQ(send("PUT", "/api/v1/mode", json{{"mode", "tabular"}})->status, 200);
+  q["values"].erase(4);
+  q["states"] = 4;
+  res = send("PUT", "/api/v1/q", q);
+  EXPECT_EQ(res->status, 400);
+  EXPECT_NE(res->body.find("does not match the grid"), std::string::npos) << res->body;
+}
+
+TEST_F(Api, ModesSetpointsAndTheLatchedEmergencyStop) {
+  start({"--sim-speed", "10"});
+  auto res = send("PUT", "/api/v1/mode", json{{"mode", "pid"}, {"setpoint_cm", 25.0}});
+  ASSERT_EQ(res->status, 200) << res->body;
+  EXPECT_DOUBLE_EQ(get_json("/api/v1/status").at("setpoint_cm").get<double>(), 25.0);
+  res = send("PUT", "/api/v1/mode", json{{"mode", "manual"}, {"angle_deg", 5.0}});
+  ASSERT_EQ(res->status, 200) << res->body;
+  const json s = get_json("/api/v1/status");
+  EXPECT_EQ(s.at("mode"), "manual");
+  EXPECT_DOUBLE_EQ(s.at("manual_angle_deg").get<double>(), 5.0);
+  // Each broken rule is named.
+  res = send("PUT", "/api/v1/mode", json{{"mode", "warp"}});
+  EXPECT_EQ(res->status, 400);
+  EXPECT_NE(res->body.find("warp"), std::string::npos);
+  res = send("PUT", "/api/v1/mode", json{{"mode", "manual"}, {"angle_deg", 45.0}});
+  EXPECT_EQ(res->status, 400);
+  EXPECT_NE(res->body.find("angle_deg"), std::string::npos);
+  res = send("PUT", "/api/v1/mode", json{{"mode", "tabular"}, {"setpoint_cm", 10}});
+  EXPECT_EQ(res->status, 400);
+  EXPECT_NE(res->body.find("setpoint_cm"), std::string::npos);
+  res = send("PUT", "/api/v1/mode", json{{"mode", "pid"}, {"gain", 1}});
+  EXPECT_EQ(res->status, 400);
+  EXPECT_EQ(error_code(res), "unknown_field");
+  res = send("PUT", "/api/v1/mode", json{{"mode", "tabular"}});
+  EXPECT_EQ(res->status, 409);
+  EXPECT_EQ(error_code(res), "no_policy");
+
+  EXPECT_EQ(send("POST", "/api/v1/fault/reset", nullptr)->status, 409);
+  ASSERT_EQ(send("POST", "/api/v1/estop", nullptr)->status, 200);
+  const json safe = get_json("/api/v1/status");
+  EXPECT_EQ(safe.at("mode"), "safe");
+  EXPECT_EQ(safe.at("fault").at("reason"), "estop");
+  // The beam is levelled from the next period on.
+  wait_status([](const json& st) { return st.at("angle_deg").get<double>() == 0.0; }, 2s);
+  res = send("PUT", "/api/v1/mode", json{{"mode", "pid"}});
+  EXPECT_EQ(res->status, 409);
+  EXPECT_EQ(error_code(res), "fault_latched");
+  EXPECT_EQ(send("POST", "/api/v1/trials", json::object())->status, 409);
+  ASSERT_EQ(send("POST", "/api/v1/fault/reset", nullptr)->status, 200);
+  EXPECT_EQ(get_json("/api/v1/status").at("mode"), "idle");
+}
+
+TEST_F(Api, ConfigPatchTakesRuntimeKeysOnlyThroughTheDeclarations) {
+  start();
+  json c = get_json("/api/v1/config");
+  EXPECT_EQ(c.at("values").at("learn.trials"), 20);
+  EXPECT_EQ(c.at("values").at("serve.after_learning"), "network");
+  EXPECT_EQ(c.at("preset"), "paper");
+  auto res =
+      send("PATCH", "/api/v1/config", json{{"learn.trials", 4}, {"serve.after_learning", "pid"}});
+  ASSERT_EQ(res->status, 200) << res->body;
+  c = json::parse(res->body);
+  EXPECT_EQ(c.at("values").at("learn.trials"), 4);
+  EXPECT_EQ(c.at("values").at("serve.after_learning"), "pid");
+  res = send("PATCH", "/api/v1/config", json{{"learn.gamma", 0.5}});
+  EXPECT_EQ(res->status, 400);
+  EXPECT_EQ(error_code(res), "not_runtime");
+  res = send("PATCH", "/api/v1/config", json{{"learn.nonsense", 1}});
+  EXPECT_EQ(error_code(res), "unknown_key");
+  res = send("PATCH", "/api/v1/config", json{{"learn.trials", 0}});
+  EXPECT_EQ(res->status, 400);
+  EXPECT_NE(res->body.find("learn.trials"), std::string::npos) << res->body;
+  // Nothing of a refused patch was applied.
+  res = send("PATCH", "/api/v1/config", json{{"learn.max_iterations", 50}, {"learn.trials", -1}});
+  EXPECT_EQ(res->status, 400);
+  EXPECT_EQ(get_json("/api/v1/config").at("values").at("learn.max_iterations"), 1000);
+  // The patched default is what the next session runs.
+  res = send("POST", "/api/v1/trials", json::object());
+  ASSERT_EQ(res->status, 202);
+  EXPECT_EQ(json::parse(res->body).at("trials"), 4);
+}
+
+TEST_F(Api, ErrorClassesHaveJsonBodies) {
+  start();
+  auto res = client().Get("/api/v1/nothing");
+  EXPECT_EQ(res->status, 404);
+  EXPECT_EQ(error_code(res), "not_found");
+  res = client().Delete("/api/v1/status");
+  EXPECT_EQ(res->status, 405);
+  EXPECT_EQ(res->get_header_value("Allow"), "GET");
+  EXPECT_EQ(error_code(res), "method_not_allowed");
+  res = client().Get("/api/v1/trials/s9999-t0001");
+  EXPECT_EQ(res->status, 404);
+  res = client().Get("/api/v1/trials/..%2f..%2fq.json");
+  EXPECT_EQ(res->status, 404);
+  res = client().Get("/api/v1/trials?limit=0");
+  EXPECT_EQ(res->status, 400);
+  EXPECT_NE(res->body.find("limit"), std::string::npos);
+  res = client().Get("/api/v1/telemetry?since=abc");
+  EXPECT_EQ(res->status, 400);
+  // Bodies: not JSON, wrong type, too deep, too large, chunked.
+  res = client().Put("/api/v1/mode", "{\"mode\":", "application/json");
+  EXPECT_EQ(res->status, 400);
+  EXPECT_EQ(error_code(res), "invalid_json");
+  res = client().Put("/api/v1/mode", "mode=pid", "application/x-www-form-urlencoded");
+  EXPECT_EQ(res->status, 415);
+  res =
+      client().Put("/api/v1/mode", std::string(40, '[') + std::string(40, ']'), "application/json");
+  EXPECT_EQ(res->status, 400);
+  EXPECT_EQ(error_code(res), "too_deep");
+  // Over the limit: refused on its Content-Length, before the body is read.
+  const std::string reply = raw_request(
+      "PUT /api/v1/network HTTP/1.1\r\nHost: 127.0.0.1\r\n"
+      "Content-Type: application/json\r\nContent-Length: 2000000\r\n\r\n{");
+  EXPECT_EQ(reply.rfind("HTTP/1.1 413", 0), 0U) << reply;
+  EXPECT_NE(reply.find("\"body_too_large\""), std::string::npos) << reply;
+  res = client().Put(
+      "/api/v1/mode",
+      [](std::size_t /*offset*/, httplib::DataSink& sink) {
+        const std::string part = "{\"mode\":\"pid\"}";
+        sink.write(part.data(), part.size());
+        sink.done();
+        return true;
+      },
+      "application/json");
+  ASSERT_TRUE(res);
+  EXPECT_EQ(res->status, 411);
+  EXPECT_EQ(get_json("/api/v1/status").at("mode"), "idle");  // nothing of it was applied
+  // The daemon still answers.
+  EXPECT_EQ(client().Get("/api/v1/status")->status, 200);
+}
+
+TEST_F(Api, ATokenGuardsEveryMutatingRequest) {
+  start({}, {"QBEAM_API_TOKEN=s3cret-token"});
+  EXPECT_NE(daemon_.log().find("mutating requests need the token"), std::string::npos);
+  EXPECT_EQ(client().Get("/api/v1/status")->status, 200);  // reads are open
+  auto res = send("POST", "/api/v1/estop", nullptr);
+  EXPECT_EQ(res->status, 401);
+  EXPECT_EQ(res->get_header_value("WWW-Authenticate"), "Bearer");
+  EXPECT_EQ(error_code(res), "unauthorized");
+  res = send("POST", "/api/v1/estop", nullptr, {{"Authorization", "Bearer wrong"}});
+  EXPECT_EQ(res->status, 403);
+  EXPECT_EQ(get_json("/api/v1/status").at("mode"), "idle");
+  res = send("POST", "/api/v1/estop", nullptr, {{"Authorization", "Bearer s3cret-token"}});
+  EXPECT_EQ(res->status, 200);
+  EXPECT_EQ(get_json("/api/v1/status").at("mode"), "safe");
+}
+
+TEST_F(Api, ANonLoopbackAddressWithoutATokenIsRefusedAtStart) {
+  daemon_.start({"serve", "--http", "0.0.0.0:0", "--state-dir", (dir_ / "state").string()},
+                dir_ / "stderr");
+  EXPECT_EQ(daemon_.wait_exit(10s), 1);
+  EXPECT_NE(daemon_.log().find("without a token"), std::string::npos) << daemon_.log();
+}
+
+TEST_F(Api, TelemetryPagesBySequenceNumber) {
+  start({"--set", "learn.period_s=0.01"});
+  std::this_thread::sleep_for(500ms);
+  const json page = get_json("/api/v1/telemetry?limit=20");
+  ASSERT_EQ(page.at("samples").size(), 20U);
+  const auto first = page.at("samples")[0].at("seq").get<std::uint64_t>();
+  for (std::size_t i = 1; i < 20; ++i) {
+    EXPECT_EQ(page.at("samples")[i].at("seq").get<std::uint64_t>(), first + i);
+  }
+  std::this_thread::sleep_for(200ms);
+  const json next = get_json("/api/v1/telemetry?since=" + std::to_string(first + 19) + "&limit=5");
+  ASSERT_EQ(next.at("samples").size(), 5U);
+  EXPECT_EQ(next.at("samples")[0].at("seq").get<std::uint64_t>(), first + 20);
+  const json sample = next.at("samples")[0];
+  for (const char* key : {"t_s", "position_cm", "velocity_cm_s", "angle_deg", "setpoint_cm"}) {
+    EXPECT_TRUE(sample.at(key).is_number()) << key;
+  }
+  EXPECT_EQ(sample.at("mode"), "idle");
+}
+
+/// Reads an event stream, collecting the ids of data events, until `stop` says so.
+struct SseReader {
+  std::vector<std::uint64_t> ids;
+  int gaps = 0;
+  std::string buffer;
+
+  bool feed(const char* data, std::size_t length) {
+    buffer.append(data, length);
+    std::size_t end = 0;
+    while ((end = buffer.find("\n\n")) != std::string::npos) {
+      const std::string event = buffer.substr(0, end);
+      buffer.erase(0, end + 2);
+      if (event.find("event: gap") != std::string::npos) {
+        ++gaps;
+      }
+      const auto id = event.find("id: ");
+      if (id != std::string::npos) {
+        ids.push_back(std::stoull(event.substr(id + 4)));
+      }
+    }
+    return true;
+  }
+};
+
+TEST_F(Api, SseStreamHasNoGapsForTenSecondsAt100HzAndResumes) {
+  start({"--set", "learn.period_s=0.01"});
+  SseReader reader;
+  const auto until = std::chrono::steady_clock::now() + 10s;
+  auto c = client();
+  auto res = c.Get("/api/v1/telemetry/stream", [&](const char* data, std::size_t length) {
+    reader.feed(data, length);
+    return std::chrono::steady_clock::now() < until;
+  });
+  ASSERT_GE(reader.ids.size(), 900U) << "10 s at 100 Hz";
+  for (std::size_t i = 1; i < reader.ids.size(); ++i) {
+    ASSERT_EQ(reader.ids[i], reader.ids[i - 1] + 1) << "gap at " << i;
+  }
+  EXPECT_EQ(reader.gaps, 0);
+  // Reconnect a second later with Last-Event-ID: the stream carries on from the next sample.
+  std::this_thread::sleep_for(1s);
+  SseReader resumed;
+  const std::uint64_t last = reader.ids.back();
+  res = c.Get("/api/v1/telemetry/stream", {{"Last-Event-ID", std::to_string(last)}},
+              [&](const char* data, std::size_t length) {
+                resumed.feed(data, length);
+                return resumed.ids.size() < 200;
+              });
+  ASSERT_GE(resumed.ids.size(), 200U);
+  EXPECT_EQ(resumed.ids.front(), last + 1);
+  for (std::size_t i = 1; i < resumed.ids.size(); ++i) {
+    ASSERT_EQ(resumed.ids[i], resumed.ids[i - 1] + 1);
+  }
+  EXPECT_EQ(resumed.gaps, 0);
+}
+
+TEST_F(Api, StreamsAreBoundedAndNeverStarveRequests) {
+  start({"--set", "learn.period_s=0.01"});
+  std::atomic<bool> stop{false};
+  std::atomic<int> open{0};
+  std::vector<std::thread> streams;
+  for (int i = 0; i < 4; ++i) {
+    streams.emplace_back([&] {
+      auto c = client();
+      bool counted = false;
+      c.Get("/api/v1/telemetry/stream", [&](const char*, std::size_t) {
+        if (!counted) {
+          counted = true;
+          ++open;
+        }
+        return !stop.load();
+      });
+    });
+  }
+  const auto deadline = std::chrono::steady_clock::now() + 10s;
+  while (open.load() < 4 && std::chrono::steady_clock::now() < deadline) {
+    std::this_thread::sleep_for(20ms);
+  }
+  ASSERT_EQ(open.load(), 4);
+  auto res = client().Get("/api/v1/telemetry/stream");
+  ASSERT_TRUE(res);
+  EXPECT_EQ(res->status, 503);
+  EXPECT_EQ(error_code(res), "too_many_streams");
+  // Ordinary requests are answered while every stream is open.
+  for (int i = 0; i < 20; ++i) {
+    ASSERT_EQ(client().Get("/api/v1/status")->status, 200);
+  }
+  stop = true;
+  for (auto& t : streams) {
+    t.join();
+  }
+  // Closed streams free their slots.
+  const auto retry_until = std::chrono::steady_clock::now() + 5s;
+  bool reopened = false;
+  while (!reopened && std::chrono::steady_clock::now() < retry_until) {
+    int events = 0;
+    auto again = client().Get("/api/v1/telemetry/stream",
+                              [&](const char*, std::size_t) { return ++events < 3; });
+    reopened = events >= 3;
+    std::this_thread::sleep_for(100ms);
+  }
+  EXPECT_TRUE(reopened);
+}
+
+/// The Prometheus text format 0.0.4, strictly: every sample belongs to a family declared by HELP
+/// and TYPE, names and labels are well formed, values parse, histograms are cumulative with +Inf
+/// equal to _count.
+void check_exposition(const std::string& text, std::set<std::string>& families) {
+  const std::regex help(R"(# HELP ([a-zA-Z_:][a-zA-Z0-9_:]*) .+)");
+  const std::regex type(R"(# TYPE ([a-zA-Z_:][a-zA-Z0-9_:]*) (counter|gauge|histogram|untyped))");
+  const std::regex sample(
+      R"(([a-zA-Z_:][a-zA-Z0-9_:]*)(\{([a-zA-Z_][a-zA-Z0-9_]*="[^"\\]*")(,[a-zA-Z_][a-zA-Z0-9_]*="[^"\\]*")*\})? ([-+]?[0-9.eE+-]+|\+Inf|-Inf|NaN))");
+  std::map<std::string, std::string> types;
+  std::istringstream in(text);
+  std::string line;
+  std::string current;
+  double last_bucket = -1;
+  while (std::getline(in, line)) {
+    std::smatch m;
+    if (std::regex_match(line, m, help)) {
+      current = m[1];
+      ASSERT_TRUE(families.insert(current).second) << "family twice: " << current;
+      last_bucket = -1;
+    } else if (std::regex_match(line, m, type)) {
+      ASSERT_EQ(m[1], current) << line;
+      types[current] = m[2];
+    } else {
+      ASSERT_TRUE(std::regex_match(line, m, sample)) << "not a sample: " << line;
+      const std::string name = m[1];
+      ASSERT_EQ(name.rfind(current, 0), 0U) << name << " outside its family " << current;
+      const double value = std::stod(m[5] == "+Inf" ? std::string("inf") : std::string(m[5]));
+      if (types[current] == "counter") {
+        EXPECT_GE(value, 0.0) << line;
+        EXPECT_EQ(current.substr(current.size() - 6), "_total") << current;
+      }
+      if (name == current + "_bucket") {
+        EXPECT_GE(value, last_bucket) << "buckets must be cumulative: " << line;
+        last_bucket = value;
+      }
+      if (name == current + "_count") {
+        EXPECT_EQ(value, last_bucket) << "+Inf bucket and _count differ in " << current;
+      }
+    }
+  }
+}
+
+TEST_F(Api, MetricsParseAsTheExpositionFormat) {
+  start({"--sim-speed", "10"});
+  client().Get("/api/v1/nothing");  // one 404 to count
+  auto res = client().Get("/metrics");
+  ASSERT_EQ(res->status, 200);
+  EXPECT_EQ(res->get_header_value("Content-Type"), "text/plain; version=0.0.4; charset=utf-8");
+  std::set<std::string> families;
+  check_exposition(res->body, families);
+  for (const char* f : {"qbeam_loop_wakeup_latency_seconds", "qbeam_loop_compute_seconds",
+                        "qbeam_loop_overruns_total", "qbeam_telemetry_drops_total",
+                        "qbeam_serial_errors_total", "qbeam_trials_total", "qbeam_q_updates_total",
+                        "qbeam_http_requests_total", "qbeam_build_info"}) {
+    EXPECT_TRUE(families.contains(f)) << f;
+  }
+  EXPECT_NE(res->body.find("qbeam_http_requests_total{code=\"404\"} 1"), std::string::npos);
+  EXPECT_NE(res->body.find("qbeam_build_info{version=\"0.1.0\"} 1"), std::string::npos);
+}
+
+TEST_F(Api, TheLoopKeepsItsPeriodWhileTheApiIsHammered) {
+  start({"--set", "learn.period_s=0.01"});
+  ASSERT_EQ(send("POST", "/api/v1/trials", json{{"trials", 1000}})->status, 202);
+  const json before = get_json("/api/v1/status");
+  // A bounded load: 4 clients for 5 s, every read route and the stream.
+  std::atomic<long> answered{0};
+  std::atomic<long> failed{0};
+  const auto until = std::chrono::steady_clock::now() + 5s;
+  std::vector<std::thread> clients;
+  const std::vector<std::string> paths{"/api/v1/status", "/api/v1/q",         "/api/v1/policy",
+                                       "/api/v1/trials", "/api/v1/telemetry", "/metrics"};
+  for (int i = 0; i < 4; ++i) {
+    clients.emplace_back([&, i] {
+      auto c = client();
+      c.set_keep_alive(true);
+      std::size_t k = static_cast<std::size_t>(i);
+      while (std::chrono::steady_clock::now() < until) {
+        auto res = c.Get(paths[k++ % paths.size()]);
+        (res && res->status == 200 ? answered : failed)++;
+      }
+    });
+  }
+  SseReader reader;
+  auto stream = client().Get("/api/v1/telemetry/stream", [&](const char* d, std::size_t n) {
+    reader.feed(d, n);
+    return std::chrono::steady_clock::now() < until;
+  });
+  for (auto& t : clients) {
+    t.join();
+  }
+  const json after = get_json("/api/v1/status");
+  std::cout << "[          ] " << answered.load() << " requests answered in 5 s, " << failed.load()
+            << " failed; loop periods " << before.at("loop").at("periods") << " -> "
+            << after.at("loop").at("periods") << ", wake-up p99 "
+            << after.at("loop").at("wakeup_latency_us").at("p99") << " us\n";
+  EXPECT_GT(answered.load(), 100);
+  EXPECT_EQ(failed.load(), 0);
+  EXPECT_EQ(after.at("loop").at("overruns"), 0);
+  EXPECT_EQ(after.at("loop").at("telemetry_drops"), 0);
+  EXPECT_TRUE(after.at("learning").at("active").get<bool>());
+  for (std::size_t i = 1; i < reader.ids.size(); ++i) {
+    ASSERT_EQ(reader.ids[i], reader.ids[i - 1] + 1);
+  }
+}
+
+TEST_F(Api, TheRootServesAPageAndTheOpenApiDocument) {
+  start({"--web-dir", (dir_ / "no-such-dir").string()});
+  auto res = client().Get("/");
+  ASSERT_EQ(res->status, 200);
+  EXPECT_NE(res->body.find("/api/v1/status"), std::string::npos);
+  const json doc = get_json("/api/v1/openapi.json");
+  EXPECT_EQ(doc.at("openapi"), "3.0.3");
+  EXPECT_TRUE(doc.at("paths").contains("/api/v1/telemetry/stream"));
+}
+
+TEST_F(Api, StaticFilesComeOnlyFromTheWebDirectory) {
+  std::filesystem::create_directories(dir_ / "web");
+  std::ofstream(dir_ / "web" / "index.html") << "<html>dashboard</html>";
+  std::ofstream(dir_ / "secret.txt") << "secret";
+  start({"--web-dir", (dir_ / "web").string()});
+  auto res = client().Get("/");
+  ASSERT_EQ(res->status, 200);
+  EXPECT_EQ(res->body, "<html>dashboard</html>");
+  for (const char* path : {"/../secret.txt", "/%2e%2e/secret.txt", "/..%2fsecret.txt"}) {
+    res = client().Get(path);
+    ASSERT_TRUE(res);
+    EXPECT_NE(res->status, 200) << path;
+    EXPECT_EQ(res->body.find("secret"), std::string::npos) << path;
+  }
+}
+
+}  // namespace
+}  // namespace qbeam
