@@ -149,7 +149,8 @@ struct RestServer::Impl {
 
   /// Guards: chunked or oversized bodies and, for mutating requests, the token — all before the
   /// body is read.
-  httplib::Server::HandlerResponse pre_route(const httplib::Request& req, httplib::Response& res) {
+  httplib::Server::HandlerResponse pre_route(const httplib::Request& req,
+                                             httplib::Response& res) const {
     if (!is_mutating(req.method)) {
       return httplib::Server::HandlerResponse::Unhandled;
     }
@@ -507,6 +508,7 @@ void RestServer::stop() {
 
 std::vector<RouteInfo> RestServer::routes() {
   std::vector<RouteInfo> out;
+  out.reserve(kRoutes.size());
   for (const auto& r : kRoutes) {
     out.push_back(RouteInfo{r.method, r.path});
   }

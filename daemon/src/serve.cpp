@@ -231,7 +231,8 @@ ServeConfig build_serve_config(const ServeOptions& options) {
       throw UsageError{"api token file: cannot open '" + token_file + "'"};
     }
     std::getline(in, config.token);
-    while (!config.token.empty() && std::isspace(static_cast<unsigned char>(config.token.back()))) {
+    while (!config.token.empty() &&
+           std::isspace(static_cast<unsigned char>(config.token.back())) != 0) {
       config.token.pop_back();
     }
     if (config.token.empty()) {
@@ -272,6 +273,47 @@ std::string resolve_web_dir(const std::string& configured) {
   }
   return {};
 }
+
+namespace {
+
+/// The REST server on config.http, or nothing when it is off. Throws when it cannot listen.
+std::unique_ptr<api::RestServer> start_api(const ServeConfig& config, Supervisor& supervisor) {
+  if (config.http == "off") {
+    return nullptr;
+  }
+  const auto [host, port] = *parse_listen_address(config.http);
+  api::RestOptions options;
+  options.address = host;
+  options.port = port;
+  options.token = config.token;
+  options.web_dir = resolve_web_dir(config.web_dir);
+  options.version = QBEAM_VERSION;
+  auto rest = std::make_unique<api::RestServer>(supervisor, options);
+  rest->start();
+  return rest;
+}
+
+/// Every 10 ms: drain the loop's rings, follow the session, feed the watchdog; until SIGTERM or
+/// SIGINT (returned) or `duration_s` (0 returned).
+int housekeep(const sigset_t& signals, Supervisor& supervisor, double duration_s,
+              double wall_period_s) {
+  const std::int64_t started = monotonic_ns();
+  const auto duration_ns = static_cast<std::int64_t>(duration_s * 1e9);
+  while (true) {
+    timespec tick{0, 10'000'000};
+    const int sig = sigtimedwait(&signals, nullptr, &tick);
+    if (sig == SIGTERM || sig == SIGINT) {
+      return sig;
+    }
+    const std::int64_t now = monotonic_ns();
+    if (duration_ns > 0 && now - started >= duration_ns) {
+      return 0;
+    }
+    supervisor.tick(now, wall_period_s);
+  }
+}
+
+}  // namespace
 
 int run_serve_command(const ServeOptions& options) {
   const ServeConfig config = build_serve_config(options);
@@ -318,23 +360,13 @@ int run_serve_command(const ServeOptions& options) {
     log(kLogWarning, rt.warning);
   }
   std::unique_ptr<api::RestServer> rest;
-  if (config.http != "off") {
-    const auto [host, port] = *parse_listen_address(config.http);
-    api::RestOptions rest_options;
-    rest_options.address = host;
-    rest_options.port = port;
-    rest_options.token = config.token;
-    rest_options.web_dir = resolve_web_dir(config.web_dir);
-    rest_options.version = QBEAM_VERSION;
-    rest = std::make_unique<api::RestServer>(supervisor, rest_options);
-    try {
-      rest->start();
-    } catch (const std::exception& e) {
-      log(kLogErr, std::string("API: ") + e.what());
-      loop.request_stop();
-      pthread_join(rt.thread, nullptr);
-      return 1;
-    }
+  try {
+    rest = start_api(config, supervisor);
+  } catch (const std::exception& e) {
+    log(kLogErr, std::string("API: ") + e.what());
+    loop.request_stop();
+    pthread_join(rt.thread, nullptr);
+    return 1;
   }
 
   log(kLogInfo, "serving preset " + config.preset + " on the simulated plant: period " +
@@ -363,23 +395,7 @@ int run_serve_command(const ServeOptions& options) {
     loop.post(start);
   }
 
-  // Housekeeping: every 10 ms drain the loop's rings, follow the session, feed the watchdog.
-  const std::int64_t started = monotonic_ns();
-  const auto duration_ns = static_cast<std::int64_t>(config.serve.duration_s * 1e9);
-  int exit_signal = 0;
-  while (true) {
-    timespec tick{0, 10'000'000};
-    const int sig = sigtimedwait(&signals, nullptr, &tick);
-    if (sig == SIGTERM || sig == SIGINT) {
-      exit_signal = sig;
-      break;
-    }
-    const std::int64_t now = monotonic_ns();
-    if (duration_ns > 0 && now - started >= duration_ns) {
-      break;
-    }
-    supervisor.tick(now, wall_period_s);
-  }
+  const int exit_signal = housekeep(signals, supervisor, config.serve.duration_s, wall_period_s);
 
   // Shutdown: close the API, level the beam, stop the loop, persist what was learned.
   sd_notify(0, "STOPPING=1");

@@ -88,7 +88,7 @@ class Supervisor final : public api::Backend {
   nlohmann::json policy() override;
   nlohmann::json train_network() override;
   nlohmann::json network() override;
-  nlohmann::json put_network(const nlohmann::json& network) override;
+  nlohmann::json put_network(const nlohmann::json& document) override;
   nlohmann::json set_mode(const nlohmann::json& request) override;
   nlohmann::json estop() override;
   nlohmann::json reset_fault() override;
@@ -128,7 +128,7 @@ class Supervisor final : public api::Backend {
   /// Polls the loop's status until `done` holds; false after `timeout`.
   bool wait_for(const std::function<bool(const LoopStatus&)>& done) const;
   void refuse_while_learning(const char* what) const;
-  [[nodiscard]] nlohmann::json session_json(const SessionRecord& session) const;
+  [[nodiscard]] static nlohmann::json session_json(const SessionRecord& session);
   [[nodiscard]] std::optional<std::string> trial_rows(const std::string& id);
 
   ControlLoop& loop_;

@@ -71,10 +71,11 @@ void only_keys(const json& body, std::initializer_list<std::string_view> allowed
     if (std::find(allowed.begin(), allowed.end(), key) == allowed.end()) {
       std::string list;
       for (auto a : allowed) {
-        list += (list.empty() ? "" : ", ") + std::string(a);
+        list.append(list.empty() ? "" : ", ").append(a);
       }
-      throw ApiError(400, "unknown_field",
-                     key + ": not a field of this request (fields: " + list + ")");
+      std::string message = key;
+      message.append(": not a field of this request (fields: ").append(list).append(")");
+      throw ApiError(400, "unknown_field", message);
     }
   }
 }
@@ -110,12 +111,10 @@ bool valid_trial_id(const std::string& id) {
   if (id.size() != 11 || id[0] != 's' || id[5] != '-' || id[6] != 't') {
     return false;
   }
-  for (const std::size_t i : {1U, 2U, 3U, 4U, 7U, 8U, 9U, 10U}) {
-    if (std::isdigit(static_cast<unsigned char>(id[i])) == 0) {
-      return false;
-    }
-  }
-  return true;
+  const auto digit = [&id](std::size_t i) {
+    return std::isdigit(static_cast<unsigned char>(id[i])) != 0;
+  };
+  return std::ranges::all_of(std::array<std::size_t, 8>{1, 2, 3, 4, 7, 8, 9, 10}, digit);
 }
 
 }  // namespace
@@ -153,7 +152,7 @@ void Supervisor::refuse_while_learning(const char* what) const {
   }
 }
 
-json Supervisor::session_json(const SessionRecord& s) const {
+json Supervisor::session_json(const SessionRecord& s) {
   return json{{"id", s.id},
               {"state", s.state},
               {"trials", s.trials},
@@ -646,7 +645,7 @@ json Supervisor::set_mode(const json& request) {
                    "pid, lqr, manual, safe");
   }
   const std::string name = request.at("mode").get<std::string>();
-  const auto it = std::find(kModeNames.begin(), kModeNames.end(), name);
+  const auto* const it = std::find(kModeNames.begin(), kModeNames.end(), name);
   if (it == kModeNames.end()) {
     throw ApiError(400, "invalid_field",
                    "mode: '" + name +
@@ -743,7 +742,7 @@ std::string sample_json(const TelemetrySample& s) {
       static_cast<unsigned long long>(s.sequence), s.time_s, s.position_m * kCmPerM,  // NOLINT
       s.velocity_m_s * kCmPerM, s.angle_rad * kDegPerRad, s.setpoint_m * kCmPerM, mode_name(s.mode),
       s.trial >= 0 ? s.trial + 1 : 0, s.iteration);
-  return std::string(text.data(), static_cast<std::size_t>(std::max(n, 0)));
+  return {text.data(), static_cast<std::size_t>(std::max(n, 0))};
 }
 
 }  // namespace
