@@ -465,6 +465,7 @@ void RestServer::start() {
   impl.server.set_read_timeout(5, 0);
   impl.server.set_write_timeout(5, 0);
   impl.server.set_keep_alive_timeout(5);
+  impl.server.set_tcp_nodelay(true);  // small JSON answers: no 40 ms Nagle/delayed-ACK stalls
   impl.server.set_pre_routing_handler([&impl](const httplib::Request& req, httplib::Response& res) {
     return impl.pre_route(req, res);
   });

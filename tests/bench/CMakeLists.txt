@@ -7,3 +7,7 @@ qbeam_set_warnings(qbeam_core_bench)
 add_executable(loop_latency loop_latency.cpp)
 target_link_libraries(loop_latency PRIVATE qbeam_daemon_lib)
 qbeam_set_warnings(loop_latency)
+
+add_executable(api_throughput api_throughput.cpp)
+target_link_libraries(api_throughput PRIVATE PkgConfig::HTTPLIB Threads::Threads)
+qbeam_set_warnings(api_throughput)
