@@ -68,7 +68,8 @@ gtest_discover_tests(qbeam_api_unit_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS
 add_executable(qbeam_api_tests api/rest_api_test.cpp)
 target_link_libraries(qbeam_api_tests PRIVATE PkgConfig::HTTPLIB nlohmann_json::nlohmann_json
                                               GTest::gtest GTest::gtest_main Threads::Threads)
-target_compile_definitions(qbeam_api_tests PRIVATE QBEAMD_PATH="$<TARGET_FILE:qbeamd>")
+target_compile_definitions(qbeam_api_tests PRIVATE QBEAMD_PATH="$<TARGET_FILE:qbeamd>"
+                                                   QBEAM_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_dependencies(qbeam_api_tests qbeamd)
 target_include_directories(qbeam_api_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 qbeam_set_warnings(qbeam_api_tests)

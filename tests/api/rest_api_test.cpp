@@ -718,5 +718,32 @@ TEST_F(Api, StaticFilesComeOnlyFromTheWebDirectory) {
   }
 }
 
+TEST_F(Api, TheRemoteExperimentExampleCollectsSessionsAsCsv) {
+  start({"--sim-speed", "400"});
+  const std::string out = (dir_ / "sessions.csv").string();
+  const std::string command = std::string("python3 ") + QBEAM_SOURCE_DIR +
+                              "/examples/remote_experiment.py --url http://127.0.0.1:" +
+                              std::to_string(port_) +
+                              " --seeds 3,4 --trials 2 --max-iterations 100 --poll-s 0.1 --out " +
+                              out + " > " + (dir_ / "example.log").string() + " 2>&1";
+  ASSERT_EQ(std::system(command.c_str()), 0) << test::slurp(dir_ / "example.log");
+  std::istringstream csv(test::slurp(out));
+  std::string line;
+  std::getline(csv, line);
+  EXPECT_EQ(line, "seed,session,trial,iterations,ended,return,start_cm");
+  std::vector<std::string> seeds;
+  while (std::getline(csv, line)) {
+    seeds.push_back(line.substr(0, line.find(',')));
+  }
+  EXPECT_EQ(seeds, (std::vector<std::string>{"3", "3", "4", "4"}));
+  EXPECT_NE(test::slurp(dir_ / "example.log").find("seed 4:"), std::string::npos);
+  // An unreachable daemon is a clear one-line error and exit 1.
+  const std::string bad = std::string("python3 ") + QBEAM_SOURCE_DIR +
+                          "/examples/remote_experiment.py --url http://127.0.0.1:1 --out " + out +
+                          " 2> " + (dir_ / "bad.log").string();
+  EXPECT_NE(std::system(bad.c_str()), 0);
+  EXPECT_NE(test::slurp(dir_ / "bad.log").find("cannot reach"), std::string::npos);
+}
+
 }  // namespace
 }  // namespace qbeam
