@@ -36,9 +36,10 @@ qbeam_set_warnings(qbeam_rt_tests)
 gtest_discover_tests(qbeam_rt_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS rt)
 
 # The daemon's loop on the simulated plant, in-process.
-add_executable(qbeam_daemon_tests daemon/control_loop_test.cpp)
+add_executable(qbeam_daemon_tests daemon/control_loop_test.cpp daemon/supervisor_test.cpp)
 target_link_libraries(qbeam_daemon_tests PRIVATE qbeam_daemon_lib GTest::gtest GTest::gtest_main
                                                  Threads::Threads)
+target_include_directories(qbeam_daemon_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 qbeam_set_warnings(qbeam_daemon_tests)
 gtest_discover_tests(qbeam_daemon_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS daemon)
 

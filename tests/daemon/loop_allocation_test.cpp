@@ -68,6 +68,43 @@ TEST_P(LoopAllocation, NoneInAnyModeOverThousandsOfPeriods) {
   while (auto r = loop.retired().try_pop()) {
     delete r->q;  // NOLINT(cppcoreguidelines-owning-memory)
   }
+  // The API's commands: an uploaded Q with its counts, a reset, a setpoint, a seeded session
+  // with its own limits, its stop, the emergency stop and its reset.
+  Command upload;
+  upload.kind = Command::Kind::kReplaceQ;
+  upload.q = new Eigen::MatrixXd(Eigen::MatrixXd::Constant(  // NOLINT: handed to the loop
+      loop.space().states(), loop.space().actions(), -2.0));
+  upload.visits = new Eigen::MatrixXi(Eigen::MatrixXi::Constant(  // NOLINT: handed to the loop
+      loop.space().states(), loop.space().actions(), 3));
+  Command reset;
+  reset.kind = Command::Kind::kResetQ;
+  Command setpoint;
+  setpoint.kind = Command::Kind::kSetSetpoint;
+  setpoint.value = 0.25;
+  Command seeded;
+  seeded.kind = Command::Kind::kStartLearning;
+  seeded.count = 2;
+  seeded.seed = 11;
+  seeded.max_iterations = 50;
+  seeded.settle_iterations = 5;
+  Command stop;
+  stop.kind = Command::Kind::kStopLearning;
+  Command estop;
+  estop.kind = Command::Kind::kEstop;
+  Command clear;
+  clear.kind = Command::Kind::kResetFault;
+  for (const Command& c : {upload, reset, setpoint, seeded, stop, estop, clear}) {
+    ASSERT_TRUE(loop.post(c));
+    const Counts counts = count_steps(loop, 200);
+    EXPECT_EQ(counts.allocations, 0) << static_cast<int>(c.kind);
+    EXPECT_EQ(counts.frees, 0) << static_cast<int>(c.kind);
+  }
+  EXPECT_EQ(loop.status().max_iterations, 50);
+  EXPECT_EQ(loop.status().mode, Mode::kIdle);
+  while (auto r = loop.retired().try_pop()) {
+    delete r->q;       // NOLINT(cppcoreguidelines-owning-memory)
+    delete r->visits;  // NOLINT(cppcoreguidelines-owning-memory)
+  }
   for (const Mode m : {Mode::kIdle, Mode::kTabular, Mode::kNetwork, Mode::kPid, Mode::kLqr,
                        Mode::kManual, Mode::kSafe}) {
     ASSERT_TRUE(loop.post(mode(m)));

@@ -1,0 +1,109 @@
+// The Supervisor with the loop on its own thread, housekeeping on another and several "server"
+// threads calling the backend at once: the locking the REST API relies on, under
+// ThreadSanitizer in the test command.
+#include "supervisor.hpp"
+
+#include <gtest/gtest.h>
+
+#include <atomic>
+#include <chrono>
+#include <ctime>
+#include <thread>
+
+#include "qbeam/api/metrics_writer.hpp"
+#include "support/temp_dir.hpp"
+
+namespace qbeam::daemon {
+namespace {
+
+using nlohmann::json;
+using namespace std::chrono_literals;
+
+std::int64_t now_ns() {
+  timespec ts{};
+  clock_gettime(CLOCK_MONOTONIC, &ts);
+  return static_cast<std::int64_t>(ts.tv_sec) * 1'000'000'000 + ts.tv_nsec;
+}
+
+class SupervisorTest : public test::TempDirTest {};
+
+TEST_F(SupervisorTest, ServerThreadsHousekeepingAndTheLoopTogether) {
+  ServeConfig config;
+  ASSERT_FALSE(apply_preset(config.experiment, "paper"));
+  config.state_dir = (dir_ / "state").string();
+  std::filesystem::create_directories(config.state_dir);
+  ControlLoop loop(config.experiment, std::make_unique<SimPlant>(config.experiment, 5));
+  Supervisor supervisor(loop, config);
+  constexpr double kWallPeriod_s = 0.001;
+  std::thread rt([&] { loop.run(kWallPeriod_s); });
+  std::atomic<bool> stop{false};
+  std::thread housekeeping([&] {
+    while (!stop.load()) {
+      supervisor.tick(now_ns(), kWallPeriod_s);
+      std::this_thread::sleep_for(5ms);
+    }
+  });
+  // Readers, as the server's pool would be.
+  std::atomic<long> reads{0};
+  std::atomic<long> gaps{0};
+  std::vector<std::thread> readers;
+  for (int r = 0; r < 3; ++r) {
+    readers.emplace_back([&, r] {
+      std::uint64_t after = supervisor.newest_sequence();
+      while (!stop.load()) {
+        if (r == 0) {
+          for (const auto& e : supervisor.telemetry(after, 500, 20ms)) {
+            gaps += e.sequence == after + 1 ? 0 : 1;
+            after = e.sequence;
+          }
+        } else {
+          (void)supervisor.status();
+          (void)supervisor.q();
+          (void)supervisor.policy();
+          (void)supervisor.trials(0, 100);
+          (void)supervisor.config();
+          api::MetricsWriter metrics;
+          supervisor.write_metrics(metrics);
+        }
+        ++reads;
+      }
+    });
+  }
+  // A client driving a session, then modes.
+  const json session = supervisor.start_trials(json{{"trials", 2}, {"max_iterations", 40}});
+  EXPECT_EQ(session.at("state"), "running");
+  EXPECT_THROW(supervisor.start_trials(json::object()), api::ApiError);
+  const auto deadline = std::chrono::steady_clock::now() + 20s;
+  json status;
+  while (std::chrono::steady_clock::now() < deadline) {
+    status = supervisor.status();
+    if (status.at("learning").at("session").at("state") == "completed" &&
+        status.at("controllers").at("network").get<bool>()) {
+      break;
+    }
+    std::this_thread::sleep_for(10ms);
+  }
+  EXPECT_EQ(status.at("learning").at("session").at("state"), "completed") << status.dump();
+  EXPECT_EQ(supervisor.trials(0, 10).at("total"), 2);
+  EXPECT_EQ(supervisor.set_mode(json{{"mode", "pid"}, {"setpoint_cm", 22.0}}).at("mode"), "pid");
+  EXPECT_EQ(supervisor.estop().at("mode"), "safe");
+  EXPECT_THROW(supervisor.set_mode(json{{"mode", "lqr"}}), api::ApiError);
+  EXPECT_EQ(supervisor.reset_fault().at("mode"), "idle");
+  const json network = supervisor.network();
+  EXPECT_EQ(supervisor.put_network(network).at("installed"), true);
+  EXPECT_EQ(supervisor.network(), network);
+  stop = true;
+  for (auto& t : readers) {
+    t.join();
+  }
+  housekeeping.join();
+  supervisor.shut_down();
+  loop.request_stop();
+  rt.join();
+  EXPECT_GT(reads.load(), 10);
+  EXPECT_EQ(gaps.load(), 0);
+  EXPECT_EQ(loop.status().telemetry_drops, 0U);
+}
+
+}  // namespace
+}  // namespace qbeam::daemon
