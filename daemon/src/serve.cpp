@@ -288,6 +288,8 @@ std::unique_ptr<api::RestServer> start_api(const ServeConfig& config, Supervisor
   options.token = config.token;
   options.web_dir = resolve_web_dir(config.web_dir);
   options.version = QBEAM_VERSION;
+  options.max_streams = config.serve.http_streams;
+  options.workers = config.serve.http_workers;
   auto rest = std::make_unique<api::RestServer>(supervisor, options);
   rest->start();
   return rest;

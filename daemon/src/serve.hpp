@@ -29,7 +29,11 @@ namespace qbeam::daemon {
   X(double, duration_s, "duration_s", "s", 1.0, 0.0, 0.0, 1e9, \
     "Stop by itself after this long (wall clock); 0 = run until SIGTERM or SIGINT.") \
   X(int, history_samples, "history_samples", "", 1.0, 30000.0, 100.0, 10000000.0, \
-    "Telemetry samples kept in memory by the housekeeping thread.")
+    "Telemetry samples kept in memory by the housekeeping thread.") \
+  X(int, http_streams, "http_streams", "", 1.0, 4.0, 1.0, 64.0, \
+    "Telemetry event streams open at once; more get 503. Each holds a server thread of its own.") \
+  X(int, http_workers, "http_workers", "", 1.0, 8.0, 1.0, 256.0, \
+    "Server threads for requests, besides those of the streams.")
 // clang-format on
 
 struct ServeParams {
