@@ -721,11 +721,11 @@ TEST_F(Api, StaticFilesComeOnlyFromTheWebDirectory) {
 TEST_F(Api, TheRemoteExperimentExampleCollectsSessionsAsCsv) {
   start({"--sim-speed", "400"});
   const std::string out = (dir_ / "sessions.csv").string();
-  const std::string command = std::string("python3 ") + QBEAM_SOURCE_DIR +
-                              "/examples/remote_experiment.py --url http://127.0.0.1:" +
-                              std::to_string(port_) +
-                              " --seeds 3,4 --trials 2 --max-iterations 100 --poll-s 0.1 --out " +
-                              out + " > " + (dir_ / "example.log").string() + " 2>&1";
+  const std::string command =
+      std::string("python3 ") + QBEAM_SOURCE_DIR +
+      "/examples/remote_experiment.py --url http://127.0.0.1:" + std::to_string(port_) +
+      " --seeds 3,4 --trials 2 --max-iterations 100 --poll-s 0.1 --out " + out + " > " +
+      (dir_ / "example.log").string() + " 2>&1";
   ASSERT_EQ(std::system(command.c_str()), 0) << test::slurp(dir_ / "example.log");
   std::istringstream csv(test::slurp(out));
   std::string line;
