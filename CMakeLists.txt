@@ -36,9 +36,30 @@ endif()
 add_subdirectory(core)
 add_subdirectory(api)
 add_subdirectory(daemon)
+add_subdirectory(systemd)
 
 if(QBEAM_BUILD_TESTS)
   enable_testing()
   find_package(GTest REQUIRED)
   add_subdirectory(tests)
 endif()
+
+# A Debian package of the daemon and its service files: cpack -G DEB in the build directory.
+set(CPACK_GENERATOR DEB)
+set(CPACK_PACKAGE_NAME qbeam)
+set(CPACK_PACKAGE_VENDOR "qbeam")
+set(CPACK_PACKAGE_CONTACT "qbeam maintainers <qbeam@localhost>")
+set(CPACK_PACKAGE_DESCRIPTION_SUMMARY "${PROJECT_DESCRIPTION}")
+set(CPACK_PACKAGING_INSTALL_PREFIX ${CMAKE_INSTALL_PREFIX})
+set(CPACK_DEBIAN_FILE_NAME DEB-DEFAULT)
+set(CPACK_DEBIAN_PACKAGE_SECTION misc)
+set(CPACK_DEBIAN_PACKAGE_SHLIBDEPS ON)
+set(CPACK_DEBIAN_PACKAGE_DEPENDS "systemd (>= 247), udev")
+file(WRITE ${CMAKE_BINARY_DIR}/packaging/conffiles
+     "${CMAKE_INSTALL_FULL_SYSCONFDIR}/qbeam/qbeamd.json\n")
+set(CPACK_DEBIAN_PACKAGE_CONTROL_EXTRA ${PROJECT_SOURCE_DIR}/packaging/postinst
+                                       ${PROJECT_SOURCE_DIR}/packaging/prerm
+                                       ${PROJECT_SOURCE_DIR}/packaging/postrm
+                                       ${CMAKE_BINARY_DIR}/packaging/conffiles)
+set(CPACK_DEBIAN_PACKAGE_CONTROL_STRICT_PERMISSION ON)
+include(CPack)

@@ -76,6 +76,18 @@ target_include_directories(qbeam_api_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 qbeam_set_warnings(qbeam_api_tests)
 gtest_discover_tests(qbeam_api_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS api TIMEOUT 120)
 
+# The service files as shipped (systemd-analyze, cmake --install, cpack).
+find_program(SYSTEMD_ANALYZE systemd-analyze)
+foreach(check verify security install package)
+  if(check MATCHES "verify|security" AND NOT SYSTEMD_ANALYZE)
+    continue()
+  endif()
+  add_test(NAME systemd.${check}
+           COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/systemd/check_service.sh ${check} ${CMAKE_BINARY_DIR}
+                   $<TARGET_FILE:qbeamd>)
+  set_tests_properties(systemd.${check} PROPERTIES LABELS systemd TIMEOUT 120)
+endforeach()
+
 # Lint: the OpenAPI document passes Redocly's recommended rules (web/'s npm tools).
 find_program(REDOCLY redocly PATHS ${PROJECT_SOURCE_DIR}/web/node_modules/.bin NO_DEFAULT_PATH)
 if(REDOCLY)

@@ -1,6 +1,7 @@
 #pragma once
 /// @file The plant the real-time loop drives: the in-process simulation, or (later) the rig.
 
+#include <ctime>
 #include <string_view>
 
 #include "qbeam/core/experiment_config.hpp"
@@ -36,7 +37,17 @@ class SimPlant final : public Plant {
   SimPlant(const ExperimentConfig& config, std::uint64_t seed)
       : rig_(config.plant, config.sensor, seed), period_s_(config.learn.period_s) {}
 
+  /// Fault injection: after `after_s` of wall time from the first read, one read blocks for
+  /// `for_s` — the loop stalls, as it would on a hung driver (the watchdog's test). 0 = never.
+  void stall_once(double after_s, double for_s) {
+    stall_after_s_ = after_s;
+    stall_for_s_ = for_s;
+  }
+
   Measurement read() override {
+    if (stall_after_s_ > 0.0) {
+      stall_if_due();
+    }
     if (started_) {
       rig_.advance(period_s_, command_rad_);
     }
@@ -52,8 +63,29 @@ class SimPlant final : public Plant {
   [[nodiscard]] const SimulatedRig& rig() const { return rig_; }
 
  private:
+  static double monotonic_s() {
+    timespec ts{};
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return static_cast<double>(ts.tv_sec) + static_cast<double>(ts.tv_nsec) * 1e-9;
+  }
+  void stall_if_due() {
+    const double now = monotonic_s();
+    if (first_read_s_ == 0.0) {
+      first_read_s_ = now;
+    } else if (now - first_read_s_ >= stall_after_s_) {
+      stall_after_s_ = 0.0;  // once
+      const auto whole = static_cast<time_t>(stall_for_s_);
+      timespec pause{whole, static_cast<long>((stall_for_s_ - static_cast<double>(whole)) * 1e9)};
+      while (clock_nanosleep(CLOCK_MONOTONIC, 0, &pause, &pause) != 0) {
+      }
+    }
+  }
+
   SimulatedRig rig_;
   double period_s_;
+  double stall_after_s_ = 0.0;
+  double stall_for_s_ = 0.0;
+  double first_read_s_ = 0.0;
   double command_rad_ = 0.0;
   bool started_ = false;
 };

@@ -336,9 +336,10 @@ int run_serve_command(const ServeOptions& options) {
   std::signal(SIGPIPE, SIG_IGN);
 
   const ExperimentConfig& experiment = config.experiment;
-  ControlLoop loop(
-      experiment, std::make_unique<SimPlant>(
-                      experiment, derive_seed(static_cast<std::uint64_t>(experiment.run.seed), 3)));
+  auto plant = std::make_unique<SimPlant>(
+      experiment, derive_seed(static_cast<std::uint64_t>(experiment.run.seed), 3));
+  plant->stall_once(config.serve.sim_stall_after_s, config.serve.sim_stall_s);
+  ControlLoop loop(experiment, std::move(plant));
   Supervisor supervisor(loop, config);
   supervisor.load_saved_state();
 

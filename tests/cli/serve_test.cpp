@@ -317,5 +317,56 @@ TEST_F(Serve, TellsSystemdReadyStatusAndStopping) {
   EXPECT_LT(messages.find("READY=1"), messages.find("STOPPING=1"));
 }
 
+TEST_F(Serve, WatchdogPingsAtHalfTheIntervalAndStopWhileTheLoopStalls) {
+  const std::string socket_path = (dir_ / "notify").string();
+  const int fd = socket(AF_UNIX, SOCK_DGRAM | SOCK_CLOEXEC, 0);
+  ASSERT_GE(fd, 0);
+  sockaddr_un addr{};
+  addr.sun_family = AF_UNIX;
+  std::snprintf(addr.sun_path, sizeof addr.sun_path, "%s", socket_path.c_str());
+  ASSERT_EQ(bind(fd, reinterpret_cast<sockaddr*>(&addr), sizeof addr), 0);  // NOLINT
+  timeval timeout{0, 50000};
+  setsockopt(fd, SOL_SOCKET, SO_RCVTIMEO, &timeout, sizeof timeout);
+  // WatchdogSec=1s; the loop (1 ms periods) stalls 2 s after its first period, for 3 s.
+  const pid_t pid = spawn({"serve", "--state-dir", state(), "--set", "learn.period_s=0.001",
+                           "--set", "serve.start_mode=pid", "--set", "serve.sim_stall_after_s=2",
+                           "--set", "serve.sim_stall_s=3"},
+                          {"NOTIFY_SOCKET=" + socket_path, "WATCHDOG_USEC=1000000"});
+  const auto start = std::chrono::steady_clock::now();
+  std::vector<double> pings_s;
+  while (std::chrono::steady_clock::now() - start < std::chrono::seconds(8)) {
+    char buffer[512];  // NOLINT(cppcoreguidelines-avoid-c-arrays)
+    const ssize_t n = recv(fd, buffer, sizeof buffer, 0);
+    if (n > 0 &&
+        std::string(buffer, static_cast<std::size_t>(n)).find("WATCHDOG=1") != std::string::npos) {
+      pings_s.push_back(
+          std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
+    }
+  }
+  kill(pid, SIGTERM);
+  EXPECT_EQ(wait_exit(pid, std::chrono::seconds(5)), 0);
+  close(fd);
+  ASSERT_GE(pings_s.size(), 6U);
+  // Half the interval while healthy; one long silence (the stall); pings again after it.
+  double longest = 0;
+  std::size_t longest_at = 0;
+  for (std::size_t i = 1; i < pings_s.size(); ++i) {
+    const double gap = pings_s[i] - pings_s[i - 1];
+    if (gap > longest) {
+      longest = gap;
+      longest_at = i;
+    }
+  }
+  EXPECT_GT(longest, 2.0) << "the pings went on while the loop stalled";
+  EXPECT_LT(longest, 4.5);
+  for (std::size_t i = 1; i < pings_s.size(); ++i) {
+    if (i != longest_at) {
+      EXPECT_NEAR(pings_s[i] - pings_s[i - 1], 0.5, 0.2) << "ping " << i;
+    }
+  }
+  EXPECT_GE(longest_at, 2U) << "pings before the stall";
+  EXPECT_GE(pings_s.size() - longest_at, 2U) << "pings after the stall";
+}
+
 }  // namespace
 }  // namespace qbeam

@@ -1,0 +1,20 @@
+# systemd/: the service as a bench PC runs it. Paths in the unit follow the install prefix.
+file(READ ${CMAKE_CURRENT_SOURCE_DIR}/qbeamd.service QBEAM_UNIT)
+string(REPLACE "/usr/bin/qbeamd" "${CMAKE_INSTALL_FULL_BINDIR}/qbeamd" QBEAM_UNIT "${QBEAM_UNIT}")
+string(REPLACE "/etc/qbeam/" "${CMAKE_INSTALL_FULL_SYSCONFDIR}/qbeam/" QBEAM_UNIT "${QBEAM_UNIT}")
+string(REPLACE "/usr/share/doc/qbeam/" "${CMAKE_INSTALL_FULL_DOCDIR}/" QBEAM_UNIT "${QBEAM_UNIT}")
+file(WRITE ${CMAKE_CURRENT_BINARY_DIR}/qbeamd.service "${QBEAM_UNIT}")
+set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS
+             ${CMAKE_CURRENT_SOURCE_DIR}/qbeamd.service)
+
+install(FILES ${CMAKE_CURRENT_BINARY_DIR}/qbeamd.service DESTINATION lib/systemd/system)
+install(FILES qbeam.sysusers DESTINATION lib/sysusers.d RENAME qbeam.conf)
+install(FILES qbeam.tmpfiles DESTINATION lib/tmpfiles.d RENAME qbeam.conf)
+install(FILES 99-qbeam-arduino.rules DESTINATION lib/udev/rules.d)
+install(FILES qbeamd.json DESTINATION ${CMAKE_INSTALL_FULL_SYSCONFDIR}/qbeam)
+install(FILES ${PROJECT_SOURCE_DIR}/docs/INSTALL.md ${PROJECT_SOURCE_DIR}/docs/API.md
+              ${PROJECT_SOURCE_DIR}/docs/CONFIG.md ${PROJECT_SOURCE_DIR}/README.md
+        DESTINATION ${CMAKE_INSTALL_DOCDIR})
+# The dashboard's files, once built into web/dist.
+install(DIRECTORY ${PROJECT_SOURCE_DIR}/web/dist/ DESTINATION ${CMAKE_INSTALL_DATADIR}/qbeam/web
+        OPTIONAL)

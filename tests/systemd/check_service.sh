@@ -1,0 +1,84 @@
+#!/usr/bin/env bash
+# The service files as shipped: the unit verifies, its exposure is 2.5 or lower, the install
+# puts every file in its FHS place, and the Debian package holds them with its scripts.
+#   check_service.sh verify|security|install|package BUILD_DIR QBEAMD
+set -euo pipefail
+what=$1
+build=$2
+qbeamd=$3
+unit="$build/systemd/qbeamd.service"
+tmp=$(mktemp -d)
+trap 'rm -rf "$tmp"' EXIT
+
+case "$what" in
+  verify)
+    # verify needs ExecStart's binary to exist: point the shipped unit at the built one.
+    sed "s|^ExecStart=[^ ]*|ExecStart=$qbeamd|" "$unit" > "$tmp/qbeamd.service"
+    out=$(systemd-analyze verify "$tmp/qbeamd.service" 2>&1) || { echo "$out"; exit 1; }
+    if [ -n "$out" ]; then echo "$out"; echo "systemd-analyze verify printed warnings"; exit 1; fi
+    grep -q '^Type=notify$' "$unit"
+    grep -q '^WatchdogSec=' "$unit"
+    if grep -Eq '^(RestrictRealtime|PrivateDevices|CPUSchedulingPolicy)=' "$unit"; then
+      echo "the unit sets a key that forbids SCHED_FIFO, hides the Arduino or makes every thread FIFO"
+      exit 1
+    fi
+    echo "systemd-analyze verify: clean"
+    ;;
+  security)
+    out=$(systemd-analyze security --offline=true "$unit" 2>&1)
+    echo "$out" | tail -1
+    score=$(echo "$out" | sed -n 's/.*Overall exposure level for qbeamd.service: \([0-9.]*\).*/\1/p')
+    [ -n "$score" ] || { echo "$out"; echo "no exposure level"; exit 1; }
+    awk -v s="$score" 'BEGIN { exit !(s <= 2.5) }' || { echo "exposure $score is above 2.5"; exit 1; }
+    ;;
+  install)
+    DESTDIR="$tmp/root" cmake --install "$build" > /dev/null
+    for f in usr/bin/qbeamd usr/lib/systemd/system/qbeamd.service usr/lib/sysusers.d/qbeam.conf \
+             usr/lib/tmpfiles.d/qbeam.conf usr/lib/udev/rules.d/99-qbeam-arduino.rules \
+             etc/qbeam/qbeamd.json usr/share/doc/qbeam/INSTALL.md; do
+      [ -f "$tmp/root/$f" ] || { echo "missing after install: /$f"; exit 1; }
+    done
+    grep -q '^ExecStart=/usr/bin/qbeamd serve --config /etc/qbeam/qbeamd.json$' \
+      "$tmp/root/usr/lib/systemd/system/qbeamd.service"
+    # The shipped config is one the daemon accepts.
+    "$qbeamd" serve --config "$tmp/root/etc/qbeam/qbeamd.json" --http off \
+      --state-dir "$tmp/state" --set serve.duration_s=0.5 --set serve.lock_memory=false 2> "$tmp/log" ||
+      { cat "$tmp/log"; exit 1; }
+    # sysusers: the user, in dialout; udev: both boards, the symlink, systemd's tag.
+    grep -q '^u qbeam ' "$tmp/root/usr/lib/sysusers.d/qbeam.conf"
+    grep -q '^m qbeam dialout$' "$tmp/root/usr/lib/sysusers.d/qbeam.conf"
+    rules="$tmp/root/usr/lib/udev/rules.d/99-qbeam-arduino.rules"
+    for id in '"2341".*"0043"' '"1a86".*"7523"'; do
+      grep -E "idVendor}==$id" "$rules" | grep -q 'SYMLINK+="qbeam-arduino"'
+    done
+    [ "$(grep -c '^SUBSYSTEM.*TAG+="systemd"' "$rules")" -eq 2 ]
+    echo "install: every file in place"
+    ;;
+  package)
+    (cd "$tmp" && cpack -G DEB --config "$build/CPackConfig.cmake" -B "$tmp/out" > "$tmp/cpack.log") ||
+      { cat "$tmp/cpack.log"; exit 1; }
+    deb=$(ls "$tmp"/out/*.deb)
+    dpkg-deb -c "$deb" | awk '{print $6}' | sed 's|^\./|/|' > "$tmp/files"
+    for f in /usr/bin/qbeamd /usr/lib/systemd/system/qbeamd.service /usr/lib/sysusers.d/qbeam.conf \
+             /usr/lib/tmpfiles.d/qbeam.conf /usr/lib/udev/rules.d/99-qbeam-arduino.rules \
+             /etc/qbeam/qbeamd.json /usr/share/doc/qbeam/INSTALL.md; do
+      grep -qx "$f" "$tmp/files" || { echo "not in the package: $f"; cat "$tmp/files"; exit 1; }
+    done
+    dpkg-deb -e "$deb" "$tmp/control"
+    grep -qx '/etc/qbeam/qbeamd.json' "$tmp/control/conffiles"
+    depends=$(sed -n 's/^Depends: //p' "$tmp/control/control")
+    for d in systemd udev libc6 libcpp-httplib0.11 libsystemd0 libstdc++6; do
+      echo "$depends" | grep -q "$d" || { echo "Depends lacks $d: $depends"; exit 1; }
+    done
+    grep -q 'systemd-sysusers' "$tmp/control/postinst"
+    grep -q 'udevadm control --reload-rules' "$tmp/control/postinst"
+    grep -q 'daemon-reload' "$tmp/control/postinst"
+    if grep -q 'systemctl enable' "$tmp/control/postinst"; then
+      echo "postinst enables the service; that is left to the user"; exit 1
+    fi
+    grep -q 'systemctl stop qbeamd' "$tmp/control/prerm"
+    for s in postinst prerm postrm; do sh -n "$tmp/control/$s"; done
+    echo "package: $(basename "$deb"), Depends: $depends"
+    ;;
+  *) echo "check_service.sh: unknown check $what" >&2; exit 2 ;;
+esac
