@@ -66,7 +66,7 @@ struct Route {
 };
 
 // Every route of version 1; the OpenAPI document lists the same (a test holds them equal).
-constexpr std::array<Route, 22> kRoutes{{
+constexpr std::array<Route, 23> kRoutes{{
     {"get", "/api/v1/status", false},
     {"get", "/api/v1/config", false},
     {"patch", "/api/v1/config", true},
@@ -81,6 +81,7 @@ constexpr std::array<Route, 22> kRoutes{{
     {"post", "/api/v1/network/train", false},
     {"get", "/api/v1/network", false},
     {"put", "/api/v1/network", true},
+    {"post", "/api/v1/evaluate", true},
     {"put", "/api/v1/mode", true},
     {"post", "/api/v1/estop", false},
     {"post", "/api/v1/fault/reset", false},
@@ -232,11 +233,13 @@ struct RestServer::Impl {
     return [this, route, handler = std::move(handler)](const httplib::Request& req,
                                                        httplib::Response& res) {
       try {
-        json body;
-        if (route.json_body) {
-          if (req.body.empty()) {
-            throw ApiError(400, "body_required", "this request needs a JSON body");
-          }
+        json body = json::object();
+        // POST bodies are optional (absent fields take defaults); PUT and PATCH need one.
+        const bool optional = std::string_view(route.method) == "post";
+        if (route.json_body && req.body.empty() && !optional) {
+          throw ApiError(400, "body_required", "this request needs a JSON body");
+        }
+        if (route.json_body && !req.body.empty()) {
           const std::string type = lower(req.get_header_value("Content-Type"));
           if (type.rfind(kJson, 0) != 0) {
             throw ApiError(415, "unsupported_media_type",
@@ -301,9 +304,8 @@ void RestServer::Impl::install_routes() {
     const auto limit = query_number(req, "limit", 100, 1, 1000);
     ok(res, backend.trials(offset, limit));
   });
-  add(route("post", "/api/v1/trials"), [&](Req req, Res res, Body body) {
-    send_json(res, 202, backend.start_trials(req.body.empty() ? json::object() : body));
-  });
+  add(route("post", "/api/v1/trials"),
+      [&](Req, Res res, Body body) { send_json(res, 202, backend.start_trials(body)); });
   add(route("post", "/api/v1/trials/stop"),
       [&](Req, Res res, Body) { ok(res, backend.stop_trials()); });
   add(route("get", "/api/v1/trials/{id}"), [&](Req req, Res res, Body) {
@@ -323,6 +325,8 @@ void RestServer::Impl::install_routes() {
   add(route("get", "/api/v1/network"), [&](Req, Res res, Body) { ok(res, backend.network()); });
   add(route("put", "/api/v1/network"),
       [&](Req, Res res, Body body) { ok(res, backend.put_network(body)); });
+  add(route("post", "/api/v1/evaluate"),
+      [&](Req, Res res, Body body) { ok(res, backend.evaluate(body)); });
   add(route("put", "/api/v1/mode"),
       [&](Req, Res res, Body body) { ok(res, backend.set_mode(body)); });
   add(route("post", "/api/v1/estop"), [&](Req, Res res, Body) { ok(res, backend.estop()); });

@@ -89,6 +89,7 @@ class Supervisor final : public api::Backend {
   nlohmann::json train_network() override;
   nlohmann::json network() override;
   nlohmann::json put_network(const nlohmann::json& document) override;
+  nlohmann::json evaluate(const nlohmann::json& request) override;
   nlohmann::json set_mode(const nlohmann::json& request) override;
   nlohmann::json estop() override;
   nlohmann::json reset_fault() override;

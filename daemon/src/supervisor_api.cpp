@@ -635,6 +635,62 @@ json Supervisor::put_network(const json& document) {
   return json{{"installed", true}, {"hidden", net->hidden()}, {"inputs", net->inputs()}};
 }
 
+// --- evaluation ---
+
+json Supervisor::evaluate(const json& request) {
+  only_keys(request, {"start_cm"});
+  ExperimentConfig config = loop_.config();
+  if (request.contains("start_cm")) {
+    config.eval.start_m =
+        number_field(request, "start_cm", 0.0, config.plant.beam_length_m * kCmPerM) / kCmPerM;
+  }
+  const LearningSpace& space = loop_.space();
+  Eigen::MatrixXd q;
+  Eigen::MatrixXi visits;
+  std::uint64_t version = 0;
+  loop_.copy_q(q, visits, version);
+  std::optional<Mlp> net;
+  {
+    const std::lock_guard<std::mutex> lock(mutex_);
+    net = network_;
+  }
+  // The same runs as the offline experiment: a fresh rig per controller, one start, one noise
+  // stream (Fig. 9, Table 3).
+  std::vector<ControllerEvaluation> runs;
+  if ((visits.array() > 0).any()) {
+    TabularController tabular(space, extract_policy(space, q, visits));
+    runs.push_back(evaluate_controller(config, space, tabular, "tabular"));
+  }
+  if (net) {
+    NetworkController network(*net, config.learn.action_limit_rad);
+    runs.push_back(evaluate_controller(config, space, network, "network"));
+  }
+  PidController pid(config.pid, config.learn.setpoint_m, config.plant.angle_limit_rad);
+  runs.push_back(evaluate_controller(config, space, pid, "pid"));
+  LqrController lqr(config.lqr, config.plant, config.learn.period_s, config.learn.setpoint_m,
+                    config.plant.angle_limit_rad);
+  runs.push_back(evaluate_controller(config, space, lqr, "lqr"));
+  json controllers = json::array();
+  for (const auto& run : runs) {
+    json t = json::array();
+    json x = json::array();
+    json a = json::array();
+    for (const auto& p : run.response) {
+      t.push_back(p.time_s);
+      x.push_back(p.position_m * kCmPerM);
+      a.push_back(p.angle_rad * kDegPerRad);
+    }
+    controllers.push_back(json{{"name", run.name},
+                               {"goal_band", api::metrics_to_json(run.goal_band)},
+                               {"tight_band", api::metrics_to_json(run.tight_band)},
+                               {"response", {{"t_s", t}, {"position_cm", x}, {"angle_deg", a}}}});
+  }
+  return json{{"start_cm", config.eval.start_m * kCmPerM},
+              {"setpoint_cm", config.learn.setpoint_m * kCmPerM},
+              {"goal_band_cm", {space.goal_lo_m() * kCmPerM, space.goal_hi_m() * kCmPerM}},
+              {"controllers", controllers}};
+}
+
 // --- modes ---
 
 json Supervisor::set_mode(const json& request) {

@@ -718,6 +718,27 @@ TEST_F(Api, StaticFilesComeOnlyFromTheWebDirectory) {
   }
 }
 
+TEST_F(Api, EvaluateGivesEachControllersStepResponseAndMetrics) {
+  start();
+  auto res = send("POST", "/api/v1/evaluate", nullptr);
+  ASSERT_EQ(res->status, 200) << res->body;
+  json e = json::parse(res->body);
+  EXPECT_DOUBLE_EQ(e.at("start_cm").get<double>(), 5.0);
+  EXPECT_EQ(e.at("goal_band_cm"), json({16.0, 24.0}));
+  ASSERT_EQ(e.at("controllers").size(), 2U);  // nothing learned yet: the baselines only
+  for (const auto& c : e.at("controllers")) {
+    EXPECT_TRUE(c.at("goal_band").at("settled").get<bool>()) << c.at("name");
+    EXPECT_EQ(c.at("response").at("t_s").size(), c.at("response").at("position_cm").size());
+    EXPECT_EQ(c.at("response").at("t_s").size(), 120U);  // eval.iterations
+  }
+  res = send("POST", "/api/v1/evaluate", json{{"start_cm", 15}});
+  ASSERT_EQ(res->status, 200);
+  EXPECT_DOUBLE_EQ(json::parse(res->body).at("start_cm").get<double>(), 15.0);
+  res = send("POST", "/api/v1/evaluate", json{{"start_cm", 400}});
+  EXPECT_EQ(res->status, 400);
+  EXPECT_NE(res->body.find("start_cm"), std::string::npos);
+}
+
 TEST_F(Api, TheRemoteExperimentExampleCollectsSessionsAsCsv) {
   start({"--sim-speed", "400"});
   const std::string out = (dir_ / "sessions.csv").string();

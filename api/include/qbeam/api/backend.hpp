@@ -65,6 +65,9 @@ class Backend {
   virtual nlohmann::json network() = 0;
   virtual nlohmann::json put_network(const nlohmann::json& network) = 0;
 
+  /// Step responses of every available controller on the simulated plant (Fig. 9, Table 3).
+  virtual nlohmann::json evaluate(const nlohmann::json& request) = 0;
+
   virtual nlohmann::json set_mode(const nlohmann::json& request) = 0;
   virtual nlohmann::json estop() = 0;
   virtual nlohmann::json reset_fault() = 0;
