@@ -88,6 +88,17 @@ foreach(check verify security install package)
   set_tests_properties(systemd.${check} PROPERTIES LABELS systemd TIMEOUT 120)
 endforeach()
 
+# The dashboard in headless Chromium (Debian's) through playwright-core, against the real daemon.
+find_program(CHROMIUM chromium)
+find_program(NODE node)
+if(CHROMIUM AND NODE AND EXISTS ${PROJECT_SOURCE_DIR}/web/node_modules/playwright-core AND TARGET web)
+  add_test(NAME browser.dashboard
+           COMMAND ${NODE} --test ${PROJECT_SOURCE_DIR}/web/tests/
+           WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}/web)
+  set_tests_properties(browser.dashboard PROPERTIES LABELS browser TIMEOUT 180
+    ENVIRONMENT "QBEAMD=$<TARGET_FILE:qbeamd>;CHROMIUM=${CHROMIUM};QBEAM_TEST_OUTPUT=${CMAKE_BINARY_DIR}/test-output")
+endif()
+
 # Lint: the OpenAPI document passes Redocly's recommended rules (web/'s npm tools).
 find_program(REDOCLY redocly PATHS ${PROJECT_SOURCE_DIR}/web/node_modules/.bin NO_DEFAULT_PATH)
 if(REDOCLY)

@@ -1,0 +1,291 @@
+// The qbeam dashboard: drives only the public REST API (docs/API.md), from the daemon's origin.
+import uPlot from "./vendor/uPlot.esm.js";
+
+const $ = (id) => document.getElementById(id);
+const API = "api/v1";
+let token = localStorage.getItem("qbeam-token") || "";
+
+// --- the API ---------------------------------------------------------------------------------
+
+async function call(method, path, body) {
+  const headers = {};
+  if (body !== undefined) headers["Content-Type"] = "application/json";
+  if (token && method !== "GET") headers.Authorization = `Bearer ${token}`;
+  const res = await fetch(`${API}/${path}`, {
+    method,
+    headers,
+    body: body === undefined ? undefined : typeof body === "string" ? body : JSON.stringify(body),
+  });
+  const text = await res.text();
+  let data = null;
+  try { data = text ? JSON.parse(text) : null; } catch { data = null; }
+  if (res.status === 401 || res.status === 403) $("auth").hidden = false;
+  if (!res.ok) throw new Error(data?.error?.message ?? `${method} ${path}: HTTP ${res.status}`);
+  return data;
+}
+
+function showError(error) {
+  const el = $("error");
+  el.textContent = error.message;
+  el.hidden = false;
+  clearTimeout(showError.timer);
+  showError.timer = setTimeout(() => { el.hidden = true; }, 8000);
+}
+
+const act = (fn) => async (...args) => { try { await fn(...args); } catch (e) { showError(e); } };
+
+// --- charts ----------------------------------------------------------------------------------
+
+function chart(el, series, axes, height = 240, extra = {}) {
+  const width = Math.max(280, el.clientWidth || el.parentElement.clientWidth || 400);
+  const opts = { width, height, series: [{}, ...series], axes, legend: { live: false }, ...extra };
+  const plot = new uPlot(opts, [[], ...series.map(() => [])], el);
+  new ResizeObserver(() => plot.setSize({ width: Math.max(280, el.clientWidth), height })).observe(el);
+  return plot;
+}
+
+const colors = { tabular: "#8e44ad", network: "#1f6feb", pid: "#2e7d32", lqr: "#ef6c00" };
+
+// --- the live scope: the last 30 s of the event stream ---------------------------------------
+
+const WINDOW_S = 30;
+const scope = { t: [], position: [], setpoint: [], angle: [], count: 0 };
+const scopePlot = chart($("scope"), [
+  { label: "position, cm", stroke: "#1f6feb", width: 2 },
+  { label: "setpoint, cm", stroke: "#2e7d32", dash: [6, 4] },
+  { label: "beam angle, deg", stroke: "#ef6c00", scale: "deg" },
+], [
+  { label: "s ago", values: (u, ticks) => ticks.map((t) => (t <= 0 ? `${-t.toFixed(0)}` : "")) },
+  { label: "cm", scale: "y" },
+  { label: "deg", scale: "deg", side: 1, grid: { show: false } },
+], 280, { scales: { x: { time: false }, y: { range: [0, 40] }, deg: { range: [-21, 21] } } });
+
+let drawPending = false;
+function drawScope() {
+  drawPending = false;
+  const now = performance.now() / 1000;
+  while (scope.t.length && scope.t[0] < now - WINDOW_S) {
+    for (const k of ["t", "position", "setpoint", "angle"]) scope[k].shift();
+  }
+  scopePlot.setData([scope.t.map((t) => t - now), scope.position, scope.setpoint, scope.angle]);
+  $("scope").dataset.samples = String(scope.count);
+}
+
+function openStream() {
+  const stream = new EventSource(`${API}/telemetry/stream`);
+  stream.onopen = () => { $("connection").textContent = "live"; };
+  stream.onerror = () => { $("connection").textContent = "reconnecting…"; };
+  stream.onmessage = (event) => {
+    const s = JSON.parse(event.data);
+    scope.t.push(performance.now() / 1000);
+    scope.position.push(s.position_cm);
+    scope.setpoint.push(s.setpoint_cm);
+    scope.angle.push(s.angle_deg);
+    scope.count += 1;
+    $("position").textContent = `${s.position_cm.toFixed(1)} cm, ${s.angle_deg.toFixed(1)}°`;
+    if (!drawPending) { drawPending = true; requestAnimationFrame(drawScope); }
+  };
+}
+
+// --- status: mode, fault, health, progress ---------------------------------------------------
+
+let last = { session: null, ended: -1, network: null, tabular: null };
+
+function healthRow(name, value) { return `<tr><td>${name}</td><td>${value}</td></tr>`; }
+
+async function pollStatus() {
+  const s = await call("GET", "status");
+  $("mode").textContent = s.mode;
+  $("mode").dataset.mode = s.mode;
+  $("fault").hidden = !s.fault.latched;
+  $("fault-text").textContent = s.fault.latched ? `Safe mode latched (${s.fault.reason}): the beam is level.` : "";
+  if (document.activeElement !== $("setpoint") && $("setpoint").value === "") $("setpoint").value = s.setpoint_cm;
+  const l = s.loop;
+  $("health").innerHTML = [
+    healthRow("plant", `${s.plant.kind}${s.plant.kind === "simulated" ? `, ×${s.plant.sim_speed}` : ""}`),
+    healthRow("scheduling", l.realtime ? "SCHED_FIFO" : "SCHED_OTHER"),
+    healthRow("period", `${l.period_s} s`),
+    healthRow("wake-up latency p99 / max", `${l.wakeup_latency_us.p99} / ${l.wakeup_latency_us.max.toFixed(0)} µs`),
+    healthRow("compute p99", `${l.compute_time_us.p99} µs`),
+    healthRow("overruns", l.overruns),
+    healthRow("telemetry drops", l.telemetry_drops),
+    healthRow("controllers", `${s.controllers.tabular ? "tabular " : ""}${s.controllers.network ? "network" : ""}` || "none"),
+    healthRow("version", s.version),
+  ].join("");
+  const g = s.learning;
+  const session = g.session;
+  $("progress").textContent = g.active
+    ? `Session ${session.id}: trial ${g.trial} of ${g.trials}, iteration ${g.iteration} of ${g.max_iterations}; ${g.settled_trials} settled so far.`
+    : session ? `Session ${session.id} ${session.state}: ${session.settled_trials} of ${session.ended_trials} trials settled.` : "No session yet.";
+  $("progress").dataset.session = session ? String(session.id) : "";
+  $("progress").dataset.state = session ? session.state : "";
+  const ended = session ? session.ended_trials : 0;
+  if ((session && session.id) !== last.session || ended !== last.ended) {
+    last.session = session && session.id;
+    last.ended = ended;
+    await Promise.all([loadTrials(), loadQ()]);
+  }
+  if (s.controllers.network !== last.network || s.controllers.tabular !== last.tabular) {
+    last.network = s.controllers.network;
+    last.tabular = s.controllers.tabular;
+    await loadPolicy();
+  }
+}
+
+// --- learning: sessions, every trial, one trial's trajectory ---------------------------------
+
+const trialsPlot = chart($("trials-chart"), [
+  { label: "settled", stroke: "#2e7d32", fill: "#2e7d32", paths: () => null, points: { show: true, size: 8, fill: "#2e7d32" } },
+  { label: "max iterations", stroke: "#c62828", paths: () => null, points: { show: true, size: 8, fill: "#fff" } },
+  { label: "return", stroke: "#5d6873", dash: [4, 4], scale: "return" },
+], [{ label: "trial", incrs: [1, 2, 5, 10, 20, 50, 100, 200, 500, 1000] }, { label: "iterations" }, { label: "return", scale: "return", side: 1, grid: { show: false }, size: 70 }],
+220, { scales: { x: { time: false } } });
+
+const trajectoryPlot = chart($("trajectory"), [
+  { label: "position, cm", stroke: "#1f6feb", width: 2 },
+  { label: "angle, deg", stroke: "#ef6c00", scale: "deg" },
+], [{ label: "t, s" }, { label: "cm" }, { label: "deg", scale: "deg", side: 1, grid: { show: false } }],
+220, { scales: { x: { time: false } } });
+
+async function loadTrials() {
+  const list = await call("GET", "trials?offset=0&limit=1000");
+  const x = list.trials.map((_, i) => i + 1);
+  const settled = list.trials.map((t) => (t.ended === "settled" ? t.iterations : null));
+  const capped = list.trials.map((t) => (t.ended === "settled" ? null : t.iterations));
+  trialsPlot.setData([x, settled, capped, list.trials.map((t) => t.return)]);
+  const select = $("trial-select");
+  const chosen = select.value;
+  select.innerHTML = list.trials.map((t) => `<option value="${t.id}">${t.id} (${t.ended}, ${t.iterations})</option>`).join("");
+  if (list.trials.length) {
+    select.value = list.trials.some((t) => t.id === chosen) ? chosen : list.trials[list.trials.length - 1].id;
+    await loadTrajectory();
+  }
+}
+
+async function loadTrajectory() {
+  const id = $("trial-select").value;
+  if (!id) return;
+  const t = await call("GET", `trials/${id}`);
+  const t0 = t.trajectory.t_s[0] ?? 0;
+  trajectoryPlot.setData([t.trajectory.t_s.map((v) => v - t0), t.trajectory.position_cm, t.trajectory.angle_deg]);
+}
+
+// --- Q heat map -------------------------------------------------------------------------------
+
+async function loadQ() {
+  const q = await call("GET", "q");
+  const edges = q.state_edges_cm;
+  const levels = q.position_levels;
+  const vEdges = q.velocity_edges_cm_s;
+  const head = `<tr><th>state</th>${q.action_angles_deg.map((a) => `<th>${a.toFixed(1)}°</th>`).join("")}</tr>`;
+  const rows = q.values.map((row, s) => {
+    const p = s % levels;
+    const v = Math.floor(s / levels);
+    const name = `${edges[p]}–${edges[p + 1]} cm${vEdges ? `, ${vEdges[v].toFixed(0)}–${vEdges[v + 1].toFixed(0)} cm/s` : ""}`;
+    const lo = Math.min(...row);
+    const hi = Math.max(...row);
+    const cells = row.map((value, a) => {
+      const share = hi > lo ? (value - lo) / (hi - lo) : 0.5;
+      const visits = q.visits[s][a];
+      const color = visits > 0 ? `hsl(${Math.round(share * 120)}, 70%, ${90 - share * 30}%)` : "#f0f0f0";
+      return `<td data-state="${s}" data-action="${a}" data-value="${value}" style="background:${color}" title="${visits} visits">${value.toFixed(0)}</td>`;
+    }).join("");
+    return `<tr><th>${name}</th>${cells}</tr>`;
+  });
+  $("heatmap").innerHTML = head + rows.join("");
+  $("heatmap").dataset.version = String(q.version);
+}
+
+// --- policy and network curve ----------------------------------------------------------------
+
+const policyPlot = chart($("policy-chart"), [
+  { label: "tabular policy, deg", stroke: "#8e44ad", width: 2, paths: uPlot.paths.stepped({ align: 1 }) },
+  { label: "network, deg", stroke: "#1f6feb", width: 2 },
+], [{ label: "position, cm" }, { label: "deg" }], 240, { scales: { x: { time: false }, y: { range: [-21, 21] } } });
+
+async function loadPolicy() {
+  const p = await call("GET", "policy");
+  const x = p.network ? p.network.position_cm : Array.from({ length: 81 }, (_, i) => i * 0.5);
+  // The tabular policy at rest: the state holding each position (and zero velocity).
+  const atRest = p.states.filter((s) => !s.velocity_cm_s || (s.velocity_cm_s[0] <= 0 && s.velocity_cm_s[1] > 0));
+  const tabular = x.map((pos) => {
+    const s = atRest.find((st) => pos >= st.position_cm[0] && pos <= st.position_cm[1]);
+    return s && s.angle_deg !== null ? s.angle_deg : null;
+  });
+  policyPlot.setData([x, tabular, p.network ? p.network.angle_deg : x.map(() => null)]);
+}
+
+// --- step responses ---------------------------------------------------------------------------
+
+let stepsPlot = null;
+async function evaluate() {
+  $("evaluate").disabled = true;
+  try {
+    const e = await call("POST", "evaluate", { start_cm: Number($("eval-start").value) });
+    const names = e.controllers.map((c) => c.name);
+    if (stepsPlot) stepsPlot.destroy();
+    stepsPlot = chart($("steps-chart"), names.map((n) => ({ label: n, stroke: colors[n], width: 2 })),
+      [{ label: "t, s" }, { label: "cm" }], 240, { scales: { x: { time: false } } });
+    stepsPlot.setData([e.controllers[0].response.t_s, ...e.controllers.map((c) => c.response.position_cm)]);
+    const fmt = (v, d = 2) => (v === null || v === undefined ? "—" : Number(v).toFixed(d));
+    const row = (label, f) => `<tr><td>${label}</td>${e.controllers.map((c) => `<td>${f(c.goal_band)}</td>`).join("")}</tr>`;
+    $("metrics").innerHTML = `<tr><th></th>${names.map((n) => `<th>${n}</th>`).join("")}</tr>` +
+      row("settled in the goal state", (m) => (m.settled ? "yes" : "no")) +
+      row("iterations", (m) => fmt(m.iterations, 0)) +
+      row("settling time, s", (m) => fmt(m.settling_time_s)) +
+      row("settled position, cm", (m) => fmt(m.settled_position_cm)) +
+      row("overshoot, %", (m) => fmt(m.overshoot_pct, 1)) +
+      row("IAE, cm·s", (m) => fmt(m.iae, 1));
+  } finally {
+    $("evaluate").disabled = false;
+  }
+}
+
+// --- controls ---------------------------------------------------------------------------------
+
+$("estop").onclick = act(() => call("POST", "estop").then(pollStatus));
+$("fault-reset").onclick = act(() => call("POST", "fault/reset").then(pollStatus));
+$("token-save").onclick = () => {
+  token = $("token").value.trim();
+  localStorage.setItem("qbeam-token", token);
+  $("auth").hidden = true;
+};
+$("mode-apply").onclick = act(async () => {
+  const mode = $("mode-select").value;
+  if (mode === "learn") return startSession();
+  const body = { mode };
+  if (mode === "pid" || mode === "lqr") body.setpoint_cm = Number($("setpoint").value);
+  if (mode === "manual") body.angle_deg = Number($("angle").value);
+  await call("PUT", "mode", body);
+  await pollStatus();
+});
+async function startSession() {
+  const body = { trials: Number($("trials").value), max_iterations: Number($("max-iterations").value) };
+  if ($("seed").value) body.seed = Number($("seed").value);
+  await call("POST", "trials", body);
+  await pollStatus();
+}
+$("learn-start").onclick = act(startSession);
+$("learn-stop").onclick = act(() => call("POST", "trials/stop").then(pollStatus));
+$("trial-select").onchange = act(loadTrajectory);
+$("q-refresh").onclick = act(loadQ);
+$("evaluate").onclick = act(evaluate);
+$("network-train").onclick = act(async () => {
+  const fit = await call("POST", "network/train");
+  $("network-status").textContent = `Fitted: RMSE ${fit.rmse_deg.toFixed(3)}°, ${fit.hidden} hidden units.`;
+  await loadPolicy();
+});
+$("network-upload").onchange = act(async (event) => {
+  const file = event.target.files[0];
+  if (!file) return;
+  const result = await call("PUT", "network", await file.text());
+  $("network-status").textContent = `Uploaded ${file.name}: ${result.hidden} hidden units, installed.`;
+  event.target.value = "";
+  await loadPolicy();
+});
+
+// --- start ------------------------------------------------------------------------------------
+
+openStream();
+act(pollStatus)();
+setInterval(act(pollStatus), 500);

@@ -1,0 +1,173 @@
+// The dashboard in real headless Chromium (Debian's), driven by playwright-core, against the real
+// qbeamd on the simulated plant. Screenshots of each panel go to $QBEAM_TEST_OUTPUT.
+//   QBEAMD=build/release/daemon/qbeamd node --test web/tests/
+import { test, before, after } from "node:test";
+import assert from "node:assert/strict";
+import { spawn } from "node:child_process";
+import { mkdtempSync, mkdirSync, readFileSync, writeFileSync, rmSync } from "node:fs";
+import { tmpdir } from "node:os";
+import { join, dirname } from "node:path";
+import { fileURLToPath } from "node:url";
+import { chromium } from "playwright-core";
+
+const here = dirname(fileURLToPath(import.meta.url));
+const qbeamd = process.env.QBEAMD;
+const chromiumPath = process.env.CHROMIUM || "/usr/bin/chromium";
+const output = process.env.QBEAM_TEST_OUTPUT || join(here, "..", "..", "build", "test-output");
+const webDir = join(here, "..", "dist");
+assert.ok(qbeamd, "set QBEAMD to the qbeamd binary");
+mkdirSync(output, { recursive: true });
+
+let daemon;
+let base;
+let browser;
+let page;
+let dir;
+const consoleErrors = [];
+
+async function api(path, init) {
+  const res = await fetch(`${base}/api/v1/${path}`, init);
+  assert.ok(res.ok, `${path}: ${res.status} ${await res.clone().text()}`);
+  return res;
+}
+
+async function until(what, fn, timeoutMs = 30000) {
+  const deadline = Date.now() + timeoutMs;
+  let lastValue;
+  while (Date.now() < deadline) {
+    lastValue = await fn();
+    if (lastValue) return lastValue;
+    await new Promise((r) => setTimeout(r, 100));
+  }
+  throw new Error(`timed out waiting for ${what} (last: ${JSON.stringify(lastValue)})`);
+}
+
+before(async () => {
+  dir = mkdtempSync(join(tmpdir(), "qbeam-web-"));
+  daemon = spawn(qbeamd, ["serve", "--http", "127.0.0.1:0", "--state-dir", join(dir, "state"),
+    "--web-dir", webDir, "--sim-speed", "30", "--set", "serve.start_mode=pid"],
+  { stdio: ["ignore", "ignore", "pipe"] });
+  let log = "";
+  base = await new Promise((resolve, reject) => {
+    const timer = setTimeout(() => reject(new Error(`qbeamd did not start: ${log}`)), 15000);
+    daemon.stderr.on("data", (chunk) => {
+      log += chunk;
+      const m = log.match(/API and dashboard on (http:\/\/127\.0\.0\.1:\d+)\//);
+      if (m) { clearTimeout(timer); resolve(m[1]); }
+    });
+    daemon.on("exit", (code) => reject(new Error(`qbeamd exited ${code}: ${log}`)));
+  });
+  browser = await chromium.launch({
+    executablePath: chromiumPath,
+    args: ["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+      "--disable-background-networking", "--disable-component-update", "--disable-sync"],
+  });
+  page = await browser.newPage({ viewport: { width: 1280, height: 900 } });
+  page.on("console", (msg) => { if (msg.type() === "error") consoleErrors.push(msg.text()); });
+  page.on("pageerror", (error) => consoleErrors.push(String(error)));
+  page.on("response", (res) => { if (res.status() >= 400) consoleErrors.push(`${res.status()} ${res.url()}`); });
+  await page.goto(base + "/");
+});
+
+after(async () => {
+  if (browser) await browser.close();
+  if (daemon) {
+    daemon.kill("SIGTERM");
+    await new Promise((r) => daemon.once("exit", r));
+  }
+  rmSync(dir, { recursive: true, force: true });
+});
+
+async function shoot(panel) {
+  await page.locator(`#panel-${panel}`).screenshot({ path: join(output, `dashboard-${panel}.png`) });
+}
+
+test("the page loads from the daemon with no console errors", async () => {
+  await page.waitForSelector("#mode[data-mode='pid']");
+  assert.equal(await page.title(), "qbeam");
+  assert.match(await page.locator("#health").innerText(), /SCHED_(FIFO|OTHER)/);
+  await page.screenshot({ path: join(output, "dashboard.png"), fullPage: true });
+  await shoot("health");
+  await shoot("control");
+  assert.deepEqual(consoleErrors, []);
+});
+
+test("the scope moves with the live stream", async () => {
+  const first = Number(await page.locator("#scope").getAttribute("data-samples"));
+  await page.waitForTimeout(1500);
+  const second = Number(await page.locator("#scope").getAttribute("data-samples"));
+  assert.ok(second > first + 10, `samples ${first} → ${second}`);
+  const reading = await page.locator("#position").innerText();
+  assert.match(reading, /cm/);
+  await shoot("scope");
+});
+
+test("a learning session started from the page shows its progress and trials", async () => {
+  await page.fill("#trials", "3");
+  await page.fill("#max-iterations", "60");
+  await page.fill("#seed", "9");
+  await page.click("#learn-start");
+  await until("progress text", async () => /Session 1: trial \d of 3/.test(await page.locator("#progress").innerText()));
+  await until("the session to complete", async () => (await page.locator("#progress").getAttribute("data-state")) === "completed");
+  const status = await (await api("status")).json();
+  assert.equal(status.learning.session.id, 1);
+  assert.equal(status.learning.session.trials, 3);
+  await until("3 trials in the list", async () => (await page.locator("#trial-select option").count()) === 3);
+  await shoot("learning");
+  assert.deepEqual(consoleErrors, []);
+});
+
+test("the heat map shows the Q values the API returns", async () => {
+  await page.click("#q-refresh");
+  const q = await (await api("q")).json();
+  await until("the heat map of this Q version", async () =>
+    Number(await page.locator("#heatmap").getAttribute("data-version")) === q.version);
+  for (let s = 0; s < q.states; s += 1) {
+    for (let a = 0; a < q.actions; a += 1) {
+      const cell = page.locator(`#heatmap td[data-state='${s}'][data-action='${a}']`);
+      assert.equal(Number(await cell.getAttribute("data-value")), q.values[s][a]);
+      assert.equal(await cell.innerText(), q.values[s][a].toFixed(0));
+    }
+  }
+  await shoot("q");
+});
+
+test("a network uploaded through the page is what the API then serves", async () => {
+  const net = {
+    format: "qbeam-mlp-1", inputs: ["position_m"], output: "angle_rad", hidden_units: 2,
+    activation: "tanh", input_ranges: [[0, 0.4]], output_range: [-0.3, 0.3],
+    w1: [[0.75], [-1.25]], b1: [0.5, 0.125], w2: [0.25, -0.5], b2: 0.0625,
+  };
+  const file = join(dir, "uploaded-network.json");
+  writeFileSync(file, JSON.stringify(net));
+  await page.setInputFiles("#network-upload", file);
+  await until("the upload message", async () => /Uploaded uploaded-network\.json/.test(await page.locator("#network-status").innerText()));
+  const served = await (await api("network")).json();
+  assert.deepEqual(served, JSON.parse(readFileSync(file, "utf8")));
+  await shoot("policy");
+});
+
+test("the step responses of every controller, with their metrics", async () => {
+  await page.click("#evaluate");
+  await until("the metrics table", async () => (await page.locator("#metrics th").count()) >= 5);
+  const headers = await page.locator("#metrics th").allInnerTexts();
+  for (const name of ["tabular", "network", "pid", "lqr"]) assert.ok(headers.includes(name), headers.join());
+  await shoot("steps");
+});
+
+test("the emergency stop latches safe and the banner resets it", async () => {
+  await page.click("#estop");
+  await page.waitForSelector("#fault:not([hidden])");
+  assert.equal((await (await api("status")).json()).mode, "safe");
+  await page.screenshot({ path: join(output, "dashboard-fault.png") });
+  const tablet = await browser.newPage({ viewport: { width: 768, height: 1024 } });
+  await tablet.goto(base + "/");
+  await tablet.waitForSelector("#fault:not([hidden])");
+  assert.ok(await tablet.locator("#estop").isVisible());
+  await tablet.screenshot({ path: join(output, "dashboard-tablet.png"), fullPage: true });
+  await tablet.close();
+  await page.click("#fault-reset");
+  await page.waitForSelector("#fault[hidden]", { state: "attached" });
+  assert.equal((await (await api("status")).json()).mode, "idle");
+  assert.deepEqual(consoleErrors, []);
+});
