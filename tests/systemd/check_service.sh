@@ -7,6 +7,10 @@ what=$1
 build=$2
 qbeamd=$3
 unit="$build/systemd/qbeamd.service"
+source_dir="$(cd "$(dirname "$0")/../.." && pwd)"
+# The dashboard is installed when it was built (web/dist, the CMake target web).
+web=""
+[ -f "$source_dir/web/dist/index.html" ] && web="usr/share/qbeam/web/index.html usr/share/qbeam/web/vendor/uPlot.esm.js"
 tmp=$(mktemp -d)
 trap 'rm -rf "$tmp"' EXIT
 
@@ -35,7 +39,7 @@ case "$what" in
     DESTDIR="$tmp/root" cmake --install "$build" > /dev/null
     for f in usr/bin/qbeamd usr/lib/systemd/system/qbeamd.service usr/lib/sysusers.d/qbeam.conf \
              usr/lib/tmpfiles.d/qbeam.conf usr/lib/udev/rules.d/99-qbeam-arduino.rules \
-             etc/qbeam/qbeamd.json usr/share/doc/qbeam/INSTALL.md; do
+             etc/qbeam/qbeamd.json usr/share/doc/qbeam/INSTALL.md $web; do
       [ -f "$tmp/root/$f" ] || { echo "missing after install: /$f"; exit 1; }
     done
     grep -q '^ExecStart=/usr/bin/qbeamd serve --config /etc/qbeam/qbeamd.json$' \
@@ -61,7 +65,7 @@ case "$what" in
     dpkg-deb -c "$deb" | awk '{print $6}' | sed 's|^\./|/|' > "$tmp/files"
     for f in /usr/bin/qbeamd /usr/lib/systemd/system/qbeamd.service /usr/lib/sysusers.d/qbeam.conf \
              /usr/lib/tmpfiles.d/qbeam.conf /usr/lib/udev/rules.d/99-qbeam-arduino.rules \
-             /etc/qbeam/qbeamd.json /usr/share/doc/qbeam/INSTALL.md; do
+             /etc/qbeam/qbeamd.json /usr/share/doc/qbeam/INSTALL.md $(for w in $web; do echo "/$w"; done); do
       grep -qx "$f" "$tmp/files" || { echo "not in the package: $f"; cat "$tmp/files"; exit 1; }
     done
     dpkg-deb -e "$deb" "$tmp/control"
