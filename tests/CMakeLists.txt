@@ -128,3 +128,8 @@ endif()
 if(QBEAM_BUILD_BENCH)
   add_subdirectory(bench)
 endif()
+
+option(QBEAM_FUZZ "Build the libFuzzer targets in tests/fuzz (clang)" OFF)
+if(QBEAM_FUZZ)
+  add_subdirectory(fuzz)
+endif()

@@ -3,6 +3,7 @@
 #include <fcntl.h>
 #include <unistd.h>
 
+#include <atomic>
 #include <cerrno>
 #include <cstdio>
 #include <cstring>
@@ -143,7 +144,11 @@ void print_report(const ExperimentResult& result, std::string_view preset, std::
 }
 
 void write_file_atomically(const std::filesystem::path& path, const std::string& text) {
-  const std::filesystem::path tmp = path.string() + ".tmp";
+  // A name of its own per write: two threads may replace the same file (the network, by the API
+  // and at a session's end) and must not write into one temporary file.
+  static std::atomic<unsigned> counter{0};
+  const std::filesystem::path tmp = path.string() + ".tmp." + std::to_string(::getpid()) + "." +
+                                    std::to_string(counter.fetch_add(1));
   const auto fail = [&](const std::string& what) {
     throw std::runtime_error(path.string() + ": " + what + ": " + std::strerror(errno));
   };

@@ -158,7 +158,6 @@ std::optional<std::string> set_config_key(ServeConfig& config, const std::string
 }
 
 ServeConfig build_serve_config(const ServeOptions& options) {
-  ServeConfig config;
   json file = json::object();
   if (!options.config_file.empty()) {
     std::ifstream in(options.config_file);
@@ -174,6 +173,17 @@ ServeConfig build_serve_config(const ServeOptions& options) {
       throw UsageError{"--config: " + options.config_file + " must hold a JSON object"};
     }
   }
+  return build_serve_config(file, options);
+}
+
+ServeConfig build_serve_config(const json& file, const ServeOptions& options) {
+  if (!file.is_object()) {
+    throw UsageError{"config: must be a JSON object"};
+  }
+  if (file.contains("preset") && !file.at("preset").is_string()) {
+    throw UsageError{"config: preset: expected a string"};
+  }
+  ServeConfig config;
   std::string token_file;
   std::string preset = options.preset.value_or(file.value("preset", std::string("paper")));
   if (auto error = apply_preset(config.experiment, preset)) {

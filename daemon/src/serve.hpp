@@ -77,6 +77,8 @@ struct ServeOptions {
 /// The config file (JSON object of "preset", "state_dir" and declared keys), then the command
 /// line over it. Throws UsageError naming the first bad key or value.
 ServeConfig build_serve_config(const ServeOptions& options);
+/// The same from an already parsed config file (`options.config_file` is not read).
+ServeConfig build_serve_config(const nlohmann::json& file, const ServeOptions& options);
 
 /// "ADDRESS:PORT" ("[::1]:8080" for IPv6) → address and port; nothing when malformed.
 std::optional<std::pair<std::string, int>> parse_listen_address(const std::string& text);

@@ -68,6 +68,15 @@ Supervisor::Supervisor(ControlLoop& loop, const ServeConfig& config)
 }
 
 void Supervisor::load_saved_state() {
+  // Temporary files of writes a crash interrupted: the real files are whole (written by rename).
+  for (const fs::path& dir : {state_dir_, state_dir_ / "trials"}) {
+    std::error_code ec;
+    for (const auto& entry : fs::directory_iterator(dir, ec)) {
+      if (entry.path().filename().string().find(".tmp.") != std::string::npos) {
+        fs::remove(entry.path(), ec);
+      }
+    }
+  }
   load_trial_index();
   const fs::path q_file = state_dir_ / "q.json";
   if (!fs::exists(q_file)) {
@@ -191,16 +200,26 @@ void Supervisor::load_trial_index() {
   }
 }
 
-void Supervisor::tick(std::int64_t now, double wall_period_s) {
+void Supervisor::drain() {
+  // Trial ends first, then the samples: the loop pushes a trial's end after its last sample, so
+  // every sample of the trials taken here is in the telemetry ring by now.
+  std::vector<TrialSummary> ended;
+  while (auto trial = loop_.trial_summaries().try_pop()) {
+    ended.push_back(*trial);
+  }
   std::vector<TelemetrySample> samples;
   samples.reserve(1024);
   while (auto sample = loop_.telemetry().try_pop()) {
     samples.push_back(*sample);
   }
   take_samples(samples);
-  while (auto trial = loop_.trial_summaries().try_pop()) {
-    record_trial(*trial);
+  for (const auto& trial : ended) {
+    record_trial(trial);
   }
+}
+
+void Supervisor::tick(std::int64_t now, double wall_period_s) {
+  drain();
   while (auto retired = loop_.retired().try_pop()) {
     delete retired->tabular;  // NOLINT(cppcoreguidelines-owning-memory)
     delete retired->network;  // NOLINT(cppcoreguidelines-owning-memory)
@@ -208,10 +227,7 @@ void Supervisor::tick(std::int64_t now, double wall_period_s) {
     delete retired->visits;   // NOLINT(cppcoreguidelines-owning-memory)
   }
   const LoopStatus status = loop_.status();
-  // A trial that ended just before this snapshot is in the ring now: record it first.
-  while (auto trial = loop_.trial_summaries().try_pop()) {
-    record_trial(*trial);
-  }
+  drain();  // a trial that ended just before this snapshot is in the rings now: record it first
   follow_sessions(status);
   notify(status, now, wall_period_s);
   if (status.mode == Mode::kLearn && now - last_progress_ > 10'000'000'000) {

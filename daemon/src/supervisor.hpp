@@ -54,6 +54,9 @@ struct SessionRequest {
   std::uint64_t seed = 0;
 };
 
+/// The body of POST /api/v1/trials; throws api::ApiError 400 naming the field.
+SessionRequest parse_session_request(const nlohmann::json& request);
+
 class Supervisor final : public api::Backend {
  public:
   Supervisor(ControlLoop& loop, const ServeConfig& config);
@@ -107,6 +110,7 @@ class Supervisor final : public api::Backend {
   };
 
   // housekeeping
+  void drain();
   void take_samples(std::vector<TelemetrySample>& samples);
   void record_trial(const TrialSummary& trial);
   void follow_sessions(const LoopStatus& status);

@@ -271,14 +271,18 @@ json Supervisor::patch_config(const json& changes) {
 
 // --- learning sessions ---
 
-json Supervisor::start_trials(const json& request) {
+SessionRequest parse_session_request(const json& request) {
   only_keys(request, {"trials", "max_iterations", "settle_iterations", "seed"});
   SessionRequest r;
   r.trials = static_cast<int>(int_field(request, "trials", 0, 1, 1'000'000));
   r.max_iterations = static_cast<int>(int_field(request, "max_iterations", 0, 1, 10'000'000));
   r.settle_iterations = static_cast<int>(int_field(request, "settle_iterations", 0, 1, 1'000'000));
   r.seed = static_cast<std::uint64_t>(int_field(request, "seed", 0, 1, INT64_MAX));
-  return start_session(r);
+  return r;
+}
+
+json Supervisor::start_trials(const json& request) {
+  return start_session(parse_session_request(request));
 }
 
 json Supervisor::start_session(const SessionRequest& request) {

@@ -13,6 +13,7 @@
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
+#include <random>
 #include <sstream>
 #include <string>
 #include <thread>
@@ -315,6 +316,79 @@ TEST_F(Serve, TellsSystemdReadyStatusAndStopping) {
   EXPECT_NE(messages.find("STATUS=mode learn"), std::string::npos) << messages;
   EXPECT_NE(messages.find("STOPPING=1"), std::string::npos) << messages;
   EXPECT_LT(messages.find("READY=1"), messages.find("STOPPING=1"));
+}
+
+/// Every file of a state directory loads: JSON parses with the right format, CSVs are whole lines.
+void expect_state_loads(const fs::path& state, int kill) {
+  for (const char* name : {"q.json", "network.json", "trials/sessions.json"}) {
+    const fs::path file = state / name;
+    if (fs::exists(file)) {
+      nlohmann::json j;
+      ASSERT_NO_THROW(j = nlohmann::json::parse(slurp(file))) << name << " after kill " << kill;
+      EXPECT_TRUE(j.contains("format")) << name << " after kill " << kill;
+    }
+  }
+  if (fs::exists(state / "trials" / "index.csv")) {
+    std::istringstream index(slurp(state / "trials" / "index.csv"));
+    std::string line;
+    std::getline(index, line);
+    ASSERT_EQ(line, "file,session,trial,iterations,ended,return,start_cm") << "kill " << kill;
+    while (std::getline(index, line)) {
+      ASSERT_EQ(std::count(line.begin(), line.end(), ','), 6) << line << ", kill " << kill;
+      const fs::path csv = state / "trials" / line.substr(0, line.find(','));
+      ASSERT_TRUE(fs::exists(csv)) << csv << ", kill " << kill;  // the log is written first
+      const std::string rows = slurp(csv);
+      ASSERT_EQ(rows.rfind("iteration,t_s,", 0), 0U) << csv;
+      ASSERT_EQ(rows.back(), '\n') << csv;
+      // A header, the first observation, one row per iteration: nothing of the trial lost.
+      std::stringstream fields(line);
+      std::string cell;
+      std::vector<std::string> cells;
+      while (std::getline(fields, cell, ',')) {
+        cells.push_back(cell);
+      }
+      ASSERT_EQ(std::count(rows.begin(), rows.end(), '\n'), std::stol(cells[3]) + 2) << csv;
+    }
+  }
+}
+
+TEST_F(Serve, SigkillAtRandomInstantsNeverLeavesATornFile) {
+  // Short trials at high speed, a session after a session: trial logs, the index, Q and the
+  // network are rewritten many times a second; SIGKILL lands anywhere in that.
+  std::mt19937 rng(20261213);  // fixed: the same instants every run
+  std::uniform_int_distribution<int> delay_ms(150, 900);
+  for (int kill_n = 0; kill_n < 50; ++kill_n) {
+    const pid_t pid = spawn({"serve", "--state-dir", state(), "--sim-speed", "1000", "--set",
+                             "learn.trials=8", "--set", "learn.max_iterations=15", "--set",
+                             "serve.after_learning=learn", "--set", "serve.lock_memory=false"});
+    std::this_thread::sleep_for(std::chrono::milliseconds(delay_ms(rng)));
+    kill(pid, SIGKILL);
+    int status = 0;
+    waitpid(pid, &status, 0);
+    expect_state_loads(dir_ / "state", kill_n);
+    if (HasFatalFailure()) {
+      return;
+    }
+  }
+  // And the daemon starts on what is there, loading it.
+  const pid_t pid = spawn({"serve", "--state-dir", state(), "--set", "serve.start_mode=idle",
+                           "--set", "serve.duration_s=1"});
+  ASSERT_EQ(wait_exit(pid, std::chrono::seconds(10)), 0) << slurp(dir_ / "stderr");
+  const std::string log = slurp(dir_ / "stderr");
+  EXPECT_NE(log.find("loaded Q from"), std::string::npos) << log;
+  EXPECT_EQ(log.find("moved to"), std::string::npos) << log;
+  int trials = 0;
+  std::istringstream index(slurp(dir_ / "state" / "trials" / "index.csv"));
+  std::string line;
+  while (std::getline(index, line)) {
+    ++trials;
+  }
+  std::cout << "[          ] 50 kills; " << trials - 1 << " trial logs survive, all whole\n";
+  EXPECT_GT(trials, 50);
+  for (const auto& entry : fs::directory_iterator(dir_ / "state")) {
+    EXPECT_EQ(entry.path().string().find(".tmp."), std::string::npos)
+        << "left over: " << entry.path();
+  }
 }
 
 TEST_F(Serve, WatchdogPingsAtHalfTheIntervalAndStopWhileTheLoopStalls) {

@@ -1,0 +1,23 @@
+// libFuzzer: an uploaded Q table (PUT /api/v1/q, q.json at start).
+#include <cstddef>
+#include <cstdint>
+#include <string>
+
+#include "qbeam/api/json_codec.hpp"
+#include "qbeam/api/rest_server.hpp"
+
+extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
+  const std::string text(reinterpret_cast<const char*>(data), size);  // NOLINT
+  try {
+    const nlohmann::json j = qbeam::api::parse_json_body(text, 32);
+    Eigen::MatrixXd q;
+    Eigen::MatrixXi visits;
+    const auto error = qbeam::api::q_table_from_json(j, 5, 10, q, visits);
+    if (!error && (q.rows() != 5 || q.cols() != 10 || visits.rows() != 5 || !q.allFinite() ||
+                   (visits.array() < 0).any())) {
+      __builtin_trap();
+    }
+  } catch (const qbeam::api::ApiError&) {
+  }
+  return 0;
+}
