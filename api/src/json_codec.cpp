@@ -189,12 +189,23 @@ json q_table_to_json(const Eigen::MatrixXd& q, const Eigen::MatrixXi& visits) {
 std::optional<std::string> q_table_from_json(const json& j, Eigen::Index states,
                                              Eigen::Index actions, Eigen::MatrixXd& q,
                                              Eigen::MatrixXi& visits) {
-  if (!j.is_object() || j.value("format", "") != "qbeam-q-1") {
-    return "not a qbeam-q-1 document";
+  if (!j.is_object() || !j.contains("format") || j.at("format") != "qbeam-q-1") {
+    return "not a qbeam-q-1 document (format)";
   }
-  if (j.value("states", -1) != states || j.value("actions", -1) != actions) {
-    return "shape " + std::to_string(j.value("states", -1)) + "x" +
-           std::to_string(j.value("actions", -1)) + " does not match the grid's " +
+  for (const char* key : {"states", "actions"}) {
+    if (!j.contains(key) || !j.at(key).is_number_integer()) {
+      return std::string(key) + ": required, a whole number";
+    }
+  }
+  for (const char* key : {"values", "visits"}) {
+    if (!j.contains(key)) {
+      return std::string(key) + ": required";
+    }
+  }
+  if (j.at("states").get<std::int64_t>() != states ||
+      j.at("actions").get<std::int64_t>() != actions) {
+    return "shape " + std::to_string(j.at("states").get<std::int64_t>()) + "x" +
+           std::to_string(j.at("actions").get<std::int64_t>()) + " does not match the grid's " +
            std::to_string(states) + "x" + std::to_string(actions);
   }
   const auto& values = j.at("values");

@@ -551,6 +551,9 @@ json parse_json_body(const std::string& body, int max_depth) {
   } catch (const json::parse_error& e) {
     throw ApiError(400, "invalid_json",
                    "the body is not JSON (at byte " + std::to_string(e.byte) + ")");
+  } catch (const json::exception& e) {
+    // e.g. a number out of range: 1e400
+    throw ApiError(400, "invalid_json", std::string("the body is not usable JSON: ") + e.what());
   }
 }
 

@@ -58,6 +58,13 @@ TEST(JsonBody, RefusesNestingDeeperThanTheLimit) {
     EXPECT_EQ(e.status(), 400);
     EXPECT_EQ(e.code(), "too_deep");
   }
+  // A number beyond double (found by fuzz_json_body) is a 400 too, not an escaping exception.
+  try {
+    parse_json_body("[1e400]", 32);
+    FAIL() << "1e400 accepted";
+  } catch (const ApiError& e) {
+    EXPECT_EQ(e.code(), "invalid_json");
+  }
   // Deep enough to overflow a recursive copy, refused without building it.
   EXPECT_THROW(parse_json_body(std::string(1'000'000, '['), 32), ApiError);
   try {

@@ -19,7 +19,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
     }
   } catch (const qbeam::api::ApiError&) {
   } catch (const qbeam::daemon::UsageError& e) {
-    if (std::string(e.what()).empty()) {
+    if (e.message.empty()) {
       __builtin_trap();
     }
   }

@@ -109,3 +109,36 @@ TEST(NetworkJson, EveryDefectIsNamed) {
 
 }  // namespace
 }  // namespace qbeam
+
+namespace qbeam::api {
+namespace {
+
+TEST(QTableJson, RoundTripsAndNamesWhatIsMissingOrMistyped) {
+  Eigen::MatrixXd q = Eigen::MatrixXd::Constant(5, 10, -1.5);
+  Eigen::MatrixXi visits = Eigen::MatrixXi::Constant(5, 10, 2);
+  const nlohmann::json doc = q_table_to_json(q, visits);
+  Eigen::MatrixXd q2;
+  Eigen::MatrixXi v2;
+  ASSERT_FALSE(q_table_from_json(doc, 5, 10, q2, v2));
+  EXPECT_EQ(q2, q);
+  EXPECT_EQ(v2, visits);
+  // Found by fuzz_q_import: a missing member or a mistyped shape is a sentence, not an exception.
+  for (const char* key : {"visits", "values", "states", "format"}) {
+    nlohmann::json broken = doc;
+    broken.erase(key);
+    std::optional<std::string> error;
+    ASSERT_NO_THROW(error = q_table_from_json(broken, 5, 10, q2, v2)) << key;
+    ASSERT_TRUE(error.has_value()) << key;
+    EXPECT_NE(error->find(key == std::string("format") ? "format" : key), std::string::npos)
+        << *error;
+  }
+  nlohmann::json mistyped = doc;
+  mistyped["actions"] = "10";
+  EXPECT_NE(q_table_from_json(mistyped, 5, 10, q2, v2).value_or("").find("actions"),
+            std::string::npos);
+  EXPECT_NE(q_table_from_json(doc, 4, 10, q2, v2).value_or("").find("does not match"),
+            std::string::npos);
+}
+
+}  // namespace
+}  // namespace qbeam::api
