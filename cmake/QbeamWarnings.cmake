@@ -7,6 +7,10 @@ function(qbeam_set_warnings target)
   if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
     # GCC 12 reports std::string concatenation as overlapping memcpy (GCC bug 105329).
     target_compile_options(${target} PRIVATE -Wno-restrict)
+    if(QBEAM_SANITIZE)
+      # With sanitizers GCC 12 reports <regex>'s std::function members as maybe-uninitialized.
+      target_compile_options(${target} PRIVATE -Wno-maybe-uninitialized)
+    endif()
   endif()
   if(QBEAM_WERROR)
     target_compile_options(${target} PRIVATE -Werror)
