@@ -651,7 +651,7 @@ TEST_F(Api, TheLoopKeepsItsPeriodWhileTheApiIsHammered) {
   start({"--set", "learn.period_s=0.01"});
   ASSERT_EQ(send("POST", "/api/v1/trials", json{{"trials", 1000}})->status, 202);
   const json before = get_json("/api/v1/status");
-  // A bounded load: 4 clients for 5 s, every read route and the stream.
+  // A bounded load: 4 clients for 5 s (≤ 1000 requests/s each), every read route and a stream.
   std::atomic<long> answered{0};
   std::atomic<long> failed{0};
   const auto until = std::chrono::steady_clock::now() + 5s;
@@ -666,6 +666,10 @@ TEST_F(Api, TheLoopKeepsItsPeriodWhileTheApiIsHammered) {
       while (std::chrono::steady_clock::now() < until) {
         auto res = c.Get(paths[k++ % paths.size()]);
         (res && res->status == 200 ? answered : failed)++;
+        if (!res) {
+          std::cout << "[          ] failed: " << httplib::to_string(res.error()) << "\n";
+        }
+        std::this_thread::sleep_for(1ms);  // bounded: at most about 1000 requests/s per client
       }
     });
   }

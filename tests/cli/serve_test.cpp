@@ -142,7 +142,9 @@ TEST_F(Serve, SigtermLevelsStopsAndExitsZeroWithinASecond) {
 
 TEST_F(Serve, ACorruptQTableIsReportedAndMovedAsideNeverOverwrittenSilently) {
   fs::create_directories(dir_ / "state");
-  std::ofstream(dir_ / "state" / "q.json") << "{\"format\": \"qbeam-q-1\", \"states\": 7}";
+  std::ofstream(dir_ / "state" / "q.json")
+      << "{\"format\": \"qbeam-q-1\", \"states\": 7, \"actions\": 10, \"values\": [], "
+         "\"visits\": []}";
   const pid_t pid = spawn({"serve", "--sim-speed", "100", "--state-dir", state(), "--set",
                            "serve.duration_s=1", "serve.start_mode=idle"});
   ASSERT_EQ(wait_exit(pid, std::chrono::seconds(10)), 0);

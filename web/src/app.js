@@ -55,7 +55,13 @@ const scopePlot = chart($("scope"), [
   { label: "setpoint, cm", stroke: "#2e7d32", dash: [6, 4] },
   { label: "beam angle, deg", stroke: "#ef6c00", scale: "deg" },
 ], [
-  { label: "s ago", values: (u, ticks) => ticks.map((t) => (t <= 0 ? `${-t.toFixed(0)}` : "")) },
+  {
+    label: "s ago",
+    values: (u, ticks) => {
+      const digits = ticks.length && Math.abs(ticks[0]) < 10 ? 1 : 0;
+      return ticks.map((t) => (t <= 0 ? (-t).toFixed(digits) : ""));
+    },
+  },
   { label: "cm", scale: "y" },
   { label: "deg", scale: "deg", side: 1, grid: { show: false } },
 ], 280, { scales: { x: { time: false }, y: { range: [0, 40] }, deg: { range: [-21, 21] } } });
