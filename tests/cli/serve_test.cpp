@@ -75,6 +75,20 @@ class Serve : public test::TempDirTest {
   }
 
   std::string state() const { return (dir_ / "state").string(); }
+
+  /// A datagram socket at `path`, as systemd's NOTIFY_SOCKET, with a receive timeout; -1 on error.
+  static int bind_notify_socket(const std::string& path, long timeout_us) {
+    const int fd = socket(AF_UNIX, SOCK_DGRAM | SOCK_CLOEXEC, 0);
+    sockaddr_un addr{};
+    addr.sun_family = AF_UNIX;
+    std::snprintf(addr.sun_path, sizeof addr.sun_path, "%s", path.c_str());
+    if (fd < 0 || bind(fd, reinterpret_cast<sockaddr*>(&addr), sizeof addr) != 0) {  // NOLINT
+      return -1;
+    }
+    timeval timeout{0, timeout_us};
+    setsockopt(fd, SOL_SOCKET, SO_RCVTIMEO, &timeout, sizeof timeout);
+    return fd;
+  }
 };
 
 TEST_F(Serve, LearnsAtSimSpeedAndPersistsQAndTheNetwork) {
@@ -282,14 +296,8 @@ TEST_F(Serve, BadConfigIsOneLineNamingTheKeyAndExitTwo) {
 
 TEST_F(Serve, TellsSystemdReadyStatusAndStopping) {
   const std::string socket_path = (dir_ / "notify").string();
-  const int fd = socket(AF_UNIX, SOCK_DGRAM | SOCK_CLOEXEC, 0);
+  const int fd = bind_notify_socket(socket_path, 100000);
   ASSERT_GE(fd, 0);
-  sockaddr_un addr{};
-  addr.sun_family = AF_UNIX;
-  std::snprintf(addr.sun_path, sizeof addr.sun_path, "%s", socket_path.c_str());
-  ASSERT_EQ(bind(fd, reinterpret_cast<sockaddr*>(&addr), sizeof addr), 0);  // NOLINT
-  timeval timeout{0, 100000};
-  setsockopt(fd, SOL_SOCKET, SO_RCVTIMEO, &timeout, sizeof timeout);
   const pid_t pid = spawn({"serve", "--sim-speed", "50", "--state-dir", state()},
                           {"NOTIFY_SOCKET=" + socket_path});
   std::string messages;
@@ -395,14 +403,8 @@ TEST_F(Serve, SigkillAtRandomInstantsNeverLeavesATornFile) {
 
 TEST_F(Serve, WatchdogPingsAtHalfTheIntervalAndStopWhileTheLoopStalls) {
   const std::string socket_path = (dir_ / "notify").string();
-  const int fd = socket(AF_UNIX, SOCK_DGRAM | SOCK_CLOEXEC, 0);
+  const int fd = bind_notify_socket(socket_path, 50000);
   ASSERT_GE(fd, 0);
-  sockaddr_un addr{};
-  addr.sun_family = AF_UNIX;
-  std::snprintf(addr.sun_path, sizeof addr.sun_path, "%s", socket_path.c_str());
-  ASSERT_EQ(bind(fd, reinterpret_cast<sockaddr*>(&addr), sizeof addr), 0);  // NOLINT
-  timeval timeout{0, 50000};
-  setsockopt(fd, SOL_SOCKET, SO_RCVTIMEO, &timeout, sizeof timeout);
   // WatchdogSec=1s; the loop (1 ms periods) stalls 2 s after its first period, for 3 s.
   const pid_t pid = spawn({"serve", "--state-dir", state(), "--set", "learn.period_s=0.001",
                            "--set", "serve.start_mode=pid", "--set", "serve.sim_stall_after_s=2",
