@@ -410,10 +410,7 @@ void Supervisor::refine_with_model(Eigen::MatrixXd& q, Eigen::MatrixXi& visits) 
 }
 
 void Supervisor::finish_session(const LoopStatus& status) {
-  Eigen::MatrixXd q;
-  Eigen::MatrixXi visits;
-  std::uint64_t version = 0;
-  loop_.copy_q(q, visits, version);
+  auto [q, visits, version] = q_snapshot();
   if (config_.experiment.learn.model != ModelUse::kOff) {
     refine_with_model(q, visits);
   }
@@ -465,10 +462,7 @@ void Supervisor::persist_network(const std::string& document) {
 }
 
 void Supervisor::persist_all() {
-  Eigen::MatrixXd q;
-  Eigen::MatrixXi visits;
-  std::uint64_t version = 0;
-  loop_.copy_q(q, visits, version);
+  auto [q, visits, version] = q_snapshot();
   persist_q(q, visits);
   std::string document;
   {

@@ -133,6 +133,15 @@ class Supervisor final : public api::Backend {
   /// Polls the loop's status until `done` holds; false after `timeout`.
   bool wait_for(const std::function<bool(const LoopStatus&)>& done) const;
   void refuse_while_learning(const char* what) const;
+  /// The loop's Q as last published, with its visit counts and publication number.
+  struct QSnapshot {
+    Eigen::MatrixXd q;
+    Eigen::MatrixXi visits;
+    std::uint64_t version = 0;
+  };
+  [[nodiscard]] QSnapshot q_snapshot() const;
+  /// Polls until the loop publishes a Q newer than `version`; nothing on timeout.
+  [[nodiscard]] std::optional<QSnapshot> wait_for_q_after(std::uint64_t version) const;
   [[nodiscard]] static nlohmann::json session_json(const SessionRecord& session);
   [[nodiscard]] std::optional<std::string> trial_rows(const std::string& id);
 

@@ -143,6 +143,21 @@ bool Supervisor::wait_for(const std::function<bool(const LoopStatus&)>& done) co
   }
 }
 
+Supervisor::QSnapshot Supervisor::q_snapshot() const {
+  QSnapshot out;
+  loop_.copy_q(out.q, out.visits, out.version);
+  return out;
+}
+
+std::optional<Supervisor::QSnapshot> Supervisor::wait_for_q_after(std::uint64_t version) const {
+  QSnapshot out;
+  const bool published = wait_for([&](const LoopStatus&) {
+    out.version = version;
+    return loop_.copy_q(out.q, out.visits, out.version);
+  });
+  return published ? std::optional<QSnapshot>(std::move(out)) : std::nullopt;
+}
+
 void Supervisor::refuse_while_learning(const char* what) const {
   if (loop_.status().mode == Mode::kLearn) {
     throw ApiError(409, "learning",
@@ -464,10 +479,7 @@ std::string Supervisor::trial_csv(const std::string& id) {
 // --- Q, policy, network ---
 
 json Supervisor::q() {
-  Eigen::MatrixXd q;
-  Eigen::MatrixXi visits;
-  std::uint64_t version = 0;
-  loop_.copy_q(q, visits, version);
+  auto [q, visits, version] = q_snapshot();
   json out = api::q_table_to_json(q, visits);
   const LearningSpace& space = loop_.space();
   const auto& learn = loop_.config().learn;
@@ -506,10 +518,7 @@ json Supervisor::put_q(const json& table) {
   }
   const Eigen::MatrixXd q_copy = *q;
   const Eigen::MatrixXi visits_copy = *visits;
-  Eigen::MatrixXd scratch;
-  Eigen::MatrixXi scratch_visits;
-  std::uint64_t version = 0;
-  loop_.copy_q(scratch, scratch_visits, version);
+  const std::uint64_t version = q_snapshot().version;
   Command replace;
   replace.kind = Command::Kind::kReplaceQ;
   replace.q = q.get();
@@ -517,11 +526,7 @@ json Supervisor::put_q(const json& table) {
   post(replace);
   (void)q.release();  // the loop's now; it comes back on the retire ring
   (void)visits.release();
-  const std::uint64_t before = version;
-  wait_for([&](const LoopStatus&) {
-    std::uint64_t v = before;
-    return loop_.copy_q(scratch, scratch_visits, v);
-  });
+  (void)wait_for_q_after(version);
   install_tabular(loop_, extract_policy(loop_.space(), q_copy, visits_copy));
   persist_q(q_copy, visits_copy);
   return json{{"states", q_copy.rows()}, {"actions", q_copy.cols()}, {"replaced", true}};
@@ -529,27 +534,20 @@ json Supervisor::put_q(const json& table) {
 
 json Supervisor::delete_q() {
   refuse_while_learning("resetting Q");
-  Eigen::MatrixXd q;
-  Eigen::MatrixXi visits;
-  std::uint64_t version = 0;
-  loop_.copy_q(q, visits, version);
+  auto [q, visits, version] = q_snapshot();
   Command reset;
   reset.kind = Command::Kind::kResetQ;
   post(reset);
-  const std::uint64_t before = version;
-  wait_for([&](const LoopStatus&) {
-    std::uint64_t v = before;
-    return loop_.copy_q(q, visits, v);
-  });
+  if (auto after = wait_for_q_after(version)) {
+    q = std::move(after->q);
+    visits = std::move(after->visits);
+  }
   persist_q(q, visits);
   return json{{"states", q.rows()}, {"actions", q.cols()}, {"reset", true}};
 }
 
 json Supervisor::policy() {
-  Eigen::MatrixXd q;
-  Eigen::MatrixXi visits;
-  std::uint64_t version = 0;
-  loop_.copy_q(q, visits, version);
+  auto [q, visits, version] = q_snapshot();
   const LearningSpace& space = loop_.space();
   const TabularPolicy policy = extract_policy(space, q, visits);
   json states = json::array();
@@ -596,10 +594,7 @@ json Supervisor::policy() {
 }
 
 json Supervisor::train_network() {
-  Eigen::MatrixXd q;
-  Eigen::MatrixXi visits;
-  std::uint64_t version = 0;
-  loop_.copy_q(q, visits, version);
+  auto [q, visits, version] = q_snapshot();
   if (!(visits.array() > 0).any()) {
     throw ApiError(409, "nothing_learned", "Q has no visited state to fit a network to");
   }
@@ -649,10 +644,7 @@ json Supervisor::evaluate(const json& request) {
         number_field(request, "start_cm", 0.0, config.plant.beam_length_m * kCmPerM) / kCmPerM;
   }
   const LearningSpace& space = loop_.space();
-  Eigen::MatrixXd q;
-  Eigen::MatrixXi visits;
-  std::uint64_t version = 0;
-  loop_.copy_q(q, visits, version);
+  auto [q, visits, version] = q_snapshot();
   std::optional<Mlp> net;
   {
     const std::lock_guard<std::mutex> lock(mutex_);
