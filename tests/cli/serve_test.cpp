@@ -19,6 +19,7 @@
 #include <thread>
 #include <vector>
 
+#include "support/daemon_process.hpp"
 #include "support/temp_dir.hpp"
 
 namespace qbeam {
@@ -30,33 +31,14 @@ using test::slurp;
 
 class Serve : public test::TempDirTest {
  protected:
-  /// Starts qbeamd with `args`; stderr goes to dir_/stderr.
-  pid_t spawn(const std::vector<std::string>& args, const std::vector<std::string>& env = {}) {
-    const pid_t pid = fork();
-    if (pid == 0) {
-      const std::string err = (dir_ / "stderr").string();
-      (void)freopen(err.c_str(), "w", stderr);
-      (void)freopen("/dev/null", "r", stdin);
-      for (const auto& e : env) {
-        putenv(const_cast<char*>(e.c_str()));  // NOLINT: the child's own copy
-      }
-      std::vector<char*> argv{const_cast<char*>(QBEAMD_PATH)};  // NOLINT
-      for (const auto& a : args) {
-        argv.push_back(const_cast<char*>(a.c_str()));  // NOLINT
-      }
-      // Tests run in parallel: no fixed port unless a test asks for one.
-      static std::string http = "--http";
-      static std::string off = "off";
-      if (std::find(args.begin(), args.end(), "--http") == args.end() && !args.empty() &&
-          args[0] == "serve") {
-        argv.push_back(http.data());
-        argv.push_back(off.data());
-      }
-      argv.push_back(nullptr);
-      execv(QBEAMD_PATH, argv.data());
-      _exit(127);
+  /// Starts qbeamd with `args`; stderr goes to dir_/stderr. Tests run in parallel: no fixed
+  /// port unless a test asks for one.
+  pid_t spawn(std::vector<std::string> args, const std::vector<std::string>& env = {}) {
+    if (!args.empty() && args[0] == "serve" &&
+        std::find(args.begin(), args.end(), "--http") == args.end()) {
+      args.insert(args.end(), {"--http", "off"});
     }
-    return pid;
+    return test::spawn_qbeamd(args, dir_ / "stderr", env);
   }
 
   /// Waits for exit up to `timeout`; returns the exit status, or -1 (and kills it) on timeout.

@@ -18,6 +18,30 @@
 
 namespace qbeam::test {
 
+/// Forks and execs `qbeamd args…` with stdin from /dev/null, stderr to `log_file` and `env`
+/// (NAME=value) added; returns the child's pid.
+inline pid_t spawn_qbeamd(const std::vector<std::string>& args,
+                          const std::filesystem::path& log_file,
+                          const std::vector<std::string>& env = {}) {
+  const pid_t pid = fork();
+  if (pid == 0) {
+    const std::string err = log_file.string();
+    (void)freopen(err.c_str(), "w", stderr);
+    (void)freopen("/dev/null", "r", stdin);
+    for (const auto& e : env) {
+      putenv(const_cast<char*>(e.c_str()));  // NOLINT: the child's own copy
+    }
+    std::vector<char*> argv{const_cast<char*>(QBEAMD_PATH)};  // NOLINT
+    for (const auto& a : args) {
+      argv.push_back(const_cast<char*>(a.c_str()));  // NOLINT
+    }
+    argv.push_back(nullptr);
+    execv(QBEAMD_PATH, argv.data());
+    _exit(127);
+  }
+  return pid;
+}
+
 class DaemonProcess {
  public:
   DaemonProcess() = default;
@@ -31,22 +55,7 @@ class DaemonProcess {
   void start(const std::vector<std::string>& args, const std::filesystem::path& log_file,
              const std::vector<std::string>& env = {}) {
     log_file_ = log_file;
-    pid_ = fork();
-    if (pid_ == 0) {
-      const std::string err = log_file.string();
-      (void)freopen(err.c_str(), "w", stderr);
-      (void)freopen("/dev/null", "r", stdin);
-      for (const auto& e : env) {
-        putenv(const_cast<char*>(e.c_str()));  // NOLINT: the child's own copy
-      }
-      std::vector<char*> argv{const_cast<char*>(QBEAMD_PATH)};  // NOLINT
-      for (const auto& a : args) {
-        argv.push_back(const_cast<char*>(a.c_str()));  // NOLINT
-      }
-      argv.push_back(nullptr);
-      execv(QBEAMD_PATH, argv.data());
-      _exit(127);
-    }
+    pid_ = spawn_qbeamd(args, log_file, env);
   }
 
   /// The API's port, read from the daemon's log line; nothing if it did not come up in time.
