@@ -632,7 +632,14 @@ void check_exposition(const std::string& text, std::set<std::string>& families) 
 TEST_F(Api, MetricsParseAsTheExpositionFormat) {
   start({"--sim-speed", "10"});
   client().Get("/api/v1/nothing");  // one 404 to count
+  // The server counts a request once its response is written, which can trail the client's
+  // read of it: ask again until the count is there (or 2 s pass).
   auto res = client().Get("/metrics");
+  for (int i = 0; i < 100 && res && res->body.find("{code=\"404\"} 1") == std::string::npos; ++i) {
+    std::this_thread::sleep_for(20ms);
+    res = client().Get("/metrics");
+  }
+  ASSERT_TRUE(res);
   ASSERT_EQ(res->status, 200);
   EXPECT_EQ(res->get_header_value("Content-Type"), "text/plain; version=0.0.4; charset=utf-8");
   std::set<std::string> families;
