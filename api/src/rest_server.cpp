@@ -66,7 +66,7 @@ struct Route {
 };
 
 // Every route of version 1; the OpenAPI document lists the same (a test holds them equal).
-constexpr std::array<Route, 23> kRoutes{{
+constexpr std::array<Route, 25> kRoutes{{
     {"get", "/api/v1/status", false},
     {"get", "/api/v1/config", false},
     {"patch", "/api/v1/config", true},
@@ -82,6 +82,8 @@ constexpr std::array<Route, 23> kRoutes{{
     {"get", "/api/v1/network", false},
     {"put", "/api/v1/network", true},
     {"post", "/api/v1/evaluate", true},
+    {"get", "/api/v1/calibration", false},
+    {"put", "/api/v1/calibration", true},
     {"put", "/api/v1/mode", true},
     {"post", "/api/v1/estop", false},
     {"post", "/api/v1/fault/reset", false},
@@ -327,6 +329,10 @@ void RestServer::Impl::install_routes() {
       [&](Req, Res res, Body body) { ok(res, backend.put_network(body)); });
   add(route("post", "/api/v1/evaluate"),
       [&](Req, Res res, Body body) { ok(res, backend.evaluate(body)); });
+  add(route("get", "/api/v1/calibration"),
+      [&](Req, Res res, Body) { ok(res, backend.calibration()); });
+  add(route("put", "/api/v1/calibration"),
+      [&](Req, Res res, Body body) { ok(res, backend.put_calibration(body)); });
   add(route("put", "/api/v1/mode"),
       [&](Req, Res res, Body body) { ok(res, backend.set_mode(body)); });
   add(route("post", "/api/v1/estop"), [&](Req, Res res, Body) { ok(res, backend.estop()); });

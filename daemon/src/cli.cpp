@@ -216,6 +216,7 @@ int run_params_command(bool markdown, std::ostream& out) {
   }
   print_params(experiment_params(), markdown, out);
   print_params(serve_params(), markdown, out);
+  print_params(rig_params(), markdown, out);
   return 0;
 }
 

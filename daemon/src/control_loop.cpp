@@ -136,6 +136,7 @@ void ControlLoop::publish_status() {
   state_.has_tabular = tabular_ != nullptr;
   state_.has_network = network_ != nullptr;
   state_.telemetry_drops = telemetry_.drops();
+  state_.plant_ready = plant_->ready();
   status_.write(state_);
 }
 
@@ -161,7 +162,8 @@ void ControlLoop::set_mode(Mode mode) {
     return;
   }
   if ((mode == Mode::kTabular && tabular_ == nullptr) ||
-      (mode == Mode::kNetwork && network_ == nullptr)) {
+      (mode == Mode::kNetwork && network_ == nullptr) ||
+      (mode != Mode::kIdle && mode != Mode::kSafe && !plant_->ready())) {
     ++state_.rejected_commands;
     return;
   }
@@ -178,6 +180,15 @@ void ControlLoop::set_mode(Mode mode) {
   pid_.reset();
   lqr_.reset();
   state_.mode = mode;
+}
+
+void ControlLoop::enter_safe(Fault fault) {
+  if (state_.mode == Mode::kLearn) {
+    publish_q();  // what this session learned so far stays
+  }
+  state_.trial = -1;
+  state_.mode = Mode::kSafe;
+  state_.fault = fault;
 }
 
 void ControlLoop::begin_trial() {
@@ -227,7 +238,7 @@ void ControlLoop::apply(const Command& command) {
           std::clamp(command.value, -config_.plant.angle_limit_rad, config_.plant.angle_limit_rad);
       break;
     case Command::Kind::kStartLearning:
-      if (state_.mode == Mode::kSafe || command.count < 1) {
+      if (state_.mode == Mode::kSafe || command.count < 1 || !plant_->ready()) {
         ++state_.rejected_commands;
         break;
       }
@@ -256,15 +267,14 @@ void ControlLoop::apply(const Command& command) {
       }
       break;
     case Command::Kind::kEstop:
-      if (state_.mode == Mode::kLearn) {
-        publish_q();
-      }
-      state_.trial = -1;
-      state_.mode = Mode::kSafe;
-      state_.fault = Fault::kEstop;
+      enter_safe(Fault::kEstop);
       break;
     case Command::Kind::kResetFault:
       if (state_.mode == Mode::kSafe) {
+        if (!plant_->reset_fault()) {
+          ++state_.rejected_commands;  // the plant's fault persists (the link is still down)
+          break;
+        }
         state_.mode = Mode::kIdle;
         state_.fault = Fault::kNone;
       }
@@ -315,7 +325,13 @@ void ControlLoop::apply(const Command& command) {
 
 void ControlLoop::step() {
   // read → update → write → telemetry → commands
-  const Observation obs = estimator_.update(plant_->read());
+  const Measurement measurement = plant_->read();
+  const Fault plant_fault = plant_->fault();
+  const bool faulted = plant_fault != Fault::kNone && state_.mode != Mode::kSafe;
+  if (faulted) {
+    enter_safe(plant_fault);  // the beam is levelled below, in this same period
+  }
+  const Observation obs = estimator_.update(measurement);
   double angle = 0.0;
   const Mode mode = state_.mode;
   sample_trial_ = -1;
@@ -356,7 +372,7 @@ void ControlLoop::step() {
     have_pending_summary_ = false;
     (void)trials_.try_push(pending_summary_);  // a full ring counts the drop
   }
-  bool applied = false;
+  bool applied = faulted;
   while (auto command = commands_.try_pop()) {
     apply(*command);
     ++state_.applied_commands;

@@ -56,10 +56,6 @@ struct Command {
   Eigen::MatrixXi* visits = nullptr;
 };
 
-/// Why the loop is in `safe`.
-enum class Fault : std::uint8_t { kNone, kEstop };
-constexpr std::array<std::string_view, 2> kFaultNames{"none", "estop"};
-
 /// One period, as the loop saw it.
 struct TelemetrySample {
   std::uint64_t sequence = 0;
@@ -115,6 +111,7 @@ struct LoopStatus {
   std::int32_t settle_iterations = 0;  ///< of the running (or last) session
   bool has_tabular = false;
   bool has_network = false;
+  bool plant_ready = true;  ///< the plant can be controlled (a rig: linked and reporting)
   double position_m = 0.0;
   double angle_rad = 0.0;
   double manual_angle_rad = 0.0;
@@ -158,6 +155,8 @@ class ControlLoop {
   void load_state(const Eigen::MatrixXd& q, const Eigen::MatrixXi& visits);
   [[nodiscard]] const LearningSpace& space() const { return space_; }
   [[nodiscard]] const ExperimentConfig& config() const { return config_; }
+  /// The plant, for its thread-safe side (describe, set_calibration).
+  [[nodiscard]] Plant& plant() { return *plant_; }
   /// Time the loop last finished a period (CLOCK_MONOTONIC ns); the watchdog's heartbeat.
   [[nodiscard]] std::int64_t heartbeat_ns() const {
     return heartbeat_ns_.load(std::memory_order_acquire);
@@ -166,6 +165,7 @@ class ControlLoop {
  private:
   void apply(const Command& command);
   void set_mode(Mode mode);
+  void enter_safe(Fault fault);
   double update_learning(const Observation& obs);
   void begin_trial();
   void publish_q();

@@ -2,7 +2,9 @@
 #include <CLI/CLI.hpp>
 #include <iostream>
 
+#include "calibrate.hpp"
 #include "cli.hpp"
+#include "rig/serial_port.hpp"
 #include "serve.hpp"
 
 namespace {
@@ -47,7 +49,7 @@ int run(int argc, char** argv) {
 
   qbeam::daemon::ServeOptions serve;
   auto* serve_cmd = app.add_subcommand(
-      "serve", "Run the real-time control loop on the simulated plant until SIGTERM or SIGINT");
+      "serve", "Run the real-time control loop on the simulated plant or the rig until SIGTERM");
   serve_cmd->add_option("--config", serve.config_file,
                         R"(JSON object of "preset", "state_dir" and parameter keys)");
   serve_cmd->add_option("--preset", serve.preset, "Learning setup: paper, fine, light-friction");
@@ -62,12 +64,31 @@ int run(int argc, char** argv) {
                         "File holding the bearer token for mutating API requests "
                         "(or set QBEAM_API_TOKEN)");
   serve_cmd->add_option("--web-dir", serve.web_dir, "Directory of the dashboard's files");
+  serve_cmd->add_option("--plant", serve.plant,
+                        "sim (default) or firmata: an Arduino with StandardFirmata on --serial");
+  serve_cmd->add_option("--serial", serve.serial,
+                        "The rig's serial port, e.g. /dev/ttyACM0 or /dev/qbeam-arduino");
   serve_cmd->footer(
       "Every key (experiment and serve.*) with unit, default and bounds: qbeamd params.\n"
       "Configuration order: defaults, preset, --config file, --set, --sim-speed/--state-dir.");
   serve_cmd
       ->add_option("--set", serve.assignments,
                    "Override a parameter, key=value (serve.* keys too; see 'qbeamd params')")
+      ->take_all();
+
+  bool ports_json = false;
+  auto* ports_cmd = app.add_subcommand(
+      "ports", "List serial ports with USB VID:PID and product; Arduinos marked");
+  ports_cmd->add_flag("--json", ports_json, "As JSON");
+
+  qbeam::daemon::CalibrateOptions calibrate;
+  auto* cal_cmd = app.add_subcommand(
+      "calibrate", "Walk through the rig's calibration (sensor ends, level, servo direction)");
+  cal_cmd->add_option("--serial", calibrate.serial, "The rig's serial port")->required();
+  cal_cmd->add_option("--config", calibrate.config_file, "The daemon's config file (rig.* keys)");
+  cal_cmd->add_option("--state-dir", calibrate.state_dir,
+                      "Where calibration.json is saved (default $STATE_DIRECTORY, else ./state)");
+  cal_cmd->add_option("--set", calibrate.assignments, "Override a parameter, key=value")
       ->take_all();
 
   bool markdown = false;
@@ -98,10 +119,19 @@ int run(int argc, char** argv) {
     if (serve_cmd->parsed()) {
       return qbeam::daemon::run_serve_command(serve);
     }
+    if (ports_cmd->parsed()) {
+      return qbeam::daemon::run_ports_command(ports_json, std::cout);
+    }
+    if (cal_cmd->parsed()) {
+      return qbeam::daemon::run_calibrate_command(calibrate, std::cin, std::cout);
+    }
     return qbeam::daemon::run_params_command(markdown, std::cout);
   } catch (const UsageError& e) {
     std::cerr << "qbeamd: error: " << e.message << "\n";
     return 2;
+  } catch (const qbeam::daemon::SerialError& e) {
+    std::cerr << "qbeamd: error: " << e.what() << "\n";
+    return 1;
   } catch (const std::exception& e) {
     std::cerr << "qbeamd: error: " << e.what() << "\n";
     return 1;

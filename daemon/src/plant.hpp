@@ -1,7 +1,10 @@
 #pragma once
-/// @file The plant the real-time loop drives: the in-process simulation, or (later) the rig.
+/// @file The plant the real-time loop drives: the in-process simulation, or the rig (rig/).
 
+#include <array>
+#include <cstdint>
 #include <ctime>
+#include <nlohmann/json.hpp>
 #include <string_view>
 
 #include "qbeam/core/experiment_config.hpp"
@@ -9,8 +12,25 @@
 
 namespace qbeam::daemon {
 
+struct Calibration;
+
+/// Why the loop is in `safe`: an operator's E-stop, or what the plant reported.
+enum class Fault : std::uint8_t {
+  kNone,
+  kEstop,
+  kNoSample,     ///< no sensor report for too long
+  kSerialError,  ///< a read or write failed
+  kHangup,       ///< the port went away (cable pulled)
+  kOutOfRange,   ///< the reading is off the calibrated beam
+  kStuckSensor,  ///< the reading did not move while the beam tilted both ways
+  kBoardReset,   ///< the board announced itself again: it rebooted and lost its setup
+};
+constexpr std::array<std::string_view, 8> kFaultNames{"none",         "estop",      "no_sample",
+                                                      "serial_error", "hangup",     "out_of_range",
+                                                      "stuck_sensor", "board_reset"};
+
 /// What the loop reads and writes once a period. Implementations are equals: the simulated rig
-/// here, the Firmata rig over serial next.
+/// here, the Firmata rig over serial in rig/firmata_plant.hpp.
 class Plant {
  public:
   Plant() = default;
@@ -28,6 +48,19 @@ class Plant {
   /// where a trial starts wherever the ball is. @note Must be real-time safe.
   virtual bool place_ball(double /*position_m*/) { return false; }
   [[nodiscard]] virtual std::string_view name() const = 0;
+  /// The first fault since the last reset_fault(); the loop latches `safe` on it.
+  /// @note Must be real-time safe.
+  [[nodiscard]] virtual Fault fault() const { return Fault::kNone; }
+  /// Whether the plant can be controlled now (a rig: linked and reporting).
+  /// @note Must be real-time safe.
+  [[nodiscard]] virtual bool ready() const { return true; }
+  /// Clears the latched fault; false while its cause persists. @note Must be real-time safe.
+  virtual bool reset_fault() { return true; }
+
+  /// status.plant of the API. Any thread.
+  [[nodiscard]] virtual nlohmann::json describe() const = 0;
+  /// A new calibration (the rig's; the simulation has none). Any thread.
+  virtual void set_calibration(const Calibration& /*calibration*/) {}
 };
 
 /// The simulated rig, advanced by one control period of plant time at every read: the loop's
@@ -60,6 +93,10 @@ class SimPlant final : public Plant {
     return true;
   }
   [[nodiscard]] std::string_view name() const override { return "sim"; }
+  [[nodiscard]] nlohmann::json describe() const override {
+    return {{"kind", "simulated"}, {"sim_speed", sim_speed_}};
+  }
+  void set_sim_speed(double speed) { sim_speed_ = speed; }
   [[nodiscard]] const SimulatedRig& rig() const { return rig_; }
 
  private:
@@ -87,6 +124,7 @@ class SimPlant final : public Plant {
   double stall_for_s_ = 0.0;
   double first_read_s_ = 0.0;
   double command_rad_ = 0.0;
+  double sim_speed_ = 1.0;
   bool started_ = false;
 };
 

@@ -43,8 +43,13 @@ const ParamTable<ServeParams> kServeTable{kServeBindings};
 /// Sets `key` from text through whichever table declares it (serve.* or the experiment's).
 std::optional<std::string> set_key(ServeConfig& config, const std::string& key,
                                    const std::string& text) {
-  return kServeTable.find(key) != nullptr ? kServeTable.set(config.serve, key, text)
-                                          : experiment_params().set(config.experiment, key, text);
+  if (kServeTable.find(key) != nullptr) {
+    return kServeTable.set(config.serve, key, text);
+  }
+  if (rig_params().find(key) != nullptr) {
+    return rig_params().set(config.rig, key, text);
+  }
+  return experiment_params().set(config.experiment, key, text);
 }
 
 void set_from_json(ServeConfig& config, const std::string& key, const json& value) {
@@ -194,7 +199,8 @@ ServeConfig build_serve_config(const json& file, const ServeOptions& options) {
     if (key == "preset") {
       continue;
     }
-    if (key == "state_dir" || key == "http" || key == "api_token_file" || key == "web_dir") {
+    if (key == "state_dir" || key == "http" || key == "api_token_file" || key == "web_dir" ||
+        key == "plant" || key == "serial") {
       if (!value.is_string()) {
         throw UsageError{"config: " + key + ": expected a string"};
       }
@@ -202,10 +208,13 @@ ServeConfig build_serve_config(const json& file, const ServeOptions& options) {
       (key == "state_dir" ? config.state_dir
        : key == "http"    ? config.http
        : key == "web_dir" ? config.web_dir
+       : key == "plant"   ? config.plant
+       : key == "serial"  ? config.serial
                           : token_file) = text;
       continue;
     }
-    if (kServeTable.find(key) == nullptr && experiment_params().find(key) == nullptr) {
+    if (kServeTable.find(key) == nullptr && rig_params().find(key) == nullptr &&
+        experiment_params().find(key) == nullptr) {
       throw UsageError{"config: unknown key '" + key + "'"};
     }
     set_from_json(config, key, value);
@@ -225,6 +234,22 @@ ServeConfig build_serve_config(const json& file, const ServeOptions& options) {
   }
   if (auto error = validate(config.experiment)) {
     throw UsageError{*error};
+  }
+  config.plant = options.plant.value_or(config.plant);
+  config.serial = options.serial.value_or(config.serial);
+  if (config.plant != "sim" && config.plant != "firmata") {
+    throw UsageError{"plant: '" + config.plant + "' is not sim or firmata"};
+  }
+  if (config.plant == "firmata" && config.serial.empty()) {
+    throw UsageError{"plant firmata needs the rig's port: --serial /dev/ttyACM0 (or \"serial\")"};
+  }
+  if (config.plant == "firmata" && config.serve.sim_speed != 1.0) {
+    throw UsageError{
+        "serve.sim_speed: the rig runs in real time; only the simulated plant runs at " +
+        fixed(config.serve.sim_speed, 1) + "x"};
+  }
+  if (config.rig.reconnect_max_s < config.rig.reconnect_min_s) {
+    throw UsageError{"rig.reconnect_max_s must not be below rig.reconnect_min_s"};
   }
   config.http = options.http.value_or(config.http);
   config.web_dir = options.web_dir.value_or(config.web_dir);
@@ -346,11 +371,41 @@ int run_serve_command(const ServeOptions& options) {
   std::signal(SIGPIPE, SIG_IGN);
 
   const ExperimentConfig& experiment = config.experiment;
-  auto plant = std::make_unique<SimPlant>(
-      experiment, derive_seed(static_cast<std::uint64_t>(experiment.run.seed), 3));
-  plant->stall_once(config.serve.sim_stall_after_s, config.serve.sim_stall_s);
+  const double length_m = experiment.plant.beam_length_m;
+  std::optional<Calibration> saved;
+  try {
+    saved = load_calibration(state_dir / "calibration.json", length_m,
+                             experiment.plant.angle_limit_rad);
+  } catch (const std::exception& e) {
+    if (config.plant == "firmata") {
+      throw UsageError{std::string("calibration: ") +
+                       e.what()};  // a wrong map moves the beam wrong
+    }
+    log(kLogWarning, std::string("calibration ignored on the simulated plant: ") + e.what());
+  }
+  const Calibration calibration = saved.value_or(default_calibration(length_m));
+  std::unique_ptr<Plant> plant;
+  FirmataPlant* rig = nullptr;
+  if (config.plant == "firmata") {
+    if (!saved) {
+      log(kLogWarning, "no calibration.json in " + state_dir.string() +
+                           ": using 0-1023 over the beam and servo level at 90 degrees; run "
+                           "qbeamd calibrate first");
+    }
+    auto firmata =
+        std::make_unique<FirmataPlant>(config.serial, config.rig, experiment, calibration);
+    rig = firmata.get();
+    plant = std::move(firmata);
+  } else {
+    auto sim = std::make_unique<SimPlant>(
+        experiment, derive_seed(static_cast<std::uint64_t>(experiment.run.seed), 3));
+    sim->stall_once(config.serve.sim_stall_after_s, config.serve.sim_stall_s);
+    sim->set_sim_speed(config.serve.sim_speed);
+    plant = std::move(sim);
+  }
   ControlLoop loop(experiment, std::move(plant));
   Supervisor supervisor(loop, config);
+  supervisor.set_calibration_state(calibration, saved.has_value());
   supervisor.load_saved_state();
 
   // Threads made from here on (the API's pool) get small stacks: mlockall below would otherwise
@@ -366,6 +421,9 @@ int run_serve_command(const ServeOptions& options) {
         std::string("mlockall failed (") + std::strerror(errno) + "); the loop may page-fault");
   }
   const double wall_period_s = experiment.learn.period_s / config.serve.sim_speed;
+  if (rig != nullptr) {
+    rig->start();  // the link thread: after mlockall, with a small stack
+  }
   std::pair<ControlLoop*, double> job{&loop, wall_period_s};
   const RtThread rt = start_rt_thread(job, config.serve);
   supervisor.set_realtime(rt.realtime);
@@ -382,11 +440,14 @@ int run_serve_command(const ServeOptions& options) {
     return 1;
   }
 
-  log(kLogInfo, "serving preset " + config.preset + " on the simulated plant: period " +
-                    fixed(experiment.learn.period_s, 4) + " s at sim speed " +
-                    fixed(config.serve.sim_speed, 1) +
-                    (rt.realtime ? ", SCHED_FIFO" : ", SCHED_OTHER") + "; state in " +
-                    state_dir.string());
+  log(kLogInfo,
+      "serving preset " + config.preset +
+          (rig != nullptr
+               ? " on the rig at " + config.serial + ": period " +
+                     fixed(experiment.learn.period_s, 4) + " s"
+               : " on the simulated plant: period " + fixed(experiment.learn.period_s, 4) +
+                     " s at sim speed " + fixed(config.serve.sim_speed, 1)) +
+          (rt.realtime ? ", SCHED_FIFO" : ", SCHED_OTHER") + "; state in " + state_dir.string());
   if (rest) {
     const auto [host, port] = *parse_listen_address(config.http);
     const bool v6 = host.find(':') != std::string::npos;

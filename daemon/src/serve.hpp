@@ -9,6 +9,7 @@
 
 #include "control_loop.hpp"
 #include "qbeam/core/experiment_config.hpp"
+#include "rig/firmata_plant.hpp"
 
 namespace qbeam::daemon {
 
@@ -50,6 +51,9 @@ struct ServeConfig {
   std::string state_dir;  ///< empty: $STATE_DIRECTORY, else ./state
   ExperimentConfig experiment;
   ServeParams serve;
+  RigParams rig;
+  std::string plant = "sim";            ///< sim, or firmata (the rig on `serial`)
+  std::string serial;                   ///< the rig's port, e.g. /dev/ttyACM0 or /dev/qbeam-arduino
   std::string http = "127.0.0.1:8080";  ///< ADDRESS:PORT of the API and dashboard, or "off"
   std::string token;                    ///< bearer token for mutating requests; empty = none
   std::string web_dir;  ///< the dashboard's files; empty = the installed or built ones
@@ -58,7 +62,7 @@ struct ServeConfig {
 /// The serve.* keys.
 const ParamTable<ServeParams>& serve_params();
 
-/// Sets a declared key (serve.* or the experiment's) from a JSON number, boolean or string;
+/// Sets a declared key (serve.*, rig.* or the experiment's) from a JSON number, boolean or string;
 /// returns the sentence naming what was wrong, or nothing.
 std::optional<std::string> set_config_key(ServeConfig& config, const std::string& key,
                                           const nlohmann::json& value);
@@ -71,6 +75,8 @@ struct ServeOptions {
   std::optional<std::string> http;
   std::optional<std::string> token_file;
   std::optional<std::string> web_dir;
+  std::optional<std::string> plant;
+  std::optional<std::string> serial;
   std::vector<std::string> assignments;  ///< key=value, experiment or serve.* keys
 };
 

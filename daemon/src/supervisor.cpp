@@ -230,6 +230,16 @@ void Supervisor::tick(std::int64_t now, double wall_period_s) {
   drain();  // a trial that ended just before this snapshot is in the rings now: record it first
   follow_sessions(status);
   notify(status, now, wall_period_s);
+  if (status.fault != last_fault_) {
+    last_fault_ = status.fault;
+    if (status.fault != Fault::kNone) {
+      log(kLogWarning,
+          "fault: " + std::string(kFaultNames[static_cast<std::size_t>(status.fault)]) +
+              ": beam levelled, safe latched until POST /api/v1/fault/reset");
+    } else {
+      log(kLogInfo, "fault reset: the loop is idle");
+    }
+  }
   if (status.mode == Mode::kLearn && now - last_progress_ > 10'000'000'000) {
     last_progress_ = now;
     log(kLogInfo, "learning: trial " + std::to_string(status.trial + 1) + " of " +

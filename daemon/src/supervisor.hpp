@@ -16,6 +16,7 @@
 
 #include "control_loop.hpp"
 #include "qbeam/api/backend.hpp"
+#include "rig/calibration.hpp"
 #include "serve.hpp"
 
 namespace qbeam::daemon {
@@ -71,6 +72,8 @@ class Supervisor final : public api::Backend {
   /// Ends waits of telemetry readers (shutdown).
   void shut_down();
   void set_realtime(bool realtime) { realtime_ = realtime; }
+  /// The calibration the plant started with; `saved`: from calibration.json, else the default.
+  void set_calibration_state(const Calibration& calibration, bool saved);
 
   /// Starts a learning session (the API's POST /trials, and serve.start_mode=learn); waits until
   /// the loop runs it. Throws api::ApiError when it cannot.
@@ -93,6 +96,8 @@ class Supervisor final : public api::Backend {
   nlohmann::json network() override;
   nlohmann::json put_network(const nlohmann::json& document) override;
   nlohmann::json evaluate(const nlohmann::json& request) override;
+  nlohmann::json calibration() override;
+  nlohmann::json put_calibration(const nlohmann::json& document) override;
   nlohmann::json set_mode(const nlohmann::json& request) override;
   nlohmann::json estop() override;
   nlohmann::json reset_fault() override;
@@ -133,6 +138,8 @@ class Supervisor final : public api::Backend {
   /// Polls the loop's status until `done` holds; false after `timeout`.
   bool wait_for(const std::function<bool(const LoopStatus&)>& done) const;
   void refuse_while_learning(const char* what) const;
+  /// 409 naming why the plant cannot be controlled (the rig's link), when it cannot.
+  void refuse_unless_plant_ready(const char* what) const;
   /// The loop's Q as last published, with its visit counts and publication number.
   struct QSnapshot {
     Eigen::MatrixXd q;
@@ -162,6 +169,8 @@ class Supervisor final : public api::Backend {
   std::optional<Mlp> network_;
   std::string network_document_;  ///< served as is, so download → upload → download is identical
   std::uint64_t sessions_posted_ = 0;
+  Calibration calibration_;
+  bool calibration_saved_ = false;
 
   // housekeeping thread only
   std::vector<Transition> transitions_;
@@ -174,6 +183,7 @@ class Supervisor final : public api::Backend {
   std::uint64_t watchdog_usec_ = 0;
   std::int64_t last_ping_ = 0;
   Mode last_mode_ = Mode::kIdle;
+  Fault last_fault_ = Fault::kNone;
   std::int64_t last_progress_ = 0;
   std::string index_;
 };

@@ -167,6 +167,60 @@ void Supervisor::refuse_while_learning(const char* what) const {
   }
 }
 
+void Supervisor::refuse_unless_plant_ready(const char* what) const {
+  if (loop_.status().plant_ready) {
+    return;
+  }
+  const json plant = loop_.plant().describe();
+  std::string why = "the plant is not ready";
+  if (plant.contains("link") && plant.at("link") != "up") {
+    why = "the rig's link is " + plant.at("link").get<std::string>();
+    if (plant.contains("last_error") && plant.at("last_error").is_string()) {
+      why += " (" + plant.at("last_error").get<std::string>() + ")";
+    }
+  } else if (plant.contains("adc") && plant.at("adc").is_null()) {
+    why = "no sensor report has arrived yet";
+  }
+  throw ApiError(409, "plant_not_ready", std::string(what) + " is refused: " + why);
+}
+
+void Supervisor::set_calibration_state(const Calibration& calibration, bool saved) {
+  const std::lock_guard<std::mutex> lock(mutex_);
+  calibration_ = calibration;
+  calibration_saved_ = saved;
+}
+
+json Supervisor::calibration() {
+  const std::lock_guard<std::mutex> lock(mutex_);
+  return json{{"calibration", calibration_to_json(calibration_)},
+              {"source", calibration_saved_ ? "saved" : "default"},
+              {"plant", loop_.plant().name()}};
+}
+
+json Supervisor::put_calibration(const json& document) {
+  const auto& plant = loop_.config().plant;
+  Calibration calibration;
+  try {
+    calibration = calibration_from_json(document, plant.beam_length_m, plant.angle_limit_rad);
+  } catch (const std::invalid_argument& e) {
+    throw ApiError(400, "invalid_calibration", e.what());
+  }
+  const std::lock_guard<std::mutex> lock(mutex_);
+  try {
+    write_file_atomically(state_dir_ / "calibration.json",
+                          calibration_to_json(calibration).dump(2) + "\n");
+  } catch (const std::exception& e) {
+    throw ApiError(500, "persist_failed", e.what());
+  }
+  calibration_ = calibration;
+  calibration_saved_ = true;
+  loop_.plant().set_calibration(calibration);
+  log(kLogInfo, "calibration replaced through the API");
+  return json{{"calibration", calibration_to_json(calibration)},
+              {"source", "saved"},
+              {"plant", loop_.plant().name()}};
+}
+
 json Supervisor::session_json(const SessionRecord& s) {
   return json{{"id", s.id},
               {"state", s.state},
@@ -208,7 +262,7 @@ json Supervisor::status() {
       {"manual_angle_deg", st.manual_angle_rad * kDegPerRad},
       {"position_cm", st.position_m * kCmPerM},
       {"angle_deg", st.angle_rad * kDegPerRad},
-      {"plant", {{"kind", "simulated"}, {"sim_speed", config_.serve.sim_speed}}},
+      {"plant", loop_.plant().describe()},
       {"fault",
        {{"latched", st.mode == Mode::kSafe},
         {"reason", st.fault == Fault::kNone
@@ -314,6 +368,7 @@ json Supervisor::start_session(const SessionRequest& request) {
       throw ApiError(409, "fault_latched",
                      "the loop is in safe; POST /api/v1/fault/reset before learning");
     }
+    refuse_unless_plant_ready("learning");
     const auto& learn = config_.experiment.learn;
     record.id = sessions_.empty() ? 1 : sessions_.back().id + 1;
     record.state = "pending";
@@ -724,6 +779,9 @@ json Supervisor::set_mode(const json& request) {
   if (st.mode == Mode::kSafe) {
     throw ApiError(409, "fault_latched", "the loop is in safe; POST /api/v1/fault/reset first");
   }
+  if (mode != Mode::kIdle && mode != Mode::kSafe) {
+    refuse_unless_plant_ready(("mode " + name).c_str());
+  }
   if (mode == Mode::kTabular && !st.has_tabular) {
     throw ApiError(409, "no_policy", "no tabular policy yet: learn or PUT /api/v1/q first");
   }
@@ -766,7 +824,6 @@ json Supervisor::estop() {
   command.kind = Command::Kind::kEstop;
   post(command);
   wait_for([](const LoopStatus& s) { return s.mode == Mode::kSafe; });
-  log(kLogWarning, "emergency stop: beam level, safe mode latched");
   return json{{"mode", "safe"}, {"fault", "estop"}};
 }
 
@@ -774,10 +831,18 @@ json Supervisor::reset_fault() {
   if (loop_.status().mode != Mode::kSafe) {
     throw ApiError(409, "no_fault", "no fault is latched");
   }
+  const json plant = loop_.plant().describe();
+  if (plant.contains("link") && plant.at("link") != "up") {
+    throw ApiError(409, "plant_fault",
+                   "the rig's link is " + plant.at("link").get<std::string>() +
+                       "; the fault can be reset once it is up again");
+  }
   Command command;
   command.kind = Command::Kind::kResetFault;
   post(command);
-  wait_for([](const LoopStatus& s) { return s.mode != Mode::kSafe; });
+  if (!wait_for([](const LoopStatus& s) { return s.mode != Mode::kSafe; })) {
+    throw ApiError(409, "plant_fault", "the plant's fault persists; the loop stays in safe");
+  }
   return json{{"mode", mode_name(loop_.status().mode)}, {"fault", nullptr}};
 }
 
@@ -869,8 +934,24 @@ void Supervisor::write_metrics(api::MetricsWriter& out) {
   out.counter("qbeam_telemetry_drops_total",
               "Telemetry samples lost because housekeeping fell behind.",
               static_cast<double>(st.telemetry_drops));
+  const json plant = loop_.plant().describe();
+  auto plant_number = [&plant](const char* key) {
+    return plant.contains(key) && plant.at(key).is_number() ? plant.at(key).get<double>() : 0.0;
+  };
   out.counter("qbeam_serial_errors_total",
-              "Serial read or write errors (the simulated plant has no serial link).", 0.0);
+              "Serial read/write failures and hang-ups (0 on the simulated plant).",
+              plant_number("serial_errors"));
+  out.counter("qbeam_serial_decode_errors_total",
+              "Firmata bytes dropped: cut messages, stray bytes, oversized sysex.",
+              plant_number("decode_errors"));
+  out.counter("qbeam_serial_connects_total", "Completed Firmata handshakes.",
+              plant_number("connects"));
+  out.counter("qbeam_plant_samples_total", "Sensor reports received from the rig.",
+              plant_number("samples"));
+  out.gauge("qbeam_plant_link_up", "1 while the rig's link is up (always 1 on the simulation).",
+            !plant.contains("link") || plant.at("link") == "up" ? 1.0 : 0.0);
+  out.gauge("qbeam_plant_sample_age_seconds", "Age of the newest sensor report (the rig).",
+            plant_number("sample_age_ms") / 1000.0);
   out.family("qbeam_trials_total", "counter", "Learning trials ended, by how they ended.");
   out.sample("qbeam_trials_total", "ended=\"settled\"",
              static_cast<double>(st.trials_settled_total));

@@ -68,6 +68,11 @@ class Backend {
   /// Step responses of every available controller on the simulated plant (Fig. 9, Table 3).
   virtual nlohmann::json evaluate(const nlohmann::json& request) = 0;
 
+  /// The rig's calibration (ADC → position, beam angle → servo) and where it came from.
+  virtual nlohmann::json calibration() = 0;
+  /// Validates, persists and applies a calibration.
+  virtual nlohmann::json put_calibration(const nlohmann::json& calibration) = 0;
+
   virtual nlohmann::json set_mode(const nlohmann::json& request) = 0;
   virtual nlohmann::json estop() = 0;
   virtual nlohmann::json reset_fault() = 0;

@@ -1,0 +1,61 @@
+#pragma once
+/// @file The rig's calibration: ADC reading → ball position, beam angle → servo command.
+
+#include <array>
+#include <cstddef>
+#include <filesystem>
+#include <nlohmann/json.hpp>
+#include <optional>
+#include <string>
+
+namespace qbeam::daemon {
+
+/// One calibration point of the position sensor.
+struct AdcPoint {
+  double adc = 0.0;         ///< 10-bit reading, 0–1023
+  double position_m = 0.0;  ///< where the ball was
+};
+
+/// Fixed-size, so that it crosses to the loop by copy.
+struct Calibration {
+  static constexpr std::size_t kMaxPoints = 16;
+  /// Two points: linear; more: piecewise linear. Strictly increasing in adc; the position may
+  /// fall (a rail wired the other way round). Beyond the end points the end segments extend.
+  std::array<AdcPoint, kMaxPoints> points{};
+  std::size_t point_count = 2;
+  double servo_level_deg = 90.0;        ///< servo position with the beam level
+  double servo_deg_per_beam_deg = 1.0;  ///< linkage ratio
+  int sign = 1;                         ///< +1: a larger servo angle lowers the far (x = L) end
+  double pulse_min_us = 544.0;          ///< servo pulse at 0° (the Servo library's default)
+  double pulse_max_us = 2400.0;         ///< servo pulse at 180°
+
+  /// Ball position for a reading, m. @note Real-time safe.
+  [[nodiscard]] double position_m(double adc) const;
+  /// Servo position for a beam angle, degrees, clamped to 0–180. @note Real-time safe.
+  [[nodiscard]] double servo_deg(double beam_angle_rad) const;
+  /// What StandardFirmata is sent for a servo position: µs when the pulse is 544 µs or more (its
+  /// analogWrite takes such values as a pulse width: 0.1° resolution), whole degrees below.
+  /// @note Real-time safe.
+  [[nodiscard]] int servo_wire_value(double servo_deg) const;
+};
+
+/// 0 → 0 cm, 1023 → the beam's length; servo level at 90°, ratio 1.
+Calibration default_calibration(double beam_length_m);
+
+/// The sentence naming what is wrong, or nothing. `angle_limit_rad`: the servo must reach ±it.
+std::optional<std::string> validate(const Calibration& calibration, double beam_length_m,
+                                    double angle_limit_rad);
+
+/// {"adc_points":[{"adc":..,"position_cm":..},..],"servo":{"level_deg","deg_per_beam_deg",
+/// "sign","pulse_min_us","pulse_max_us"}}
+nlohmann::json calibration_to_json(const Calibration& calibration);
+/// Throws std::invalid_argument naming the member that is missing, mistyped or out of range.
+Calibration calibration_from_json(const nlohmann::json& document, double beam_length_m,
+                                  double angle_limit_rad);
+
+/// A saved calibration (calibration.json in the state directory), or nothing when the file does
+/// not exist. Throws std::runtime_error naming the file and what is wrong with it.
+std::optional<Calibration> load_calibration(const std::filesystem::path& file, double beam_length_m,
+                                            double angle_limit_rad);
+
+}  // namespace qbeam::daemon
