@@ -456,18 +456,7 @@ int run_serve_command(const ServeOptions& options) {
                       (config.token.empty() ? "" : " (mutating requests need the token)"));
   }
 
-  if (config.serve.start_mode == Mode::kLearn) {
-    try {
-      supervisor.start_session(SessionRequest{});
-    } catch (const std::exception& e) {
-      log(kLogErr, std::string("cannot start learning: ") + e.what());
-    }
-  } else {
-    Command start;
-    start.kind = Command::Kind::kSetMode;
-    start.mode = config.serve.start_mode;
-    loop.post(start);
-  }
+  supervisor.start_when_ready(config.serve.start_mode);  // the rig: once its link is up
 
   const int exit_signal = housekeep(signals, supervisor, config.serve.duration_s, wall_period_s);
 

@@ -230,6 +230,9 @@ void Supervisor::tick(std::int64_t now, double wall_period_s) {
   drain();  // a trial that ended just before this snapshot is in the rings now: record it first
   follow_sessions(status);
   notify(status, now, wall_period_s);
+  if (pending_start_) {
+    start_pending(status);
+  }
   if (status.fault != last_fault_) {
     last_fault_ = status.fault;
     if (status.fault != Fault::kNone) {
@@ -248,6 +251,35 @@ void Supervisor::tick(std::int64_t now, double wall_period_s) {
                       std::to_string(status.max_iterations) + ", " +
                       std::to_string(status.settled_trials) + " settled so far");
   }
+}
+
+void Supervisor::start_pending(const LoopStatus& status) {
+  const Mode mode = *pending_start_;
+  if (mode == Mode::kIdle) {
+    pending_start_.reset();
+    return;
+  }
+  if (!status.plant_ready) {
+    if (!waiting_logged_) {
+      waiting_logged_ = true;
+      log(kLogInfo, "waiting for the plant before entering " +
+                        std::string(kModeNames[static_cast<std::size_t>(mode)]));
+    }
+    return;
+  }
+  pending_start_.reset();
+  if (mode == Mode::kLearn) {
+    try {
+      start_session(SessionRequest{});
+    } catch (const std::exception& e) {
+      log(kLogErr, std::string("cannot start learning: ") + e.what());
+    }
+    return;
+  }
+  Command start;
+  start.kind = Command::Kind::kSetMode;
+  start.mode = mode;
+  loop_.post(start);
 }
 
 void Supervisor::take_samples(std::vector<TelemetrySample>& samples) {

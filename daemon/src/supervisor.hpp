@@ -72,6 +72,8 @@ class Supervisor final : public api::Backend {
   /// Ends waits of telemetry readers (shutdown).
   void shut_down();
   void set_realtime(bool realtime) { realtime_ = realtime; }
+  /// Enters `mode` (learn: a session of learn.trials) at the first tick the plant is ready.
+  void start_when_ready(Mode mode) { pending_start_ = mode; }
   /// The calibration the plant started with; `saved`: from calibration.json, else the default.
   void set_calibration_state(const Calibration& calibration, bool saved);
 
@@ -125,6 +127,7 @@ class Supervisor final : public api::Backend {
   void record_transition(const TelemetrySample& sample);
   void refine_with_model(Eigen::MatrixXd& q, Eigen::MatrixXi& visits);
   void notify(const LoopStatus& status, std::int64_t now, double wall_period_s);
+  void start_pending(const LoopStatus& status);
   void write_sessions_locked();
   void load_trial_index();
   std::optional<Mlp> load_network();
@@ -184,6 +187,8 @@ class Supervisor final : public api::Backend {
   std::int64_t last_ping_ = 0;
   Mode last_mode_ = Mode::kIdle;
   Fault last_fault_ = Fault::kNone;
+  std::optional<Mode> pending_start_;
+  bool waiting_logged_ = false;
   std::int64_t last_progress_ = 0;
   std::string index_;
 };

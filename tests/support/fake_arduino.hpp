@@ -119,6 +119,7 @@ class FakeArduino {
     path_ = name.data();
     ::close(slave);  // nobody has the port open: the master reads POLLHUP until the host opens it
     fcntl(master_, F_SETFL, fcntl(master_, F_GETFL) | O_NONBLOCK);
+    fcntl(master_, F_SETFD, FD_CLOEXEC);  // a daemon forked by the test must not hold the board
     host_open_ = false;
     parser_state_ = 0;
     sysex_.clear();

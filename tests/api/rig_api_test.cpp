@@ -1,0 +1,201 @@
+// The real qbeamd on the Firmata plant, driving a fake Uno on a pseudo-terminal: learning,
+// control, faults and calibration through the same serial code path real hardware takes.
+#include <gtest/gtest.h>
+
+#include <chrono>
+#include <nlohmann/json.hpp>
+#include <thread>
+
+// Eigen (behind the fake's plant model) before httplib, whose system headers define macros that
+// break Eigen's.
+#include "support/fake_arduino.hpp"
+// (keep this order)
+#include "support/api_fixture.hpp"
+
+namespace qbeam {
+namespace {
+
+using nlohmann::json;
+using namespace std::chrono_literals;
+
+class RigApi : public test::ApiTest {
+ protected:
+  void start_on_rig(test::FakeArduino& board, std::vector<std::string> extra = {}) {
+    board.link_at(dir_ / "arduino");
+    std::vector<std::string> args{"--plant",  "firmata",
+                                  "--serial", (dir_ / "arduino").string(),
+                                  "--set",    "learn.period_s=0.02",
+                                  "--set",    "rig.banner_timeout_s=1",
+                                  "--set",    "rig.reconnect_min_s=0.05",
+                                  "--set",    "rig.reconnect_max_s=0.2"};
+    args.insert(args.end(), extra.begin(), extra.end());
+    start(args);
+  }
+  json wait_link_up() {
+    return wait_status(
+        [](const json& s) {
+          return s.at("plant").at("link") == "up" && s.at("plant").at("adc").is_number();
+        },
+        10s);
+  }
+};
+
+TEST_F(RigApi, LearnsAndControlsThroughTheSerialPath) {
+  test::FakeArduino board(test::FakeArduino::Options{});
+  start_on_rig(board);
+  const json up = wait_link_up();
+  EXPECT_EQ(up.at("plant").at("kind"), "firmata");
+  EXPECT_EQ(up.at("plant").at("backend"), "termios");
+  EXPECT_EQ(up.at("plant").at("board").at("firmware"), "StandardFirmata.ino");
+  EXPECT_NEAR(up.at("position_cm").get<double>(), 10.0, 1.0);  // where the fake's ball rests
+
+  auto res =
+      send("POST", "/api/v1/trials",
+           json{{"trials", 3}, {"max_iterations", 100}, {"settle_iterations", 5}, {"seed", 3}});
+  ASSERT_TRUE(res);
+  ASSERT_EQ(res->status, 202) << res->body;
+  const json done = wait_status(
+      [](const json& s) { return s.at("learning").at("session").at("state") == "completed"; }, 30s);
+  EXPECT_GT(done.at("loop").at("q_updates").get<int>(), 0);
+  const json trials = get_json("/api/v1/trials");
+  ASSERT_EQ(trials.at("trials").size(), 3U);
+  for (const auto& t : trials.at("trials")) {
+    const json trial = get_json("/api/v1/trials/" + t.at("id").get<std::string>());
+    // The first observation, then one row per iteration.
+    EXPECT_EQ(trial.at("trajectory").at("position_cm").size(),
+              t.at("iterations").get<std::size_t>() + 1)
+        << trial.dump().substr(0, 300);
+  }
+  EXPECT_GT(board.servo_writes(), 10);  // the learner moved the beam
+
+  // PID holds the ball through garbage on the line.
+  res = send("PUT", "/api/v1/mode", json{{"mode", "pid"}, {"setpoint_cm", 20}});
+  ASSERT_EQ(res->status, 200) << res->body;
+  const int writes = board.servo_writes();
+  for (int i = 0; i < 10; ++i) {
+    board.inject({0x55, 0xE0, 0x01, 0xF0, 0x71, 0x20});
+    std::this_thread::sleep_for(100ms);
+  }
+  const json after = get_json("/api/v1/status");
+  EXPECT_EQ(after.at("mode"), "pid");
+  EXPECT_FALSE(after.at("fault").at("latched").get<bool>());
+  EXPECT_GE(after.at("plant").at("decode_errors").get<int>(), 10);
+  EXPECT_GT(board.servo_writes(), writes);
+  auto metrics = client().Get("/metrics");
+  ASSERT_TRUE(metrics);
+  EXPECT_NE(metrics->body.find("qbeam_plant_link_up 1"), std::string::npos);
+  EXPECT_NE(metrics->body.find("qbeam_serial_connects_total 1"), std::string::npos);
+  EXPECT_EQ(daemon_.stop(), 0);
+  EXPECT_NEAR(board.servo_deg(), 90.0, 0.2);  // levelled at shutdown
+}
+
+TEST_F(RigApi, APulledCableLatchesSafeKeepsWhatWasLearnedAndReconnects) {
+  test::FakeArduino board(test::FakeArduino::Options{});
+  start_on_rig(board);
+  wait_link_up();
+  auto res =
+      send("POST", "/api/v1/trials", json{{"trials", 1}, {"max_iterations", 60}, {"seed", 2}});
+  ASSERT_EQ(res->status, 202) << res->body;
+  wait_status(
+      [](const json& s) { return s.at("learning").at("session").at("state") == "completed"; }, 20s);
+  const json q_before = get_json("/api/v1/q");
+  res = send("PUT", "/api/v1/mode", json{{"mode", "pid"}});
+  ASSERT_EQ(res->status, 200) << res->body;
+
+  board.unplug();
+  const json safe = wait_status([](const json& s) { return s.at("mode") == "safe"; }, 2s);
+  EXPECT_EQ(safe.at("fault").at("reason"), "hangup") << daemon_.log();
+  EXPECT_NE(safe.at("plant").at("link"), "up");
+  res = send("POST", "/api/v1/fault/reset", json());
+  EXPECT_EQ(res->status, 409);
+  EXPECT_EQ(error_code(res), "plant_fault");
+  res = send("PUT", "/api/v1/mode", json{{"mode", "pid"}});
+  EXPECT_EQ(res->status, 409);
+
+  board.plug_in();
+  board.link_at(dir_ / "arduino");
+  const json back = wait_status(
+      [](const json& s) {
+        return s.at("plant").at("connects") == 2 && s.at("plant").at("link") == "up";
+      },
+      10s);
+  EXPECT_EQ(back.at("mode"), "safe");  // latched until someone resets it
+  res = send("POST", "/api/v1/fault/reset", json());
+  ASSERT_EQ(res->status, 200) << res->body;
+  EXPECT_EQ(get_json("/api/v1/status").at("mode"), "idle");
+  EXPECT_EQ(get_json("/api/v1/q").at("values"), q_before.at("values"));
+  EXPECT_EQ(get_json("/api/v1/q").at("visits"), q_before.at("visits"));  // nothing learned is lost
+  EXPECT_NE(daemon_.log().find("fault: hangup"), std::string::npos) << daemon_.log();
+}
+
+TEST_F(RigApi, TheRigStartsLearningOnceItsLinkIsUp) {
+  test::FakeArduino::Options options;
+  options.boot_delay_s = 1.0;
+  test::FakeArduino board(options);
+  start_on_rig(board, {"--set", "serve.start_mode=learn", "--set", "learn.trials=1", "--set",
+                       "learn.max_iterations=50"});
+  const json learning =
+      wait_status([](const json& s) { return s.at("learning").at("active").get<bool>(); }, 10s);
+  EXPECT_EQ(learning.at("plant").at("link"), "up");
+  EXPECT_NE(daemon_.log().find("waiting for the plant before entering learn"), std::string::npos)
+      << daemon_.log();
+}
+
+TEST_F(RigApi, CalibrationIsValidatedPersistedAndApplied) {
+  test::FakeArduino board(test::FakeArduino::Options{});
+  start_on_rig(board);
+  wait_link_up();
+  json c = get_json("/api/v1/calibration");
+  EXPECT_EQ(c.at("source"), "default");
+  EXPECT_EQ(c.at("plant"), "firmata");
+  auto res = send("PUT", "/api/v1/calibration",
+                  json{{"adc_points",
+                        {{{"adc", 100}, {"position_cm", 0}}, {{"adc", 90}, {"position_cm", 40}}}}});
+  ASSERT_EQ(res->status, 400);
+  EXPECT_EQ(error_code(res), "invalid_calibration");
+  EXPECT_NE(res->body.find("adc_points[1].adc"), std::string::npos) << res->body;
+  EXPECT_FALSE(std::filesystem::exists(dir_ / "state" / "calibration.json"));
+  // The rail spans 0–1023 over 0–20 cm: the ball at 10 cm now reads as 5 cm.
+  const json good{
+      {"adc_points", {{{"adc", 0}, {"position_cm", 0}}, {{"adc", 1023}, {"position_cm", 20}}}},
+      {"servo", {{"level_deg", 85}}}};
+  res = send("PUT", "/api/v1/calibration", good);
+  ASSERT_EQ(res->status, 200) << res->body;
+  wait_status([](const json& s) { return std::abs(s.at("position_cm").get<double>() - 5.0) < 0.7; },
+              3s);
+  std::this_thread::sleep_for(200ms);
+  EXPECT_NEAR(board.servo_deg(), 85.0, 0.2);  // idle holds the beam at the new level
+  const json saved = json::parse(test::slurp(dir_ / "state" / "calibration.json"));
+  EXPECT_EQ(saved.at("servo").at("level_deg"), 85);
+  EXPECT_EQ(daemon_.stop(), 0);
+
+  // A corrupt file stops the rig's daemon at start (a wrong map would move the beam wrong).
+  { std::ofstream(dir_ / "state" / "calibration.json") << R"({"adc_points": [{"adc": 5}]})"; }
+  test::DaemonProcess again;
+  again.start({"serve", "--plant", "firmata", "--serial", (dir_ / "arduino").string(), "--http",
+               "off", "--state-dir", (dir_ / "state").string()},
+              dir_ / "again.log");
+  EXPECT_EQ(again.wait_exit(10s), 2);
+  EXPECT_NE(again.log().find("calibration.json"), std::string::npos) << again.log();
+}
+
+TEST_F(RigApi, BadRigOptionsAreRefusedAtStart) {
+  test::DaemonProcess d;
+  d.start({"serve", "--plant", "firmata", "--http", "off", "--state-dir", (dir_ / "s").string()},
+          dir_ / "a.log");
+  EXPECT_EQ(d.wait_exit(10s), 2);
+  EXPECT_NE(d.log().find("--serial"), std::string::npos) << d.log();
+  test::DaemonProcess e;
+  e.start({"serve", "--plant", "arduino", "--http", "off"}, dir_ / "b.log");
+  EXPECT_EQ(e.wait_exit(10s), 2);
+  EXPECT_NE(e.log().find("not sim or firmata"), std::string::npos) << e.log();
+  test::DaemonProcess f;
+  f.start({"serve", "--plant", "firmata", "--serial", "/dev/null", "--sim-speed", "10", "--http",
+           "off"},
+          dir_ / "c.log");
+  EXPECT_EQ(f.wait_exit(10s), 2);
+  EXPECT_NE(f.log().find("real time"), std::string::npos) << f.log();
+}
+
+}  // namespace
+}  // namespace qbeam

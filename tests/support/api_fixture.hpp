@@ -1,0 +1,132 @@
+#pragma once
+// The real qbeamd with its API on an ephemeral loopback port, and an httplib client for it: the
+// fixture of the tests that drive the daemon over HTTP.
+
+#include <arpa/inet.h>
+#include <gtest/gtest.h>
+#include <httplib.h>
+#include <netinet/in.h>
+#include <sys/socket.h>
+
+#include <array>
+#include <chrono>
+#include <csignal>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "support/daemon_process.hpp"
+#include "support/temp_dir.hpp"
+
+namespace qbeam::test {
+
+class ApiTest : public TempDirTest {
+ protected:
+  /// Starts the daemon idle (no learning at start) with `args` on top.
+  void start(std::vector<std::string> args = {}, const std::vector<std::string>& env = {}) {
+    // A request the daemon answers before reading its whole body ends in a closed socket.
+    std::signal(SIGPIPE, SIG_IGN);
+    std::vector<std::string> all{"serve",
+                                 "--http",
+                                 "127.0.0.1:0",
+                                 "--state-dir",
+                                 (dir_ / "state").string(),
+                                 "--set",
+                                 "serve.start_mode=idle"};
+    all.insert(all.end(), args.begin(), args.end());
+    daemon_.start(all, dir_ / "stderr", env);
+    const auto port = daemon_.wait_for_port();
+    ASSERT_TRUE(port.has_value()) << daemon_.log();
+    port_ = *port;
+  }
+
+  httplib::Client client() const {
+    httplib::Client c("127.0.0.1", port_);
+    c.set_read_timeout(20, 0);
+    return c;
+  }
+
+  nlohmann::json get_json(const std::string& path) {
+    auto res = client().Get(path);
+    EXPECT_TRUE(res) << path;
+    if (!res) {
+      return nullptr;
+    }
+    EXPECT_EQ(res->status, 200) << path << ": " << res->body;
+    return nlohmann::json::parse(res->body);
+  }
+
+  httplib::Result send(const std::string& method, const std::string& path,
+                       const nlohmann::json& body, const httplib::Headers& headers = {}) {
+    auto c = client();
+    const std::string text = body.is_null() ? std::string() : body.dump();
+    if (method == "POST") {
+      return c.Post(path, headers, text, "application/json");
+    }
+    if (method == "PUT") {
+      return c.Put(path, headers, text, "application/json");
+    }
+    if (method == "PATCH") {
+      return c.Patch(path, headers, text, "application/json");
+    }
+    return c.Delete(path, headers, text, "application/json");
+  }
+
+  /// The error body's code, checking its shape.
+  static std::string error_code(const httplib::Result& res) {
+    if (!res) {
+      return "no response";
+    }
+    const nlohmann::json body = nlohmann::json::parse(res->body);
+    EXPECT_TRUE(body.at("error").at("message").is_string()) << res->body;
+    EXPECT_FALSE(body.at("error").at("message").get<std::string>().empty());
+    return body.at("error").at("code").get<std::string>();
+  }
+
+  /// Polls status until `done` or `timeout`.
+  template <class Pred>
+  nlohmann::json wait_status(Pred done, std::chrono::milliseconds timeout) {
+    const auto deadline = std::chrono::steady_clock::now() + timeout;
+    nlohmann::json status;
+    while (std::chrono::steady_clock::now() < deadline) {
+      status = get_json("/api/v1/status");
+      if (done(status)) {
+        return status;
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    }
+    ADD_FAILURE() << "status never reached the condition: " << status.dump();
+    return status;
+  }
+
+  /// Sends `request` as is on a new connection; returns what comes back until the server closes
+  /// or 2 s pass.
+  std::string raw_request(const std::string& request) const {
+    const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
+    sockaddr_in addr{};
+    addr.sin_family = AF_INET;
+    addr.sin_port = htons(static_cast<std::uint16_t>(port_));
+    addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+    if (::connect(fd, reinterpret_cast<sockaddr*>(&addr), sizeof addr) != 0) {  // NOLINT
+      ::close(fd);
+      return "connect failed";
+    }
+    (void)::send(fd, request.data(), request.size(), MSG_NOSIGNAL);
+    timeval timeout{2, 0};
+    setsockopt(fd, SOL_SOCKET, SO_RCVTIMEO, &timeout, sizeof timeout);
+    std::string out;
+    std::array<char, 4096> buffer{};
+    ssize_t n = 0;
+    while ((n = ::recv(fd, buffer.data(), buffer.size(), 0)) > 0) {
+      out.append(buffer.data(), static_cast<std::size_t>(n));
+    }
+    ::close(fd);
+    return out;
+  }
+
+  DaemonProcess daemon_;
+  int port_ = 0;
+};
+
+}  // namespace qbeam::test
