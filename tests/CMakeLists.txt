@@ -44,7 +44,7 @@ qbeam_set_warnings(qbeam_daemon_tests)
 gtest_discover_tests(qbeam_daemon_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS daemon)
 
 # The rig's serial and Firmata code against a fake Uno on a pseudo-terminal.
-add_executable(qbeam_rig_tests rig/calibration_test.cpp rig/firmata_decoder_test.cpp
+add_executable(qbeam_rig_tests rig/calibrate_test.cpp rig/calibration_test.cpp rig/firmata_decoder_test.cpp
                                rig/firmata_plant_test.cpp)
 target_link_libraries(qbeam_rig_tests PRIVATE qbeam_daemon_lib GTest::gtest GTest::gtest_main
                                               Threads::Threads util)
@@ -54,7 +54,7 @@ gtest_discover_tests(qbeam_rig_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS rig)
 
 add_executable(qbeam_loop_allocation_tests daemon/loop_allocation_test.cpp)
 target_link_libraries(qbeam_loop_allocation_tests PRIVATE qbeam_daemon_lib GTest::gtest
-                                                          GTest::gtest_main)
+                                                          GTest::gtest_main util)
 target_include_directories(qbeam_loop_allocation_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 qbeam_set_warnings(qbeam_loop_allocation_tests)
 gtest_discover_tests(qbeam_loop_allocation_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS daemon)

@@ -119,7 +119,8 @@ TEST_F(RigApi, APulledCableLatchesSafeKeepsWhatWasLearnedAndReconnects) {
         return s.at("plant").at("connects") == 2 && s.at("plant").at("link") == "up";
       },
       10s);
-  EXPECT_EQ(back.at("mode"), "safe");  // latched until someone resets it
+  EXPECT_EQ(back.at("mode"), "safe");            // latched until someone resets it
+  EXPECT_EQ(back.at("loop").at("overruns"), 0);  // the loop kept its period throughout
   res = send("POST", "/api/v1/fault/reset", json());
   ASSERT_EQ(res->status, 200) << res->body;
   EXPECT_EQ(get_json("/api/v1/status").at("mode"), "idle");

@@ -2,9 +2,15 @@
 // binary is counted while the loop steps.
 #include <gtest/gtest.h>
 
+#include <chrono>
+#include <thread>
+
 #include "control_loop.hpp"
 #include "qbeam/core/experiment.hpp"
+#include "rig/firmata_plant.hpp"
 #include "support/count_allocations.hpp"
+#include "support/fake_arduino.hpp"
+#include "support/temp_dir.hpp"
 
 namespace qbeam::daemon {
 namespace {
@@ -118,6 +124,79 @@ TEST_P(LoopAllocation, NoneInAnyModeOverThousandsOfPeriods) {
 
 INSTANTIATE_TEST_SUITE_P(Presets, LoopAllocation, ::testing::Values("paper", "fine"));
 
+/// Steps the loop every `period_s` of wall time, `periods` times, counting the loop thread's
+/// allocations (the fake board and the link thread allocate by design).
+Counts count_timed_steps(ControlLoop& loop, int periods, double period_s) {
+  const test::CountAllocations counter(true);
+  for (int i = 0; i < periods; ++i) {
+    loop.step();
+    while (loop.telemetry().try_pop()) {
+    }
+    while (loop.trial_summaries().try_pop()) {
+    }
+    std::this_thread::sleep_for(std::chrono::duration<double>(period_s));
+  }
+  return Counts{test::CountAllocations::allocations(), test::CountAllocations::frees()};
+}
+
+class RigLoopAllocation : public test::TempDirTest {};
+
+TEST_F(RigLoopAllocation, NoneOnTheSerialPathThroughGarbageAHangupAndAReconnect) {
+  constexpr double kPeriod = 0.005;
+  ExperimentConfig config;
+  config.learn.period_s = kPeriod;
+  test::FakeArduino board(test::FakeArduino::Options{});
+  board.link_at(dir_ / "arduino");
+  RigParams rig;
+  rig.banner_timeout_s = 1.0;
+  rig.reconnect_min_s = 0.05;
+  rig.reconnect_max_s = 0.1;
+  auto plant = std::make_unique<FirmataPlant>((dir_ / "arduino").string(), rig, config,
+                                              default_calibration(0.40));
+  FirmataPlant& firmata = *plant;
+  firmata.start();
+  ControlLoop loop(config, std::move(plant));
+  for (int i = 0; i < 1000 && !loop.status().plant_ready; ++i) {
+    count_timed_steps(loop, 1, kPeriod);
+  }
+  ASSERT_TRUE(loop.status().plant_ready);
+  // Learning, then PID: the decoder, the servo writes, the stuck and range checks.
+  Command start;
+  start.kind = Command::Kind::kStartLearning;
+  start.count = 2;
+  start.max_iterations = 100;
+  ASSERT_TRUE(loop.post(start));
+  Counts counts = count_timed_steps(loop, 300, kPeriod);
+  EXPECT_EQ(counts.allocations, 0);
+  EXPECT_EQ(counts.frees, 0);
+  ASSERT_TRUE(loop.post(mode(Mode::kPid)));
+  board.inject({0x01, 0xE0, 0x02, 0xF0, 0x79, 0x33});  // garbage: built here, before counting
+  counts = count_timed_steps(loop, 200, kPeriod);
+  EXPECT_EQ(counts.allocations, 0);
+  EXPECT_EQ(counts.frees, 0);
+  EXPECT_EQ(loop.status().mode, Mode::kPid);
+  EXPECT_GT(firmata.counters().decode_errors, 0U);
+  // The cable pulled and plugged back in: the fault, the safe state, the new link's first reads.
+  board.unplug();
+  counts = count_timed_steps(loop, 20, kPeriod);
+  EXPECT_EQ(loop.status().mode, Mode::kSafe);
+  board.plug_in();
+  board.link_at(dir_ / "arduino");
+  for (int i = 0; i < 1000 && firmata.connects() < 2; ++i) {
+    const Counts more = count_timed_steps(loop, 1, kPeriod);
+    counts.allocations += more.allocations;
+    counts.frees += more.frees;
+  }
+  ASSERT_EQ(firmata.connects(), 2U);
+  Command clear;
+  clear.kind = Command::Kind::kResetFault;
+  ASSERT_TRUE(loop.post(clear));
+  const Counts after = count_timed_steps(loop, 100, kPeriod);
+  EXPECT_EQ(counts.allocations + after.allocations, 0);
+  EXPECT_EQ(counts.frees + after.frees, 0);
+  EXPECT_EQ(loop.status().mode, Mode::kIdle);
+}
+
 TEST(LoopAllocationCounter, SeesAnAllocation) {
   const test::CountAllocations counter;
   static int* volatile sink = nullptr;
@@ -125,6 +204,20 @@ TEST(LoopAllocationCounter, SeesAnAllocation) {
   delete sink;        // NOLINT(cppcoreguidelines-owning-memory)
   EXPECT_EQ(test::CountAllocations::allocations(), 1);
   EXPECT_EQ(test::CountAllocations::frees(), 1);
+}
+
+TEST(LoopAllocationCounter, ThisThreadOnlyIgnoresOtherThreads) {
+  const test::CountAllocations counter(true);
+  std::thread([] {
+    static int* volatile sink = nullptr;
+    sink = new int(2);  // NOLINT(cppcoreguidelines-owning-memory)
+    delete sink;        // NOLINT(cppcoreguidelines-owning-memory)
+  }).join();
+  const long before = test::CountAllocations::allocations();
+  static int* volatile mine = nullptr;
+  mine = new int(3);  // NOLINT(cppcoreguidelines-owning-memory)
+  delete mine;        // NOLINT(cppcoreguidelines-owning-memory)
+  EXPECT_EQ(test::CountAllocations::allocations(), before + 1);
 }
 
 }  // namespace

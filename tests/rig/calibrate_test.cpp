@@ -1,0 +1,161 @@
+// `qbeamd calibrate` against the fake Uno: a person's answers on a pipe, the prompts read back
+// from another, the ball moved between them as the person would.
+#include "calibrate.hpp"
+
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <ext/stdio_filebuf.h>
+#include <fstream>
+#include <future>
+#include <nlohmann/json.hpp>
+#include <thread>
+
+#include "cli.hpp"
+#include "support/fake_arduino.hpp"
+#include "support/temp_dir.hpp"
+
+namespace qbeam::daemon {
+namespace {
+
+using namespace std::chrono_literals;
+
+class Calibrate : public test::TempDirTest {
+ protected:
+  void SetUp() override {
+    TempDirTest::SetUp();
+    ASSERT_EQ(pipe(answers_), 0);
+    ASSERT_EQ(pipe(prompts_), 0);
+  }
+  void TearDown() override {
+    ::close(answers_[1]);
+    ::close(prompts_[0]);
+    TempDirTest::TearDown();
+  }
+  /// Runs the command on its own thread over the two pipes.
+  std::future<std::string> run(const CalibrateOptions& options) {
+    return std::async(std::launch::async, [this, options] {
+      __gnu_cxx::stdio_filebuf<char> in_buf(answers_[0], std::ios::in);
+      __gnu_cxx::stdio_filebuf<char> out_buf(prompts_[1], std::ios::out);
+      std::istream in(&in_buf);
+      std::ostream out(&out_buf);
+      std::string error;
+      try {
+        run_calibrate_command(options, in, out);
+      } catch (const UsageError& e) {
+        error = e.message;
+      } catch (const std::exception& e) {
+        error = e.what();
+      }
+      out.flush();
+      return error;  // the filebufs close both pipe ends here
+    });
+  }
+  /// Reads the prompts until `marker` appears.
+  bool wait_for(const std::string& marker) {
+    const auto deadline = std::chrono::steady_clock::now() + 15s;
+    while (std::chrono::steady_clock::now() < deadline) {
+      if (seen_.find(marker, consumed_) != std::string::npos) {
+        consumed_ = seen_.find(marker, consumed_) + marker.size();
+        return true;
+      }
+      std::array<char, 512> buffer{};
+      const ssize_t n = ::read(prompts_[0], buffer.data(), buffer.size());
+      if (n <= 0) {
+        return false;
+      }
+      seen_.append(buffer.data(), static_cast<std::size_t>(n));
+    }
+    return false;
+  }
+  void answer(const std::string& line) {
+    const std::string text = line + "\n";
+    ASSERT_EQ(::write(answers_[1], text.data(), text.size()), static_cast<ssize_t>(text.size()));
+  }
+
+  int answers_[2]{-1, -1};  // NOLINT(modernize-avoid-c-arrays): pipe(2)
+  int prompts_[2]{-1, -1};  // NOLINT(modernize-avoid-c-arrays)
+  std::string seen_;
+  std::size_t consumed_ = 0;
+};
+
+TEST_F(Calibrate, WalksThroughEveryStepAndSavesTheResult) {
+  test::FakeArduino board(test::FakeArduino::Options{});
+  board.link_at(dir_ / "arduino");
+  CalibrateOptions options;
+  options.serial = (dir_ / "arduino").string();
+  options.state_dir = (dir_ / "state").string();
+  options.assignments = {"rig.banner_timeout_s=1"};
+  auto done = run(options);
+  ASSERT_TRUE(wait_for("1/4")) << seen_;
+  board.place_ball(0.0);
+  answer("");
+  ASSERT_TRUE(wait_for("2/4")) << seen_;
+  board.place_ball(0.40);
+  answer("");
+  ASSERT_TRUE(wait_for("deg> ")) << seen_;
+  answer("95");
+  ASSERT_TRUE(wait_for("deg> ")) << seen_;
+  answer("+");
+  ASSERT_TRUE(wait_for("deg> ")) << seen_;
+  answer("sideways");  // not an angle: asked again
+  ASSERT_TRUE(wait_for("not an angle")) << seen_;
+  ASSERT_TRUE(wait_for("deg> ")) << seen_;
+  std::this_thread::sleep_for(50ms);
+  EXPECT_NEAR(board.servo_deg(), 96.0, 0.2);
+  answer("");
+  ASSERT_TRUE(wait_for("[y/n]")) << seen_;
+  std::this_thread::sleep_for(50ms);
+  EXPECT_NEAR(board.servo_deg(), 106.0, 0.2);  // 10 degrees further, to show the direction
+  answer("y");
+  ASSERT_TRUE(wait_for("tilt?")) << seen_;
+  answer("5");
+  EXPECT_EQ(done.get(), "");
+  wait_for("saved");
+  const auto saved = nlohmann::json::parse(test::slurp(dir_ / "state" / "calibration.json"));
+  EXPECT_NEAR(saved.at("adc_points")[0].at("adc").get<double>(), 0.0, 15.0);
+  EXPECT_EQ(saved.at("adc_points")[0].at("position_cm"), 0.0);
+  EXPECT_NEAR(saved.at("adc_points")[1].at("adc").get<double>(), 1023.0, 15.0);
+  EXPECT_EQ(saved.at("adc_points")[1].at("position_cm"), 40.0);
+  EXPECT_EQ(saved.at("servo").at("level_deg"), 96.0);
+  EXPECT_EQ(saved.at("servo").at("sign"), 1);
+  EXPECT_EQ(saved.at("servo").at("deg_per_beam_deg"), 2.0);
+  EXPECT_NEAR(board.servo_deg(), 96.0, 0.2);  // left level
+}
+
+TEST_F(Calibrate, ARailThatDoesNotMoveSavesNothing) {
+  test::FakeArduino board(test::FakeArduino::Options{});
+  board.link_at(dir_ / "arduino");
+  board.stick_at(512);
+  CalibrateOptions options;
+  options.serial = (dir_ / "arduino").string();
+  options.state_dir = (dir_ / "state").string();
+  options.assignments = {"rig.banner_timeout_s=1"};
+  auto done = run(options);
+  ASSERT_TRUE(wait_for("1/4")) << seen_;
+  answer("");
+  ASSERT_TRUE(wait_for("2/4")) << seen_;
+  answer("");
+  const std::string error = done.get();
+  EXPECT_NE(error.find("the two ends read 512.0 and 512.0"), std::string::npos) << error;
+  EXPECT_FALSE(std::filesystem::exists(dir_ / "state" / "calibration.json"));
+}
+
+TEST_F(Calibrate, InputThatEndsEarlySavesNothing) {
+  test::FakeArduino board(test::FakeArduino::Options{});
+  board.link_at(dir_ / "arduino");
+  CalibrateOptions options;
+  options.serial = (dir_ / "arduino").string();
+  options.state_dir = (dir_ / "state").string();
+  options.assignments = {"rig.banner_timeout_s=1"};
+  auto done = run(options);
+  ASSERT_TRUE(wait_for("1/4")) << seen_;
+  ::close(answers_[1]);
+  answers_[1] = ::open("/dev/null", O_WRONLY);
+  EXPECT_NE(done.get().find("nothing saved"), std::string::npos);
+  EXPECT_FALSE(std::filesystem::exists(dir_ / "state" / "calibration.json"));
+}
+
+}  // namespace
+}  // namespace qbeam::daemon
