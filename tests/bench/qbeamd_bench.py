@@ -1,0 +1,222 @@
+#!/usr/bin/env python3
+"""Benchmarks of the real daemon, for tests/bench/run (stdlib only; prints markdown).
+
+  qbeamd_bench.py loop   --qbeamd PATH --seconds S [--priority 80]
+      the loop's wake-up latency in qbeamd serve (1 ms period, SCHED_FIFO, PID), with wrk
+      hammering GET /api/v1/status (4 connections) for the whole window; prints
+      "samples p50 p99 p99.9 max overruns wrk-requests/s" (µs)
+  qbeamd_bench.py sse    --qbeamd PATH --seconds 60 --clients 4
+      that many SSE clients at a 10 ms period (100 Hz): events, rate, sequence gaps
+  qbeamd_bench.py soak   --qbeamd PATH --minutes 10
+      learning sessions back to back at sim speed 20 with API readers and an SSE client:
+      resident memory over time, overruns, drops, sessions, request failures
+"""
+import argparse
+import http.client
+import json
+import os
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+
+
+class Daemon:
+    """qbeamd serve on an ephemeral port, in a scratch state directory."""
+
+    def __init__(self, qbeamd, args):
+        self.dir = tempfile.mkdtemp(prefix="qbeam-bench-")
+        self.log = open(os.path.join(self.dir, "stderr"), "w+")
+        self.proc = subprocess.Popen(
+            [qbeamd, "serve", "--http", "127.0.0.1:0", "--state-dir", os.path.join(self.dir, "state")]
+            + args, stdout=subprocess.DEVNULL, stderr=self.log)
+        self.port = None
+        deadline = time.time() + 20
+        while time.time() < deadline and self.port is None:
+            time.sleep(0.05)
+            with open(self.log.name) as f:
+                m = re.search(r"API and dashboard on http://127\.0\.0\.1:(\d+)/", f.read())
+            if m:
+                self.port = int(m.group(1))
+            if self.proc.poll() is not None:
+                break
+        if self.port is None:
+            raise SystemExit("qbeamd did not come up: " + open(self.log.name).read())
+
+    def get(self, path, timeout=10):
+        c = http.client.HTTPConnection("127.0.0.1", self.port, timeout=timeout)
+        c.request("GET", path)
+        r = c.getresponse()
+        body = r.read()
+        c.close()
+        return r.status, body
+
+    def status(self):
+        return json.loads(self.get("/api/v1/status")[1])
+
+    def post(self, path, body):
+        c = http.client.HTTPConnection("127.0.0.1", self.port, timeout=10)
+        c.request("POST", path, json.dumps(body), {"Content-Type": "application/json"})
+        r = c.getresponse()
+        data = r.read()
+        c.close()
+        return r.status, data
+
+    def rss_kib(self):
+        with open(f"/proc/{self.proc.pid}/status") as f:
+            for line in f:
+                if line.startswith("VmRSS:"):
+                    return int(line.split()[1])
+        return 0
+
+    def stop(self):
+        self.proc.terminate()
+        try:
+            self.proc.wait(10)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+        shutil.rmtree(self.dir, ignore_errors=True)
+
+
+def loop(args):
+    d = Daemon(args.qbeamd, ["--set", "learn.period_s=0.001", "--set", "serve.start_mode=pid",
+                             "--set", f"serve.rt_priority={args.priority}"])
+    wrk = None
+    if shutil.which("wrk"):
+        wrk = subprocess.Popen(["wrk", "-t", "1", "-c", "4", "-d", f"{int(args.seconds)}s",
+                                f"http://127.0.0.1:{d.port}/api/v1/status"],
+                               stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    time.sleep(args.seconds)
+    s = d.status()
+    rate = "n/a"
+    if wrk:
+        out = wrk.communicate()[0]
+        m = re.search(r"Requests/sec:\s*([\d.]+)", out)
+        rate = m.group(1) if m else "n/a"
+    d.stop()
+    w = s["loop"]["wakeup_latency_us"]
+    print(f"{w['samples']} {w['p50']:.0f} {w['p99']:.0f} {w['p999']:.0f} {w['max']:.0f} "
+          f"{s['loop']['overruns']} {rate}")
+
+
+def sse_client(port, seconds, result):
+    c = http.client.HTTPConnection("127.0.0.1", port, timeout=10)
+    c.request("GET", "/api/v1/telemetry/stream")
+    r = c.getresponse()
+    last, events, gaps, gap_events = None, 0, 0, 0
+    end = time.time() + seconds
+    buf = b""
+    while time.time() < end:
+        chunk = r.fp.read1(65536) if hasattr(r.fp, "read1") else r.read(1024)
+        if not chunk:
+            break
+        buf += chunk
+        while b"\n" in buf:
+            line, buf = buf.split(b"\n", 1)
+            if line.startswith(b"id: "):
+                seq = int(line[4:])
+                if last is not None and seq != last + 1:
+                    gaps += 1
+                last = seq
+                events += 1
+            elif line.startswith(b"event: gap"):
+                gap_events += 1
+    c.close()
+    result.append((events, gaps, gap_events))
+
+
+def sse(args):
+    d = Daemon(args.qbeamd, ["--set", "learn.period_s=0.01", "--set", "serve.start_mode=pid"])
+    results, threads = [], []
+    for _ in range(args.clients):
+        t = threading.Thread(target=sse_client, args=(d.port, args.seconds, results))
+        t.start()
+        threads.append(t)
+    for t in threads:
+        t.join()
+    s = d.status()
+    d.stop()
+    print("| clients | seconds | events per client | rate Hz | sequence gaps | gap events | loop overruns |")
+    print("|---|---|---|---|---|---|---|")
+    events = [r[0] for r in results]
+    print(f"| {args.clients} | {args.seconds} | {min(events)}–{max(events)} | "
+          f"{min(events) / args.seconds:.1f} | {sum(r[1] for r in results)} | "
+          f"{sum(r[2] for r in results)} | {s['loop']['overruns']} |")
+
+
+def soak(args):
+    d = Daemon(args.qbeamd, ["--sim-speed", "20", "--set", "serve.start_mode=learn",
+                             "--set", "serve.after_learning=network"])
+    stop = threading.Event()
+    counts = {"requests": 0, "failed": 0, "sessions": 0}
+    lock = threading.Lock()
+
+    def reader(paths):
+        while not stop.is_set():
+            for p in paths:
+                try:
+                    status, _ = d.get(p)
+                    ok = status == 200
+                except OSError:
+                    ok = False
+                with lock:
+                    counts["requests"] += 1
+                    counts["failed"] += 0 if ok else 1
+            time.sleep(0.02)
+
+    sse_result = []
+    threads = [threading.Thread(target=reader, args=(["/api/v1/status", "/api/v1/q"],)),
+               threading.Thread(target=reader, args=(["/api/v1/telemetry?limit=200", "/metrics",
+                                                      "/api/v1/trials?limit=20"],)),
+               threading.Thread(target=sse_client, args=(d.port, args.minutes * 60, sse_result))]
+    for t in threads:
+        t.start()
+    start = time.time()
+    samples = []
+    end = start + args.minutes * 60
+    while time.time() < end:
+        time.sleep(min(15, max(0.1, end - time.time())))
+        s = d.status()
+        if not s["learning"]["active"]:
+            code, _ = d.post("/api/v1/trials", {"trials": 20})
+            if code == 202:
+                counts["sessions"] += 1
+        samples.append((time.time() - start, d.rss_kib()))
+    stop.set()
+    s = d.status()
+    trials_ended = json.loads(d.get("/api/v1/trials?limit=1")[1])["total"]
+    for t in threads:
+        t.join()
+    d.stop()
+    warm = [kib for t, kib in samples if t >= 30] or [samples[0][1]]
+    print("| minutes | RSS after 30 s | RSS at end | growth | periods | overruns | missed | "
+          "telemetry drops | sessions started | trials ended | API requests | failed | SSE gaps |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    ended = s["learning"]["sessions_completed"]
+    print(f"| {args.minutes} | {warm[0] / 1024:.1f} MiB | {warm[-1] / 1024:.1f} MiB | "
+          f"{(warm[-1] - warm[0]) / 1024:+.1f} MiB | {s['loop']['periods']} | {s['loop']['overruns']} | "
+          f"{s['loop']['missed_periods']} | {s['loop']['telemetry_drops']} | "
+          f"{counts['sessions'] + 1} ({ended} completed) | "
+          f"{trials_ended} | {counts['requests']} | {counts['failed']} | "
+          f"{sum(r[1] for r in sse_result) if sse_result else 'n/a'} |")
+    print()
+    print("RSS over time (s, MiB): " + ", ".join(f"{t:.0f} {kib / 1024:.1f}" for t, kib in samples))
+
+
+def main():
+    p = argparse.ArgumentParser()
+    p.add_argument("what", choices=["loop", "sse", "soak"])
+    p.add_argument("--qbeamd", required=True)
+    p.add_argument("--seconds", type=float, default=60)
+    p.add_argument("--clients", type=int, default=4)
+    p.add_argument("--minutes", type=float, default=10)
+    p.add_argument("--priority", type=int, default=80)
+    args = p.parse_args()
+    {"loop": loop, "sse": sse, "soak": soak}[args.what](args)
+
+
+if __name__ == "__main__":
+    main()
