@@ -10,6 +10,7 @@
 #include <regex>
 #include <string_view>
 
+#include "connection_pool.hpp"
 #include "qbeam/api/metrics_writer.hpp"
 
 namespace qbeam::api {
@@ -467,9 +468,10 @@ void RestServer::start() {
   for (const auto& r : kRoutes) {
     impl.route_regex.emplace_back(path_regex(r.path));
   }
-  const int threads = options.workers + options.max_streams;
-  impl.server.new_task_queue = [threads] {
-    return new httplib::ThreadPool(static_cast<std::size_t>(threads));  // NOLINT: httplib owns it
+  const auto threads = static_cast<std::size_t>(options.workers + options.max_streams);
+  const auto most = std::max(threads, static_cast<std::size_t>(options.max_connections));
+  impl.server.new_task_queue = [threads, most] {
+    return new ConnectionPool(threads, most);  // NOLINT: httplib owns it
   };
   impl.server.set_payload_max_length(options.body_limit_bytes);
   impl.server.set_read_timeout(5, 0);

@@ -325,6 +325,7 @@ std::unique_ptr<api::RestServer> start_api(const ServeConfig& config, Supervisor
   options.version = QBEAM_VERSION;
   options.max_streams = config.serve.http_streams;
   options.workers = config.serve.http_workers;
+  options.max_connections = config.serve.http_connections;
   auto rest = std::make_unique<api::RestServer>(supervisor, options);
   rest->start();
   return rest;

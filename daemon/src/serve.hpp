@@ -34,7 +34,9 @@ namespace qbeam::daemon {
   X(int, http_streams, "http_streams", "", 1.0, 4.0, 1.0, 64.0, \
     "Telemetry event streams open at once; more get 503. Each holds a server thread of its own.") \
   X(int, http_workers, "http_workers", "", 1.0, 8.0, 1.0, 256.0, \
-    "Server threads for requests, besides those of the streams.") \
+    "Server threads kept ready for requests, besides those of the streams.") \
+  X(int, http_connections, "http_connections", "", 1.0, 64.0, 1.0, 4096.0, \
+    "Connections served at once: a thread each, added when all are busy and ended after 30 s idle; more wait.") \
   X(double, sim_stall_after_s, "sim_stall_after_s", "s", 1.0, 0.0, 0.0, 1e9, \
     "Fault injection on the simulated plant: one read blocks after this long, stalling the loop (0 = never).") \
   X(double, sim_stall_s, "sim_stall_s", "s", 1.0, 5.0, 0.0, 3600.0, \

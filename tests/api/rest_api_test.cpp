@@ -549,6 +549,70 @@ TEST_F(Api, MetricsParseAsTheExpositionFormat) {
   EXPECT_NE(res->body.find("qbeam_build_info{version=\"0.1.0\"} 1"), std::string::npos);
 }
 
+/// A TCP connection to the daemon that sends nothing yet.
+int open_connection(int port) {
+  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
+  sockaddr_in addr{};
+  addr.sin_family = AF_INET;
+  addr.sin_port = htons(static_cast<std::uint16_t>(port));
+  addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  if (::connect(fd, reinterpret_cast<sockaddr*>(&addr), sizeof addr) != 0) {  // NOLINT
+    ::close(fd);
+    return -1;
+  }
+  return fd;
+}
+
+TEST_F(Api, SlowLorisClientsAndIdleConnectionsDoNotStarveTheApi) {
+  start({"--set", "learn.period_s=0.01", "--set", "serve.start_mode=pid"});
+  // 24 clients trickle a request one byte every 200 ms (each holds a server thread as long as it
+  // keeps trickling); 24 more connect and say nothing.
+  std::vector<int> slow;
+  std::vector<int> idle;
+  for (int i = 0; i < 24; ++i) {
+    slow.push_back(open_connection(port_));
+    idle.push_back(open_connection(port_));
+    ASSERT_GE(slow.back(), 0);
+    ASSERT_GE(idle.back(), 0);
+  }
+  std::atomic<bool> stop{false};
+  std::thread trickle([&] {
+    const std::string request = "GET /api/v1/status HTTP/1.1\r\nHost: x\r\nX-Slow: ";
+    for (std::size_t i = 0; !stop; ++i) {
+      for (const int fd : slow) {
+        (void)::send(fd, &request[std::min(i, request.size() - 1)], 1, MSG_NOSIGNAL);
+      }
+      std::this_thread::sleep_for(200ms);
+    }
+  });
+  std::this_thread::sleep_for(500ms);
+  // Ordinary clients are answered meanwhile, each at once.
+  double worst_s = 0.0;
+  for (int i = 0; i < 20; ++i) {
+    const auto t0 = std::chrono::steady_clock::now();
+    auto c = client();
+    c.set_read_timeout(3, 0);
+    auto res = c.Get("/api/v1/status");
+    worst_s = std::max(
+        worst_s, std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+    ASSERT_TRUE(res) << "request " << i << " got no answer with 48 slow and idle connections open";
+    EXPECT_EQ(res->status, 200);
+    std::this_thread::sleep_for(100ms);
+  }
+  EXPECT_LT(worst_s, 1.0);
+  stop = true;
+  trickle.join();
+  for (const int fd : slow) {
+    ::close(fd);
+  }
+  for (const int fd : idle) {
+    ::close(fd);
+  }
+  const json status = get_json("/api/v1/status");
+  EXPECT_EQ(status.at("mode"), "pid");
+  EXPECT_EQ(status.at("loop").at("overruns"), 0);  // the loop kept its period throughout
+}
+
 TEST_F(Api, TheLoopKeepsItsPeriodWhileTheApiIsHammered) {
   start({"--set", "learn.period_s=0.01"});
   ASSERT_EQ(send("POST", "/api/v1/trials", json{{"trials", 1000}})->status, 202);

@@ -21,7 +21,10 @@ struct RestOptions {
   std::string token;
   std::string web_dir;  ///< static files at /; empty or missing = none
   int max_streams = 4;  ///< concurrent telemetry streams; more get 503
-  int workers = 8;      ///< request threads besides those reserved for streams
+  int workers = 8;      ///< request threads besides those reserved for streams, kept ready
+  /// Connections served at once (a thread each, made when all are busy, ended when idle); more
+  /// wait for a free thread.
+  int max_connections = 64;
   std::size_t body_limit_bytes = std::size_t{1} << 20U;
   int max_json_depth = 32;
   std::string version;  ///< reported in qbeam_build_info
