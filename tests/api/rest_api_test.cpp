@@ -133,7 +133,8 @@ TEST_F(Api, StopEndsTheSessionAndKeepsWhatWasLearned) {
   EXPECT_TRUE(any);
   res = send("DELETE", "/api/v1/q", nullptr);
   ASSERT_EQ(res->status, 200) << res->body;
-  for (const auto& row : get_json("/api/v1/q").at("values")) {
+  const json cleared = get_json("/api/v1/q");  // held: a range-for over a temporary's member dangles
+  for (const auto& row : cleared.at("values")) {
     for (const auto& v : row) {
       EXPECT_EQ(v.get<double>(), 0.0);
     }
@@ -576,7 +577,16 @@ TEST_F(Api, SlowLorisClientsAndIdleConnectionsDoNotStarveTheApi) {
     ASSERT_GE(idle.back(), 0);
   }
   std::atomic<bool> stop{false};
-  std::thread trickle([&] {
+  struct Joiner {  // stops the trickle however the test ends
+    std::atomic<bool>& stop;
+    std::thread thread;
+    ~Joiner() {
+      stop = true;
+      if (thread.joinable()) {
+        thread.join();
+      }
+    }
+  } trickle{stop, std::thread([&] {
     const std::string request = "GET /api/v1/status HTTP/1.1\r\nHost: x\r\nX-Slow: ";
     for (std::size_t i = 0; !stop; ++i) {
       for (const int fd : slow) {
@@ -584,7 +594,7 @@ TEST_F(Api, SlowLorisClientsAndIdleConnectionsDoNotStarveTheApi) {
       }
       std::this_thread::sleep_for(200ms);
     }
-  });
+  })};
   std::this_thread::sleep_for(500ms);
   // Ordinary clients are answered meanwhile, each at once.
   double worst_s = 0.0;
@@ -601,7 +611,7 @@ TEST_F(Api, SlowLorisClientsAndIdleConnectionsDoNotStarveTheApi) {
   }
   EXPECT_LT(worst_s, 1.0);
   stop = true;
-  trickle.join();
+  trickle.thread.join();
   for (const int fd : slow) {
     ::close(fd);
   }

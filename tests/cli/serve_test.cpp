@@ -127,7 +127,12 @@ TEST_F(Serve, SigtermLevelsStopsAndExitsZeroWithinASecond) {
   std::this_thread::sleep_for(std::chrono::milliseconds(1500));
   const long rss = resident_kib(pid);
   EXPECT_GT(rss, 0);
+#if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
+  // The sanitizers' shadow memory is resident too: the target is the release build's.
+  EXPECT_LT(rss, 256 * 1024);
+#else
   EXPECT_LT(rss, 64 * 1024) << "resident memory target: under 64 MiB";
+#endif
   const auto sent = std::chrono::steady_clock::now();
   ASSERT_EQ(kill(pid, SIGTERM), 0);
   EXPECT_EQ(wait_exit(pid, std::chrono::seconds(5)), 0) << slurp(dir_ / "stderr");
