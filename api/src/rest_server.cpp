@@ -468,7 +468,8 @@ void RestServer::start() {
   for (const auto& r : kRoutes) {
     impl.route_regex.emplace_back(path_regex(r.path));
   }
-  const auto threads = static_cast<std::size_t>(options.workers + options.max_streams);
+  const std::size_t threads =
+      static_cast<std::size_t>(options.workers) + static_cast<std::size_t>(options.max_streams);
   const auto most = std::max(threads, static_cast<std::size_t>(options.max_connections));
   impl.server.new_task_queue = [threads, most] {
     return new ConnectionPool(threads, most);  // NOLINT: httplib owns it
@@ -477,6 +478,12 @@ void RestServer::start() {
   impl.server.set_read_timeout(5, 0);
   impl.server.set_write_timeout(5, 0);
   impl.server.set_keep_alive_timeout(5);
+  // SO_REUSEADDR only: httplib's default adds SO_REUSEPORT, with which a second daemon on the same
+  // port starts "fine" and the kernel shares the connections between the two.
+  impl.server.set_socket_options([](socket_t sock) {
+    int yes = 1;
+    setsockopt(sock, SOL_SOCKET, SO_REUSEADDR, &yes, sizeof yes);
+  });
   impl.server.set_tcp_nodelay(true);  // small JSON answers: no 40 ms Nagle/delayed-ACK stalls
   impl.server.set_pre_routing_handler([&impl](const httplib::Request& req, httplib::Response& res) {
     return impl.pre_route(req, res);

@@ -11,6 +11,29 @@ namespace {
 
 constexpr const char* kVersion = "0.1.0";
 
+/// `qbeamd ports` and `qbeamd calibrate`.
+struct RigCommands {
+  bool ports_json = false;
+  CLI::App* ports = nullptr;
+  qbeam::daemon::CalibrateOptions calibrate;
+  CLI::App* calibrate_cmd = nullptr;
+};
+
+void add_rig_commands(CLI::App& app, RigCommands& rig) {
+  rig.ports = app.add_subcommand("ports",
+                                 "List serial ports with USB VID:PID and product; Arduinos marked");
+  rig.ports->add_flag("--json", rig.ports_json, "As JSON");
+  rig.calibrate_cmd = app.add_subcommand(
+      "calibrate", "Walk through the rig's calibration (sensor ends, level, servo direction)");
+  auto* cal = rig.calibrate_cmd;
+  cal->add_option("--serial", rig.calibrate.serial, "The rig's serial port")->required();
+  cal->add_option("--config", rig.calibrate.config_file, "The daemon's config file (rig.* keys)");
+  cal->add_option("--state-dir", rig.calibrate.state_dir,
+                  "Where calibration.json is saved (default $STATE_DIRECTORY, else ./state)");
+  cal->add_option("--set", rig.calibrate.assignments, "Override a parameter, key=value")
+      ->take_all();
+}
+
 int run(int argc, char** argv) {
   using qbeam::daemon::UsageError;
   CLI::App app{"qbeamd: learns to balance a ball on a beam (Q-learning, policy network)"};
@@ -76,20 +99,8 @@ int run(int argc, char** argv) {
                    "Override a parameter, key=value (serve.* keys too; see 'qbeamd params')")
       ->take_all();
 
-  bool ports_json = false;
-  auto* ports_cmd = app.add_subcommand(
-      "ports", "List serial ports with USB VID:PID and product; Arduinos marked");
-  ports_cmd->add_flag("--json", ports_json, "As JSON");
-
-  qbeam::daemon::CalibrateOptions calibrate;
-  auto* cal_cmd = app.add_subcommand(
-      "calibrate", "Walk through the rig's calibration (sensor ends, level, servo direction)");
-  cal_cmd->add_option("--serial", calibrate.serial, "The rig's serial port")->required();
-  cal_cmd->add_option("--config", calibrate.config_file, "The daemon's config file (rig.* keys)");
-  cal_cmd->add_option("--state-dir", calibrate.state_dir,
-                      "Where calibration.json is saved (default $STATE_DIRECTORY, else ./state)");
-  cal_cmd->add_option("--set", calibrate.assignments, "Override a parameter, key=value")
-      ->take_all();
+  RigCommands rig;
+  add_rig_commands(app, rig);
 
   bool markdown = false;
   auto* params_cmd =
@@ -119,11 +130,11 @@ int run(int argc, char** argv) {
     if (serve_cmd->parsed()) {
       return qbeam::daemon::run_serve_command(serve);
     }
-    if (ports_cmd->parsed()) {
-      return qbeam::daemon::run_ports_command(ports_json, std::cout);
+    if (rig.ports->parsed()) {
+      return qbeam::daemon::run_ports_command(rig.ports_json, std::cout);
     }
-    if (cal_cmd->parsed()) {
-      return qbeam::daemon::run_calibrate_command(calibrate, std::cin, std::cout);
+    if (rig.calibrate_cmd->parsed()) {
+      return qbeam::daemon::run_calibrate_command(rig.calibrate, std::cin, std::cout);
     }
     return qbeam::daemon::run_params_command(markdown, std::cout);
   } catch (const UsageError& e) {

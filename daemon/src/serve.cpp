@@ -331,6 +331,51 @@ std::unique_ptr<api::RestServer> start_api(const ServeConfig& config, Supervisor
   return rest;
 }
 
+/// The plant the configuration names, with the saved calibration (or the default).
+struct MadePlant {
+  std::unique_ptr<Plant> plant;
+  FirmataPlant* rig = nullptr;  ///< the plant, when it is the rig
+  Calibration calibration;
+  bool saved_calibration = false;
+};
+
+MadePlant make_plant(const ServeConfig& config, const fs::path& state_dir) {
+  const ExperimentConfig& experiment = config.experiment;
+  const double length_m = experiment.plant.beam_length_m;
+  MadePlant out;
+  std::optional<Calibration> saved;
+  try {
+    saved = load_calibration(state_dir / "calibration.json", length_m,
+                             experiment.plant.angle_limit_rad);
+  } catch (const std::exception& e) {
+    if (config.plant == "firmata") {
+      throw UsageError{std::string("calibration: ") +
+                       e.what()};  // a wrong map moves the beam wrong
+    }
+    log(kLogWarning, std::string("calibration ignored on the simulated plant: ") + e.what());
+  }
+  out.saved_calibration = saved.has_value();
+  out.calibration = saved.value_or(default_calibration(length_m));
+  if (config.plant == "firmata") {
+    if (!saved) {
+      log(kLogWarning, "no calibration.json in " + state_dir.string() +
+                           ": using 0-1023 over the beam and servo level at 90 degrees; run "
+                           "qbeamd calibrate first");
+    }
+    auto firmata =
+        std::make_unique<FirmataPlant>(config.serial, config.rig, experiment, out.calibration);
+    out.rig = firmata.get();
+    out.plant = std::move(firmata);
+  } else {
+    auto sim = std::make_unique<SimPlant>(
+        experiment, derive_seed(static_cast<std::uint64_t>(experiment.run.seed), 3));
+    sim->stall_once(config.serve.sim_stall_after_s, config.serve.sim_stall_s);
+    sim->set_sim_speed(config.serve.sim_speed);
+    out.plant = std::move(sim);
+  }
+  return out;
+}
+
 /// Every 10 ms: drain the loop's rings, follow the session, feed the watchdog; until SIGTERM or
 /// SIGINT (returned) or `duration_s` (0 returned).
 int housekeep(const sigset_t& signals, Supervisor& supervisor, double duration_s,
@@ -372,41 +417,14 @@ int run_serve_command(const ServeOptions& options) {
   std::signal(SIGPIPE, SIG_IGN);
 
   const ExperimentConfig& experiment = config.experiment;
-  const double length_m = experiment.plant.beam_length_m;
-  std::optional<Calibration> saved;
-  try {
-    saved = load_calibration(state_dir / "calibration.json", length_m,
-                             experiment.plant.angle_limit_rad);
-  } catch (const std::exception& e) {
-    if (config.plant == "firmata") {
-      throw UsageError{std::string("calibration: ") +
-                       e.what()};  // a wrong map moves the beam wrong
-    }
-    log(kLogWarning, std::string("calibration ignored on the simulated plant: ") + e.what());
-  }
-  const Calibration calibration = saved.value_or(default_calibration(length_m));
-  std::unique_ptr<Plant> plant;
-  FirmataPlant* rig = nullptr;
-  if (config.plant == "firmata") {
-    if (!saved) {
-      log(kLogWarning, "no calibration.json in " + state_dir.string() +
-                           ": using 0-1023 over the beam and servo level at 90 degrees; run "
-                           "qbeamd calibrate first");
-    }
-    auto firmata =
-        std::make_unique<FirmataPlant>(config.serial, config.rig, experiment, calibration);
-    rig = firmata.get();
-    plant = std::move(firmata);
-  } else {
-    auto sim = std::make_unique<SimPlant>(
-        experiment, derive_seed(static_cast<std::uint64_t>(experiment.run.seed), 3));
-    sim->stall_once(config.serve.sim_stall_after_s, config.serve.sim_stall_s);
-    sim->set_sim_speed(config.serve.sim_speed);
-    plant = std::move(sim);
-  }
+  MadePlant made = make_plant(config, state_dir);
+  std::unique_ptr<Plant> plant = std::move(made.plant);
+  FirmataPlant* rig = made.rig;
+  const Calibration& calibration = made.calibration;
+  const bool saved_calibration = made.saved_calibration;
   ControlLoop loop(experiment, std::move(plant));
   Supervisor supervisor(loop, config);
-  supervisor.set_calibration_state(calibration, saved.has_value());
+  supervisor.set_calibration_state(calibration, saved_calibration);
   supervisor.load_saved_state();
 
   // Threads made from here on (the API's pool) get small stacks: mlockall below would otherwise
@@ -417,7 +435,12 @@ int run_serve_command(const ServeOptions& options) {
   pthread_setattr_default_np(&defaults);
   pthread_attr_destroy(&defaults);
 
-  if (config.serve.lock_memory && mlockall(MCL_CURRENT | MCL_FUTURE) != 0) {
+  // Everything mapped now (the loop, its rings and tables) is populated and locked; what is mapped
+  // later (server threads' stacks, their malloc arenas) is locked page by page as it is touched.
+  // Locking future mappings whole (MCL_FUTURE without MCL_ONFAULT) populates each new thread's
+  // stack inside pthread_create: a burst of new connections then cost the loop whole periods.
+  if (config.serve.lock_memory &&
+      (mlockall(MCL_CURRENT) != 0 || mlockall(MCL_CURRENT | MCL_FUTURE | MCL_ONFAULT) != 0)) {
     log(kLogWarning,
         std::string("mlockall failed (") + std::strerror(errno) + "); the loop may page-fault");
   }

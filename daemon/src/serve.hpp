@@ -22,7 +22,7 @@ namespace qbeam::daemon {
   X(int, cpu, "cpu", "", 1.0, -1.0, -1.0, 1023.0, \
     "CPU the control thread is pinned to; -1 = any.") \
   X(bool, lock_memory, "lock_memory", "", 1.0, 1.0, 0.0, 1.0, \
-    "mlockall(MCL_CURRENT|MCL_FUTURE) so that the loop never page-faults.") \
+    "mlockall: what is mapped at start populated and locked, later mappings locked as touched (MCL_ONFAULT); the loop never page-faults.") \
   X(Mode, start_mode, "start_mode", "", 1.0, 1.0, 0.0, 7.0, \
     "Mode at start: learn runs a session of learn.trials trials (Q carried over from the state directory).") \
   X(Mode, after_learning, "after_learning", "", 1.0, 3.0, 0.0, 7.0, \

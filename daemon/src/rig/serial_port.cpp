@@ -176,6 +176,7 @@ std::string text_or_empty(const char* text) { return text != nullptr ? text : ""
 
 }  // namespace
 
+// NOLINTNEXTLINE(readability-make-member-function-const): moves bytes off the port
 IoResult SerialPort::read_some(std::span<std::uint8_t> buffer) {
   const ssize_t n = ::read(fd_, buffer.data(), buffer.size());
   if (n > 0) {
@@ -192,6 +193,7 @@ IoResult SerialPort::read_some(std::span<std::uint8_t> buffer) {
           0, error};
 }
 
+// NOLINTNEXTLINE(readability-make-member-function-const): moves bytes onto the port
 IoResult SerialPort::write_some(std::span<const std::uint8_t> bytes) {
   const ssize_t n = ::write(fd_, bytes.data(), bytes.size());
   if (n >= 0) {
@@ -227,8 +229,6 @@ bool SerialPort::wait_readable(double timeout_s) {
   const int ms = static_cast<int>(std::ceil(std::max(0.0, timeout_s) * 1000.0));
   return ::poll(&pfd, 1, ms) > 0;
 }
-
-void SerialPort::discard_input() { tcflush(fd_, TCIFLUSH); }
 
 std::unique_ptr<SerialPort> open_serial_port(const std::string& path, int baud) {
   std::error_code ec;

@@ -58,8 +58,6 @@ class SerialPort {
   bool write_all(std::span<const std::uint8_t> bytes, double timeout_s);
   /// Waits until a byte can be read or `timeout_s` passes; false on timeout. Not real-time.
   bool wait_readable(double timeout_s);
-  /// Drops what the board sent and we have not read.
-  void discard_input();
 
  protected:
   int fd_ = -1;
