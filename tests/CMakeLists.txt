@@ -44,8 +44,9 @@ qbeam_set_warnings(qbeam_daemon_tests)
 gtest_discover_tests(qbeam_daemon_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS daemon)
 
 # The rig's serial and Firmata code against a fake Uno on a pseudo-terminal.
-add_executable(qbeam_rig_tests rig/calibrate_test.cpp rig/calibration_test.cpp rig/firmata_decoder_test.cpp
-                               rig/firmata_plant_test.cpp)
+add_executable(qbeam_rig_tests rig/calibrate_test.cpp rig/calibration_test.cpp
+                               rig/firmata_decoder_test.cpp rig/firmata_plant_test.cpp
+                               rig/serial_port_test.cpp)
 target_link_libraries(qbeam_rig_tests PRIVATE qbeam_daemon_lib GTest::gtest GTest::gtest_main
                                               Threads::Threads util)
 target_include_directories(qbeam_rig_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})

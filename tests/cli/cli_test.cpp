@@ -183,6 +183,32 @@ TEST_F(Cli, DocsParameterTableIsWhatTheBinaryDeclares) {
       << "docs/PARAMETERS.md is stale: regenerate with 'qbeamd params --markdown'";
 }
 
+TEST_F(Cli, PortsListsTheSerialPortsAsTextAndJson) {
+  const Outcome json_run = qbeamd("ports --json");
+  ASSERT_EQ(json_run.status, 0) << json_run.err;
+  const auto doc = nlohmann::json::parse(json_run.out);
+  ASSERT_TRUE(doc.at("ports").is_array());
+  for (const auto& port : doc.at("ports")) {
+    EXPECT_EQ(port.at("name").get<std::string>().rfind("/dev/", 0), 0U) << port.dump();
+    EXPECT_TRUE(port.at("arduino").is_boolean());
+    const std::string transport = port.at("transport");
+    EXPECT_TRUE(transport == "usb" || transport == "native" || transport == "bluetooth");
+  }
+  const Outcome text = qbeamd("ports");
+  ASSERT_EQ(text.status, 0) << text.err;
+  for (const auto& port : doc.at("ports")) {
+    EXPECT_NE(text.out.find(port.at("name").get<std::string>()), std::string::npos) << text.out;
+  }
+}
+
+TEST_F(Cli, CalibrateNamesAPortThatIsNotThere) {
+  const Outcome run = qbeamd("calibrate --serial " + (dir_ / "nothing").string() + " --state-dir " +
+                             (dir_ / "state").string() + " </dev/null");
+  EXPECT_EQ(run.status, 1);
+  EXPECT_NE(run.err.find((dir_ / "nothing").string()), std::string::npos) << run.err;
+  EXPECT_FALSE(fs::exists(dir_ / "state" / "calibration.json"));
+}
+
 TEST_F(Cli, HelpAndVersionExitZero) {
   EXPECT_EQ(qbeamd("--help").status, 0);
   EXPECT_EQ(qbeamd("experiment --help").status, 0);
