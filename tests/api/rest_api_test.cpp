@@ -68,8 +68,10 @@ TEST_F(Api, ALearningSessionDrivenEntirelyThroughTheApi) {
   EXPECT_EQ(running.at("learning").at("max_iterations"), 150);
   const json done = wait_status(
       [](const json& s) {
+        // The session completes, the network is installed, then the mode switches to
+        // serve.after_learning: a status may fall between any two of them.
         return s.at("learning").at("session").at("state") == "completed" &&
-               s.at("controllers").at("network").get<bool>();
+               s.at("controllers").at("network").get<bool>() && s.at("mode") == "network";
       },
       60s);
   EXPECT_EQ(done.at("learning").at("ended").size(), 3U);
