@@ -52,6 +52,15 @@ class Calibrate : public test::TempDirTest {
       return error;  // the filebufs close both pipe ends here
     });
   }
+  /// The command's options for the fake board behind dir_/arduino.
+  CalibrateOptions options_for(test::FakeArduino& board) const {
+    board.link_at(dir_ / "arduino");
+    CalibrateOptions options;
+    options.serial = (dir_ / "arduino").string();
+    options.state_dir = (dir_ / "state").string();
+    options.assignments = {"rig.banner_timeout_s=1"};
+    return options;
+  }
   /// Reads the prompts until `marker` appears.
   bool wait_for(const std::string& marker) {
     const auto deadline = std::chrono::steady_clock::now() + 15s;
@@ -82,12 +91,7 @@ class Calibrate : public test::TempDirTest {
 
 TEST_F(Calibrate, WalksThroughEveryStepAndSavesTheResult) {
   test::FakeArduino board(test::FakeArduino::Options{});
-  board.link_at(dir_ / "arduino");
-  CalibrateOptions options;
-  options.serial = (dir_ / "arduino").string();
-  options.state_dir = (dir_ / "state").string();
-  options.assignments = {"rig.banner_timeout_s=1"};
-  auto done = run(options);
+  auto done = run(options_for(board));
   ASSERT_TRUE(wait_for("1/4")) << seen_;
   board.place_ball(0.0);
   answer("");
@@ -126,13 +130,8 @@ TEST_F(Calibrate, WalksThroughEveryStepAndSavesTheResult) {
 
 TEST_F(Calibrate, ARailThatDoesNotMoveSavesNothing) {
   test::FakeArduino board(test::FakeArduino::Options{});
-  board.link_at(dir_ / "arduino");
   board.stick_at(512);
-  CalibrateOptions options;
-  options.serial = (dir_ / "arduino").string();
-  options.state_dir = (dir_ / "state").string();
-  options.assignments = {"rig.banner_timeout_s=1"};
-  auto done = run(options);
+  auto done = run(options_for(board));
   ASSERT_TRUE(wait_for("1/4")) << seen_;
   answer("");
   ASSERT_TRUE(wait_for("2/4")) << seen_;
@@ -144,12 +143,7 @@ TEST_F(Calibrate, ARailThatDoesNotMoveSavesNothing) {
 
 TEST_F(Calibrate, InputThatEndsEarlySavesNothing) {
   test::FakeArduino board(test::FakeArduino::Options{});
-  board.link_at(dir_ / "arduino");
-  CalibrateOptions options;
-  options.serial = (dir_ / "arduino").string();
-  options.state_dir = (dir_ / "state").string();
-  options.assignments = {"rig.banner_timeout_s=1"};
-  auto done = run(options);
+  auto done = run(options_for(board));
   ASSERT_TRUE(wait_for("1/4")) << seen_;
   ::close(answers_[1]);
   answers_[1] = ::open("/dev/null", O_WRONLY);

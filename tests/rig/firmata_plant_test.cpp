@@ -58,13 +58,28 @@ class FirmataPlantTest : public test::TempDirTest {
         plant, [&] { return plant.ready(); }, 5s);
   }
   std::filesystem::path link() const { return dir_ / "arduino"; }
+
+  struct Rig {
+    test::FakeArduino& board;
+    FirmataPlant& plant;
+  };
+  /// A fake Uno behind dir_/arduino and the plant on it, its link thread started.
+  Rig connect(const test::FakeArduino::Options& options = {},
+              const Calibration& calibration = default_calibration(0.40),
+              const RigParams& rig = params()) {
+    board_ = std::make_unique<test::FakeArduino>(options);
+    board_->link_at(link());
+    plant_ = std::make_unique<FirmataPlant>(link().string(), rig, config(), calibration);
+    plant_->start();
+    return {*board_, *plant_};
+  }
+
+  std::unique_ptr<test::FakeArduino> board_;
+  std::unique_ptr<FirmataPlant> plant_;  ///< destroyed first: its link thread uses the board's port
 };
 
 TEST_F(FirmataPlantTest, HandshakesByBannerReadsTheRailAndWritesTheServoOnlyOnChange) {
-  test::FakeArduino board(test::FakeArduino::Options{});
-  board.link_at(link());
-  FirmataPlant plant(link().string(), params(), config(), default_calibration(0.40));
-  plant.start();
+  auto [board, plant] = connect();
   ASSERT_TRUE(ready_soon(plant)) << plant.describe().dump();
   const auto status = plant.describe();
   EXPECT_EQ(status.at("backend"), "termios");  // libserialport 0.1.1 refuses ptys
@@ -95,10 +110,7 @@ TEST_F(FirmataPlantTest, HandshakesByBannerReadsTheRailAndWritesTheServoOnlyOnCh
 TEST_F(FirmataPlantTest, QueriesABoardThatDoesNotAnnounceItself) {
   test::FakeArduino::Options options;
   options.banner = false;
-  test::FakeArduino board(options);
-  board.link_at(link());
-  FirmataPlant plant(link().string(), params(), config(), default_calibration(0.40));
-  plant.start();
+  auto [board, plant] = connect(options);
   ASSERT_TRUE(ready_soon(plant)) << plant.describe().dump();
   EXPECT_EQ(plant.describe().at("board").at("announced"), false);
   EXPECT_GE(board.version_queries(), 1);
@@ -108,13 +120,10 @@ TEST_F(FirmataPlantTest, ASilentBoardNeverComesUpAndSaysWhy) {
   test::FakeArduino::Options options;
   options.banner = false;
   options.answer_queries = false;
-  test::FakeArduino board(options);
-  board.link_at(link());
   RigParams p = params();
   p.banner_timeout_s = 0.2;
   p.reply_timeout_s = 0.2;
-  FirmataPlant plant(link().string(), p, config(), default_calibration(0.40));
-  plant.start();
+  auto [board, plant] = connect(options, default_calibration(0.40), p);
   EXPECT_FALSE(run_until(
       plant, [&] { return plant.ready(); }, 1500ms));
   const auto status = plant.describe();
@@ -127,10 +136,7 @@ TEST_F(FirmataPlantTest, ASilentBoardNeverComesUpAndSaysWhy) {
 }
 
 TEST_F(FirmataPlantTest, GarbageCostsOnlyTheBrokenMessages) {
-  test::FakeArduino board(test::FakeArduino::Options{});
-  board.link_at(link());
-  FirmataPlant plant(link().string(), params(), config(), default_calibration(0.40));
-  plant.start();
+  auto [board, plant] = connect();
   ASSERT_TRUE(ready_soon(plant));
   const auto before = plant.counters();
   board.inject({0x13, 0x37, 0xE0, 0x05});  // stray bytes, then a report cut short
@@ -148,10 +154,7 @@ TEST_F(FirmataPlantTest, GarbageCostsOnlyTheBrokenMessages) {
 }
 
 TEST_F(FirmataPlantTest, HangupFaultsAtOnceAndTheLinkComesBackWhenThePortReturns) {
-  test::FakeArduino board(test::FakeArduino::Options{});
-  board.link_at(link());
-  FirmataPlant plant(link().string(), params(), config(), default_calibration(0.40));
-  plant.start();
+  auto [board, plant] = connect();
   ASSERT_TRUE(ready_soon(plant));
   board.unplug();
   int periods = 0;
@@ -176,10 +179,7 @@ TEST_F(FirmataPlantTest, HangupFaultsAtOnceAndTheLinkComesBackWhenThePortReturns
 }
 
 TEST_F(FirmataPlantTest, ReportsThatStopFaultAsNoSampleAndReconnect) {
-  test::FakeArduino board(test::FakeArduino::Options{});
-  board.link_at(link());
-  FirmataPlant plant(link().string(), params(), config(), default_calibration(0.40));
-  plant.start();
+  auto [board, plant] = connect();
   ASSERT_TRUE(ready_soon(plant));
   board.pause_reports(true);
   ASSERT_TRUE(run_until(
@@ -192,10 +192,7 @@ TEST_F(FirmataPlantTest, ReportsThatStopFaultAsNoSampleAndReconnect) {
 }
 
 TEST_F(FirmataPlantTest, AStuckSensorFaultsOnlyOnceTheBeamTiltedBothWays) {
-  test::FakeArduino board(test::FakeArduino::Options{});
-  board.link_at(link());
-  FirmataPlant plant(link().string(), params(), config(), default_calibration(0.40));
-  plant.start();
+  auto [board, plant] = connect();
   ASSERT_TRUE(ready_soon(plant));
   board.stick_at(400);
   // Level beam: a ball at rest reads the same; that is no fault.
@@ -213,13 +210,10 @@ TEST_F(FirmataPlantTest, AStuckSensorFaultsOnlyOnceTheBeamTiltedBothWays) {
 }
 
 TEST_F(FirmataPlantTest, ReadingsOffTheCalibratedBeamFault) {
-  test::FakeArduino board(test::FakeArduino::Options{});
-  board.link_at(link());
   Calibration c = default_calibration(0.40);
   c.points[0] = {200.0, 0.0};
   c.points[1] = {900.0, 0.40};
-  FirmataPlant plant(link().string(), params(), config(), c);
-  plant.start();
+  auto [board, plant] = connect({}, c);
   ASSERT_TRUE(ready_soon(plant));
   EXPECT_EQ(plant.fault(), Fault::kNone);  // the ball at 10 cm reads 256 → 3.2 cm
   board.stick_at(20);                      // a broken wire reads near 0 → −10.3 cm
@@ -229,10 +223,7 @@ TEST_F(FirmataPlantTest, ReadingsOffTheCalibratedBeamFault) {
 }
 
 TEST_F(FirmataPlantTest, ANewCalibrationAppliesToTheNextReadAndMovesTheLevel) {
-  test::FakeArduino board(test::FakeArduino::Options{});
-  board.link_at(link());
-  FirmataPlant plant(link().string(), params(), config(), default_calibration(0.40));
-  plant.start();
+  auto [board, plant] = connect();
   ASSERT_TRUE(ready_soon(plant));
   Calibration c = default_calibration(0.40);
   c.servo_level_deg = 80.0;
@@ -245,10 +236,7 @@ TEST_F(FirmataPlantTest, ANewCalibrationAppliesToTheNextReadAndMovesTheLevel) {
 }
 
 TEST_F(FirmataPlantTest, ABoardThatRebootsIsReconnected) {
-  test::FakeArduino board(test::FakeArduino::Options{});
-  board.link_at(link());
-  FirmataPlant plant(link().string(), params(), config(), default_calibration(0.40));
-  plant.start();
+  auto [board, plant] = connect();
   ASSERT_TRUE(ready_soon(plant));
   board.inject({0xF9, 2, 5});  // the banner again, mid-run: a brownout reset
   ASSERT_TRUE(run_until(
