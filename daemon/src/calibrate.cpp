@@ -30,26 +30,16 @@ std::string hex4(int value) {
 /// The mean reading of `channel` over `seconds`. Throws SerialError when none arrives.
 double average_adc(SerialPort& port, int channel, double seconds) {
   firmata::Decoder decoder;
-  std::array<std::uint8_t, 256> buffer{};
   double sum = 0.0;
   int count = 0;
-  const auto until = std::chrono::steady_clock::now() + std::chrono::duration<double>(seconds);
-  while (std::chrono::steady_clock::now() < until) {
-    if (!port.wait_readable(0.05)) {
-      continue;
+  const std::atomic<bool> never{false};
+  read_messages(port, decoder, seconds, never, [&](const firmata::Message& m) {
+    if (m.kind == firmata::Message::Kind::kAnalog && m.channel == channel) {
+      sum += m.value;
+      ++count;
     }
-    const IoResult r = port.read_some(buffer);
-    if (r.status == IoStatus::kHangup || r.status == IoStatus::kError) {
-      throw SerialError(port.path() + ": the port failed while reading the sensor");
-    }
-    decoder.feed(std::span<const std::uint8_t>(buffer.data(), r.bytes),
-                 [&](const firmata::Message& m) {
-                   if (m.kind == firmata::Message::Kind::kAnalog && m.channel == channel) {
-                     sum += m.value;
-                     ++count;
-                   }
-                 });
-  }
+    return false;  // the whole time
+  });
   if (count == 0) {
     throw SerialError(port.path() + ": no analog reports from A" + std::to_string(channel));
   }

@@ -5,6 +5,8 @@
 #include <fstream>
 #include <stdexcept>
 
+#include "text_format.hpp"
+
 namespace qbeam::daemon {
 namespace {
 
@@ -14,15 +16,6 @@ constexpr double kDegPerRad = 180.0 / 3.14159265358979323846;
 constexpr double kAdcMax = 1023.0;
 constexpr double kServoMaxDeg = 180.0;
 constexpr int kPulseAsMicroseconds = 544;  // StandardFirmata: analogWrite values from here are µs
-
-std::string number(double value) {
-  std::string text = std::to_string(value);
-  text.erase(text.find_last_not_of('0') + 1);
-  if (!text.empty() && text.back() == '.') {
-    text.pop_back();
-  }
-  return text;
-}
 
 double member_number(const json& object, const char* path, const char* key) {
   const auto it = object.find(key);
@@ -86,11 +79,11 @@ std::optional<std::string> validate(const Calibration& c, double beam_length_m,
     const AdcPoint& p = c.points[k];
     const std::string at = "adc_points[" + std::to_string(k) + "]";
     if (!(p.adc >= 0.0 && p.adc <= kAdcMax)) {
-      return at + ".adc: " + number(p.adc) + " is outside 0–1023";
+      return at + ".adc: " + shortest(p.adc) + " is outside 0–1023";
     }
     if (!(p.position_m >= -margin_m && p.position_m <= beam_length_m + margin_m)) {
-      return at + ".position_cm: " + number(p.position_m * kCmPerM) + " is outside " +
-             number(-margin_m * kCmPerM) + "–" + number((beam_length_m + margin_m) * kCmPerM);
+      return at + ".position_cm: " + shortest(p.position_m * kCmPerM) + " is outside " +
+             shortest(-margin_m * kCmPerM) + "–" + shortest((beam_length_m + margin_m) * kCmPerM);
     }
     if (k > 0) {
       const AdcPoint& q = c.points[k - 1];
@@ -104,19 +97,19 @@ std::optional<std::string> validate(const Calibration& c, double beam_length_m,
     }
   }
   if (!(c.servo_deg_per_beam_deg >= 0.1 && c.servo_deg_per_beam_deg <= 10.0)) {
-    return "servo.deg_per_beam_deg: " + number(c.servo_deg_per_beam_deg) + " is outside 0.1–10";
+    return "servo.deg_per_beam_deg: " + shortest(c.servo_deg_per_beam_deg) + " is outside 0.1–10";
   }
   if (c.sign != 1 && c.sign != -1) {
     return "servo.sign: must be 1 or -1";
   }
   const double reach_deg = c.servo_deg_per_beam_deg * angle_limit_rad * kDegPerRad;
   if (!(c.servo_level_deg - reach_deg >= 0.0 && c.servo_level_deg + reach_deg <= kServoMaxDeg)) {
-    return "servo.level_deg: " + number(c.servo_level_deg) + " ± " + number(reach_deg) +
+    return "servo.level_deg: " + shortest(c.servo_level_deg) + " ± " + shortest(reach_deg) +
            " (the beam's angle limit through the linkage) leaves the servo's 0–180°";
   }
   if (!(c.pulse_min_us >= 400.0 && c.pulse_min_us < c.pulse_max_us && c.pulse_max_us <= 2600.0)) {
     return "servo.pulse_min_us/pulse_max_us: need 400 ≤ min < max ≤ 2600, got " +
-           number(c.pulse_min_us) + "–" + number(c.pulse_max_us);
+           shortest(c.pulse_min_us) + "–" + shortest(c.pulse_max_us);
   }
   return std::nullopt;
 }

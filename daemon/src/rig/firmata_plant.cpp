@@ -5,6 +5,7 @@
 #include <ctime>
 
 #include "log.hpp"
+#include "text_format.hpp"
 
 namespace qbeam::daemon {
 namespace {
@@ -27,34 +28,6 @@ double seconds_since(std::int64_t start_ns) {
   return static_cast<double>(monotonic_ns() - start_ns) * 1e-9;
 }
 
-/// Reads and decodes until `done(message)` says so, `timeout_s` passes or `stop` is set.
-template <class Done>
-bool await(SerialPort& port, firmata::Decoder& decoder, double timeout_s,
-           const std::atomic<bool>& stop, Done&& done) {
-  const std::int64_t started = monotonic_ns();
-  std::array<std::uint8_t, kReadChunk> buffer{};
-  bool finished = false;
-  while (!finished && !stop.load(std::memory_order_relaxed)) {
-    const double left = timeout_s - seconds_since(started);
-    if (left <= 0.0) {
-      return false;
-    }
-    if (!port.wait_readable(std::min(left, 0.05))) {
-      continue;
-    }
-    const IoResult r = port.read_some(buffer);
-    if (r.status == IoStatus::kHangup || r.status == IoStatus::kError) {
-      throw SerialError(port.path() + ": the port failed during the handshake" +
-                        (r.error != 0 ? std::string(" (") + std::strerror(r.error) + ")" : ""));
-    }
-    if (r.status == IoStatus::kOk) {
-      decoder.feed(std::span<const std::uint8_t>(buffer.data(), r.bytes),
-                   [&](const firmata::Message& m) { finished = finished || done(m); });
-    }
-  }
-  return finished;
-}
-
 void send(SerialPort& port, const firmata::Packet& packet, const char* what) {
   if (!port.write_all(packet.view(), 1.0)) {
     throw SerialError(port.path() + ": cannot send " + what);
@@ -73,6 +46,33 @@ std::string firmware_name(std::span<const std::uint8_t> sysex) {
 }  // namespace
 
 const ParamTable<RigParams>& rig_params() { return kRigTable; }
+
+bool read_messages(SerialPort& port, firmata::Decoder& decoder, double timeout_s,
+                   const std::atomic<bool>& stop,
+                   const std::function<bool(const firmata::Message&)>& done) {
+  const std::int64_t started = monotonic_ns();
+  std::array<std::uint8_t, kReadChunk> buffer{};
+  bool finished = false;
+  while (!finished && !stop.load(std::memory_order_relaxed)) {
+    const double left = timeout_s - seconds_since(started);
+    if (left <= 0.0) {
+      return false;
+    }
+    if (!port.wait_readable(std::min(left, 0.05))) {
+      continue;
+    }
+    const IoResult r = port.read_some(buffer);
+    if (r.status == IoStatus::kHangup || r.status == IoStatus::kError) {
+      throw SerialError(port.path() + ": the port failed" +
+                        (r.error != 0 ? std::string(" (") + std::strerror(r.error) + ")" : ""));
+    }
+    if (r.status == IoStatus::kOk) {
+      decoder.feed(std::span<const std::uint8_t>(buffer.data(), r.bytes),
+                   [&](const firmata::Message& m) { finished = finished || done(m); });
+    }
+  }
+  return finished;
+}
 
 BoardInfo firmata_handshake(SerialPort& port, const RigParams& params,
                             const Calibration& calibration, const std::atomic<bool>& stop) {
@@ -95,7 +95,7 @@ BoardInfo firmata_handshake(SerialPort& port, const RigParams& params,
     return version && firmware;
   };
   // Opening the port reset the Uno; StandardFirmata announces itself 2–3 s later.
-  info.banner = await(port, decoder, params.banner_timeout_s, stop, banner);
+  info.banner = read_messages(port, decoder, params.banner_timeout_s, stop, banner);
   if (!info.banner) {
     if (stop.load()) {
       throw SerialError(port.path() + ": stopped");
@@ -103,19 +103,19 @@ BoardInfo firmata_handshake(SerialPort& port, const RigParams& params,
     // A board that did not reset (or a banner lost in its boot): ask.
     send(port, firmata::query_version(), "the version query");
     send(port, firmata::query_firmware(), "the firmware query");
-    if (!await(port, decoder, params.reply_timeout_s, stop, banner)) {
-      throw SerialError(
-          port.path() + ": no Firmata " +
-          std::string(version ? "firmware report" : "version report") + " within " +
-          std::to_string(params.banner_timeout_s + params.reply_timeout_s).substr(0, 4) +
-          " s (is StandardFirmata flashed, at " + std::to_string(params.baud) + " baud?)");
+    if (!read_messages(port, decoder, params.reply_timeout_s, stop, banner)) {
+      throw SerialError(port.path() + ": no Firmata " +
+                        std::string(version ? "firmware report" : "version report") + " within " +
+                        fixed(params.banner_timeout_s + params.reply_timeout_s, 2) +
+                        " s (is StandardFirmata flashed, at " + std::to_string(params.baud) +
+                        " baud?)");
     }
   }
 
   std::uint32_t servo_modes = 0;
   bool capabilities = false;
   send(port, firmata::query_capabilities(), "the capability query");
-  if (!await(port, decoder, params.reply_timeout_s, stop, [&](const firmata::Message& m) {
+  if (!read_messages(port, decoder, params.reply_timeout_s, stop, [&](const firmata::Message& m) {
         if (m.kind == firmata::Message::Kind::kSysex &&
             m.sysex[0] == firmata::kCapabilityResponse) {
           capabilities = true;
@@ -131,7 +131,7 @@ BoardInfo firmata_handshake(SerialPort& port, const RigParams& params,
   }
   bool mapping = false;
   send(port, firmata::query_analog_mapping(), "the analog mapping query");
-  if (!await(port, decoder, params.reply_timeout_s, stop, [&](const firmata::Message& m) {
+  if (!read_messages(port, decoder, params.reply_timeout_s, stop, [&](const firmata::Message& m) {
         if (m.kind == firmata::Message::Kind::kSysex &&
             m.sysex[0] == firmata::kAnalogMappingResponse) {
           mapping = true;
@@ -165,11 +165,11 @@ BoardInfo firmata_handshake(SerialPort& port, const RigParams& params,
   send(port, firmata::sampling_interval(std::max(requested_ms, minimum_ms)),
        "the sampling interval");
   send(port, firmata::report_analog(params.analog_channel, true), "the analog report request");
-  if (!await(port, decoder, params.reply_timeout_s + 10 * info.sampling_interval_s, stop,
-             [&](const firmata::Message& m) {
-               return m.kind == firmata::Message::Kind::kAnalog &&
-                      m.channel == params.analog_channel;
-             })) {
+  if (!read_messages(port, decoder, params.reply_timeout_s + 10 * info.sampling_interval_s, stop,
+                     [&](const firmata::Message& m) {
+                       return m.kind == firmata::Message::Kind::kAnalog &&
+                              m.channel == params.analog_channel;
+                     })) {
     throw SerialError(port.path() + ": no analog reports from A" +
                       std::to_string(params.analog_channel));
   }
@@ -234,8 +234,7 @@ void FirmataPlant::link_main() {
     if (!port) {
       ++failed_attempts_;
       if (error != last_error_ || backoff_s >= params_.reconnect_max_s) {
-        log(kLogWarning,
-            "serial: " + error + "; retrying in " + std::to_string(backoff_s).substr(0, 4) + " s");
+        log(kLogWarning, "serial: " + error + "; retrying in " + fixed(backoff_s, 2) + " s");
       }
       last_error_ = error;
       wake_.wait_for(lock, std::chrono::duration<double>(backoff_s),

@@ -6,6 +6,7 @@
 #include <atomic>
 #include <condition_variable>
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <mutex>
 #include <string>
@@ -66,6 +67,13 @@ struct BoardInfo {
   int analog_pin = -1;  ///< the digital pin number of the analog channel (A0 = 14 on an Uno)
   double sampling_interval_s = 0.0;  ///< what the firmware will actually use
 };
+
+/// Reads and decodes what `port` brings until `done(message)` returns true (then true),
+/// `timeout_s` passes or `stop` is set (false). Not real-time. Throws SerialError when the port
+/// fails.
+bool read_messages(SerialPort& port, firmata::Decoder& decoder, double timeout_s,
+                   const std::atomic<bool>& stop,
+                   const std::function<bool(const firmata::Message&)>& done);
 
 /// The handshake over an open port: banner or query, capability and analog-mapping queries (each
 /// reply awaited: the Uno's 64-byte receive buffer has no flow control), servo and reporting set
