@@ -465,20 +465,18 @@ void Supervisor::finish_session(const LoopStatus& status) {
   std::string document = api::network_to_json(fitted).dump();
   persist_q(q, visits);
   persist_network(document);
-  Mode after = Mode::kIdle;
-  {
-    const std::lock_guard<std::mutex> lock(mutex_);
-    if (!sessions_.empty() && sessions_.back().state == "running") {
-      sessions_.back().state = "completed";
-      write_sessions_locked();
-    }
-    after = config_.serve.after_learning;
-  }
   set_network(fitted, std::move(document));
+  // The after-learning mode is queued before the session reads "completed": a client that saw
+  // "completed" and then sets a mode queues its command behind this one, never ahead of it.
+  const std::lock_guard<std::mutex> lock(mutex_);
   Command next;
   next.kind = Command::Kind::kSetMode;
-  next.mode = after;
+  next.mode = config_.serve.after_learning;
   loop_.post(next);
+  if (!sessions_.empty() && sessions_.back().state == "running") {
+    sessions_.back().state = "completed";
+    write_sessions_locked();
+  }
 }
 
 void Supervisor::set_network(const Mlp& network, std::string document) {

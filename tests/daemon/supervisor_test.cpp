@@ -47,6 +47,7 @@ TEST_F(SupervisorTest, ServerThreadsHousekeepingAndTheLoopTogether) {
   std::atomic<long> reads{0};
   std::atomic<long> gaps{0};
   std::vector<std::thread> readers;
+  readers.reserve(3);
   for (int r = 0; r < 3; ++r) {
     readers.emplace_back([&, r] {
       std::uint64_t after = supervisor.newest_sequence();
@@ -69,29 +70,34 @@ TEST_F(SupervisorTest, ServerThreadsHousekeepingAndTheLoopTogether) {
       }
     });
   }
-  // A client driving a session, then modes.
-  const json session = supervisor.start_trials(json{{"trials", 2}, {"max_iterations", 40}});
-  EXPECT_EQ(session.at("state"), "running");
-  EXPECT_THROW(supervisor.start_trials(json::object()), api::ApiError);
-  const auto deadline = std::chrono::steady_clock::now() + 20s;
-  json status;
-  while (std::chrono::steady_clock::now() < deadline) {
-    status = supervisor.status();
-    if (status.at("learning").at("session").at("state") == "completed" &&
-        status.at("controllers").at("network").get<bool>()) {
-      break;
+  // A client driving a session, then modes. An exception here must not leave the threads
+  // joinable (that aborts the process without saying what was thrown).
+  try {
+    const json session = supervisor.start_trials(json{{"trials", 2}, {"max_iterations", 40}});
+    EXPECT_EQ(session.at("state"), "running");
+    EXPECT_THROW(supervisor.start_trials(json::object()), api::ApiError);
+    const auto deadline = std::chrono::steady_clock::now() + 20s;
+    json status;
+    while (std::chrono::steady_clock::now() < deadline) {
+      status = supervisor.status();
+      if (status.at("learning").at("session").at("state") == "completed" &&
+          status.at("controllers").at("network").get<bool>()) {
+        break;
+      }
+      std::this_thread::sleep_for(10ms);
     }
-    std::this_thread::sleep_for(10ms);
+    EXPECT_EQ(status.at("learning").at("session").at("state"), "completed") << status.dump();
+    EXPECT_EQ(supervisor.trials(0, 10).at("total"), 2);
+    EXPECT_EQ(supervisor.set_mode(json{{"mode", "pid"}, {"setpoint_cm", 22.0}}).at("mode"), "pid");
+    EXPECT_EQ(supervisor.estop().at("mode"), "safe");
+    EXPECT_THROW(supervisor.set_mode(json{{"mode", "lqr"}}), api::ApiError);
+    EXPECT_EQ(supervisor.reset_fault().at("mode"), "idle");
+    const json network = supervisor.network();
+    EXPECT_EQ(supervisor.put_network(network).at("installed"), true);
+    EXPECT_EQ(supervisor.network(), network);
+  } catch (const std::exception& e) {
+    ADD_FAILURE() << e.what();
   }
-  EXPECT_EQ(status.at("learning").at("session").at("state"), "completed") << status.dump();
-  EXPECT_EQ(supervisor.trials(0, 10).at("total"), 2);
-  EXPECT_EQ(supervisor.set_mode(json{{"mode", "pid"}, {"setpoint_cm", 22.0}}).at("mode"), "pid");
-  EXPECT_EQ(supervisor.estop().at("mode"), "safe");
-  EXPECT_THROW(supervisor.set_mode(json{{"mode", "lqr"}}), api::ApiError);
-  EXPECT_EQ(supervisor.reset_fault().at("mode"), "idle");
-  const json network = supervisor.network();
-  EXPECT_EQ(supervisor.put_network(network).at("installed"), true);
-  EXPECT_EQ(supervisor.network(), network);
   stop = true;
   for (auto& t : readers) {
     t.join();
@@ -103,6 +109,50 @@ TEST_F(SupervisorTest, ServerThreadsHousekeepingAndTheLoopTogether) {
   EXPECT_GT(reads.load(), 10);
   EXPECT_EQ(gaps.load(), 0);
   EXPECT_EQ(loop.status().telemetry_drops, 0U);
+}
+
+// The session reads "completed" only once the after-learning mode is queued, so a mode a client
+// sets the moment it sees "completed" is the one that holds (it used to be overridden a period
+// later when housekeeping's queued switch landed after it).
+TEST_F(SupervisorTest, AModeSetTheMomentASessionCompletesIsTheOneThatHolds) {
+  ServeConfig config;
+  ASSERT_FALSE(apply_preset(config.experiment, "paper"));
+  config.state_dir = (dir_ / "state").string();
+  std::filesystem::create_directories(config.state_dir);
+  ControlLoop loop(config.experiment, std::make_unique<SimPlant>(config.experiment, 7));
+  Supervisor supervisor(loop, config);
+  constexpr double kWallPeriod_s = 0.001;
+  std::thread rt([&] { loop.run(kWallPeriod_s); });
+  std::atomic<bool> stop{false};
+  std::thread housekeeping([&] {
+    while (!stop.load()) {
+      supervisor.tick(now_ns(), kWallPeriod_s);
+      std::this_thread::sleep_for(1ms);
+    }
+  });
+  int held = 0;
+  constexpr int kSessions = 20;
+  for (int i = 0; i < kSessions; ++i) {
+    try {
+      supervisor.start_trials(json{{"trials", 1}, {"max_iterations", 10}});
+      const auto deadline = std::chrono::steady_clock::now() + 10s;
+      while (std::chrono::steady_clock::now() < deadline &&
+             supervisor.status().at("learning").at("session").at("state") != "completed") {
+      }
+      supervisor.set_mode(json{{"mode", "pid"}, {"setpoint_cm", 20.0}});
+      std::this_thread::sleep_for(30ms);
+      held += loop.status().mode == Mode::kPid ? 1 : 0;
+      supervisor.set_mode(json{{"mode", "idle"}});
+    } catch (const std::exception& e) {
+      ADD_FAILURE() << "session " << i << ": " << e.what();
+    }
+  }
+  stop = true;
+  housekeeping.join();
+  supervisor.shut_down();
+  loop.request_stop();
+  rt.join();
+  EXPECT_EQ(held, kSessions);
 }
 
 }  // namespace

@@ -9,6 +9,7 @@
 #include <ext/stdio_filebuf.h>
 #include <fstream>
 #include <future>
+#include <limits>
 #include <nlohmann/json.hpp>
 #include <thread>
 
@@ -93,12 +94,13 @@ TEST_F(Calibrate, WalksThroughEveryStepAndSavesTheResult) {
   test::FakeArduino board(test::FakeArduino::Options{});
   auto done = run(options_for(board));
   ASSERT_TRUE(wait_for("1/4")) << seen_;
-  board.place_ball(0.0);
+  board.hold_ball(0.0);
   answer("");
   ASSERT_TRUE(wait_for("2/4")) << seen_;
-  board.place_ball(0.40);
+  board.hold_ball(0.40);
   answer("");
   ASSERT_TRUE(wait_for("deg> ")) << seen_;
+  board.hold_ball(std::numeric_limits<double>::quiet_NaN());  // both ends read: let go
   answer("95");
   ASSERT_TRUE(wait_for("deg> ")) << seen_;
   answer("+");

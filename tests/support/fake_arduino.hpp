@@ -16,6 +16,7 @@
 #include <cmath>
 #include <cstdint>
 #include <filesystem>
+#include <limits>
 #include <mutex>
 #include <string>
 #include <thread>
@@ -89,6 +90,15 @@ class FakeArduino {
   void place_ball(double position_m) {
     const std::lock_guard<std::mutex> lock(mutex_);
     rig_.place_ball(position_m, beam_rad_);
+  }
+  /// A hand holding the ball at `position_m` (NaN: let go), as calibrate's prompts ask; a placed
+  /// ball rolls away on a beam that is not yet level.
+  void hold_ball(double position_m) {
+    const std::lock_guard<std::mutex> lock(mutex_);
+    held_m_ = position_m;
+    if (!std::isnan(held_m_)) {
+      rig_.place_ball(held_m_, beam_rad_);
+    }
   }
 
   // What the host did.
@@ -322,6 +332,9 @@ class FakeArduino {
           if (now >= next_report) {
             const double dt = interval_ms_ / 1000.0;
             rig_.advance(dt, beam_rad_);
+            if (!std::isnan(held_m_)) {
+              rig_.place_ball(held_m_, beam_rad_);
+            }
             next_report = now + std::chrono::milliseconds(interval_ms_);
             if (host_open_ && reporting_ && !paused_) {
               const double x = rig_.measure().position_m;
@@ -369,6 +382,7 @@ class FakeArduino {
   std::atomic<int> pulse_min_us_{544};
   std::atomic<int> pulse_max_us_{2400};
   double beam_rad_ = 0.0;
+  double held_m_ = std::numeric_limits<double>::quiet_NaN();
 };
 
 }  // namespace qbeam::test
