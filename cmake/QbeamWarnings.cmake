@@ -8,8 +8,12 @@ function(qbeam_set_warnings target)
     # GCC 12 reports std::string concatenation as overlapping memcpy (GCC bug 105329).
     target_compile_options(${target} PRIVATE -Wno-restrict)
     if(QBEAM_SANITIZE)
-      # With sanitizers GCC 12 reports <regex>'s std::function members as maybe-uninitialized.
+      # With sanitizers GCC 12 reports <regex>'s std::function members as maybe-uninitialized,
+      # and under TSan CLI11's string splitting as a null dereference inside libstdc++.
       target_compile_options(${target} PRIVATE -Wno-maybe-uninitialized)
+      if(QBEAM_SANITIZE STREQUAL "thread")
+        target_compile_options(${target} PRIVATE -Wno-null-dereference)
+      endif()
     endif()
   endif()
   if(QBEAM_WERROR)

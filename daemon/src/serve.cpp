@@ -76,7 +76,16 @@ std::int64_t monotonic_ns() {
   return static_cast<std::int64_t>(ts.tv_sec) * 1'000'000'000 + ts.tv_nsec;
 }
 
-constexpr std::size_t kServerThreadStack = std::size_t{512} * 1024;
+#if defined(__SANITIZE_THREAD__)
+// ThreadSanitizer's per-thread state is 786 KiB of static TLS, which glibc carves out of each
+// thread's stack: without this a 512 KiB stack cannot be created (EINVAL) and the loop's 1 MiB
+// one overflows while it prefaults.
+constexpr std::size_t kStackTls = std::size_t{1024} * 1024;
+#else
+constexpr std::size_t kStackTls = 0;
+#endif
+constexpr std::size_t kServerThreadStack = std::size_t{512} * 1024 + kStackTls;
+constexpr std::size_t kLoopThreadStack = std::size_t{1024} * 1024 + kStackTls;
 
 struct RtThread {
   pthread_t thread{};
@@ -101,7 +110,7 @@ RtThread start_rt_thread(std::pair<ControlLoop*, double>& job, const ServeParams
   RtThread out;
   pthread_attr_t attr;
   pthread_attr_init(&attr);
-  pthread_attr_setstacksize(&attr, std::size_t{1024} * 1024);
+  pthread_attr_setstacksize(&attr, kLoopThreadStack);
   pthread_attr_setinheritsched(&attr, PTHREAD_EXPLICIT_SCHED);
   pthread_attr_setschedpolicy(&attr, SCHED_FIFO);
   sched_param sp{};

@@ -471,7 +471,7 @@ TEST_F(Api, StreamsAreBoundedAndNeverStarveRequests) {
   while (open.load() < 4 && std::chrono::steady_clock::now() < deadline) {
     std::this_thread::sleep_for(20ms);
   }
-  ASSERT_EQ(open.load(), 4);
+  ASSERT_EQ(open.load(), 4) << daemon_.log();
   auto res = client().Get("/api/v1/telemetry/stream");
   ASSERT_TRUE(res);
   EXPECT_EQ(res->status, 503);

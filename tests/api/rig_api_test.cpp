@@ -28,6 +28,11 @@ class RigApi : public test::ApiTest {
                                   "--set",    "rig.banner_timeout_s=1",
                                   "--set",    "rig.reconnect_min_s=0.05",
                                   "--set",    "rig.reconnect_max_s=0.2"};
+#if defined(__SANITIZE_THREAD__)
+    // ThreadSanitizer slows the daemon and the fake board alike; 3 periods without a report
+    // (60 ms) happen there without any fault of the link.
+    args.insert(args.end(), {"--set", "rig.sample_timeout_periods=25"});
+#endif
     args.insert(args.end(), extra.begin(), extra.end());
     start(args);
   }

@@ -11,6 +11,7 @@
 #include <array>
 #include <chrono>
 #include <csignal>
+#include <iostream>
 #include <nlohmann/json.hpp>
 #include <string>
 #include <thread>
@@ -39,6 +40,14 @@ class ApiTest : public TempDirTest {
     const auto port = daemon_.wait_for_port();
     ASSERT_TRUE(port.has_value()) << daemon_.log();
     port_ = *port;
+  }
+
+  /// A failed test shows what the daemon said (a sanitizer's report, a refusal, a crash).
+  void TearDown() override {
+    if (HasFailure()) {
+      std::cerr << "--- qbeamd's log ---\n" << daemon_.log() << "--- end of qbeamd's log ---\n";
+    }
+    TempDirTest::TearDown();
   }
 
   httplib::Client client() const {

@@ -16,12 +16,12 @@ inline std::atomic<long> g_allocations{0};
 inline std::atomic<long> g_frees{0};
 inline std::atomic<bool> g_counting{false};
 inline std::atomic<bool> g_this_thread_only{false};
-inline pthread_t g_thread{};  // written before g_counting is set, read after
+inline std::atomic<pthread_t> g_thread{};  // the counted thread when g_this_thread_only
 
 inline bool counted() {
   return g_counting.load(std::memory_order_acquire) &&
          (!g_this_thread_only.load(std::memory_order_relaxed) ||
-          pthread_equal(pthread_self(), g_thread) != 0);
+          pthread_equal(pthread_self(), g_thread.load(std::memory_order_relaxed)) != 0);
 }
 
 /// Counts from construction to destruction: every thread's allocations, or (`this_thread_only`)
