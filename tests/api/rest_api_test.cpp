@@ -21,6 +21,7 @@
 
 #include "support/api_fixture.hpp"
 #include "support/daemon_process.hpp"
+#include "support/stall_watch.hpp"
 #include "support/temp_dir.hpp"
 
 namespace qbeam {
@@ -580,6 +581,7 @@ int open_connection(int port) {
 
 TEST_F(Api, SlowLorisClientsAndIdleConnectionsDoNotStarveTheApi) {
   start({"--set", "learn.period_s=0.01", "--set", "serve.start_mode=pid"});
+  const test::StallWatch machine(0.009);
   const int overruns_before = wait_status([](const json& s) { return s.at("mode") == "pid"; }, 5s)
                                   .at("loop")
                                   .at("overruns")
@@ -638,18 +640,21 @@ TEST_F(Api, SlowLorisClientsAndIdleConnectionsDoNotStarveTheApi) {
   }
   const json status = get_json("/api/v1/status");
   EXPECT_EQ(status.at("mode"), "pid");
-  // The loop kept its period: 0 overruns alone; once, with the whole suite running beside it on
-  // two cores, the burst of ~40 new connection threads cost one 10 ms period.
+  // The loop kept its period. Its own work stays far inside it; a late wake-up is the machine's
+  // when a thread beside it woke as late (6 runs with cyclictest beside: the one with overruns,
+  // 7 of them after a 17.6 ms wake-up, had cyclictest wake 19.8 and 22.5 ms late on both CPUs).
   const int overruns = status.at("loop").at("overruns").get<int>() - overruns_before;
-  std::cout << "[          ] worst answer " << worst_s * 1000.0 << " ms, loop overruns " << overruns
-            << " (" << overruns_before << " before the connections), wake-up max "
+  std::cout << "[          ] worst answer " << worst_s * 1000.0 << " ms, " << overruns_before
+            << " overruns before the connections, wake-up max "
             << status.at("loop").at("wakeup_latency_us").at("max") << " us, compute max "
             << status.at("loop").at("compute_time_us").at("max") << " us, missed "
             << status.at("loop").at("missed_periods") << "\n";
-  EXPECT_LE(overruns, 1);
+  EXPECT_LT(status.at("loop").at("compute_time_us").at("max").get<double>(), 5000.0);
+  test::expect_overruns_at_most(overruns, 0, machine);
 }
 
 TEST_F(Api, TheLoopKeepsItsPeriodWhileTheApiIsHammered) {
+  const test::StallWatch machine(0.009);
   start({"--set", "learn.period_s=0.01"});
   ASSERT_EQ(send("POST", "/api/v1/trials", json{{"trials", 1000}})->status, 202);
   const json before = get_json("/api/v1/status");
@@ -690,7 +695,7 @@ TEST_F(Api, TheLoopKeepsItsPeriodWhileTheApiIsHammered) {
             << after.at("loop").at("wakeup_latency_us").at("p99") << " us\n";
   EXPECT_GT(answered.load(), 100);
   EXPECT_EQ(failed.load(), 0);
-  EXPECT_EQ(after.at("loop").at("overruns"), 0);
+  test::expect_overruns_at_most(after.at("loop").at("overruns").get<long>(), 0, machine);
   EXPECT_EQ(after.at("loop").at("telemetry_drops"), 0);
   EXPECT_TRUE(after.at("learning").at("active").get<bool>());
   for (std::size_t i = 1; i < reader.ids.size(); ++i) {

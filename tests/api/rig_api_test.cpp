@@ -11,6 +11,7 @@
 #include "support/fake_arduino.hpp"
 // (keep this order)
 #include "support/api_fixture.hpp"
+#include "support/stall_watch.hpp"
 
 namespace qbeam {
 namespace {
@@ -95,6 +96,7 @@ TEST_F(RigApi, LearnsAndControlsThroughTheSerialPath) {
 }
 
 TEST_F(RigApi, APulledCableLatchesSafeKeepsWhatWasLearnedAndReconnects) {
+  const test::StallWatch machine(0.019);  // the rig's tests run the loop at 20 ms
   test::FakeArduino board(test::FakeArduino::Options{});
   start_on_rig(board);
   wait_link_up();
@@ -124,8 +126,9 @@ TEST_F(RigApi, APulledCableLatchesSafeKeepsWhatWasLearnedAndReconnects) {
         return s.at("plant").at("connects") == 2 && s.at("plant").at("link") == "up";
       },
       10s);
-  EXPECT_EQ(back.at("mode"), "safe");            // latched until someone resets it
-  EXPECT_EQ(back.at("loop").at("overruns"), 0);  // the loop kept its period throughout
+  EXPECT_EQ(back.at("mode"), "safe");  // latched until someone resets it
+  // The loop kept its period throughout.
+  test::expect_overruns_at_most(back.at("loop").at("overruns").get<long>(), 0, machine);
   res = send("POST", "/api/v1/fault/reset", json());
   ASSERT_EQ(res->status, 200) << res->body;
   EXPECT_EQ(get_json("/api/v1/status").at("mode"), "idle");
