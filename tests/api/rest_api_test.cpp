@@ -455,6 +455,7 @@ TEST_F(Api, StreamsAreBoundedAndNeverStarveRequests) {
   std::atomic<bool> stop{false};
   std::atomic<int> open{0};
   std::vector<std::thread> streams;
+  streams.reserve(4);
   for (int i = 0; i < 4; ++i) {
     streams.emplace_back([&] {
       auto c = client();
@@ -663,13 +664,14 @@ TEST_F(Api, TheLoopKeepsItsPeriodWhileTheApiIsHammered) {
   std::atomic<long> failed{0};
   const auto until = std::chrono::steady_clock::now() + 5s;
   std::vector<std::thread> clients;
+  clients.reserve(4);
   const std::vector<std::string> paths{"/api/v1/status", "/api/v1/q",         "/api/v1/policy",
                                        "/api/v1/trials", "/api/v1/telemetry", "/metrics"};
   for (int i = 0; i < 4; ++i) {
     clients.emplace_back([&, i] {
       auto c = client();
       c.set_keep_alive(true);
-      std::size_t k = static_cast<std::size_t>(i);
+      auto k = static_cast<std::size_t>(i);
       while (std::chrono::steady_clock::now() < until) {
         auto res = c.Get(paths[k++ % paths.size()]);
         (res && res->status == 200 ? answered : failed)++;

@@ -57,7 +57,7 @@ class FirmataPlantTest : public test::TempDirTest {
     return run_until(
         plant, [&] { return plant.ready(); }, 5s);
   }
-  std::filesystem::path link() const { return dir_ / "arduino"; }
+  [[nodiscard]] std::filesystem::path link() const { return dir_ / "arduino"; }
 
   struct Rig {
     test::FakeArduino& board;
@@ -79,7 +79,9 @@ class FirmataPlantTest : public test::TempDirTest {
 };
 
 TEST_F(FirmataPlantTest, HandshakesByBannerReadsTheRailAndWritesTheServoOnlyOnChange) {
-  auto [board, plant] = connect();
+  const Rig rig = connect();
+  test::FakeArduino& board = rig.board;
+  FirmataPlant& plant = rig.plant;
   ASSERT_TRUE(ready_soon(plant)) << plant.describe().dump();
   const auto status = plant.describe();
   EXPECT_EQ(status.at("backend"), "termios");  // libserialport 0.1.1 refuses ptys
@@ -110,7 +112,9 @@ TEST_F(FirmataPlantTest, HandshakesByBannerReadsTheRailAndWritesTheServoOnlyOnCh
 TEST_F(FirmataPlantTest, QueriesABoardThatDoesNotAnnounceItself) {
   test::FakeArduino::Options options;
   options.banner = false;
-  auto [board, plant] = connect(options);
+  const Rig rig = connect(options);
+  test::FakeArduino& board = rig.board;
+  FirmataPlant& plant = rig.plant;
   ASSERT_TRUE(ready_soon(plant)) << plant.describe().dump();
   EXPECT_EQ(plant.describe().at("board").at("announced"), false);
   EXPECT_GE(board.version_queries(), 1);
@@ -123,7 +127,7 @@ TEST_F(FirmataPlantTest, ASilentBoardNeverComesUpAndSaysWhy) {
   RigParams p = params();
   p.banner_timeout_s = 0.2;
   p.reply_timeout_s = 0.2;
-  auto [board, plant] = connect(options, default_calibration(0.40), p);
+  FirmataPlant& plant = connect(options, default_calibration(0.40), p).plant;
   EXPECT_FALSE(run_until(
       plant, [&] { return plant.ready(); }, 1500ms));
   const auto status = plant.describe();
@@ -136,7 +140,9 @@ TEST_F(FirmataPlantTest, ASilentBoardNeverComesUpAndSaysWhy) {
 }
 
 TEST_F(FirmataPlantTest, GarbageCostsOnlyTheBrokenMessages) {
-  auto [board, plant] = connect();
+  const Rig rig = connect();
+  test::FakeArduino& board = rig.board;
+  FirmataPlant& plant = rig.plant;
   ASSERT_TRUE(ready_soon(plant));
   const auto before = plant.counters();
   board.inject({0x13, 0x37, 0xE0, 0x05});  // stray bytes, then a report cut short
@@ -154,7 +160,9 @@ TEST_F(FirmataPlantTest, GarbageCostsOnlyTheBrokenMessages) {
 }
 
 TEST_F(FirmataPlantTest, HangupFaultsAtOnceAndTheLinkComesBackWhenThePortReturns) {
-  auto [board, plant] = connect();
+  const Rig rig = connect();
+  test::FakeArduino& board = rig.board;
+  FirmataPlant& plant = rig.plant;
   ASSERT_TRUE(ready_soon(plant));
   board.unplug();
   int periods = 0;
@@ -179,7 +187,9 @@ TEST_F(FirmataPlantTest, HangupFaultsAtOnceAndTheLinkComesBackWhenThePortReturns
 }
 
 TEST_F(FirmataPlantTest, ReportsThatStopFaultAsNoSampleAndReconnect) {
-  auto [board, plant] = connect();
+  const Rig rig = connect();
+  test::FakeArduino& board = rig.board;
+  FirmataPlant& plant = rig.plant;
   ASSERT_TRUE(ready_soon(plant));
   board.pause_reports(true);
   ASSERT_TRUE(run_until(
@@ -192,7 +202,9 @@ TEST_F(FirmataPlantTest, ReportsThatStopFaultAsNoSampleAndReconnect) {
 }
 
 TEST_F(FirmataPlantTest, AStuckSensorFaultsOnlyOnceTheBeamTiltedBothWays) {
-  auto [board, plant] = connect();
+  const Rig rig = connect();
+  test::FakeArduino& board = rig.board;
+  FirmataPlant& plant = rig.plant;
   ASSERT_TRUE(ready_soon(plant));
   board.stick_at(400);
   // Level beam: a ball at rest reads the same; that is no fault.
@@ -213,7 +225,9 @@ TEST_F(FirmataPlantTest, ReadingsOffTheCalibratedBeamFault) {
   Calibration c = default_calibration(0.40);
   c.points[0] = {200.0, 0.0};
   c.points[1] = {900.0, 0.40};
-  auto [board, plant] = connect({}, c);
+  const Rig rig = connect({}, c);
+  test::FakeArduino& board = rig.board;
+  FirmataPlant& plant = rig.plant;
   ASSERT_TRUE(ready_soon(plant));
   EXPECT_EQ(plant.fault(), Fault::kNone);  // the ball at 10 cm reads 256 → 3.2 cm
   board.stick_at(20);                      // a broken wire reads near 0 → −10.3 cm
@@ -223,7 +237,9 @@ TEST_F(FirmataPlantTest, ReadingsOffTheCalibratedBeamFault) {
 }
 
 TEST_F(FirmataPlantTest, ANewCalibrationAppliesToTheNextReadAndMovesTheLevel) {
-  auto [board, plant] = connect();
+  const Rig rig = connect();
+  test::FakeArduino& board = rig.board;
+  FirmataPlant& plant = rig.plant;
   ASSERT_TRUE(ready_soon(plant));
   Calibration c = default_calibration(0.40);
   c.servo_level_deg = 80.0;
@@ -236,7 +252,9 @@ TEST_F(FirmataPlantTest, ANewCalibrationAppliesToTheNextReadAndMovesTheLevel) {
 }
 
 TEST_F(FirmataPlantTest, ABoardThatRebootsIsReconnected) {
-  auto [board, plant] = connect();
+  const Rig rig = connect();
+  test::FakeArduino& board = rig.board;
+  FirmataPlant& plant = rig.plant;
   ASSERT_TRUE(ready_soon(plant));
   board.inject({0xF9, 2, 5});  // the banner again, mid-run: a brownout reset
   ASSERT_TRUE(run_until(
