@@ -79,9 +79,9 @@ bool ControlLoop::post(const Command& command) {
 }
 
 LoopStatus ControlLoop::status() const {
-  // The writer publishes every few periods; a reader that keeps losing the race gets the
-  // constructor's snapshot rather than waiting.
-  return status_.try_read().value_or(LoopStatus{});
+  // Callers are non-real-time threads. A default LoopStatus instead of a lost race would say
+  // "plant ready" for a rig that is not (the status started learning on it, and was refused).
+  return status_.read();
 }
 
 void ControlLoop::load_state(const Eigen::MatrixXd& q, const Eigen::MatrixXi& visits) {

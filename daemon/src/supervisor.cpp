@@ -267,15 +267,21 @@ void Supervisor::start_pending(const LoopStatus& status) {
     }
     return;
   }
-  pending_start_.reset();
   if (mode == Mode::kLearn) {
     try {
       start_session(SessionRequest{});
+    } catch (const api::ApiError& e) {
+      if (e.code() == "plant_not_ready") {
+        return;  // the link went down again in between: still waiting
+      }
+      log(kLogErr, std::string("cannot start learning: ") + e.what());
     } catch (const std::exception& e) {
       log(kLogErr, std::string("cannot start learning: ") + e.what());
     }
+    pending_start_.reset();
     return;
   }
+  pending_start_.reset();
   Command start;
   start.kind = Command::Kind::kSetMode;
   start.mode = mode;

@@ -2,8 +2,11 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <array>
 #include <atomic>
 #include <chrono>
+#include <iostream>
 #include <thread>
 #include <vector>
 
@@ -71,6 +74,47 @@ TEST(Seqlock, ReadersNeverSeeATornValueWhileTheWriterRuns) {
   EXPECT_EQ(torn.load(), 0);
   EXPECT_GE(reads.load(), 1000);
   EXPECT_EQ(lock.try_read()->a, i);
+}
+
+// read() is for readers that may wait: against a writer that publishes in bursts (back-to-back
+// copies with short pauses, where try_read() gives up now and then) it returns only values the
+// writer wrote, never a default in place of a lost race.
+TEST(Seqlock, ReadWaitsOutWritesInProgressAndNeverInventsAValue) {
+  struct Wide {
+    std::array<std::uint64_t, 64> words{};
+  };
+  Seqlock<Wide> lock;
+  Wide first;
+  first.words.fill(1);
+  lock.write(first);
+  std::atomic<bool> stop{false};
+  std::thread writer([&] {
+    Wide value;
+    for (std::uint64_t i = 2; !stop.load(std::memory_order_relaxed); ++i) {
+      value.words.fill(i);
+      lock.write(value);
+      if (i % 16 == 0) {
+        std::this_thread::sleep_for(std::chrono::microseconds(1));
+      }
+    }
+  });
+  long gave_up = 0;
+  long bad = 0;
+  std::uint64_t last = 1;
+  constexpr int kReads = 5000;
+  for (int n = 0; n < kReads; ++n) {
+    gave_up += lock.try_read(1).has_value() ? 0 : 1;
+    const Wide copy = lock.read();
+    const bool uniform = std::all_of(copy.words.begin(), copy.words.end(),
+                                     [&](std::uint64_t w) { return w == copy.words[0]; });
+    bad += uniform && copy.words[0] >= last ? 0 : 1;
+    last = copy.words[0];
+  }
+  stop = true;
+  writer.join();
+  std::cout << "[          ] try_read(1) gave up " << gave_up << " of " << kReads << " times\n";
+  EXPECT_EQ(bad, 0);
+  EXPECT_GT(last, 1U);  // the reads saw the writer's values, not only the first
 }
 
 }  // namespace

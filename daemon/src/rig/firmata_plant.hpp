@@ -121,9 +121,8 @@ class FirmataPlant final : public Plant {
   // --- any thread ---
   [[nodiscard]] nlohmann::json describe() const override;
   void set_calibration(const Calibration& calibration) override;
-  [[nodiscard]] RigCounters counters() const {
-    return counters_.try_read().value_or(RigCounters{});
-  }
+  /// Not from the loop's thread: it may wait for a write in progress to end.
+  [[nodiscard]] RigCounters counters() const { return counters_.read(); }
   /// Completed handshakes since start.
   [[nodiscard]] std::uint64_t connects() const { return connects_.load(std::memory_order_relaxed); }
   [[nodiscard]] bool link_up() const { return link_.load(std::memory_order_acquire) == kUp; }

@@ -6,6 +6,7 @@
 #include <cstdint>
 #include <cstring>
 #include <optional>
+#include <thread>
 #include <type_traits>
 
 namespace qbeam::rt {
@@ -57,6 +58,20 @@ class Seqlock {
       }
     }
     return std::nullopt;
+  }
+
+  /// Reader side for threads that may wait (never the real-time one): a consistent copy, always.
+  /// A write holds the sequence odd only while it copies, so this yields until that copy ends.
+  /// try_read() alone can give up while the writer is mid-copy (a slow reader, a preempted one,
+  /// ThreadSanitizer's slowed stores), and a caller that then falls back to a default value
+  /// reports something the writer never wrote.
+  [[nodiscard]] T read() const {
+    for (;;) {
+      if (auto value = try_read()) {
+        return *value;
+      }
+      std::this_thread::yield();
+    }
   }
 
   /// Writes so far (the sequence number halved).
