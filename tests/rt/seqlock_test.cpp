@@ -98,6 +98,9 @@ TEST(Seqlock, ReadWaitsOutWritesInProgressAndNeverInventsAValue) {
       }
     }
   });
+  while (lock.version() < 100) {  // the writer is running and bursting before the reads begin
+    std::this_thread::yield();
+  }
   long gave_up = 0;
   long bad = 0;
   std::uint64_t last = 1;
