@@ -8,6 +8,7 @@
 #include <atomic>
 #include <chrono>
 #include <ctime>
+#include <stdexcept>
 #include <thread>
 
 #include "qbeam/api/metrics_writer.hpp"
@@ -27,22 +28,64 @@ std::int64_t now_ns() {
 
 class SupervisorTest : public test::TempDirTest {};
 
-TEST_F(SupervisorTest, ServerThreadsHousekeepingAndTheLoopTogether) {
-  ServeConfig config;
-  ASSERT_FALSE(apply_preset(config.experiment, "paper"));
-  config.state_dir = (dir_ / "state").string();
-  std::filesystem::create_directories(config.state_dir);
-  ControlLoop loop(config.experiment, std::make_unique<SimPlant>(config.experiment, 5));
-  Supervisor supervisor(loop, config);
-  constexpr double kWallPeriod_s = 0.001;
-  std::thread rt([&] { loop.run(kWallPeriod_s); });
-  std::atomic<bool> stop{false};
-  std::thread housekeeping([&] {
-    while (!stop.load()) {
-      supervisor.tick(now_ns(), kWallPeriod_s);
-      std::this_thread::sleep_for(5ms);
+/// The daemon's threads in-process, on the paper preset and a simulated plant seeded `seed`: the
+/// loop at 1 kHz on its thread and housekeeping ticking every `tick`.
+class InProcess {
+ public:
+  InProcess(const std::filesystem::path& state_dir, int seed, std::chrono::milliseconds tick)
+      : config_(make_config(state_dir)),
+        loop_(config_.experiment, std::make_unique<SimPlant>(config_.experiment, seed)),
+        supervisor_(loop_, config_),
+        rt_([this] { loop_.run(kWallPeriod_s); }),
+        housekeeping_([this, tick] {
+          while (!stop_.load()) {
+            supervisor_.tick(now_ns(), kWallPeriod_s);
+            std::this_thread::sleep_for(tick);
+          }
+        }) {}
+  InProcess(const InProcess&) = delete;
+  InProcess& operator=(const InProcess&) = delete;
+  InProcess(InProcess&&) = delete;
+  InProcess& operator=(InProcess&&) = delete;
+  ~InProcess() { stop(); }
+  /// Housekeeping, then the supervisor, then the loop, as serve stops them.
+  void stop() {
+    if (stop_.exchange(true)) {
+      return;
     }
-  });
+    housekeeping_.join();
+    supervisor_.shut_down();
+    loop_.request_stop();
+    rt_.join();
+  }
+  ControlLoop& loop() { return loop_; }
+  Supervisor& supervisor() { return supervisor_; }
+
+ private:
+  static constexpr double kWallPeriod_s = 0.001;
+  static ServeConfig make_config(const std::filesystem::path& state_dir) {
+    ServeConfig config;
+    if (apply_preset(config.experiment, "paper")) {
+      throw std::runtime_error("the paper preset does not apply");
+    }
+    config.state_dir = state_dir.string();
+    std::filesystem::create_directories(state_dir);
+    return config;
+  }
+
+  ServeConfig config_;
+  ControlLoop loop_;
+  Supervisor supervisor_;
+  std::atomic<bool> stop_{false};
+  std::thread rt_;
+  std::thread housekeeping_;
+};
+
+TEST_F(SupervisorTest, ServerThreadsHousekeepingAndTheLoopTogether) {
+  InProcess daemon(dir_ / "state", 5, 5ms);
+  ControlLoop& loop = daemon.loop();
+  Supervisor& supervisor = daemon.supervisor();
+  std::atomic<bool> stop{false};
   // Readers, as the server's pool would be.
   std::atomic<long> reads{0};
   std::atomic<long> gaps{0};
@@ -102,10 +145,7 @@ TEST_F(SupervisorTest, ServerThreadsHousekeepingAndTheLoopTogether) {
   for (auto& t : readers) {
     t.join();
   }
-  housekeeping.join();
-  supervisor.shut_down();
-  loop.request_stop();
-  rt.join();
+  daemon.stop();
   EXPECT_GT(reads.load(), 10);
   EXPECT_EQ(gaps.load(), 0);
   EXPECT_EQ(loop.status().telemetry_drops, 0U);
@@ -115,21 +155,9 @@ TEST_F(SupervisorTest, ServerThreadsHousekeepingAndTheLoopTogether) {
 // sets the moment it sees "completed" is the one that holds (it used to be overridden a period
 // later when housekeeping's queued switch landed after it).
 TEST_F(SupervisorTest, AModeSetTheMomentASessionCompletesIsTheOneThatHolds) {
-  ServeConfig config;
-  ASSERT_FALSE(apply_preset(config.experiment, "paper"));
-  config.state_dir = (dir_ / "state").string();
-  std::filesystem::create_directories(config.state_dir);
-  ControlLoop loop(config.experiment, std::make_unique<SimPlant>(config.experiment, 7));
-  Supervisor supervisor(loop, config);
-  constexpr double kWallPeriod_s = 0.001;
-  std::thread rt([&] { loop.run(kWallPeriod_s); });
-  std::atomic<bool> stop{false};
-  std::thread housekeeping([&] {
-    while (!stop.load()) {
-      supervisor.tick(now_ns(), kWallPeriod_s);
-      std::this_thread::sleep_for(1ms);
-    }
-  });
+  InProcess daemon(dir_ / "state", 7, 1ms);
+  ControlLoop& loop = daemon.loop();
+  Supervisor& supervisor = daemon.supervisor();
   int held = 0;
   constexpr int kSessions = 20;
   for (int i = 0; i < kSessions; ++i) {
@@ -147,11 +175,7 @@ TEST_F(SupervisorTest, AModeSetTheMomentASessionCompletesIsTheOneThatHolds) {
       ADD_FAILURE() << "session " << i << ": " << e.what();
     }
   }
-  stop = true;
-  housekeeping.join();
-  supervisor.shut_down();
-  loop.request_stop();
-  rt.join();
+  daemon.stop();
   EXPECT_EQ(held, kSessions);
 }
 
