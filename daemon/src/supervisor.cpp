@@ -270,12 +270,11 @@ void Supervisor::start_pending(const LoopStatus& status) {
   if (mode == Mode::kLearn) {
     try {
       start_session(SessionRequest{});
-    } catch (const api::ApiError& e) {
-      if (e.code() == "plant_not_ready") {
+    } catch (const std::exception& e) {
+      const auto* refused = dynamic_cast<const api::ApiError*>(&e);
+      if (refused != nullptr && refused->code() == "plant_not_ready") {
         return;  // the link went down again in between: still waiting
       }
-      log(kLogErr, std::string("cannot start learning: ") + e.what());
-    } catch (const std::exception& e) {
       log(kLogErr, std::string("cannot start learning: ") + e.what());
     }
     pending_start_.reset();
