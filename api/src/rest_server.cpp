@@ -122,6 +122,13 @@ std::string lower(std::string text) {
   return text;
 }
 
+std::string upper(std::string text) {
+  for (auto& c : text) {
+    c = static_cast<char>(std::toupper(static_cast<unsigned char>(c)));
+  }
+  return text;
+}
+
 constexpr std::string_view kNoDashboard =
     "<!doctype html><html><head><meta charset=\"utf-8\"><title>qbeamd</title></head><body>"
     "<h1>qbeamd</h1><p>The dashboard is not installed here. The API is at "
@@ -142,6 +149,13 @@ struct RestServer::Impl {
   std::atomic<int> streams{0};
   std::array<std::atomic<std::uint64_t>, kCountedStatuses.size() + 1> requests{};
   std::vector<std::regex> route_regex;
+  /// The mutating routes, for requests that declare no body (see pre_route).
+  struct BodylessRoute {
+    std::string method;  ///< upper case
+    std::regex path;
+    Handler handler;
+  };
+  std::vector<BodylessRoute> bodyless;
 
   void count(int status) {
     std::size_t i = 0;
@@ -152,9 +166,11 @@ struct RestServer::Impl {
   }
 
   /// Guards: chunked or oversized bodies and, for mutating requests, the token — all before the
-  /// body is read.
-  httplib::Server::HandlerResponse pre_route(const httplib::Request& req,
-                                             httplib::Response& res) const {
+  /// body is read. A mutating request with neither Content-Length nor Transfer-Encoding has an
+  /// empty body (RFC 9112 §6.3): it is answered here at once. httplib 0.11 would instead read
+  /// "until the connection closes", which with curl -X POST (no -d) took the 5 s read timeout and
+  /// ended in 400 — an e-stop that did not stop.
+  httplib::Server::HandlerResponse pre_route(const httplib::Request& req, httplib::Response& res) {
     if (!is_mutating(req.method)) {
       return httplib::Server::HandlerResponse::Unhandled;
     }
@@ -193,7 +209,23 @@ struct RestServer::Impl {
         return httplib::Server::HandlerResponse::Handled;
       }
     }
+    if (length.empty() && !req.has_header("Transfer-Encoding")) {
+      dispatch_bodyless(req, res);
+      return httplib::Server::HandlerResponse::Handled;
+    }
     return httplib::Server::HandlerResponse::Unhandled;
+  }
+
+  /// Runs the route's handler for a request without a body; no route: 404 or 405, as httplib's.
+  void dispatch_bodyless(const httplib::Request& req, httplib::Response& res) {
+    for (const auto& route : bodyless) {
+      if (route.method == req.method && std::regex_match(req.path, route.path)) {
+        route.handler(req, res);
+        return;
+      }
+    }
+    res.status = 404;
+    on_error(req, res);
   }
 
   /// Bodies for what httplib answers itself (no route, too large, bad request): the same JSON
@@ -206,11 +238,7 @@ struct RestServer::Impl {
       std::string allow;
       for (std::size_t i = 0; i < kRoutes.size(); ++i) {
         if (std::regex_match(req.path, route_regex[i])) {
-          std::string method = kRoutes[i].method;
-          for (auto& c : method) {
-            c = static_cast<char>(std::toupper(static_cast<unsigned char>(c)));
-          }
-          allow += (allow.empty() ? "" : ", ") + method;
+          allow += (allow.empty() ? "" : ", ") + upper(kRoutes[i].method);
         }
       }
       if (!allow.empty()) {
@@ -266,6 +294,9 @@ struct RestServer::Impl {
     const std::string pattern = path_regex(route.path);
     const std::string_view method = route.method;
     Handler h = wrap(route, std::move(handler));
+    if (method != "get") {
+      bodyless.push_back(BodylessRoute{upper(std::string(method)), std::regex(pattern), h});
+    }
     if (method == "get") {
       server.Get(pattern, h);
     } else if (method == "post") {

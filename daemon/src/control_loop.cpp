@@ -1,6 +1,7 @@
 #include "control_loop.hpp"
 
 #include <algorithm>
+#include <bit>
 #include <cerrno>
 #include <cmath>
 #include <ctime>
@@ -11,6 +12,7 @@ namespace qbeam::daemon {
 namespace {
 
 constexpr double kStatusInterval_s = 0.016;  ///< between status snapshots while nothing changes
+constexpr double kLatencyInterval_s = 1.0;   ///< between latency snapshots
 
 /// The loop learns model-free (value iteration does not fit in a period), so its agent keeps no
 /// transition counts: for the fine preset that is 20 MB less locked memory.
@@ -47,8 +49,7 @@ ControlLoop::ControlLoop(const ExperimentConfig& config, std::unique_ptr<Plant> 
       lqr_(config.lqr, config.plant, config.learn.period_s, config.learn.setpoint_m,
            config.plant.angle_limit_rad),
       period_s_(config.learn.period_s),
-      q_snapshot_(static_cast<std::size_t>(space_.states() * space_.actions())),
-      visits_snapshot_(static_cast<std::size_t>(space_.states() * space_.actions())) {
+      q_out_(2 * static_cast<std::size_t>(space_.states() * space_.actions())) {
   state_.setpoint_m = config.learn.setpoint_m;
   state_.max_iterations = config.learn.max_iterations;
   state_.settle_iterations = config.learn.settle_iterations;
@@ -73,9 +74,13 @@ ControlLoop::~ControlLoop() {
   }
 }
 
-bool ControlLoop::post(const Command& command) {
+std::uint64_t ControlLoop::post(Command command) {
   const std::lock_guard<std::mutex> lock(producers_);
-  return commands_.try_push(command);
+  command.ticket = next_ticket_;
+  if (!commands_.try_push(command)) {
+    return 0;
+  }
+  return next_ticket_++;
 }
 
 LoopStatus ControlLoop::status() const {
@@ -92,43 +97,50 @@ void ControlLoop::load_state(const Eigen::MatrixXd& q, const Eigen::MatrixXi& vi
 void ControlLoop::publish_q() {
   const auto& q = agent_.q();
   const auto& visits = agent_.visits();
-  const std::uint64_t seq = q_sequence_.load(std::memory_order_relaxed);
-  q_sequence_.store(seq + 1, std::memory_order_relaxed);  // odd: copy in progress
-  std::size_t k = 0;
-  for (Eigen::Index s = 0; s < q.rows(); ++s) {
-    for (Eigen::Index a = 0; a < q.cols(); ++a, ++k) {
-      q_snapshot_[k].store(q(s, a), std::memory_order_release);
-      visits_snapshot_[k].store(visits(s, a), std::memory_order_release);
+  const auto cells = static_cast<std::size_t>(q.size());
+  const auto cols = static_cast<std::size_t>(q.cols());
+  q_out_.write([&](std::size_t i) -> std::uint64_t {
+    const std::size_t cell = i % cells;
+    const auto s = static_cast<Eigen::Index>(cell / cols);
+    const auto a = static_cast<Eigen::Index>(cell % cols);
+    if (i < cells) {
+      return std::bit_cast<std::uint64_t>(q(s, a));
     }
-  }
-  q_sequence_.store(seq + 2, std::memory_order_release);
+    return static_cast<std::uint64_t>(static_cast<std::int64_t>(visits(s, a)));
+  });
 }
 
-bool ControlLoop::copy_q(Eigen::MatrixXd& out, Eigen::MatrixXi& visits,
-                         std::uint64_t& version) const {
+void ControlLoop::unpack_q(std::span<const std::uint64_t> words, Eigen::MatrixXd& q,
+                           Eigen::MatrixXi& visits) const {
   const auto rows = static_cast<Eigen::Index>(space_.states());
   const auto cols = static_cast<Eigen::Index>(space_.actions());
-  out.resize(rows, cols);
+  const auto cells = static_cast<std::size_t>(rows * cols);
+  q.resize(rows, cols);
   visits.resize(rows, cols);
-  for (int attempt = 0; attempt < 1000; ++attempt) {
-    const std::uint64_t before = q_sequence_.load(std::memory_order_acquire);
-    if ((before & 1U) != 0U) {
-      continue;
-    }
-    std::size_t k = 0;
-    for (Eigen::Index s = 0; s < rows; ++s) {
-      for (Eigen::Index a = 0; a < cols; ++a, ++k) {
-        out(s, a) = q_snapshot_[k].load(std::memory_order_acquire);
-        visits(s, a) = visits_snapshot_[k].load(std::memory_order_acquire);
-      }
-    }
-    if (q_sequence_.load(std::memory_order_relaxed) == before) {
-      const bool changed = before / 2 != version;
-      version = before / 2;
-      return changed;
+  std::size_t k = 0;
+  for (Eigen::Index s = 0; s < rows; ++s) {
+    for (Eigen::Index a = 0; a < cols; ++a, ++k) {
+      q(s, a) = std::bit_cast<double>(words[k]);
+      visits(s, a) = static_cast<int>(static_cast<std::int64_t>(words[cells + k]));
     }
   }
-  return false;
+}
+
+std::uint64_t ControlLoop::read_q(Eigen::MatrixXd& q, Eigen::MatrixXi& visits) const {
+  std::vector<std::uint64_t> words(q_out_.size());
+  const std::uint64_t version = q_out_.read(words);
+  unpack_q(words, q, visits);
+  return version;
+}
+
+rt::ReadOutcome ControlLoop::try_read_q(Eigen::MatrixXd& q, Eigen::MatrixXi& visits,
+                                        std::uint64_t& version) const {
+  std::vector<std::uint64_t> words(q_out_.size());
+  const rt::ReadOutcome outcome = q_out_.try_read(words, version);
+  if (outcome == rt::ReadOutcome::kCopied) {
+    unpack_q(words, q, visits);
+  }
+  return outcome;
 }
 
 void ControlLoop::publish_status() {
@@ -257,7 +269,7 @@ void ControlLoop::apply(const Command& command) {
       state_.trial = 0;
       state_.settled_trials = 0;
       state_.mode = Mode::kLearn;
-      begin_trial();
+      trial_pending_ = true;  // begun after this period's write (step())
       break;
     case Command::Kind::kStopLearning:
       if (state_.mode == Mode::kLearn) {
@@ -324,12 +336,21 @@ void ControlLoop::apply(const Command& command) {
 }
 
 void ControlLoop::step() {
-  // read → update → write → telemetry → commands
+  // read → commands → update → write → telemetry. Commands come before the update so that an
+  // e-stop (or any mode) posted during the sleep drives this period's write: the beam is levelled
+  // within one period of the request.
   const Measurement measurement = plant_->read();
   const Fault plant_fault = plant_->fault();
   const bool faulted = plant_fault != Fault::kNone && state_.mode != Mode::kSafe;
   if (faulted) {
     enter_safe(plant_fault);  // the beam is levelled below, in this same period
+  }
+  bool applied = faulted;
+  while (auto command = commands_.try_pop()) {
+    apply(*command);
+    ++state_.applied_commands;
+    state_.applied_ticket = command->ticket;
+    applied = true;
   }
   const Observation obs = estimator_.update(measurement);
   double angle = 0.0;
@@ -341,7 +362,9 @@ void ControlLoop::step() {
     case Mode::kSafe:
       break;
     case Mode::kLearn:
-      angle = update_learning(obs);
+      // A session that started this period begins its first trial after this period's write:
+      // the ball is placed then, and the next read observes it.
+      angle = trial_pending_ ? 0.0 : update_learning(obs);
       break;
     case Mode::kTabular:
       angle = tabular_->update(obs, period_s_);
@@ -360,9 +383,18 @@ void ControlLoop::step() {
       break;
   }
   plant_->write(angle);
+  if (trial_pending_) {
+    trial_pending_ = false;
+    if (state_.mode == Mode::kLearn) {
+      begin_trial();
+    }
+  }
 
   state_.position_m = obs.position_m;
   state_.angle_rad = angle;
+  const bool delivered = plant_->delivered();
+  applied = applied || delivered != state_.angle_delivered;
+  state_.angle_delivered = delivered;
   const double setpoint_m =
       mode == Mode::kPid || mode == Mode::kLqr ? state_.setpoint_m : config_.learn.setpoint_m;
   (void)telemetry_.try_push(TelemetrySample{sequence_++, obs.time_s, obs.position_m,
@@ -371,12 +403,6 @@ void ControlLoop::step() {
   if (have_pending_summary_) {
     have_pending_summary_ = false;
     (void)trials_.try_push(pending_summary_);  // a full ring counts the drop
-  }
-  bool applied = faulted;
-  while (auto command = commands_.try_pop()) {
-    apply(*command);
-    ++state_.applied_commands;
-    applied = true;
   }
   // A command's effect is visible at once; otherwise a snapshot about every 16 ms.
   if (++state_.periods % publish_every_ == 0 || applied) {
@@ -416,8 +442,7 @@ FitReport install_learned(ControlLoop& loop, const Eigen::MatrixXd& q,
 FitReport install_learned(ControlLoop& loop, Mlp& fitted) {
   Eigen::MatrixXd q;
   Eigen::MatrixXi visits;
-  std::uint64_t version = 0;
-  loop.copy_q(q, visits, version);
+  loop.read_q(q, visits);
   return install_learned(loop, q, visits, fitted);
 }
 
@@ -426,6 +451,8 @@ void ControlLoop::run(double wall_period_s) {
   state_.wall_period_s = wall_period_s;
   publish_every_ = static_cast<std::uint64_t>(
       std::clamp(std::llround(kStatusInterval_s / wall_period_s), 1LL, 16LL));
+  latency_every_ =
+      static_cast<std::uint64_t>(std::max(std::llround(kLatencyInterval_s / wall_period_s), 1LL));
   std::int64_t deadline = monotonic_ns();
   while (!stop_.load(std::memory_order_acquire)) {
     deadline += period_ns;
@@ -433,10 +460,13 @@ void ControlLoop::run(double wall_period_s) {
     while (clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &wake_at, nullptr) == EINTR) {
     }
     const std::int64_t woke = monotonic_ns();
-    state_.wakeup.record(woke - deadline);
+    latency_.wakeup.record(woke - deadline);
     step();
     const std::int64_t done = monotonic_ns();
-    state_.compute.record(done - woke);
+    latency_.compute.record(done - woke);
+    if (state_.periods % latency_every_ == 0) {
+      latency_out_.write(latency_);
+    }
     if (done - deadline > period_ns) {
       // Overrun: skip the periods already missed rather than running them in a burst.
       ++state_.overruns;
@@ -447,6 +477,7 @@ void ControlLoop::run(double wall_period_s) {
     heartbeat_ns_.store(done, std::memory_order_release);
   }
   publish_status();
+  latency_out_.write(latency_);
 }
 
 }  // namespace qbeam::daemon

@@ -54,6 +54,10 @@ struct Command {
   NetworkController* network = nullptr;
   Eigen::MatrixXd* q = nullptr;
   Eigen::MatrixXi* visits = nullptr;
+  /// Set by ControlLoop::post(): 1, 2, 3… in queue order. LoopStatus::applied_ticket says how far
+  /// the loop got, so a caller waits for its own command rather than for a value that may already
+  /// hold.
+  std::uint64_t ticket = 0;
 };
 
 /// One period, as the loop saw it.
@@ -96,6 +100,7 @@ struct LoopStatus {
   std::uint64_t missed_periods = 0;  ///< periods skipped to catch up after an overrun
   std::uint64_t rejected_commands = 0;
   std::uint64_t applied_commands = 0;
+  std::uint64_t applied_ticket = 0;  ///< the ticket of the newest command applied (or refused)
   std::uint64_t q_updates = 0;
   std::uint64_t telemetry_drops = 0;       ///< samples the housekeeping ring had no room for
   std::uint64_t trials_settled_total = 0;  ///< since start, over every session
@@ -113,10 +118,18 @@ struct LoopStatus {
   bool has_network = false;
   bool plant_ready = true;  ///< the plant can be controlled (a rig: linked and reporting)
   double position_m = 0.0;
-  double angle_rad = 0.0;
+  double angle_rad = 0.0;  ///< commanded in the newest period
+  /// The plant took the newest period's command whole (a rig: the servo message went out to the
+  /// port); false while it is still to be sent again.
+  bool angle_delivered = true;
   double manual_angle_rad = 0.0;
-  double setpoint_m = 0.0;                          ///< of the baselines
-  double wall_period_s = 0.0;                       ///< 0 until run()
+  double setpoint_m = 0.0;     ///< of the baselines
+  double wall_period_s = 0.0;  ///< 0 until run()
+};
+
+/// The loop's timing, as cyclictest reports it. Published on its own, about once a second (and
+/// when run() ends): at 8 KB it would make every status snapshot eight times larger.
+struct LoopLatency {
   rt::LatencyHistogram<kHistogramBuckets> wakeup;   ///< deadline → wake
   rt::LatencyHistogram<kHistogramBuckets> compute;  ///< wake → work done
 };
@@ -142,15 +155,22 @@ class ControlLoop {
 
   // --- any other thread ---
   void request_stop() { stop_.store(true, std::memory_order_release); }
-  /// Queues a command; false when the queue is full. Many producers may call it (a mutex orders
-  /// them; the loop never takes it).
-  bool post(const Command& command);
+  /// Queues a command; its ticket (see LoopStatus::applied_ticket), or 0 when the queue is full.
+  /// Many producers may call it (a mutex orders them; the loop never takes it).
+  std::uint64_t post(Command command);
   rt::SpscRing<TelemetrySample, 8192>& telemetry() { return telemetry_; }
   rt::SpscRing<TrialSummary, 1024>& trial_summaries() { return trials_; }
   rt::SpscRing<Retired, 64>& retired() { return retired_; }
   [[nodiscard]] LoopStatus status() const;
-  /// The Q table as of the last trial end (rows = states), and whether it changed since `version`.
-  bool copy_q(Eigen::MatrixXd& out, Eigen::MatrixXi& visits, std::uint64_t& version) const;
+  [[nodiscard]] LoopLatency latency() const { return latency_out_.read(); }
+  /// The Q table as last published (at every trial end, stop, fault, load or replacement; rows =
+  /// states) with its visit counts, always whole; returns its version (publications so far).
+  std::uint64_t read_q(Eigen::MatrixXd& q, Eigen::MatrixXi& visits) const;
+  /// The same without waiting: kCopied (and `version` updated) when a version newer than
+  /// `version` was copied whole, kUnchanged when `version` is current (the outputs untouched),
+  /// kBusy when every attempt met a publication in progress (the outputs hold nothing usable).
+  rt::ReadOutcome try_read_q(Eigen::MatrixXd& q, Eigen::MatrixXi& visits,
+                             std::uint64_t& version) const;
   /// Replaces Q and visit counts before the loop starts (loaded state). Not while running.
   void load_state(const Eigen::MatrixXd& q, const Eigen::MatrixXi& visits);
   [[nodiscard]] const LearningSpace& space() const { return space_; }
@@ -170,6 +190,8 @@ class ControlLoop {
   void begin_trial();
   void publish_q();
   void publish_status();
+  void unpack_q(std::span<const std::uint64_t> words, Eigen::MatrixXd& q,
+                Eigen::MatrixXi& visits) const;
   void retire_q(Eigen::MatrixXd* q, Eigen::MatrixXi* visits);
   void retire(TabularController* tabular, NetworkController* network);
 
@@ -188,7 +210,8 @@ class ControlLoop {
   LoopStatus state_;  ///< owned by the loop; copied out through status_
   rt::Seqlock<LoopStatus> status_;
   double period_s_;
-  std::uint64_t publish_every_ = 16;  ///< periods between status snapshots (about 16 ms)
+  std::uint64_t publish_every_ = 16;    ///< periods between status snapshots (about 16 ms)
+  std::uint64_t latency_every_ = 1000;  ///< periods between latency snapshots (about 1 s)
   std::uint64_t sequence_ = 0;
   std::int32_t session_trials_ = 0;
   std::int32_t sample_trial_ = -1;  ///< trial and iteration the period's telemetry belongs to
@@ -196,6 +219,10 @@ class ControlLoop {
   double trial_start_m_ = 0.0;
   TrialSummary pending_summary_;
   bool have_pending_summary_ = false;
+  bool trial_pending_ = false;  ///< a session started this period: its first trial begins after it
+  LoopLatency latency_;         ///< the loop's own; copied out through latency_out_
+  rt::Seqlock<LoopLatency> latency_out_;
+  std::uint64_t next_ticket_ = 1;  ///< under producers_
 
   std::mutex producers_;  ///< orders post() callers; never taken by the loop
   rt::SpscRing<Command, 256> commands_;
@@ -203,10 +230,8 @@ class ControlLoop {
   rt::SpscRing<TrialSummary, 1024> trials_;
   rt::SpscRing<Retired, 64> retired_;
 
-  // Q snapshot: a sequence count around a preallocated copy (readers retry on a torn copy).
-  std::vector<std::atomic<double>> q_snapshot_;
-  std::vector<std::atomic<int>> visits_snapshot_;
-  std::atomic<std::uint64_t> q_sequence_{0};
+  // Q snapshot: Q's words, then the visit counts', in row-major order.
+  rt::SeqlockArray q_out_;
 
   std::atomic<bool> stop_{false};
   std::atomic<std::int64_t> heartbeat_ns_{0};

@@ -44,6 +44,9 @@ class Plant {
   virtual Measurement read() = 0;
   /// Commands the beam angle, rad. @note Must be real-time safe.
   virtual void write(double angle_rad) = 0;
+  /// Whether the newest write() reached the plant whole (a rig: its servo message went out to the
+  /// port, or the servo already held that command). @note Must be real-time safe.
+  [[nodiscard]] virtual bool delivered() const { return true; }
   /// Places the ball for a trial start where the plant can (the simulation); false on a rig,
   /// where a trial starts wherever the ball is. @note Must be real-time safe.
   virtual bool place_ball(double /*position_m*/) { return false; }

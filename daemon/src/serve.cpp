@@ -405,6 +405,37 @@ int housekeep(const sigset_t& signals, Supervisor& supervisor, double duration_s
   }
 }
 
+/// Every exit path ends here: command level, wait until the plant has taken it (the rig: the
+/// servo message written to the port), bounded by 2 periods + 0.5 s; then stop the loop and, on
+/// the rig, wait for the port's output to drain. Logs when the beam could not be levelled.
+void level_and_stop(ControlLoop& loop, pthread_t thread, FirmataPlant* rig, double wall_period_s) {
+  Command level;
+  level.kind = Command::Kind::kSetMode;
+  level.mode = Mode::kIdle;  // refused in safe, which holds the beam level already
+  const std::uint64_t ticket = loop.post(level);
+  const auto bound = std::chrono::duration<double>(2 * wall_period_s + 0.5);
+  const auto deadline = std::chrono::steady_clock::now() + bound;
+  bool levelled = false;
+  while (!levelled && std::chrono::steady_clock::now() < deadline) {
+    const LoopStatus st = loop.status();
+    levelled = (ticket == 0 || st.applied_ticket >= ticket) && st.angle_rad == 0.0 &&
+               (st.mode == Mode::kIdle || st.mode == Mode::kSafe) && st.angle_delivered;
+    if (!levelled) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(1));
+    }
+  }
+  loop.request_stop();
+  pthread_join(thread, nullptr);
+  if (rig != nullptr && levelled) {
+    levelled = rig->drain_output(0.5);
+  }
+  if (!levelled) {
+    log(kLogWarning, std::string("shutdown: the beam could not be levelled within ") +
+                         fixed(bound.count(), 2) + " s" +
+                         (rig != nullptr && !rig->link_up() ? " (the rig's link is down)" : ""));
+  }
+}
+
 }  // namespace
 
 int run_serve_command(const ServeOptions& options) {
@@ -468,8 +499,8 @@ int run_serve_command(const ServeOptions& options) {
     rest = start_api(config, supervisor);
   } catch (const std::exception& e) {
     log(kLogErr, std::string("API: ") + e.what());
-    loop.request_stop();
-    pthread_join(rt.thread, nullptr);
+    level_and_stop(loop, rt.thread, rig, wall_period_s);
+    supervisor.persist_all();
     return 1;
   }
 
@@ -491,31 +522,38 @@ int run_serve_command(const ServeOptions& options) {
 
   supervisor.start_when_ready(config.serve.start_mode);  // the rig: once its link is up
 
-  const int exit_signal = housekeep(signals, supervisor, config.serve.duration_s, wall_period_s);
+  int exit_signal = 0;
+  int exit_code = 0;
+  try {
+    exit_signal = housekeep(signals, supervisor, config.serve.duration_s, wall_period_s);
+  } catch (const std::exception& e) {
+    log(kLogErr, std::string("housekeeping failed: ") + e.what() + "; shutting down");
+    exit_code = 1;
+  }
 
-  // Shutdown: close the API, level the beam, stop the loop, persist what was learned.
+  // Shutdown: level the beam first (the API's threads may take a moment to close), then close
+  // the API, stop the loop, persist what was learned.
   sd_notify(0, "STOPPING=1");
   supervisor.shut_down();
+  level_and_stop(loop, rt.thread, rig, wall_period_s);
   if (rest) {
     rest->stop();
   }
-  Command level;
-  level.kind = Command::Kind::kSetMode;
-  level.mode = Mode::kIdle;
-  loop.post(level);
-  std::this_thread::sleep_for(std::chrono::duration<double>(std::min(0.2, 3 * wall_period_s)));
-  loop.request_stop();
-  pthread_join(rt.thread, nullptr);
-  supervisor.tick(monotonic_ns(), wall_period_s);  // what the last periods left in the rings
+  try {
+    supervisor.tick(monotonic_ns(), wall_period_s);  // what the last periods left in the rings
+  } catch (const std::exception& e) {
+    log(kLogErr, std::string("housekeeping at shutdown: ") + e.what());
+  }
   supervisor.persist_all();
   const LoopStatus status = loop.status();
+  const LoopLatency latency = loop.latency();
   log(kLogInfo, std::string("stopped") +
                     (exit_signal != 0 ? std::string(" on ") + strsignal(exit_signal) : "") +
                     " after " + std::to_string(status.periods) + " periods, " +
                     std::to_string(status.overruns) + " overruns; wake-up latency p99 " +
-                    fixed(status.wakeup.quantile_us(0.99), 0) + " us, max " +
-                    std::to_string(status.wakeup.max_ns / 1000) + " us");
-  return 0;
+                    fixed(latency.wakeup.quantile_us(0.99), 0) + " us, max " +
+                    std::to_string(latency.wakeup.max_ns / 1000) + " us");
+  return exit_code;
 }
 
 }  // namespace qbeam::daemon

@@ -321,6 +321,10 @@ void Supervisor::take_samples(std::vector<TelemetrySample>& samples) {
 
 /// trials/<session>-<trial>.csv with the trial's samples, and trials/index.csv, both atomic.
 void Supervisor::record_trial(const TrialSummary& trial) {
+  // Q first: the loop published it at the trial's end, before it pushed the summary; the records
+  // that say the trial ended are written after it, so a crash never leaves a trial on record
+  // whose updates are not on disk.
+  persist_learning();
   const std::string ended(kTrialEndNames[static_cast<std::size_t>(trial.ended)]);
   log(kLogInfo, "trial " + std::to_string(trial.trial + 1) + ": " +
                     std::to_string(trial.iterations) + " iterations, " + ended + " (start " +
@@ -389,22 +393,42 @@ void Supervisor::follow_sessions(const LoopStatus& status) {
     finish_session(status);
     return;
   }
-  const std::lock_guard<std::mutex> lock(mutex_);
-  note_stopped_locked(status);
+  note_stopped(status);
 }
 
-void Supervisor::note_stopped_locked(const LoopStatus& status) {
+bool Supervisor::stopped_now_locked(const LoopStatus& status) const {
   if (sessions_.empty() || sessions_.back().state != "running") {
-    return;
+    return false;
   }
   const SessionRecord& s = sessions_.back();
   const bool began = static_cast<std::uint64_t>(status.sessions_started) >= s.ordinal;
-  if (began && status.mode != Mode::kLearn && status.sessions_completed == s.completed_before) {
-    sessions_.back().state = "stopped";  // by a stop, a mode change or the emergency stop
-    write_sessions_locked();
-    log(kLogInfo, "learning session " + std::to_string(s.id) + " stopped after " +
-                      std::to_string(s.ended_trials) + " trials");
+  return began && status.mode != Mode::kLearn && status.sessions_completed == s.completed_before;
+}
+
+void Supervisor::note_stopped(const LoopStatus& status) {
+  {
+    const std::lock_guard<std::mutex> lock(mutex_);
+    if (!stopped_now_locked(status)) {
+      return;
+    }
   }
+  // The loop published Q when it left learning (a stop, a mode change, a fault): on disk before
+  // the record says "stopped".
+  persist_learning();
+  const std::lock_guard<std::mutex> lock(mutex_);
+  if (!stopped_now_locked(status)) {
+    return;  // another thread recorded it meanwhile
+  }
+  SessionRecord& s = sessions_.back();
+  s.state = "stopped";  // by a stop, a mode change, the emergency stop or a plant fault
+  write_sessions_locked();
+  log(kLogInfo,
+      "learning session " + std::to_string(s.id) + " stopped after " +
+          std::to_string(s.ended_trials) + " trials" +
+          (status.fault != Fault::kNone
+               ? std::string(" (") +
+                     std::string(kFaultNames[static_cast<std::size_t>(status.fault)]) + ")"
+               : std::string()));
 }
 
 /// The learner's sample (s, a, R, s') rebuilt from two consecutive periods of a trial, for the
@@ -490,7 +514,20 @@ void Supervisor::set_network(const Mlp& network, std::string document) {
   network_document_ = std::move(document);
 }
 
+void Supervisor::persist_learning() {
+  // Under the lock the snapshot and the write are one step: whichever thread writes last writes
+  // the newest table.
+  const std::lock_guard<std::mutex> lock(persist_mutex_);
+  auto [q, visits, version] = q_snapshot();
+  write_q_file(q, visits);
+}
+
 void Supervisor::persist_q(const Eigen::MatrixXd& q, const Eigen::MatrixXi& visits) {
+  const std::lock_guard<std::mutex> lock(persist_mutex_);
+  write_q_file(q, visits);
+}
+
+void Supervisor::write_q_file(const Eigen::MatrixXd& q, const Eigen::MatrixXi& visits) {
   try {
     write_file_atomically(state_dir_ / "q.json", api::q_table_to_json(q, visits).dump() + "\n");
   } catch (const std::exception& e) {
@@ -507,8 +544,7 @@ void Supervisor::persist_network(const std::string& document) {
 }
 
 void Supervisor::persist_all() {
-  auto [q, visits, version] = q_snapshot();
-  persist_q(q, visits);
+  persist_learning();
   std::string document;
   {
     const std::lock_guard<std::mutex> lock(mutex_);
@@ -528,6 +564,7 @@ void Supervisor::shut_down() {
     const std::lock_guard<std::mutex> lock(mutex_);
     shutting_down_ = true;
   }
+  closing_.store(true);
   telemetry_cv_.notify_all();
 }
 

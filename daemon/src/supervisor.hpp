@@ -69,7 +69,8 @@ class Supervisor final : public api::Backend {
   void tick(std::int64_t now_ns, double wall_period_s);
   /// Persists Q and the network (at shutdown, after the loop stopped).
   void persist_all();
-  /// Ends waits of telemetry readers (shutdown).
+  /// Ends waits of telemetry readers and refuses commands from then on (503 shutting_down), so
+  /// that nothing moves the beam once shutdown has levelled it.
   void shut_down();
   void set_realtime(bool realtime) { realtime_ = realtime; }
   /// Enters `mode` (learn: a session of learn.trials) at the first tick the plant is ready.
@@ -121,8 +122,11 @@ class Supervisor final : public api::Backend {
   void take_samples(std::vector<TelemetrySample>& samples);
   void record_trial(const TrialSummary& trial);
   void follow_sessions(const LoopStatus& status);
-  /// Marks the running session stopped once the loop left learning without completing it.
-  void note_stopped_locked(const LoopStatus& status);
+  /// Whether the running session has ended without completing (the loop left learning).
+  [[nodiscard]] bool stopped_now_locked(const LoopStatus& status) const;
+  /// Once the loop left learning without completing the session: persists Q, then marks the
+  /// session stopped. Any thread.
+  void note_stopped(const LoopStatus& status);
   void finish_session(const LoopStatus& status);
   void record_transition(const TelemetrySample& sample);
   void refine_with_model(Eigen::MatrixXd& q, Eigen::MatrixXi& visits);
@@ -131,15 +135,24 @@ class Supervisor final : public api::Backend {
   void write_sessions_locked();
   void load_trial_index();
   std::optional<Mlp> load_network();
+  /// q.json from the loop's newest Q (trial ends, session ends, shutdown).
+  void persist_learning();
+  /// q.json from this table (a refined or uploaded one).
   void persist_q(const Eigen::MatrixXd& q, const Eigen::MatrixXi& visits);
+  void write_q_file(const Eigen::MatrixXd& q, const Eigen::MatrixXi& visits);
   void persist_network(const std::string& document);
   void set_network(const Mlp& network, std::string document);
 
   // server side
-  /// Posts a command; 503 when the loop's queue is full.
-  void post(const Command& command);
-  /// Polls the loop's status until `done` holds; false after `timeout`.
+  /// 503 shutting_down once shut_down() was called.
+  void refuse_when_closing() const;
+  /// Posts a command (after shutdown only an e-stop); its ticket. 503 when the loop's queue is
+  /// full.
+  std::uint64_t post(const Command& command);
+  /// Polls the loop's status until `done` holds; false after max(2 s, 4 periods).
   bool wait_for(const std::function<bool(const LoopStatus&)>& done) const;
+  /// The first status that shows the command with `ticket` applied; nothing on timeout.
+  [[nodiscard]] std::optional<LoopStatus> wait_applied(std::uint64_t ticket) const;
   void refuse_while_learning(const char* what) const;
   /// 409 naming why the plant cannot be controlled (the rig's link), when it cannot.
   void refuse_unless_plant_ready(const char* what) const;
@@ -159,7 +172,9 @@ class Supervisor final : public api::Backend {
   const std::filesystem::path state_dir_;
   const std::int64_t started_ns_;
   bool realtime_ = false;
+  std::atomic<bool> closing_{false};  ///< shut_down() was called
 
+  std::mutex persist_mutex_;  ///< orders writers of q.json; never taken by the loop
   mutable std::mutex mutex_;  ///< guards everything below; never taken by the loop
   std::condition_variable telemetry_cv_;
   ServeConfig config_;  ///< the runtime keys change through PATCH /config

@@ -121,14 +121,25 @@ bool valid_trial_id(const std::string& id) {
 
 // --- helpers ---
 
-void Supervisor::post(const Command& command) {
-  if (!loop_.post(command)) {
-    throw ApiError(503, "busy", "the control loop's command queue is full; try again");
+void Supervisor::refuse_when_closing() const {
+  if (closing_.load()) {
+    throw ApiError(503, "shutting_down", "the daemon is shutting down; the beam is level");
   }
 }
 
+std::uint64_t Supervisor::post(const Command& command) {
+  if (command.kind != Command::Kind::kEstop) {
+    refuse_when_closing();
+  }
+  const std::uint64_t ticket = loop_.post(command);
+  if (ticket == 0) {
+    throw ApiError(503, "busy", "the control loop's command queue is full; try again");
+  }
+  return ticket;
+}
+
 bool Supervisor::wait_for(const std::function<bool(const LoopStatus&)>& done) const {
-  // A command is applied at the end of the next period and published at once.
+  // A command is applied at the start of the next period and published at once.
   const double period_s = std::max(loop_.status().wall_period_s, 0.001);
   const auto timeout = std::chrono::duration<double>(std::max(2.0, 4 * period_s));
   const auto deadline = std::chrono::steady_clock::now() + timeout;
@@ -139,13 +150,25 @@ bool Supervisor::wait_for(const std::function<bool(const LoopStatus&)>& done) co
     if (std::chrono::steady_clock::now() > deadline) {
       return false;
     }
-    std::this_thread::sleep_for(std::chrono::milliseconds(2));
+    std::this_thread::sleep_for(std::chrono::milliseconds(1));
   }
+}
+
+std::optional<LoopStatus> Supervisor::wait_applied(std::uint64_t ticket) const {
+  std::optional<LoopStatus> seen;
+  wait_for([&](const LoopStatus& st) {
+    if (st.applied_ticket < ticket) {
+      return false;
+    }
+    seen = st;
+    return true;
+  });
+  return seen;
 }
 
 Supervisor::QSnapshot Supervisor::q_snapshot() const {
   QSnapshot out;
-  loop_.copy_q(out.q, out.visits, out.version);
+  out.version = loop_.read_q(out.q, out.visits);
   return out;
 }
 
@@ -153,7 +176,7 @@ std::optional<Supervisor::QSnapshot> Supervisor::wait_for_q_after(std::uint64_t 
   QSnapshot out;
   const bool published = wait_for([&](const LoopStatus&) {
     out.version = version;
-    return loop_.copy_q(out.q, out.visits, out.version);
+    return loop_.try_read_q(out.q, out.visits, out.version) == rt::ReadOutcome::kCopied;
   });
   return published ? std::optional<QSnapshot>(std::move(out)) : std::nullopt;
 }
@@ -237,6 +260,7 @@ json Supervisor::session_json(const SessionRecord& s) {
 
 json Supervisor::status() {
   const LoopStatus st = loop_.status();
+  const LoopLatency latency = loop_.latency();
   const auto& learn = loop_.config().learn;
   json session = nullptr;
   json ended = json::array();
@@ -279,8 +303,8 @@ json Supervisor::status() {
         {"rejected_commands", st.rejected_commands},
         {"telemetry_drops", st.telemetry_drops},
         {"q_updates", st.q_updates},
-        {"wakeup_latency_us", latency_json(st.wakeup)},
-        {"compute_time_us", latency_json(st.compute)}}},
+        {"wakeup_latency_us", latency_json(latency.wakeup)},
+        {"compute_time_us", latency_json(latency.compute)}}},
       {"learning",
        {{"active", learning},
         {"session", session},
@@ -369,6 +393,7 @@ json Supervisor::start_session(const SessionRequest& request) {
                      "the loop is in safe; POST /api/v1/fault/reset before learning");
     }
     refuse_unless_plant_ready("learning");
+    refuse_when_closing();
     const auto& learn = config_.experiment.learn;
     record.id = sessions_.empty() ? 1 : sessions_.back().id + 1;
     record.state = "pending";
@@ -417,10 +442,12 @@ json Supervisor::stop_trials() {
   }
   Command stop;
   stop.kind = Command::Kind::kStopLearning;
-  post(stop);
-  wait_for([](const LoopStatus& st) { return st.mode != Mode::kLearn; });
+  const auto st = wait_applied(post(stop));
+  if (!st) {
+    throw ApiError(503, "loop_stalled", "the control loop did not take the stop in time");
+  }
+  note_stopped(*st);  // Q and the session record are on disk before the answer
   const std::lock_guard<std::mutex> lock(mutex_);
-  note_stopped_locked(loop_.status());
   return sessions_.empty() ? json(nullptr) : session_json(sessions_.back());
 }
 
@@ -789,6 +816,8 @@ json Supervisor::set_mode(const json& request) {
     throw ApiError(409, "no_network", "no network yet: learn, train or PUT /api/v1/network first");
   }
   json out{{"mode", name}};
+  // Values before the mode, so that the mode's first period already uses them; the answer waits
+  // until the loop has applied all of them (its ticket), not only until the mode reads right.
   if (request.contains("setpoint_cm")) {
     const double cm =
         number_field(request, "setpoint_cm", 0.0, config.plant.beam_length_m * kCmPerM);
@@ -810,21 +839,26 @@ json Supervisor::set_mode(const json& request) {
   Command command;
   command.kind = Command::Kind::kSetMode;
   command.mode = mode;
-  post(command);
-  if (!wait_for([mode](const LoopStatus& s) { return s.mode == mode; })) {
+  const auto applied = wait_applied(post(command));
+  if (!applied || applied->mode != mode) {
     throw ApiError(409, "rejected", "the control loop did not switch to " + name);
   }
-  const std::lock_guard<std::mutex> lock(mutex_);
-  note_stopped_locked(loop_.status());
+  note_stopped(*applied);
   return out;
 }
 
 json Supervisor::estop() {
   Command command;
   command.kind = Command::Kind::kEstop;
-  post(command);
-  wait_for([](const LoopStatus& s) { return s.mode == Mode::kSafe; });
-  return json{{"mode", "safe"}, {"fault", "estop"}};
+  const auto st = wait_applied(post(command));
+  if (!st) {
+    // Queued all the same: the loop levels the beam when it next runs.
+    throw ApiError(503, "loop_stalled", "the control loop did not take the e-stop in time");
+  }
+  note_stopped(*st);
+  const Fault fault = st->fault;
+  return json{{"mode", mode_name(st->mode)},
+              {"fault", kFaultNames[static_cast<std::size_t>(fault)]}};
 }
 
 json Supervisor::reset_fault() {
@@ -839,11 +873,11 @@ json Supervisor::reset_fault() {
   }
   Command command;
   command.kind = Command::Kind::kResetFault;
-  post(command);
-  if (!wait_for([](const LoopStatus& s) { return s.mode != Mode::kSafe; })) {
+  const auto st = wait_applied(post(command));
+  if (!st || st->mode == Mode::kSafe) {
     throw ApiError(409, "plant_fault", "the plant's fault persists; the loop stays in safe");
   }
-  return json{{"mode", mode_name(loop_.status().mode)}, {"fault", nullptr}};
+  return json{{"mode", mode_name(st->mode)}, {"fault", nullptr}};
 }
 
 // --- telemetry and metrics ---
@@ -901,6 +935,7 @@ std::uint64_t Supervisor::newest_sequence() {
 
 void Supervisor::write_metrics(api::MetricsWriter& out) {
   const LoopStatus st = loop_.status();
+  const LoopLatency latency = loop_.latency();
   constexpr std::array<double, 10> kBoundsUs{1, 2, 5, 10, 20, 50, 100, 200, 500, 1000};
   auto histogram = [&](const char* name, const char* help,
                        const rt::LatencyHistogram<kHistogramBuckets>& h) {
@@ -921,9 +956,9 @@ void Supervisor::write_metrics(api::MetricsWriter& out) {
                   h.samples, static_cast<double>(h.sum_ns) / 1e9);
   };
   histogram("qbeam_loop_wakeup_latency_seconds",
-            "Control loop: from the period's deadline to the thread running.", st.wakeup);
+            "Control loop: from the period's deadline to the thread running.", latency.wakeup);
   histogram("qbeam_loop_compute_seconds", "Control loop: one period's work, from wake-up to done.",
-            st.compute);
+            latency.compute);
   out.counter("qbeam_loop_periods_total", "Control periods run.", static_cast<double>(st.periods));
   out.counter("qbeam_loop_overruns_total", "Periods whose work ended after the next deadline.",
               static_cast<double>(st.overruns));

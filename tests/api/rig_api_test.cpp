@@ -188,6 +188,54 @@ TEST_F(RigApi, CalibrationIsValidatedPersistedAndApplied) {
   EXPECT_NE(again.log().find("calibration.json"), std::string::npos) << again.log();
 }
 
+TEST_F(RigApi, SigtermLevelsTheBeamBeforeTheDaemonExits) {
+  // At the paper's period (0.3192 s, longer than the 0.2 s shutdown used to wait): manual -5°,
+  // then SIGTERM; the last servo command the board received is level, every run.
+#if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
+  constexpr int kRuns = 8;  // the sanitized builds take 2-4 times longer per run
+#else
+  constexpr int kRuns = 20;
+#endif
+  int levelled = 0;
+  for (int run = 0; run < kRuns; ++run) {
+    test::FakeArduino board(test::FakeArduino::Options{});
+    start_on_rig(board, {"--set", "learn.period_s=0.3192"});
+    wait_link_up();
+    auto res = send("PUT", "/api/v1/mode", json{{"mode", "manual"}, {"angle_deg", -5}});
+    ASSERT_EQ(res->status, 200) << res->body;
+    const auto deadline = std::chrono::steady_clock::now() + 2s;
+    while (std::abs(board.servo_deg() - 90.0) < 1.0 &&
+           std::chrono::steady_clock::now() < deadline) {
+      std::this_thread::sleep_for(5ms);
+    }
+    ASSERT_GT(std::abs(board.servo_deg() - 90.0), 1.0) << "the beam never tilted";
+    ASSERT_EQ(daemon_.stop(), 0) << daemon_.log();
+    levelled += std::abs(board.servo_deg() - 90.0) < 0.2 ? 1 : 0;
+    std::filesystem::remove(dir_ / "stderr");
+  }
+  EXPECT_EQ(levelled, kRuns);
+}
+
+TEST_F(RigApi, ASecondProgramOnThePortIsRefusedAndToldWhoHasIt) {
+  // As root TIOCEXCL does not keep a second opener out; the advisory lock does.
+  test::FakeArduino board(test::FakeArduino::Options{});
+  start_on_rig(board);
+  wait_link_up();
+  test::DaemonProcess second;
+  second.start({"calibrate", "--serial", (dir_ / "arduino").string(), "--state-dir",
+                (dir_ / "other").string()},
+               dir_ / "second.log");
+  EXPECT_NE(second.wait_exit(10s), 0);
+  EXPECT_NE(second.log().find("in use by pid " + std::to_string(daemon_.pid())), std::string::npos)
+      << second.log();
+  // The daemon kept its link: nothing reconfigured or flushed its port.
+  std::this_thread::sleep_for(300ms);
+  const json st = get_json("/api/v1/status");
+  EXPECT_EQ(st.at("plant").at("link"), "up");
+  EXPECT_EQ(st.at("mode"), "idle");
+  EXPECT_FALSE(st.at("fault").at("latched").get<bool>());
+}
+
 TEST_F(RigApi, BadRigOptionsAreRefusedAtStart) {
   test::DaemonProcess d;
   d.start({"serve", "--plant", "firmata", "--http", "off", "--state-dir", (dir_ / "s").string()},

@@ -101,7 +101,8 @@ int main(int argc, char** argv) {
   pthread_join(thread, nullptr);
 
   const auto s = loop.status();
-  const auto& w = s.wakeup;
+  const auto latency = loop.latency();
+  const auto& w = latency.wakeup;
   if (histogram) {
     for (std::size_t b = 0; b < w.counts.size(); ++b) {
       std::printf("%06zu %06u\n", b, w.counts[b]);
@@ -114,8 +115,9 @@ int main(int argc, char** argv) {
   std::printf("wakeup_us p50 %.0f p99 %.0f p99.9 %.0f max %lld overflow %llu\n", w.quantile_us(0.5),
               w.quantile_us(0.99), w.quantile_us(0.999), static_cast<long long>(w.max_ns / 1000),
               static_cast<unsigned long long>(w.overflow));
-  std::printf("compute_us p50 %.0f p99 %.0f max %lld\n", s.compute.quantile_us(0.5),
-              s.compute.quantile_us(0.99), static_cast<long long>(s.compute.max_ns / 1000));
+  const auto& c = latency.compute;
+  std::printf("compute_us p50 %.0f p99 %.0f max %lld\n", c.quantile_us(0.5), c.quantile_us(0.99),
+              static_cast<long long>(c.max_ns / 1000));
   std::printf("overruns %llu missed_periods %llu\n", static_cast<unsigned long long>(s.overruns),
               static_cast<unsigned long long>(s.missed_periods));
   return 0;

@@ -120,5 +120,125 @@ TEST(Seqlock, ReadWaitsOutWritesInProgressAndNeverInventsAValue) {
   EXPECT_GT(last, 1U);  // the reads saw the writer's values, not only the first
 }
 
+TEST(SeqlockArray, SaysWhetherItCopiedFoundNothingNewOrMetAWrite) {
+  SeqlockArray table(16);
+  table.write([](std::size_t i) { return i * 3; });
+  std::vector<std::uint64_t> out(16, 99);
+  std::uint64_t version = SeqlockArray::kNoVersion;
+  ASSERT_EQ(table.try_read(out, version), ReadOutcome::kCopied);
+  EXPECT_EQ(version, 1U);
+  EXPECT_EQ(out[5], 15U);
+  out.assign(16, 99);
+  EXPECT_EQ(table.try_read(out, version), ReadOutcome::kUnchanged);
+  EXPECT_EQ(out[5], 99U);  // untouched
+
+  // A write held halfway: every attempt meets it, and the caller is told so.
+  std::atomic<bool> halfway{false};
+  std::atomic<bool> release{false};
+  std::thread writer([&] {
+    table.write([&](std::size_t i) {
+      if (i == 8) {
+        halfway = true;
+        while (!release.load()) {
+          std::this_thread::yield();
+        }
+      }
+      return i * 5;
+    });
+  });
+  while (!halfway.load()) {
+    std::this_thread::yield();
+  }
+  EXPECT_EQ(table.try_read(out, version, 100), ReadOutcome::kBusy);
+  EXPECT_EQ(version, 1U);
+  release = true;
+  writer.join();
+  EXPECT_EQ(table.read(out), 2U);
+  EXPECT_EQ(out[8], 40U);
+}
+
+// The fine preset's Q table (7 995 values and as many visit counts) republished by a hostile
+// writer: bursts of back-to-back writes with random pauses; two readers verify every copy they
+// are given. Each word carries its generation and its index, and the last one a checksum of the
+// rest, so a copy mixing two writes, or holding a word no write wrote, is caught.
+TEST(SeqlockArray, ReadersNeverGetATornCopyOfALargeTable) {
+  constexpr std::size_t kWords = 2 * 7995;
+  SeqlockArray table(kWords);
+  auto word = [](std::uint64_t generation, std::size_t i) {
+    return (generation << 20U) | static_cast<std::uint64_t>(i);
+  };
+  auto publish = [&](std::uint64_t generation) {
+    std::uint64_t sum = 0;
+    table.write([&](std::size_t i) {
+      if (i + 1 == kWords) {
+        return sum;
+      }
+      const std::uint64_t w = word(generation, i);
+      sum += w;
+      return w;
+    });
+  };
+  publish(1);
+  std::atomic<bool> stop{false};
+  std::atomic<long> copies{0};
+  std::atomic<long> busy{0};
+  std::atomic<long> bad{0};
+  auto verify = [&](const std::vector<std::uint64_t>& out) {
+    const std::uint64_t generation = out[0] >> 20U;
+    std::uint64_t sum = 0;
+    bool ok = generation >= 1;
+    for (std::size_t i = 0; i + 1 < kWords; ++i) {
+      ok = ok && out[i] == word(generation, i);
+      sum += out[i];
+    }
+    bad += ok && out[kWords - 1] == sum ? 0 : 1;
+    ++copies;
+  };
+  std::vector<std::thread> readers;
+  for (int r = 0; r < 2; ++r) {
+    readers.emplace_back([&, r] {
+      std::vector<std::uint64_t> out(kWords);
+      std::uint64_t version = SeqlockArray::kNoVersion;
+      while (!stop.load(std::memory_order_relaxed)) {
+        if (r == 0) {
+          table.read(out);  // the waiting reader: always whole
+          verify(out);
+          continue;
+        }
+        switch (table.try_read(out, version, 1)) {
+          case ReadOutcome::kCopied:
+            verify(out);
+            break;
+          case ReadOutcome::kBusy:
+            ++busy;
+            version = SeqlockArray::kNoVersion;
+            break;
+          case ReadOutcome::kUnchanged:
+            break;
+        }
+      }
+    });
+  }
+  std::uint64_t generation = 1;
+  std::uint64_t seed = 12345;
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(20);
+  while ((generation < 3000 || copies.load() < 300) &&
+         std::chrono::steady_clock::now() < deadline) {
+    publish(++generation);
+    seed = seed * 6364136223846793005ULL + 1442695040888963407ULL;
+    if ((seed >> 60U) == 0) {  // one write in 16: a pause, as a loop between periods
+      std::this_thread::sleep_for(std::chrono::microseconds(20));
+    }
+  }
+  stop = true;
+  for (auto& t : readers) {
+    t.join();
+  }
+  std::cout << "[          ] " << generation << " writes, " << copies.load() << " copies verified, "
+            << busy.load() << " try_read(1) met a write\n";
+  EXPECT_EQ(bad.load(), 0);
+  EXPECT_GE(copies.load(), 300);
+}
+
 }  // namespace
 }  // namespace qbeam::rt

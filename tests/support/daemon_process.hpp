@@ -56,6 +56,8 @@ class DaemonProcess {
              const std::vector<std::string>& env = {}) {
     log_file_ = log_file;
     pid_ = spawn_qbeamd(args, log_file, env);
+    reaped_ = false;  // a fixture may start the daemon again after stopping it
+    exit_status_ = -1;
   }
 
   /// The API's port, read from the daemon's log line; nothing if it did not come up in time.
@@ -99,6 +101,9 @@ class DaemonProcess {
     }
     return wait_exit(timeout);
   }
+
+  /// SIGKILL and reap: a crash, as far as the daemon can tell.
+  void kill_hard() { kill_now(); }
 
   [[nodiscard]] std::string log() const { return slurp(log_file_); }
   [[nodiscard]] pid_t pid() const { return pid_; }

@@ -374,6 +374,7 @@ Measurement FirmataPlant::read() {
 
 void FirmataPlant::write(double angle_rad) {
   commanded_rad_ = angle_rad;
+  delivered_ = false;
   if (link_.load(std::memory_order_acquire) != kUp ||
       generation_.load(std::memory_order_relaxed) != seen_generation_) {
     return;
@@ -381,11 +382,13 @@ void FirmataPlant::write(double angle_rad) {
   const double servo_deg = calibration_.servo_deg(angle_rad);
   const int value = calibration_.servo_wire_value(servo_deg);
   if (value == last_written_) {
+    delivered_ = true;
     return;  // the servo holds its last command
   }
   const firmata::Packet packet = firmata::analog_write(params_.servo_pin, value);
   const IoResult r = port_->write_some(packet.view());
   if (r.status == IoStatus::kOk && r.bytes == packet.size) {
+    delivered_ = true;
     last_written_ = value;
     local_.servo_deg = servo_deg;
     ++local_.servo_writes;
@@ -395,6 +398,11 @@ void FirmataPlant::write(double angle_rad) {
     ++local_.serial_errors;
     fail(r.status == IoStatus::kHangup ? Fault::kHangup : Fault::kSerialError, true);
   }
+}
+
+bool FirmataPlant::drain_output(double timeout_s) {
+  const std::lock_guard<std::mutex> lock(mutex_);
+  return link_.load(std::memory_order_acquire) == kUp && port_ && port_->drain(timeout_s);
 }
 
 bool FirmataPlant::reset_fault() {

@@ -113,6 +113,7 @@ class FirmataPlant final : public Plant {
   // --- the loop ---
   Measurement read() override;
   void write(double angle_rad) override;
+  [[nodiscard]] bool delivered() const override { return delivered_; }
   [[nodiscard]] Fault fault() const override { return fault_; }
   [[nodiscard]] bool ready() const override;
   bool reset_fault() override;
@@ -126,6 +127,9 @@ class FirmataPlant final : public Plant {
   /// Completed handshakes since start.
   [[nodiscard]] std::uint64_t connects() const { return connects_.load(std::memory_order_relaxed); }
   [[nodiscard]] bool link_up() const { return link_.load(std::memory_order_acquire) == kUp; }
+  /// After the loop has stopped: waits up to `timeout_s` until what was written to the port has
+  /// left it (the last servo command with it); false when it did not, or the link is down.
+  bool drain_output(double timeout_s);
 
  private:
   enum LinkState : std::uint8_t { kConnecting, kUp, kDown };
@@ -175,7 +179,8 @@ class FirmataPlant final : public Plant {
   double stuck_min_rad_ = 0.0;
   double stuck_max_rad_ = 0.0;
   double commanded_rad_ = 0.0;
-  bool fresh_ = false;  ///< this period brought a sample
+  bool fresh_ = false;      ///< this period brought a sample
+  bool delivered_ = false;  ///< the newest write() went out whole (or the servo held it already)
   int last_written_ = -1;
   Fault fault_ = Fault::kNone;
   RigCounters local_;

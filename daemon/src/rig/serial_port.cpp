@@ -3,18 +3,75 @@
 #include <fcntl.h>
 #include <libserialport.h>
 #include <poll.h>
+#include <sys/file.h>
 #include <sys/ioctl.h>
 #include <termios.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cerrno>
 #include <cmath>
 #include <cstring>
 #include <ctime>
 #include <filesystem>
+#include <fstream>
 
 namespace qbeam::daemon {
 namespace {
+
+/// Who else has `device` open: "pid 1234 (qbeamd serve --plant firmata …)", or "another program"
+/// when /proc does not say (another user's processes without root).
+std::string holder_of(const std::filesystem::path& device) {
+  namespace fs = std::filesystem;
+  const std::string self = std::to_string(::getpid());
+  std::error_code ec;
+  for (const auto& proc : fs::directory_iterator("/proc", ec)) {
+    const std::string pid = proc.path().filename().string();
+    if (pid.empty() || pid.find_first_not_of("0123456789") != std::string::npos || pid == self) {
+      continue;
+    }
+    std::error_code fd_ec;
+    for (const auto& fd : fs::directory_iterator(proc.path() / "fd", fd_ec)) {
+      std::error_code link_ec;
+      if (fs::read_symlink(fd.path(), link_ec) != device) {
+        continue;
+      }
+      std::ifstream in(proc.path() / "cmdline");
+      std::string command((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+      while (!command.empty() && command.back() == '\0') {
+        command.pop_back();
+      }
+      std::replace(command.begin(), command.end(), '\0', ' ');
+      constexpr std::size_t kMost = 80;
+      if (command.size() > kMost) {
+        command = command.substr(0, kMost) + "…";
+      }
+      return "pid " + pid + (command.empty() ? "" : " (" + command + ")");
+    }
+  }
+  return "another program";
+}
+
+/// Opens `device` only to hold an advisory lock on it; throws SerialError naming the holder when
+/// another open file has it. Opening does not configure the port or touch its buffers.
+int lock_device(const std::filesystem::path& device) {
+  const int fd = ::open(device.c_str(), O_RDWR | O_NOCTTY | O_NONBLOCK | O_CLOEXEC);
+  if (fd < 0) {
+    const int error = errno;
+    throw SerialError(device.string() + ": " + std::strerror(error) +
+                      (error == EBUSY ? " (in use by " + holder_of(device) + ")" : ""));
+  }
+  if (::flock(fd, LOCK_EX | LOCK_NB) != 0) {
+    const int error = errno;
+    ::close(fd);
+    if (error == EWOULDBLOCK) {
+      throw SerialError(device.string() + ": in use by " + holder_of(device) +
+                        "; one program at a time drives the rig (stop it first)");
+    }
+    throw SerialError(device.string() + ": cannot lock (" + std::strerror(error) + ")");
+  }
+  return fd;
+}
 
 std::string errno_text(int error) { return std::strerror(error); }
 
@@ -176,6 +233,30 @@ std::string text_or_empty(const char* text) { return text != nullptr ? text : ""
 
 }  // namespace
 
+SerialPort::~SerialPort() {
+  if (lock_fd_ >= 0) {
+    ::close(lock_fd_);  // after the derived class closed the port itself
+  }
+}
+
+bool SerialPort::drain(double timeout_s) {
+  const double deadline = monotonic_s() + timeout_s;
+  for (;;) {
+    int queued = 0;
+    if (ioctl(fd_, TIOCOUTQ, &queued) != 0) {
+      return false;
+    }
+    if (queued == 0) {
+      return true;
+    }
+    if (monotonic_s() >= deadline) {
+      return false;
+    }
+    timespec pause{0, 1'000'000};
+    nanosleep(&pause, nullptr);
+  }
+}
+
 // NOLINTNEXTLINE(readability-make-member-function-const): moves bytes off the port
 IoResult SerialPort::read_some(std::span<std::uint8_t> buffer) {
   const ssize_t n = ::read(fd_, buffer.data(), buffer.size());
@@ -236,11 +317,20 @@ std::unique_ptr<SerialPort> open_serial_port(const std::string& path, int baud) 
   if (ec) {
     throw SerialError(path + ": " + ec.message());
   }
-  std::string refused;
-  if (auto port = try_libserialport(resolved.string(), baud, refused)) {
-    return port;
+  const int lock_fd = lock_device(resolved);
+  std::unique_ptr<SerialPort> port;
+  try {
+    std::string refused;
+    port = try_libserialport(resolved.string(), baud, refused);
+    if (!port) {
+      port = std::make_unique<TermiosPort>(resolved.string(), baud, refused);
+    }
+  } catch (...) {
+    ::close(lock_fd);
+    throw;
   }
-  return std::make_unique<TermiosPort>(resolved.string(), baud, refused);
+  port->adopt_lock(lock_fd);
+  return port;
 }
 
 bool is_arduino_usb_id(int vid, int pid) {

@@ -42,7 +42,7 @@ class SerialPort {
   SerialPort& operator=(const SerialPort&) = delete;
   SerialPort(SerialPort&&) = delete;
   SerialPort& operator=(SerialPort&&) = delete;
-  virtual ~SerialPort() = default;
+  virtual ~SerialPort();
 
   /// "libserialport" or "termios".
   [[nodiscard]] virtual std::string_view backend() const = 0;
@@ -58,15 +58,24 @@ class SerialPort {
   bool write_all(std::span<const std::uint8_t> bytes, double timeout_s);
   /// Waits until a byte can be read or `timeout_s` passes; false on timeout. Not real-time.
   bool wait_readable(double timeout_s);
+  /// Waits until the output queue is empty (TIOCOUTQ) or `timeout_s` passes; false on timeout.
+  /// Not real-time.
+  bool drain(double timeout_s);
+  /// Keeps `fd` (the descriptor holding the device's advisory lock) open as long as the port.
+  void adopt_lock(int fd) { lock_fd_ = fd; }
 
  protected:
   int fd_ = -1;
+  int lock_fd_ = -1;  ///< holds the advisory lock (flock) on the device for the port's life
   std::string path_;
   std::string fallback_reason_;
 };
 
 /// Opens `path` at `baud`: libserialport when it accepts the port, else termios (a symlink such
-/// as /dev/qbeam-arduino is resolved first). Throws SerialError.
+/// as /dev/qbeam-arduino is resolved first). Before anything touches the port it takes an
+/// advisory lock on the device (flock, non-blocking): root bypasses TIOCEXCL, the lock holds for
+/// root too, and a second program is refused with a message naming the one holding it. Throws
+/// SerialError.
 std::unique_ptr<SerialPort> open_serial_port(const std::string& path, int baud);
 
 /// One port as `qbeamd ports` lists it.

@@ -1,0 +1,143 @@
+// What a person meets in the first hour with a rig, through the real daemon's API: commands
+// without a body answered at once, an answer only once the loop has applied the request, and
+// nothing learned lost when the daemon is killed right after a session ends.
+#include <gtest/gtest.h>
+
+#include <chrono>
+#include <nlohmann/json.hpp>
+
+#include "support/api_fixture.hpp"
+
+namespace qbeam {
+namespace {
+
+using nlohmann::json;
+using namespace std::chrono_literals;
+using Clock = std::chrono::steady_clock;
+
+class Safety : public test::ApiTest {
+ protected:
+  /// `method path` as `curl -X METHOD URL` sends it: no Content-Length, no Transfer-Encoding.
+  /// The status line's code and the body; `took` how long the answer took.
+  std::pair<int, json> bodyless(const std::string& method, const std::string& path,
+                                Clock::duration& took) const {
+    const auto started = Clock::now();
+    const std::string reply =
+        raw_request(method + " " + path +
+                    " HTTP/1.1\r\nHost: 127.0.0.1\r\nUser-Agent: curl/7.88.1\r\nAccept: */*\r\n"
+                    "Connection: close\r\n\r\n");
+    took = Clock::now() - started;
+    const auto space = reply.find(' ');
+    const auto body_at = reply.find("\r\n\r\n");
+    if (space == std::string::npos || body_at == std::string::npos) {
+      return {0, json(reply)};
+    }
+    return {std::stoi(reply.substr(space + 1, 3)),
+            json::parse(reply.substr(body_at + 4), nullptr, false)};
+  }
+
+  /// Visits summed over the Q table: one per update (eq. 8).
+  static long total_visits(const json& q) {
+    long sum = 0;
+    for (const auto& row : q.at("visits")) {
+      for (const auto& v : row) {
+        sum += v.get<long>();
+      }
+    }
+    return sum;
+  }
+};
+
+TEST_F(Safety, CommandsWithoutABodyAreAnsweredAtOnce) {
+  start();
+  struct Case {
+    const char* method;
+    const char* path;
+    int status;
+    const char* code;  ///< the error's, or nullptr for a 200
+  };
+  // In the order a person types them from docs/API.md.
+  const std::array<Case, 7> cases{{
+      {"POST", "/api/v1/estop", 200, nullptr},
+      {"POST", "/api/v1/fault/reset", 200, nullptr},
+      {"POST", "/api/v1/trials/stop", 409, "not_learning"},
+      {"POST", "/api/v1/network/train", 409, "nothing_learned"},
+      {"DELETE", "/api/v1/q", 200, nullptr},
+      {"PUT", "/api/v1/mode", 400, "body_required"},
+      {"POST", "/api/v1/no/such/route", 404, "not_found"},
+  }};
+  for (const auto& c : cases) {
+    Clock::duration took{};
+    const auto [status, body] = bodyless(c.method, c.path, took);
+    EXPECT_EQ(status, c.status) << c.method << " " << c.path << ": " << body.dump();
+    EXPECT_LT(took, 1s) << c.method << " " << c.path;
+    if (c.code != nullptr) {
+      ASSERT_TRUE(body.is_object()) << c.path;
+      EXPECT_EQ(body.at("error").at("code"), c.code) << c.path;
+    }
+    if (std::string_view(c.path) == "/api/v1/estop") {
+      EXPECT_EQ(body.at("mode"), "safe");
+      EXPECT_EQ(get_json("/api/v1/status").at("mode"), "safe");  // and the loop is in it
+    }
+  }
+  EXPECT_EQ(get_json("/api/v1/status").at("mode"), "idle");  // reset without a body, too
+}
+
+TEST_F(Safety, ATokenStillGuardsACommandWithoutABody) {
+  start({}, {"QBEAM_API_TOKEN=s3cret"});
+  Clock::duration took{};
+  const auto [status, body] = bodyless("POST", "/api/v1/estop", took);
+  EXPECT_EQ(status, 401) << body.dump();
+  EXPECT_EQ(get_json("/api/v1/status").at("mode"), "idle");
+}
+
+TEST_F(Safety, AModeAnswersOnlyOnceItsValuesHold) {
+  // At the paper's period a command waits up to 0.32 s for the loop: a status read right after
+  // the answer must show the new value, not the old one.
+  start();
+  for (int i = 0; i < 6; ++i) {
+    const double angle = i % 2 == 0 ? 5.0 : -7.5;
+    auto res = send("PUT", "/api/v1/mode", json{{"mode", "manual"}, {"angle_deg", angle}});
+    ASSERT_EQ(res->status, 200) << res->body;
+    const json st = get_json("/api/v1/status");
+    EXPECT_EQ(st.at("mode"), "manual");
+    EXPECT_NEAR(st.at("manual_angle_deg").get<double>(), angle, 1e-9) << i;
+  }
+  for (int i = 0; i < 4; ++i) {
+    const double setpoint = i % 2 == 0 ? 12.0 : 27.0;
+    auto res = send("PUT", "/api/v1/mode", json{{"mode", "pid"}, {"setpoint_cm", setpoint}});
+    ASSERT_EQ(res->status, 200) << res->body;
+    EXPECT_NEAR(get_json("/api/v1/status").at("setpoint_cm").get<double>(), setpoint, 1e-9) << i;
+  }
+}
+
+TEST_F(Safety, AStoppedOrFaultedSessionIsOnDiskBeforeTheAnswer) {
+  // SIGKILL right after the answer to a stop (and to an e-stop during learning): the restarted
+  // daemon has every update the stopped one had.
+  for (const char* how : {"/api/v1/trials/stop", "/api/v1/estop"}) {
+    start({"--sim-speed", "100"});
+    ASSERT_EQ(send("POST", "/api/v1/trials", json{{"trials", 50}, {"seed", 4}})->status, 202);
+    wait_status([](const json& s) { return s.at("loop").at("q_updates").get<int>() > 30; }, 20s);
+    auto res = send("POST", how, nullptr);
+    ASSERT_EQ(res->status, 200) << how << ": " << res->body;
+    const json q = get_json("/api/v1/q");
+    const json sessions = get_json("/api/v1/trials").at("sessions");
+    daemon_.kill_hard();
+
+    std::filesystem::remove(dir_ / "stderr");  // the next daemon's port line, not this one's
+    start();
+    const json restored = get_json("/api/v1/q");
+    EXPECT_EQ(total_visits(restored), total_visits(q)) << how;
+    EXPECT_EQ(restored.at("values"), q.at("values")) << how;
+    const json after = get_json("/api/v1/trials").at("sessions");
+    ASSERT_EQ(after.size(), sessions.size()) << how;
+    EXPECT_EQ(after.back().at("state"), "stopped") << how;
+    EXPECT_EQ(after.back().at("ended_trials"), sessions.back().at("ended_trials")) << how;
+    EXPECT_EQ(daemon_.stop(), 0);
+    std::filesystem::remove_all(dir_ / "state");
+    std::filesystem::remove(dir_ / "stderr");
+  }
+}
+
+}  // namespace
+}  // namespace qbeam
