@@ -1,11 +1,13 @@
 // `qbeamd ports` and `qbeamd calibrate`: finding the rig and calibrating it, before serving.
 #include "calibrate.hpp"
 
+#include <atomic>
 #include <cmath>
 #include <iomanip>
 #include <iostream>
 #include <nlohmann/json.hpp>
 #include <sstream>
+#include <thread>
 
 #include "cli.hpp"
 #include "experiment_report.hpp"
@@ -20,6 +22,8 @@ using nlohmann::json;
 constexpr double kCmPerM = 100.0;
 constexpr double kSampleSeconds = 0.5;
 constexpr double kTestTiltDeg = 10.0;
+/// Readings of a held ball spread less than this (0.6 cm of a 40 cm rail); more: it moved.
+constexpr double kSteadyCounts = 16.0;
 
 std::string hex4(int value) {
   std::ostringstream out;
@@ -27,24 +31,83 @@ std::string hex4(int value) {
   return out.str();
 }
 
-/// The mean reading of `channel` over `seconds`. Throws SerialError when none arrives.
-double average_adc(SerialPort& port, int channel, double seconds) {
-  firmata::Decoder decoder;
-  double sum = 0.0;
+/// Fresh readings of one channel: their mean and spread.
+struct Sampled {
+  double mean = 0.0;
+  double min = 0.0;
+  double max = 0.0;
   int count = 0;
+};
+
+/// Reads `channel` for `seconds` from now on: whatever the port buffered before (reports from
+/// while the person was still moving the ball) is discarded first. Throws SerialError when none
+/// arrives.
+Sampled sample_fresh(SerialPort& port, int channel, double seconds) {
+  port.discard_input();
+  firmata::Decoder decoder;  // a message cut by the discard is dropped by a new decoder
+  Sampled out;
+  double sum = 0.0;
   const std::atomic<bool> never{false};
   read_messages(port, decoder, seconds, never, [&](const firmata::Message& m) {
     if (m.kind == firmata::Message::Kind::kAnalog && m.channel == channel) {
-      sum += m.value;
-      ++count;
+      const auto value = static_cast<double>(m.value);
+      out.min = out.count == 0 ? value : std::min(out.min, value);
+      out.max = out.count == 0 ? value : std::max(out.max, value);
+      sum += value;
+      ++out.count;
     }
     return false;  // the whole time
   });
-  if (count == 0) {
+  if (out.count == 0) {
     throw SerialError(port.path() + ": no analog reports from A" + std::to_string(channel));
   }
-  return sum / count;
+  out.mean = sum / out.count;
+  return out;
 }
+
+/// While the person holds the ball and before they press Enter: the live reading, on its own
+/// thread, four times a second. The thread alone uses the port and `out` until stop().
+class LiveReading {
+ public:
+  LiveReading(SerialPort& port, int channel, const Calibration& c, std::ostream& out)
+      : thread_([this, &port, channel, c, &out] { run(port, channel, c, out); }) {}
+  LiveReading(const LiveReading&) = delete;
+  LiveReading& operator=(const LiveReading&) = delete;
+  LiveReading(LiveReading&&) = delete;
+  LiveReading& operator=(LiveReading&&) = delete;
+  ~LiveReading() { stop(); }
+  void stop() {
+    stop_ = true;
+    if (thread_.joinable()) {
+      thread_.join();
+    }
+  }
+
+ private:
+  void run(SerialPort& port, int channel, const Calibration& c, std::ostream& out) {
+    firmata::Decoder decoder;
+    while (!stop_.load()) {
+      double newest = -1.0;
+      try {
+        read_messages(port, decoder, kLiveInterval_s, stop_, [&](const firmata::Message& m) {
+          if (m.kind == firmata::Message::Kind::kAnalog && m.channel == channel) {
+            newest = m.value;
+          }
+          return false;
+        });
+      } catch (const SerialError&) {
+        return;  // the sampling that follows reports it
+      }
+      if (newest >= 0.0 && !stop_.load()) {
+        out << "\r     live: " << fixed(newest, 0) << " ("
+            << fixed(c.position_m(newest) * kCmPerM, 1) << " cm)  " << std::flush;
+      }
+    }
+  }
+  static constexpr double kLiveInterval_s = 0.25;
+  std::atomic<bool> stop_{false};
+  std::thread thread_;
+};
 
 void move_servo(SerialPort& port, const RigParams& rig, const Calibration& c, double servo_deg) {
   const firmata::Packet p = firmata::analog_write(rig.servo_pin, c.servo_wire_value(servo_deg));
@@ -64,6 +127,90 @@ std::string ask(std::istream& in, std::ostream& out, const std::string& prompt) 
     line.pop_back();
   }
   return line;
+}
+
+/// One end of the rail: the live reading while the person holds the ball there, then the mean of
+/// fresh, steady readings once they press Enter; asked again while the ball moves.
+double measure_end(SerialPort& port, int channel, const Calibration& c, std::istream& in,
+                   std::ostream& out, const std::string& prompt) {
+  while (true) {
+    {
+      out << prompt << "\n" << std::flush;
+      LiveReading live(port, channel, c, out);
+      ask(in, out, "");
+      live.stop();
+    }
+    const Sampled s = sample_fresh(port, channel, kSampleSeconds);
+    out << "\n";
+    if (s.max - s.min >= kSteadyCounts) {
+      out << "     the reading moved from " << fixed(s.min, 0) << " to " << fixed(s.max, 0)
+          << " while it was sampled (" << s.count
+          << " readings): hold the ball still against the end, then press Enter again\n";
+      continue;
+    }
+    out << "     reads " << fixed(s.mean, 1) << " (" << s.count << " readings, spread "
+        << fixed(s.max - s.min, 0) << ")\n";
+    return s.mean;
+  }
+}
+
+/// The linkage ratio from the beam's tilt for the servo's kTestTiltDeg, asked until it is one the
+/// rig can use. When the servo cannot reach the configured angle limit from its level, offers the
+/// tilt it can reach as this rig's limit (servo.beam_limit_deg).
+void ask_linkage(Calibration& c, double limit_deg, std::istream& in, std::ostream& out) {
+  while (true) {
+    const std::string answer =
+        ask(in, out,
+            "     How many degrees did the beam tilt? (Enter: as many as the servo, ratio 1) ");
+    double beam_deg = kTestTiltDeg;
+    if (!answer.empty()) {
+      try {
+        std::size_t used = 0;
+        beam_deg = std::stod(answer, &used);
+        if (used != answer.size()) {
+          beam_deg = 0.0;
+        }
+      } catch (const std::exception&) {
+        beam_deg = 0.0;
+      }
+    }
+    if (!(beam_deg > 0.0)) {
+      out << "     '" << answer << "' is not a positive angle in degrees\n";
+      continue;
+    }
+    const double ratio = kTestTiltDeg / beam_deg;
+    if (ratio < 0.1 || ratio > 10.0) {
+      out << "     " << fixed(beam_deg, 2) << " degrees of tilt for " << fixed(kTestTiltDeg, 0)
+          << " of servo is a linkage ratio of " << fixed(ratio, 2)
+          << "; one from 0.1 to 10 is expected (a tilt from " << fixed(kTestTiltDeg / 10.0, 1)
+          << " to " << fixed(kTestTiltDeg / 0.1, 0) << " degrees)\n";
+      continue;
+    }
+    c.servo_deg_per_beam_deg = ratio;
+    c.beam_limit_deg = 0.0;
+    const double reach_deg = reachable_beam_deg(c);
+    if (reach_deg >= limit_deg) {
+      return;
+    }
+    // Tenths of a degree, rounded down: the limit must stay within reach.
+    const double offered = std::floor(reach_deg * 10.0) / 10.0;
+    out << "     with ratio " << fixed(ratio, 2) << " the servo's 0-180 degrees reach only ±"
+        << fixed(offered, 1) << " degrees of beam tilt from its level at "
+        << fixed(c.servo_level_deg, 1) << " (the angle limit is ±" << fixed(limit_deg, 1) << ").\n";
+    std::string use;
+    do {
+      use = ask(in, out,
+                "     Use ±" + fixed(offered, 1) +
+                    " degrees as this rig's angle limit? [y: yes / n: answer the tilt again] ");
+    } while (use != "y" && use != "n");
+    if (use == "y" && offered >= 1.0) {
+      c.beam_limit_deg = offered;
+      return;
+    }
+    if (use == "y") {
+      out << "     less than 1 degree of tilt cannot balance a ball; check the linkage\n";
+    }
+  }
 }
 
 }  // namespace
@@ -135,16 +282,16 @@ int run_calibrate_command(const CalibrateOptions& options, std::istream& in, std
       << config.rig.analog_channel << ", servo D" << config.rig.servo_pin << "\n\n";
 
   const std::string far_cm = fixed(length_m * kCmPerM, 0);
-  ask(in, out, "1/4  Roll the ball to the end that is 0 cm and hold it there; press Enter. ");
-  const double adc_near = average_adc(*port, config.rig.analog_channel, kSampleSeconds);
-  out << "     reads " << fixed(adc_near, 1) << "\n";
-  ask(in, out, "2/4  Now hold it at the other end (" + far_cm + " cm); press Enter. ");
-  const double adc_far = average_adc(*port, config.rig.analog_channel, kSampleSeconds);
-  out << "     reads " << fixed(adc_far, 1) << "\n";
+  const int channel = config.rig.analog_channel;
+  const double adc_near =
+      measure_end(*port, channel, c, in, out,
+                  "1/4  Roll the ball to the end that is 0 cm and hold it there; press Enter.");
+  const double adc_far =
+      measure_end(*port, channel, c, in, out,
+                  "2/4  Now hold it at the other end (" + far_cm + " cm); press Enter.");
   if (std::abs(adc_far - adc_near) < 20.0) {
     throw UsageError{"calibrate: the two ends read " + fixed(adc_near, 1) + " and " +
-                     fixed(adc_far, 1) + ": is the rail's wiper on A" +
-                     std::to_string(config.rig.analog_channel) +
+                     fixed(adc_far, 1) + ": is the rail's wiper on A" + std::to_string(channel) +
                      " and the rail between 5 V and ground? Nothing saved"};
   }
   c.point_count = 2;
@@ -194,22 +341,7 @@ int run_calibrate_command(const CalibrateOptions& options, std::istream& in, std
                      far_cm + " cm end lower now? [y/n] ");
   } while (answer != "y" && answer != "n");
   c.sign = answer == "y" ? 1 : -1;
-  const std::string ratio = ask(
-      in, out, "     How many degrees did the beam tilt? (Enter: as many as the servo, ratio 1) ");
-  if (!ratio.empty()) {
-    double beam_deg = 0.0;
-    try {
-      beam_deg = std::stod(ratio);
-    } catch (const std::exception&) {
-      beam_deg = 0.0;
-    }
-    if (!(beam_deg > 0.0)) {
-      throw UsageError{"calibrate: '" + ratio + "' is not a positive angle; nothing saved"};
-    }
-    c.servo_deg_per_beam_deg = kTestTiltDeg / beam_deg;
-  } else {
-    c.servo_deg_per_beam_deg = 1.0;
-  }
+  ask_linkage(c, limit_rad * 180.0 / kPi, in, out);
   move_servo(*port, config.rig, c, level);
 
   if (auto error = validate(c, length_m, limit_rad)) {

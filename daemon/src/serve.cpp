@@ -348,8 +348,10 @@ struct MadePlant {
   bool saved_calibration = false;
 };
 
-MadePlant make_plant(const ServeConfig& config, const fs::path& state_dir) {
-  const ExperimentConfig& experiment = config.experiment;
+/// The plant the configuration names. A saved calibration whose servo cannot reach the
+/// configured angle limit lowers it (and the action range with it) in `config`.
+MadePlant make_plant(ServeConfig& config, const fs::path& state_dir) {
+  ExperimentConfig& experiment = config.experiment;
   const double length_m = experiment.plant.beam_length_m;
   MadePlant out;
   std::optional<Calibration> saved;
@@ -366,6 +368,17 @@ MadePlant make_plant(const ServeConfig& config, const fs::path& state_dir) {
   out.saved_calibration = saved.has_value();
   out.calibration = saved.value_or(default_calibration(length_m));
   if (config.plant == "firmata") {
+    const double limit_rad =
+        effective_angle_limit_rad(out.calibration, experiment.plant.angle_limit_rad);
+    if (limit_rad < experiment.plant.angle_limit_rad) {
+      log(kLogWarning, "calibration: the servo reaches ±" +
+                           fixed(out.calibration.beam_limit_deg, 1) +
+                           " deg of beam tilt; the angle limit (and the learned actions' range) "
+                           "is that, not plant.angle_limit_deg " +
+                           fixed(experiment.plant.angle_limit_rad * 180.0 / kPi, 1));
+      experiment.plant.angle_limit_rad = limit_rad;
+      experiment.learn.action_limit_rad = std::min(experiment.learn.action_limit_rad, limit_rad);
+    }
     if (!saved) {
       log(kLogWarning, "no calibration.json in " + state_dir.string() +
                            ": using 0-1023 over the beam and servo level at 90 degrees; run "
@@ -439,7 +452,7 @@ void level_and_stop(ControlLoop& loop, pthread_t thread, FirmataPlant* rig, doub
 }  // namespace
 
 int run_serve_command(const ServeOptions& options) {
-  const ServeConfig config = build_serve_config(options);
+  ServeConfig config = build_serve_config(options);
   const fs::path state_dir = config.state_dir;
   std::error_code ec;
   fs::create_directories(state_dir, ec);

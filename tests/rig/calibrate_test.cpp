@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 #include <unistd.h>
 
+#include <atomic>
 #include <chrono>
 #include <ext/stdio_filebuf.h>
 #include <fstream>
@@ -128,6 +129,79 @@ TEST_F(Calibrate, WalksThroughEveryStepAndSavesTheResult) {
   EXPECT_EQ(saved.at("servo").at("sign"), 1);
   EXPECT_EQ(saved.at("servo").at("deg_per_beam_deg"), 2.0);
   EXPECT_NEAR(board.servo_deg(), 96.0, 0.2);  // left level
+}
+
+TEST_F(Calibrate, ReadsOnlyWhatArrivesAfterEnterAndOnlyAStillBall) {
+  // The person pauses with the ball mid-rail, then holds it at the far end and presses Enter at
+  // once: the reports from the pause are not averaged in. A ball that still moves while it is
+  // sampled is refused, and the step asked again.
+  test::FakeArduino board(test::FakeArduino::Options{});
+  auto done = run(options_for(board));
+  ASSERT_TRUE(wait_for("1/4")) << seen_;
+  board.hold_ball(0.0);
+  ASSERT_TRUE(wait_for("live: ")) << seen_;  // the reading shows while the ball is held
+  answer("");
+  ASSERT_TRUE(wait_for("2/4")) << seen_;
+  std::atomic<bool> wiggle{true};
+  std::thread hand([&] {
+    for (int i = 0; wiggle.load(); ++i) {
+      board.hold_ball(i % 2 == 0 ? 0.30 : 0.40);
+      std::this_thread::sleep_for(30ms);
+    }
+  });
+  answer("");
+  ASSERT_TRUE(wait_for("the reading moved from")) << seen_;
+  wiggle = false;
+  hand.join();
+  board.hold_ball(0.20);
+  std::this_thread::sleep_for(1s);  // a second of reports from mid-rail wait in the port
+  board.hold_ball(0.40);
+  answer("");
+  ASSERT_TRUE(wait_for("deg> ")) << seen_;
+  board.hold_ball(std::numeric_limits<double>::quiet_NaN());
+  answer("");
+  ASSERT_TRUE(wait_for("[y/n]")) << seen_;
+  answer("y");
+  ASSERT_TRUE(wait_for("tilt?")) << seen_;
+  answer("");
+  EXPECT_EQ(done.get(), "");
+  const auto saved = nlohmann::json::parse(test::slurp(dir_ / "state" / "calibration.json"));
+  EXPECT_NEAR(saved.at("adc_points")[0].at("adc").get<double>(), 0.0, 15.0);
+  EXPECT_NEAR(saved.at("adc_points")[1].at("adc").get<double>(), 1023.0, 15.0);
+}
+
+TEST_F(Calibrate, ALinkageThatCannotReachTheAngleLimitIsCheckedWhenAnswered) {
+  // The rig's true ratio is 4.5 (2.222 degrees of tilt for the 10-degree test): from level at
+  // 90 the servo reaches ±19.998 degrees, short of the ±20 limit. Said at once, with the limit
+  // it can hold offered; a tilt that is no angle is asked again.
+  test::FakeArduino board(test::FakeArduino::Options{});
+  auto done = run(options_for(board));
+  ASSERT_TRUE(wait_for("1/4")) << seen_;
+  board.hold_ball(0.0);
+  answer("");
+  ASSERT_TRUE(wait_for("2/4")) << seen_;
+  board.hold_ball(0.40);
+  answer("");
+  ASSERT_TRUE(wait_for("deg> ")) << seen_;
+  board.hold_ball(std::numeric_limits<double>::quiet_NaN());
+  answer("");
+  ASSERT_TRUE(wait_for("[y/n]")) << seen_;
+  answer("y");
+  ASSERT_TRUE(wait_for("tilt?")) << seen_;
+  answer("a lot");
+  ASSERT_TRUE(wait_for("is not a positive angle")) << seen_;
+  ASSERT_TRUE(wait_for("tilt?")) << seen_;
+  answer("0.5");  // ratio 20: outside 0.1-10
+  ASSERT_TRUE(wait_for("one from 0.1 to 10 is expected")) << seen_;
+  ASSERT_TRUE(wait_for("tilt?")) << seen_;
+  answer("2.222");
+  ASSERT_TRUE(wait_for("reach only ±19.9 degrees")) << seen_;
+  ASSERT_TRUE(wait_for("angle limit? [y")) << seen_;
+  answer("y");
+  EXPECT_EQ(done.get(), "");
+  const auto saved = nlohmann::json::parse(test::slurp(dir_ / "state" / "calibration.json"));
+  EXPECT_NEAR(saved.at("servo").at("deg_per_beam_deg").get<double>(), 4.5, 0.01);
+  EXPECT_EQ(saved.at("servo").at("beam_limit_deg"), 19.9);
 }
 
 TEST_F(Calibrate, ARailThatDoesNotMoveSavesNothing) {

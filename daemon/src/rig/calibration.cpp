@@ -67,8 +67,17 @@ Calibration default_calibration(double beam_length_m) {
   return c;
 }
 
+double reachable_beam_deg(const Calibration& c) {
+  return std::min(c.servo_level_deg, kServoMaxDeg - c.servo_level_deg) / c.servo_deg_per_beam_deg;
+}
+
+double effective_angle_limit_rad(const Calibration& c, double configured_rad) {
+  return c.beam_limit_deg > 0.0 ? std::min(configured_rad, c.beam_limit_deg / kDegPerRad)
+                                : configured_rad;
+}
+
 std::optional<std::string> validate(const Calibration& c, double beam_length_m,
-                                    double angle_limit_rad) {
+                                    double configured_limit_rad) {
   if (c.point_count < 2 || c.point_count > Calibration::kMaxPoints) {
     return "adc_points: between 2 and " + std::to_string(Calibration::kMaxPoints) +
            " points, got " + std::to_string(c.point_count);
@@ -102,10 +111,17 @@ std::optional<std::string> validate(const Calibration& c, double beam_length_m,
   if (c.sign != 1 && c.sign != -1) {
     return "servo.sign: must be 1 or -1";
   }
-  const double reach_deg = c.servo_deg_per_beam_deg * angle_limit_rad * kDegPerRad;
-  if (!(c.servo_level_deg - reach_deg >= 0.0 && c.servo_level_deg + reach_deg <= kServoMaxDeg)) {
+  if (c.beam_limit_deg != 0.0 && !(c.beam_limit_deg >= 1.0 && c.beam_limit_deg <= 45.0)) {
+    return "servo.beam_limit_deg: " + shortest(c.beam_limit_deg) + " is outside 1–45 (or 0: none)";
+  }
+  const double limit_rad = effective_angle_limit_rad(c, configured_limit_rad);
+  const double reach_deg = c.servo_deg_per_beam_deg * limit_rad * kDegPerRad;
+  // A micro-degree of slack: a limit computed as exactly what the servo reaches must pass.
+  if (!(c.servo_level_deg - reach_deg >= -1e-6 &&
+        c.servo_level_deg + reach_deg <= kServoMaxDeg + 1e-6)) {
     return "servo.level_deg: " + shortest(c.servo_level_deg) + " ± " + shortest(reach_deg) +
-           " (the beam's angle limit through the linkage) leaves the servo's 0–180°";
+           " (the beam's angle limit through the linkage) leaves the servo's 0–180°; it reaches ±" +
+           fixed(reachable_beam_deg(c), 1) + "° of beam tilt (servo.beam_limit_deg)";
   }
   if (!(c.pulse_min_us >= 400.0 && c.pulse_min_us < c.pulse_max_us && c.pulse_max_us <= 2600.0)) {
     return "servo.pulse_min_us/pulse_max_us: need 400 ≤ min < max ≤ 2600, got " +
@@ -119,13 +135,17 @@ json calibration_to_json(const Calibration& c) {
   for (std::size_t k = 0; k < c.point_count; ++k) {
     points.push_back({{"adc", c.points[k].adc}, {"position_cm", c.points[k].position_m * kCmPerM}});
   }
-  return json{{"adc_points", points},
-              {"servo",
-               {{"level_deg", c.servo_level_deg},
-                {"deg_per_beam_deg", c.servo_deg_per_beam_deg},
-                {"sign", c.sign},
-                {"pulse_min_us", c.pulse_min_us},
-                {"pulse_max_us", c.pulse_max_us}}}};
+  json out{{"adc_points", points},
+           {"servo",
+            {{"level_deg", c.servo_level_deg},
+             {"deg_per_beam_deg", c.servo_deg_per_beam_deg},
+             {"sign", c.sign},
+             {"pulse_min_us", c.pulse_min_us},
+             {"pulse_max_us", c.pulse_max_us}}}};
+  if (c.beam_limit_deg > 0.0) {
+    out["servo"]["beam_limit_deg"] = c.beam_limit_deg;
+  }
+  return out;
 }
 
 Calibration calibration_from_json(const json& document, double beam_length_m,
@@ -175,10 +195,12 @@ Calibration calibration_from_json(const json& document, double beam_length_m,
         c.pulse_min_us = member_number(*it, "servo.", "pulse_min_us");
       } else if (key == "pulse_max_us") {
         c.pulse_max_us = member_number(*it, "servo.", "pulse_max_us");
+      } else if (key == "beam_limit_deg") {
+        c.beam_limit_deg = member_number(*it, "servo.", "beam_limit_deg");
       } else {
         throw std::invalid_argument("servo: unknown member '" + key +
                                     "' (expected level_deg, deg_per_beam_deg, sign, "
-                                    "pulse_min_us, pulse_max_us)");
+                                    "pulse_min_us, pulse_max_us, beam_limit_deg)");
       }
     }
   }

@@ -28,6 +28,10 @@ struct Calibration {
   int sign = 1;                         ///< +1: a larger servo angle lowers the far (x = L) end
   double pulse_min_us = 544.0;          ///< servo pulse at 0° (the Servo library's default)
   double pulse_max_us = 2400.0;         ///< servo pulse at 180°
+  /// The beam tilt the servo reaches each way from level, when the linkage cannot reach the
+  /// configured plant.angle_limit_deg; 0: it reaches that. The daemon's angle limit is the
+  /// smaller of the two.
+  double beam_limit_deg = 0.0;
 
   /// Ball position for a reading, m. @note Real-time safe.
   [[nodiscard]] double position_m(double adc) const;
@@ -41,6 +45,13 @@ struct Calibration {
 
 /// 0 → 0 cm, 1023 → the beam's length; servo level at 90°, ratio 1.
 Calibration default_calibration(double beam_length_m);
+
+/// The beam tilt, degrees each way, that the servo's 0–180° allows from its level through the
+/// linkage.
+[[nodiscard]] double reachable_beam_deg(const Calibration& calibration);
+/// The angle limit the rig can hold: the configured one, or the calibration's smaller one.
+[[nodiscard]] double effective_angle_limit_rad(const Calibration& calibration,
+                                               double configured_rad);
 
 /// The sentence naming what is wrong, or nothing. `angle_limit_rad`: the servo must reach ±it.
 std::optional<std::string> validate(const Calibration& calibration, double beam_length_m,

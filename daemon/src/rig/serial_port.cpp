@@ -9,6 +9,7 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <array>
 #include <cerrno>
 #include <cmath>
 #include <cstring>
@@ -236,6 +237,13 @@ std::string text_or_empty(const char* text) { return text != nullptr ? text : ""
 SerialPort::~SerialPort() {
   if (lock_fd_ >= 0) {
     ::close(lock_fd_);  // after the derived class closed the port itself
+  }
+}
+
+void SerialPort::discard_input() {
+  tcflush(fd_, TCIFLUSH);
+  std::array<std::uint8_t, 256> scratch{};
+  while (read_some(scratch).status == IoStatus::kOk) {
   }
 }
 

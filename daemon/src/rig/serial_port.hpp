@@ -61,6 +61,8 @@ class SerialPort {
   /// Waits until the output queue is empty (TIOCOUTQ) or `timeout_s` passes; false on timeout.
   /// Not real-time.
   bool drain(double timeout_s);
+  /// Drops every byte received and not yet read (the kernel's buffer too). Not real-time.
+  void discard_input();
   /// Keeps `fd` (the descriptor holding the device's advisory lock) open as long as the port.
   void adopt_lock(int fd) { lock_fd_ = fd; }
 
