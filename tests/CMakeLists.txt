@@ -87,6 +87,20 @@ qbeam_set_warnings(qbeam_api_tests)
 gtest_discover_tests(qbeam_api_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS api TIMEOUT 120)
 
 # The service files as shipped (systemd-analyze, cmake --install, cpack).
+# Every command line of README.md and docs/*.md, as written, against the real daemon.
+find_package(Python3 COMPONENTS Interpreter)
+if(Python3_FOUND)
+  if(QBEAM_SANITIZE)
+    set(QBEAM_DOC_TIME_LIMIT 5)  # the sanitized daemon answers 2-10 times slower
+  else()
+    set(QBEAM_DOC_TIME_LIMIT 1)
+  endif()
+  add_test(NAME docs.commands
+           COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/docs/doc_commands_test.py
+                   $<TARGET_FILE:qbeamd> ${PROJECT_SOURCE_DIR} --time-limit-s ${QBEAM_DOC_TIME_LIMIT})
+  set_tests_properties(docs.commands PROPERTIES LABELS docs TIMEOUT 300)
+endif()
+
 find_program(SYSTEMD_ANALYZE systemd-analyze)
 foreach(check verify security install package)
   if(check MATCHES "verify|security" AND NOT SYSTEMD_ANALYZE)

@@ -414,7 +414,7 @@ void install_tabular(ControlLoop& loop, TabularPolicy policy) {
   Command command;
   command.kind = Command::Kind::kInstallTabular;
   command.tabular = new TabularController(loop.space(), std::move(policy));  // NOLINT: the loop's
-  if (!loop.post(command)) {
+  if (loop.post(command) == 0) {
     delete command.tabular;  // NOLINT(cppcoreguidelines-owning-memory)
   }
 }
@@ -424,7 +424,7 @@ void install_network(ControlLoop& loop, const Mlp& network) {
   command.kind = Command::Kind::kInstallNetwork;
   command.network =
       new NetworkController(network, loop.config().learn.action_limit_rad);  // NOLINT: the loop's
-  if (!loop.post(command)) {
+  if (loop.post(command) == 0) {
     delete command.network;  // NOLINT(cppcoreguidelines-owning-memory)
   }
 }

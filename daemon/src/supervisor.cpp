@@ -473,7 +473,7 @@ void Supervisor::refine_with_model(Eigen::MatrixXd& q, Eigen::MatrixXi& visits) 
   Command replace;
   replace.kind = Command::Kind::kReplaceQ;
   replace.q = new Eigen::MatrixXd(q);  // NOLINT(cppcoreguidelines-owning-memory): the loop's
-  if (!loop_.post(replace)) {
+  if (loop_.post(replace) == 0) {
     delete replace.q;  // NOLINT(cppcoreguidelines-owning-memory)
   }
   log(kLogInfo, "model: value iteration on " + std::to_string(transitions_.size()) + " samples, " +

@@ -411,7 +411,7 @@ json Supervisor::start_session(const SessionRequest& request) {
     start.max_iterations = record.max_iterations;
     start.settle_iterations = record.settle_iterations;
     start.seed = record.seed;
-    if (!loop_.post(start)) {
+    if (loop_.post(start) == 0) {
       --sessions_posted_;
       throw ApiError(503, "busy", "the control loop's command queue is full; try again");
     }

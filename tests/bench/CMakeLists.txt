@@ -11,3 +11,11 @@ qbeam_set_warnings(loop_latency)
 add_executable(api_throughput api_throughput.cpp)
 target_link_libraries(api_throughput PRIVATE PkgConfig::HTTPLIB Threads::Threads)
 qbeam_set_warnings(api_throughput)
+
+# The e-stop path of the real daemon on the fake Uno (tests/support): request → level servo command.
+add_executable(estop_latency estop_latency.cpp)
+target_link_libraries(estop_latency PRIVATE qbeam::core GTest::gtest Threads::Threads util)
+target_include_directories(estop_latency PRIVATE ${PROJECT_SOURCE_DIR}/tests)
+target_compile_definitions(estop_latency PRIVATE QBEAMD_PATH="$<TARGET_FILE:qbeamd>")
+add_dependencies(estop_latency qbeamd)
+qbeam_set_warnings(estop_latency)

@@ -106,6 +106,8 @@ class FakeArduino {
   [[nodiscard]] int version_queries() const { return version_queries_; }
   [[nodiscard]] int servo_writes() const { return servo_writes_; }
   [[nodiscard]] double servo_deg() const { return servo_deg_; }
+  /// When the newest servo command arrived (steady_clock, ns since its epoch).
+  [[nodiscard]] std::int64_t servo_written_ns() const { return servo_written_ns_; }
   [[nodiscard]] int sampling_interval_ms() const { return interval_ms_; }
   [[nodiscard]] bool reporting() const { return reporting_; }
   [[nodiscard]] int servo_pulse_min_us() const { return pulse_min_us_; }
@@ -292,6 +294,9 @@ class FakeArduino {
     const int hi = pulse_max_us_;
     const double deg = value < 544 ? value : 180.0 * (std::clamp(value, lo, hi) - lo) / (hi - lo);
     servo_deg_ = deg;
+    servo_written_ns_ = std::chrono::duration_cast<std::chrono::nanoseconds>(
+                            std::chrono::steady_clock::now().time_since_epoch())
+                            .count();
     beam_rad_ = (deg - 90.0) * 3.14159265358979323846 / 180.0;  // linkage 1:1, level at 90°
     ++servo_writes_;
   }
@@ -379,6 +384,7 @@ class FakeArduino {
   std::atomic<int> version_queries_{0};
   std::atomic<int> servo_writes_{0};
   std::atomic<double> servo_deg_{90.0};
+  std::atomic<std::int64_t> servo_written_ns_{0};
   std::atomic<int> pulse_min_us_{544};
   std::atomic<int> pulse_max_us_{2400};
   double beam_rad_ = 0.0;

@@ -76,8 +76,9 @@ double effective_angle_limit_rad(const Calibration& c, double configured_rad) {
                                 : configured_rad;
 }
 
-std::optional<std::string> validate(const Calibration& c, double beam_length_m,
+std::optional<std::string> validate(const Calibration& calibration, double beam_length_m,
                                     double configured_limit_rad) {
+  const Calibration& c = calibration;
   if (c.point_count < 2 || c.point_count > Calibration::kMaxPoints) {
     return "adc_points: between 2 and " + std::to_string(Calibration::kMaxPoints) +
            " points, got " + std::to_string(c.point_count);

@@ -53,9 +53,10 @@ Calibration default_calibration(double beam_length_m);
 [[nodiscard]] double effective_angle_limit_rad(const Calibration& calibration,
                                                double configured_rad);
 
-/// The sentence naming what is wrong, or nothing. `angle_limit_rad`: the servo must reach ±it.
+/// The sentence naming what is wrong, or nothing. The servo must reach ± the effective angle
+/// limit (`configured_limit_rad`, or the calibration's smaller beam_limit_deg).
 std::optional<std::string> validate(const Calibration& calibration, double beam_length_m,
-                                    double angle_limit_rad);
+                                    double configured_limit_rad);
 
 /// {"adc_points":[{"adc":..,"position_cm":..},..],"servo":{"level_deg","deg_per_beam_deg",
 /// "sign","pulse_min_us","pulse_max_us"}}

@@ -247,7 +247,7 @@ void SerialPort::discard_input() {
   }
 }
 
-bool SerialPort::drain(double timeout_s) {
+bool SerialPort::drain(double timeout_s) const {
   const double deadline = monotonic_s() + timeout_s;
   for (;;) {
     int queued = 0;

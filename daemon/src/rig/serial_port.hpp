@@ -60,7 +60,7 @@ class SerialPort {
   bool wait_readable(double timeout_s);
   /// Waits until the output queue is empty (TIOCOUTQ) or `timeout_s` passes; false on timeout.
   /// Not real-time.
-  bool drain(double timeout_s);
+  [[nodiscard]] bool drain(double timeout_s) const;
   /// Drops every byte received and not yet read (the kernel's buffer too). Not real-time.
   void discard_input();
   /// Keeps `fd` (the descriptor holding the device's advisory lock) open as long as the port.

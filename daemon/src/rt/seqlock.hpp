@@ -90,7 +90,7 @@ class SeqlockArray {
   /// Reader side for threads that may wait (never the real-time one): a whole copy, always; its
   /// version. A write holds the sequence odd only while it copies, so this yields until one
   /// attempt falls between two writes.
-  std::uint64_t read(std::span<std::uint64_t> out) const {
+  std::uint64_t read(std::span<std::uint64_t> out) const {  // NOLINT(modernize-use-nodiscard)
     for (;;) {
       std::uint64_t version = kNoVersion;
       if (try_read(out, version) == ReadOutcome::kCopied) {

@@ -1,0 +1,321 @@
+#!/usr/bin/env python3
+"""Every command line of README.md and docs/*.md, run as a person would type it.
+
+The daemon is started with the README's own command (the simulated plant at --sim-speed 10; only
+its port and state directory are chosen here). Then every `curl` line of the ```sh blocks runs,
+in the order the documents give them, through bash exactly as written: only the address
+(http://127.0.0.1:8080, localhost:8080, $API) points at that daemon, and files the lines write
+or read live in a scratch directory. Each must exit 0, answer a 2xx status and answer within the
+time limit (1 s; streams: a first event within it). Lines `$ qbeamd …` followed by the output
+they print are run and compared with it. A document line that no longer runs fails the suite.
+
+Usage: doc_commands_test.py QBEAMD SOURCE_DIR [--time-limit-s 1]
+"""
+
+import argparse
+import json
+import os
+import re
+import shlex
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+import urllib.request
+from pathlib import Path
+
+# Lines that cannot run here, each with the reason; everything else runs.
+NEEDS_HARDWARE = {
+    "qbeamd serve --plant firmata --serial /dev/qbeam-arduino --set serve.start_mode=idle":
+        "the rig itself (tests/api/rig_api_test.cpp drives the same serve on a fake board)",
+    "qbeamd ports": "an Arduino on USB (what it lists is this machine's ports)",
+}
+
+
+def sh_blocks(path):
+    """The ```sh blocks of a Markdown file: lists of (line number, logical line)."""
+    blocks, current, start = [], None, 0
+    pending = ""
+    for number, line in enumerate(path.read_text().splitlines(), 1):
+        if current is None:
+            if line.strip() in ("```sh", "```bash", "```console"):
+                current = []
+            continue
+        if line.strip() == "```":
+            blocks.append(current)
+            current = None
+            continue
+        if pending:
+            pending += "\n" + line
+        else:
+            pending, start = line, number
+        if pending.endswith("\\") or not balanced(pending):
+            continue
+        current.append((start, pending))
+        pending = ""
+    return blocks
+
+
+def balanced(text):
+    try:
+        shlex.split(text, comments=True)
+        return True
+    except ValueError:
+        return False
+
+
+def free_port():
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def wait_ready(base, seconds=20):
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline:
+        try:
+            with urllib.request.urlopen(base + "/api/v1/status", timeout=1) as r:
+                return json.load(r)
+        except OSError:
+            time.sleep(0.1)
+    raise SystemExit(f"the daemon did not answer on {base} within {seconds} s")
+
+
+def request(base, method, path, body=None):
+    data = None if body is None else json.dumps(body).encode()
+    req = urllib.request.Request(base + path, data=data, method=method,
+                                 headers={"Content-Type": "application/json"})
+    with urllib.request.urlopen(req, timeout=30) as r:
+        return json.load(r)
+
+
+def prepare(base):
+    """A learned state, so that every documented line has something to act on: session 1 of
+    three short trials (trials s0001-t0001..3, Q, the network)."""
+    request(base, "POST", "/api/v1/trials",
+            {"trials": 3, "max_iterations": 60, "settle_iterations": 5, "seed": 2})
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline:
+        status = request(base, "GET", "/api/v1/status")
+        session = status["learning"]["session"]
+        if session and session["state"] == "completed" and status["controllers"]["network"]:
+            return
+        time.sleep(0.1)
+    raise SystemExit("the preparing session did not complete: " + json.dumps(status))
+
+
+class Runner:
+    def __init__(self, args):
+        self.args = args
+        self.source = Path(args.source_dir)
+        self.scratch = Path(tempfile.mkdtemp(prefix="qbeam_docs_"))
+        self.port = free_port()
+        self.base = f"http://127.0.0.1:{self.port}"
+        self.failures = []
+        self.passed = 0
+        self.skipped = 0
+        # `curl` on PATH is a wrapper that adds only the status code, on stderr: the line's own
+        # output stays as written.
+        bin_dir = self.scratch / "bin"
+        bin_dir.mkdir()
+        real_curl = shutil.which("curl")
+        if real_curl is None:
+            raise SystemExit("curl is not installed")
+        qbeamd_link = bin_dir / "qbeamd"
+        qbeamd_link.symlink_to(Path(args.qbeamd).resolve())
+        wrapper = bin_dir / "curl"
+        wrapper.write_text(
+            "#!/bin/sh\nexec " + shlex.quote(real_curl) +
+            " \"$@\" -w '%{stderr}qbeam-status:%{http_code}\\n'\n")
+        wrapper.chmod(0o755)
+        self.env = dict(os.environ, PATH=f"{bin_dir}:{os.environ['PATH']}")
+
+    def address(self, line):
+        """The documented address, pointed at this daemon; the only change to a line."""
+        line = line.replace("http://127.0.0.1:8080", self.base)
+        return re.sub(r"(?<![\w/])localhost:8080", f"127.0.0.1:{self.port}", line)
+
+    def prepare_state(self):
+        """Before the README's daemon: a daemon of its own (idle, fast) learns session 1 into the
+        same state directory, as an earlier run on the bench would have."""
+        port = free_port()
+        with open(self.scratch / "prepare.log", "w") as log:
+            daemon = subprocess.Popen(
+                [self.args.qbeamd, "serve", "--sim-speed", "100", "--set",
+                 "serve.start_mode=idle", "--http", f"127.0.0.1:{port}", "--state-dir",
+                 str(self.scratch / "state")], stdin=subprocess.DEVNULL, stdout=log,
+                stderr=subprocess.STDOUT)
+            try:
+                base = f"http://127.0.0.1:{port}"
+                wait_ready(base)
+                prepare(base)
+            finally:
+                daemon.send_signal(signal.SIGTERM)
+                daemon.wait(timeout=10)
+
+    def start_daemon(self):
+        readme = (self.source / "README.md").read_text()
+        match = re.search(r"&& (\./build/release/daemon/qbeamd serve[^\n`]*)", readme)
+        if not match:
+            raise SystemExit("README.md: no './build/release/daemon/qbeamd serve' command")
+        words = shlex.split(match.group(1))[1:]  # the binary under test stands for the path
+        words += ["--http", f"127.0.0.1:{self.port}", "--state-dir", str(self.scratch / "state")]
+        self.daemon_log = open(self.scratch / "qbeamd.log", "w")
+        self.daemon = subprocess.Popen([self.args.qbeamd] + words, stdin=subprocess.DEVNULL,
+                                       stdout=self.daemon_log, stderr=subprocess.STDOUT)
+        print("daemon:", " ".join(words))
+        wait_ready(self.base)
+
+    def stop_daemon(self):
+        self.daemon.send_signal(signal.SIGTERM)
+        try:
+            code = self.daemon.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            self.daemon.kill()
+            code = "killed after 10 s"
+        if code != 0:
+            self.failures.append(f"the daemon exited with {code} after SIGTERM")
+
+    def end_session(self):
+        """Not a documented line: stops a session an earlier line started, so that the next
+        line that starts one is not refused for it."""
+        if request(self.base, "GET", "/api/v1/status")["mode"] == "learn":
+            request(self.base, "POST", "/api/v1/trials/stop", {})
+
+    def fail(self, where, line, why, output=""):
+        self.failures.append(f"{where}: {line}\n    {why}\n    {output.strip()[:400]}")
+        print(f"FAIL {where}: {why}")
+
+    def run_curl(self, where, line, env):
+        streaming = " -N " in f" {line} "
+        command = self.address(line)
+        started = time.monotonic()
+        proc = subprocess.Popen(["bash", "-c", "set -o pipefail; " + command], cwd=self.scratch,
+                                env=env, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
+                                stderr=subprocess.PIPE, text=True, start_new_session=True)
+        limit = self.args.time_limit_s
+        if streaming:
+            # A stream never ends: it must bring a first event within the limit; then it is closed.
+            first = proc.stdout.readline() if self.readable(proc, limit) else ""
+            took = time.monotonic() - started
+            if not re.match(r"^(retry|id|data|event):|^:", first):
+                first = ""  # not Server-Sent Events
+            os.killpg(proc.pid, signal.SIGTERM)
+            rest, err = proc.communicate()
+            if not first or took > limit:
+                self.fail(where, line, f"no event within {limit} s", err)
+                return
+            self.passed += 1
+            print(f"ok   {where}: first event in {took * 1000:.0f} ms")
+            return
+        try:
+            out, err = proc.communicate(timeout=max(limit * 10, 10))
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            out, err = proc.communicate()
+        took = time.monotonic() - started
+        codes = re.findall(r"qbeam-status:(\d{3})", err)
+        if proc.returncode != 0:
+            self.fail(where, line, f"exit {proc.returncode}", err + out)
+        elif not codes or any(not c.startswith("2") for c in codes):
+            self.fail(where, line, f"status {', '.join(codes) or 'none'}", out)
+        elif took > limit:
+            self.fail(where, line, f"answered in {took:.2f} s (limit {limit} s)", out)
+        else:
+            self.passed += 1
+            print(f"ok   {where}: {codes[-1]} in {took * 1000:.0f} ms")
+
+    @staticmethod
+    def readable(proc, seconds):
+        import select
+        ready, _, _ = select.select([proc.stdout], [], [], seconds)
+        return bool(ready)
+
+    def run_documents(self):
+        env = dict(self.env)
+        documents = [self.source / "README.md"] + sorted((self.source / "docs").glob("*.md"))
+        for doc in documents:
+            name = doc.relative_to(self.source)
+            for block in sh_blocks(doc):
+                for number, line in block:
+                    where = f"{name}:{number}"
+                    text = re.sub(r"\s+#.*$", "", line).strip()  # a trailing comment
+                    assignment = re.match(r"^([A-Z]+)=(.*)$", text)
+                    if assignment:  # API=… and J=… set for the lines after them, as in a shell
+                        env[assignment.group(1)] = self.address(shlex.split(assignment.group(2))[0])
+                        continue
+                    if text.startswith("curl "):
+                        if re.search(r"-X ?POST \S*/trials(\s|$)", text):
+                            self.end_session()  # one session at a time; the docs' lines each start one
+                        self.run_curl(where, text, env)
+                    elif text in NEEDS_HARDWARE:
+                        self.skipped += 1
+                        print(f"skip {where}: needs {NEEDS_HARDWARE[text]}")
+
+    def run_transcripts(self):
+        """`$ qbeamd …` lines with the output that follows them in the same block."""
+        for doc in sorted((self.source / "docs").glob("*.md")) + [self.source / "README.md"]:
+            name = doc.relative_to(self.source)
+            lines = doc.read_text().splitlines()
+            for i, line in enumerate(lines):
+                if not line.startswith("$ qbeamd "):
+                    continue
+                if line[2:] in NEEDS_HARDWARE:
+                    self.skipped += 1
+                    print(f"skip {name}:{i + 1}: needs {NEEDS_HARDWARE[line[2:]]}")
+                    continue
+                expected = []
+                for follow in lines[i + 1:]:
+                    if follow.startswith("$ ") or follow.startswith("```"):
+                        break
+                    expected.append(follow)
+                proc = subprocess.run(["bash", "-c", line[2:]], cwd=self.scratch, env=self.env,
+                                      capture_output=True, text=True, timeout=60)
+                said = (proc.stdout + proc.stderr).splitlines()
+                missing = [e for e in expected if e.strip() and e not in said]
+                where = f"{name}:{i + 1}"
+                if missing:
+                    self.fail(where, line, "printed something else", "\n".join(said[:10]))
+                else:
+                    self.passed += 1
+                    print(f"ok   {where}: prints what the document shows")
+
+    def run(self):
+        try:
+            self.prepare_state()
+            self.start_daemon()
+            wait_learning = time.monotonic() + 10  # the README's daemon starts learning at once
+            while request(self.base, "GET", "/api/v1/status")["mode"] != "learn":
+                if time.monotonic() > wait_learning:
+                    raise SystemExit("the README's daemon did not start learning")
+                time.sleep(0.05)
+            self.run_documents()
+            self.run_transcripts()
+            self.stop_daemon()
+        finally:
+            if self.daemon.poll() is None:
+                self.daemon.kill()
+            self.daemon_log.close()
+            if self.failures:
+                print("--- qbeamd's log ---")
+                print((self.scratch / "qbeamd.log").read_text()[-3000:])
+            shutil.rmtree(self.scratch, ignore_errors=True)
+        for f in self.failures:
+            print("FAILED", f)
+        print(f"{self.passed} passed, {len(self.failures)} failed, {self.skipped} skipped")
+        return 1 if self.failures else 0
+
+
+def main():
+    parser = argparse.ArgumentParser()
+    parser.add_argument("qbeamd")
+    parser.add_argument("source_dir")
+    parser.add_argument("--time-limit-s", type=float, default=1.0)
+    sys.exit(Runner(parser.parse_args()).run())
+
+
+if __name__ == "__main__":
+    main()
