@@ -6,7 +6,7 @@ configure_file(${CMAKE_CURRENT_SOURCE_DIR}/src/openapi_document.cpp.in
 set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS
              ${CMAKE_CURRENT_SOURCE_DIR}/openapi.json)
 
-add_library(qbeam_api src/json_codec.cpp src/metrics_writer.cpp src/rest_server.cpp
+add_library(qbeam_api src/json_codec.cpp src/metrics_writer.cpp src/request_guard.cpp src/rest_server.cpp
                       ${CMAKE_CURRENT_BINARY_DIR}/openapi_document.cpp)
 add_library(qbeam::api ALIAS qbeam_api)
 target_include_directories(qbeam_api PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)

@@ -71,7 +71,7 @@ qbeam_set_warnings(qbeam_cli_tests)
 gtest_discover_tests(qbeam_cli_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS cli)
 
 # The REST API: the OpenAPI document against the routes, and the real daemon over HTTP.
-add_executable(qbeam_api_unit_tests api/openapi_test.cpp)
+add_executable(qbeam_api_unit_tests api/openapi_test.cpp unit/request_guard_test.cpp)
 target_link_libraries(qbeam_api_unit_tests PRIVATE qbeam::api GTest::gtest GTest::gtest_main)
 qbeam_set_warnings(qbeam_api_unit_tests)
 gtest_discover_tests(qbeam_api_unit_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS unit)

@@ -12,6 +12,7 @@
 
 #include "connection_pool.hpp"
 #include "qbeam/api/metrics_writer.hpp"
+#include "qbeam/api/request_guard.hpp"
 
 namespace qbeam::api {
 namespace {
@@ -34,6 +35,9 @@ void send_error(httplib::Response& res, int status, std::string_view code,
 /// The status codes counted in qbeam_http_requests_total; anything else counts as "other".
 constexpr std::array<int, 18> kCountedStatuses{200, 201, 202, 204, 206, 304, 400, 401, 403,
                                                404, 405, 409, 411, 413, 415, 416, 500, 503};
+
+constexpr std::string_view kCorsMethods = "GET, POST, PUT, PATCH, DELETE";
+constexpr std::string_view kCorsHeaders = "Content-Type, Authorization, Last-Event-ID";
 
 /// Parses a query parameter as a whole number in [lo, hi]; throws ApiError 400 naming it.
 std::uint64_t query_number(const httplib::Request& req, const std::string& name,
@@ -140,10 +144,12 @@ constexpr std::string_view kNoDashboard =
 extern const char* const kOpenApiDocument;
 
 struct RestServer::Impl {
-  Impl(Backend& b, RestOptions o) : backend(b), options(std::move(o)) {}
+  Impl(Backend& b, RestOptions o)
+      : backend(b), options(std::move(o)), guard(options.allowed_origins, options.allowed_hosts) {}
 
   Backend& backend;
   RestOptions options;
+  RequestGuard guard;
   httplib::Server server;
   std::atomic<bool> stopping{false};
   std::atomic<int> streams{0};
@@ -171,6 +177,26 @@ struct RestServer::Impl {
   /// "until the connection closes", which with curl -X POST (no -d) took the 5 s read timeout and
   /// ended in 400 — an e-stop that did not stop.
   httplib::Server::HandlerResponse pre_route(const httplib::Request& req, httplib::Response& res) {
+    // First, for every request (static files and the stream included): a Host that is not
+    // this daemon's, or a change sent by a page elsewhere.
+    const RequestHeaders headers{req.method, req.get_header_value("Host"),
+                                 req.get_header_value("X-Forwarded-Host"),
+                                 req.get_header_value("Origin"), req.get_header_value("Referer")};
+    if (const auto refusal = guard.check(headers)) {
+      send_error(res, refusal->status, refusal->code, refusal->message);
+      return httplib::Server::HandlerResponse::Handled;
+    }
+    if (const auto grant = guard.granted(headers.origin)) {
+      res.set_header("Access-Control-Allow-Origin", *grant);
+      res.set_header("Vary", "Origin");
+      if (req.method == "OPTIONS") {  // a preflight from a configured origin
+        res.set_header("Access-Control-Allow-Methods", std::string(kCorsMethods));
+        res.set_header("Access-Control-Allow-Headers", std::string(kCorsHeaders));
+        res.set_header("Access-Control-Max-Age", "600");
+        res.status = 204;
+        return httplib::Server::HandlerResponse::Handled;
+      }
+    }
     if (!is_mutating(req.method)) {
       return httplib::Server::HandlerResponse::Unhandled;
     }

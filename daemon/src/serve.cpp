@@ -25,6 +25,7 @@
 #include "experiment_report.hpp"
 #include "log.hpp"
 #include "qbeam/api/json_codec.hpp"
+#include "qbeam/api/request_guard.hpp"
 #include "qbeam/api/rest_server.hpp"
 #include "qbeam/core/experiment.hpp"
 #include "supervisor.hpp"
@@ -58,6 +59,47 @@ void set_from_json(ServeConfig& config, const std::string& key, const json& valu
   }
 }
 
+/// api.allowed_origins / api.allowed_hosts, or nullptr for any other key.
+std::vector<std::string>* list_key(ServeConfig& config, const std::string& key) {
+  if (key == "api.allowed_origins") {
+    return &config.allowed_origins;
+  }
+  if (key == "api.allowed_hosts") {
+    return &config.allowed_hosts;
+  }
+  return nullptr;
+}
+
+/// A list key from --set (or a string in the config file): comma-separated.
+void set_list_text(std::vector<std::string>& list, const std::string& text) {
+  list.clear();
+  std::stringstream items(text);
+  std::string item;
+  while (std::getline(items, item, ',')) {
+    if (!item.empty()) {
+      list.push_back(item);
+    }
+  }
+}
+
+/// A list key from the config file: an array of strings (or one comma-separated string).
+void set_list(std::vector<std::string>& list, const std::string& key, const json& value) {
+  if (value.is_string()) {
+    set_list_text(list, value.get<std::string>());
+    return;
+  }
+  list.clear();
+  if (!value.is_array()) {
+    throw UsageError{"config: " + key + ": expected an array of strings"};
+  }
+  for (const auto& item : value) {
+    if (!item.is_string()) {
+      throw UsageError{"config: " + key + ": expected an array of strings"};
+    }
+    list.push_back(item.get<std::string>());
+  }
+}
+
 void set_from_text(ServeConfig& config, const std::string& assignment) {
   const auto eq = assignment.find('=');
   if (eq == std::string::npos || eq == 0) {
@@ -65,6 +107,10 @@ void set_from_text(ServeConfig& config, const std::string& assignment) {
   }
   const std::string key = assignment.substr(0, eq);
   const std::string value = assignment.substr(eq + 1);
+  if (auto* list = list_key(config, key)) {
+    set_list_text(*list, value);
+    return;
+  }
   if (auto error = set_key(config, key, value)) {
     throw UsageError{"--set " + *error};
   }
@@ -199,7 +245,9 @@ ServeConfig build_serve_config(const json& file, const ServeOptions& options) {
   }
   ServeConfig config;
   std::string token_file;
-  std::string preset = options.preset.value_or(file.value("preset", std::string("paper")));
+  const auto named = file.find("preset");
+  std::string preset =
+      options.preset.value_or(named != file.end() ? named->get<std::string>() : "paper");
   if (auto error = apply_preset(config.experiment, preset)) {
     throw UsageError{"preset: " + *error};
   }
@@ -220,6 +268,10 @@ ServeConfig build_serve_config(const json& file, const ServeOptions& options) {
        : key == "plant"   ? config.plant
        : key == "serial"  ? config.serial
                           : token_file) = text;
+      continue;
+    }
+    if (auto* list = list_key(config, key)) {
+      set_list(*list, key, value);
       continue;
     }
     if (kServeTable.find(key) == nullptr && rig_params().find(key) == nullptr &&
@@ -266,6 +318,11 @@ ServeConfig build_serve_config(const json& file, const ServeOptions& options) {
   if (config.http != "off" && !parse_listen_address(config.http)) {
     throw UsageError{"http: '" + config.http +
                      "' is not ADDRESS:PORT (e.g. 127.0.0.1:8080) or off"};
+  }
+  try {
+    (void)api::RequestGuard(config.allowed_origins, config.allowed_hosts);
+  } catch (const std::invalid_argument& e) {
+    throw UsageError{std::string("config: ") + e.what()};
   }
   if (const char* env = std::getenv("QBEAM_API_TOKEN"); env != nullptr && *env != '\0') {
     config.token = env;
@@ -335,6 +392,8 @@ std::unique_ptr<api::RestServer> start_api(const ServeConfig& config, Supervisor
   options.max_streams = config.serve.http_streams;
   options.workers = config.serve.http_workers;
   options.max_connections = config.serve.http_connections;
+  options.allowed_origins = config.allowed_origins;
+  options.allowed_hosts = config.allowed_hosts;
   auto rest = std::make_unique<api::RestServer>(supervisor, options);
   rest->start();
   return rest;

@@ -59,6 +59,10 @@ struct ServeConfig {
   std::string http = "127.0.0.1:8080";  ///< ADDRESS:PORT of the API and dashboard, or "off"
   std::string token;                    ///< bearer token for mutating requests; empty = none
   std::string web_dir;  ///< the dashboard's files; empty = the installed or built ones
+  /// api.allowed_origins: pages (scheme://host[:port]) that may send mutating requests.
+  std::vector<std::string> allowed_origins;
+  /// api.allowed_hosts: names the API answers to besides loopback names and IP addresses.
+  std::vector<std::string> allowed_hosts;
 };
 
 /// The serve.* keys.

@@ -323,6 +323,8 @@ json Supervisor::config() {
   const std::lock_guard<std::mutex> lock(mutex_);
   json values = api::config_to_json(config_.experiment);
   values.update(api::params_to_json(serve_params(), config_.serve));
+  values["api.allowed_origins"] = config_.allowed_origins;
+  values["api.allowed_hosts"] = config_.allowed_hosts;
   json runtime = json::array();
   for (auto key : kRuntimeKeys) {
     runtime.push_back(key);

@@ -139,5 +139,55 @@ TEST_F(Safety, AStoppedOrFaultedSessionIsOnDiskBeforeTheAnswer) {
   }
 }
 
+TEST_F(Safety, APageElsewhereCannotChangeAnythingNorReachTheApiThroughAnotherName) {
+  start();
+  ASSERT_EQ(send("POST", "/api/v1/estop", nullptr)->status, 200);
+  // A cross-site "simple" request (text/plain, no preflight) to reset the e-stop.
+  std::string reply = raw_request(
+      "POST /api/v1/fault/reset HTTP/1.1\r\nHost: 127.0.0.1:" + std::to_string(port_) +
+      "\r\nOrigin: http://evil.example\r\nContent-Type: text/plain\r\nContent-Length: 0\r\n"
+      "Connection: close\r\n\r\n");
+  EXPECT_EQ(reply.substr(0, 12), "HTTP/1.1 403") << reply;
+  EXPECT_NE(reply.find("cross_origin"), std::string::npos) << reply;
+  EXPECT_EQ(get_json("/api/v1/status").at("mode"), "safe");
+  // DNS rebinding: the same daemon under a name an attacker controls, for a read, a change and
+  // the stream.
+  for (const char* line :
+       {"GET /api/v1/status", "PUT /api/v1/mode", "GET /api/v1/telemetry/stream", "GET /"}) {
+    reply =
+        raw_request(std::string(line) + " HTTP/1.1\r\nHost: evil.example:" + std::to_string(port_) +
+                    "\r\nContent-Type: application/json\r\nContent-Length: 16\r\n"
+                    "Connection: close\r\n\r\n{\"mode\": \"idle\"}");
+    EXPECT_EQ(reply.substr(0, 12), "HTTP/1.1 403") << line << ": " << reply;
+    EXPECT_NE(reply.find("untrusted_host"), std::string::npos) << line;
+  }
+  // The daemon's own page, and curl (no Origin), still pass.
+  auto own = send("POST", "/api/v1/fault/reset", nullptr,
+                  {{"Origin", "http://127.0.0.1:" + std::to_string(port_)}});
+  EXPECT_EQ(own->status, 200) << own->body;
+  EXPECT_EQ(get_json("/api/v1/status").at("mode"), "idle");
+}
+
+TEST_F(Safety, AConfiguredOriginIsGrantedCorsAndAConfiguredHostIsAnswered) {
+  start({"--set", "api.allowed_origins=https://ops.lab", "--set", "api.allowed_hosts=bench.lab"});
+  auto res = client().Get("/api/v1/status", {{"Host", "bench.lab"}});
+  ASSERT_TRUE(res);
+  EXPECT_EQ(res->status, 200);
+  res = client().Options("/api/v1/mode",
+                         {{"Origin", "https://ops.lab"}, {"Access-Control-Request-Method", "PUT"}});
+  ASSERT_TRUE(res);
+  EXPECT_EQ(res->status, 204);
+  EXPECT_EQ(res->get_header_value("Access-Control-Allow-Origin"), "https://ops.lab");
+  res = client().Options(
+      "/api/v1/mode", {{"Origin", "https://other.lab"}, {"Access-Control-Request-Method", "PUT"}});
+  ASSERT_TRUE(res);
+  EXPECT_EQ(res->status, 403);
+  EXPECT_TRUE(res->get_header_value("Access-Control-Allow-Origin").empty());
+  res = send("PUT", "/api/v1/mode", json{{"mode", "pid"}}, {{"Origin", "https://ops.lab"}});
+  EXPECT_EQ(res->status, 200) << res->body;
+  EXPECT_EQ(get_json("/api/v1/config").at("values").at("api.allowed_origins"),
+            json::array({"https://ops.lab"}));
+}
+
 }  // namespace
 }  // namespace qbeam

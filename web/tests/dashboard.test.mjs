@@ -4,6 +4,7 @@
 import { test, before, after } from "node:test";
 import assert from "node:assert/strict";
 import { spawn } from "node:child_process";
+import { createServer } from "node:http";
 import { mkdtempSync, mkdirSync, readFileSync, writeFileSync, rmSync } from "node:fs";
 import { tmpdir } from "node:os";
 import { join, dirname } from "node:path";
@@ -171,3 +172,37 @@ test("the emergency stop latches safe and the banner resets it", async () => {
   assert.equal((await (await api("status")).json()).mode, "idle");
   assert.deepEqual(consoleErrors, []);
 });
+
+test("a page from another origin cannot reset the latched e-stop", async () => {
+  // A "simple" cross-site request, which a browser sends from any page without asking: the
+  // daemon refuses it before any handler runs, and the e-stop stays latched.
+  await api("estop", { method: "POST" });
+  const forbiddenBefore = await forbiddenCount();
+  const attacker = createServer((req, res) => {
+    res.writeHead(200, { "Content-Type": "text/html" });
+    res.end(`<!doctype html><title>waiting</title><script>
+      fetch(${JSON.stringify(base + "/api/v1/fault/reset")}, { method: "POST", mode: "no-cors",
+        headers: { "Content-Type": "text/plain" }, body: "" })
+        .finally(() => { document.title = "sent"; });
+    </script>`);
+  });
+  await new Promise((r) => attacker.listen(0, "127.0.0.1", r));
+  const evil = await browser.newPage();
+  try {
+    await evil.goto(`http://127.0.0.1:${attacker.address().port}/`);
+    await until("the page's request", async () => (await evil.title()) === "sent");
+  } finally {
+    await evil.close();
+    attacker.close();
+  }
+  assert.equal(await forbiddenCount(), forbiddenBefore + 1, "the request reached the daemon");
+  assert.equal((await (await api("status")).json()).mode, "safe");
+  await api("fault/reset", { method: "POST" });  // no Origin (a script): allowed
+  assert.equal((await (await api("status")).json()).mode, "idle");
+});
+
+async function forbiddenCount() {
+  const text = await (await fetch(`${base}/metrics`)).text();
+  const m = text.match(/^qbeam_http_requests_total\{code="403"\} (\d+)/m);
+  return m ? Number(m[1]) : 0;
+}

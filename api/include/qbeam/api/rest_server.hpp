@@ -28,6 +28,11 @@ struct RestOptions {
   std::size_t body_limit_bytes = std::size_t{1} << 20U;
   int max_json_depth = 32;
   std::string version;  ///< reported in qbeam_build_info
+  /// Origins (scheme://host[:port]) whose pages may send mutating requests, granted CORS.
+  std::vector<std::string> allowed_origins;
+  /// Host names the daemon answers to besides loopback names and IP addresses (a reverse
+  /// proxy's public name, the bench PC's name on the LAN).
+  std::vector<std::string> allowed_hosts;
 };
 
 /// One route as the OpenAPI document names it.
