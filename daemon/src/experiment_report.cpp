@@ -149,8 +149,15 @@ void write_file_atomically(const std::filesystem::path& path, const std::string&
   static std::atomic<unsigned> counter{0};
   const std::filesystem::path tmp = path.string() + ".tmp." + std::to_string(::getpid()) + "." +
                                     std::to_string(counter.fetch_add(1));
-  const auto fail = [&](const std::string& what) {
-    throw std::runtime_error(path.string() + ": " + what + ": " + std::strerror(errno));
+  // A failed write leaves the old file as it was and no temporary behind (a full disk must not
+  // fill further with half-written copies).
+  const auto fail = [&](const std::string& what, int fd = -1) {
+    const int error = errno;
+    if (fd >= 0) {
+      ::close(fd);
+    }
+    ::unlink(tmp.c_str());
+    throw std::runtime_error(path.string() + ": " + what + ": " + std::strerror(error));
   };
   const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
   if (fd < 0) {
@@ -163,16 +170,16 @@ void write_file_atomically(const std::filesystem::path& path, const std::string&
       if (errno == EINTR) {
         continue;
       }
-      ::close(fd);
-      fail("cannot write");
+      fail("cannot write", fd);
     }
     written += static_cast<std::size_t>(n);
   }
   if (::fsync(fd) != 0) {
-    ::close(fd);
-    fail("cannot sync");
+    fail("cannot sync", fd);
   }
-  ::close(fd);
+  if (::close(fd) != 0) {
+    fail("cannot close");
+  }
   if (::rename(tmp.c_str(), path.c_str()) != 0) {
     fail("cannot rename into place");
   }

@@ -518,6 +518,22 @@ int run_serve_command(const ServeOptions& options) {
   if (ec) {
     throw UsageError{"state directory " + state_dir.string() + ": " + ec.message()};
   }
+  // A state directory that cannot be written is a decision, not a log line.
+  std::string unwritable;
+  try {
+    const fs::path probe = state_dir / ".qbeam-write-test";
+    write_file_atomically(probe, "qbeam\n");
+    fs::remove(probe);
+  } catch (const std::exception& e) {
+    unwritable = e.what();
+    if (config.serve.state_required) {
+      throw UsageError{"state directory " + state_dir.string() + " cannot be written (" +
+                       unwritable + ") and serve.state_required is on"};
+    }
+    log(kLogWarning, "state directory " + state_dir.string() + " cannot be written (" + unwritable +
+                         "): nothing learned will be saved; learning sessions are refused "
+                         "unless a request says \"save\": false");
+  }
 
   // SIGTERM and SIGINT are taken by sigtimedwait below; every thread inherits the mask.
   sigset_t signals;
@@ -536,6 +552,9 @@ int run_serve_command(const ServeOptions& options) {
   const bool saved_calibration = made.saved_calibration;
   ControlLoop loop(experiment, std::move(plant));
   Supervisor supervisor(loop, config);
+  if (!unwritable.empty()) {
+    supervisor.set_state_unwritable(unwritable);
+  }
   supervisor.set_calibration_state(calibration, saved_calibration);
   supervisor.load_saved_state();
 

@@ -40,7 +40,11 @@ namespace qbeam::daemon {
   X(double, sim_stall_after_s, "sim_stall_after_s", "s", 1.0, 0.0, 0.0, 1e9, \
     "Fault injection on the simulated plant: one read blocks after this long, stalling the loop (0 = never).") \
   X(double, sim_stall_s, "sim_stall_s", "s", 1.0, 5.0, 0.0, 3600.0, \
-    "How long that read blocks.")
+    "How long that read blocks.") \
+  X(bool, state_required, "state_required", "", 1.0, 0.0, 0.0, 1.0, \
+    "Refuse to start when the state directory cannot be written (else: run, but refuse learning sessions that would be lost).") \
+  X(double, state_reserve_bytes, "state_reserve_kb", "KiB", 1024.0, 1024.0, 0.0, 1048576.0, \
+    "Free space on the state directory's filesystem kept for Q and the network: trial logs pause below it.")
 // clang-format on
 
 struct ServeParams {

@@ -1,6 +1,7 @@
 // The housekeeping half of the Supervisor: runs on serve's main thread every 10 ms.
 #include "supervisor.hpp"
 
+#include <sys/statvfs.h>
 #include <systemd/sd-daemon.h>
 
 #include <chrono>
@@ -362,14 +363,98 @@ void Supervisor::record_trial(const TrialSummary& trial) {
     index = index_;
     write_sessions_locked();
   }
-  try {
-    const fs::path dir = state_dir_ / "trials";
-    fs::create_directories(dir);
-    write_file_atomically(dir / (id + ".csv"), rows);
-    write_file_atomically(dir / "index.csv", index);
-  } catch (const std::exception& e) {
-    log(kLogErr, std::string("cannot write the trial log: ") + e.what());
+  // The logs give way to Q and the network: below the reserve they pause (Q was saved above).
+  if (!room_for_logs()) {
+    return;
   }
+  const fs::path dir = state_dir_ / "trials";
+  std::error_code ec;
+  fs::create_directories(dir, ec);
+  if (save(dir / (id + ".csv"), rows, "trial_logs")) {
+    (void)save(dir / "index.csv", index, "trial_logs");
+  }
+}
+
+bool Supervisor::room_for_logs() {
+  struct statvfs fs_stat {};
+  const double reserve = config_.serve.state_reserve_bytes;
+  if (reserve <= 0.0 || ::statvfs(state_dir_.c_str(), &fs_stat) != 0) {
+    return true;  // no reserve asked, or nothing to tell: write, and let a failure say so
+  }
+  const double free_bytes =
+      static_cast<double>(fs_stat.f_bavail) * static_cast<double>(fs_stat.f_frsize);
+  const bool room = free_bytes >= reserve;
+  const std::lock_guard<std::mutex> lock(mutex_);
+  if (!room && !persistence_.logs_paused) {
+    const std::string why = "trial logs paused: " + fixed(free_bytes / 1024.0, 0) +
+                            " KiB free on the state directory, below the reserve of " +
+                            fixed(reserve / 1024.0, 0) + " KiB kept for Q and the network";
+    log(kLogWarning, why);
+    if (persistence_.unsaved.empty()) {
+      persistence_.failing_since = utc_timestamp();
+    }
+    persistence_.unsaved.insert("trial_logs");  // skipped on purpose: not a failed write
+    persistence_.last_error = why;
+  } else if (room && persistence_.logs_paused) {
+    log(kLogInfo, "trial logs resumed: " + fixed(free_bytes / 1024.0, 0) + " KiB free");
+  }
+  persistence_.logs_paused = !room;
+  return room;
+}
+
+bool Supervisor::save(const fs::path& path, const std::string& text, const char* what) {
+  std::string error;
+  try {
+    write_file_atomically(path, text);
+  } catch (const std::exception& e) {
+    error = e.what();
+    log(kLogErr, std::string("cannot save ") + what + ": " + error);
+  }
+  const std::lock_guard<std::mutex> lock(mutex_);
+  note_save_locked(what, error);
+  return error.empty();
+}
+
+void Supervisor::note_save_locked(const char* what, const std::string& error) {
+  PersistenceHealth& h = persistence_;
+  if (error.empty()) {
+    if (h.unsaved.erase(what) > 0 && h.unsaved.empty()) {
+      h.failing_since.clear();
+      log(kLogInfo, std::string("saving again: ") + what + " written");
+    }
+    return;
+  }
+  ++h.failures;
+  if (h.unsaved.empty()) {
+    h.failing_since = utc_timestamp();
+  }
+  h.unsaved.insert(what);
+  h.last_error = error;
+}
+
+json Supervisor::persistence_json_locked() const {
+  const PersistenceHealth& h = persistence_;
+  json unsaved = json::array();
+  for (const auto& item : h.unsaved) {
+    unsaved.push_back(item);
+  }
+  const bool ok = h.unsaved.empty() && h.writable;
+  return json{{"ok", ok},
+              {"state", ok ? "ok" : "failing"},
+              {"since", h.failing_since.empty() ? json(nullptr) : json(h.failing_since)},
+              {"last_error", h.last_error.empty() ? json(nullptr) : json(h.last_error)},
+              {"unsaved", unsaved},
+              {"failures", h.failures},
+              {"writable", h.writable},
+              {"logs_paused", h.logs_paused},
+              {"reserve_kb", config_.serve.state_reserve_bytes / 1024.0}};
+}
+
+void Supervisor::set_state_unwritable(const std::string& error) {
+  const std::lock_guard<std::mutex> lock(mutex_);
+  persistence_.writable = false;
+  persistence_.last_error = error;
+  persistence_.failing_since = utc_timestamp();
 }
 
 void Supervisor::write_sessions_locked() {
@@ -377,14 +462,17 @@ void Supervisor::write_sessions_locked() {
   for (const auto& s : sessions_) {
     list.push_back(session_json(s));
   }
+  std::string error;
   try {
     const fs::path dir = state_dir_ / "trials";
     fs::create_directories(dir);
     write_file_atomically(dir / "sessions.json",
                           json{{"format", "qbeam-sessions-1"}, {"sessions", list}}.dump(1) + "\n");
   } catch (const std::exception& e) {
-    log(kLogErr, std::string("cannot write the session list: ") + e.what());
+    error = e.what();
+    log(kLogErr, std::string("cannot save sessions: ") + error);
   }
+  note_save_locked("sessions", error);
 }
 
 void Supervisor::follow_sessions(const LoopStatus& status) {
@@ -528,19 +616,12 @@ void Supervisor::persist_q(const Eigen::MatrixXd& q, const Eigen::MatrixXi& visi
 }
 
 void Supervisor::write_q_file(const Eigen::MatrixXd& q, const Eigen::MatrixXi& visits) {
-  try {
-    write_file_atomically(state_dir_ / "q.json", api::q_table_to_json(q, visits).dump() + "\n");
-  } catch (const std::exception& e) {
-    log(kLogErr, std::string("cannot persist Q: ") + e.what());
-  }
+  // A failure keeps the last good file (the write is atomic) and is retried at the next trial end.
+  (void)save(state_dir_ / "q.json", api::q_table_to_json(q, visits).dump() + "\n", "q");
 }
 
 void Supervisor::persist_network(const std::string& document) {
-  try {
-    write_file_atomically(state_dir_ / "network.json", document + "\n");
-  } catch (const std::exception& e) {
-    log(kLogErr, std::string("cannot persist the network: ") + e.what());
-  }
+  (void)save(state_dir_ / "network.json", document + "\n", "network");
 }
 
 void Supervisor::persist_all() {
@@ -573,10 +654,22 @@ void Supervisor::notify(const LoopStatus& status, std::int64_t now, double wall_
     ready_ = true;
     sd_notify(0, "READY=1");
   }
-  if (status.mode != last_mode_) {
-    last_mode_ = status.mode;
-    const std::string line =
-        "STATUS=mode " + std::string(kModeNames[static_cast<std::size_t>(status.mode)]);
+  std::string line =
+      "STATUS=mode " + std::string(kModeNames[static_cast<std::size_t>(status.mode)]);
+  {
+    const std::lock_guard<std::mutex> lock(mutex_);
+    if (!persistence_.unsaved.empty()) {
+      std::string items;
+      for (const auto& item : persistence_.unsaved) {
+        items += (items.empty() ? "" : ", ") + item;
+      }
+      line += "; not saving " + items + ": " + persistence_.last_error;
+    } else if (!persistence_.writable) {
+      line += "; the state directory is not writable: nothing learned is saved";
+    }
+  }
+  if (line != last_status_line_) {
+    last_status_line_ = line;
     sd_notify(0, line.c_str());
   }
   // WATCHDOG=1 at half the interval, and only while the loop's heartbeat is fresh.

@@ -11,6 +11,7 @@
 #include <map>
 #include <mutex>
 #include <optional>
+#include <set>
 #include <string>
 #include <vector>
 
@@ -53,7 +54,23 @@ struct SessionRequest {
   int max_iterations = 0;
   int settle_iterations = 0;
   std::uint64_t seed = 0;
+  /// false: learn even though the state directory cannot be written (what it learns is lost at
+  /// exit).
+  bool save = true;
 };
+
+/// What the daemon could not save, as status.persistence reports it.
+struct PersistenceHealth {
+  std::uint64_t failures = 0;     ///< failed writes since start
+  std::string failing_since;      ///< UTC, since the oldest item still unsaved failed
+  std::string last_error;         ///< the newest failure's sentence
+  std::set<std::string> unsaved;  ///< q, network, sessions, trial_logs: their last write failed
+  bool logs_paused = false;       ///< trial logs skipped: free space below the reserve
+  bool writable = true;           ///< the state directory took a test write at start
+};
+
+/// Now, UTC, ISO 8601 to the second.
+std::string utc_timestamp();
 
 /// The body of POST /api/v1/trials; throws api::ApiError 400 naming the field.
 SessionRequest parse_session_request(const nlohmann::json& request);
@@ -77,6 +94,9 @@ class Supervisor final : public api::Backend {
   void start_when_ready(Mode mode) { pending_start_ = mode; }
   /// The calibration the plant started with; `saved`: from calibration.json, else the default.
   void set_calibration_state(const Calibration& calibration, bool saved);
+  /// The state directory refused the test write at start (`error`): learning sessions are
+  /// refused (409 state_unwritable) unless a request says to learn without saving.
+  void set_state_unwritable(const std::string& error);
 
   /// Starts a learning session (the API's POST /trials, and serve.start_mode=learn); waits until
   /// the loop runs it. Throws api::ApiError when it cannot.
@@ -140,6 +160,14 @@ class Supervisor final : public api::Backend {
   /// q.json from this table (a refined or uploaded one).
   void persist_q(const Eigen::MatrixXd& q, const Eigen::MatrixXi& visits);
   void write_q_file(const Eigen::MatrixXd& q, const Eigen::MatrixXi& visits);
+  /// Writes `text` to `path` atomically and records the outcome for `what` in the persistence
+  /// health; false (logged) when it failed. Not under mutex_.
+  bool save(const std::filesystem::path& path, const std::string& text, const char* what);
+  /// Records a write of `what`: `error` empty for success. Under mutex_.
+  void note_save_locked(const char* what, const std::string& error);
+  /// Whether the trial logs may take more space: false (and logged once) below the reserve.
+  bool room_for_logs();
+  [[nodiscard]] nlohmann::json persistence_json_locked() const;
   void persist_network(const std::string& document);
   void set_network(const Mlp& network, std::string document);
 
@@ -189,6 +217,7 @@ class Supervisor final : public api::Backend {
   std::uint64_t sessions_posted_ = 0;
   Calibration calibration_;
   bool calibration_saved_ = false;
+  PersistenceHealth persistence_;
 
   // housekeeping thread only
   std::vector<Transition> transitions_;
@@ -200,7 +229,7 @@ class Supervisor final : public api::Backend {
   bool watchdog_ = false;
   std::uint64_t watchdog_usec_ = 0;
   std::int64_t last_ping_ = 0;
-  Mode last_mode_ = Mode::kIdle;
+  std::string last_status_line_;  ///< the newest STATUS= sent
   Fault last_fault_ = Fault::kNone;
   std::optional<Mode> pending_start_;
   bool waiting_logged_ = false;

@@ -41,15 +41,6 @@ std::int64_t monotonic_ns() {
   return static_cast<std::int64_t>(ts.tv_sec) * 1'000'000'000 + ts.tv_nsec;
 }
 
-std::string utc_now() {
-  const std::time_t now = std::time(nullptr);
-  std::tm tm{};
-  gmtime_r(&now, &tm);
-  std::array<char, 32> text{};
-  std::strftime(text.data(), text.size(), "%Y-%m-%dT%H:%M:%SZ", &tm);
-  return text.data();
-}
-
 const char* mode_name(Mode mode) { return kModeNames[static_cast<std::size_t>(mode)].data(); }
 
 json latency_json(const rt::LatencyHistogram<kHistogramBuckets>& h) {
@@ -120,6 +111,15 @@ bool valid_trial_id(const std::string& id) {
 }  // namespace
 
 // --- helpers ---
+
+std::string utc_timestamp() {
+  const std::time_t now = std::time(nullptr);
+  std::tm tm{};
+  gmtime_r(&now, &tm);
+  std::array<char, 32> text{};
+  std::strftime(text.data(), text.size(), "%Y-%m-%dT%H:%M:%SZ", &tm);
+  return text.data();
+}
 
 void Supervisor::refuse_when_closing() const {
   if (closing_.load()) {
@@ -264,8 +264,10 @@ json Supervisor::status() {
   const auto& learn = loop_.config().learn;
   json session = nullptr;
   json ended = json::array();
+  json persistence;
   {
     const std::lock_guard<std::mutex> lock(mutex_);
+    persistence = persistence_json_locked();
     if (!sessions_.empty()) {
       session = session_json(sessions_.back());
       for (auto it = trials_.rbegin(); it != trials_.rend() && it->session == sessions_.back().id;
@@ -293,6 +295,7 @@ json Supervisor::status() {
                        ? json(nullptr)
                        : json(kFaultNames[static_cast<std::size_t>(st.fault)])}}},
       {"controllers", {{"tabular", st.has_tabular}, {"network", st.has_network}}},
+      {"persistence", persistence},
       {"loop",
        {{"period_s", learn.period_s},
         {"wall_period_s", st.wall_period_s},
@@ -367,12 +370,19 @@ json Supervisor::patch_config(const json& changes) {
 // --- learning sessions ---
 
 SessionRequest parse_session_request(const json& request) {
-  only_keys(request, {"trials", "max_iterations", "settle_iterations", "seed"});
+  only_keys(request, {"trials", "max_iterations", "settle_iterations", "seed", "save"});
   SessionRequest r;
   r.trials = static_cast<int>(int_field(request, "trials", 0, 1, 1'000'000));
   r.max_iterations = static_cast<int>(int_field(request, "max_iterations", 0, 1, 10'000'000));
   r.settle_iterations = static_cast<int>(int_field(request, "settle_iterations", 0, 1, 1'000'000));
   r.seed = static_cast<std::uint64_t>(int_field(request, "seed", 0, 1, INT64_MAX));
+  if (request.contains("save")) {
+    if (!request.at("save").is_boolean()) {
+      throw ApiError(400, "invalid_field",
+                     "save: expected true or false (false: learn although nothing can be saved)");
+    }
+    r.save = request.at("save").get<bool>();
+  }
   return r;
 }
 
@@ -396,6 +406,13 @@ json Supervisor::start_session(const SessionRequest& request) {
     }
     refuse_unless_plant_ready("learning");
     refuse_when_closing();
+    if (!persistence_.writable && request.save) {
+      throw ApiError(409, "state_unwritable",
+                     "the state directory " + state_dir_.string() + " cannot be written (" +
+                         persistence_.last_error +
+                         "): what this session learns would be lost at exit; fix the directory, "
+                         "or send \"save\": false to learn without saving");
+    }
     const auto& learn = config_.experiment.learn;
     record.id = sessions_.empty() ? 1 : sessions_.back().id + 1;
     record.state = "pending";
@@ -405,7 +422,7 @@ json Supervisor::start_session(const SessionRequest& request) {
     record.settle_iterations =
         request.settle_iterations > 0 ? request.settle_iterations : learn.settle_iterations;
     record.seed = request.seed;
-    record.started_at = utc_now();
+    record.started_at = utc_timestamp();
     record.ordinal = ++sessions_posted_;
     record.completed_before = st.sessions_completed;
     start.kind = Command::Kind::kStartLearning;
@@ -1008,6 +1025,16 @@ void Supervisor::write_metrics(api::MetricsWriter& out) {
   out.gauge("qbeam_ball_position_meters", "Measured ball position along the beam.", st.position_m);
   out.gauge("qbeam_beam_angle_radians", "Commanded beam angle.", st.angle_rad);
   out.gauge("qbeam_realtime", "1 when the control thread runs SCHED_FIFO.", realtime_ ? 1.0 : 0.0);
+  {
+    const std::lock_guard<std::mutex> lock(mutex_);
+    out.counter("qbeam_persist_failures_total",
+                "Writes to the state directory that failed (Q, network, sessions, trial logs).",
+                static_cast<double>(persistence_.failures));
+    out.gauge("qbeam_persistence_ok",
+              "1 while everything is being saved; 0 while a file's last write failed, trial logs "
+              "are paused for space, or the state directory is not writable.",
+              persistence_.unsaved.empty() && persistence_.writable ? 1.0 : 0.0);
+  }
 }
 
 }  // namespace qbeam::daemon

@@ -105,6 +105,11 @@ async function pollStatus() {
   $("mode").dataset.mode = s.mode;
   $("fault").hidden = !s.fault.latched;
   $("fault-text").textContent = s.fault.latched ? `Safe mode latched (${s.fault.reason}): the beam is level.` : "";
+  const p = s.persistence;
+  $("persistence").hidden = p.ok;
+  $("persistence-text").textContent = p.ok ? "" : !p.writable
+    ? `The state directory cannot be written: nothing learned is saved (${p.last_error}).`
+    : `Not saving ${p.unsaved.join(", ")} since ${p.since}: ${p.last_error}`;
   if (document.activeElement !== $("setpoint") && $("setpoint").value === "") $("setpoint").value = s.setpoint_cm;
   const l = s.loop;
   $("health").innerHTML = [

@@ -87,6 +87,7 @@ test("the page loads from the daemon with no console errors", async () => {
   await page.waitForSelector("#mode[data-mode='pid']");
   assert.equal(await page.title(), "qbeam");
   assert.match(await page.locator("#health").innerText(), /SCHED_(FIFO|OTHER)/);
+  assert.ok(await page.locator("#persistence").isHidden(), "everything is being saved");
   await page.screenshot({ path: join(output, "dashboard.png"), fullPage: true });
   await shoot("health");
   await shoot("control");
