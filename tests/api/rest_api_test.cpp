@@ -566,19 +566,7 @@ TEST_F(Api, MetricsParseAsTheExpositionFormat) {
   EXPECT_NE(res->body.find("qbeam_build_info{version=\"0.1.0\"} 1"), std::string::npos);
 }
 
-/// A TCP connection to the daemon that sends nothing yet.
-int open_connection(int port) {
-  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
-  sockaddr_in addr{};
-  addr.sin_family = AF_INET;
-  addr.sin_port = htons(static_cast<std::uint16_t>(port));
-  addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  if (::connect(fd, reinterpret_cast<sockaddr*>(&addr), sizeof addr) != 0) {  // NOLINT
-    ::close(fd);
-    return -1;
-  }
-  return fd;
-}
+int open_connection(int port) { return test::connect_loopback(port); }
 
 TEST_F(Api, SlowLorisClientsAndIdleConnectionsDoNotStarveTheApi) {
   start({"--set", "learn.period_s=0.01", "--set", "serve.start_mode=pid"});

@@ -4,9 +4,6 @@
 // receives the level servo command, and request sent → the answer. Target: within one period +
 // 10 ms at the 99th percentile.
 //   estop_latency --period-s 0.3192 --requests 200
-#include <arpa/inet.h>
-#include <netinet/in.h>
-#include <sys/socket.h>
 
 #include <algorithm>
 #include <array>
@@ -22,6 +19,7 @@
 #include "support/fake_arduino.hpp"
 // (keep this order)
 #include "support/daemon_process.hpp"
+#include "support/loopback.hpp"
 
 namespace {
 
@@ -34,31 +32,14 @@ std::int64_t now_ns() {
 
 /// One HTTP/1.1 request on a new connection (Connection: close); the reply's status code.
 int http(int port, const std::string& method, const std::string& path, const std::string& body) {
-  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
-  sockaddr_in addr{};
-  addr.sin_family = AF_INET;
-  addr.sin_port = htons(static_cast<std::uint16_t>(port));
-  addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  if (::connect(fd, reinterpret_cast<sockaddr*>(&addr), sizeof addr) != 0) {  // NOLINT
-    ::close(fd);
-    return 0;
-  }
   std::string request =
       method + " " + path + " HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n";
   if (!body.empty()) {
     request +=
         "Content-Type: application/json\r\nContent-Length: " + std::to_string(body.size()) + "\r\n";
   }
-  request += "\r\n" + body;
-  (void)::send(fd, request.data(), request.size(), MSG_NOSIGNAL);
-  std::string reply;
-  std::array<char, 2048> buffer{};
-  ssize_t n = 0;
-  while ((n = ::recv(fd, buffer.data(), buffer.size(), 0)) > 0) {
-    reply.append(buffer.data(), static_cast<std::size_t>(n));
-  }
-  ::close(fd);
-  return reply.size() > 12 ? std::atoi(reply.c_str() + 9) : 0;
+  const std::string reply = qbeam::test::exchange(port, request + "\r\n" + body);
+  return reply.size() > 12 && reply.rfind("HTTP/1.1 ", 0) == 0 ? std::atoi(reply.c_str() + 9) : 0;
 }
 
 bool wait_until(const std::function<bool()>& done, std::chrono::milliseconds timeout) {

@@ -85,6 +85,24 @@ class Calibrate : public test::TempDirTest {
     ASSERT_EQ(::write(answers_[1], text.data(), text.size()), static_cast<ssize_t>(text.size()));
   }
 
+  /// Steps 1-2 as a person does them: each end held, then the ball let go; up to the level.
+  void hold_both_ends(test::FakeArduino& board) {
+    ASSERT_TRUE(wait_for("1/4")) << seen_;
+    board.hold_ball(0.0);
+    answer("");
+    ASSERT_TRUE(wait_for("2/4")) << seen_;
+    board.hold_ball(0.40);
+    answer("");
+    ASSERT_TRUE(wait_for("deg> ")) << seen_;
+    board.hold_ball(std::numeric_limits<double>::quiet_NaN());  // both ends read: let go
+  }
+  /// Steps 1-3, the level kept as it is; up to the sign question.
+  void ends_then_level(test::FakeArduino& board) {
+    hold_both_ends(board);
+    answer("");
+    ASSERT_TRUE(wait_for("[y/n]")) << seen_;
+  }
+
   int answers_[2]{-1, -1};  // NOLINT(modernize-avoid-c-arrays): pipe(2)
   int prompts_[2]{-1, -1};  // NOLINT(modernize-avoid-c-arrays)
   std::string seen_;
@@ -94,14 +112,7 @@ class Calibrate : public test::TempDirTest {
 TEST_F(Calibrate, WalksThroughEveryStepAndSavesTheResult) {
   test::FakeArduino board(test::FakeArduino::Options{});
   auto done = run(options_for(board));
-  ASSERT_TRUE(wait_for("1/4")) << seen_;
-  board.hold_ball(0.0);
-  answer("");
-  ASSERT_TRUE(wait_for("2/4")) << seen_;
-  board.hold_ball(0.40);
-  answer("");
-  ASSERT_TRUE(wait_for("deg> ")) << seen_;
-  board.hold_ball(std::numeric_limits<double>::quiet_NaN());  // both ends read: let go
+  hold_both_ends(board);
   answer("95");
   ASSERT_TRUE(wait_for("deg> ")) << seen_;
   answer("+");
@@ -176,16 +187,7 @@ TEST_F(Calibrate, ALinkageThatCannotReachTheAngleLimitIsCheckedWhenAnswered) {
   // it can hold offered; a tilt that is no angle is asked again.
   test::FakeArduino board(test::FakeArduino::Options{});
   auto done = run(options_for(board));
-  ASSERT_TRUE(wait_for("1/4")) << seen_;
-  board.hold_ball(0.0);
-  answer("");
-  ASSERT_TRUE(wait_for("2/4")) << seen_;
-  board.hold_ball(0.40);
-  answer("");
-  ASSERT_TRUE(wait_for("deg> ")) << seen_;
-  board.hold_ball(std::numeric_limits<double>::quiet_NaN());
-  answer("");
-  ASSERT_TRUE(wait_for("[y/n]")) << seen_;
+  ends_then_level(board);
   answer("y");
   ASSERT_TRUE(wait_for("tilt?")) << seen_;
   answer("a lot");

@@ -18,6 +18,7 @@
 #include <vector>
 
 #include "support/daemon_process.hpp"
+#include "support/loopback.hpp"
 #include "support/temp_dir.hpp"
 
 namespace qbeam::test {
@@ -111,28 +112,7 @@ class ApiTest : public TempDirTest {
 
   /// Sends `request` as is on a new connection; returns what comes back until the server closes
   /// or 2 s pass.
-  std::string raw_request(const std::string& request) const {
-    const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
-    sockaddr_in addr{};
-    addr.sin_family = AF_INET;
-    addr.sin_port = htons(static_cast<std::uint16_t>(port_));
-    addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-    if (::connect(fd, reinterpret_cast<sockaddr*>(&addr), sizeof addr) != 0) {  // NOLINT
-      ::close(fd);
-      return "connect failed";
-    }
-    (void)::send(fd, request.data(), request.size(), MSG_NOSIGNAL);
-    timeval timeout{2, 0};
-    setsockopt(fd, SOL_SOCKET, SO_RCVTIMEO, &timeout, sizeof timeout);
-    std::string out;
-    std::array<char, 4096> buffer{};
-    ssize_t n = 0;
-    while ((n = ::recv(fd, buffer.data(), buffer.size(), 0)) > 0) {
-      out.append(buffer.data(), static_cast<std::size_t>(n));
-    }
-    ::close(fd);
-    return out;
-  }
+  std::string raw_request(const std::string& request) const { return exchange(port_, request); }
 
   DaemonProcess daemon_;
   int port_ = 0;
