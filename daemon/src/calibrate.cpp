@@ -116,9 +116,8 @@ void move_servo(SerialPort& port, const RigParams& rig, const Calibration& c, do
   }
 }
 
-/// One line from the person; throws UsageError at end of input.
-std::string ask(std::istream& in, std::ostream& out, const std::string& prompt) {
-  out << prompt << std::flush;
+/// One line from the person; throws UsageError at end of input. Touches `in` only.
+std::string read_answer(std::istream& in) {
   std::string line;
   if (!std::getline(in, line)) {
     throw UsageError{"calibrate: input ended before the calibration was complete; nothing saved"};
@@ -129,6 +128,12 @@ std::string ask(std::istream& in, std::ostream& out, const std::string& prompt) 
   return line;
 }
 
+/// The prompt, then one line from the person.
+std::string ask(std::istream& in, std::ostream& out, const std::string& prompt) {
+  out << prompt << std::flush;
+  return read_answer(in);
+}
+
 /// One end of the rail: the live reading while the person holds the ball there, then the mean of
 /// fresh, steady readings once they press Enter; asked again while the ball moves.
 double measure_end(SerialPort& port, int channel, const Calibration& c, std::istream& in,
@@ -136,8 +141,8 @@ double measure_end(SerialPort& port, int channel, const Calibration& c, std::ist
   while (true) {
     {
       out << prompt << "\n" << std::flush;
-      LiveReading live(port, channel, c, out);
-      ask(in, out, "");
+      LiveReading live(port, channel, c, out);  // the only writer of `out` until it stops
+      (void)read_answer(in);
       live.stop();
     }
     const Sampled s = sample_fresh(port, channel, kSampleSeconds);
