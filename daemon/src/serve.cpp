@@ -1,9 +1,11 @@
 #include "serve.hpp"
 
+#include <fcntl.h>
 #include <pthread.h>
 #include <sched.h>
 #include <sys/mman.h>
 #include <systemd/sd-daemon.h>
+#include <unistd.h>
 
 #include <array>
 #include <charconv>
@@ -477,6 +479,47 @@ int housekeep(const sigset_t& signals, Supervisor& supervisor, double duration_s
   }
 }
 
+/// A PM QoS request on /dev/cpu_dma_latency: the kernel keeps every CPU out of idle states
+/// whose exit takes longer than the bound while the descriptor stays open (cyclictest does the
+/// same; without it each wake-up of the loop pays the exit from a deep idle state).
+class PmQosRequest {
+ public:
+  explicit PmQosRequest(int latency_us) {
+    if (latency_us < 0) {
+      error_ = "off (serve.cpu_dma_latency_us = -1)";
+      return;
+    }
+    fd_ = ::open("/dev/cpu_dma_latency", O_RDWR | O_CLOEXEC);
+    const auto value = static_cast<std::int32_t>(latency_us);
+    if (fd_ < 0 || ::write(fd_, &value, sizeof value) != static_cast<ssize_t>(sizeof value)) {
+      error_ = std::string("/dev/cpu_dma_latency: ") + std::strerror(errno);
+      if (fd_ >= 0) {
+        ::close(fd_);
+        fd_ = -1;
+      }
+      return;
+    }
+    latency_us_ = latency_us;
+  }
+  PmQosRequest(const PmQosRequest&) = delete;
+  PmQosRequest& operator=(const PmQosRequest&) = delete;
+  PmQosRequest(PmQosRequest&&) = delete;
+  PmQosRequest& operator=(PmQosRequest&&) = delete;
+  ~PmQosRequest() {
+    if (fd_ >= 0) {
+      ::close(fd_);  // the request ends with the descriptor
+    }
+  }
+  [[nodiscard]] bool held() const { return fd_ >= 0; }
+  [[nodiscard]] int latency_us() const { return latency_us_; }
+  [[nodiscard]] const std::string& error() const { return error_; }
+
+ private:
+  int fd_ = -1;
+  int latency_us_ = -1;
+  std::string error_;
+};
+
 /// Every exit path ends here: command level, wait until the plant has taken it (the rig: the
 /// servo message written to the port), bounded by 2 periods + 0.5 s; then stop the loop and, on
 /// the rig, wait for the port's output to drain. Logs when the beam could not be levelled.
@@ -578,6 +621,13 @@ int run_serve_command(const ServeOptions& options) {
   const double wall_period_s = experiment.learn.period_s / config.serve.sim_speed;
   if (rig != nullptr) {
     rig->start();  // the link thread: after mlockall, with a small stack
+  }
+  const PmQosRequest pm_qos(config.serve.cpu_dma_latency_us);  // held until the daemon exits
+  supervisor.set_pm_qos(pm_qos.held(), pm_qos.latency_us(), pm_qos.error());
+  if (!pm_qos.held() && config.serve.cpu_dma_latency_us >= 0) {
+    log(kLogWarning, "PM QoS not held (" + pm_qos.error() +
+                         "): idle CPUs may take deep idle states and every wake-up of the loop "
+                         "pays their exit latency");
   }
   std::pair<ControlLoop*, double> job{&loop, wall_period_s};
   const RtThread rt = start_rt_thread(job, config.serve);

@@ -41,6 +41,8 @@ namespace qbeam::daemon {
     "Fault injection on the simulated plant: one read blocks after this long, stalling the loop (0 = never).") \
   X(double, sim_stall_s, "sim_stall_s", "s", 1.0, 5.0, 0.0, 3600.0, \
     "How long that read blocks.") \
+  X(int, cpu_dma_latency_us, "cpu_dma_latency_us", "us", 1.0, 0.0, -1.0, 100000.0, \
+    "PM QoS: hold /dev/cpu_dma_latency at this bound while the daemon runs, as cyclictest does, so idle CPUs never take slow idle states; -1 = off.") \
   X(bool, state_required, "state_required", "", 1.0, 0.0, 0.0, 1.0, \
     "Refuse to start when the state directory cannot be written (else: run, but refuse learning sessions that would be lost).") \
   X(double, state_reserve_bytes, "state_reserve_kb", "KiB", 1024.0, 1024.0, 0.0, 1048576.0, \

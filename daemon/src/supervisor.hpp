@@ -90,6 +90,13 @@ class Supervisor final : public api::Backend {
   /// that nothing moves the beam once shutdown has levelled it.
   void shut_down();
   void set_realtime(bool realtime) { realtime_ = realtime; }
+  /// The PM QoS request (/dev/cpu_dma_latency): held at `latency_us`, or why not. Before the API
+  /// starts.
+  void set_pm_qos(bool held, int latency_us, std::string why_not) {
+    pm_qos_held_ = held;
+    pm_qos_latency_us_ = latency_us;
+    pm_qos_error_ = std::move(why_not);
+  }
   /// Enters `mode` (learn: a session of learn.trials) at the first tick the plant is ready.
   void start_when_ready(Mode mode) { pending_start_ = mode; }
   /// The calibration the plant started with; `saved`: from calibration.json, else the default.
@@ -200,6 +207,9 @@ class Supervisor final : public api::Backend {
   const std::filesystem::path state_dir_;
   const std::int64_t started_ns_;
   bool realtime_ = false;
+  bool pm_qos_held_ = false;
+  int pm_qos_latency_us_ = -1;
+  std::string pm_qos_error_;
   std::atomic<bool> closing_{false};  ///< shut_down() was called
 
   std::mutex persist_mutex_;  ///< orders writers of q.json; never taken by the loop

@@ -300,6 +300,10 @@ json Supervisor::status() {
        {{"period_s", learn.period_s},
         {"wall_period_s", st.wall_period_s},
         {"realtime", realtime_},
+        {"pm_qos",
+         {{"held", pm_qos_held_},
+          {"cpu_dma_latency_us", pm_qos_held_ ? json(pm_qos_latency_us_) : json(nullptr)},
+          {"error", pm_qos_held_ ? json(nullptr) : json(pm_qos_error_)}}},
         {"periods", st.periods},
         {"overruns", st.overruns},
         {"missed_periods", st.missed_periods},
@@ -1025,6 +1029,12 @@ void Supervisor::write_metrics(api::MetricsWriter& out) {
   out.gauge("qbeam_ball_position_meters", "Measured ball position along the beam.", st.position_m);
   out.gauge("qbeam_beam_angle_radians", "Commanded beam angle.", st.angle_rad);
   out.gauge("qbeam_realtime", "1 when the control thread runs SCHED_FIFO.", realtime_ ? 1.0 : 0.0);
+  out.gauge("qbeam_pm_qos_held",
+            "1 while the daemon holds its PM QoS request (/dev/cpu_dma_latency).",
+            pm_qos_held_ ? 1.0 : 0.0);
+  out.gauge("qbeam_cpu_dma_latency_seconds",
+            "The CPU wake-up latency bound the daemon's PM QoS request holds (-1 when none).",
+            pm_qos_held_ ? pm_qos_latency_us_ / 1e6 : -1.0);
   {
     const std::lock_guard<std::mutex> lock(mutex_);
     out.counter("qbeam_persist_failures_total",

@@ -5,6 +5,7 @@
 #include <httplib.h>
 #include <netinet/in.h>
 #include <sys/socket.h>
+#include <unistd.h>
 
 #include <array>
 #include <atomic>
@@ -765,6 +766,55 @@ TEST_F(Api, TheRemoteExperimentExampleCollectsSessionsAsCsv) {
                           " 2> " + (dir_ / "bad.log").string();
   EXPECT_NE(std::system(bad.c_str()), 0);
   EXPECT_NE(test::slurp(dir_ / "bad.log").find("cannot reach"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace qbeam
+
+namespace qbeam {
+namespace {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+using Api = test::ApiTest;
+
+/// Whether process `pid` has `device` open.
+bool holds_open(pid_t pid, const std::string& device) {
+  std::error_code ec;
+  for (const auto& fd : fs::directory_iterator("/proc/" + std::to_string(pid) + "/fd", ec)) {
+    std::error_code link_ec;
+    if (fs::read_symlink(fd.path(), link_ec) == device) {
+      return true;
+    }
+  }
+  return false;
+}
+
+TEST_F(Api, ThePmQosRequestIsHeldForTheDaemonsLifeAndReported) {
+  start();
+  const json pm = get_json("/api/v1/status").at("loop").at("pm_qos");
+  auto metrics = client().Get("/metrics");
+  ASSERT_TRUE(metrics);
+  if (::access("/dev/cpu_dma_latency", W_OK) != 0) {
+    // Without the privilege: one warning, carried on, and said so.
+    EXPECT_FALSE(pm.at("held").get<bool>());
+    EXPECT_NE(pm.at("error").get<std::string>().find("/dev/cpu_dma_latency"), std::string::npos);
+    EXPECT_NE(daemon_.log().find("PM QoS not held"), std::string::npos) << daemon_.log();
+    GTEST_SKIP() << "cannot open /dev/cpu_dma_latency here: " << pm.dump();
+  }
+  EXPECT_TRUE(pm.at("held").get<bool>()) << pm.dump();
+  EXPECT_EQ(pm.at("cpu_dma_latency_us"), 0);
+  EXPECT_TRUE(holds_open(daemon_.pid(), "/dev/cpu_dma_latency"));
+  EXPECT_NE(metrics->body.find("qbeam_pm_qos_held 1"), std::string::npos);
+  EXPECT_NE(metrics->body.find("qbeam_cpu_dma_latency_seconds 0"), std::string::npos);
+  EXPECT_EQ(daemon_.stop(), 0);
+
+  std::filesystem::remove(dir_ / "stderr");
+  start({"--set", "serve.cpu_dma_latency_us=-1"});
+  const json off = get_json("/api/v1/status").at("loop").at("pm_qos");
+  EXPECT_FALSE(off.at("held").get<bool>());
+  EXPECT_FALSE(holds_open(daemon_.pid(), "/dev/cpu_dma_latency"));
+  EXPECT_EQ(daemon_.log().find("PM QoS not held"), std::string::npos) << daemon_.log();
 }
 
 }  // namespace
