@@ -63,7 +63,11 @@ std::vector<std::string> split_csv_line(const std::string& line) {
 }  // namespace
 
 Supervisor::Supervisor(ControlLoop& loop, const ServeConfig& config)
-    : loop_(loop), state_dir_(config.state_dir), started_ns_(monotonic_ns()), config_(config) {
+    : loop_(loop),
+      fixed_(config),
+      state_dir_(config.state_dir),
+      started_ns_(monotonic_ns()),
+      config_(config) {
   watchdog_ = sd_watchdog_enabled(0, &watchdog_usec_) > 0;
   sessions_posted_ = static_cast<std::uint64_t>(loop_.status().sessions_started);
 }
@@ -377,7 +381,7 @@ void Supervisor::record_trial(const TrialSummary& trial) {
 
 bool Supervisor::room_for_logs() {
   struct statvfs fs_stat {};
-  const double reserve = config_.serve.state_reserve_bytes;
+  const double reserve = fixed_.serve.state_reserve_bytes;
   if (reserve <= 0.0 || ::statvfs(state_dir_.c_str(), &fs_stat) != 0) {
     return true;  // no reserve asked, or nothing to tell: write, and let a failure say so
   }
@@ -447,7 +451,7 @@ json Supervisor::persistence_json_locked() const {
               {"failures", h.failures},
               {"writable", h.writable},
               {"logs_paused", h.logs_paused},
-              {"reserve_kb", config_.serve.state_reserve_bytes / 1024.0}};
+              {"reserve_kb", fixed_.serve.state_reserve_bytes / 1024.0}};
 }
 
 void Supervisor::set_state_unwritable(const std::string& error) {
@@ -525,7 +529,7 @@ void Supervisor::record_transition(const TelemetrySample& sample) {
   const bool follows = have_previous_ && sample.sequence == previous_.sequence + 1 &&
                        sample.trial == previous_.trial &&
                        sample.iteration == previous_.iteration + 1;
-  if (follows && config_.experiment.learn.model != ModelUse::kOff) {
+  if (follows && fixed_.experiment.learn.model != ModelUse::kOff) {
     const LearningSpace& space = loop_.space();
     const Observation before{previous_.time_s, previous_.position_m, previous_.velocity_m_s};
     const Observation after{sample.time_s, sample.position_m, sample.velocity_m_s};
@@ -549,7 +553,7 @@ void Supervisor::record_transition(const TelemetrySample& sample) {
 /// learn.model: value iteration on the transition model estimated from every sample so far,
 /// starting from the loop's Q; the refined table goes back into the loop.
 void Supervisor::refine_with_model(Eigen::MatrixXd& q, Eigen::MatrixXi& visits) {
-  const auto& learn = config_.experiment.learn;
+  const auto& learn = fixed_.experiment.learn;  // model.* keys are fixed while running
   QAgent model(loop_.space().states(), loop_.space().actions(), learn, 1);
   for (const auto& t : transitions_) {
     model.update(t.state, t.action, t.reward, t.next_state);
@@ -570,7 +574,7 @@ void Supervisor::refine_with_model(Eigen::MatrixXd& q, Eigen::MatrixXi& visits) 
 
 void Supervisor::finish_session(const LoopStatus& status) {
   auto [q, visits, version] = q_snapshot();
-  if (config_.experiment.learn.model != ModelUse::kOff) {
+  if (fixed_.experiment.learn.model != ModelUse::kOff) {
     refine_with_model(q, visits);
   }
   log(kLogInfo, "learning session done: " + std::to_string(status.settled_trials) + " of " +

@@ -204,6 +204,9 @@ class Supervisor final : public api::Backend {
   [[nodiscard]] std::optional<std::string> trial_rows(const std::string& id);
 
   ControlLoop& loop_;
+  /// The configuration as the daemon started: what PATCH /config cannot change, read by any
+  /// thread without the mutex (config_ below is replaced whole under it).
+  const ServeConfig fixed_;
   const std::filesystem::path state_dir_;
   const std::int64_t started_ns_;
   bool realtime_ = false;

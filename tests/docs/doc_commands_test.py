@@ -299,7 +299,7 @@ class Runner:
             if self.daemon.poll() is None:
                 self.daemon.kill()
             self.daemon_log.close()
-            if self.failures:
+            if self.failures or sys.exc_info()[0] is not None:
                 print("--- qbeamd's log ---")
                 print((self.scratch / "qbeamd.log").read_text()[-3000:])
             shutil.rmtree(self.scratch, ignore_errors=True)
