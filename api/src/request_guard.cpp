@@ -111,8 +111,8 @@ std::optional<WebOrigin> origin_of_url(std::string_view url) {
   return parse_origin(url.substr(0, end));
 }
 
-RequestGuard::RequestGuard(std::vector<std::string> allowed_origins,
-                           std::vector<std::string> allowed_hosts) {
+RequestGuard::RequestGuard(const std::vector<std::string>& allowed_origins,
+                           const std::vector<std::string>& allowed_hosts) {
   for (const auto& text : allowed_origins) {
     auto origin = parse_origin(text);
     if (!origin) {

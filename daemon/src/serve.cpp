@@ -497,6 +497,9 @@ class PmQosRequest {
         ::close(fd_);
         fd_ = -1;
       }
+      log(kLogWarning, "PM QoS not held (" + error_ +
+                           "): idle CPUs may take deep idle states and every wake-up of the "
+                           "loop pays their exit latency");
       return;
     }
     latency_us_ = latency_us;
@@ -519,6 +522,47 @@ class PmQosRequest {
   int latency_us_ = -1;
   std::string error_;
 };
+
+/// The start's two lines: what is served where, and the API's address.
+void log_serving(const ServeConfig& config, bool rig, bool realtime, int api_port) {
+  const double period_s = config.experiment.learn.period_s;
+  log(kLogInfo,
+      "serving preset " + config.preset +
+          (rig ? " on the rig at " + config.serial + ": period " + fixed(period_s, 4) + " s"
+               : " on the simulated plant: period " + fixed(period_s, 4) + " s at sim speed " +
+                     fixed(config.serve.sim_speed, 1)) +
+          (realtime ? ", SCHED_FIFO" : ", SCHED_OTHER") + "; state in " + config.state_dir);
+  if (api_port >= 0) {
+    const auto [host, port] = *parse_listen_address(config.http);
+    const bool v6 = host.find(':') != std::string::npos;
+    log(kLogInfo, "API and dashboard on http://" + (v6 ? "[" + host + "]" : host) + ":" +
+                      std::to_string(api_port) + "/" +
+                      (config.token.empty() ? "" : " (mutating requests need the token)"));
+  }
+}
+
+/// A test write into the state directory: empty when it took it, else the error. A state
+/// directory that cannot be written is a decision, not a log line: with serve.state_required
+/// this throws UsageError naming it; otherwise it warns.
+std::string probe_state_dir(const ServeConfig& config) {
+  const fs::path state_dir = config.state_dir;
+  try {
+    const fs::path probe = state_dir / ".qbeam-write-test";
+    write_file_atomically(probe, "qbeam\n");
+    fs::remove(probe);
+    return {};
+  } catch (const std::exception& e) {
+    std::string error = e.what();
+    if (config.serve.state_required) {
+      throw UsageError{"state directory " + state_dir.string() + " cannot be written (" + error +
+                       ") and serve.state_required is on"};
+    }
+    log(kLogWarning, "state directory " + state_dir.string() + " cannot be written (" + error +
+                         "): nothing learned will be saved; learning sessions are refused "
+                         "unless a request says \"save\": false");
+    return error;
+  }
+}
 
 /// Every exit path ends here: command level, wait until the plant has taken it (the rig: the
 /// servo message written to the port), bounded by 2 periods + 0.5 s; then stop the loop and, on
@@ -561,23 +605,7 @@ int run_serve_command(const ServeOptions& options) {
   if (ec) {
     throw UsageError{"state directory " + state_dir.string() + ": " + ec.message()};
   }
-  // A state directory that cannot be written is a decision, not a log line.
-  std::string unwritable;
-  try {
-    const fs::path probe = state_dir / ".qbeam-write-test";
-    write_file_atomically(probe, "qbeam\n");
-    fs::remove(probe);
-  } catch (const std::exception& e) {
-    unwritable = e.what();
-    if (config.serve.state_required) {
-      throw UsageError{"state directory " + state_dir.string() + " cannot be written (" +
-                       unwritable + ") and serve.state_required is on"};
-    }
-    log(kLogWarning, "state directory " + state_dir.string() + " cannot be written (" + unwritable +
-                         "): nothing learned will be saved; learning sessions are refused "
-                         "unless a request says \"save\": false");
-  }
-
+  const std::string unwritable = probe_state_dir(config);
   // SIGTERM and SIGINT are taken by sigtimedwait below; every thread inherits the mask.
   sigset_t signals;
   sigemptyset(&signals);
@@ -624,11 +652,6 @@ int run_serve_command(const ServeOptions& options) {
   }
   const PmQosRequest pm_qos(config.serve.cpu_dma_latency_us);  // held until the daemon exits
   supervisor.set_pm_qos(pm_qos.held(), pm_qos.latency_us(), pm_qos.error());
-  if (!pm_qos.held() && config.serve.cpu_dma_latency_us >= 0) {
-    log(kLogWarning, "PM QoS not held (" + pm_qos.error() +
-                         "): idle CPUs may take deep idle states and every wake-up of the loop "
-                         "pays their exit latency");
-  }
   std::pair<ControlLoop*, double> job{&loop, wall_period_s};
   const RtThread rt = start_rt_thread(job, config.serve);
   supervisor.set_realtime(rt.realtime);
@@ -645,21 +668,7 @@ int run_serve_command(const ServeOptions& options) {
     return 1;
   }
 
-  log(kLogInfo,
-      "serving preset " + config.preset +
-          (rig != nullptr
-               ? " on the rig at " + config.serial + ": period " +
-                     fixed(experiment.learn.period_s, 4) + " s"
-               : " on the simulated plant: period " + fixed(experiment.learn.period_s, 4) +
-                     " s at sim speed " + fixed(config.serve.sim_speed, 1)) +
-          (rt.realtime ? ", SCHED_FIFO" : ", SCHED_OTHER") + "; state in " + state_dir.string());
-  if (rest) {
-    const auto [host, port] = *parse_listen_address(config.http);
-    const bool v6 = host.find(':') != std::string::npos;
-    log(kLogInfo, "API and dashboard on http://" + (v6 ? "[" + host + "]" : host) + ":" +
-                      std::to_string(rest->port()) + "/" +
-                      (config.token.empty() ? "" : " (mutating requests need the token)"));
-  }
+  log_serving(config, rig != nullptr, rt.realtime, rest ? rest->port() : -1);
 
   supervisor.start_when_ready(config.serve.start_mode);  // the rig: once its link is up
 

@@ -56,7 +56,8 @@ class RequestGuard {
   /// and are granted CORS; `allowed_hosts`: names (host or host:port) the daemon answers to
   /// besides loopback names and IP addresses. Throws std::invalid_argument naming a malformed
   /// entry.
-  RequestGuard(std::vector<std::string> allowed_origins, std::vector<std::string> allowed_hosts);
+  RequestGuard(const std::vector<std::string>& allowed_origins,
+               const std::vector<std::string>& allowed_hosts);
 
   /// Nothing when the request may proceed; else 403 untrusted_host or cross_origin.
   [[nodiscard]] std::optional<Refusal> check(const RequestHeaders& request) const;
