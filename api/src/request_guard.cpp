@@ -111,25 +111,31 @@ std::optional<WebOrigin> origin_of_url(std::string_view url) {
   return parse_origin(url.substr(0, end));
 }
 
-RequestGuard::RequestGuard(const std::vector<std::string>& allowed_origins,
-                           const std::vector<std::string>& allowed_hosts) {
-  for (const auto& text : allowed_origins) {
-    auto origin = parse_origin(text);
-    if (!origin) {
-      throw std::invalid_argument("api.allowed_origins: '" + text +
-                                  "' is not an origin such as http://bench.local:8080");
+/// Every entry of a configured list through `parse`; throws naming the first that does not.
+template <class Parse>
+auto parse_all(const std::vector<std::string>& texts, Parse parse, const char* key,
+               const char* expected) {
+  std::vector<typename decltype(parse(std::string_view()))::value_type> out;
+  for (const auto& text : texts) {
+    auto parsed = parse(text);
+    if (!parsed) {
+      throw std::invalid_argument(std::string(key) + ": '" + text + "' is not " + expected);
     }
-    origins_.push_back(*origin);
+    out.push_back(*parsed);
   }
-  for (const auto& text : allowed_hosts) {
-    auto host = parse_host(text);
-    if (!host) {
-      throw std::invalid_argument("api.allowed_hosts: '" + text +
-                                  "' is not a host name, optionally with :port");
-    }
-    hosts_.push_back(*host);
-  }
+  return out;
 }
+
+bool is_mutating(std::string_view method) {
+  return method == "POST" || method == "PUT" || method == "PATCH" || method == "DELETE";
+}
+
+RequestGuard::RequestGuard(const std::vector<std::string>& allowed_origins,
+                           const std::vector<std::string>& allowed_hosts)
+    : origins_(parse_all(allowed_origins, parse_origin, "api.allowed_origins",
+                         "an origin such as http://bench.local:8080")),
+      hosts_(parse_all(allowed_hosts, parse_host, "api.allowed_hosts",
+                       "a host name, optionally with :port")) {}
 
 bool RequestGuard::trusted_host(const HostPort& host) const {
   // An IP address cannot be rebound; a loopback name resolves here alone.
@@ -167,10 +173,8 @@ std::optional<Refusal> RequestGuard::check(const RequestHeaders& request) const 
     }
     asked = host;
   }
-  const bool mutating = request.method == "POST" || request.method == "PUT" ||
-                        request.method == "PATCH" || request.method == "DELETE" ||
-                        request.method == "OPTIONS";
-  if (!mutating) {
+  // A preflight asks on behalf of a mutating request: it is judged as one.
+  if (!is_mutating(request.method) && request.method != "OPTIONS") {
     return std::nullopt;
   }
   std::optional<WebOrigin> origin;

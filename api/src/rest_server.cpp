@@ -115,10 +115,6 @@ std::string path_regex(std::string_view path) {
   return out;
 }
 
-bool is_mutating(const std::string& method) {
-  return method == "POST" || method == "PUT" || method == "PATCH" || method == "DELETE";
-}
-
 std::string lower(std::string text) {
   for (auto& c : text) {
     c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
@@ -155,13 +151,7 @@ struct RestServer::Impl {
   std::atomic<int> streams{0};
   std::array<std::atomic<std::uint64_t>, kCountedStatuses.size() + 1> requests{};
   std::vector<std::regex> route_regex;
-  /// The mutating routes, for requests that declare no body (see pre_route).
-  struct BodylessRoute {
-    std::string method;  ///< upper case
-    std::regex path;
-    Handler handler;
-  };
-  std::vector<BodylessRoute> bodyless;
+  std::array<Handler, kRoutes.size()> handlers;  ///< by route, for requests without a body
 
   void count(int status) {
     std::size_t i = 0;
@@ -244,9 +234,9 @@ struct RestServer::Impl {
 
   /// Runs the route's handler for a request without a body; no route: 404 or 405, as httplib's.
   void dispatch_bodyless(const httplib::Request& req, httplib::Response& res) {
-    for (const auto& route : bodyless) {
-      if (route.method == req.method && std::regex_match(req.path, route.path)) {
-        route.handler(req, res);
+    for (std::size_t i = 0; i < kRoutes.size(); ++i) {
+      if (upper(kRoutes[i].method) == req.method && std::regex_match(req.path, route_regex[i])) {
+        handlers[i](req, res);
         return;
       }
     }
@@ -320,9 +310,7 @@ struct RestServer::Impl {
     const std::string pattern = path_regex(route.path);
     const std::string_view method = route.method;
     Handler h = wrap(route, std::move(handler));
-    if (method != "get") {
-      bodyless.push_back(BodylessRoute{upper(std::string(method)), std::regex(pattern), h});
-    }
+    handlers[static_cast<std::size_t>(&route - kRoutes.data())] = h;
     if (method == "get") {
       server.Get(pattern, h);
     } else if (method == "post") {

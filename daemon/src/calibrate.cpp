@@ -346,7 +346,7 @@ int run_calibrate_command(const CalibrateOptions& options, std::istream& in, std
                      far_cm + " cm end lower now? [y/n] ");
   } while (answer != "y" && answer != "n");
   c.sign = answer == "y" ? 1 : -1;
-  ask_linkage(c, limit_rad * 180.0 / kPi, in, out);
+  ask_linkage(c, limit_rad / kRadPerDeg, in, out);
   move_servo(*port, config.rig, c, level);
 
   if (auto error = validate(c, length_m, limit_rad)) {

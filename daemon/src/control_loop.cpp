@@ -135,6 +135,9 @@ std::uint64_t ControlLoop::read_q(Eigen::MatrixXd& q, Eigen::MatrixXi& visits) c
 
 rt::ReadOutcome ControlLoop::try_read_q(Eigen::MatrixXd& q, Eigen::MatrixXi& visits,
                                         std::uint64_t& version) const {
+  if (q_out_.version() == version) {
+    return rt::ReadOutcome::kUnchanged;  // the pollers' usual case: no buffer, no copy
+  }
   std::vector<std::uint64_t> words(q_out_.size());
   const rt::ReadOutcome outcome = q_out_.try_read(words, version);
   if (outcome == rt::ReadOutcome::kCopied) {

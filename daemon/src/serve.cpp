@@ -436,7 +436,7 @@ MadePlant make_plant(ServeConfig& config, const fs::path& state_dir) {
                            fixed(out.calibration.beam_limit_deg, 1) +
                            " deg of beam tilt; the angle limit (and the learned actions' range) "
                            "is that, not plant.angle_limit_deg " +
-                           fixed(experiment.plant.angle_limit_rad * 180.0 / kPi, 1));
+                           fixed(experiment.plant.angle_limit_rad / kRadPerDeg, 1));
       experiment.plant.angle_limit_rad = limit_rad;
       experiment.learn.action_limit_rad = std::min(experiment.learn.action_limit_rad, limit_rad);
     }

@@ -394,11 +394,7 @@ bool Supervisor::room_for_logs() {
                             " KiB free on the state directory, below the reserve of " +
                             fixed(reserve / 1024.0, 0) + " KiB kept for Q and the network";
     log(kLogWarning, why);
-    if (persistence_.unsaved.empty()) {
-      persistence_.failing_since = utc_timestamp();
-    }
-    persistence_.unsaved.insert("trial_logs");  // skipped on purpose: not a failed write
-    persistence_.last_error = why;
+    mark_unsaved_locked("trial_logs", why);  // skipped on purpose: not a failed write
   } else if (room && persistence_.logs_paused) {
     log(kLogInfo, "trial logs resumed: " + fixed(free_bytes / 1024.0, 0) + " KiB free");
   }
@@ -429,11 +425,16 @@ void Supervisor::note_save_locked(const char* what, const std::string& error) {
     return;
   }
   ++h.failures;
+  mark_unsaved_locked(what, error);
+}
+
+void Supervisor::mark_unsaved_locked(const char* what, const std::string& why) {
+  PersistenceHealth& h = persistence_;
   if (h.unsaved.empty()) {
     h.failing_since = utc_timestamp();
   }
   h.unsaved.insert(what);
-  h.last_error = error;
+  h.last_error = why;
 }
 
 json Supervisor::persistence_json_locked() const {

@@ -172,6 +172,8 @@ class Supervisor final : public api::Backend {
   bool save(const std::filesystem::path& path, const std::string& text, const char* what);
   /// Records a write of `what`: `error` empty for success. Under mutex_.
   void note_save_locked(const char* what, const std::string& error);
+  /// `what` is not on disk, for `why` (a failed write, or logs paused for space). Under mutex_.
+  void mark_unsaved_locked(const char* what, const std::string& why);
   /// Whether the trial logs may take more space: false (and logged once) below the reserve.
   bool room_for_logs();
   [[nodiscard]] nlohmann::json persistence_json_locked() const;

@@ -2,6 +2,7 @@
 /// @file Single-writer snapshots that readers copy without ever blocking the writer: a plain value
 /// (Seqlock<T>) or an array of words sized at run time (SeqlockArray, the loop's Q table).
 
+#include <algorithm>
 #include <array>
 #include <atomic>
 #include <cstdint>
@@ -124,11 +125,16 @@ class Seqlock {
  public:
   Seqlock() { write(T{}); }
 
-  /// Writer side: publish a new value.
+  /// Writer side: publish a new value, word by word straight from it (no copy of T on the
+  /// writer's stack: the loop's latency histograms are 8 KB).
   void write(const T& value) {
-    std::array<std::uint64_t, kWords> words{};
-    std::memcpy(words.data(), &value, sizeof(T));
-    SeqlockWords::write(sequence_, data_, [&words](std::size_t i) { return words[i]; });
+    const auto* bytes = static_cast<const unsigned char*>(static_cast<const void*>(&value));
+    SeqlockWords::write(sequence_, data_, [bytes](std::size_t i) {
+      std::uint64_t word = 0;
+      const std::size_t at = i * sizeof word;
+      std::memcpy(&word, bytes + at, std::min(sizeof word, sizeof(T) - at));
+      return word;
+    });
   }
 
   /// Reader side: a consistent copy, or nothing after `max_attempts` torn reads.

@@ -34,6 +34,9 @@ std::optional<WebOrigin> origin_of_url(std::string_view url);
 /// "localhost:8080", "[::1]:8080", "127.0.0.1" → parts; nothing when malformed.
 std::optional<HostPort> parse_host(std::string_view text);
 
+/// POST, PUT, PATCH and DELETE: the methods that change something.
+bool is_mutating(std::string_view method);
+
 /// Why a request is refused: an HTTP status, a stable code, a sentence.
 struct Refusal {
   int status = 403;
