@@ -163,8 +163,10 @@ std::optional<Refusal> RequestGuard::check(const RequestHeaders& request) const 
     if (header->empty()) {
       continue;
     }
-    const std::string first = header->substr(0, header->find(','));
-    auto host = parse_host(first.substr(first.find_first_not_of(' ')));
+    // A proxy chain lists hosts: the first is the one the browser asked for.
+    std::string_view first = std::string_view(*header).substr(0, header->find(','));
+    first.remove_prefix(std::min(first.find_first_not_of(' '), first.size()));
+    auto host = parse_host(first);
     if (!host || !trusted_host(*host)) {
       return Refusal{403, "untrusted_host",
                      "this daemon does not answer to the host '" + *header +

@@ -46,6 +46,12 @@ TEST(RequestGuard, AnswersOnlyToLoopbackNamesAddressesAndConfiguredHosts) {
   EXPECT_EQ(code(guard.check(request("GET", "127.0.0.1:8080", "", "", "evil.example"))),
             "untrusted_host");
   EXPECT_EQ(code(guard.check(request("GET", "127.0.0.1:8080", "", "", "bench.lab"))), "passed");
+  // A proxy chain: the first host counts; an empty first entry is no host at all.
+  EXPECT_EQ(code(guard.check(request("GET", "127.0.0.1:8080", "", "", " bench.lab, evil.example"))),
+            "passed");
+  EXPECT_EQ(code(guard.check(request("GET", "127.0.0.1:8080", "", "", ", evil.example"))),
+            "untrusted_host");
+  EXPECT_EQ(code(guard.check(request("GET", "127.0.0.1:8080", "", "", "   "))), "untrusted_host");
 }
 
 TEST(RequestGuard, ChangesComeFromTheDaemonsOwnPagesConfiguredOriginsOrNoPageAtAll) {
