@@ -35,9 +35,9 @@ endif()
 
 add_subdirectory(core)
 add_subdirectory(api)
+add_subdirectory(web)
 add_subdirectory(daemon)
 add_subdirectory(systemd)
-add_subdirectory(web)
 
 if(QBEAM_BUILD_TESTS)
   enable_testing()

@@ -1,19 +1,72 @@
-# daemon/: the qbeamd executable (CLI, and the I/O the core never does).
-add_library(qbeam_daemon_lib STATIC
-  src/calibrate.cpp src/cli.cpp src/control_loop.cpp src/experiment_report.cpp src/serve.cpp
-  src/supervisor.cpp src/supervisor_api.cpp
-  src/rig/calibration.cpp src/rig/firmata.cpp src/rig/firmata_plant.cpp src/rig/serial_port.cpp)
-target_compile_definitions(qbeam_daemon_lib PRIVATE
+# daemon/: the qbeamd executable, one library per folder of src/, so that each layer's
+# dependencies show below. Real-time code is in rt/, loop/ and the plants' read/write; everything
+# else runs on other threads. core/ and commands/ never depend on the loop.
+find_package(Threads REQUIRED)
+set(QBEAM_DAEMON_SRC ${CMAKE_CURRENT_SOURCE_DIR}/src)
+
+function(qbeam_daemon_library name)
+  cmake_parse_arguments(LIB "" "" "SOURCES;DEPENDS" ${ARGN})
+  add_library(${name} STATIC ${LIB_SOURCES})
+  target_include_directories(${name} PUBLIC ${QBEAM_DAEMON_SRC})
+  target_link_libraries(${name} PUBLIC ${LIB_DEPENDS})
+  qbeam_set_warnings(${name})
+endfunction()
+
+# Real-time building blocks: rings with one end per thread, seqlocks, histograms, the FIFO thread.
+qbeam_daemon_library(qbeam_rt SOURCES src/rt/thread.cpp DEPENDS Threads::Threads)
+# Clock, units' text, log lines, atomic files, trial ids, errors, the mode names.
+qbeam_daemon_library(qbeam_common
+  SOURCES src/common/atomic_file.cpp src/common/clock.cpp src/common/log.cpp
+          src/common/trial_id.cpp
+  DEPENDS qbeam::core)
+# The Plant interface and the simulated plant.
+add_library(qbeam_plant INTERFACE)
+target_include_directories(qbeam_plant INTERFACE ${QBEAM_DAEMON_SRC})
+target_link_libraries(qbeam_plant INTERFACE qbeam_common qbeam::core nlohmann_json::nlohmann_json)
+# The Arduino rig: Firmata codec, serial port, handshake, calibration, the plant and its link.
+qbeam_daemon_library(qbeam_firmata
+  SOURCES src/plant/firmata/calibration.cpp src/plant/firmata/firmata.cpp
+          src/plant/firmata/firmata_link.cpp src/plant/firmata/firmata_plant.cpp
+          src/plant/firmata/handshake.cpp src/plant/firmata/rig_params.cpp
+          src/plant/firmata/serial_port.cpp
+  DEPENDS qbeam_plant qbeam_rt qbeam_common PkgConfig::SERIALPORT Threads::Threads)
+# The control loop (its thread alone) and its handle (every other thread's side of it).
+qbeam_daemon_library(qbeam_loop
+  SOURCES src/loop/control_loop.cpp src/loop/loop_handle.cpp
+  DEPENDS qbeam_plant qbeam_rt qbeam_common qbeam::core)
+# What serve runs with: the serve.* keys and the configuration's sources.
+qbeam_daemon_library(qbeam_config SOURCES src/config/serve_config.cpp
+  DEPENDS qbeam_firmata qbeam_common qbeam::api qbeam::core)
+# Off the loop: state directory, session log, telemetry history, model refiner, sessions,
+# sd_notify, housekeeping.
+qbeam_daemon_library(qbeam_supervisor
+  SOURCES src/supervisor/housekeeping.cpp src/supervisor/learning_sessions.cpp
+          src/supervisor/model_refiner.cpp src/supervisor/sd_notifier.cpp
+          src/supervisor/session_log.cpp src/supervisor/state_store.cpp
+          src/supervisor/supervisor.cpp src/supervisor/telemetry_history.cpp
+  DEPENDS qbeam_loop qbeam_config qbeam_firmata qbeam_common qbeam::api PkgConfig::SYSTEMD)
+# The REST API's routes, status and metrics on the supervisor.
+qbeam_daemon_library(qbeam_api_backend
+  SOURCES src/api_backend/backend.cpp src/api_backend/metrics.cpp src/api_backend/status.cpp
+  DEPENDS qbeam_supervisor qbeam::api)
+target_compile_definitions(qbeam_api_backend PRIVATE QBEAM_VERSION="${PROJECT_VERSION}")
+# The offline subcommands: experiment, simulate, params, ports, calibrate.
+qbeam_daemon_library(qbeam_commands
+  SOURCES src/commands/calibrate.cpp src/commands/experiment.cpp
+          src/commands/experiment_report.cpp src/commands/params.cpp src/commands/ports.cpp
+  DEPENDS qbeam_config qbeam_firmata qbeam_common qbeam::api qbeam::core)
+# `qbeamd serve`: the wiring, the plant factory, PM QoS, shutdown.
+qbeam_daemon_library(qbeam_serve
+  SOURCES src/serve/plant_factory.cpp src/serve/pm_qos.cpp src/serve/serve.cpp
+          src/serve/shutdown.cpp
+  DEPENDS qbeam_api_backend qbeam_supervisor qbeam_loop qbeam_config qbeam_rt qbeam::api)
+target_compile_definitions(qbeam_serve PRIVATE
   QBEAM_VERSION="${PROJECT_VERSION}"
   QBEAM_INSTALLED_WEB_DIR="${CMAKE_INSTALL_FULL_DATADIR}/qbeam/web"
-  QBEAM_SOURCE_WEB_DIR="${PROJECT_SOURCE_DIR}/web/dist")
-target_include_directories(qbeam_daemon_lib PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/src)
-find_package(Threads REQUIRED)
-target_link_libraries(qbeam_daemon_lib PUBLIC qbeam::core qbeam::api PkgConfig::SYSTEMD
-                      PkgConfig::SERIALPORT Threads::Threads)
-qbeam_set_warnings(qbeam_daemon_lib)
+  QBEAM_BUILD_WEB_DIR="${PROJECT_BINARY_DIR}/web/dist")
 
 add_executable(qbeamd src/main.cpp)
-target_link_libraries(qbeamd PRIVATE qbeam_daemon_lib CLI11::CLI11)
+target_link_libraries(qbeamd PRIVATE qbeam_serve qbeam_commands CLI11::CLI11)
+target_compile_definitions(qbeamd PRIVATE QBEAM_VERSION="${PROJECT_VERSION}")
 qbeam_set_warnings(qbeamd)
 install(TARGETS qbeamd RUNTIME DESTINATION bin)

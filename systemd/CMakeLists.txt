@@ -15,6 +15,6 @@ install(FILES qbeamd.json DESTINATION ${CMAKE_INSTALL_FULL_SYSCONFDIR}/qbeam)
 install(FILES ${PROJECT_SOURCE_DIR}/docs/INSTALL.md ${PROJECT_SOURCE_DIR}/docs/API.md
               ${PROJECT_SOURCE_DIR}/docs/CONFIG.md ${PROJECT_SOURCE_DIR}/README.md
         DESTINATION ${CMAKE_INSTALL_DOCDIR})
-# The dashboard's files, once built into web/dist.
-install(DIRECTORY ${PROJECT_SOURCE_DIR}/web/dist/ DESTINATION ${CMAKE_INSTALL_DATADIR}/qbeam/web
+# The dashboard's files, once built (into the build tree's web/dist).
+install(DIRECTORY ${QBEAM_WEB_DIST}/ DESTINATION ${CMAKE_INSTALL_DATADIR}/qbeam/web
         OPTIONAL)

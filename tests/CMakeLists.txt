@@ -1,60 +1,68 @@
 include(GoogleTest)
+# tests/ mirrors the tree: tests/core for core/, tests/api for api/ (and the real daemon over
+# HTTP), tests/<folder> for each folder of daemon/src, tests/cli for the qbeamd binary.
 
 # One test file per unit, same stem as the unit; one binary so the suite links once.
 add_executable(qbeam_unit_tests
-  unit/ball_beam_model_test.cpp
-  unit/experiment_test.cpp
-  unit/grid_test.cpp
-  unit/json_codec_test.cpp
-  unit/lqr_controller_test.cpp
-  unit/mlp_test.cpp
-  unit/network_fit_test.cpp
-  unit/params_test.cpp
-  unit/pid_controller_test.cpp
-  unit/q_agent_test.cpp
-  unit/random_test.cpp
-  unit/sensor_model_test.cpp
-  unit/step_metrics_test.cpp
-  unit/trial_learner_test.cpp)
+  core/ball_beam_model_test.cpp
+  core/experiment_test.cpp
+  core/grid_test.cpp
+  core/lqr_controller_test.cpp
+  core/mlp_test.cpp
+  core/network_fit_test.cpp
+  core/params_test.cpp
+  core/pid_controller_test.cpp
+  core/q_agent_test.cpp
+  core/random_test.cpp
+  core/sensor_model_test.cpp
+  core/step_metrics_test.cpp
+  core/trial_learner_test.cpp)
 target_link_libraries(qbeam_unit_tests PRIVATE qbeam::core qbeam::api GTest::gtest GTest::gtest_main)
 qbeam_set_warnings(qbeam_unit_tests)
 gtest_discover_tests(qbeam_unit_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS unit)
 
 # Counts every heap allocation: a binary of its own because it replaces operator new.
-add_executable(qbeam_allocation_tests unit/allocation_test.cpp)
+add_executable(qbeam_allocation_tests core/allocation_test.cpp)
 target_link_libraries(qbeam_allocation_tests PRIVATE qbeam::core GTest::gtest GTest::gtest_main)
 target_include_directories(qbeam_allocation_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 qbeam_set_warnings(qbeam_allocation_tests)
 gtest_discover_tests(qbeam_allocation_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS unit)
 
-# The real-time hand-offs and histograms, with threads (run under TSan by the tsan preset).
+# The real-time hand-offs and histograms, with threads (run under TSan by the tsan preset); and
+# the daemon's common pieces.
 find_package(Threads REQUIRED)
-add_executable(qbeam_rt_tests rt/spsc_ring_test.cpp rt/seqlock_test.cpp rt/latency_histogram_test.cpp)
-target_link_libraries(qbeam_rt_tests PRIVATE qbeam_daemon_lib GTest::gtest GTest::gtest_main
+add_executable(qbeam_rt_tests rt/spsc_ring_test.cpp rt/seqlock_test.cpp rt/latency_histogram_test.cpp
+                              rt/thread_test.cpp common/trial_id_test.cpp common/atomic_file_test.cpp)
+target_link_libraries(qbeam_rt_tests PRIVATE qbeam_rt qbeam_common GTest::gtest GTest::gtest_main
                                              Threads::Threads)
+target_include_directories(qbeam_rt_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 qbeam_set_warnings(qbeam_rt_tests)
 gtest_discover_tests(qbeam_rt_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS rt)
 
-# The daemon's loop on the simulated plant, in-process.
-add_executable(qbeam_daemon_tests daemon/control_loop_test.cpp daemon/supervisor_test.cpp)
-target_link_libraries(qbeam_daemon_tests PRIVATE qbeam_daemon_lib GTest::gtest GTest::gtest_main
+# The loop and its handle on the simulated plant, in-process; the supervisor's parts; the API
+# backend with the loop on its own thread.
+add_executable(qbeam_daemon_tests loop/control_loop_test.cpp loop/loop_handle_test.cpp
+                                  supervisor/supervisor_test.cpp supervisor/session_log_test.cpp
+                                  supervisor/telemetry_history_test.cpp)
+target_link_libraries(qbeam_daemon_tests PRIVATE qbeam_api_backend GTest::gtest GTest::gtest_main
                                                  Threads::Threads)
 target_include_directories(qbeam_daemon_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 qbeam_set_warnings(qbeam_daemon_tests)
 gtest_discover_tests(qbeam_daemon_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS daemon)
 
-# The rig's serial and Firmata code against a fake Uno on a pseudo-terminal.
-add_executable(qbeam_rig_tests rig/calibrate_test.cpp rig/calibration_test.cpp
-                               rig/firmata_decoder_test.cpp rig/firmata_plant_test.cpp
-                               rig/serial_port_test.cpp)
-target_link_libraries(qbeam_rig_tests PRIVATE qbeam_daemon_lib GTest::gtest GTest::gtest_main
-                                              Threads::Threads util)
+# The rig's serial and Firmata code against a fake Uno on a pseudo-terminal, and calibrate.
+add_executable(qbeam_rig_tests commands/calibrate_test.cpp plant/firmata/calibration_test.cpp
+                               plant/firmata/firmata_decoder_test.cpp
+                               plant/firmata/firmata_plant_test.cpp
+                               plant/firmata/serial_port_test.cpp)
+target_link_libraries(qbeam_rig_tests PRIVATE qbeam_commands qbeam_firmata GTest::gtest
+                                              GTest::gtest_main Threads::Threads util)
 target_include_directories(qbeam_rig_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 qbeam_set_warnings(qbeam_rig_tests)
 gtest_discover_tests(qbeam_rig_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS rig)
 
-add_executable(qbeam_loop_allocation_tests daemon/loop_allocation_test.cpp)
-target_link_libraries(qbeam_loop_allocation_tests PRIVATE qbeam_daemon_lib GTest::gtest
+add_executable(qbeam_loop_allocation_tests loop/loop_allocation_test.cpp)
+target_link_libraries(qbeam_loop_allocation_tests PRIVATE qbeam_loop qbeam_firmata GTest::gtest
                                                           GTest::gtest_main util)
 target_include_directories(qbeam_loop_allocation_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 qbeam_set_warnings(qbeam_loop_allocation_tests)
@@ -64,14 +72,16 @@ gtest_discover_tests(qbeam_loop_allocation_tests DISCOVERY_TIMEOUT 60 PROPERTIES
 add_executable(qbeam_cli_tests cli/cli_test.cpp cli/serve_test.cpp)
 target_link_libraries(qbeam_cli_tests PRIVATE nlohmann_json::nlohmann_json GTest::gtest GTest::gtest_main)
 target_compile_definitions(qbeam_cli_tests PRIVATE
-  QBEAMD_PATH="$<TARGET_FILE:qbeamd>" QBEAM_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+  QBEAMD_PATH="$<TARGET_FILE:qbeamd>" QBEAM_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+  QBEAM_VERSION="${PROJECT_VERSION}")
 add_dependencies(qbeam_cli_tests qbeamd)
 target_include_directories(qbeam_cli_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 qbeam_set_warnings(qbeam_cli_tests)
 gtest_discover_tests(qbeam_cli_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS cli)
 
 # The REST API: the OpenAPI document against the routes, and the real daemon over HTTP.
-add_executable(qbeam_api_unit_tests api/openapi_test.cpp unit/request_guard_test.cpp)
+add_executable(qbeam_api_unit_tests api/openapi_test.cpp api/request_guard_test.cpp
+                                    api/json_codec_test.cpp)
 target_link_libraries(qbeam_api_unit_tests PRIVATE qbeam::api GTest::gtest GTest::gtest_main)
 qbeam_set_warnings(qbeam_api_unit_tests)
 gtest_discover_tests(qbeam_api_unit_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS unit)
@@ -81,7 +91,8 @@ add_executable(qbeam_api_tests api/rest_api_test.cpp api/rig_api_test.cpp api/sa
 target_link_libraries(qbeam_api_tests PRIVATE qbeam::core PkgConfig::HTTPLIB nlohmann_json::nlohmann_json
                                               GTest::gtest GTest::gtest_main Threads::Threads util)
 target_compile_definitions(qbeam_api_tests PRIVATE QBEAMD_PATH="$<TARGET_FILE:qbeamd>"
-                                                   QBEAM_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+                                                   QBEAM_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+                                                   QBEAM_VERSION="${PROJECT_VERSION}")
 add_dependencies(qbeam_api_tests qbeamd)
 target_include_directories(qbeam_api_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 qbeam_set_warnings(qbeam_api_tests)
@@ -121,7 +132,7 @@ if(CHROMIUM AND NODE AND EXISTS ${PROJECT_SOURCE_DIR}/web/node_modules/playwrigh
            COMMAND ${NODE} --test ${PROJECT_SOURCE_DIR}/web/tests/
            WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}/web)
   set_tests_properties(browser.dashboard PROPERTIES LABELS browser TIMEOUT 180
-    ENVIRONMENT "QBEAMD=$<TARGET_FILE:qbeamd>;CHROMIUM=${CHROMIUM};QBEAM_TEST_OUTPUT=${CMAKE_BINARY_DIR}/test-output")
+    ENVIRONMENT "QBEAMD=$<TARGET_FILE:qbeamd>;CHROMIUM=${CHROMIUM};QBEAM_TEST_OUTPUT=${CMAKE_BINARY_DIR}/test-output;QBEAM_WEB_DIR=${QBEAM_WEB_DIST}")
 endif()
 
 # Lint: the OpenAPI document passes Redocly's recommended rules (web/'s npm tools).

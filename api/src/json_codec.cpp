@@ -1,3 +1,4 @@
+#include "qbeam/core/units.hpp"
 #include "qbeam/api/json_codec.hpp"
 
 #include <cmath>
@@ -8,8 +9,6 @@ namespace {
 
 using nlohmann::json;
 
-constexpr double kCmPerM = 100.0;
-constexpr double kDegPerRad = 180.0 / kPi;
 
 json nullable(bool present, double value) { return present ? json(value) : json(nullptr); }
 

@@ -2,14 +2,15 @@
 #include <CLI/CLI.hpp>
 #include <iostream>
 
-#include "calibrate.hpp"
-#include "cli.hpp"
-#include "rig/serial_port.hpp"
-#include "serve.hpp"
+#include "commands/calibrate.hpp"
+#include "commands/experiment.hpp"
+#include "commands/params.hpp"
+#include "commands/ports.hpp"
+#include "serve/serve.hpp"
 
 namespace {
 
-constexpr const char* kVersion = "0.1.0";
+constexpr const char* kVersion = QBEAM_VERSION;  // CMake's PROJECT_VERSION
 
 /// `qbeamd ports` and `qbeamd calibrate`.
 struct RigCommands {
@@ -35,7 +36,6 @@ void add_rig_commands(CLI::App& app, RigCommands& rig) {
 }
 
 int run(int argc, char** argv) {
-  using qbeam::daemon::UsageError;
   CLI::App app{"qbeamd: learns to balance a ball on a beam (Q-learning, policy network)"};
   app.set_version_flag("--version", kVersion);
   app.require_subcommand(1);
@@ -137,12 +137,9 @@ int run(int argc, char** argv) {
       return qbeam::daemon::run_calibrate_command(rig.calibrate, std::cin, std::cout);
     }
     return qbeam::daemon::run_params_command(markdown, std::cout);
-  } catch (const UsageError& e) {
-    std::cerr << "qbeamd: error: " << e.message << "\n";
-    return 2;
-  } catch (const qbeam::daemon::SerialError& e) {
+  } catch (const qbeam::daemon::Error& e) {
     std::cerr << "qbeamd: error: " << e.what() << "\n";
-    return 1;
+    return e.exit_status();
   } catch (const std::exception& e) {
     std::cerr << "qbeamd: error: " << e.what() << "\n";
     return 1;

@@ -38,7 +38,7 @@ TEST_F(Api, StatusReportsModeLoopStatisticsAndVersion) {
   const json s =
       wait_status([](const json& st) { return st.at("loop").at("periods").get<int>() > 0; }, 5s);
   EXPECT_EQ(s.at("mode"), "idle");
-  EXPECT_EQ(s.at("version"), "0.1.0");
+  EXPECT_EQ(s.at("version"), QBEAM_VERSION);
   EXPECT_EQ(s.at("plant").at("kind"), "simulated");
   EXPECT_FALSE(s.at("fault").at("latched").get<bool>());
   EXPECT_GT(s.at("loop").at("periods").get<int>(), 0);
@@ -564,7 +564,7 @@ TEST_F(Api, MetricsParseAsTheExpositionFormat) {
     EXPECT_TRUE(families.contains(f)) << f;
   }
   EXPECT_NE(res->body.find("qbeam_http_requests_total{code=\"404\"} 1"), std::string::npos);
-  EXPECT_NE(res->body.find("qbeam_build_info{version=\"0.1.0\"} 1"), std::string::npos);
+  EXPECT_NE(res->body.find("qbeam_build_info{version=\"" QBEAM_VERSION "\"} 1"), std::string::npos);
 }
 
 int open_connection(int port) { return test::connect_loopback(port); }

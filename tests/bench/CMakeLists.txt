@@ -5,7 +5,7 @@ target_link_libraries(qbeam_core_bench PRIVATE qbeam::core benchmark::benchmark)
 qbeam_set_warnings(qbeam_core_bench)
 
 add_executable(loop_latency loop_latency.cpp)
-target_link_libraries(loop_latency PRIVATE qbeam_daemon_lib)
+target_link_libraries(loop_latency PRIVATE qbeam_loop)
 qbeam_set_warnings(loop_latency)
 
 add_executable(api_throughput api_throughput.cpp)

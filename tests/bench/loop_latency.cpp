@@ -1,34 +1,21 @@
 // Runs the control loop at a fixed period on a SCHED_FIFO thread and prints its wake-up latency
 // (deadline → wake) like cyclictest's summary, with percentiles and compute time.
 //   loop_latency [--seconds 30] [--period-us 1000] [--priority 80] [--mode pid] [--histogram]
-#include <pthread.h>
-#include <sched.h>
-#include <sys/mman.h>
-
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
-#include <cstring>
 #include <string>
 #include <thread>
 
-#include "control_loop.hpp"
+#include "loop/loop_handle.hpp"
+#include "plant/sim_plant.hpp"
+#include "rt/thread.hpp"
 
 namespace {
 
 using qbeam::daemon::ControlLoop;
 using qbeam::daemon::Mode;
-
-struct Job {
-  ControlLoop* loop;
-  double period_s;
-};
-
-void* run(void* arg) {
-  auto* job = static_cast<Job*>(arg);
-  job->loop->run(job->period_s);
-  return nullptr;
-}
+namespace cmd = qbeam::daemon::cmd;
 
 }  // namespace
 
@@ -59,49 +46,40 @@ int main(int argc, char** argv) {
   qbeam::ExperimentConfig config;
   config.learn.period_s = period_us * 1e-6;
   ControlLoop loop(config, std::make_unique<qbeam::daemon::SimPlant>(config, 1));
-  qbeam::daemon::Command command;
+  qbeam::daemon::LoopHandle handle(loop);
   if (mode == "learn") {
-    command.kind = qbeam::daemon::Command::Kind::kStartLearning;
-    command.count = 1000000;
+    (void)handle.post(cmd::StartLearning{1000000});
   } else {
-    command.kind = qbeam::daemon::Command::Kind::kSetMode;
-    command.mode = mode == "lqr" ? Mode::kLqr : (mode == "idle" ? Mode::kIdle : Mode::kPid);
+    (void)handle.post(
+        cmd::SetMode{mode == "lqr" ? Mode::kLqr : (mode == "idle" ? Mode::kIdle : Mode::kPid)});
   }
-  (void)loop.post(command);
-  if (mlockall(MCL_CURRENT | MCL_FUTURE) != 0) {
-    std::fprintf(stderr, "loop_latency: mlockall failed: %s\n", std::strerror(errno));
+  // As serve prepares the process: small default stacks, memory locked, the same FIFO thread.
+  qbeam::rt::set_default_stack_size(std::size_t{512} * 1024);
+  if (const std::string error = qbeam::rt::lock_memory(); !error.empty()) {
+    std::fprintf(stderr, "loop_latency: mlockall failed: %s\n", error.c_str());
   }
 
-  Job job{&loop, period_us * 1e-6};
-  pthread_attr_t attr;
-  pthread_attr_init(&attr);
-  pthread_attr_setinheritsched(&attr, PTHREAD_EXPLICIT_SCHED);
-  pthread_attr_setschedpolicy(&attr, SCHED_FIFO);
-  sched_param sp{};
-  sp.sched_priority = priority;
-  pthread_attr_setschedparam(&attr, &sp);
-  pthread_t thread{};
-  bool fifo = true;
-  if (pthread_create(&thread, &attr, run, &job) != 0) {
-    fifo = false;
-    std::fprintf(stderr, "loop_latency: no SCHED_FIFO; running on SCHED_OTHER\n");
-    pthread_create(&thread, nullptr, run, &job);
+  const double period_s = period_us * 1e-6;
+  qbeam::rt::FifoThread thread({"qbeam-loop", "control", priority, -1, std::size_t{1024} * 1024},
+                               [&loop, period_s] { loop.run(period_s); });
+  const bool fifo = thread.realtime();
+  if (!fifo) {
+    std::fprintf(stderr, "loop_latency: %s\n", thread.warning().c_str());
   }
-  pthread_attr_destroy(&attr);
   // Drain telemetry as housekeeping would, so the ring never fills.
   const auto end = std::chrono::steady_clock::now() + std::chrono::duration<double>(seconds);
   while (std::chrono::steady_clock::now() < end) {
-    while (loop.telemetry().try_pop()) {
+    while (handle.pop_telemetry()) {
     }
-    while (loop.trial_summaries().try_pop()) {
+    while (handle.pop_trial()) {
     }
     std::this_thread::sleep_for(std::chrono::milliseconds(10));
   }
-  loop.request_stop();
-  pthread_join(thread, nullptr);
+  handle.request_stop();
+  thread.join();
 
-  const auto s = loop.status();
-  const auto latency = loop.latency();
+  const auto s = handle.status();
+  const auto latency = handle.latency();
   const auto& w = latency.wakeup;
   if (histogram) {
     for (std::size_t b = 0; b < w.counts.size(); ++b) {

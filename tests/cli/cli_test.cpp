@@ -214,7 +214,7 @@ TEST_F(Cli, HelpAndVersionExitZero) {
   EXPECT_EQ(qbeamd("experiment --help").status, 0);
   const Outcome version = qbeamd("--version");
   EXPECT_EQ(version.status, 0);
-  EXPECT_EQ(version.out, "0.1.0\n");
+  EXPECT_EQ(version.out, std::string(QBEAM_VERSION) + "\n");  // CMake's PROJECT_VERSION
 }
 
 }  // namespace

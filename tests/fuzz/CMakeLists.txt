@@ -2,7 +2,7 @@
 # tests/fuzz/run runs each over its seed corpus for a given time.
 foreach(target network_import q_import json_body config trial_request firmata calibration)
   add_executable(fuzz_${target} fuzz_${target}.cpp)
-  target_link_libraries(fuzz_${target} PRIVATE qbeam_daemon_lib qbeam::api)
+  target_link_libraries(fuzz_${target} PRIVATE qbeam_api_backend qbeam_commands qbeam::api)
   target_compile_options(fuzz_${target} PRIVATE -fsanitize=fuzzer)
   target_link_options(fuzz_${target} PRIVATE -fsanitize=fuzzer)
 endforeach()

@@ -6,9 +6,9 @@
 #include <stdexcept>
 #include <string>
 
+#include "plant/firmata/calibration.hpp"
 #include "qbeam/api/backend.hpp"
 #include "qbeam/api/rest_server.hpp"
-#include "rig/calibration.hpp"
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
   const std::string text(reinterpret_cast<const char*>(data), size);  // NOLINT

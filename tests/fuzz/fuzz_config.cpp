@@ -3,9 +3,9 @@
 #include <cstdint>
 #include <string>
 
-#include "cli.hpp"
+#include "commands/experiment.hpp"
+#include "config/serve_config.hpp"
 #include "qbeam/api/rest_server.hpp"
-#include "serve.hpp"
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
   const std::string text(reinterpret_cast<const char*>(data), size);  // NOLINT
@@ -19,7 +19,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
     }
   } catch (const qbeam::api::ApiError&) {
   } catch (const qbeam::daemon::UsageError& e) {
-    if (e.message.empty()) {
+    if (std::string(e.what()).empty()) {
       __builtin_trap();
     }
   }

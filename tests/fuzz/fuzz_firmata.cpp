@@ -4,7 +4,7 @@
 #include <cstdint>
 #include <vector>
 
-#include "rig/firmata.hpp"
+#include "plant/firmata/firmata.hpp"
 
 namespace {
 

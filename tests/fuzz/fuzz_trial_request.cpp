@@ -3,8 +3,8 @@
 #include <cstdint>
 #include <string>
 
+#include "api_backend/backend.hpp"
 #include "qbeam/api/rest_server.hpp"
-#include "supervisor.hpp"
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
   const std::string text(reinterpret_cast<const char*>(data), size);  // NOLINT

@@ -11,17 +11,19 @@ namespace {
 
 TEST(SpscRing, IsFirstInFirstOutAndCountsDropsWhenFull) {
   SpscRing<int, 4> ring;  // holds 3
-  EXPECT_TRUE(ring.try_push(1));
-  EXPECT_TRUE(ring.try_push(2));
-  EXPECT_TRUE(ring.try_push(3));
-  EXPECT_FALSE(ring.try_push(4));
+  auto in = ring.producer();
+  auto out = ring.consumer();
+  EXPECT_TRUE(in.try_push(1));
+  EXPECT_TRUE(in.try_push(2));
+  EXPECT_TRUE(in.try_push(3));
+  EXPECT_FALSE(in.try_push(4));
   EXPECT_EQ(ring.drops(), 1U);
-  EXPECT_EQ(ring.try_pop(), 1);
-  EXPECT_TRUE(ring.try_push(5));
-  EXPECT_EQ(ring.try_pop(), 2);
-  EXPECT_EQ(ring.try_pop(), 3);
-  EXPECT_EQ(ring.try_pop(), 5);
-  EXPECT_FALSE(ring.try_pop().has_value());
+  EXPECT_EQ(out.try_pop(), 1);
+  EXPECT_TRUE(in.try_push(5));
+  EXPECT_EQ(out.try_pop(), 2);
+  EXPECT_EQ(out.try_pop(), 3);
+  EXPECT_EQ(out.try_pop(), 5);
+  EXPECT_FALSE(out.try_pop().has_value());
 }
 
 struct Item {
@@ -34,10 +36,12 @@ TEST(SpscRing, HostileProducerAndConsumerLoseNothingUncounted) {
   // arrives intact and in order, or was counted as dropped.
   constexpr std::uint64_t kItems = 200000;
   SpscRing<Item, 256> ring;
+  auto in = ring.producer();
+  auto out = ring.consumer();
   std::uint64_t pushed = 0;
   std::thread producer([&] {
     for (std::uint64_t i = 0; i < kItems; ++i) {
-      if (ring.try_push(Item{i, ~i})) {
+      if (in.try_push(Item{i, ~i})) {
         ++pushed;
       }
       if (i % 4096 == 0) {
@@ -53,7 +57,7 @@ TEST(SpscRing, HostileProducerAndConsumerLoseNothingUncounted) {
   std::uint64_t spins = 0;
   const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(60);
   while (std::chrono::steady_clock::now() < deadline) {
-    if (auto item = ring.try_pop()) {
+    if (auto item = out.try_pop()) {
       intact = intact && item->check == ~item->sequence;
       ordered = ordered && (first || item->sequence > last);
       first = false;
@@ -71,7 +75,7 @@ TEST(SpscRing, HostileProducerAndConsumerLoseNothingUncounted) {
   if (producer.joinable()) {
     producer.join();
   }
-  while (auto item = ring.try_pop()) {
+  while (auto item = out.try_pop()) {
     ++received;
   }
   EXPECT_TRUE(intact);

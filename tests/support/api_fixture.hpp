@@ -43,8 +43,11 @@ class ApiTest : public TempDirTest {
     port_ = *port;
   }
 
-  /// A failed test shows what the daemon said (a sanitizer's report, a refusal, a crash).
+  /// A failed test shows what the daemon said (a sanitizer's report, a refusal, a crash). The
+  /// daemon stops before its state directory is removed: a session a test left running writes
+  /// into it until then.
   void TearDown() override {
+    daemon_.stop();
     if (HasFailure()) {
       std::cerr << "--- qbeamd's log ---\n" << daemon_.log() << "--- end of qbeamd's log ---\n";
     }

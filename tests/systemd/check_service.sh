@@ -7,10 +7,9 @@ what=$1
 build=$2
 qbeamd=$3
 unit="$build/systemd/qbeamd.service"
-source_dir="$(cd "$(dirname "$0")/../.." && pwd)"
-# The dashboard is installed when it was built (web/dist, the CMake target web).
+# The dashboard is installed when it was built (the build tree's web/dist, the CMake target web).
 web=""
-[ -f "$source_dir/web/dist/index.html" ] && web="usr/share/qbeam/web/index.html usr/share/qbeam/web/vendor/uPlot.esm.js"
+[ -f "$build/web/dist/index.html" ] && web="usr/share/qbeam/web/index.html usr/share/qbeam/web/vendor/uPlot.esm.js"
 tmp=$(mktemp -d)
 trap 'rm -rf "$tmp"' EXIT
 

@@ -15,7 +15,7 @@ const here = dirname(fileURLToPath(import.meta.url));
 const qbeamd = process.env.QBEAMD;
 const chromiumPath = process.env.CHROMIUM || "/usr/bin/chromium";
 const output = process.env.QBEAM_TEST_OUTPUT || join(here, "..", "..", "build", "test-output");
-const webDir = join(here, "..", "dist");
+const webDir = process.env.QBEAM_WEB_DIR || join(here, "..", "..", "build", "release", "web", "dist");
 assert.ok(qbeamd, "set QBEAMD to the qbeamd binary");
 mkdirSync(output, { recursive: true });
 

@@ -5,12 +5,9 @@
 #include <string_view>
 
 #include "qbeam/core/params.hpp"
+#include "qbeam/core/units.hpp"
 
 namespace qbeam {
-
-inline constexpr double kPi = 3.14159265358979323846;
-inline constexpr double kRadPerDeg = kPi / 180.0;
-inline constexpr double kMPerCm = 0.01;
 
 // clang-format off
 /// Plant parameters. Friction defaults are calibrated so that the paper's protocol behaves as the

@@ -1,0 +1,600 @@
+// The REST API's routes on the supervisor's parts (status: status.cpp; metrics and telemetry:
+// metrics.cpp).
+#include "api_backend/backend.hpp"
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <sstream>
+
+#include "api_backend/api_errors.hpp"
+#include "common/atomic_file.hpp"
+#include "common/log.hpp"
+#include "common/text_format.hpp"
+#include "common/trial_id.hpp"
+#include "qbeam/api/json_codec.hpp"
+#include "qbeam/core/experiment.hpp"
+#include "qbeam/core/units.hpp"
+
+namespace qbeam::daemon {
+namespace {
+
+namespace fs = std::filesystem;
+using api::ApiError;
+using nlohmann::json;
+
+/// Keys PATCH /config may change while the daemon runs; they take effect with the next session.
+constexpr std::array<std::string_view, 5> kRuntimeKeys{
+    "learn.trials", "learn.max_iterations", "learn.settle_iterations", "serve.after_learning",
+    "serve.history_samples"};
+
+/// The request object must hold only `allowed` keys.
+void only_keys(const json& body, std::initializer_list<std::string_view> allowed) {
+  if (!body.is_object()) {
+    throw ApiError(400, "invalid_body", "the body must be a JSON object");
+  }
+  for (const auto& [key, value] : body.items()) {
+    if (std::find(allowed.begin(), allowed.end(), key) == allowed.end()) {
+      std::string list;
+      for (auto a : allowed) {
+        list.append(list.empty() ? "" : ", ").append(a);
+      }
+      std::string message = key;
+      message.append(": not a field of this request (fields: ").append(list).append(")");
+      throw ApiError(400, "unknown_field", message);
+    }
+  }
+}
+
+/// A whole number field in [lo, hi], or `fallback` when absent.
+std::int64_t int_field(const json& body, const char* key, std::int64_t fallback, std::int64_t lo,
+                       std::int64_t hi) {
+  if (!body.contains(key)) {
+    return fallback;
+  }
+  const json& v = body.at(key);
+  if (!v.is_number_integer() || v.get<std::int64_t>() < lo || v.get<std::int64_t>() > hi) {
+    throw ApiError(400, "invalid_field",
+                   std::string(key) + ": expected a whole number from " + std::to_string(lo) +
+                       " to " + std::to_string(hi));
+  }
+  return v.get<std::int64_t>();
+}
+
+double number_field(const json& body, const char* key, double lo, double hi) {
+  const json& v = body.at(key);
+  if (!v.is_number() || !std::isfinite(v.get<double>()) || v.get<double>() < lo ||
+      v.get<double>() > hi) {
+    throw ApiError(
+        400, "invalid_field",
+        std::string(key) + ": expected a number from " + fixed(lo, 1) + " to " + fixed(hi, 1));
+  }
+  return v.get<double>();
+}
+
+}  // namespace
+
+void ApiBackend::refuse_when_closing() const {
+  if (supervisor_.closing()) {
+    throw ApiError(503, "shutting_down", "the daemon is shutting down; the beam is level");
+  }
+}
+
+std::uint64_t ApiBackend::post(OwnedCommand command) {
+  if (!std::holds_alternative<cmd::Estop>(command.get().body)) {
+    refuse_when_closing();
+  }
+  const std::uint64_t ticket = loop_.post(std::move(command));
+  if (ticket == 0) {
+    throw ApiError(503, "busy", "the control loop's command queue is full; try again");
+  }
+  return ticket;
+}
+
+ApiBackend::QSnapshot ApiBackend::q_snapshot() const {
+  QSnapshot out;
+  out.version = loop_.read_q(out.q, out.visits);
+  return out;
+}
+
+std::optional<ApiBackend::QSnapshot> ApiBackend::wait_for_q_after(std::uint64_t version) const {
+  QSnapshot out;
+  const bool published = loop_.wait_for([&](const LoopStatus&) {
+    out.version = version;
+    return loop_.try_read_q(out.q, out.visits, out.version) == rt::ReadOutcome::kCopied;
+  });
+  return published ? std::optional<QSnapshot>(std::move(out)) : std::nullopt;
+}
+
+void ApiBackend::refuse_while_learning(const char* what) const {
+  if (loop_.status().mode == Mode::kLearn) {
+    throw ApiError(409, "learning",
+                   std::string(what) +
+                       " is refused while a learning session runs; "
+                       "POST /api/v1/trials/stop first");
+  }
+}
+
+void ApiBackend::refuse_unless_plant_ready(const std::string& what) const {
+  if (const std::string why = plant_not_ready_reason(loop_); !why.empty()) {
+    throw ApiError(409, "plant_not_ready", what + " is refused: " + why);
+  }
+}
+
+json ApiBackend::calibration() {
+  const auto [calibration, saved] = supervisor_.calibration().get();
+  return json{{"calibration", calibration_to_json(calibration)},
+              {"source", saved ? "saved" : "default"},
+              {"plant", loop_.plant().name()}};
+}
+
+json ApiBackend::put_calibration(const json& document) {
+  const auto& plant = loop_.config().plant;
+  Calibration calibration;
+  try {
+    calibration = calibration_from_json(document, plant.beam_length_m, plant.angle_limit_rad);
+  } catch (const std::invalid_argument& e) {
+    throw ApiError(400, "invalid_calibration", e.what());
+  }
+  const std::lock_guard<std::mutex> lock(calibration_writers_);
+  try {
+    write_file_atomically(supervisor_.store().dir() / "calibration.json",
+                          calibration_to_json(calibration).dump(2) + "\n");
+  } catch (const std::exception& e) {
+    throw ApiError(500, "persist_failed", e.what());
+  }
+  supervisor_.calibration().set(calibration, true);
+  loop_.plant().set_calibration(calibration);
+  log(kLogInfo, "calibration replaced through the API");
+  return json{{"calibration", calibration_to_json(calibration)},
+              {"source", "saved"},
+              {"plant", loop_.plant().name()}};
+}
+
+// --- status and config ---
+
+json ApiBackend::config() {
+  const ServeConfig config = supervisor_.config().get();
+  json values = api::config_to_json(config.experiment);
+  values.update(api::params_to_json(serve_params(), config.serve));
+  values["api.allowed_origins"] = config.allowed_origins;
+  values["api.allowed_hosts"] = config.allowed_hosts;
+  json runtime = json::array();
+  for (auto key : kRuntimeKeys) {
+    runtime.push_back(key);
+  }
+  return json{{"preset", config.preset},
+              {"state_dir", config.state_dir},
+              {"values", values},
+              {"runtime", runtime}};
+}
+
+json ApiBackend::patch_config(const json& changes) {
+  if (!changes.is_object() || changes.empty()) {
+    throw ApiError(400, "invalid_body", "the body must be a non-empty object of key: value");
+  }
+  supervisor_.config().update([&changes](ServeConfig& next) {
+    for (const auto& [key, value] : changes.items()) {
+      if (std::find(kRuntimeKeys.begin(), kRuntimeKeys.end(), key) == kRuntimeKeys.end()) {
+        const bool known =
+            serve_params().find(key) != nullptr || experiment_params().find(key) != nullptr;
+        throw ApiError(400, known ? "not_runtime" : "unknown_key",
+                       known ? key +
+                                   ": fixed while the daemon runs; set it in the config file "
+                                   "or with --set and restart"
+                             : key + ": no such key (GET /api/v1/config lists them)");
+      }
+      if (auto error = set_config_key(next, key, value)) {
+        throw ApiError(400, "invalid_value", *error);
+      }
+    }
+    if (auto error = validate(next.experiment)) {
+      throw ApiError(400, "invalid_value", *error);
+    }
+  });
+  return config();
+}
+
+// --- learning sessions ---
+
+SessionRequest parse_session_request(const json& request) {
+  only_keys(request, {"trials", "max_iterations", "settle_iterations", "seed", "save"});
+  SessionRequest r;
+  r.trials = static_cast<int>(int_field(request, "trials", 0, 1, 1'000'000));
+  r.max_iterations = static_cast<int>(int_field(request, "max_iterations", 0, 1, 10'000'000));
+  r.settle_iterations = static_cast<int>(int_field(request, "settle_iterations", 0, 1, 1'000'000));
+  r.seed = static_cast<std::uint64_t>(int_field(request, "seed", 0, 1, INT64_MAX));
+  if (request.contains("save")) {
+    if (!request.at("save").is_boolean()) {
+      throw ApiError(400, "invalid_field",
+                     "save: expected true or false (false: learn although nothing can be saved)");
+    }
+    r.save = request.at("save").get<bool>();
+  }
+  return r;
+}
+
+json ApiBackend::start_trials(const json& request) {
+  return start_session(parse_session_request(request));
+}
+
+json ApiBackend::start_session(const SessionRequest& request) {
+  try {
+    return session_json(
+        supervisor_.sessions().start(request, LearningSessions::Wait::kUntilRunning));
+  } catch (const Refused& refused) {
+    throw api_error(refused);
+  }
+}
+
+json ApiBackend::stop_trials() {
+  if (loop_.status().mode != Mode::kLearn) {
+    throw ApiError(409, "not_learning", "no learning session is running");
+  }
+  const auto st = loop_.wait_applied(post(cmd::StopLearning{}));
+  if (!st) {
+    throw ApiError(503, "loop_stalled", "the control loop did not take the stop in time");
+  }
+  supervisor_.sessions().note_stopped(*st);  // Q and the session record are on disk first
+  const auto last = supervisor_.log().last();
+  return last ? session_json(*last) : json(nullptr);
+}
+
+json ApiBackend::trials(std::size_t offset, std::size_t limit) {
+  json sessions = json::array();
+  for (const auto& s : supervisor_.log().sessions()) {
+    sessions.push_back(session_json(s));
+  }
+  const auto [records, total] = supervisor_.log().trials(offset, limit);
+  json page = json::array();
+  for (const auto& t : records) {
+    page.push_back(trial_json(t));
+  }
+  return json{{"total", total},
+              {"offset", offset},
+              {"limit", limit},
+              {"sessions", sessions},
+              {"trials", page}};
+}
+
+/// The CSV of a trial: its file once ended, the rows so far while it runs.
+std::optional<std::string> ApiBackend::trial_rows(const std::string& id) const {
+  if (!valid_trial_id(id)) {
+    throw ApiError(404, "not_found", "no trial '" + id + "' (ids look like s0001-t0001)");
+  }
+  const LoopStatus st = loop_.status();
+  return supervisor_.log().csv(id, st.mode == Mode::kLearn ? st.trial : -1);
+}
+
+json ApiBackend::trial(const std::string& id) {
+  const auto csv = trial_rows(id);
+  if (!csv) {
+    throw ApiError(404, "not_found", "no trial '" + id + "'");
+  }
+  const auto record = supervisor_.log().find_trial(id);
+  json summary = record ? trial_json(*record) : json{{"id", id}, {"ended", "running"}};
+  const std::array<const char*, 5> columns{"iteration", "t_s", "position_cm", "velocity_cm_s",
+                                           "angle_deg"};
+  std::array<json, 5> values;
+  for (auto& v : values) {
+    v = json::array();
+  }
+  std::istringstream in(*csv);
+  std::string line;
+  std::getline(in, line);  // header
+  while (std::getline(in, line)) {
+    std::stringstream fields(line);
+    std::string cell;
+    for (std::size_t c = 0; c < columns.size() && std::getline(fields, cell, ','); ++c) {
+      if (c == 0) {
+        values[c].push_back(std::stoi(cell));
+      } else {
+        values[c].push_back(std::stod(cell));
+      }
+    }
+  }
+  json trajectory = json::object();
+  for (std::size_t c = 0; c < columns.size(); ++c) {
+    trajectory[columns[c]] = values[c];
+  }
+  summary["trajectory"] = trajectory;
+  return summary;
+}
+
+std::string ApiBackend::trial_csv(const std::string& id) {
+  auto csv = trial_rows(id);
+  if (!csv) {
+    throw ApiError(404, "not_found", "no trial '" + id + "'");
+  }
+  return *csv;
+}
+
+// --- Q, policy, network ---
+
+json ApiBackend::q() {
+  auto [q, visits, version] = q_snapshot();
+  json out = api::q_table_to_json(q, visits);
+  const LearningSpace& space = loop_.space();
+  const auto& learn = loop_.config().learn;
+  json edges = json::array();
+  const Grid1D& position = space.grid().dim(0);
+  for (int i = 0; i <= position.levels(); ++i) {
+    edges.push_back(position.edge(i) * kCmPerM);
+  }
+  json angles = json::array();
+  for (int a = 0; a < space.actions(); ++a) {
+    angles.push_back(space.action_rad(a) * kDegPerRad);
+  }
+  out["state_edges_cm"] = edges;
+  out["action_angles_deg"] = angles;
+  out["position_levels"] = learn.position_levels;
+  out["velocity_levels"] = learn.velocity_levels;
+  if (space.uses_velocity()) {
+    json velocity_edges = json::array();
+    const Grid1D& velocity = space.grid().dim(1);
+    for (int i = 0; i <= velocity.levels(); ++i) {
+      velocity_edges.push_back(velocity.edge(i) * kCmPerM);
+    }
+    out["velocity_edges_cm_s"] = velocity_edges;
+  }
+  out["version"] = version;
+  return out;
+}
+
+json ApiBackend::put_q(const json& table) {
+  refuse_while_learning("replacing Q");
+  auto q = std::make_unique<Eigen::MatrixXd>();
+  auto visits = std::make_unique<Eigen::MatrixXi>();
+  if (auto error = api::q_table_from_json(table, loop_.space().states(), loop_.space().actions(),
+                                          *q, *visits)) {
+    throw ApiError(400, "invalid_q", *error);
+  }
+  const Eigen::MatrixXd q_copy = *q;
+  const Eigen::MatrixXi visits_copy = *visits;
+  const std::uint64_t version = q_snapshot().version;
+  post(cmd::ReplaceQ{q.release(), visits.release()});  // the loop's now; they come back retired
+  (void)wait_for_q_after(version);
+  install_tabular(loop_, extract_policy(loop_.space(), q_copy, visits_copy));
+  supervisor_.store().save_q(q_copy, visits_copy);
+  return json{{"states", q_copy.rows()}, {"actions", q_copy.cols()}, {"replaced", true}};
+}
+
+json ApiBackend::delete_q() {
+  refuse_while_learning("resetting Q");
+  auto [q, visits, version] = q_snapshot();
+  post(cmd::ResetQ{});
+  if (auto after = wait_for_q_after(version)) {
+    q = std::move(after->q);
+    visits = std::move(after->visits);
+  }
+  supervisor_.store().save_q(q, visits);
+  return json{{"states", q.rows()}, {"actions", q.cols()}, {"reset", true}};
+}
+
+json ApiBackend::policy() {
+  auto [q, visits, version] = q_snapshot();
+  const LearningSpace& space = loop_.space();
+  const TabularPolicy policy = extract_policy(space, q, visits);
+  json states = json::array();
+  const Grid1D& position = space.grid().dim(0);
+  for (int s = 0; s < space.states(); ++s) {
+    const int level = space.grid().level(s, 0);
+    json entry{
+        {"state", s},
+        {"position_cm", {position.edge(level) * kCmPerM, position.edge(level + 1) * kCmPerM}},
+        {"action", policy.action[static_cast<std::size_t>(s)] >= 0
+                       ? json(policy.action[static_cast<std::size_t>(s)])
+                       : json(nullptr)},
+        {"angle_deg", policy.action[static_cast<std::size_t>(s)] >= 0
+                          ? json(policy.angle_rad[static_cast<std::size_t>(s)] * kDegPerRad)
+                          : json(nullptr)},
+        {"visits", visits.row(s).sum()}};
+    if (space.uses_velocity()) {
+      const Grid1D& velocity = space.grid().dim(1);
+      const int v = space.grid().level(s, 1);
+      entry["velocity_cm_s"] = {velocity.edge(v) * kCmPerM, velocity.edge(v + 1) * kCmPerM};
+    }
+    states.push_back(entry);
+  }
+  json curve = nullptr;
+  const std::optional<Mlp> net = supervisor_.network().network();
+  if (net) {
+    NetworkController controller(*net, loop_.config().learn.action_limit_rad);
+    json x = json::array();
+    json angle = json::array();
+    const double length_m = loop_.config().plant.beam_length_m;
+    constexpr int kPoints = 81;
+    for (int i = 0; i < kPoints; ++i) {
+      const double p = length_m * i / (kPoints - 1);
+      x.push_back(p * kCmPerM);
+      angle.push_back(controller.update(Observation{0.0, p, 0.0}, 0.0) * kDegPerRad);
+    }
+    curve = json{{"position_cm", x}, {"angle_deg", angle}, {"velocity_cm_s", 0.0}};
+  }
+  return json{{"states", states}, {"network", curve}, {"q_version", version}};
+}
+
+json ApiBackend::train_network() {
+  auto [q, visits, version] = q_snapshot();
+  if (!(visits.array() > 0).any()) {
+    throw ApiError(409, "nothing_learned", "Q has no visited state to fit a network to");
+  }
+  Mlp fitted;
+  const FitReport report = install_learned(loop_, q, visits, fitted);
+  std::string document = api::network_to_json(fitted).dump();
+  supervisor_.store().save_network(document);
+  supervisor_.network().set(fitted, std::move(document));
+  loop_.wait_for([](const LoopStatus& st) { return st.has_network; });
+  return json{{"rmse_deg", report.rmse * kDegPerRad},
+              {"max_error_deg", report.max_abs_error * kDegPerRad},
+              {"iterations", report.iterations},
+              {"hidden", fitted.hidden()},
+              {"inputs", fitted.inputs()}};
+}
+
+json ApiBackend::network() {
+  const std::string document = supervisor_.network().document();
+  if (document.empty()) {
+    throw ApiError(404, "no_network",
+                   "no network yet: learn, POST /api/v1/network/train or PUT one");
+  }
+  return json::parse(document);
+}
+
+json ApiBackend::put_network(const json& document) {
+  std::string error;
+  const auto net = api::network_from_json(document, loop_.space().grid().dims(), error);
+  if (!net) {
+    throw ApiError(400, "invalid_network", error);
+  }
+  install_network(loop_, *net);
+  std::string text = document.dump();
+  supervisor_.store().save_network(text);
+  supervisor_.network().set(*net, std::move(text));
+  loop_.wait_for([](const LoopStatus& st) { return st.has_network; });
+  return json{{"installed", true}, {"hidden", net->hidden()}, {"inputs", net->inputs()}};
+}
+
+// --- evaluation ---
+
+json ApiBackend::evaluate(const json& request) {
+  only_keys(request, {"start_cm"});
+  ExperimentConfig config = loop_.config();
+  if (request.contains("start_cm")) {
+    config.eval.start_m =
+        number_field(request, "start_cm", 0.0, config.plant.beam_length_m * kCmPerM) / kCmPerM;
+  }
+  const LearningSpace& space = loop_.space();
+  auto [q, visits, version] = q_snapshot();
+  const std::optional<Mlp> net = supervisor_.network().network();
+  // The same runs as the offline experiment: a fresh rig per controller, one start, one noise
+  // stream (Fig. 9, Table 3).
+  std::vector<ControllerEvaluation> runs;
+  if ((visits.array() > 0).any()) {
+    TabularController tabular(space, extract_policy(space, q, visits));
+    runs.push_back(evaluate_controller(config, space, tabular, "tabular"));
+  }
+  if (net) {
+    NetworkController network(*net, config.learn.action_limit_rad);
+    runs.push_back(evaluate_controller(config, space, network, "network"));
+  }
+  PidController pid(config.pid, config.learn.setpoint_m, config.plant.angle_limit_rad);
+  runs.push_back(evaluate_controller(config, space, pid, "pid"));
+  LqrController lqr(config.lqr, config.plant, config.learn.period_s, config.learn.setpoint_m,
+                    config.plant.angle_limit_rad);
+  runs.push_back(evaluate_controller(config, space, lqr, "lqr"));
+  json controllers = json::array();
+  for (const auto& run : runs) {
+    json t = json::array();
+    json x = json::array();
+    json a = json::array();
+    for (const auto& p : run.response) {
+      t.push_back(p.time_s);
+      x.push_back(p.position_m * kCmPerM);
+      a.push_back(p.angle_rad * kDegPerRad);
+    }
+    controllers.push_back(json{{"name", run.name},
+                               {"goal_band", api::metrics_to_json(run.goal_band)},
+                               {"tight_band", api::metrics_to_json(run.tight_band)},
+                               {"response", {{"t_s", t}, {"position_cm", x}, {"angle_deg", a}}}});
+  }
+  return json{{"start_cm", config.eval.start_m * kCmPerM},
+              {"setpoint_cm", config.learn.setpoint_m * kCmPerM},
+              {"goal_band_cm", {space.goal_lo_m() * kCmPerM, space.goal_hi_m() * kCmPerM}},
+              {"controllers", controllers}};
+}
+
+// --- modes ---
+
+json ApiBackend::set_mode(const json& request) {
+  only_keys(request, {"mode", "setpoint_cm", "angle_deg"});
+  if (!request.contains("mode") || !request.at("mode").is_string()) {
+    throw ApiError(400, "invalid_field", "mode: required, one of " + mode_list());
+  }
+  const std::string name = request.at("mode").get<std::string>();
+  const auto* const it = std::find(kModeNames.begin(), kModeNames.end(), name);
+  if (it == kModeNames.end()) {
+    throw ApiError(400, "invalid_field", "mode: '" + name + "' is not one of " + mode_list());
+  }
+  const auto mode = static_cast<Mode>(it - kModeNames.begin());
+  const auto& config = loop_.config();
+  if (request.contains("setpoint_cm") && mode != Mode::kPid && mode != Mode::kLqr) {
+    throw ApiError(400, "invalid_field",
+                   "setpoint_cm: only for pid and lqr; the learned controllers hold the setpoint "
+                   "they learned (learn.setpoint_cm)");
+  }
+  if (request.contains("angle_deg") && mode != Mode::kManual) {
+    throw ApiError(400, "invalid_field", "angle_deg: only for manual");
+  }
+  if (mode == Mode::kSafe) {
+    return estop();
+  }
+  if (mode == Mode::kLearn) {
+    return json{{"mode", "learn"}, {"session", start_session(SessionRequest{})}};
+  }
+  const LoopStatus st = loop_.status();
+  if (st.mode == Mode::kSafe) {
+    throw ApiError(409, "fault_latched", "the loop is in safe; POST /api/v1/fault/reset first");
+  }
+  if (mode != Mode::kIdle && mode != Mode::kSafe) {
+    refuse_unless_plant_ready("mode " + name);
+  }
+  if (mode == Mode::kTabular && !st.has_tabular) {
+    throw ApiError(409, "no_policy", "no tabular policy yet: learn or PUT /api/v1/q first");
+  }
+  if (mode == Mode::kNetwork && !st.has_network) {
+    throw ApiError(409, "no_network", "no network yet: learn, train or PUT /api/v1/network first");
+  }
+  json out{{"mode", name}};
+  // Values before the mode, so that the mode's first period already uses them; the answer waits
+  // until the loop has applied all of them (its ticket), not only until the mode reads right.
+  if (request.contains("setpoint_cm")) {
+    const double cm =
+        number_field(request, "setpoint_cm", 0.0, config.plant.beam_length_m * kCmPerM);
+    post(cmd::SetSetpoint{cm / kCmPerM});
+    out["setpoint_cm"] = cm;
+  }
+  if (request.contains("angle_deg")) {
+    const double limit_deg = config.plant.angle_limit_rad * kDegPerRad;
+    const double deg = number_field(request, "angle_deg", -limit_deg, limit_deg);
+    post(cmd::SetManualAngle{deg / kDegPerRad});
+    out["angle_deg"] = deg;
+  }
+  const auto applied = loop_.wait_applied(post(cmd::SetMode{mode}));
+  if (!applied || applied->mode != mode) {
+    throw ApiError(409, "rejected", "the control loop did not switch to " + name);
+  }
+  supervisor_.sessions().note_stopped(*applied);
+  return out;
+}
+
+json ApiBackend::estop() {
+  const auto st = loop_.wait_applied(post(cmd::Estop{}));
+  if (!st) {
+    // Queued all the same: the loop levels the beam when it next runs.
+    throw ApiError(503, "loop_stalled", "the control loop did not take the e-stop in time");
+  }
+  supervisor_.sessions().note_stopped(*st);
+  const Fault fault = st->fault;
+  return json{{"mode", mode_name(st->mode)},
+              {"fault", kFaultNames[static_cast<std::size_t>(fault)]}};
+}
+
+json ApiBackend::reset_fault() {
+  if (loop_.status().mode != Mode::kSafe) {
+    throw ApiError(409, "no_fault", "no fault is latched");
+  }
+  if (const PlantHealth health = loop_.plant().health(); health.link != LinkState::kUp) {
+    throw ApiError(409, "plant_fault",
+                   "the rig's link is " +
+                       std::string(kLinkStateNames[static_cast<std::size_t>(health.link)]) +
+                       "; the fault can be reset once it is up again");
+  }
+  const auto st = loop_.wait_applied(post(cmd::ResetFault{}));
+  if (!st || st->mode == Mode::kSafe) {
+    throw ApiError(409, "plant_fault", "the plant's fault persists; the loop stays in safe");
+  }
+  return json{{"mode", mode_name(st->mode)}, {"fault", nullptr}};
+}
+
+}  // namespace qbeam::daemon

@@ -1,0 +1,73 @@
+#pragma once
+/// @file The REST API's meaning: each route of api::Backend on the supervisor's parts and the
+/// loop's handle, on the server's threads. Status JSON (status.cpp), metrics and telemetry
+/// (metrics.cpp), the rest (backend.cpp). Nothing here waits on the loop except by polling its
+/// published status.
+
+#include <mutex>
+
+#include "qbeam/api/backend.hpp"
+#include "supervisor/supervisor.hpp"
+
+namespace qbeam::daemon {
+
+/// The body of POST /api/v1/trials; throws api::ApiError 400 naming the field.
+SessionRequest parse_session_request(const nlohmann::json& request);
+
+class ApiBackend final : public api::Backend {
+ public:
+  explicit ApiBackend(Supervisor& supervisor) : supervisor_(supervisor), loop_(supervisor.loop()) {}
+
+  nlohmann::json status() override;
+  nlohmann::json config() override;
+  nlohmann::json patch_config(const nlohmann::json& changes) override;
+  nlohmann::json start_trials(const nlohmann::json& request) override;
+  nlohmann::json stop_trials() override;
+  nlohmann::json trials(std::size_t offset, std::size_t limit) override;
+  nlohmann::json trial(const std::string& id) override;
+  std::string trial_csv(const std::string& id) override;
+  nlohmann::json q() override;
+  nlohmann::json put_q(const nlohmann::json& table) override;
+  nlohmann::json delete_q() override;
+  nlohmann::json policy() override;
+  nlohmann::json train_network() override;
+  nlohmann::json network() override;
+  nlohmann::json put_network(const nlohmann::json& document) override;
+  nlohmann::json evaluate(const nlohmann::json& request) override;
+  nlohmann::json calibration() override;
+  nlohmann::json put_calibration(const nlohmann::json& document) override;
+  nlohmann::json set_mode(const nlohmann::json& request) override;
+  nlohmann::json estop() override;
+  nlohmann::json reset_fault() override;
+  std::vector<api::TelemetryEvent> telemetry(std::optional<std::uint64_t> after, std::size_t limit,
+                                             std::chrono::milliseconds wait) override;
+  std::uint64_t newest_sequence() override;
+  void write_metrics(api::MetricsWriter& out) override;
+
+ private:
+  /// 503 shutting_down once the supervisor shuts down.
+  void refuse_when_closing() const;
+  /// Posts a command (after shutdown only an e-stop); its ticket. 503 when the queue is full.
+  std::uint64_t post(OwnedCommand command);
+  void refuse_while_learning(const char* what) const;
+  /// 409 plant_not_ready naming why, when the plant cannot be controlled.
+  void refuse_unless_plant_ready(const std::string& what) const;
+  struct QSnapshot {
+    Eigen::MatrixXd q;
+    Eigen::MatrixXi visits;
+    std::uint64_t version = 0;
+  };
+  [[nodiscard]] QSnapshot q_snapshot() const;
+  /// Polls until the loop publishes a Q newer than `version`; nothing on timeout.
+  [[nodiscard]] std::optional<QSnapshot> wait_for_q_after(std::uint64_t version) const;
+  [[nodiscard]] nlohmann::json start_session(const SessionRequest& request);
+  [[nodiscard]] std::optional<std::string> trial_rows(const std::string& id) const;
+  [[nodiscard]] nlohmann::json loop_json(const LoopStatus& st) const;
+  [[nodiscard]] nlohmann::json learning_json(const LoopStatus& st) const;
+
+  Supervisor& supervisor_;
+  LoopHandle& loop_;
+  std::mutex calibration_writers_;  ///< orders PUT /calibration: file, state and plant agree
+};
+
+}  // namespace qbeam::daemon

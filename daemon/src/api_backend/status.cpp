@@ -1,0 +1,112 @@
+// GET /api/v1/status: one snapshot of the loop, the plant, the session and the saving.
+#include "api_backend/backend.hpp"
+#include "common/clock.hpp"
+#include "qbeam/core/units.hpp"
+
+#ifndef QBEAM_VERSION
+#error "QBEAM_VERSION comes from CMake's PROJECT_VERSION"
+#endif
+
+namespace qbeam::daemon {
+namespace {
+
+using nlohmann::json;
+
+json latency_json(const rt::LatencyHistogram<kHistogramBuckets>& h) {
+  return json{{"samples", h.samples},
+              {"p50", h.quantile_us(0.5)},
+              {"p99", h.quantile_us(0.99)},
+              {"p999", h.quantile_us(0.999)},
+              {"max", static_cast<double>(h.max_ns) / 1e3},
+              {"mean", h.mean_us()},
+              {"over_range", h.overflow}};
+}
+
+json persistence_json(const PersistenceHealth& h) {
+  json unsaved = json::array();
+  for (const auto& item : h.unsaved) {
+    unsaved.push_back(item);
+  }
+  const bool ok = h.ok();
+  return json{{"ok", ok},
+              {"state", ok ? "ok" : "failing"},
+              {"since", h.failing_since.empty() ? json(nullptr) : json(h.failing_since)},
+              {"last_error", h.last_error.empty() ? json(nullptr) : json(h.last_error)},
+              {"unsaved", unsaved},
+              {"failures", h.failures},
+              {"writable", h.writable},
+              {"logs_paused", h.logs_paused},
+              {"reserve_kb", h.reserve_bytes / 1024.0}};
+}
+
+}  // namespace
+
+json ApiBackend::status() {
+  const LoopStatus st = loop_.status();
+  const auto& learn = loop_.config().learn;
+  return json{
+      {"version", QBEAM_VERSION},
+      {"uptime_s", seconds_since(supervisor_.started_ns())},
+      {"mode", mode_name(st.mode)},
+      {"setpoint_cm", st.setpoint_m * kCmPerM},
+      {"learned_setpoint_cm", learn.setpoint_m * kCmPerM},
+      {"manual_angle_deg", st.manual_angle_rad * kDegPerRad},
+      {"position_cm", st.position_m * kCmPerM},
+      {"angle_deg", st.angle_rad * kDegPerRad},
+      {"plant", loop_.plant().describe()},
+      {"fault",
+       {{"latched", st.mode == Mode::kSafe},
+        {"reason", st.fault == Fault::kNone
+                       ? json(nullptr)
+                       : json(kFaultNames[static_cast<std::size_t>(st.fault)])}}},
+      {"controllers", {{"tabular", st.has_tabular}, {"network", st.has_network}}},
+      {"persistence", persistence_json(supervisor_.store().health())},
+      {"loop", loop_json(st)},
+      {"learning", learning_json(st)},
+  };
+}
+
+json ApiBackend::loop_json(const LoopStatus& st) const {
+  const LoopLatency latency = loop_.latency();
+  const ServeFacts& facts = supervisor_.facts();
+  return json{
+      {"period_s", loop_.config().learn.period_s},
+      {"wall_period_s", st.wall_period_s},
+      {"realtime", facts.realtime},
+      {"pm_qos",
+       {{"held", facts.pm_qos_held},
+        {"cpu_dma_latency_us", facts.pm_qos_held ? json(facts.pm_qos_latency_us) : json(nullptr)},
+        {"error", facts.pm_qos_held ? json(nullptr) : json(facts.pm_qos_error)}}},
+      {"periods", st.periods},
+      {"overruns", st.overruns},
+      {"missed_periods", st.missed_periods},
+      {"rejected_commands", st.rejected_commands},
+      {"telemetry_drops", st.telemetry_drops},
+      {"q_updates", st.q_updates},
+      {"wakeup_latency_us", latency_json(latency.wakeup)},
+      {"compute_time_us", latency_json(latency.compute)}};
+}
+
+json ApiBackend::learning_json(const LoopStatus& st) const {
+  json session = nullptr;
+  json ended = json::array();
+  if (const auto last = supervisor_.log().last()) {
+    session = session_json(*last);
+    for (const auto& t : supervisor_.log().trials_of_last()) {
+      ended.push_back(json{{"trial", t.trial}, {"iterations", t.iterations}, {"ended", t.ended}});
+    }
+  }
+  const bool learning = st.mode == Mode::kLearn;
+  return json{{"active", learning},
+              {"session", session},
+              {"trial", learning ? json(st.trial + 1) : json(nullptr)},
+              {"trials", st.trials},
+              {"iteration", st.iteration},
+              {"max_iterations", st.max_iterations},
+              {"settle_iterations", st.settle_iterations},
+              {"settled_trials", st.settled_trials},
+              {"ended", ended},
+              {"sessions_completed", st.sessions_completed}};
+}
+
+}  // namespace qbeam::daemon

@@ -1,0 +1,212 @@
+#include "commands/experiment_report.hpp"
+
+#include <fcntl.h>
+#include <unistd.h>
+
+#include <atomic>
+#include <cerrno>
+#include <cstdio>
+#include <cstring>
+#include <ostream>
+#include <sstream>
+#include <stdexcept>
+
+#include "common/atomic_file.hpp"
+#include "common/text_format.hpp"
+#include "qbeam/api/json_codec.hpp"
+#include "qbeam/core/units.hpp"
+
+namespace qbeam::daemon {
+namespace {
+
+std::string pad(const std::string& text, std::size_t width) {
+  return text.size() >= width ? text : std::string(width - text.size(), ' ') + text;
+}
+
+std::string state_label(const ExperimentResult& result, int state) {
+  const int velocity_levels = result.config.learn.velocity_levels;
+  const int position_level = state / velocity_levels;
+  return "[" + fixed(result.state_edges_m[static_cast<std::size_t>(position_level)] * kCmPerM, 0) +
+         "," +
+         fixed(result.state_edges_m[static_cast<std::size_t>(position_level) + 1] * kCmPerM, 0) +
+         ")";
+}
+
+std::string metric_or_dash(bool present, double value, int decimals) {
+  return present ? fixed(value, decimals) : "-";
+}
+
+void print_metrics_row(std::ostream& out, const std::string& name, const StepMetrics& m) {
+  out << "  " << name << std::string(name.size() < 22 ? 22 - name.size() : 1, ' ')
+      << pad(m.settled ? std::to_string(m.settle_index) : "-", 10)
+      << pad(metric_or_dash(m.settled, m.settling_time_s, 2) + (m.settled ? " s" : "  "), 12)
+      << pad(fixed(m.settled_position_m * kCmPerM, 2) + " cm", 12)
+      << pad(fixed(m.overshoot_pct, 1) + " %", 10)
+      << pad(metric_or_dash(m.settled, m.oscillation_pp_m * kCmPerM, 2), 10)
+      << pad(fixed(m.iae_m_s * kCmPerM, 1), 10) << "\n";
+}
+
+}  // namespace
+
+void print_report(const ExperimentResult& result, std::string_view preset, std::ostream& out) {
+  const auto& cfg = result.config;
+  const double period = cfg.learn.period_s;
+  out << "qbeam experiment: preset " << preset << ", seed " << cfg.run.seed << "\n\n";
+
+  out << "Learning trials (paper Table 2; the paper: 14 of 20 ended by settling)\n";
+  out << "  trial  start_cm  iterations  ended           return\n";
+  const bool many = result.trials.size() > 40;
+  for (const auto& t : result.trials) {
+    if (many && t.index >= 10 && t.index + 10 < static_cast<int>(result.trials.size())) {
+      if (t.index == 10) {
+        out << "  ... (" << result.trials.size() - 20 << " more; all in result.json)\n";
+      }
+      continue;
+    }
+    out << pad(std::to_string(t.index + 1), 7) << pad(fixed(t.start_m * kCmPerM, 1), 10)
+        << pad(std::to_string(t.iterations), 12) << "  "
+        << std::string(kTrialEndNames[static_cast<std::size_t>(t.ended)])
+        << std::string(t.ended == TrialEnd::kSettled ? 10 : 2, ' ') << fixed(t.trial_return, 0)
+        << "\n";
+  }
+  out << "  settled: " << result.settled_trials << " of " << result.trials.size() << "\n\n";
+
+  const auto states = result.q.rows();
+  if (states <= 30) {
+    out << "Q matrix (Fig. 6): rows = ball position state, columns = beam angle in degrees\n";
+    out << "  state_cm ";
+    for (double a : result.action_angles_rad) {
+      out << pad(fixed(a * kDegPerRad, 1), 9);
+    }
+    out << "\n";
+    for (Eigen::Index s = 0; s < states; ++s) {
+      out << "  " << pad(state_label(result, static_cast<int>(s)), 8) << " ";
+      for (Eigen::Index a = 0; a < result.q.cols(); ++a) {
+        out << pad(fixed(result.q(s, a), 0), 9);
+      }
+      out << "\n";
+    }
+    out << "\nPolicy (Fig. 7, eq. 9): beam angle per state\n";
+    for (Eigen::Index s = 0; s < states; ++s) {
+      const auto k = static_cast<std::size_t>(s);
+      out << "  " << pad(state_label(result, static_cast<int>(s)), 8) << " cm -> "
+          << (result.policy.action[k] >= 0
+                  ? fixed(result.policy.angle_rad[k] * kDegPerRad, 2) + " deg"
+                  : std::string("never visited (level)"))
+          << "\n";
+    }
+  } else {
+    int visited = 0;
+    for (int a : result.policy.action) {
+      visited += a >= 0 ? 1 : 0;
+    }
+    out << "Q matrix (Fig. 6): " << states << " states x " << result.q.cols() << " actions, "
+        << visited << " states visited; model sweeps " << result.model_sweeps
+        << " (values in fig6_q.csv)\n";
+  }
+
+  out << "\nNetwork (Fig. 8): " << result.network.inputs() << "-" << result.network.hidden()
+      << "-1 tanh, fit RMSE " << fixed(result.fit.rmse * kDegPerRad, 3) << " deg (max "
+      << fixed(result.fit.max_abs_error * kDegPerRad, 3) << " deg) after " << result.fit.iterations
+      << " iterations";
+  out << (result.network.inputs() > 1 ? "; curve at zero velocity\n" : "\n");
+  out << "  position_cm ";
+  for (std::size_t i = 0; i < result.network_curve.size(); i += 8) {
+    out << pad(fixed(result.network_curve[i][0] * kCmPerM, 0), 6);
+  }
+  out << "\n  angle_deg   ";
+  for (std::size_t i = 0; i < result.network_curve.size(); i += 8) {
+    out << pad(fixed(result.network_curve[i][1] * kDegPerRad, 1), 6);
+  }
+  out << "\n\n";
+
+  out << "Table 3: from " << fixed(cfg.eval.start_m * kCmPerM, 1) << " cm to "
+      << fixed(cfg.learn.setpoint_m * kCmPerM, 1) << " cm, period " << period << " s, "
+      << cfg.eval.iterations << " iterations; settled = stays in the goal state ["
+      << fixed(result.goal_lo_m * kCmPerM, 1) << ", " << fixed(result.goal_hi_m * kCmPerM, 1)
+      << "] cm\n";
+  out << "  controller            iteration  settling    settled   overshoot  osc_pp_cm  "
+         "IAE_cm_s\n";
+  out << "  paper: un-approximated        32     10.21 s      18 cm\n";
+  for (const auto& e : result.evaluations) {
+    if (e.name == "network") {
+      out << "  paper: approximated           35     11.17 s      21 cm\n";
+    }
+    print_metrics_row(out, e.name, e.goal_band);
+  }
+  const double half_band_cm = cfg.eval.band_fraction * cfg.plant.beam_length_m * kCmPerM;
+  out << "\nTight band: setpoint +/- " << fixed(half_band_cm, 2) << " cm ("
+      << fixed(cfg.eval.band_fraction * 100.0, 1) << " % of the beam)\n";
+  for (const auto& e : result.evaluations) {
+    print_metrics_row(out, e.name, e.tight_band);
+  }
+}
+
+void write_outputs(const ExperimentResult& result, const std::filesystem::path& dir) {
+  std::error_code ec;
+  std::filesystem::create_directories(dir, ec);
+  if (ec) {
+    throw std::runtime_error(dir.string() + ": cannot create directory: " + ec.message());
+  }
+  std::ostringstream fig5;
+  fig5 << "trial,iteration,t_s,position_cm,velocity_cm_s,angle_deg,state\n";
+  for (const auto& trial : result.trials) {
+    for (std::size_t i = 0; i < trial.trajectory.size(); ++i) {
+      const auto& p = trial.trajectory[i];
+      fig5 << trial.index + 1 << ',' << i << ',' << shortest(p.time_s) << ','
+           << shortest(p.position_m * kCmPerM) << ',' << shortest(p.velocity_m_s * kCmPerM) << ','
+           << shortest(p.angle_rad * kDegPerRad) << ',' << p.state << '\n';
+    }
+  }
+  write_file_atomically(dir / "fig5_trials.csv", fig5.str());
+
+  std::ostringstream fig6;
+  fig6 << "state,position_lo_cm,position_hi_cm";
+  for (double a : result.action_angles_rad) {
+    fig6 << ",q_" << shortest(a * kDegPerRad) << "_deg";
+  }
+  fig6 << '\n';
+  const int velocity_levels = result.config.learn.velocity_levels;
+  for (Eigen::Index s = 0; s < result.q.rows(); ++s) {
+    const auto level = static_cast<std::size_t>(s / velocity_levels);
+    fig6 << s << ',' << shortest(result.state_edges_m[level] * kCmPerM) << ','
+         << shortest(result.state_edges_m[level + 1] * kCmPerM);
+    for (Eigen::Index a = 0; a < result.q.cols(); ++a) {
+      fig6 << ',' << shortest(result.q(s, a));
+    }
+    fig6 << '\n';
+  }
+  write_file_atomically(dir / "fig6_q.csv", fig6.str());
+
+  std::ostringstream fig7;
+  fig7 << "state,position_lo_cm,position_hi_cm,visited,action,angle_deg\n";
+  for (std::size_t s = 0; s < result.policy.action.size(); ++s) {
+    const auto level = s / static_cast<std::size_t>(velocity_levels);
+    fig7 << s << ',' << shortest(result.state_edges_m[level] * kCmPerM) << ','
+         << shortest(result.state_edges_m[level + 1] * kCmPerM) << ','
+         << (result.policy.action[s] >= 0 ? 1 : 0) << ',' << result.policy.action[s] << ','
+         << shortest(result.policy.angle_rad[s] * kDegPerRad) << '\n';
+  }
+  write_file_atomically(dir / "fig7_policy.csv", fig7.str());
+
+  std::ostringstream fig8;
+  fig8 << "position_cm,angle_deg\n";
+  for (const auto& [x, angle] : result.network_curve) {
+    fig8 << shortest(x * kCmPerM) << ',' << shortest(angle * kDegPerRad) << '\n';
+  }
+  write_file_atomically(dir / "fig8_network.csv", fig8.str());
+
+  std::ostringstream fig9;
+  fig9 << "controller,iteration,t_s,position_cm,angle_deg\n";
+  for (const auto& e : result.evaluations) {
+    for (std::size_t i = 0; i < e.response.size(); ++i) {
+      const auto& p = e.response[i];
+      fig9 << e.name << ',' << i << ',' << shortest(p.time_s) << ','
+           << shortest(p.position_m * kCmPerM) << ',' << shortest(p.angle_rad * kDegPerRad) << '\n';
+    }
+  }
+  write_file_atomically(dir / "fig9_response.csv", fig9.str());
+  write_file_atomically(dir / "result.json", api::experiment_to_json(result).dump(2) + "\n");
+}
+
+}  // namespace qbeam::daemon

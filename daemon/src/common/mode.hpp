@@ -1,0 +1,20 @@
+#pragma once
+/// @file The control loop's modes, with their names as the API, the config and the logs spell
+/// them: shared vocabulary of the loop, the configuration and the API.
+
+#include <array>
+#include <cstdint>
+#include <span>
+#include <string_view>
+
+namespace qbeam::daemon {
+
+enum class Mode : std::uint8_t { kIdle, kLearn, kTabular, kNetwork, kPid, kLqr, kManual, kSafe };
+constexpr std::array<std::string_view, 8> kModeNames{"idle", "learn", "tabular", "network",
+                                                     "pid",  "lqr",   "manual",  "safe"};
+constexpr std::span<const std::string_view> choice_names(Mode) { return kModeNames; }
+constexpr std::string_view mode_name(Mode mode) {
+  return kModeNames[static_cast<std::size_t>(mode)];
+}
+
+}  // namespace qbeam::daemon

@@ -1,0 +1,267 @@
+#include "config/serve_config.hpp"
+
+#include <algorithm>
+#include <charconv>
+#include <cstdlib>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <sstream>
+
+#include "common/error.hpp"
+#include "common/text_format.hpp"
+#include "qbeam/api/request_guard.hpp"
+
+namespace qbeam::daemon {
+namespace {
+
+using nlohmann::json;
+
+#define QBEAM_BIND_SERVE(...) QBEAM_PARAM_BIND(ServeParams, , "serve.", __VA_ARGS__)
+const std::vector<ParamBinding<ServeParams>> kServeBindings{QBEAM_SERVE_PARAMS(QBEAM_BIND_SERVE)};
+const ParamTable<ServeParams> kServeTable{kServeBindings};
+
+/// Sets `key` from text through whichever table declares it (serve.* or the experiment's).
+std::optional<std::string> set_key(ServeConfig& config, const std::string& key,
+                                   const std::string& text) {
+  if (kServeTable.find(key) != nullptr) {
+    return kServeTable.set(config.serve, key, text);
+  }
+  if (rig_params().find(key) != nullptr) {
+    return rig_params().set(config.rig, key, text);
+  }
+  return experiment_params().set(config.experiment, key, text);
+}
+
+void set_from_json(ServeConfig& config, const std::string& key, const json& value) {
+  if (auto error = set_config_key(config, key, value)) {
+    throw UsageError{"config: " + *error};
+  }
+}
+
+/// api.allowed_origins / api.allowed_hosts, or nullptr for any other key.
+std::vector<std::string>* list_key(ServeConfig& config, const std::string& key) {
+  if (key == "api.allowed_origins") {
+    return &config.allowed_origins;
+  }
+  if (key == "api.allowed_hosts") {
+    return &config.allowed_hosts;
+  }
+  return nullptr;
+}
+
+/// A list key from --set (or a string in the config file): comma-separated.
+void set_list_text(std::vector<std::string>& list, const std::string& text) {
+  list.clear();
+  std::stringstream items(text);
+  std::string item;
+  while (std::getline(items, item, ',')) {
+    if (!item.empty()) {
+      list.push_back(item);
+    }
+  }
+}
+
+/// A list key from the config file: an array of strings (or one comma-separated string).
+void set_list(std::vector<std::string>& list, const std::string& key, const json& value) {
+  if (value.is_string()) {
+    set_list_text(list, value.get<std::string>());
+    return;
+  }
+  list.clear();
+  if (!value.is_array()) {
+    throw UsageError{"config: " + key + ": expected an array of strings"};
+  }
+  for (const auto& item : value) {
+    if (!item.is_string()) {
+      throw UsageError{"config: " + key + ": expected an array of strings"};
+    }
+    list.push_back(item.get<std::string>());
+  }
+}
+
+void set_from_text(ServeConfig& config, const std::string& assignment) {
+  const auto eq = assignment.find('=');
+  if (eq == std::string::npos || eq == 0) {
+    throw UsageError{"--set '" + assignment + "' is not of the form key=value"};
+  }
+  const std::string key = assignment.substr(0, eq);
+  const std::string value = assignment.substr(eq + 1);
+  if (auto* list = list_key(config, key)) {
+    set_list_text(*list, value);
+    return;
+  }
+  if (auto error = set_key(config, key, value)) {
+    throw UsageError{"--set " + *error};
+  }
+}
+
+}  // namespace
+
+const ParamTable<ServeParams>& serve_params() { return kServeTable; }
+
+std::optional<std::string> set_config_key(ServeConfig& config, const std::string& key,
+                                          const json& value) {
+  std::string text;
+  if (value.is_string()) {
+    text = value.get<std::string>();
+  } else if (value.is_boolean()) {
+    text = value.get<bool>() ? "true" : "false";
+  } else if (value.is_number()) {
+    std::ostringstream out;
+    out.precision(17);
+    out << value.get<double>();
+    text = out.str();
+  } else {
+    return key + ": expected a number, boolean or string";
+  }
+  return set_key(config, key, text);
+}
+
+ServeConfig build_serve_config(const ServeOptions& options) {
+  json file = json::object();
+  if (!options.config_file.empty()) {
+    std::ifstream in(options.config_file);
+    if (!in) {
+      throw UsageError{"--config: cannot open '" + options.config_file + "'"};
+    }
+    try {
+      file = json::parse(in);
+    } catch (const json::parse_error& e) {
+      throw UsageError{"--config: " + options.config_file + " is not JSON: " + e.what()};
+    }
+    if (!file.is_object()) {
+      throw UsageError{"--config: " + options.config_file + " must hold a JSON object"};
+    }
+  }
+  return build_serve_config(file, options);
+}
+
+ServeConfig build_serve_config(const json& file, const ServeOptions& options) {
+  if (!file.is_object()) {
+    throw UsageError{"config: must be a JSON object"};
+  }
+  if (file.contains("preset") && !file.at("preset").is_string()) {
+    throw UsageError{"config: preset: expected a string"};
+  }
+  ServeConfig config;
+  std::string token_file;
+  std::string plant = "sim";
+  const auto named = file.find("preset");
+  std::string preset =
+      options.preset.value_or(named != file.end() ? named->get<std::string>() : "paper");
+  if (auto error = apply_preset(config.experiment, preset)) {
+    throw UsageError{"preset: " + *error};
+  }
+  config.preset = preset;
+  for (const auto& [key, value] : file.items()) {
+    if (key == "preset") {
+      continue;
+    }
+    if (key == "state_dir" || key == "http" || key == "api_token_file" || key == "web_dir" ||
+        key == "plant" || key == "serial") {
+      if (!value.is_string()) {
+        throw UsageError{"config: " + key + ": expected a string"};
+      }
+      const std::string text = value.get<std::string>();
+      (key == "state_dir" ? config.state_dir
+       : key == "http"    ? config.http
+       : key == "web_dir" ? config.web_dir
+       : key == "plant"   ? plant
+       : key == "serial"  ? config.serial
+                          : token_file) = text;
+      continue;
+    }
+    if (auto* list = list_key(config, key)) {
+      set_list(*list, key, value);
+      continue;
+    }
+    if (kServeTable.find(key) == nullptr && rig_params().find(key) == nullptr &&
+        experiment_params().find(key) == nullptr) {
+      throw UsageError{"config: unknown key '" + key + "'"};
+    }
+    set_from_json(config, key, value);
+  }
+  for (const auto& assignment : options.assignments) {
+    set_from_text(config, assignment);
+  }
+  if (options.sim_speed) {
+    set_from_text(config, "serve.sim_speed=" + std::to_string(*options.sim_speed));
+  }
+  if (options.state_dir) {
+    config.state_dir = *options.state_dir;
+  }
+  if (config.state_dir.empty()) {
+    const char* env = std::getenv("STATE_DIRECTORY");
+    config.state_dir = env != nullptr ? std::string(env) : std::string("state");
+  }
+  if (auto error = validate(config.experiment)) {
+    throw UsageError{*error};
+  }
+  plant = options.plant.value_or(plant);
+  config.serial = options.serial.value_or(config.serial);
+  const auto* const kind = std::find(kPlantKindNames.begin(), kPlantKindNames.end(), plant);
+  if (kind == kPlantKindNames.end()) {
+    throw UsageError{"plant: '" + plant + "' is not sim or firmata"};
+  }
+  config.plant = static_cast<PlantKind>(kind - kPlantKindNames.begin());
+  if (config.plant == PlantKind::kFirmata && config.serial.empty()) {
+    throw UsageError{"plant firmata needs the rig's port: --serial /dev/ttyACM0 (or \"serial\")"};
+  }
+  if (config.plant == PlantKind::kFirmata && config.serve.sim_speed != 1.0) {
+    throw UsageError{
+        "serve.sim_speed: the rig runs in real time; only the simulated plant runs at " +
+        fixed(config.serve.sim_speed, 1) + "x"};
+  }
+  if (config.rig.reconnect_max_s < config.rig.reconnect_min_s) {
+    throw UsageError{"rig.reconnect_max_s must not be below rig.reconnect_min_s"};
+  }
+  config.http = options.http.value_or(config.http);
+  config.web_dir = options.web_dir.value_or(config.web_dir);
+  token_file = options.token_file.value_or(token_file);
+  if (config.http != "off" && !parse_listen_address(config.http)) {
+    throw UsageError{"http: '" + config.http +
+                     "' is not ADDRESS:PORT (e.g. 127.0.0.1:8080) or off"};
+  }
+  try {
+    (void)api::RequestGuard(config.allowed_origins, config.allowed_hosts);
+  } catch (const std::invalid_argument& e) {
+    throw UsageError{std::string("config: ") + e.what()};
+  }
+  if (const char* env = std::getenv("QBEAM_API_TOKEN"); env != nullptr && *env != '\0') {
+    config.token = env;
+  } else if (!token_file.empty()) {
+    std::ifstream in(token_file);
+    if (!in) {
+      throw UsageError{"api token file: cannot open '" + token_file + "'"};
+    }
+    std::getline(in, config.token);
+    while (!config.token.empty() &&
+           std::isspace(static_cast<unsigned char>(config.token.back())) != 0) {
+      config.token.pop_back();
+    }
+    if (config.token.empty()) {
+      throw UsageError{"api token file: '" + token_file + "' holds no token"};
+    }
+  }
+  return config;
+}
+
+std::optional<std::pair<std::string, int>> parse_listen_address(const std::string& text) {
+  const auto colon = text.rfind(':');
+  if (colon == std::string::npos || colon == 0 || colon + 1 == text.size()) {
+    return std::nullopt;
+  }
+  std::string host = text.substr(0, colon);
+  if (host.size() > 2 && host.front() == '[' && host.back() == ']') {
+    host = host.substr(1, host.size() - 2);
+  }
+  int port = 0;
+  const std::string digits = text.substr(colon + 1);
+  const auto [end, ec] = std::from_chars(digits.data(), digits.data() + digits.size(), port);
+  if (ec != std::errc{} || end != digits.data() + digits.size() || port < 0 || port > 65535) {
+    return std::nullopt;
+  }
+  return std::make_pair(host, port);
+}
+
+}  // namespace qbeam::daemon

@@ -1,0 +1,106 @@
+#pragma once
+/// @file What `qbeamd serve` runs with: the serve.* keys, and the configuration built from the
+/// defaults, a preset, the config file and the command line.
+
+#include <cstdint>
+#include <nlohmann/json.hpp>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "common/mode.hpp"
+#include "plant/firmata/rig_params.hpp"
+#include "plant/plant.hpp"
+#include "qbeam/core/experiment_config.hpp"
+
+namespace qbeam::daemon {
+
+// clang-format off
+#define QBEAM_SERVE_PARAMS(X) \
+  X(double, sim_speed, "sim_speed", "", 1.0, 1.0, 0.01, 10000.0, \
+    "Plant time runs this many times faster than the wall clock (the simulated plant only).") \
+  X(int, rt_priority, "rt_priority", "", 1.0, 80.0, 1.0, 99.0, \
+    "SCHED_FIFO priority of the control thread.") \
+  X(int, cpu, "cpu", "", 1.0, -1.0, -1.0, 1023.0, \
+    "CPU the control thread is pinned to; -1 = any.") \
+  X(bool, lock_memory, "lock_memory", "", 1.0, 1.0, 0.0, 1.0, \
+    "mlockall: what is mapped at start populated and locked, later mappings locked as touched (MCL_ONFAULT); the loop never page-faults.") \
+  X(Mode, start_mode, "start_mode", "", 1.0, 1.0, 0.0, 7.0, \
+    "Mode at start: learn runs a session of learn.trials trials (Q carried over from the state directory).") \
+  X(Mode, after_learning, "after_learning", "", 1.0, 3.0, 0.0, 7.0, \
+    "Mode once a learning session ends and its policy and network are installed.") \
+  X(double, duration_s, "duration_s", "s", 1.0, 0.0, 0.0, 1e9, \
+    "Stop by itself after this long (wall clock); 0 = run until SIGTERM or SIGINT.") \
+  X(int, history_samples, "history_samples", "", 1.0, 30000.0, 100.0, 10000000.0, \
+    "Telemetry samples kept in memory by the housekeeping thread.") \
+  X(int, http_streams, "http_streams", "", 1.0, 4.0, 1.0, 64.0, \
+    "Telemetry event streams open at once; more get 503. Each holds a server thread of its own.") \
+  X(int, http_workers, "http_workers", "", 1.0, 8.0, 1.0, 256.0, \
+    "Server threads kept ready for requests, besides those of the streams.") \
+  X(int, http_connections, "http_connections", "", 1.0, 64.0, 1.0, 4096.0, \
+    "Connections served at once: a thread each, added when all are busy and ended after 30 s idle; more wait.") \
+  X(double, sim_stall_after_s, "sim_stall_after_s", "s", 1.0, 0.0, 0.0, 1e9, \
+    "Fault injection on the simulated plant: one read blocks after this long, stalling the loop (0 = never).") \
+  X(double, sim_stall_s, "sim_stall_s", "s", 1.0, 5.0, 0.0, 3600.0, \
+    "How long that read blocks.") \
+  X(int, cpu_dma_latency_us, "cpu_dma_latency_us", "us", 1.0, 0.0, -1.0, 100000.0, \
+    "PM QoS: hold /dev/cpu_dma_latency at this bound while the daemon runs, as cyclictest does, so idle CPUs never take slow idle states; -1 = off.") \
+  X(bool, state_required, "state_required", "", 1.0, 0.0, 0.0, 1.0, \
+    "Refuse to start when the state directory cannot be written (else: run, but refuse learning sessions that would be lost).") \
+  X(double, state_reserve_bytes, "state_reserve_kb", "KiB", 1024.0, 1024.0, 0.0, 1048576.0, \
+    "Free space on the state directory's filesystem kept for Q and the network: trial logs pause below it.")
+// clang-format on
+
+struct ServeParams {
+  QBEAM_SERVE_PARAMS(QBEAM_PARAM_MEMBER)
+};
+
+/// Everything `serve` runs with.
+struct ServeConfig {
+  std::string preset = "paper";
+  std::string state_dir;  ///< empty: $STATE_DIRECTORY, else ./state
+  ExperimentConfig experiment;
+  ServeParams serve;
+  RigParams rig;
+  PlantKind plant = PlantKind::kSim;    ///< sim, or firmata (the rig on `serial`)
+  std::string serial;                   ///< the rig's port, e.g. /dev/ttyACM0 or /dev/qbeam-arduino
+  std::string http = "127.0.0.1:8080";  ///< ADDRESS:PORT of the API and dashboard, or "off"
+  std::string token;                    ///< bearer token for mutating requests; empty = none
+  std::string web_dir;  ///< the dashboard's files; empty = the installed or built ones
+  /// api.allowed_origins: pages (scheme://host[:port]) that may send mutating requests.
+  std::vector<std::string> allowed_origins;
+  /// api.allowed_hosts: names the API answers to besides loopback names and IP addresses.
+  std::vector<std::string> allowed_hosts;
+};
+
+/// The serve.* keys.
+const ParamTable<ServeParams>& serve_params();
+
+/// Sets a declared key (serve.*, rig.* or the experiment's) from a JSON number, boolean or string;
+/// returns the sentence naming what was wrong, or nothing.
+std::optional<std::string> set_config_key(ServeConfig& config, const std::string& key,
+                                          const nlohmann::json& value);
+
+struct ServeOptions {
+  std::string config_file;
+  std::optional<std::string> preset;
+  std::optional<std::string> state_dir;
+  std::optional<double> sim_speed;
+  std::optional<std::string> http;
+  std::optional<std::string> token_file;
+  std::optional<std::string> web_dir;
+  std::optional<std::string> plant;
+  std::optional<std::string> serial;
+  std::vector<std::string> assignments;  ///< key=value, experiment or serve.* keys
+};
+
+/// The config file (JSON object of "preset", "state_dir" and declared keys), then the command
+/// line over it. Throws UsageError naming the first bad key or value.
+ServeConfig build_serve_config(const ServeOptions& options);
+/// The same from an already parsed config file (`options.config_file` is not read).
+ServeConfig build_serve_config(const nlohmann::json& file, const ServeOptions& options);
+
+/// "ADDRESS:PORT" ("[::1]:8080" for IPv6) → address and port; nothing when malformed.
+std::optional<std::pair<std::string, int>> parse_listen_address(const std::string& text);
+
+}  // namespace qbeam::daemon

@@ -1,0 +1,184 @@
+#pragma once
+/// @file The real-time control loop: read → commands → update → write → telemetry, every period.
+/// Everything here runs on the loop's thread alone, after construction; the other threads reach
+/// the loop only through its LoopHandle (loop_handle.hpp), which is the boundary.
+
+#include <atomic>
+#include <cstdint>
+#include <memory>
+
+#include "common/mode.hpp"
+#include "loop/command.hpp"
+#include "plant/plant.hpp"
+#include "qbeam/core/experiment_config.hpp"
+#include "qbeam/core/lqr_controller.hpp"
+#include "qbeam/core/network_controller.hpp"
+#include "qbeam/core/pid_controller.hpp"
+#include "qbeam/core/policy.hpp"
+#include "qbeam/core/trial_learner.hpp"
+#include "rt/latency_histogram.hpp"
+#include "rt/seqlock.hpp"
+#include "rt/spsc_ring.hpp"
+
+namespace qbeam::daemon {
+
+/// One period, as the loop saw it.
+struct TelemetrySample {
+  std::uint64_t sequence = 0;
+  double time_s = 0.0;  ///< plant time
+  double position_m = 0.0;
+  double velocity_m_s = 0.0;
+  double angle_rad = 0.0;   ///< commanded
+  double setpoint_m = 0.0;  ///< the active controller's
+  Mode mode = Mode::kIdle;
+  std::int32_t trial = -1;  ///< 0-based, while learning
+  std::int32_t iteration = 0;
+};
+
+/// How one learning trial ended.
+struct TrialSummary {
+  std::int32_t trial = 0;  ///< 0-based within the session
+  std::int32_t iterations = 0;
+  TrialEnd ended = TrialEnd::kRunning;
+  double trial_return = 0.0;
+  double start_m = 0.0;
+};
+
+inline constexpr std::size_t kHistogramBuckets = 1000;  // 1 µs each, up to 1 ms
+
+/// What other threads may read about the loop, republished every few periods.
+struct LoopStatus {
+  Mode mode = Mode::kIdle;
+  std::uint64_t periods = 0;
+  std::uint64_t overruns = 0;        ///< periods whose work ended after the next deadline
+  std::uint64_t missed_periods = 0;  ///< periods skipped to catch up after an overrun
+  std::uint64_t rejected_commands = 0;
+  std::uint64_t applied_commands = 0;
+  std::uint64_t applied_ticket = 0;  ///< the ticket of the newest command applied (or refused)
+  std::uint64_t q_updates = 0;
+  std::uint64_t telemetry_drops = 0;       ///< samples the housekeeping ring had no room for
+  std::uint64_t trials_settled_total = 0;  ///< since start, over every session
+  std::uint64_t trials_max_iterations_total = 0;
+  Fault fault = Fault::kNone;
+  std::int32_t trial = -1;  ///< current trial, 0-based; -1 when not learning
+  std::int32_t trials = 0;  ///< of the running (or last) session
+  std::int32_t iteration = 0;
+  std::int32_t settled_trials = 0;
+  std::int32_t sessions_completed = 0;
+  std::int32_t sessions_started = 0;
+  std::int32_t max_iterations = 0;     ///< of the running (or last) session
+  std::int32_t settle_iterations = 0;  ///< of the running (or last) session
+  bool has_tabular = false;
+  bool has_network = false;
+  bool plant_ready = true;  ///< the plant can be controlled (a rig: linked and reporting)
+  double position_m = 0.0;
+  double angle_rad = 0.0;  ///< commanded in the newest period
+  /// The plant took the newest period's command whole (a rig: the servo message went out to the
+  /// port); false while it is still to be sent again.
+  bool angle_delivered = true;
+  double manual_angle_rad = 0.0;
+  double setpoint_m = 0.0;     ///< of the baselines
+  double wall_period_s = 0.0;  ///< 0 until run()
+};
+
+/// The loop's timing, as cyclictest reports it. Published on its own, about once a second (and
+/// when run() ends): at 8 KB it would make every status snapshot eight times larger.
+struct LoopLatency {
+  rt::LatencyHistogram<kHistogramBuckets> wakeup;   ///< deadline → wake
+  rt::LatencyHistogram<kHistogramBuckets> compute;  ///< wake → work done
+};
+
+/// The loop. Construct it, load its state, attach its one LoopHandle; then run() (or step())
+/// belongs to the real-time thread alone. Every buffer is sized here: after construction nothing
+/// the loop calls allocates, frees, locks, logs or blocks.
+class ControlLoop {
+ public:
+  ControlLoop(const ExperimentConfig& config, std::unique_ptr<Plant> plant);
+  ControlLoop(const ControlLoop&) = delete;
+  ControlLoop& operator=(const ControlLoop&) = delete;
+  ControlLoop(ControlLoop&&) = delete;
+  ControlLoop& operator=(ControlLoop&&) = delete;
+  /// After the loop's thread ended: frees what is installed, queued or retired.
+  ~ControlLoop();
+
+  /// Replaces Q and visit counts before the loop starts (loaded state). Not while running.
+  void load_state(const Eigen::MatrixXd& q, const Eigen::MatrixXi& visits);
+
+  // --- the loop's thread ---
+  /// One period's work. @note Real-time safe.
+  void step();
+  /// Runs step() on a fixed grid of `wall_period_s` (clock_nanosleep, absolute deadlines) until
+  /// LoopHandle::request_stop(); after an overrun the missed periods are skipped, not made up.
+  void run(double wall_period_s);
+
+  // --- fixed at construction: any thread ---
+  [[nodiscard]] const LearningSpace& space() const { return space_; }
+  [[nodiscard]] const ExperimentConfig& config() const { return config_; }
+
+ private:
+  void apply(const Command& command);
+  void start_learning(const cmd::StartLearning& command);
+  void replace_q(const cmd::ReplaceQ& command);
+  void set_mode(Mode mode);
+  void enter_safe(Fault fault);
+  double update_learning(const Observation& obs);
+  void begin_trial();
+  void publish_q();
+  void publish_status();
+  /// Hands an object the loop no longer uses back to housekeeping, which frees it.
+  void retire(const CommandBody& carrier);
+
+  ExperimentConfig config_;
+  std::unique_ptr<Plant> plant_;
+  LearningSpace space_;
+  QAgent agent_;
+  TrialLearner learner_;
+  StateEstimator estimator_;
+  Rng starts_;
+  PidController pid_;
+  LqrController lqr_;
+  TabularController* tabular_ = nullptr;
+  NetworkController* network_ = nullptr;
+
+  LoopStatus state_;  ///< owned by the loop; copied out through status_
+  rt::Seqlock<LoopStatus> status_;
+  double period_s_;
+  std::uint64_t publish_every_ = 16;    ///< periods between status snapshots (about 16 ms)
+  std::uint64_t latency_every_ = 1000;  ///< periods between latency snapshots (about 1 s)
+  std::uint64_t sequence_ = 0;
+  std::int32_t session_trials_ = 0;
+  std::int32_t sample_trial_ = -1;  ///< trial and iteration the period's telemetry belongs to
+  std::int32_t sample_iteration_ = 0;
+  double trial_start_m_ = 0.0;
+  TrialSummary pending_summary_;
+  bool have_pending_summary_ = false;
+  bool trial_pending_ = false;  ///< a session started this period: its first trial begins after it
+  LoopLatency latency_;         ///< the loop's own; copied out through latency_out_
+  rt::Seqlock<LoopLatency> latency_out_;
+
+  // The rings, each end held by one thread: the loop pops commands and pushes the rest; the
+  // LoopHandle holds the other ends.
+  using CommandRing = rt::SpscRing<Command, 256>;
+  using TelemetryRing = rt::SpscRing<TelemetrySample, 8192>;
+  using TrialRing = rt::SpscRing<TrialSummary, 1024>;
+  using RetiredRing = rt::SpscRing<Command, 64>;
+  CommandRing commands_;
+  TelemetryRing telemetry_;
+  TrialRing trials_;
+  RetiredRing retired_;
+  CommandRing::Consumer commands_in_{commands_.consumer()};
+  TelemetryRing::Producer telemetry_out_{telemetry_.producer()};
+  TrialRing::Producer trials_out_{trials_.producer()};
+  RetiredRing::Producer retired_out_{retired_.producer()};
+
+  // Q snapshot: Q's words, then the visit counts', in row-major order.
+  rt::SeqlockArray q_out_;
+
+  std::atomic<bool> stop_{false};
+  std::atomic<std::int64_t> heartbeat_ns_{0};
+  std::atomic<bool> attached_{false};  ///< a LoopHandle exists
+
+  friend class LoopHandle;
+};
+
+}  // namespace qbeam::daemon

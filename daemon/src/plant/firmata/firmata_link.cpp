@@ -1,0 +1,181 @@
+// The link side of FirmataPlant (never the loop's thread): the link thread that opens the port,
+// meets the board and reconnects; calibration hand-over; the description and health.
+#include <algorithm>
+#include <cmath>
+
+#include "common/clock.hpp"
+#include "common/log.hpp"
+#include "common/text_format.hpp"
+#include "plant/firmata/firmata_plant.hpp"
+#include "qbeam/core/units.hpp"
+
+namespace qbeam::daemon {
+
+FirmataPlant::FirmataPlant(std::string path, const RigParams& params,
+                           const ExperimentConfig& config, const Calibration& calibration)
+    : path_(std::move(path)),
+      params_(params),
+      period_s_(config.learn.period_s),
+      beam_length_m_(config.plant.beam_length_m),
+      calibration_for_link_(calibration),
+      calibration_(calibration),
+      start_ns_(monotonic_ns()) {
+  calibration_in_.write(calibration);
+  calibration_version_ = calibration_in_.version();
+  local_.servo_deg = calibration.servo_level_deg;
+  counters_.write(local_);
+}
+
+FirmataPlant::~FirmataPlant() {
+  stop_.store(true);
+  wake_.notify_all();
+  if (link_thread_.joinable()) {
+    link_thread_.join();
+  }
+}
+
+void FirmataPlant::start() {
+  link_thread_ = std::thread([this] { link_main(); });
+}
+
+void FirmataPlant::link_main() {
+  double backoff_s = params_.reconnect_min_s;
+  std::unique_lock<std::mutex> lock(mutex_);
+  while (!stop_.load()) {
+    if (link_.load(std::memory_order_acquire) == kUp) {
+      wake_.wait_for(lock, std::chrono::milliseconds(20));
+      continue;
+    }
+    if (port_) {  // the loop gave it up after a fault
+      port_.reset();
+      log(kLogWarning, "serial: " + path_ + " lost; reconnecting");
+    }
+    const Calibration calibration = calibration_for_link_;
+    lock.unlock();
+    std::unique_ptr<SerialPort> port;
+    BoardInfo info;
+    std::string error;
+    try {
+      port = open_serial_port(path_, params_.baud);
+      info = firmata_handshake(*port, params_, calibration, stop_);
+    } catch (const SerialError& e) {
+      error = e.what();
+      port.reset();
+    }
+    lock.lock();
+    if (stop_.load()) {
+      break;
+    }
+    if (!port) {
+      ++failed_attempts_;
+      if (error != last_error_ || backoff_s >= params_.reconnect_max_s) {
+        log(kLogWarning, "serial: " + error + "; retrying in " + fixed(backoff_s, 2) + " s");
+      }
+      last_error_ = error;
+      wake_.wait_for(lock, std::chrono::duration<double>(backoff_s),
+                     [this] { return stop_.load(); });
+      backoff_s = std::min(2.0 * backoff_s, params_.reconnect_max_s);
+      continue;
+    }
+    backoff_s = params_.reconnect_min_s;
+    board_ = info;
+    backend_ = std::string(port->backend());
+    fallback_reason_ = port->fallback_reason();
+    last_error_.clear();
+    port_ = std::move(port);
+    const double timeout_s =
+        std::max(params_.sample_timeout_periods * period_s_, 3.0 * info.sampling_interval_s);
+    sample_timeout_ns_.store(static_cast<std::int64_t>(timeout_s * 1e9), std::memory_order_relaxed);
+    generation_.fetch_add(1, std::memory_order_relaxed);
+    link_.store(kUp, std::memory_order_release);
+    connects_.fetch_add(1, std::memory_order_relaxed);
+    log(kLogInfo, "serial: " + board_.firmware + " " + std::to_string(board_.firmware_major) + "." +
+                      std::to_string(board_.firmware_minor) + " on " + port_->path() + " (" +
+                      backend_ + (board_.banner ? "" : ", queried: no banner") + "), A" +
+                      std::to_string(params_.analog_channel) + " every " +
+                      std::to_string(std::lround(board_.sampling_interval_s * 1000)) +
+                      " ms, servo D" + std::to_string(params_.servo_pin));
+  }
+}
+
+bool FirmataPlant::drain_output(double timeout_s) {
+  const std::lock_guard<std::mutex> lock(mutex_);
+  return link_.load(std::memory_order_acquire) == kUp && port_ && port_->drain(timeout_s);
+}
+
+void FirmataPlant::set_calibration(const Calibration& calibration) {
+  {
+    const std::lock_guard<std::mutex> lock(calibration_writers_);
+    calibration_in_.write(calibration);
+  }
+  const std::lock_guard<std::mutex> lock(mutex_);
+  calibration_for_link_ = calibration;  // the next handshake's servo range and level
+}
+
+LinkState FirmataPlant::link_state(std::uint8_t link) {
+  return link == kUp ? LinkState::kUp : link == kDown ? LinkState::kDown : LinkState::kConnecting;
+}
+
+PlantHealth FirmataPlant::health() const {
+  const RigCounters c = counters();
+  PlantHealth h;
+  h.link = link_state(link_.load(std::memory_order_acquire));
+  h.has_sample = c.adc >= 0.0;
+  h.sample_age_s = c.last_sample_ns > 0 ? seconds_since(c.last_sample_ns) : 0.0;
+  h.samples = c.samples;
+  h.serial_errors = c.serial_errors;
+  h.decode_errors = c.decode_errors;
+  h.connects = connects_.load(std::memory_order_relaxed);
+  if (h.link != LinkState::kUp) {
+    const std::lock_guard<std::mutex> lock(mutex_);
+    h.last_error = last_error_;
+  }
+  return h;
+}
+
+nlohmann::json FirmataPlant::describe() const {
+  const RigCounters c = counters();
+  const std::uint8_t link = link_.load(std::memory_order_acquire);
+  const std::lock_guard<std::mutex> lock(mutex_);
+  nlohmann::json out{
+      {"kind", "firmata"},
+      {"serial", path_},
+      {"link", kLinkStateNames[static_cast<std::size_t>(link_state(link))]},
+      {"backend", backend_.empty() ? nlohmann::json(nullptr) : nlohmann::json(backend_)},
+      {"connects", connects_.load(std::memory_order_relaxed)},
+      {"failed_attempts", failed_attempts_},
+      {"last_error", last_error_.empty() ? nlohmann::json(nullptr) : nlohmann::json(last_error_)},
+      {"samples", c.samples},
+      {"bytes_read", c.bytes_read},
+      {"servo_writes", c.servo_writes},
+      {"serial_errors", c.serial_errors},
+      {"decode_errors", c.decode_errors},
+      {"write_retries", c.write_retries},
+      {"adc", c.adc >= 0.0 ? nlohmann::json(c.adc) : nlohmann::json(nullptr)},
+      {"position_cm", c.position_m * kCmPerM},
+      {"servo_deg", c.servo_deg},
+      {"sample_age_ms",
+       c.last_sample_ns > 0
+           ? nlohmann::json(static_cast<double>(monotonic_ns() - c.last_sample_ns) / 1e6)
+           : nlohmann::json(nullptr)},
+      {"fault", c.fault == Fault::kNone
+                    ? nlohmann::json(nullptr)
+                    : nlohmann::json(kFaultNames[static_cast<std::size_t>(c.fault)])},
+  };
+  if (!fallback_reason_.empty()) {
+    out["backend_reason"] = fallback_reason_;
+  }
+  if (connects_.load(std::memory_order_relaxed) > 0) {
+    out["board"] = {{"firmware", board_.firmware},
+                    {"firmware_version", std::to_string(board_.firmware_major) + "." +
+                                             std::to_string(board_.firmware_minor)},
+                    {"protocol_version", std::to_string(board_.protocol_major) + "." +
+                                             std::to_string(board_.protocol_minor)},
+                    {"announced", board_.banner},
+                    {"analog_pin", board_.analog_pin},
+                    {"sampling_interval_ms", board_.sampling_interval_s * 1000.0}};
+  }
+  return out;
+}
+
+}  // namespace qbeam::daemon

@@ -1,0 +1,134 @@
+#pragma once
+/// @file The rig: an Arduino Uno with stock StandardFirmata over a serial port. The loop reads
+/// and writes the port without blocking; opening it, the handshake and reconnects run on a link
+/// thread of their own. The class is the boundary between the two: its loop side is in
+/// firmata_plant.cpp, its link side in firmata_link.cpp.
+
+#include <atomic>
+#include <condition_variable>
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <thread>
+
+#include "plant/firmata/calibration.hpp"
+#include "plant/firmata/firmata.hpp"
+#include "plant/firmata/handshake.hpp"
+#include "plant/firmata/rig_params.hpp"
+#include "plant/firmata/serial_port.hpp"
+#include "plant/plant.hpp"
+#include "qbeam/core/experiment_config.hpp"
+#include "rt/seqlock.hpp"
+
+namespace qbeam::daemon {
+
+/// What the loop's side of the link counted, published every period.
+struct RigCounters {
+  std::uint64_t samples = 0;  ///< analog reports of the rail's channel
+  std::uint64_t bytes_read = 0;
+  std::uint64_t servo_writes = 0;
+  std::uint64_t serial_errors = 0;  ///< read/write failures and hang-ups
+  std::uint64_t decode_errors = 0;  ///< partial messages, stray bytes, oversized sysex
+  std::uint64_t write_retries = 0;  ///< servo writes that found the output full
+  std::int64_t last_sample_ns = 0;  ///< CLOCK_MONOTONIC of the read that brought the newest
+  double adc = -1.0;                ///< newest reading; -1 before the first
+  double position_m = 0.0;
+  double servo_deg = 0.0;  ///< last written
+  Fault fault = Fault::kNone;
+};
+
+class FirmataPlant final : public Plant {
+ public:
+  FirmataPlant(std::string path, const RigParams& params, const ExperimentConfig& config,
+               const Calibration& calibration);
+  ~FirmataPlant() override;
+  FirmataPlant(const FirmataPlant&) = delete;
+  FirmataPlant& operator=(const FirmataPlant&) = delete;
+  FirmataPlant(FirmataPlant&&) = delete;
+  FirmataPlant& operator=(FirmataPlant&&) = delete;
+
+  /// Starts the link thread: open, handshake, and reconnect with backoff after every failure.
+  void start();
+
+  // --- the loop ---
+  Measurement read() override;
+  void write(double angle_rad) override;
+  [[nodiscard]] bool delivered() const override { return delivered_; }
+  [[nodiscard]] Fault fault() const override { return fault_; }
+  [[nodiscard]] bool ready() const override;
+  bool reset_fault() override;
+  [[nodiscard]] PlantKind kind() const override { return PlantKind::kFirmata; }
+
+  // --- any thread ---
+  [[nodiscard]] nlohmann::json describe() const override;
+  [[nodiscard]] PlantHealth health() const override;
+  void set_calibration(const Calibration& calibration) override;
+  /// Not from the loop's thread: it may wait for a write in progress to end.
+  [[nodiscard]] RigCounters counters() const { return counters_.read(); }
+  /// Completed handshakes since start.
+  [[nodiscard]] std::uint64_t connects() const { return connects_.load(std::memory_order_relaxed); }
+  [[nodiscard]] bool link_up() const { return link_.load(std::memory_order_acquire) == kUp; }
+  /// After the loop has stopped: waits up to `timeout_s` until what was written to the port has
+  /// left it (the last servo command with it); false when it did not, or the link is down.
+  bool drain_output(double timeout_s);
+
+ private:
+  enum Link : std::uint8_t { kConnecting, kUp, kDown };
+  static LinkState link_state(std::uint8_t link);
+
+  void link_main();
+  void fail(Fault fault, bool link_lost);
+  void drain(std::int64_t now_ns);
+  void check_sample(std::int64_t now_ns);
+
+  const std::string path_;
+  const RigParams params_;
+  const double period_s_;
+  const double beam_length_m_;
+
+  // Link thread ↔ loop.
+  std::atomic<std::uint8_t> link_{kConnecting};
+  std::atomic<std::uint64_t> generation_{0};        ///< +1 per handshake
+  std::atomic<std::int64_t> sample_timeout_ns_{0};  ///< set before each kUp
+  std::unique_ptr<SerialPort> port_;                ///< the loop uses it only while link_ == kUp
+  std::atomic<std::uint64_t> connects_{0};
+  std::atomic<bool> stop_{false};
+  std::thread link_thread_;
+  std::condition_variable wake_;
+
+  // Any thread (never the loop).
+  mutable std::mutex mutex_;
+  std::mutex calibration_writers_;
+  BoardInfo board_;
+  std::string backend_;
+  std::string fallback_reason_;
+  std::string last_error_;
+  std::uint64_t failed_attempts_ = 0;
+
+  // Calibration: written under calibration_writers_, read by the loop when the version moves.
+  rt::Seqlock<Calibration> calibration_in_;
+  Calibration calibration_for_link_;  ///< under mutex_
+
+  // The loop's own.
+  firmata::Decoder decoder_;
+  Calibration calibration_;
+  std::uint64_t calibration_version_ = 0;
+  std::uint64_t seen_generation_ = 0;
+  std::int64_t start_ns_ = 0;
+  std::int64_t last_sample_ns_ = 0;
+  std::int64_t stuck_since_ns_ = 0;
+  double stuck_adc_ = -1.0;
+  double stuck_min_rad_ = 0.0;
+  double stuck_max_rad_ = 0.0;
+  double commanded_rad_ = 0.0;
+  bool fresh_ = false;      ///< this period brought a sample
+  bool delivered_ = false;  ///< the newest write() went out whole (or the servo held it already)
+  int last_written_ = -1;
+  Fault fault_ = Fault::kNone;
+  RigCounters local_;
+  rt::Seqlock<RigCounters> counters_;
+};
+
+}  // namespace qbeam::daemon

@@ -1,0 +1,68 @@
+#pragma once
+/// @file Starting the real-time thread and preparing the process for it: a SCHED_FIFO thread with
+/// a prefaulted stack and a name, memory locked, small stacks for every later thread.
+
+#include <pthread.h>
+
+#include <cstddef>
+#include <functional>
+#include <string>
+
+namespace qbeam::rt {
+
+/// What a FifoThread touches of its stack before its body runs.
+inline constexpr std::size_t kPrefaultBytes = std::size_t{256} * 1024;
+
+struct FifoThreadOptions {
+  std::string name;  ///< at most 15 characters (the kernel's limit), shown by ps and top
+  std::string role = "real-time";  ///< what log lines call it: "the <role> thread"
+  int priority = 80;               ///< SCHED_FIFO 1..99
+  int cpu = -1;                    ///< pinned to this CPU; -1 = any
+  std::size_t stack_bytes = std::size_t{1024} * 1024;  ///< at least 2 × kPrefaultBytes
+};
+
+/// A started thread: SCHED_FIFO, or SCHED_OTHER (with `warning` saying why) without the
+/// privilege for it.
+class FifoThread {
+ public:
+  /// Starts `body` on a new thread. Throws std::runtime_error when no thread can be made.
+  FifoThread(const FifoThreadOptions& options, std::function<void()> body);
+  FifoThread(const FifoThread&) = delete;
+  FifoThread& operator=(const FifoThread&) = delete;
+  FifoThread(FifoThread&&) = delete;
+  FifoThread& operator=(FifoThread&&) = delete;
+  /// Joins, unless join() did.
+  ~FifoThread();
+
+  void join();
+  [[nodiscard]] bool realtime() const { return realtime_; }
+  [[nodiscard]] const std::string& warning() const { return warning_; }
+
+ private:
+  static void* main(void* self);
+
+  std::function<void()> body_;
+  std::string name_;
+  pthread_t thread_{};
+  bool joinable_ = false;
+  bool realtime_ = false;
+  std::string warning_;
+};
+
+/// mlockall: what is mapped now populated and locked, later mappings locked as they are touched
+/// (MCL_ONFAULT). Empty on success, else the error.
+std::string lock_memory();
+
+/// The stack size of every thread created from now on without attributes of its own (the API's
+/// pool): with memory locked, glibc's default 8 MiB would be locked for each.
+void set_default_stack_size(std::size_t bytes);
+
+/// What a sanitizer's thread-local state takes from each thread's stack (ThreadSanitizer's is
+/// 786 KiB of static TLS), to be added to every stack size asked for.
+#if defined(__SANITIZE_THREAD__)
+inline constexpr std::size_t kStackTlsReserve = std::size_t{1024} * 1024;
+#else
+inline constexpr std::size_t kStackTlsReserve = 0;
+#endif
+
+}  // namespace qbeam::rt

@@ -1,0 +1,224 @@
+// `qbeamd serve`: the wiring. The plant, the loop and its handle, the supervisor and the API are
+// made here, the process prepared for the real-time thread (memory locked, small stacks, PM QoS),
+// the loop started on it, and every way out goes through level_and_stop().
+#include "serve/serve.hpp"
+
+#include <pthread.h>
+
+#include <csignal>
+#include <cstring>
+#include <filesystem>
+
+#include "api_backend/backend.hpp"
+#include "common/atomic_file.hpp"
+#include "common/clock.hpp"
+#include "common/error.hpp"
+#include "common/log.hpp"
+#include "common/text_format.hpp"
+#include "loop/loop_handle.hpp"
+#include "qbeam/api/rest_server.hpp"
+#include "rt/thread.hpp"
+#include "serve/plant_factory.hpp"
+#include "serve/pm_qos.hpp"
+#include "serve/shutdown.hpp"
+#include "supervisor/supervisor.hpp"
+
+#ifndef QBEAM_VERSION
+#error "QBEAM_VERSION comes from CMake's PROJECT_VERSION"
+#endif
+
+namespace qbeam::daemon {
+namespace {
+
+namespace fs = std::filesystem;
+
+constexpr std::size_t kServerThreadStack = std::size_t{512} * 1024;
+constexpr std::size_t kLoopThreadStack = std::size_t{1024} * 1024;
+
+/// Where the dashboard's files are: the configured directory, else the installed one, else the
+/// source tree's build output; empty when there is none.
+std::string resolve_web_dir(const std::string& configured) {
+  if (!configured.empty()) {
+    return configured;
+  }
+  for (const char* candidate : {QBEAM_INSTALLED_WEB_DIR, QBEAM_BUILD_WEB_DIR}) {
+    if (fs::is_regular_file(fs::path(candidate) / "index.html")) {
+      return candidate;
+    }
+  }
+  return {};
+}
+
+/// The REST server on config.http, or nothing when it is off. Throws when it cannot listen.
+std::unique_ptr<api::RestServer> start_api(const ServeConfig& config, api::Backend& backend) {
+  if (config.http == "off") {
+    return nullptr;
+  }
+  const auto [host, port] = *parse_listen_address(config.http);
+  api::RestOptions options;
+  options.address = host;
+  options.port = port;
+  options.token = config.token;
+  options.web_dir = resolve_web_dir(config.web_dir);
+  options.version = QBEAM_VERSION;
+  options.max_streams = config.serve.http_streams;
+  options.workers = config.serve.http_workers;
+  options.max_connections = config.serve.http_connections;
+  options.allowed_origins = config.allowed_origins;
+  options.allowed_hosts = config.allowed_hosts;
+  auto rest = std::make_unique<api::RestServer>(backend, options);
+  rest->start();
+  return rest;
+}
+
+/// The start's two lines: what is served where, and the API's address.
+void log_serving(const ServeConfig& config, bool rig, bool realtime, int api_port) {
+  const double period_s = config.experiment.learn.period_s;
+  log(kLogInfo,
+      "serving preset " + config.preset +
+          (rig ? " on the rig at " + config.serial + ": period " + fixed(period_s, 4) + " s"
+               : " on the simulated plant: period " + fixed(period_s, 4) + " s at sim speed " +
+                     fixed(config.serve.sim_speed, 1)) +
+          (realtime ? ", SCHED_FIFO" : ", SCHED_OTHER") + "; state in " + config.state_dir);
+  if (api_port >= 0) {
+    const auto [host, port] = *parse_listen_address(config.http);
+    const bool v6 = host.find(':') != std::string::npos;
+    log(kLogInfo, "API and dashboard on http://" + (v6 ? "[" + host + "]" : host) + ":" +
+                      std::to_string(api_port) + "/" +
+                      (config.token.empty() ? "" : " (mutating requests need the token)"));
+  }
+}
+
+/// A test write into the state directory: empty when it took it, else the error. A state
+/// directory that cannot be written is a decision, not a log line: with serve.state_required
+/// this throws UsageError naming it; otherwise it warns.
+std::string probe_state_dir(const ServeConfig& config) {
+  const fs::path state_dir = config.state_dir;
+  try {
+    const fs::path probe = state_dir / ".qbeam-write-test";
+    write_file_atomically(probe, "qbeam\n");
+    fs::remove(probe);
+    return {};
+  } catch (const std::exception& e) {
+    std::string error = e.what();
+    if (config.serve.state_required) {
+      throw UsageError{"state directory " + state_dir.string() + " cannot be written (" + error +
+                       ") and serve.state_required is on"};
+    }
+    log(kLogWarning, "state directory " + state_dir.string() + " cannot be written (" + error +
+                         "): nothing learned will be saved; learning sessions are refused "
+                         "unless a request says \"save\": false");
+    return error;
+  }
+}
+
+}  // namespace
+
+int run_serve_command(const ServeOptions& options) {
+  ServeConfig config = build_serve_config(options);
+  const fs::path state_dir = config.state_dir;
+  std::error_code ec;
+  fs::create_directories(state_dir, ec);
+  if (ec) {
+    throw UsageError{"state directory " + state_dir.string() + ": " + ec.message()};
+  }
+  const std::string unwritable = probe_state_dir(config);
+  // SIGTERM and SIGINT are taken by sigtimedwait below; every thread inherits the mask.
+  sigset_t signals;
+  sigemptyset(&signals);
+  sigaddset(&signals, SIGTERM);
+  sigaddset(&signals, SIGINT);
+  pthread_sigmask(SIG_BLOCK, &signals, nullptr);
+  // A client that hangs up mid-response must not end the daemon.
+  std::signal(SIGPIPE, SIG_IGN);
+
+  const ExperimentConfig& experiment = config.experiment;
+  MadePlant made = make_plant(config, state_dir);
+  FirmataPlant* rig = made.rig;
+  ControlLoop loop(experiment, std::move(made.plant));
+  LoopHandle handle(loop);
+  Supervisor supervisor(handle, config);
+  if (!unwritable.empty()) {
+    supervisor.store().set_unwritable(unwritable);
+  }
+  supervisor.calibration().set(made.calibration, made.saved_calibration);
+  supervisor.load_saved_state();
+  ApiBackend backend(supervisor);
+
+  // Threads made from here on (the API's pool) get small stacks: mlockall below would otherwise
+  // lock glibc's default 8 MiB for each.
+  rt::set_default_stack_size(kServerThreadStack);
+  // Everything mapped now (the loop, its rings and tables) is populated and locked; what is mapped
+  // later (server threads' stacks, their malloc arenas) is locked page by page as it is touched.
+  if (config.serve.lock_memory) {
+    if (const std::string error = rt::lock_memory(); !error.empty()) {
+      log(kLogWarning, "mlockall failed (" + error + "); the loop may page-fault");
+    }
+  }
+  const double wall_period_s = experiment.learn.period_s / config.serve.sim_speed;
+  if (rig != nullptr) {
+    rig->start();  // the link thread: after mlockall, with a small stack
+  }
+  const PmQosRequest pm_qos(config.serve.cpu_dma_latency_us);  // held until the daemon exits
+  ServeFacts& facts = supervisor.facts();
+  facts.pm_qos_held = pm_qos.held();
+  facts.pm_qos_latency_us = pm_qos.latency_us();
+  facts.pm_qos_error = pm_qos.error();
+  rt::FifoThread rt(
+      {"qbeam-loop", "control", config.serve.rt_priority, config.serve.cpu, kLoopThreadStack},
+      [&loop, wall_period_s] { loop.run(wall_period_s); });
+  facts.realtime = rt.realtime();
+  if (!rt.warning().empty()) {
+    log(kLogWarning, rt.warning());
+  }
+  std::unique_ptr<api::RestServer> rest;
+  try {
+    rest = start_api(config, backend);
+  } catch (const std::exception& e) {
+    log(kLogErr, std::string("API: ") + e.what());
+    level_and_stop(handle, rt, rig, wall_period_s);
+    supervisor.persist_all();
+    return 1;
+  }
+
+  log_serving(config, rig != nullptr, rt.realtime(), rest ? rest->port() : -1);
+
+  // The rig: once its link is up.
+  supervisor.housekeeping().start_when_ready(config.serve.start_mode);
+
+  int exit_signal = 0;
+  int exit_code = 0;
+  try {
+    exit_signal =
+        housekeep_until_signal(signals, supervisor, config.serve.duration_s, wall_period_s);
+  } catch (const std::exception& e) {
+    log(kLogErr, std::string("housekeeping failed: ") + e.what() + "; shutting down");
+    exit_code = 1;
+  }
+
+  // Shutdown: level the beam first (the API's threads may take a moment to close), then close
+  // the API, stop the loop, persist what was learned.
+  SdNotifier::stopping();
+  supervisor.shut_down();
+  level_and_stop(handle, rt, rig, wall_period_s);
+  if (rest) {
+    rest->stop();
+  }
+  try {
+    supervisor.tick(monotonic_ns(), wall_period_s);  // what the last periods left in the rings
+  } catch (const std::exception& e) {
+    log(kLogErr, std::string("housekeeping at shutdown: ") + e.what());
+  }
+  supervisor.persist_all();
+  const LoopStatus status = handle.status();
+  const LoopLatency latency = handle.latency();
+  log(kLogInfo, std::string("stopped") +
+                    (exit_signal != 0 ? std::string(" on ") + strsignal(exit_signal) : "") +
+                    " after " + std::to_string(status.periods) + " periods, " +
+                    std::to_string(status.overruns) + " overruns; wake-up latency p99 " +
+                    fixed(latency.wakeup.quantile_us(0.99), 0) + " us, max " +
+                    std::to_string(latency.wakeup.max_ns / 1000) + " us");
+  return exit_code;
+}
+
+}  // namespace qbeam::daemon

@@ -1,0 +1,249 @@
+#include "supervisor/learning_sessions.hpp"
+
+#include "common/clock.hpp"
+#include "common/log.hpp"
+#include "common/text_format.hpp"
+#include "qbeam/api/json_codec.hpp"
+#include "qbeam/core/units.hpp"
+
+namespace qbeam::daemon {
+
+std::string plant_not_ready_reason(const LoopHandle& loop) {
+  if (loop.status().plant_ready) {
+    return {};
+  }
+  const PlantHealth health = loop.plant().health();
+  if (health.link != LinkState::kUp) {
+    std::string why =
+        "the rig's link is " + std::string(kLinkStateNames[static_cast<std::size_t>(health.link)]);
+    if (!health.last_error.empty()) {
+      why += " (" + health.last_error + ")";
+    }
+    return why;
+  }
+  if (!health.has_sample) {
+    return "no sensor report has arrived yet";
+  }
+  return "the plant is not ready";
+}
+
+LearningSessions::LearningSessions(LoopHandle& loop, SessionLog& log, StateStore& store,
+                                   NetworkSlot& network, ModelRefiner& refiner,
+                                   RuntimeConfig& config, const std::atomic<bool>& closing)
+    : loop_(loop),
+      log_(log),
+      store_(store),
+      network_(network),
+      refiner_(refiner),
+      config_(config),
+      closing_(closing),
+      completed_seen_(loop.status().sessions_completed) {}
+
+LearningSessions::~LearningSessions() {
+  if (worker_.joinable()) {
+    worker_.join();
+  }
+}
+
+SessionRecord LearningSessions::start(const SessionRequest& request, Wait wait) {
+  const std::lock_guard<std::mutex> order(starts_);
+  const auto learn = config_.get().experiment.learn;
+  SessionRecord record;
+  record.state = SessionState::kPending;
+  record.trials = request.trials > 0 ? request.trials : learn.trials;
+  record.max_iterations =
+      request.max_iterations > 0 ? request.max_iterations : learn.max_iterations;
+  record.settle_iterations =
+      request.settle_iterations > 0 ? request.settle_iterations : learn.settle_iterations;
+  record.seed = request.seed;
+  record.started_at = utc_timestamp();
+  record = log_.open(record, [&](const SessionRecord* last, SessionRecord& next) {
+    const LoopStatus st = loop_.status();
+    if (st.mode == Mode::kLearn || (last != nullptr && last->open())) {
+      throw Refused(Refusal::kLearning, "a learning session is running; stop it first");
+    }
+    if (st.mode == Mode::kSafe) {
+      throw Refused(Refusal::kFaultLatched,
+                    "the loop is in safe; POST /api/v1/fault/reset before learning");
+    }
+    if (const std::string why = plant_not_ready_reason(loop_); !why.empty()) {
+      throw Refused(Refusal::kPlantNotReady, "learning is refused: " + why);
+    }
+    if (closing_.load()) {
+      throw Refused(Refusal::kShuttingDown, "the daemon is shutting down; the beam is level");
+    }
+    if (const PersistenceHealth health = store_.health(); !health.writable && request.save) {
+      throw Refused(Refusal::kStateUnwritable,
+                    "the state directory " + store_.dir().string() + " cannot be written (" +
+                        health.last_error +
+                        "): what this session learns would be lost at exit; fix the directory, "
+                        "or send \"save\": false to learn without saving");
+    }
+    // No other session is open, so the loop's next session is this one.
+    next.ordinal = static_cast<std::uint64_t>(st.sessions_started) + 1;
+    next.completed_before = st.sessions_completed;
+    pending_ticket_ = loop_.post(
+        cmd::StartLearning{next.trials, next.seed, next.max_iterations, next.settle_iterations});
+    if (pending_ticket_ == 0) {
+      throw Refused(Refusal::kBusy, "the control loop's command queue is full; try again");
+    }
+  });
+  if (wait == Wait::kNo) {
+    return record;
+  }
+  const bool taken = loop_.wait_for([&](const LoopStatus& st) {
+    return st.applied_ticket >= pending_ticket_ ||
+           static_cast<std::uint64_t>(st.sessions_started) >= record.ordinal;
+  });
+  promote(loop_.status());
+  const auto now = log_.last();
+  if (!taken || !now || now->id != record.id || now->state == SessionState::kRejected) {
+    log_.update_last([&](SessionRecord* s) {
+      if (s == nullptr || s->id != record.id || s->state != SessionState::kPending) {
+        return false;
+      }
+      s->state = SessionState::kRejected;  // not taken in time
+      return true;
+    });
+    throw Refused(Refusal::kRejected, "the control loop did not start the session");
+  }
+  return *now;
+}
+
+void LearningSessions::promote(const LoopStatus& status) {
+  std::string line;
+  log_.update_last([&](SessionRecord* s) {
+    if (s == nullptr || s->state != SessionState::kPending) {
+      return false;
+    }
+    if (static_cast<std::uint64_t>(status.sessions_started) >= s->ordinal) {
+      s->state = SessionState::kRunning;
+      line = "learning session " + std::to_string(s->id) + ": " + std::to_string(s->trials) +
+             " trials";
+      return true;
+    }
+    if (status.applied_ticket >= pending_ticket_) {
+      s->state = SessionState::kRejected;  // applied, and refused
+      line = "learning session " + std::to_string(s->id) + " refused by the control loop";
+      return true;
+    }
+    return false;
+  });
+  if (!line.empty()) {
+    log(kLogInfo, line);
+  }
+}
+
+void LearningSessions::follow(const LoopStatus& status) {
+  promote(status);
+  if (status.sessions_completed > completed_seen_) {
+    completed_seen_ = status.sessions_completed;
+    if (worker_.joinable()) {
+      worker_.join();  // the previous session's: long done (a session runs between the two)
+    }
+    worker_ = std::thread([this, status] { finish(status); });
+    return;
+  }
+  note_stopped(status);
+}
+
+void LearningSessions::record_trial(const TrialSummary& trial) {
+  // Q first: the loop published it at the trial's end, before it pushed the summary; the records
+  // that say the trial ended are written after it, so a crash never leaves a trial on record
+  // whose updates are not on disk.
+  save_learning();
+  log_.record_trial(trial, loop_.status().trials);
+}
+
+void LearningSessions::save_learning() {
+  store_.save_q_from(
+      [this](Eigen::MatrixXd& q, Eigen::MatrixXi& visits) { loop_.read_q(q, visits); });
+}
+
+void LearningSessions::note_stopped(const LoopStatus& status) {
+  const auto stopped_now = [&status](const SessionRecord* s) {
+    if (s == nullptr || s->state != SessionState::kRunning) {
+      return false;
+    }
+    const bool began = static_cast<std::uint64_t>(status.sessions_started) >= s->ordinal;
+    return began && status.mode != Mode::kLearn && status.sessions_completed == s->completed_before;
+  };
+  if (const auto last = log_.last(); !stopped_now(last ? &*last : nullptr)) {
+    return;
+  }
+  // The loop published Q when it left learning (a stop, a mode change, a fault): on disk before
+  // the record says "stopped".
+  save_learning();
+  std::string line;
+  log_.update_last([&](SessionRecord* s) {
+    if (!stopped_now(s)) {
+      return false;  // another thread recorded it meanwhile
+    }
+    s->state = SessionState::kStopped;  // a stop, a mode change, the emergency stop, a fault
+    line = "learning session " + std::to_string(s->id) + " stopped after " +
+           std::to_string(s->ended_trials) + " trials" +
+           (status.fault != Fault::kNone
+                ? " (" + std::string(kFaultNames[static_cast<std::size_t>(status.fault)]) + ")"
+                : std::string());
+    return true;
+  });
+  if (!line.empty()) {
+    log(kLogInfo, line);
+  }
+}
+
+void LearningSessions::finish(LoopStatus status) {
+  Eigen::MatrixXd q;
+  Eigen::MatrixXi visits;
+  loop_.read_q(q, visits);
+  if (refiner_.enabled()) {
+    // learn.model: value iteration on the transition model estimated from every sample so far,
+    // starting from the loop's Q; the refined table goes back into the loop.
+    const int sweeps = refiner_.refine(q, visits);
+    loop_.post(cmd::ReplaceQ{new Eigen::MatrixXd(q), nullptr});  // NOLINT: owned by the command
+    log(kLogInfo, "model: value iteration on " + std::to_string(refiner_.samples()) + " samples, " +
+                      std::to_string(sweeps) + " sweeps");
+  }
+  log(kLogInfo, "learning session done: " + std::to_string(status.settled_trials) + " of " +
+                    std::to_string(status.trials) + " trials settled");
+  Mlp fitted;
+  const FitReport report = install_learned(loop_, q, visits, fitted);
+  log(kLogInfo,
+      "policy installed; network fitted (RMSE " + fixed(report.rmse * kDegPerRad, 3) + " deg)");
+  std::string document = api::network_to_json(fitted).dump();
+  store_.save_q(q, visits);
+  store_.save_network(document);
+  network_.set(fitted, std::move(document));
+  // The after-learning mode is queued before the session reads "completed" (under the log's
+  // lock): a client that saw "completed" and then sets a mode queues its command behind this
+  // one, never ahead of it.
+  const Mode after = config_.get().serve.after_learning;
+  log_.update_last([&](SessionRecord* s) {
+    loop_.post(cmd::SetMode{after});
+    if (s == nullptr || s->state != SessionState::kRunning) {
+      return false;
+    }
+    s->state = SessionState::kCompleted;
+    return true;
+  });
+}
+
+void LearningSessions::persist_all() {
+  if (worker_.joinable()) {
+    worker_.join();
+  }
+  save_learning();
+  const std::string document = network_.document();
+  log_.update_last([](SessionRecord* s) {
+    if (s == nullptr || s->state != SessionState::kRunning) {
+      return false;
+    }
+    s->state = SessionState::kStopped;
+    return true;
+  });
+  if (!document.empty()) {
+    store_.save_network(document);
+  }
+}
+
+}  // namespace qbeam::daemon

@@ -1,0 +1,84 @@
+#pragma once
+/// @file Learning sessions from start to end: starting one (the API, serve.start_mode), following
+/// it through the loop's status, saving Q at every trial end and stop, and when it completes,
+/// the model refinement, the policy and network fit and the after-learning mode, on a worker
+/// thread of its own so that housekeeping keeps draining the loop and feeding the watchdog.
+
+#include <atomic>
+#include <cstdint>
+#include <mutex>
+#include <string>
+#include <thread>
+
+#include "loop/loop_handle.hpp"
+#include "supervisor/model_refiner.hpp"
+#include "supervisor/network_slot.hpp"
+#include "supervisor/refusal.hpp"
+#include "supervisor/runtime_config.hpp"
+#include "supervisor/session_log.hpp"
+#include "supervisor/state_store.hpp"
+
+namespace qbeam::daemon {
+
+/// What a session is asked to do; zero fields take the configured defaults.
+struct SessionRequest {
+  int trials = 0;
+  int max_iterations = 0;
+  int settle_iterations = 0;
+  std::uint64_t seed = 0;
+  /// false: learn even though the state directory cannot be written (what it learns is lost at
+  /// exit).
+  bool save = true;
+};
+
+/// Why the plant cannot be controlled now, as a sentence; empty when it can.
+std::string plant_not_ready_reason(const LoopHandle& loop);
+
+class LearningSessions {
+ public:
+  LearningSessions(LoopHandle& loop, SessionLog& log, StateStore& store, NetworkSlot& network,
+                   ModelRefiner& refiner, RuntimeConfig& config, const std::atomic<bool>& closing);
+  LearningSessions(const LearningSessions&) = delete;
+  LearningSessions& operator=(const LearningSessions&) = delete;
+  LearningSessions(LearningSessions&&) = delete;
+  LearningSessions& operator=(LearningSessions&&) = delete;
+  ~LearningSessions();
+
+  enum class Wait : std::uint8_t { kUntilRunning, kNo };
+  /// Starts a session. kUntilRunning (the API) returns once the loop runs it; kNo (housekeeping)
+  /// returns it pending, and follow() records whether the loop ran it. Throws Refused.
+  SessionRecord start(const SessionRequest& request, Wait wait);
+  /// The housekeeping thread, each tick: a pending session the loop took (or refused), a
+  /// completed one (finished on the worker), one that stopped.
+  void follow(const LoopStatus& status);
+  /// A trial ended: Q on disk first, then the records that say so.
+  void record_trial(const TrialSummary& trial);
+  /// Once the loop left learning without completing the session: Q saved, then the session
+  /// marked stopped. Any thread.
+  void note_stopped(const LoopStatus& status);
+  /// q.json from the loop's newest Q.
+  void save_learning();
+  /// At shutdown, after the loop stopped: waits for the worker, saves Q and the network, marks a
+  /// running session stopped.
+  void persist_all();
+
+ private:
+  /// Records what the loop did with the pending session: running, or rejected once the loop
+  /// applied its command without starting it.
+  void promote(const LoopStatus& status);
+  void finish(LoopStatus status);
+
+  LoopHandle& loop_;
+  SessionLog& log_;
+  StateStore& store_;
+  NetworkSlot& network_;
+  ModelRefiner& refiner_;
+  RuntimeConfig& config_;
+  const std::atomic<bool>& closing_;
+  std::mutex starts_;                 ///< orders start(): one session is opened at a time
+  std::uint64_t pending_ticket_ = 0;  ///< the pending session's command; under the log's lock
+  int completed_seen_ = 0;            ///< housekeeping's
+  std::thread worker_;                ///< finishes a completed session; housekeeping's
+};
+
+}  // namespace qbeam::daemon

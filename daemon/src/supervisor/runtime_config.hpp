@@ -1,0 +1,32 @@
+#pragma once
+/// @file The configuration as it is now: the keys PATCH /config may change take effect with the
+/// next session. Any thread.
+
+#include <mutex>
+
+#include "config/serve_config.hpp"
+
+namespace qbeam::daemon {
+
+class RuntimeConfig {
+ public:
+  explicit RuntimeConfig(ServeConfig config) : config_(std::move(config)) {}
+  [[nodiscard]] ServeConfig get() const {
+    const std::lock_guard<std::mutex> lock(mutex_);
+    return config_;
+  }
+  /// Replaces the configuration with what `change` makes of a copy, unless it throws.
+  template <class Change>
+  void update(const Change& change) {
+    const std::lock_guard<std::mutex> lock(mutex_);
+    ServeConfig next = config_;
+    change(next);
+    config_ = std::move(next);
+  }
+
+ private:
+  mutable std::mutex mutex_;
+  ServeConfig config_;
+};
+
+}  // namespace qbeam::daemon

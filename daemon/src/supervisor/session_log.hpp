@@ -1,0 +1,108 @@
+#pragma once
+/// @file The record of learning sessions and their trials: trials/sessions.json, trials/index.csv
+/// and one CSV per trial, carried on across restarts; and the rows of the trial that runs.
+
+#include <cstdint>
+#include <functional>
+#include <map>
+#include <mutex>
+#include <nlohmann/json.hpp>
+#include <optional>
+#include <span>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "loop/control_loop.hpp"
+#include "supervisor/state_store.hpp"
+
+namespace qbeam::daemon {
+
+enum class SessionState : std::uint8_t { kPending, kRunning, kCompleted, kStopped, kRejected };
+constexpr std::array<std::string_view, 5> kSessionStateNames{"pending", "running", "completed",
+                                                             "stopped", "rejected"};
+
+/// One learning session, as the API lists it.
+struct SessionRecord {
+  int id = 0;
+  SessionState state = SessionState::kPending;
+  int trials = 0;  ///< requested
+  std::uint64_t seed = 0;
+  int max_iterations = 0;
+  int settle_iterations = 0;
+  std::string started_at;  ///< UTC, ISO 8601
+  int ended_trials = 0;
+  int settled_trials = 0;
+  std::uint64_t ordinal = 0;  ///< the loop's sessions_started once it runs
+  int completed_before = 0;   ///< the loop's sessions_completed when it was posted
+
+  /// Pending or running: a new session must wait.
+  [[nodiscard]] bool open() const {
+    return state == SessionState::kPending || state == SessionState::kRunning;
+  }
+};
+
+/// One ended trial, as trials/index.csv records it.
+struct TrialRecord {
+  std::string id;  ///< sNNNN-tNNNN, also its CSV's name
+  int session = 0;
+  int trial = 0;  ///< 1-based
+  int iterations = 0;
+  std::string ended;
+  double trial_return = 0.0;
+  double start_cm = 0.0;
+};
+
+nlohmann::json session_json(const SessionRecord& session);
+nlohmann::json trial_json(const TrialRecord& trial);
+
+class SessionLog {
+ public:
+  explicit SessionLog(StateStore& store) : store_(store) {}
+
+  /// trials/index.csv and trials/sessions.json, so that session and trial numbers carry on
+  /// across restarts and the API lists earlier trials. A file that does not load is moved aside.
+  void load();
+
+  // --- the housekeeping thread ---
+  /// The CSV rows of the trials these samples belong to.
+  void add_samples(std::span<const TelemetrySample> samples);
+  /// A trial ended: its CSV and the index (atomic, unless the logs are paused for space), and
+  /// the session's counts. `loop_trials` names the session's size for a session the API did not
+  /// start.
+  void record_trial(const TrialSummary& trial, int loop_trials);
+
+  // --- any thread ---
+  /// Runs `change` on the newest session under the log's lock (nullptr when there is none); when
+  /// it returns true sessions.json is written. Returns what `change` returned.
+  bool update_last(const std::function<bool(SessionRecord*)>& change);
+  /// Appends `record` (its id assigned) as the newest session and drops the rows of the previous
+  /// one. `check` runs first under the same lock with the newest session (nullptr when there is
+  /// none) and the record to append, which it may complete; when it throws nothing is appended.
+  SessionRecord open(
+      SessionRecord record,
+      const std::function<void(const SessionRecord* last, SessionRecord& next)>& check);
+  [[nodiscard]] std::optional<SessionRecord> last() const;
+  [[nodiscard]] std::vector<SessionRecord> sessions() const;
+  /// Ended trials [offset, offset + limit) and how many there are.
+  [[nodiscard]] std::pair<std::vector<TrialRecord>, std::size_t> trials(std::size_t offset,
+                                                                        std::size_t limit) const;
+  [[nodiscard]] std::optional<TrialRecord> find_trial(const std::string& id) const;
+  /// The trials of the newest session (how each ended).
+  [[nodiscard]] std::vector<TrialRecord> trials_of_last() const;
+  /// The CSV of trial `id`: the rows so far when it is the one that runs (trial 0-based
+  /// `running_trial` of the newest session), else its file; nothing when there is neither.
+  [[nodiscard]] std::optional<std::string> csv(const std::string& id, int running_trial) const;
+
+ private:
+  void write_sessions_locked();
+
+  StateStore& store_;
+  mutable std::mutex mutex_;
+  std::vector<SessionRecord> sessions_;
+  std::vector<TrialRecord> trials_;
+  std::map<std::int32_t, std::string> rows_;  ///< samples of trials not yet ended
+  std::string index_;
+};
+
+}  // namespace qbeam::daemon

@@ -1,0 +1,50 @@
+#include "supervisor/supervisor.hpp"
+
+#include "common/clock.hpp"
+#include "common/log.hpp"
+#include "common/text_format.hpp"
+#include "qbeam/api/json_codec.hpp"
+#include "qbeam/core/policy.hpp"
+#include "qbeam/core/units.hpp"
+
+namespace qbeam::daemon {
+
+Supervisor::Supervisor(LoopHandle& loop, const ServeConfig& config)
+    : loop_(loop),
+      fixed_(config),
+      started_ns_(monotonic_ns()),
+      config_(config),
+      store_(config.state_dir, config.serve.state_reserve_bytes),
+      log_(store_),
+      refiner_(loop.space(), config.experiment.learn),
+      sessions_(loop, log_, store_, network_, refiner_, config_, closing_),
+      housekeeping_(loop, history_, log_, sessions_, refiner_, store_, config_) {}
+
+void Supervisor::load_saved_state() {
+  store_.remove_temporaries();
+  log_.load();
+  auto saved = store_.load_q(loop_.space());
+  if (!saved) {
+    return;
+  }
+  auto& [q, visits] = *saved;
+  loop_.load_state(q, visits);
+  if (auto network = store_.load_network(loop_.space())) {
+    install_tabular(loop_, extract_policy(loop_.space(), q, visits));
+    install_network(loop_, *network);
+    network_.set(*network, api::network_to_json(*network).dump());
+  } else if ((visits.array() > 0).any()) {
+    Mlp fitted;
+    const FitReport report = install_learned(loop_, q, visits, fitted);
+    network_.set(fitted, api::network_to_json(fitted).dump());
+    daemon::log(kLogInfo, "policy installed; network fitted (RMSE " +
+                              daemon::fixed(report.rmse * kDegPerRad, 3) + " deg)");
+  }
+}
+
+void Supervisor::shut_down() {
+  closing_.store(true);
+  history_.close();
+}
+
+}  // namespace qbeam::daemon

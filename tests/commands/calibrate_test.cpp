@@ -1,0 +1,233 @@
+// `qbeamd calibrate` against the fake Uno: a person's answers on a pipe, the prompts read back
+// from another, the ball moved between them as the person would.
+#include "commands/calibrate.hpp"
+
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <atomic>
+#include <chrono>
+#include <ext/stdio_filebuf.h>
+#include <fstream>
+#include <future>
+#include <limits>
+#include <nlohmann/json.hpp>
+#include <thread>
+
+#include "commands/experiment.hpp"
+#include "support/fake_arduino.hpp"
+#include "support/temp_dir.hpp"
+
+namespace qbeam::daemon {
+namespace {
+
+using namespace std::chrono_literals;
+
+class Calibrate : public test::TempDirTest {
+ protected:
+  void SetUp() override {
+    TempDirTest::SetUp();
+    ASSERT_EQ(pipe(answers_), 0);
+    ASSERT_EQ(pipe(prompts_), 0);
+  }
+  void TearDown() override {
+    ::close(answers_[1]);
+    ::close(prompts_[0]);
+    TempDirTest::TearDown();
+  }
+  /// Runs the command on its own thread over the two pipes.
+  std::future<std::string> run(const CalibrateOptions& options) {
+    return std::async(std::launch::async, [this, options] {
+      __gnu_cxx::stdio_filebuf<char> in_buf(answers_[0], std::ios::in);
+      __gnu_cxx::stdio_filebuf<char> out_buf(prompts_[1], std::ios::out);
+      std::istream in(&in_buf);
+      std::ostream out(&out_buf);
+      std::string error;
+      try {
+        run_calibrate_command(options, in, out);
+      } catch (const UsageError& e) {
+        error = e.what();
+      } catch (const std::exception& e) {
+        error = e.what();
+      }
+      out.flush();
+      return error;  // the filebufs close both pipe ends here
+    });
+  }
+  /// The command's options for the fake board behind dir_/arduino.
+  CalibrateOptions options_for(test::FakeArduino& board) const {
+    board.link_at(dir_ / "arduino");
+    CalibrateOptions options;
+    options.serial = (dir_ / "arduino").string();
+    options.state_dir = (dir_ / "state").string();
+    options.assignments = {"rig.banner_timeout_s=1"};
+    return options;
+  }
+  /// Reads the prompts until `marker` appears.
+  bool wait_for(const std::string& marker) {
+    const auto deadline = std::chrono::steady_clock::now() + 15s;
+    while (std::chrono::steady_clock::now() < deadline) {
+      if (seen_.find(marker, consumed_) != std::string::npos) {
+        consumed_ = seen_.find(marker, consumed_) + marker.size();
+        return true;
+      }
+      std::array<char, 512> buffer{};
+      const ssize_t n = ::read(prompts_[0], buffer.data(), buffer.size());
+      if (n <= 0) {
+        return false;
+      }
+      seen_.append(buffer.data(), static_cast<std::size_t>(n));
+    }
+    return false;
+  }
+  void answer(const std::string& line) {
+    const std::string text = line + "\n";
+    ASSERT_EQ(::write(answers_[1], text.data(), text.size()), static_cast<ssize_t>(text.size()));
+  }
+
+  /// Steps 1-2 as a person does them: each end held, then the ball let go; up to the level.
+  void hold_both_ends(test::FakeArduino& board) {
+    ASSERT_TRUE(wait_for("1/4")) << seen_;
+    board.hold_ball(0.0);
+    answer("");
+    ASSERT_TRUE(wait_for("2/4")) << seen_;
+    board.hold_ball(0.40);
+    answer("");
+    ASSERT_TRUE(wait_for("deg> ")) << seen_;
+    board.hold_ball(std::numeric_limits<double>::quiet_NaN());  // both ends read: let go
+  }
+  /// Steps 1-3, the level kept as it is; up to the sign question.
+  void ends_then_level(test::FakeArduino& board) {
+    hold_both_ends(board);
+    answer("");
+    ASSERT_TRUE(wait_for("[y/n]")) << seen_;
+  }
+
+  int answers_[2]{-1, -1};  // NOLINT(modernize-avoid-c-arrays): pipe(2)
+  int prompts_[2]{-1, -1};  // NOLINT(modernize-avoid-c-arrays)
+  std::string seen_;
+  std::size_t consumed_ = 0;
+};
+
+TEST_F(Calibrate, WalksThroughEveryStepAndSavesTheResult) {
+  test::FakeArduino board(test::FakeArduino::Options{});
+  auto done = run(options_for(board));
+  hold_both_ends(board);
+  answer("95");
+  ASSERT_TRUE(wait_for("deg> ")) << seen_;
+  answer("+");
+  ASSERT_TRUE(wait_for("deg> ")) << seen_;
+  answer("sideways");  // not an angle: asked again
+  ASSERT_TRUE(wait_for("not an angle")) << seen_;
+  ASSERT_TRUE(wait_for("deg> ")) << seen_;
+  std::this_thread::sleep_for(50ms);
+  EXPECT_NEAR(board.servo_deg(), 96.0, 0.2);
+  answer("");
+  ASSERT_TRUE(wait_for("[y/n]")) << seen_;
+  std::this_thread::sleep_for(50ms);
+  EXPECT_NEAR(board.servo_deg(), 106.0, 0.2);  // 10 degrees further, to show the direction
+  answer("y");
+  ASSERT_TRUE(wait_for("tilt?")) << seen_;
+  answer("5");
+  EXPECT_EQ(done.get(), "");
+  wait_for("saved");
+  const auto saved = nlohmann::json::parse(test::slurp(dir_ / "state" / "calibration.json"));
+  EXPECT_NEAR(saved.at("adc_points")[0].at("adc").get<double>(), 0.0, 15.0);
+  EXPECT_EQ(saved.at("adc_points")[0].at("position_cm"), 0.0);
+  EXPECT_NEAR(saved.at("adc_points")[1].at("adc").get<double>(), 1023.0, 15.0);
+  EXPECT_EQ(saved.at("adc_points")[1].at("position_cm"), 40.0);
+  EXPECT_EQ(saved.at("servo").at("level_deg"), 96.0);
+  EXPECT_EQ(saved.at("servo").at("sign"), 1);
+  EXPECT_EQ(saved.at("servo").at("deg_per_beam_deg"), 2.0);
+  EXPECT_NEAR(board.servo_deg(), 96.0, 0.2);  // left level
+}
+
+TEST_F(Calibrate, ReadsOnlyWhatArrivesAfterEnterAndOnlyAStillBall) {
+  // The person pauses with the ball mid-rail, then holds it at the far end and presses Enter at
+  // once: the reports from the pause are not averaged in. A ball that still moves while it is
+  // sampled is refused, and the step asked again.
+  test::FakeArduino board(test::FakeArduino::Options{});
+  auto done = run(options_for(board));
+  ASSERT_TRUE(wait_for("1/4")) << seen_;
+  board.hold_ball(0.0);
+  ASSERT_TRUE(wait_for("live: ")) << seen_;  // the reading shows while the ball is held
+  answer("");
+  ASSERT_TRUE(wait_for("2/4")) << seen_;
+  std::atomic<bool> wiggle{true};
+  std::thread hand([&] {
+    for (int i = 0; wiggle.load(); ++i) {
+      board.hold_ball(i % 2 == 0 ? 0.30 : 0.40);
+      std::this_thread::sleep_for(30ms);
+    }
+  });
+  answer("");
+  ASSERT_TRUE(wait_for("the reading moved from")) << seen_;
+  wiggle = false;
+  hand.join();
+  board.hold_ball(0.20);
+  std::this_thread::sleep_for(1s);  // a second of reports from mid-rail wait in the port
+  board.hold_ball(0.40);
+  answer("");
+  ASSERT_TRUE(wait_for("deg> ")) << seen_;
+  board.hold_ball(std::numeric_limits<double>::quiet_NaN());
+  answer("");
+  ASSERT_TRUE(wait_for("[y/n]")) << seen_;
+  answer("y");
+  ASSERT_TRUE(wait_for("tilt?")) << seen_;
+  answer("");
+  EXPECT_EQ(done.get(), "");
+  const auto saved = nlohmann::json::parse(test::slurp(dir_ / "state" / "calibration.json"));
+  EXPECT_NEAR(saved.at("adc_points")[0].at("adc").get<double>(), 0.0, 15.0);
+  EXPECT_NEAR(saved.at("adc_points")[1].at("adc").get<double>(), 1023.0, 15.0);
+}
+
+TEST_F(Calibrate, ALinkageThatCannotReachTheAngleLimitIsCheckedWhenAnswered) {
+  // The rig's true ratio is 4.5 (2.222 degrees of tilt for the 10-degree test): from level at
+  // 90 the servo reaches ±19.998 degrees, short of the ±20 limit. Said at once, with the limit
+  // it can hold offered; a tilt that is no angle is asked again.
+  test::FakeArduino board(test::FakeArduino::Options{});
+  auto done = run(options_for(board));
+  ends_then_level(board);
+  answer("y");
+  ASSERT_TRUE(wait_for("tilt?")) << seen_;
+  answer("a lot");
+  ASSERT_TRUE(wait_for("is not a positive angle")) << seen_;
+  ASSERT_TRUE(wait_for("tilt?")) << seen_;
+  answer("0.5");  // ratio 20: outside 0.1-10
+  ASSERT_TRUE(wait_for("one from 0.1 to 10 is expected")) << seen_;
+  ASSERT_TRUE(wait_for("tilt?")) << seen_;
+  answer("2.222");
+  ASSERT_TRUE(wait_for("reach only ±19.9 degrees")) << seen_;
+  ASSERT_TRUE(wait_for("angle limit? [y")) << seen_;
+  answer("y");
+  EXPECT_EQ(done.get(), "");
+  const auto saved = nlohmann::json::parse(test::slurp(dir_ / "state" / "calibration.json"));
+  EXPECT_NEAR(saved.at("servo").at("deg_per_beam_deg").get<double>(), 4.5, 0.01);
+  EXPECT_EQ(saved.at("servo").at("beam_limit_deg"), 19.9);
+}
+
+TEST_F(Calibrate, ARailThatDoesNotMoveSavesNothing) {
+  test::FakeArduino board(test::FakeArduino::Options{});
+  board.stick_at(512);
+  auto done = run(options_for(board));
+  ASSERT_TRUE(wait_for("1/4")) << seen_;
+  answer("");
+  ASSERT_TRUE(wait_for("2/4")) << seen_;
+  answer("");
+  const std::string error = done.get();
+  EXPECT_NE(error.find("the two ends read 512.0 and 512.0"), std::string::npos) << error;
+  EXPECT_FALSE(std::filesystem::exists(dir_ / "state" / "calibration.json"));
+}
+
+TEST_F(Calibrate, InputThatEndsEarlySavesNothing) {
+  test::FakeArduino board(test::FakeArduino::Options{});
+  auto done = run(options_for(board));
+  ASSERT_TRUE(wait_for("1/4")) << seen_;
+  ::close(answers_[1]);
+  answers_[1] = ::open("/dev/null", O_WRONLY);
+  EXPECT_NE(done.get().find("nothing saved"), std::string::npos);
+  EXPECT_FALSE(std::filesystem::exists(dir_ / "state" / "calibration.json"));
+}
+
+}  // namespace
+}  // namespace qbeam::daemon

@@ -1,0 +1,78 @@
+// The session log: numbers carry on across restarts, a session open at a crash reads stopped,
+// a corrupt record is moved aside rather than overwritten.
+#include "supervisor/session_log.hpp"
+
+#include <gtest/gtest.h>
+
+#include "support/temp_dir.hpp"
+
+namespace qbeam::daemon {
+namespace {
+
+namespace fs = std::filesystem;
+
+class SessionLogTest : public test::TempDirTest {};
+
+SessionRecord running(int trials) {
+  SessionRecord r;
+  r.state = SessionState::kRunning;
+  r.trials = trials;
+  return r;
+}
+
+TEST_F(SessionLogTest, TrialsAreRecordedAndCarryOnAcrossARestart) {
+  StateStore store(dir_, 0.0);
+  {
+    SessionLog log(store);
+    log.load();
+    const SessionRecord opened =
+        log.open(running(2), [](const SessionRecord* last, SessionRecord& next) {
+          EXPECT_EQ(last, nullptr);
+          next.ordinal = 7;  // what the check completes is what is kept
+        });
+    EXPECT_EQ(opened.id, 1);
+    EXPECT_EQ(log.last()->ordinal, 7U);
+    TelemetrySample sample;
+    sample.mode = Mode::kLearn;
+    sample.trial = 0;
+    sample.iteration = 1;
+    sample.position_m = 0.2;
+    log.add_samples(std::span(&sample, 1));
+    EXPECT_EQ(log.csv("s0001-t0001", 0)->substr(0, 9), "iteration");
+    log.record_trial(TrialSummary{0, 1, TrialEnd::kSettled, -5.0, 0.1}, 2);
+    ASSERT_EQ(log.trials(0, 10).second, 1U);
+    EXPECT_EQ(log.last()->ended_trials, 1);
+    EXPECT_EQ(log.last()->settled_trials, 1);
+    EXPECT_NE(log.csv("s0001-t0001", -1)->find("1,0.0000,20.000"), std::string::npos);
+  }
+  SessionLog again(store);
+  again.load();
+  ASSERT_TRUE(again.last().has_value());
+  EXPECT_EQ(again.last()->state, SessionState::kStopped);  // it was running when the log ended
+  EXPECT_EQ(again.find_trial("s0001-t0001")->ended, "settled");
+  EXPECT_EQ(again.open(running(1), [](const SessionRecord*, SessionRecord&) {}).id, 2);
+  EXPECT_THROW(again.open(running(1), [](const SessionRecord*,
+                                         SessionRecord&) { throw std::runtime_error("refused"); }),
+               std::runtime_error);
+  EXPECT_EQ(again.sessions().size(), 2U);  // a refused session is not appended
+}
+
+TEST_F(SessionLogTest, ACorruptSessionsFileIsMovedAside) {
+  fs::create_directories(dir_ / "trials");
+  {
+    std::ofstream(dir_ / "trials" / "sessions.json") << R"({"sessions":[{"id":1,"state":"odd"}]})";
+  }
+  StateStore store(dir_, 0.0);
+  SessionLog log(store);
+  log.load();
+  EXPECT_FALSE(log.last().has_value());
+  EXPECT_FALSE(fs::exists(dir_ / "trials" / "sessions.json"));
+  int aside = 0;
+  for (const auto& entry : fs::directory_iterator(dir_ / "trials")) {
+    aside += entry.path().filename().string().starts_with("sessions.json.corrupt-") ? 1 : 0;
+  }
+  EXPECT_EQ(aside, 1);
+}
+
+}  // namespace
+}  // namespace qbeam::daemon
