@@ -1,14 +1,14 @@
-#include "qbeam/core/units.hpp"
 #include "qbeam/api/json_codec.hpp"
 
 #include <cmath>
 #include <string>
 
+#include "qbeam/core/units.hpp"
+
 namespace qbeam::api {
 namespace {
 
 using nlohmann::json;
-
 
 json nullable(bool present, double value) { return present ? json(value) : json(nullptr); }
 

@@ -19,7 +19,6 @@
 namespace qbeam::daemon {
 namespace {
 
-namespace fs = std::filesystem;
 using api::ApiError;
 using nlohmann::json;
 

@@ -1,0 +1,71 @@
+// The configuration serve runs with: defaults, preset, file, --set, then the options, each bad
+// value named; the plant as a kind, not a string.
+#include "config/serve_config.hpp"
+
+#include <gtest/gtest.h>
+
+#include <nlohmann/json.hpp>
+
+#include "common/error.hpp"
+
+namespace qbeam::daemon {
+namespace {
+
+using nlohmann::json;
+
+std::string refusal(const json& file, const ServeOptions& options = {}) {
+  try {
+    (void)build_serve_config(file, options);
+  } catch (const UsageError& e) {
+    EXPECT_EQ(e.exit_status(), 2);
+    return e.what();
+  }
+  return "accepted";
+}
+
+TEST(ServeConfig, TheCommandLineWinsOverTheFileAndTheFileOverThePreset) {
+  ServeOptions options;
+  options.assignments = {"serve.rt_priority=70", "api.allowed_hosts=bench.local,lab"};
+  options.sim_speed = 5.0;
+  const ServeConfig config = build_serve_config(
+      json{{"preset", "fine"}, {"serve.rt_priority", 60}, {"learn.trials", 7}}, options);
+  EXPECT_EQ(config.preset, "fine");
+  EXPECT_EQ(config.serve.rt_priority, 70);
+  EXPECT_EQ(config.experiment.learn.trials, 7);
+  EXPECT_DOUBLE_EQ(config.serve.sim_speed, 5.0);
+  EXPECT_EQ(config.allowed_hosts, (std::vector<std::string>{"bench.local", "lab"}));
+  EXPECT_EQ(config.plant, PlantKind::kSim);
+}
+
+TEST(ServeConfig, ThePlantIsAKindAndTheRigNeedsItsPort) {
+  ServeOptions options;
+  options.plant = "firmata";
+  options.serial = "/dev/ttyACM0";
+  EXPECT_EQ(build_serve_config(json::object(), options).plant, PlantKind::kFirmata);
+  options.serial.reset();
+  EXPECT_NE(refusal(json::object(), options).find("--serial"), std::string::npos);
+  EXPECT_EQ(refusal(json{{"plant", "arduino"}}), "plant: 'arduino' is not sim or firmata");
+}
+
+TEST(ServeConfig, EveryBadInputIsNamed) {
+  EXPECT_EQ(refusal(json{{"learn.nonsense", 1}}), "config: unknown key 'learn.nonsense'");
+  EXPECT_NE(refusal(json{{"serve.rt_priority", 100}}).find("serve.rt_priority"), std::string::npos);
+  EXPECT_NE(refusal(json{{"http", 8080}}).find("http: expected a string"), std::string::npos);
+  EXPECT_NE(refusal(json{{"http", "8080"}}).find("ADDRESS:PORT"), std::string::npos);
+  EXPECT_NE(refusal(json{{"api.allowed_origins", json::array({1})}}).find("api.allowed_origins"),
+            std::string::npos);
+  ServeOptions bad_set;
+  bad_set.assignments = {"no-equals-sign"};
+  EXPECT_NE(refusal(json::object(), bad_set).find("key=value"), std::string::npos);
+}
+
+TEST(ServeConfig, ListenAddressesParseAsWritten) {
+  EXPECT_EQ(parse_listen_address("127.0.0.1:8080"), std::make_pair(std::string("127.0.0.1"), 8080));
+  EXPECT_EQ(parse_listen_address("[::1]:0"), std::make_pair(std::string("::1"), 0));
+  EXPECT_FALSE(parse_listen_address("localhost"));
+  EXPECT_FALSE(parse_listen_address("host:65536"));
+  EXPECT_FALSE(parse_listen_address(":80"));
+}
+
+}  // namespace
+}  // namespace qbeam::daemon
