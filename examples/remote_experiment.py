@@ -2,7 +2,9 @@
 """Remote experiment automation against a running qbeamd, with nothing but the standard library.
 
 Runs one learning session per seed (each from a fresh Q unless --keep-q), waits for each with a
-progress line, and writes every trial of every session to one CSV:
+progress line, and writes every trial of every session to one CSV. It checks first that the
+daemon can learn (not in safe, no session running, the plant ready) and changes nothing when it
+cannot; the CSV is rewritten whole after each session, so a failure keeps the sessions done:
 
     examples/remote_experiment.py --url http://127.0.0.1:8080 --seeds 1,2,3 --trials 20 \
         --out sessions.csv
@@ -46,6 +48,30 @@ class Client:
                 raise ApiError(f"{method} {path}: HTTP {e.code}") from None
         except urllib.error.URLError as e:
             raise ApiError(f"{method} {path}: cannot reach {self.url} ({e.reason})") from None
+
+
+def check_preconditions(client):
+    """Raises ApiError naming why the daemon cannot run the sessions, before anything changes."""
+    status = client.call("GET", "/api/v1/status")
+    if status["fault"]["latched"]:
+        raise ApiError(f"the loop is in safe ({status['fault']['reason']}): reset the fault "
+                       "(POST /api/v1/fault/reset) first; nothing was changed")
+    if status["learning"]["active"]:
+        raise ApiError("a learning session is running: stop it (POST /api/v1/trials/stop) or let "
+                       "it end first; nothing was changed")
+    plant = status["plant"]
+    if plant.get("link", "up") != "up":
+        raise ApiError(f"the rig's link is {plant['link']}: nothing was changed")
+
+
+def write_csv(path, rows):
+    """All rows so far, whole: a temporary file beside `path`, then a rename."""
+    tmp = f"{path}.tmp.{os.getpid()}"
+    with open(tmp, "w", newline="") as f:
+        out = csv.writer(f, lineterminator="\n")
+        out.writerow(["seed", "session", "trial", "iterations", "ended", "return", "start_cm"])
+        out.writerows(rows)
+    os.replace(tmp, path)
 
 
 def run_session(client, seed, args):
@@ -95,20 +121,21 @@ def main():
     except ValueError:
         parser.error(f"--seeds: '{args.seeds}' is not a comma-separated list of whole numbers")
     client = Client(args.url, args.token)
+    rows = []
+    summary = []
     try:
-        with open(args.out, "w", newline="") as f:
-            out = csv.writer(f, lineterminator="\n")
-            out.writerow(["seed", "session", "trial", "iterations", "ended", "return", "start_cm"])
-            summary = []
-            for seed in seeds:
-                session, rows = run_session(client, seed, args)
-                for t in rows:
-                    out.writerow([seed, t["session"], t["trial"], t["iterations"], t["ended"],
-                                  t["return"], t["start_cm"]])
-                f.flush()
-                summary.append((seed, session["settled_trials"], session["trials"]))
+        check_preconditions(client)
+        for seed in seeds:
+            session, trials = run_session(client, seed, args)
+            rows += [[seed, t["session"], t["trial"], t["iterations"], t["ended"], t["return"],
+                      t["start_cm"]] for t in trials]
+            write_csv(args.out, rows)
+            summary.append((seed, session["settled_trials"], session["trials"]))
     except ApiError as e:
         print(f"\nremote_experiment: {e}", file=sys.stderr)
+        if summary:
+            print(f"remote_experiment: {args.out} keeps the {len(summary)} sessions done "
+                  f"(seeds {', '.join(str(s) for s, _, _ in summary)})", file=sys.stderr)
         return 1
     print(f"wrote {args.out}")
     for seed, settled, trials in summary:

@@ -147,6 +147,55 @@ TEST_F(Api, StopEndsTheSessionAndKeepsWhatWasLearned) {
   }
 }
 
+// A mode never ends a session by surprise: PUT /mode during learning is refused unless the request
+// says to stop learning (the e-stop always goes through).
+TEST_F(Api, AModeDuringLearningIsRefusedUnlessItSaysToStopLearning) {
+  start({"--sim-speed", "100"});
+  ASSERT_EQ(send("POST", "/api/v1/trials", json{{"trials", 50}})->status, 202);
+  for (const char* mode : {"idle", "pid", "manual"}) {
+    auto res = send("PUT", "/api/v1/mode", json{{"mode", mode}});
+    EXPECT_EQ(res->status, 409) << mode;
+    EXPECT_EQ(error_code(res), "learning") << mode;
+    EXPECT_NE(res->body.find("stop_learning"), std::string::npos) << res->body;
+  }
+  json st = get_json("/api/v1/status");
+  EXPECT_EQ(st.at("mode"), "learn");
+  EXPECT_EQ(st.at("learning").at("session").at("state"), "running");
+  EXPECT_EQ(send("PUT", "/api/v1/mode", json{{"mode", "pid"}, {"stop_learning", "yes"}})->status,
+            400);
+  auto res = send("PUT", "/api/v1/mode",
+                  json{{"mode", "pid"}, {"setpoint_cm", 22.0}, {"stop_learning", true}});
+  ASSERT_EQ(res->status, 200) << res->body;
+  st = get_json("/api/v1/status");
+  EXPECT_EQ(st.at("mode"), "pid");
+  EXPECT_EQ(st.at("learning").at("session").at("state"), "stopped");
+  // status.setpoint_cm is the active controller's: the baseline's now, the learned one in idle.
+  EXPECT_DOUBLE_EQ(st.at("setpoint_cm").get<double>(), 22.0);
+  EXPECT_DOUBLE_EQ(st.at("baseline_setpoint_cm").get<double>(), 22.0);
+  ASSERT_EQ(send("PUT", "/api/v1/mode", json{{"mode", "idle"}})->status, 200);
+  st = get_json("/api/v1/status");
+  EXPECT_DOUBLE_EQ(st.at("setpoint_cm").get<double>(), st.at("learned_setpoint_cm").get<double>());
+}
+
+// DELETE /q takes the tabular policy with it: tabular mode is refused (and left) until something
+// is learned again.
+TEST_F(Api, AResetQLeavesNoTabularPolicyBehind) {
+  start({"--sim-speed", "400"});
+  ASSERT_EQ(send("POST", "/api/v1/trials", json{{"trials", 2}, {"max_iterations", 100}})->status,
+            202);
+  wait_status([](const json& s) { return s.at("controllers").at("tabular").get<bool>(); }, 30s);
+  wait_status([](const json& s) { return s.at("mode") != "learn"; }, 30s);
+  ASSERT_EQ(send("PUT", "/api/v1/mode", json{{"mode", "tabular"}})->status, 200);
+  ASSERT_EQ(send("DELETE", "/api/v1/q", nullptr)->status, 200);
+  const json st = get_json("/api/v1/status");
+  EXPECT_FALSE(st.at("controllers").at("tabular").get<bool>());
+  EXPECT_TRUE(st.at("controllers").at("network").get<bool>());  // the network is its own
+  EXPECT_EQ(st.at("mode"), "idle");
+  auto res = send("PUT", "/api/v1/mode", json{{"mode", "tabular"}});
+  EXPECT_EQ(res->status, 409);
+  EXPECT_EQ(error_code(res), "no_policy");
+}
+
 TEST_F(Api, NetworkDownloadUploadDownloadIsByteIdentical) {
   start({"--sim-speed", "400"});
   ASSERT_EQ(send("POST", "/api/v1/trials", json{{"trials", 2}, {"max_iterations", 100}})->status,
@@ -766,6 +815,26 @@ TEST_F(Api, TheRemoteExperimentExampleCollectsSessionsAsCsv) {
                           " 2> " + (dir_ / "bad.log").string();
   EXPECT_NE(std::system(bad.c_str()), 0);
   EXPECT_NE(test::slurp(dir_ / "bad.log").find("cannot reach"), std::string::npos);
+  const std::string kept = test::slurp(out);
+  EXPECT_NE(kept.find("\n4,"), std::string::npos) << "a failed run left the earlier CSV as it was";
+  // In safe it changes nothing: Q keeps its visits, the CSV its sessions.
+  ASSERT_EQ(send("POST", "/api/v1/estop", nullptr)->status, 200);
+  const std::string in_safe = std::string("python3 ") + QBEAM_SOURCE_DIR +
+                              "/examples/remote_experiment.py --url http://127.0.0.1:" +
+                              std::to_string(port_) + " --seeds 5 --out " + out + " 2> " +
+                              (dir_ / "safe.log").string();
+  EXPECT_NE(std::system(in_safe.c_str()), 0);
+  EXPECT_NE(test::slurp(dir_ / "safe.log").find("in safe (estop)"), std::string::npos)
+      << test::slurp(dir_ / "safe.log");
+  EXPECT_EQ(test::slurp(out), kept);
+  int visits = 0;
+  const json q = get_json("/api/v1/q");  // held: a range-for over a temporary's member dangles
+  for (const auto& row : q.at("visits")) {
+    for (const auto& v : row) {
+      visits += v.get<int>();
+    }
+  }
+  EXPECT_GT(visits, 0) << "Q was not deleted";
 }
 
 }  // namespace

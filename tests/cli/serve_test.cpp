@@ -184,6 +184,28 @@ TEST_F(Serve, TheSavedNetworkIsLoadedAndABrokenOneMovedAside) {
   EXPECT_NE(log.find("policy installed; network fitted"), std::string::npos) << log;
 }
 
+// A restart on a state directory that holds what was learned resumes with it (a rig after a
+// power cut holds the ball again); serve.resume=false learns again, and an empty one learns.
+TEST_F(Serve, ARestartResumesWithWhatWasLearned) {
+  pid_t pid = spawn({"serve", "--sim-speed", "400", "--state-dir", state(), "--set",
+                     "learn.trials=2", "learn.max_iterations=100", "serve.duration_s=4"});
+  ASSERT_EQ(wait_exit(pid, std::chrono::seconds(15)), 0) << slurp(dir_ / "stderr");
+  EXPECT_NE(slurp(dir_ / "stderr").find("learning session 1: 2 trials"), std::string::npos);
+  pid = spawn({"serve", "--sim-speed", "100", "--state-dir", state(), "--set",
+               "serve.duration_s=1"});
+  ASSERT_EQ(wait_exit(pid, std::chrono::seconds(10)), 0) << slurp(dir_ / "stderr");
+  std::string log = slurp(dir_ / "stderr");
+  EXPECT_NE(log.find("resuming with the Q and network of"), std::string::npos) << log;
+  EXPECT_NE(log.find("entering network"), std::string::npos) << log;
+  EXPECT_EQ(log.find("learning session 2"), std::string::npos) << log;
+  pid = spawn({"serve", "--sim-speed", "100", "--state-dir", state(), "--set",
+               "serve.resume=false", "serve.duration_s=1"});
+  ASSERT_EQ(wait_exit(pid, std::chrono::seconds(10)), 0) << slurp(dir_ / "stderr");
+  log = slurp(dir_ / "stderr");
+  EXPECT_EQ(log.find("resuming"), std::string::npos) << log;
+  EXPECT_NE(log.find("learning session 2: 20 trials"), std::string::npos) << log;
+}
+
 TEST_F(Serve, WithoutThePrivilegeItWarnsOnceAndRunsOnSchedOther) {
   if (geteuid() != 0 || !fs::exists("/usr/bin/setpriv")) {
     GTEST_SKIP() << "needs root to drop to an unprivileged user with setpriv";

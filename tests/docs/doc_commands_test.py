@@ -287,10 +287,12 @@ class Runner:
         try:
             self.prepare_state()
             self.start_daemon()
-            wait_learning = time.monotonic() + 10  # the README's daemon starts learning at once
-            while request(self.base, "GET", "/api/v1/status")["mode"] != "learn":
-                if time.monotonic() > wait_learning:
-                    raise SystemExit("the README's daemon did not start learning")
+            # The README's daemon on a state directory that holds what was learned resumes with it
+            # (the README says so): it balances with the network, it does not learn again.
+            wait_resumed = time.monotonic() + 10
+            while request(self.base, "GET", "/api/v1/status")["mode"] != "network":
+                if time.monotonic() > wait_resumed:
+                    raise SystemExit("the README's daemon did not resume with the saved network")
                 time.sleep(0.05)
             self.run_documents()
             self.run_transcripts()

@@ -88,6 +88,7 @@ TEST_P(LoopAllocation, NoneInAnyModeOverThousandsOfPeriods) {
   EXPECT_EQ(loop->status().max_iterations, 50);
   EXPECT_EQ(loop->status().mode, Mode::kIdle);
   loop->free_retired();
+  install(loop);  // the reset dropped the tabular policy with Q
   for (const Mode m : {Mode::kIdle, Mode::kTabular, Mode::kNetwork, Mode::kPid, Mode::kLqr,
                        Mode::kManual, Mode::kSafe}) {
     ASSERT_NE(loop->post(mode(m)), 0U);

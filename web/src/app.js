@@ -110,7 +110,7 @@ async function pollStatus() {
   $("persistence-text").textContent = p.ok ? "" : !p.writable
     ? `The state directory cannot be written: nothing learned is saved (${p.last_error}).`
     : `Not saving ${p.unsaved.join(", ")} since ${p.since}: ${p.last_error}`;
-  if (document.activeElement !== $("setpoint") && $("setpoint").value === "") $("setpoint").value = s.setpoint_cm;
+  if (document.activeElement !== $("setpoint") && $("setpoint").value === "") $("setpoint").value = s.baseline_setpoint_cm;
   const l = s.loop;
   $("health").innerHTML = [
     healthRow("plant", `${s.plant.kind}${s.plant.kind === "simulated" ? `, ×${s.plant.sim_speed}` : ""}`),
@@ -265,6 +265,11 @@ $("mode-apply").onclick = act(async () => {
   const mode = $("mode-select").value;
   if (mode === "learn") return startSession();
   const body = { mode };
+  if ($("mode").dataset.mode === "learn" && mode !== "safe") {
+    // A mode ends the running session: only when the person says so.
+    if (!window.confirm(`Switching to ${mode} ends the learning session that is running. Switch anyway?`)) return;
+    body.stop_learning = true;
+  }
   if (mode === "pid" || mode === "lqr") body.setpoint_cm = Number($("setpoint").value);
   if (mode === "manual") body.angle_deg = Number($("angle").value);
   await call("PUT", "mode", body);

@@ -119,6 +119,31 @@ test("a learning session started from the page shows its progress and trials", a
   assert.deepEqual(consoleErrors, []);
 });
 
+test("a mode applied during learning asks first, and ends the session only when told to", async () => {
+  await page.fill("#trials", "50");
+  await page.fill("#max-iterations", "1000");
+  await page.fill("#seed", "");
+  await page.click("#learn-start");
+  await page.waitForSelector("#mode[data-mode='learn']");
+  await page.selectOption("#mode-select", "pid");
+  const asked = [];
+  page.once("dialog", (dialog) => { asked.push(dialog.message()); dialog.dismiss(); });
+  await page.click("#mode-apply");
+  await until("the question", async () => asked.length === 1);
+  assert.match(asked[0], /ends the learning session/);
+  await page.waitForTimeout(300);
+  let status = await (await api("status")).json();
+  assert.equal(status.mode, "learn", "a dismissed question changes nothing");
+  assert.equal(status.learning.session.state, "running");
+  page.once("dialog", (dialog) => { asked.push(dialog.message()); dialog.accept(); });
+  await page.click("#mode-apply");
+  await page.waitForSelector("#mode[data-mode='pid']");
+  status = await (await api("status")).json();
+  assert.equal(status.learning.session.state, "stopped");
+  assert.equal(asked.length, 2);
+  assert.deepEqual(consoleErrors, []);
+});
+
 test("the heat map shows the Q values the API returns", async () => {
   await page.click("#q-refresh");
   const q = await (await api("q")).json();

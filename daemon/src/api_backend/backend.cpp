@@ -360,12 +360,16 @@ json ApiBackend::put_q(const json& table) {
 
 json ApiBackend::delete_q() {
   refuse_while_learning("resetting Q");
-  auto [q, visits, version] = q_snapshot();
-  post(cmd::ResetQ{});
-  if (auto after = wait_for_q_after(version)) {
-    q = std::move(after->q);
-    visits = std::move(after->visits);
+  // Its ticket, not Q's next version: the status that drops the tabular policy is published at
+  // the end of the same period.
+  const auto applied = loop_.wait_applied(post(cmd::ResetQ{}));
+  if (!applied) {
+    throw ApiError(503, "loop_stalled", "the control loop did not take the reset in time");
   }
+  if (applied->mode == Mode::kLearn) {
+    throw ApiError(409, "learning", "a learning session started before the reset; nothing reset");
+  }
+  const auto [q, visits, version] = q_snapshot();
   supervisor_.store().save_q(q, visits);
   return json{{"states", q.rows()}, {"actions", q.cols()}, {"reset", true}};
 }
@@ -506,7 +510,7 @@ json ApiBackend::evaluate(const json& request) {
 // --- modes ---
 
 json ApiBackend::set_mode(const json& request) {
-  only_keys(request, {"mode", "setpoint_cm", "angle_deg"});
+  only_keys(request, {"mode", "setpoint_cm", "angle_deg", "stop_learning"});
   if (!request.contains("mode") || !request.at("mode").is_string()) {
     throw ApiError(400, "invalid_field", "mode: required, one of " + mode_list());
   }
@@ -531,9 +535,23 @@ json ApiBackend::set_mode(const json& request) {
   if (mode == Mode::kLearn) {
     return json{{"mode", "learn"}, {"session", start_session(SessionRequest{})}};
   }
+  const bool stop_learning = request.contains("stop_learning") && request.at("stop_learning") == true;
+  if (request.contains("stop_learning") && !request.at("stop_learning").is_boolean()) {
+    throw ApiError(400, "invalid_field",
+                   "stop_learning: expected true or false (true: end the running session)");
+  }
   const LoopStatus st = loop_.status();
   if (st.mode == Mode::kSafe) {
     throw ApiError(409, "fault_latched", "the loop is in safe; POST /api/v1/fault/reset first");
+  }
+  if (st.mode == Mode::kLearn && !stop_learning) {
+    // A mode ends the session it interrupts: only when the request says so (an e-stop always
+    // may; see above).
+    throw ApiError(409, "learning",
+                   "mode " + name + " would end the running learning session (trial " +
+                       std::to_string(st.trial + 1) + " of " + std::to_string(st.trials) +
+                       "); send \"stop_learning\": true to end it, or POST /api/v1/trials/stop "
+                       "first");
   }
   if (mode != Mode::kIdle && mode != Mode::kSafe) {
     refuse_unless_plant_ready("mode " + name);

@@ -48,7 +48,12 @@ json ApiBackend::status() {
       {"version", QBEAM_VERSION},
       {"uptime_s", seconds_since(supervisor_.started_ns())},
       {"mode", mode_name(st.mode)},
-      {"setpoint_cm", st.setpoint_m * kCmPerM},
+      // The active controller's: the baselines' in pid and lqr, the learned one otherwise (what
+      // the telemetry's setpoint_cm says).
+      {"setpoint_cm",
+       (st.mode == Mode::kPid || st.mode == Mode::kLqr ? st.setpoint_m : learn.setpoint_m) *
+           kCmPerM},
+      {"baseline_setpoint_cm", st.setpoint_m * kCmPerM},
       {"learned_setpoint_cm", learn.setpoint_m * kCmPerM},
       {"manual_angle_deg", st.manual_angle_rad * kDegPerRad},
       {"position_cm", st.position_m * kCmPerM},

@@ -27,6 +27,8 @@ namespace qbeam::daemon {
     "mlockall: what is mapped at start populated and locked, later mappings locked as touched (MCL_ONFAULT); the loop never page-faults.") \
   X(Mode, start_mode, "start_mode", "", 1.0, 1.0, 0.0, 7.0, \
     "Mode at start: learn runs a session of learn.trials trials (Q carried over from the state directory).") \
+  X(bool, resume, "resume", "", 1.0, 1.0, 0.0, 1.0, \
+    "With start_mode learn: when the state directory holds what was learned (Q and a network), start in after_learning with it instead of learning again.") \
   X(Mode, after_learning, "after_learning", "", 1.0, 3.0, 0.0, 7.0, \
     "Mode once a learning session ends and its policy and network are installed.") \
   X(double, duration_s, "duration_s", "s", 1.0, 0.0, 0.0, 1e9, \

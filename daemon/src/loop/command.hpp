@@ -46,7 +46,8 @@ struct ReplaceQ {
   Eigen::MatrixXd* q = nullptr;
   Eigen::MatrixXi* visits = nullptr;
 };
-/// Q and every count to zero; refused while learning.
+/// Q and every count to zero, and the tabular policy dropped (tabular mode → idle); refused
+/// while learning.
 struct ResetQ {};
 /// For the PID and LQR baselines.
 struct SetSetpoint {

@@ -220,6 +220,15 @@ void ControlLoop::apply(const Command& command) {
             }
             agent_.reset();
             publish_q();
+            // The tabular policy was Q's: it goes with it (the network, which may have been
+            // uploaded, stays).
+            if (tabular_ != nullptr) {
+              retire(cmd::InstallTabular{tabular_});
+              tabular_ = nullptr;
+            }
+            if (state_.mode == Mode::kTabular) {
+              state_.mode = Mode::kIdle;
+            }
           },
           [this](const cmd::SetSetpoint& c) {
             state_.setpoint_m = c.setpoint_m;

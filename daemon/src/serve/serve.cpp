@@ -112,6 +112,22 @@ std::string probe_state_dir(const ServeConfig& config) {
   }
 }
 
+/// serve.start_mode, unless it is learn and the state directory held what was learned: then
+/// (serve.resume) the daemon balances with it, as after a session, and says so. A rig that lost
+/// power comes back holding the ball, not relearning from the first trial.
+Mode start_mode(const ServeConfig& config, bool learned) {
+  const Mode mode = config.serve.start_mode;
+  if (mode != Mode::kLearn || !learned || !config.serve.resume) {
+    return mode;
+  }
+  const Mode resumed = config.serve.after_learning;
+  log(kLogInfo, "resuming with the Q and network of " + config.state_dir + ": entering " +
+                    std::string(mode_name(resumed)) +
+                    " (POST /api/v1/trials learns again; serve.resume=false relearns at every "
+                    "start)");
+  return resumed;
+}
+
 }  // namespace
 
 int run_serve_command(const ServeOptions& options) {
@@ -142,7 +158,7 @@ int run_serve_command(const ServeOptions& options) {
     supervisor.store().set_unwritable(unwritable);
   }
   supervisor.calibration().set(made.calibration, made.saved_calibration);
-  supervisor.load_saved_state();
+  const bool learned = supervisor.load_saved_state();
   ApiBackend backend(supervisor);
 
   // Threads made from here on (the API's pool) get small stacks: mlockall below would otherwise
@@ -184,7 +200,7 @@ int run_serve_command(const ServeOptions& options) {
   log_serving(config, rig != nullptr, rt.realtime(), rest ? rest->port() : -1);
 
   // The rig: once its link is up.
-  supervisor.housekeeping().start_when_ready(config.serve.start_mode);
+  supervisor.housekeeping().start_when_ready(start_mode(config, learned));
 
   int exit_signal = 0;
   int exit_code = 0;

@@ -20,12 +20,12 @@ Supervisor::Supervisor(LoopHandle& loop, const ServeConfig& config)
       sessions_(loop, log_, store_, network_, refiner_, config_, closing_),
       housekeeping_(loop, history_, log_, sessions_, refiner_, store_, config_) {}
 
-void Supervisor::load_saved_state() {
+bool Supervisor::load_saved_state() {
   store_.remove_temporaries();
   log_.load();
   auto saved = store_.load_q(loop_.space());
   if (!saved) {
-    return;
+    return false;
   }
   auto& [q, visits] = *saved;
   loop_.load_state(q, visits);
@@ -33,13 +33,17 @@ void Supervisor::load_saved_state() {
     install_tabular(loop_, extract_policy(loop_.space(), q, visits));
     install_network(loop_, *network);
     network_.set(*network, api::network_to_json(*network).dump());
-  } else if ((visits.array() > 0).any()) {
+    return true;
+  }
+  if ((visits.array() > 0).any()) {
     Mlp fitted;
     const FitReport report = install_learned(loop_, q, visits, fitted);
     network_.set(fitted, api::network_to_json(fitted).dump());
     daemon::log(kLogInfo, "policy installed; network fitted (RMSE " +
                               daemon::fixed(report.rmse * kDegPerRad, 3) + " deg)");
+    return true;
   }
+  return false;
 }
 
 void Supervisor::shut_down() {

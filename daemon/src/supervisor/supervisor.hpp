@@ -57,7 +57,8 @@ class Supervisor {
 
   // --- serve's main thread ---
   /// Loads q.json, network.json and the trial index; a file that does not load is moved aside.
-  void load_saved_state();
+  /// True when it installed what was learned: a tabular policy and a network.
+  bool load_saved_state();
   void tick(std::int64_t now_ns, double wall_period_s) {
     housekeeping_.tick(now_ns, wall_period_s);
   }
