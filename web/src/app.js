@@ -95,7 +95,12 @@ function openStream() {
 
 // --- status: mode, fault, health, progress ---------------------------------------------------
 
-let last = { session: null, ended: -1, network: null, tabular: null };
+let last = { session: null, ended: -1, state: null, network: null, tabular: null };
+// The mode selector follows the loop's mode until the person picks one (then until Apply).
+let modePicked = false;
+// The learning form's fields hold the daemon's defaults (GET /config) until the person types.
+const typed = new Set();
+let beamLengthCm = 40;
 
 function healthRow(name, value) { return `<tr><td>${name}</td><td>${value}</td></tr>`; }
 
@@ -103,6 +108,7 @@ async function pollStatus() {
   const s = await call("GET", "status");
   $("mode").textContent = s.mode;
   $("mode").dataset.mode = s.mode;
+  if (!modePicked && document.activeElement !== $("mode-select")) $("mode-select").value = s.mode;
   $("fault").hidden = !s.fault.latched;
   $("fault-text").textContent = s.fault.latched ? `Safe mode latched (${s.fault.reason}): the beam is level.` : "";
   const p = s.persistence;
@@ -131,10 +137,15 @@ async function pollStatus() {
   $("progress").dataset.session = session ? String(session.id) : "";
   $("progress").dataset.state = session ? session.state : "";
   const ended = session ? session.ended_trials : 0;
-  if ((session && session.id) !== last.session || ended !== last.ended) {
+  const state = session ? session.state : null;
+  if ((session && session.id) !== last.session || ended !== last.ended || state !== last.state) {
+    // A new session, a trial ended, a session completed (its policy and network refitted): the
+    // trials, Q, the policy and the network's curve all change together.
+    const newSession = (session && session.id) !== last.session;
     last.session = session && session.id;
     last.ended = ended;
-    await Promise.all([loadTrials(), loadQ()]);
+    last.state = state;
+    await Promise.all([loadTrials(), loadQ(), loadPolicy(), newSession ? loadDefaults() : null]);
   }
   if (s.controllers.network !== last.network || s.controllers.tabular !== last.tabular) {
     last.network = s.controllers.network;
@@ -224,6 +235,7 @@ async function loadPolicy() {
     return s && s.angle_deg !== null ? s.angle_deg : null;
   });
   policyPlot.setData([x, tabular, p.network ? p.network.angle_deg : x.map(() => null)]);
+  $("policy-chart").dataset.qVersion = String(p.q_version);  // which Q the chart shows
 }
 
 // --- step responses ---------------------------------------------------------------------------
@@ -261,6 +273,16 @@ $("token-save").onclick = () => {
   localStorage.setItem("qbeam-token", token);
   $("auth").hidden = true;
 };
+$("mode-select").onchange = () => { modePicked = true; };
+for (const id of ["trials", "max-iterations"]) $(id).oninput = () => typed.add(id);
+/// The daemon's defaults for a session (learn.trials, learn.max_iterations) in the form's fields
+/// the person has not typed in.
+async function loadDefaults() {
+  const values = (await call("GET", "config")).values;
+  beamLengthCm = values["plant.beam_length_cm"] ?? beamLengthCm;
+  if (!typed.has("trials")) $("trials").value = values["learn.trials"];
+  if (!typed.has("max-iterations")) $("max-iterations").value = values["learn.max_iterations"];
+}
 $("mode-apply").onclick = act(async () => {
   const mode = $("mode-select").value;
   if (mode === "learn") return startSession();
@@ -270,9 +292,17 @@ $("mode-apply").onclick = act(async () => {
     if (!window.confirm(`Switching to ${mode} ends the learning session that is running. Switch anyway?`)) return;
     body.stop_learning = true;
   }
-  if (mode === "pid" || mode === "lqr") body.setpoint_cm = Number($("setpoint").value);
+  if (mode === "pid" || mode === "lqr") {
+    const text = $("setpoint").value.trim();
+    const cm = Number(text);
+    if (text === "" || !Number.isFinite(cm) || cm < 0 || cm > beamLengthCm) {
+      throw new Error(`Setpoint: enter the position ${mode} should hold, from 0 to ${beamLengthCm} cm.`);
+    }
+    body.setpoint_cm = cm;
+  }
   if (mode === "manual") body.angle_deg = Number($("angle").value);
   await call("PUT", "mode", body);
+  modePicked = false;  // applied: the selector follows the loop again
   await pollStatus();
 });
 async function startSession() {
@@ -303,5 +333,6 @@ $("network-upload").onchange = act(async (event) => {
 // --- start ------------------------------------------------------------------------------------
 
 openStream();
+act(loadDefaults)();
 act(pollStatus)();
 setInterval(act(pollStatus), 500);

@@ -46,7 +46,8 @@ async function until(what, fn, timeoutMs = 30000) {
 before(async () => {
   dir = mkdtempSync(join(tmpdir(), "qbeam-web-"));
   daemon = spawn(qbeamd, ["serve", "--http", "127.0.0.1:0", "--state-dir", join(dir, "state"),
-    "--web-dir", webDir, "--sim-speed", "30", "--set", "serve.start_mode=pid"],
+    "--web-dir", webDir, "--sim-speed", "30", "--set", "serve.start_mode=pid",
+    "--set", "learn.trials=12", "--set", "learn.max_iterations=900"],
   { stdio: ["ignore", "ignore", "pipe"] });
   let log = "";
   base = await new Promise((resolve, reject) => {
@@ -86,6 +87,10 @@ async function shoot(panel) {
 test("the page loads from the daemon with no console errors", async () => {
   await page.waitForSelector("#mode[data-mode='pid']");
   assert.equal(await page.title(), "qbeam");
+  // The form shows the daemon's state and defaults, not the page's own.
+  await until("the mode selector on the loop's mode", async () => (await page.inputValue("#mode-select")) === "pid");
+  await until("the daemon's session defaults", async () => (await page.inputValue("#trials")) === "12");
+  assert.equal(await page.inputValue("#max-iterations"), "900");
   assert.match(await page.locator("#health").innerText(), /SCHED_(FIFO|OTHER)/);
   assert.ok(await page.locator("#persistence").isHidden(), "everything is being saved");
   await page.screenshot({ path: join(output, "dashboard.png"), fullPage: true });
@@ -115,6 +120,10 @@ test("a learning session started from the page shows its progress and trials", a
   assert.equal(status.learning.session.id, 1);
   assert.equal(status.learning.session.trials, 3);
   await until("3 trials in the list", async () => (await page.locator("#trial-select option").count()) === 3);
+  // Figs. 7-8 follow the new session: the chart shows the Q the policy route serves now.
+  const policy = await (await api("policy")).json();
+  await until("the policy chart on the new Q", async () =>
+    (await page.locator("#policy-chart").getAttribute("data-q-version")) === String(policy.q_version));
   await shoot("learning");
   assert.deepEqual(consoleErrors, []);
 });
@@ -141,6 +150,34 @@ test("a mode applied during learning asks first, and ends the session only when 
   status = await (await api("status")).json();
   assert.equal(status.learning.session.state, "stopped");
   assert.equal(asked.length, 2);
+  assert.deepEqual(consoleErrors, []);
+});
+
+test("an empty setpoint is named, not run as 0 cm", async () => {
+  await page.selectOption("#mode-select", "lqr");
+  const before = (await (await api("status")).json()).mode;
+  await page.evaluate(() => {
+    document.getElementById("setpoint").value = "";
+    document.getElementById("mode-apply").click();
+  });
+  await until("the error", async () => /Setpoint: enter the position lqr should hold/.test(await page.locator("#error").innerText()));
+  assert.equal((await (await api("status")).json()).mode, before, "nothing was sent");
+  await page.fill("#setpoint", "21");
+  await page.click("#mode-apply");
+  await page.waitForSelector("#mode[data-mode='lqr']");
+  assert.equal((await (await api("status")).json()).setpoint_cm, 21);
+  assert.deepEqual(consoleErrors, []);
+});
+
+test("a reloaded page shows the loop's mode, safe included, and the patched defaults", async () => {
+  assert.equal((await api("config", { method: "PATCH", headers: { "Content-Type": "application/json" },
+    body: JSON.stringify({ "learn.trials": 9 }) })).status, 200);
+  assert.equal((await api("estop", { method: "POST" })).status, 200);
+  await page.reload();
+  await until("the selector on safe", async () => (await page.inputValue("#mode-select")) === "safe");
+  await until("the patched default", async () => (await page.inputValue("#trials")) === "9");
+  await page.click("#fault-reset");
+  await until("idle after the reset", async () => (await page.inputValue("#mode-select")) === "idle");
   assert.deepEqual(consoleErrors, []);
 });
 
