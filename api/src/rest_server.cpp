@@ -3,10 +3,14 @@
 #include <arpa/inet.h>
 #include <httplib.h>
 
+#include <algorithm>
 #include <array>
+#include <cctype>
 #include <charconv>
+#include <cstdio>
 #include <filesystem>
 #include <functional>
+#include <random>
 #include <regex>
 #include <string_view>
 
@@ -139,6 +143,22 @@ constexpr std::string_view kNoDashboard =
 
 extern const char* const kOpenApiDocument;
 
+namespace {
+
+/// This server's run: 16 hex digits, new at every start. Event ids are `<sequence>@<run>`, so a
+/// client that resumes with the id of an earlier run is told so instead of waiting for a
+/// sequence number this run has not reached.
+std::string new_run_id() {
+  std::random_device entropy;
+  const std::uint64_t run =
+      (static_cast<std::uint64_t>(entropy()) << 32U) ^ static_cast<std::uint64_t>(entropy());
+  std::array<char, 17> text{};
+  std::snprintf(text.data(), text.size(), "%016llx", static_cast<unsigned long long>(run));
+  return text.data();
+}
+
+}  // namespace
+
 struct RestServer::Impl {
   Impl(Backend& b, RestOptions o)
       : backend(b), options(std::move(o)), guard(options.allowed_origins, options.allowed_hosts) {}
@@ -149,6 +169,7 @@ struct RestServer::Impl {
   httplib::Server server;
   std::atomic<bool> stopping{false};
   std::atomic<int> streams{0};
+  const std::string run_id = new_run_id();
   std::array<std::atomic<std::uint64_t>, kCountedStatuses.size() + 1> requests{};
   std::vector<std::regex> route_regex;
   std::array<Handler, kRoutes.size()> handlers;  ///< by route, for requests without a body
@@ -425,15 +446,30 @@ void RestServer::Impl::stream(const httplib::Request& req, httplib::Response& re
     std::uint64_t after = 0;
     std::chrono::steady_clock::time_point last_write;
     bool opened = false;
+    std::string restarted_from;  ///< the earlier run a client resumed from; empty: this run's
   };
   auto state = std::make_shared<State>();
   try {
+    // `<sequence>` or `<sequence>@<run>`: a run that is not this one starts afresh.
     const std::string last_id = req.get_header_value("Last-Event-ID");
     if (!last_id.empty()) {
+      const auto at = last_id.find('@');
+      const std::string_view digits = std::string_view(last_id).substr(0, at);
       const auto [end, ec] =
-          std::from_chars(last_id.data(), last_id.data() + last_id.size(), state->after);
-      if (ec != std::errc{} || end != last_id.data() + last_id.size()) {
-        throw ApiError(400, "invalid_header", "Last-Event-ID: expected a sample sequence number");
+          std::from_chars(digits.data(), digits.data() + digits.size(), state->after);
+      const std::string run = at == std::string::npos ? std::string() : last_id.substr(at + 1);
+      const bool valid_run = run.size() <= 16 && std::all_of(run.begin(), run.end(), [](char c) {
+                               return std::isxdigit(static_cast<unsigned char>(c)) != 0;
+                             });
+      if (ec != std::errc{} || end != digits.data() + digits.size() || digits.empty() ||
+          !valid_run) {
+        throw ApiError(400, "invalid_header",
+                       "Last-Event-ID: expected a sample sequence number, or the id of an event "
+                       "(sequence@run)");
+      }
+      if (!run.empty() && run != run_id) {
+        state->restarted_from = run;
+        state->after = backend.newest_sequence();
       }
     } else if (req.has_param("since")) {
       state->after = query_number(req, "since", 0, 0, UINT64_MAX);
@@ -457,6 +493,13 @@ void RestServer::Impl::stream(const httplib::Request& req, httplib::Response& re
         if (!state->opened) {
           state->opened = true;
           out = "retry: 1000\n\n";
+          if (!state->restarted_from.empty()) {
+            // The client's last event is of an earlier run (the daemon restarted): its
+            // sequence numbers mean nothing here; the stream starts with this run's next sample.
+            out += "event: restart\ndata: {\"previous_run\":\"" + state->restarted_from +
+                   "\",\"run\":\"" + run_id +
+                   "\",\"resumed_at\":" + std::to_string(state->after + 1) + "}\n\n";
+          }
         }
         const auto events = backend.telemetry(state->after, 512, std::chrono::milliseconds(100));
         if (!events.empty() && events.front().sequence > state->after + 1) {
@@ -465,7 +508,7 @@ void RestServer::Impl::stream(const httplib::Request& req, httplib::Response& re
                  ",\"resumed_at\":" + std::to_string(events.front().sequence) + "}\n\n";
         }
         for (const auto& e : events) {
-          out += "id: " + std::to_string(e.sequence) + "\ndata: " + e.json + "\n\n";
+          out += "id: " + std::to_string(e.sequence) + "@" + run_id + "\ndata: " + e.json + "\n\n";
           state->after = e.sequence;
         }
         const auto now = std::chrono::steady_clock::now();

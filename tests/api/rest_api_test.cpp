@@ -449,6 +449,8 @@ TEST_F(Api, TelemetryPagesBySequenceNumber) {
 struct SseReader {
   std::vector<std::uint64_t> ids;
   int gaps = 0;
+  std::vector<std::string> restarts;  ///< `event: restart` events, whole
+  std::string run;                    ///< the run of the newest id (`<sequence>@<run>`)
   std::string buffer;
 
   bool feed(const char* data, std::size_t length) {
@@ -459,6 +461,14 @@ struct SseReader {
       buffer.erase(0, end + 2);
       if (event.find("event: gap") != std::string::npos) {
         ++gaps;
+      }
+      if (event.find("event: restart") != std::string::npos) {
+        restarts.push_back(event);
+      }
+      const auto id_at = event.find("id: ");
+      const auto at = id_at == std::string::npos ? id_at : event.find('@', id_at);
+      if (at != std::string::npos) {
+        run = event.substr(at + 1, event.find('\n', at) - at - 1);
       }
       const auto id = event.find("id: ");
       if (id != std::string::npos) {
@@ -498,6 +508,53 @@ TEST_F(Api, SseStreamHasNoGapsForTenSecondsAt100HzAndResumes) {
     ASSERT_EQ(resumed.ids[i], resumed.ids[i - 1] + 1);
   }
   EXPECT_EQ(resumed.gaps, 0);
+}
+
+// An id from an earlier run of the daemon (it restarted while a page was open) starts the stream
+// afresh with `event: restart`, rather than waiting for a sequence number this run has not
+// reached; a malformed one is named.
+TEST_F(Api, AStreamResumedFromAnEarlierRunSaysSoAndStartsAfresh) {
+  start({"--set", "learn.period_s=0.01"});
+  auto c = client();
+  SseReader first;
+  c.Get("/api/v1/telemetry/stream", [&](const char* data, std::size_t length) {
+    first.feed(data, length);
+    return first.ids.size() < 5;
+  });
+  ASSERT_EQ(first.run.size(), 16U);
+  const std::uint64_t newest = first.ids.back();
+  SseReader resumed;
+  const std::string earlier = std::to_string(newest + 100000) + "@0123456789abcdef";
+  c.Get("/api/v1/telemetry/stream", {{"Last-Event-ID", earlier}},
+        [&](const char* data, std::size_t length) {
+          resumed.feed(data, length);
+          return resumed.ids.size() < 5;
+        });
+  ASSERT_EQ(resumed.restarts.size(), 1U);
+  EXPECT_NE(resumed.restarts[0].find("\"previous_run\":\"0123456789abcdef\""), std::string::npos)
+      << resumed.restarts[0];
+  EXPECT_NE(resumed.restarts[0].find("\"run\":\"" + first.run + "\""), std::string::npos);
+  ASSERT_FALSE(resumed.ids.empty());
+  EXPECT_GT(resumed.ids.front(), newest);           // this run's samples, at once
+  EXPECT_LT(resumed.ids.front(), newest + 100000);  // not after the earlier run's number
+  EXPECT_EQ(resumed.run, first.run);
+  // The same run's id resumes exactly after it.
+  SseReader same;
+  c.Get("/api/v1/telemetry/stream",
+        {{"Last-Event-ID", std::to_string(resumed.ids.back()) + "@" + first.run}},
+        [&](const char* data, std::size_t length) {
+          same.feed(data, length);
+          return same.ids.empty();
+        });
+  EXPECT_TRUE(same.restarts.empty());
+  ASSERT_FALSE(same.ids.empty());
+  EXPECT_EQ(same.ids.front(), resumed.ids.back() + 1);
+  for (const char* bad : {"12@not-hex", "@0123", "12@0123456789abcdef0"}) {
+    auto res = c.Get("/api/v1/telemetry/stream", {{"Last-Event-ID", bad}});
+    ASSERT_TRUE(res) << bad;
+    EXPECT_EQ(res->status, 400) << bad;
+    EXPECT_EQ(error_code(res), "invalid_header") << bad;
+  }
 }
 
 TEST_F(Api, StreamsAreBoundedAndNeverStarveRequests) {
@@ -819,10 +876,10 @@ TEST_F(Api, TheRemoteExperimentExampleCollectsSessionsAsCsv) {
   EXPECT_NE(kept.find("\n4,"), std::string::npos) << "a failed run left the earlier CSV as it was";
   // In safe it changes nothing: Q keeps its visits, the CSV its sessions.
   ASSERT_EQ(send("POST", "/api/v1/estop", nullptr)->status, 200);
-  const std::string in_safe = std::string("python3 ") + QBEAM_SOURCE_DIR +
-                              "/examples/remote_experiment.py --url http://127.0.0.1:" +
-                              std::to_string(port_) + " --seeds 5 --out " + out + " 2> " +
-                              (dir_ / "safe.log").string();
+  const std::string in_safe =
+      std::string("python3 ") + QBEAM_SOURCE_DIR +
+      "/examples/remote_experiment.py --url http://127.0.0.1:" + std::to_string(port_) +
+      " --seeds 5 --out " + out + " 2> " + (dir_ / "safe.log").string();
   EXPECT_NE(std::system(in_safe.c_str()), 0);
   EXPECT_NE(test::slurp(dir_ / "safe.log").find("in safe (estop)"), std::string::npos)
       << test::slurp(dir_ / "safe.log");

@@ -117,7 +117,7 @@ def sse_client(port, seconds, result):
         while b"\n" in buf:
             line, buf = buf.split(b"\n", 1)
             if line.startswith(b"id: "):
-                seq = int(line[4:])
+                seq = int(line[4:].split(b"@")[0])  # <sequence>@<run>
                 if last is not None and seq != last + 1:
                     gaps += 1
                 last = seq

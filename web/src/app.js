@@ -77,11 +77,31 @@ function drawScope() {
   $("scope").dataset.samples = String(scope.count);
 }
 
+// The stream's state as the header shows it: live only while samples arrive.
+let lastSampleAt = 0;
+let staleAfterMs = 2000;  // 4 wall-clock periods, at least 2 s (from the status)
+function showConnection(state, text) {
+  $("connection").textContent = text;
+  $("connection").dataset.state = state;
+}
+
 function openStream() {
   const stream = new EventSource(`${API}/telemetry/stream`);
-  stream.onopen = () => { $("connection").textContent = "live"; };
-  stream.onerror = () => { $("connection").textContent = "reconnecting…"; };
+  stream.onopen = () => { lastSampleAt = performance.now(); showConnection("live", "live"); };
+  stream.onerror = () => showConnection("reconnecting", "reconnecting…");
+  // The daemon restarted under the page: its sequence numbers start again, so does the scope.
+  stream.addEventListener("restart", () => {
+    for (const k of ["t", "position", "setpoint", "angle"]) scope[k].length = 0;
+    showConnection("live", "live (the daemon restarted)");
+  });
+  setInterval(() => {
+    if (stream.readyState === EventSource.OPEN && performance.now() - lastSampleAt > staleAfterMs) {
+      showConnection("stale", `stale: no sample for ${((performance.now() - lastSampleAt) / 1000).toFixed(0)} s`);
+    }
+  }, 500);
   stream.onmessage = (event) => {
+    lastSampleAt = performance.now();
+    if ($("connection").dataset.state !== "live") showConnection("live", "live");
     const s = JSON.parse(event.data);
     scope.t.push(performance.now() / 1000);
     scope.position.push(s.position_cm);
@@ -118,6 +138,7 @@ async function pollStatus() {
     : `Not saving ${p.unsaved.join(", ")} since ${p.since}: ${p.last_error}`;
   if (document.activeElement !== $("setpoint") && $("setpoint").value === "") $("setpoint").value = s.baseline_setpoint_cm;
   const l = s.loop;
+  staleAfterMs = Math.max(2000, 4000 * l.wall_period_s);
   $("health").innerHTML = [
     healthRow("plant", `${s.plant.kind}${s.plant.kind === "simulated" ? `, ×${s.plant.sim_speed}` : ""}`),
     healthRow("scheduling", l.realtime ? "SCHED_FIFO" : "SCHED_OTHER"),

@@ -3,21 +3,11 @@
 //   QBEAMD=build/release/daemon/qbeamd node --test web/tests/
 import { test, before, after } from "node:test";
 import assert from "node:assert/strict";
-import { spawn } from "node:child_process";
 import { createServer } from "node:http";
-import { mkdtempSync, mkdirSync, readFileSync, writeFileSync, rmSync } from "node:fs";
+import { mkdtempSync, readFileSync, writeFileSync, rmSync } from "node:fs";
 import { tmpdir } from "node:os";
-import { join, dirname } from "node:path";
-import { fileURLToPath } from "node:url";
-import { chromium } from "playwright-core";
-
-const here = dirname(fileURLToPath(import.meta.url));
-const qbeamd = process.env.QBEAMD;
-const chromiumPath = process.env.CHROMIUM || "/usr/bin/chromium";
-const output = process.env.QBEAM_TEST_OUTPUT || join(here, "..", "..", "build", "test-output");
-const webDir = process.env.QBEAM_WEB_DIR || join(here, "..", "..", "build", "release", "web", "dist");
-assert.ok(qbeamd, "set QBEAMD to the qbeamd binary");
-mkdirSync(output, { recursive: true });
+import { join } from "node:path";
+import { output, startDaemon, stopDaemon, launchBrowser, until } from "./support.mjs";
 
 let daemon;
 let base;
@@ -32,38 +22,12 @@ async function api(path, init) {
   return res;
 }
 
-async function until(what, fn, timeoutMs = 30000) {
-  const deadline = Date.now() + timeoutMs;
-  let lastValue;
-  while (Date.now() < deadline) {
-    lastValue = await fn();
-    if (lastValue) return lastValue;
-    await new Promise((r) => setTimeout(r, 100));
-  }
-  throw new Error(`timed out waiting for ${what} (last: ${JSON.stringify(lastValue)})`);
-}
 
 before(async () => {
   dir = mkdtempSync(join(tmpdir(), "qbeam-web-"));
-  daemon = spawn(qbeamd, ["serve", "--http", "127.0.0.1:0", "--state-dir", join(dir, "state"),
-    "--web-dir", webDir, "--sim-speed", "30", "--set", "serve.start_mode=pid",
-    "--set", "learn.trials=12", "--set", "learn.max_iterations=900"],
-  { stdio: ["ignore", "ignore", "pipe"] });
-  let log = "";
-  base = await new Promise((resolve, reject) => {
-    const timer = setTimeout(() => reject(new Error(`qbeamd did not start: ${log}`)), 15000);
-    daemon.stderr.on("data", (chunk) => {
-      log += chunk;
-      const m = log.match(/API and dashboard on (http:\/\/127\.0\.0\.1:\d+)\//);
-      if (m) { clearTimeout(timer); resolve(m[1]); }
-    });
-    daemon.on("exit", (code) => reject(new Error(`qbeamd exited ${code}: ${log}`)));
-  });
-  browser = await chromium.launch({
-    executablePath: chromiumPath,
-    args: ["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-      "--disable-background-networking", "--disable-component-update", "--disable-sync"],
-  });
+  ({ daemon, base } = await startDaemon(["--state-dir", join(dir, "state"), "--sim-speed", "30",
+    "--set", "serve.start_mode=pid", "--set", "learn.trials=12", "--set", "learn.max_iterations=900"]));
+  browser = await launchBrowser();
   page = await browser.newPage({ viewport: { width: 1280, height: 900 } });
   page.on("console", (msg) => { if (msg.type() === "error") consoleErrors.push(msg.text()); });
   page.on("pageerror", (error) => consoleErrors.push(String(error)));
@@ -73,10 +37,7 @@ before(async () => {
 
 after(async () => {
   if (browser) await browser.close();
-  if (daemon) {
-    daemon.kill("SIGTERM");
-    await new Promise((r) => daemon.once("exit", r));
-  }
+  if (daemon) await stopDaemon(daemon);
   rmSync(dir, { recursive: true, force: true });
 });
 

@@ -1,0 +1,56 @@
+// The live scope across a stalled and a restarted daemon: the header says "stale" while no sample
+// comes, "reconnecting" while the daemon is gone, and the stream starts afresh (`event: restart`)
+// when a new run of the daemon answers on the same port, rather than freezing on an id the new run
+// has not reached.
+import { test, before, after } from "node:test";
+import assert from "node:assert/strict";
+import { mkdtempSync, rmSync } from "node:fs";
+import { tmpdir } from "node:os";
+import { join } from "node:path";
+import { output, freePort, startDaemon, stopDaemon, launchBrowser, until } from "./support.mjs";
+
+let dir;
+let port;
+let browser;
+let page;
+let current;
+const args = () => ["--state-dir", join(dir, "state"), "--sim-speed", "30", "--set", "serve.start_mode=pid"];
+const samples = async () => Number(await page.locator("#scope").getAttribute("data-samples"));
+const connection = async () => page.locator("#connection").getAttribute("data-state");
+
+before(async () => {
+  dir = mkdtempSync(join(tmpdir(), "qbeam-web-restart-"));
+  port = await freePort();
+  current = await startDaemon(args(), port);
+  browser = await launchBrowser();
+  page = await browser.newPage({ viewport: { width: 1280, height: 900 } });
+  await page.goto(current.base + "/");
+});
+
+after(async () => {
+  if (browser) await browser.close();
+  if (current) await stopDaemon(current.daemon);
+  rmSync(dir, { recursive: true, force: true });
+});
+
+test("a stalled daemon reads stale, not live", async () => {
+  await until("live samples", async () => (await connection()) === "live" && (await samples()) > 20);
+  current.daemon.kill("SIGSTOP");
+  try {
+    await until("stale", async () => (await connection()) === "stale");
+    assert.match(await page.locator("#connection").innerText(), /stale: no sample for \d+ s/);
+  } finally {
+    current.daemon.kill("SIGCONT");
+  }
+  await until("live again", async () => (await connection()) === "live");
+});
+
+test("a daemon restarted under the page streams again, from its own first samples", async () => {
+  await stopDaemon(current.daemon);
+  await until("reconnecting", async () => (await connection()) === "reconnecting");
+  const before = await samples();
+  current = await startDaemon(args(), port);
+  await until("the restart noticed", async () => /daemon restarted/.test(await page.locator("#connection").innerText()));
+  await until("new samples", async () => (await samples()) > before + 20);
+  await page.screenshot({ path: join(output, "dashboard-after-restart.png") });
+});
