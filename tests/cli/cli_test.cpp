@@ -107,6 +107,16 @@ TEST_F(Cli, ReportShowsTheTablesBesideThePapersFigures) {
   }
 }
 
+// Another setup's report does not print the paper's figures as if they were its own.
+TEST_F(Cli, AnotherSetupsReportDoesNotClaimThePapersFigures) {
+  const Outcome run = qbeamd("experiment --preset paper --set eval.start_cm=15");
+  ASSERT_EQ(run.status, 0) << run.err;
+  EXPECT_EQ(run.out.find("paper: un-approximated"), std::string::npos) << run.out;
+  EXPECT_EQ(run.out.find("the paper: 14 of 20 ended"), std::string::npos);
+  EXPECT_NE(run.out.find("the paper's rows, from 5 cm to 20 cm at 0.3192 s, are not this setup's"),
+            std::string::npos);
+}
+
 TEST_F(Cli, OutWritesOneCsvPerFigureAndTheResult) {
   const fs::path out = dir_ / "results";
   const Outcome run = qbeamd("experiment --preset paper --json --out " + out.string());

@@ -5,6 +5,7 @@
 
 #include <atomic>
 #include <cerrno>
+#include <cmath>
 #include <cstdio>
 #include <cstring>
 #include <ostream>
@@ -53,7 +54,14 @@ void print_report(const ExperimentResult& result, std::string_view preset, std::
   const double period = cfg.learn.period_s;
   out << "qbeam experiment: preset " << preset << ", seed " << cfg.run.seed << "\n\n";
 
-  out << "Learning trials (paper Table 2; the paper: 14 of 20 ended by settling)\n";
+  // The paper's figures stand beside a run of the paper's setup only: its start, setpoint and
+  // period (another preset's rows beside them would compare different experiments).
+  const bool papers_setup = std::abs(cfg.eval.start_m - 0.05) < 1e-9 &&
+                            std::abs(cfg.learn.setpoint_m - 0.20) < 1e-9 &&
+                            std::abs(period - 0.3192) < 1e-9 && cfg.learn.trials == 20;
+  out << (papers_setup ? "Learning trials (paper Table 2; the paper: 14 of 20 ended by settling)\n"
+                       : "Learning trials (paper Table 2; the paper's 14 of 20 settled are for its "
+                         "own setup: 20 trials at 0.3192 s)\n");
   out << "  trial  start_cm  iterations  ended           return\n";
   const bool many = result.trials.size() > 40;
   for (const auto& t : result.trials) {
@@ -127,9 +135,13 @@ void print_report(const ExperimentResult& result, std::string_view preset, std::
       << "] cm\n";
   out << "  controller            iteration  settling    settled   overshoot  osc_pp_cm  "
          "IAE_cm_s\n";
-  out << "  paper: un-approximated        32     10.21 s      18 cm\n";
+  if (papers_setup) {
+    out << "  paper: un-approximated        32     10.21 s      18 cm\n";
+  } else {
+    out << "  (the paper's rows, from 5 cm to 20 cm at 0.3192 s, are not this setup's)\n";
+  }
   for (const auto& e : result.evaluations) {
-    if (e.name == "network") {
+    if (e.name == "network" && papers_setup) {
       out << "  paper: approximated           35     11.17 s      21 cm\n";
     }
     print_metrics_row(out, e.name, e.goal_band);
