@@ -112,7 +112,8 @@ TEST_F(HostFaults, AReadOnlyStateDirectoryIsADecisionNotALogLine) {
   res =
       send("POST", "/api/v1/trials", json{{"trials", 1}, {"max_iterations", 20}, {"save", false}});
   EXPECT_EQ(res->status, 202) << res->body;
-  EXPECT_EQ(send("PUT", "/api/v1/mode", json{{"mode", "pid"}})->status, 200);
+  EXPECT_EQ(send("PUT", "/api/v1/mode", json{{"mode", "pid"}, {"stop_learning", true}})->status,
+            200);
 }
 
 }  // namespace

@@ -521,7 +521,7 @@ TEST_F(Api, AStreamResumedFromAnEarlierRunSaysSoAndStartsAfresh) {
     first.feed(data, length);
     return first.ids.size() < 5;
   });
-  ASSERT_EQ(first.run.size(), 16U);
+  ASSERT_EQ(first.run.size(), 16U) << first.run;
   const std::uint64_t newest = first.ids.back();
   SseReader resumed;
   const std::string earlier = std::to_string(newest + 100000) + "@0123456789abcdef";
