@@ -24,15 +24,40 @@ async function call(method, path, body) {
   return data;
 }
 
-function showError(error) {
+/// The error banner: until the next action that succeeds, or 8 s; a sticky one (an e-stop that
+/// did not get through) stays until an action succeeds.
+function showError(error, sticky = false) {
   const el = $("error");
   el.textContent = error.message;
   el.hidden = false;
+  el.dataset.sticky = sticky ? "yes" : "";
   clearTimeout(showError.timer);
-  showError.timer = setTimeout(() => { el.hidden = true; }, 8000);
+  if (!sticky) showError.timer = setTimeout(() => { el.hidden = true; }, 8000);
+}
+function clearError() {
+  clearTimeout(showError.timer);
+  $("error").hidden = true;
 }
 
-const act = (fn) => async (...args) => { try { await fn(...args); } catch (e) { showError(e); } };
+/// A person's action: its failure is shown, its success clears an earlier failure.
+const act = (fn) => async (...args) => {
+  try {
+    await fn(...args);
+    clearError();
+  } catch (e) {
+    showError(e);
+  }
+};
+/// The page's own polling: a failure says the daemon is out of reach, in the mode badge too.
+const poll = (fn) => async (...args) => {
+  try {
+    await fn(...args);
+  } catch (e) {
+    $("mode").textContent = "no contact";
+    $("mode").dataset.mode = "unknown";
+    if ($("error").dataset.sticky !== "yes") showError(new Error(`No contact with the daemon: ${e.message}`));
+  }
+};
 
 // --- charts ----------------------------------------------------------------------------------
 
@@ -287,7 +312,16 @@ async function evaluate() {
 
 // --- controls ---------------------------------------------------------------------------------
 
-$("estop").onclick = act(() => call("POST", "estop").then(pollStatus));
+$("estop").onclick = async () => {
+  try {
+    await call("POST", "estop");
+  } catch (e) {
+    showError(new Error(`EMERGENCY STOP DID NOT REACH THE DAEMON (${e.message}): the beam may still move. Cut the rig's power if it must not.`), true);
+    return;
+  }
+  clearError();
+  await poll(pollStatus)();
+};
 $("fault-reset").onclick = act(() => call("POST", "fault/reset").then(pollStatus));
 $("token-save").onclick = () => {
   token = $("token").value.trim();
@@ -355,5 +389,5 @@ $("network-upload").onchange = act(async (event) => {
 
 openStream();
 act(loadDefaults)();
-act(pollStatus)();
-setInterval(act(pollStatus), 500);
+poll(pollStatus)();
+setInterval(poll(pollStatus), 500);

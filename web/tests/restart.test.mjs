@@ -48,9 +48,20 @@ test("a stalled daemon reads stale, not live", async () => {
 test("a daemon restarted under the page streams again, from its own first samples", async () => {
   await stopDaemon(current.daemon);
   await until("reconnecting", async () => (await connection()) === "reconnecting");
+  // With the daemon gone the badge says so, and an e-stop that cannot get through says so loudly.
+  await until("no contact", async () => (await page.locator("#mode").getAttribute("data-mode")) === "unknown");
+  await page.click("#estop");
+  await until("the alarm", async () => /EMERGENCY STOP DID NOT REACH THE DAEMON/.test(await page.locator("#error").innerText()));
+  await page.waitForTimeout(1500);
+  assert.match(await page.locator("#error").innerText(), /DID NOT REACH/, "the polls do not hide it");
   const before = await samples();
   current = await startDaemon(args(), port);
   await until("the restart noticed", async () => /daemon restarted/.test(await page.locator("#connection").innerText()));
   await until("new samples", async () => (await samples()) > before + 20);
+  // The next action that succeeds clears it.
+  await page.click("#estop");
+  await until("the alarm cleared", async () => page.locator("#error").isHidden());
+  await page.click("#fault-reset");
+  await until("idle", async () => (await page.locator("#mode").getAttribute("data-mode")) === "idle");
   await page.screenshot({ path: join(output, "dashboard-after-restart.png") });
 });
