@@ -497,8 +497,8 @@ void RestServer::Impl::stream(const httplib::Request& req, httplib::Response& re
             // The client's last event is of an earlier run (the daemon restarted): its
             // sequence numbers mean nothing here; the stream starts with this run's next sample.
             out += "event: restart\ndata: {\"previous_run\":\"" + state->restarted_from +
-                   "\",\"run\":\"" + run_id +
-                   "\",\"resumed_at\":" + std::to_string(state->after + 1) + "}\n\n";
+                   R"(","run":")" + run_id + R"(","resumed_at":)" +
+                   std::to_string(state->after + 1) + "}\n\n";
           }
         }
         const auto events = backend.telemetry(state->after, 512, std::chrono::milliseconds(100));

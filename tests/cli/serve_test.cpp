@@ -191,15 +191,15 @@ TEST_F(Serve, ARestartResumesWithWhatWasLearned) {
                      "learn.trials=2", "learn.max_iterations=100", "serve.duration_s=4"});
   ASSERT_EQ(wait_exit(pid, std::chrono::seconds(15)), 0) << slurp(dir_ / "stderr");
   EXPECT_NE(slurp(dir_ / "stderr").find("learning session 1: 2 trials"), std::string::npos);
-  pid = spawn({"serve", "--sim-speed", "100", "--state-dir", state(), "--set",
-               "serve.duration_s=1"});
+  pid =
+      spawn({"serve", "--sim-speed", "100", "--state-dir", state(), "--set", "serve.duration_s=1"});
   ASSERT_EQ(wait_exit(pid, std::chrono::seconds(10)), 0) << slurp(dir_ / "stderr");
   std::string log = slurp(dir_ / "stderr");
   EXPECT_NE(log.find("resuming with the Q and network of"), std::string::npos) << log;
   EXPECT_NE(log.find("entering network"), std::string::npos) << log;
   EXPECT_EQ(log.find("learning session 2"), std::string::npos) << log;
-  pid = spawn({"serve", "--sim-speed", "100", "--state-dir", state(), "--set",
-               "serve.resume=false", "serve.duration_s=1"});
+  pid = spawn({"serve", "--sim-speed", "100", "--state-dir", state(), "--set", "serve.resume=false",
+               "serve.duration_s=1"});
   ASSERT_EQ(wait_exit(pid, std::chrono::seconds(10)), 0) << slurp(dir_ / "stderr");
   log = slurp(dir_ / "stderr");
   EXPECT_EQ(log.find("resuming"), std::string::npos) << log;

@@ -535,7 +535,8 @@ json ApiBackend::set_mode(const json& request) {
   if (mode == Mode::kLearn) {
     return json{{"mode", "learn"}, {"session", start_session(SessionRequest{})}};
   }
-  const bool stop_learning = request.contains("stop_learning") && request.at("stop_learning") == true;
+  const bool stop_learning =
+      request.contains("stop_learning") && request.at("stop_learning") == true;
   if (request.contains("stop_learning") && !request.at("stop_learning").is_boolean()) {
     throw ApiError(400, "invalid_field",
                    "stop_learning: expected true or false (true: end the running session)");
