@@ -235,16 +235,16 @@ json ApiBackend::stop_trials() {
     throw ApiError(503, "loop_stalled", "the control loop did not take the stop in time");
   }
   supervisor_.sessions().note_stopped(*st);  // Q and the session record are on disk first
-  const auto last = supervisor_.log().last();
+  const auto last = supervisor_.session_log().last();
   return last ? session_json(*last) : json(nullptr);
 }
 
 json ApiBackend::trials(std::size_t offset, std::size_t limit) {
   json sessions = json::array();
-  for (const auto& s : supervisor_.log().sessions()) {
+  for (const auto& s : supervisor_.session_log().sessions()) {
     sessions.push_back(session_json(s));
   }
-  const auto [records, total] = supervisor_.log().trials(offset, limit);
+  const auto [records, total] = supervisor_.session_log().trials(offset, limit);
   json page = json::array();
   for (const auto& t : records) {
     page.push_back(trial_json(t));
@@ -262,7 +262,7 @@ std::optional<std::string> ApiBackend::trial_rows(const std::string& id) const {
     throw ApiError(404, "not_found", "no trial '" + id + "' (ids look like s0001-t0001)");
   }
   const LoopStatus st = loop_.status();
-  return supervisor_.log().csv(id, st.mode == Mode::kLearn ? st.trial : -1);
+  return supervisor_.session_log().csv(id, st.mode == Mode::kLearn ? st.trial : -1);
 }
 
 json ApiBackend::trial(const std::string& id) {
@@ -270,7 +270,7 @@ json ApiBackend::trial(const std::string& id) {
   if (!csv) {
     throw ApiError(404, "not_found", "no trial '" + id + "'");
   }
-  const auto record = supervisor_.log().find_trial(id);
+  const auto record = supervisor_.session_log().find_trial(id);
   json summary = record ? trial_json(*record) : json{{"id", id}, {"ended", "running"}};
   const std::array<const char*, 5> columns{"iteration", "t_s", "position_cm", "velocity_cm_s",
                                            "angle_deg"};

@@ -95,9 +95,9 @@ json ApiBackend::loop_json(const LoopStatus& st) const {
 json ApiBackend::learning_json(const LoopStatus& st) const {
   json session = nullptr;
   json ended = json::array();
-  if (const auto last = supervisor_.log().last()) {
-    session = session_json(*last);
-    for (const auto& t : supervisor_.log().trials_of_last()) {
+  if (const auto last = supervisor_.session_log().last_with_trials()) {
+    session = session_json(last->first);
+    for (const auto& t : last->second) {
       ended.push_back(json{{"trial", t.trial}, {"iterations", t.iterations}, {"ended", t.ended}});
     }
   }

@@ -21,7 +21,8 @@ void Housekeeping::drain() {
     }
   }
   log_.add_samples(samples_);
-  history_.append(samples_, static_cast<std::size_t>(config_.get().serve.history_samples));
+  const int capacity = config_.read([](const ServeConfig& c) { return c.serve.history_samples; });
+  history_.append(samples_, static_cast<std::size_t>(capacity));
   for (const auto& trial : ended) {
     sessions_.record_trial(trial);
   }

@@ -47,7 +47,7 @@ LearningSessions::~LearningSessions() {
 
 SessionRecord LearningSessions::start(const SessionRequest& request, Wait wait) {
   const std::lock_guard<std::mutex> order(starts_);
-  const auto learn = config_.get().experiment.learn;
+  const auto learn = config_.read([](const ServeConfig& c) { return c.experiment.learn; });
   SessionRecord record;
   record.state = SessionState::kPending;
   record.trials = request.trials > 0 ? request.trials : learn.trials;
@@ -217,7 +217,7 @@ void LearningSessions::finish(LoopStatus status) {
   // The after-learning mode is queued before the session reads "completed" (under the log's
   // lock): a client that saw "completed" and then sets a mode queues its command behind this
   // one, never ahead of it.
-  const Mode after = config_.get().serve.after_learning;
+  const Mode after = config_.read([](const ServeConfig& c) { return c.serve.after_learning; });
   log_.update_last([&](SessionRecord* s) {
     loop_.post(cmd::SetMode{after});
     if (s == nullptr || s->state != SessionState::kRunning) {

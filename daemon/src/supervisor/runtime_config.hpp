@@ -15,6 +15,13 @@ class RuntimeConfig {
     const std::lock_guard<std::mutex> lock(mutex_);
     return config_;
   }
+  /// What `pick` takes from the configuration, under the lock, without copying the rest (for
+  /// the housekeeping tick, which reads one key 200 times a second).
+  template <class Pick>
+  [[nodiscard]] auto read(const Pick& pick) const {
+    const std::lock_guard<std::mutex> lock(mutex_);
+    return pick(config_);
+  }
   /// Replaces the configuration with what `change` makes of a copy, unless it throws.
   template <class Change>
   void update(const Change& change) {

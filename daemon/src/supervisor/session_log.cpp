@@ -266,18 +266,19 @@ std::optional<TrialRecord> SessionLog::find_trial(const std::string& id) const {
   return std::nullopt;
 }
 
-std::vector<TrialRecord> SessionLog::trials_of_last() const {
+std::optional<std::pair<SessionRecord, std::vector<TrialRecord>>> SessionLog::last_with_trials()
+    const {
   const std::lock_guard<std::mutex> lock(mutex_);
-  std::vector<TrialRecord> out;
   if (sessions_.empty()) {
-    return out;
+    return std::nullopt;
   }
+  std::vector<TrialRecord> ended;
   for (auto it = trials_.rbegin(); it != trials_.rend() && it->session == sessions_.back().id;
        ++it) {
-    out.push_back(*it);
+    ended.push_back(*it);
   }
-  std::reverse(out.begin(), out.end());
-  return out;
+  std::reverse(ended.begin(), ended.end());
+  return std::make_pair(sessions_.back(), std::move(ended));
 }
 
 std::optional<std::string> SessionLog::csv(const std::string& id, int running_trial) const {

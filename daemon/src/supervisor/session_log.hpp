@@ -88,8 +88,9 @@ class SessionLog {
   [[nodiscard]] std::pair<std::vector<TrialRecord>, std::size_t> trials(std::size_t offset,
                                                                         std::size_t limit) const;
   [[nodiscard]] std::optional<TrialRecord> find_trial(const std::string& id) const;
-  /// The trials of the newest session (how each ended).
-  [[nodiscard]] std::vector<TrialRecord> trials_of_last() const;
+  /// The newest session with its ended trials, read together (one lock: they agree).
+  [[nodiscard]] std::optional<std::pair<SessionRecord, std::vector<TrialRecord>>> last_with_trials()
+      const;
   /// The CSV of trial `id`: the rows so far when it is the one that runs (trial 0-based
   /// `running_trial` of the newest session), else its file; nothing when there is neither.
   [[nodiscard]] std::optional<std::string> csv(const std::string& id, int running_trial) const;

@@ -39,8 +39,8 @@ bool Supervisor::load_saved_state() {
     Mlp fitted;
     const FitReport report = install_learned(loop_, q, visits, fitted);
     network_.set(fitted, api::network_to_json(fitted).dump());
-    daemon::log(kLogInfo, "policy installed; network fitted (RMSE " +
-                              daemon::fixed(report.rmse * kDegPerRad, 3) + " deg)");
+    log(kLogInfo, "policy installed; network fitted (RMSE " +
+                      daemon::fixed(report.rmse * kDegPerRad, 3) + " deg)");
     return true;
   }
   return false;

@@ -75,7 +75,7 @@ class Supervisor {
   [[nodiscard]] const ServeConfig& fixed() const { return fixed_; }
   [[nodiscard]] RuntimeConfig& config() { return config_; }
   [[nodiscard]] StateStore& store() { return store_; }
-  [[nodiscard]] SessionLog& log() { return log_; }
+  [[nodiscard]] SessionLog& session_log() { return log_; }
   [[nodiscard]] TelemetryHistory& history() { return history_; }
   [[nodiscard]] NetworkSlot& network() { return network_; }
   [[nodiscard]] LearningSessions& sessions() { return sessions_; }
