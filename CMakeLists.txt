@@ -29,7 +29,9 @@ pkg_check_modules(SERIALPORT REQUIRED IMPORTED_TARGET libserialport)
 pkg_check_modules(SYSTEMD REQUIRED IMPORTED_TARGET libsystemd)
 
 if(QBEAM_SANITIZE)
-  add_compile_options(-fsanitize=${QBEAM_SANITIZE} -fno-omit-frame-pointer -g)
+  # Line tables (-g1) are all a sanitizer's report needs; with -O1 (set by the asan and tsan
+  # presets) a sanitized build compiles about twice as fast as at -O2 -g.
+  add_compile_options(-fsanitize=${QBEAM_SANITIZE} -fno-omit-frame-pointer -g1)
   add_link_options(-fsanitize=${QBEAM_SANITIZE})
 endif()
 

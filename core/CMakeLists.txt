@@ -18,6 +18,7 @@ add_library(qbeam_core
   src/sensor_model.cpp
   src/simulated_rig.cpp
   src/step_metrics.cpp
+  src/sweep.cpp
   src/trial_learner.cpp)
 add_library(qbeam::core ALIAS qbeam_core)
 target_include_directories(qbeam_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)

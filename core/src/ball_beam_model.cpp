@@ -49,8 +49,8 @@ double BallBeamModel::acceleration(double position_m, double velocity_m_s, doubl
   const double push = drive(position_m, std::sin(angle_rad), angle_rate_rad_s);
   const double mu = params_.coulomb_friction_m_s2;
   if (velocity_m_s == 0.0) {
-    // Static: friction cancels a push up to mu.
-    return std::abs(push) <= mu ? 0.0 : push - std::copysign(mu, push);
+    // At rest: breakaway friction cancels a push up to mu_s; beyond it the ball rolls (eq. M2).
+    return std::abs(push) <= params_.breakaway_friction_m_s2 ? 0.0 : push - std::copysign(mu, push);
   }
   return push - params_.viscous_friction_per_s * velocity_m_s - std::copysign(mu, velocity_m_s);
 }
@@ -98,7 +98,7 @@ void BallBeamModel::step(double h_s, double command_rad) {
     direction = std::copysign(1.0, v0);
   } else {
     const double push = drive(x0, sin0, rate);
-    if (std::abs(push) <= mu) {
+    if (std::abs(push) <= params_.breakaway_friction_m_s2) {
       // At rest and held by friction; only the beam moves.
       state_.angle_rad = alpha0 + delta;
       state_.angle_rate_rad_s = rate;
@@ -118,7 +118,8 @@ void BallBeamModel::step(double h_s, double command_rad) {
   double x = x0 + h_s / 6.0 * (v0 + 2.0 * v1 + 2.0 * v2 + v3);
   double v = v0 + h_s / 6.0 * (a1 + 2.0 * a2 + 2.0 * a3 + a4);
 
-  // Coulomb friction stops the ball within the step rather than reversing it.
+  // Friction stops the ball within the step rather than reversing it; it then rests until the
+  // push exceeds the breakaway friction.
   if (mu > 0.0 && v * direction <= 0.0) {
     v = 0.0;
   }

@@ -1,5 +1,7 @@
 #include "qbeam/core/experiment.hpp"
 
+#include <array>
+
 #include "qbeam/core/network_controller.hpp"
 #include "qbeam/core/random.hpp"
 #include "qbeam/core/simulated_rig.hpp"
@@ -94,13 +96,30 @@ Mlp fit_policy_network(const ExperimentConfig& config, const LearningSpace& spac
 
 ControllerEvaluation evaluate_controller(const ExperimentConfig& config, const LearningSpace& space,
                                          Controller& controller, std::string name) {
+  return evaluate_controller(config, space, controller, std::move(name), config.eval.start_m);
+}
+
+std::vector<double> standard_starts_m(double beam_length_m) {
+  // 2, 5, 10, 30, 35 and 38 cm on the paper's 40 cm beam: both ends and both sides of the goal.
+  constexpr std::array<double, 6> kFractions{0.05, 0.125, 0.25, 0.75, 0.875, 0.95};
+  std::vector<double> starts;
+  for (const double f : kFractions) {
+    starts.push_back(f * beam_length_m);
+  }
+  return starts;
+}
+
+ControllerEvaluation evaluate_controller(const ExperimentConfig& config, const LearningSpace& space,
+                                         Controller& controller, std::string name, double start_m) {
   SimulatedRig rig(config.plant, config.sensor, stream_seed(config, kEvalNoise));
   StateEstimator estimator(config.estimator);
-  rig.place_ball(config.eval.start_m);
+  rig.place_ball(start_m);
   controller.reset();
   const double period = config.learn.period_s;
   ControllerEvaluation evaluation;
   evaluation.name = std::move(name);
+  evaluation.start_m = start_m;
+  const double length = config.plant.beam_length_m;
   evaluation.response.reserve(static_cast<std::size_t>(config.eval.iterations));
   std::vector<double> time;
   std::vector<double> position;
@@ -111,16 +130,20 @@ ControllerEvaluation evaluate_controller(const ExperimentConfig& config, const L
         TrajectoryPoint{obs.time_s, obs.position_m, obs.velocity_m_s, angle, space.state_of(obs)});
     time.push_back(obs.time_s);
     position.push_back(obs.position_m);
+    const double x = rig.model().state().position_m;
+    evaluation.reached_end_stop = evaluation.reached_end_stop || x <= 0.0 || x >= length;
     rig.advance(period, angle);
   }
   const double setpoint = config.learn.setpoint_m;
   const double half_band = config.eval.band_fraction * config.plant.beam_length_m;
+  // Settled = held in the band for the periods that end a learning trial.
+  const int hold = config.learn.settle_iterations;
   evaluation.goal_band =
-      step_metrics(time, position, config.eval.start_m, setpoint,
-                   Band{space.goal_lo_m(), space.goal_hi_m()}, config.eval.settle_window_s);
-  evaluation.tight_band =
-      step_metrics(time, position, config.eval.start_m, setpoint,
-                   Band{setpoint - half_band, setpoint + half_band}, config.eval.settle_window_s);
+      step_metrics(time, position, start_m, setpoint, Band{space.goal_lo_m(), space.goal_hi_m()},
+                   hold, config.eval.settle_window_s);
+  evaluation.tight_band = step_metrics(time, position, start_m, setpoint,
+                                       Band{setpoint - half_band, setpoint + half_band}, hold,
+                                       config.eval.settle_window_s);
   return evaluation;
 }
 

@@ -51,8 +51,9 @@ constexpr std::array<std::string_view, 28> kFine{
     "lqr.r_angle_per_deg2=0.5"};
 
 // The paper's scheme on a lightly damped rig: what five position-only states cannot do.
-constexpr std::array<std::string_view, 2> kLightFriction{"plant.viscous_friction_per_s=0.5",
-                                                         "plant.coulomb_friction_cm_s2=0"};
+constexpr std::array<std::string_view, 3> kLightFriction{"plant.viscous_friction_per_s=0.5",
+                                                         "plant.coulomb_friction_cm_s2=0",
+                                                         "plant.breakaway_friction_cm_s2=0"};
 
 const std::array<Preset, 3> kPresets{
     Preset{"paper", "The paper's protocol: 5 states, 10 angles, greedy, eq. (8), 20 trials.",
@@ -103,6 +104,11 @@ std::optional<std::string> validate(const ExperimentConfig& config) {
   if (config.learn.setpoint_m > length) {
     return "learn.setpoint_cm: " + cm(config.learn.setpoint_m) + " is beyond the beam (" +
            cm(length) + " cm)";
+  }
+  if (config.plant.breakaway_friction_m_s2 < config.plant.coulomb_friction_m_s2) {
+    return "plant.breakaway_friction_cm_s2: " + cm(config.plant.breakaway_friction_m_s2) +
+           " is below plant.coulomb_friction_cm_s2 (" + cm(config.plant.coulomb_friction_m_s2) +
+           "); a resting ball is held at least as hard as a rolling one is slowed";
   }
   if (config.learn.start_min_m > config.learn.start_max_m) {
     return "learn.start_min_cm: larger than learn.start_max_cm";

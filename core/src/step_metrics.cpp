@@ -7,7 +7,8 @@
 namespace qbeam {
 
 StepMetrics step_metrics(std::span<const double> time_s, std::span<const double> position_m,
-                         double start_m, double setpoint_m, Band band, double window_s) {
+                         double start_m, double setpoint_m, Band band, int hold_periods,
+                         double window_s) {
   if (time_s.size() != position_m.size() || time_s.empty()) {
     throw std::invalid_argument("step_metrics needs equally long, non-empty series");
   }
@@ -23,7 +24,20 @@ StepMetrics step_metrics(std::span<const double> time_s, std::span<const double>
     }
     first_inside = i;
   }
-  m.settled = first_inside < n;
+  m.ends_in_band = first_inside < n;
+  // Held for hold_periods periods = hold_periods + 1 samples in the band.
+  m.settled =
+      m.ends_in_band && n - first_inside > static_cast<std::size_t>(std::max(hold_periods, 0));
+  const double t_end = time_s[n - 1];
+  double sum = 0.0;
+  int count = 0;
+  for (std::size_t i = 0; i < n; ++i) {
+    if (m.settled ? i >= first_inside : time_s[i] >= t_end - window_s) {
+      sum += position_m[i];
+      ++count;
+    }
+  }
+  m.settled_position_m = sum / count;
   if (m.settled) {
     m.settle_index = static_cast<int>(first_inside);
     m.settling_time_s = time_s[first_inside] - t0;
@@ -31,17 +45,6 @@ StepMetrics step_metrics(std::span<const double> time_s, std::span<const double>
         std::minmax_element(position_m.begin() + static_cast<long>(first_inside), position_m.end());
     m.oscillation_pp_m = *hi - *lo;
   }
-
-  const double t_end = time_s[n - 1];
-  double sum = 0.0;
-  int count = 0;
-  for (std::size_t i = 0; i < n; ++i) {
-    if (time_s[i] >= t_end - window_s) {
-      sum += position_m[i];
-      ++count;
-    }
-  }
-  m.settled_position_m = sum / count;
   m.steady_state_error_m = setpoint_m - m.settled_position_m;
 
   const double step = setpoint_m - start_m;

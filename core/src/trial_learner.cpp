@@ -37,8 +37,10 @@ double TrialLearner::step(const Observation& observation) {
     ++iterations_;
   }
   state_ = next_state;
+  // Held for settle_iterations periods: that many + 1 observations in a row in the goal, so a
+  // trial that starts in the goal still makes settle_iterations updates.
   goal_run_ = space_.in_goal(observation) ? goal_run_ + 1 : 0;
-  if (goal_run_ >= params_.settle_iterations) {
+  if (goal_run_ > params_.settle_iterations) {
     ended_ = TrialEnd::kSettled;
   } else if (iterations_ >= params_.max_iterations) {
     ended_ = TrialEnd::kMaxIterations;

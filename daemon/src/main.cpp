@@ -6,6 +6,7 @@
 #include "commands/experiment.hpp"
 #include "commands/params.hpp"
 #include "commands/ports.hpp"
+#include "commands/sweep.hpp"
 #include "serve/serve.hpp"
 
 namespace {
@@ -45,14 +46,31 @@ int run(int argc, char** argv) {
       "experiment", "Run the paper's protocol on the simulated plant, faster than real time");
   exp_cmd->add_option("--preset", experiment.preset, "Learning setup: paper, fine, light-friction")
       ->capture_default_str();
-  exp_cmd->add_option("--seed", experiment.seed, "Seed of every random stream (default 1)");
   exp_cmd
       ->add_option("--set", experiment.assignments,
                    "Override a parameter, key=value in its unit (see 'qbeamd params')")
       ->take_all();
   exp_cmd->add_flag("--json", experiment.json, "Print result.json on stdout instead of the report");
   exp_cmd->add_option("--out", experiment.out_dir,
-                      "Write one CSV per figure and result.json into this directory");
+                      "Write one CSV per figure and result.json into this directory; with "
+                      "--seeds, runs.csv, summary.csv and summary.json");
+  qbeam::daemon::SweepCommandOptions sweep;
+  auto* seeds_opt = exp_cmd->add_option(
+      "--seeds", sweep.seeds,
+      "Learn and test on many seeds (21-220, 1,4,9-12) and print Table 3 as a distribution");
+  exp_cmd->add_option("--seed", experiment.seed, "Seed of every random stream (default 1)")
+      ->excludes(seeds_opt);
+  exp_cmd->add_option("--jobs", sweep.jobs, "With --seeds: worker threads (default: one per core)")
+      ->check(CLI::Range(1, 1024));
+  exp_cmd->add_option("--shard", sweep.shard,
+                      "With --seeds: run the K-th of N slices (K/N) and write its runs.csv");
+  exp_cmd->add_option("--merge", sweep.merge, "Join the shards' runs.csv files and print the table")
+      ->excludes(seeds_opt);
+  exp_cmd
+      ->add_option("--band", sweep.band,
+                   "With --seeds: goal (default), tight, or wide-tabular (the paper's wider "
+                   "zone for the tabular controller)")
+      ->capture_default_str();
 
   qbeam::daemon::SimulateOptions simulate;
   auto* sim_cmd =
@@ -122,6 +140,16 @@ int run(int argc, char** argv) {
 
   try {
     if (exp_cmd->parsed()) {
+      if (!sweep.seeds.empty() || !sweep.merge.empty()) {
+        sweep.preset = experiment.preset;
+        sweep.assignments = experiment.assignments;
+        sweep.out_dir = experiment.out_dir;
+        sweep.json = experiment.json;
+        return qbeam::daemon::run_sweep_command(sweep, std::cout, std::cerr);
+      }
+      if (!sweep.shard.empty() || sweep.jobs != 0 || sweep.band != "goal") {
+        throw qbeam::daemon::UsageError{"--shard, --jobs and --band need --seeds"};
+      }
       return qbeam::daemon::run_experiment_command(experiment, std::cout);
     }
     if (sim_cmd->parsed()) {

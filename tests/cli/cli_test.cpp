@@ -138,6 +138,78 @@ TEST_F(Cli, OutWritesOneCsvPerFigureAndTheResult) {
   }
 }
 
+TEST_F(Cli, SeedSweepDoesNotDependOnWorkersAndShardsMergeToTheWholeRun) {
+  const fs::path one = dir_ / "one";
+  const fs::path two = dir_ / "two";
+  ASSERT_EQ(qbeamd("experiment --seeds 21-26 --jobs 1 --out " + one.string()).status, 0);
+  const Outcome parallel = qbeamd("experiment --seeds 21-26 --jobs 2 --out " + two.string());
+  ASSERT_EQ(parallel.status, 0) << parallel.err;
+  EXPECT_EQ(slurp(one / "runs.csv"), slurp(two / "runs.csv"));
+  EXPECT_EQ(slurp(one / "summary.csv"), slurp(two / "summary.csv"));
+  // Progress goes to stderr, the table to stdout.
+  EXPECT_NE(parallel.err.find("6 of 6 seeds"), std::string::npos) << parallel.err;
+  EXPECT_NE(parallel.out.find("paper tabular"), std::string::npos) << parallel.out;
+
+  // Two shards on stdout, merged: the whole run's summary.
+  const Outcome a = qbeamd("experiment --seeds 21-26 --shard 1/2");
+  const Outcome b = qbeamd("experiment --seeds 21-26 --shard 2/2");
+  ASSERT_EQ(a.status, 0) << a.err;
+  ASSERT_EQ(b.status, 0) << b.err;
+  std::ofstream(dir_ / "a.csv") << a.out;
+  std::ofstream(dir_ / "b.csv") << b.out;
+  const fs::path merged = dir_ / "merged";
+  const Outcome m = qbeamd("experiment --merge " + (dir_ / "b.csv").string() + " " +
+                           (dir_ / "a.csv").string() + " --out " + merged.string());
+  ASSERT_EQ(m.status, 0) << m.err;
+  EXPECT_EQ(slurp(merged / "summary.csv"), slurp(one / "summary.csv"));
+  EXPECT_EQ(slurp(merged / "runs.csv"), slurp(one / "runs.csv"));
+
+  // The same shard twice is refused, naming the seed.
+  const Outcome twice =
+      qbeamd("experiment --merge " + (dir_ / "a.csv").string() + " " + (dir_ / "a.csv").string());
+  EXPECT_EQ(twice.status, 2);
+  EXPECT_NE(twice.err.find("seed 21 is in two files"), std::string::npos) << twice.err;
+}
+
+TEST_F(Cli, SeedSweepKeyFiguresOnAFixedRange) {
+  // Seeds 21-40, held out from the calibration (seeds 1-20): the figures the README's table
+  // comes from, in its JSON form.
+  const Outcome run = qbeamd("experiment --seeds 21-40 --json");
+  ASSERT_EQ(run.status, 0) << run.err;
+  const auto j = nlohmann::json::parse(run.out);
+  EXPECT_EQ(j.at("seeds"), 20);
+  EXPECT_EQ(j.at("band"), "goal");
+  const auto& c = j.at("controllers");
+  ASSERT_EQ(c.size(), 4U);
+  EXPECT_EQ(c[0].at("controller"), "tabular");
+  EXPECT_EQ(c[0].at("settled"), 15);
+  EXPECT_EQ(c[1].at("settled"), 13);
+  EXPECT_EQ(c[2].at("settled"), 20);  // PID
+  EXPECT_EQ(c[3].at("settled"), 20);  // LQR
+  EXPECT_EQ(c[2].at("end_stop_runs"), 0);
+  EXPECT_EQ(c[3].at("end_stop_runs"), 0);
+  EXPECT_EQ(j.at("paper").at("tabular").at("iteration"), 32);
+}
+
+TEST_F(Cli, SeedSweepRefusesBadSeedsShardsAndBands) {
+  const auto error_of = [&](const std::string& args) {
+    const Outcome run = qbeamd("experiment " + args);
+    EXPECT_EQ(run.status, 2) << args;
+    return run.err;
+  };
+  EXPECT_NE(error_of("--seeds 30-21").find("'30-21' is not a seed or an ascending range"),
+            std::string::npos);
+  EXPECT_NE(error_of("--seeds 1,2,2").find("seed 2 is listed twice"), std::string::npos);
+  EXPECT_NE(error_of("--seeds 1-4 --shard 3/2").find("--shard: '3/2' is not K/N"),
+            std::string::npos);
+  EXPECT_NE(error_of("--seeds 1-4 --band wide").find("--band: 'wide' is not one of"),
+            std::string::npos);
+  EXPECT_NE(error_of("--shard 1/2").find("need --seeds"), std::string::npos);
+  std::ofstream(dir_ / "bad.csv") << "seed,x\n";
+  EXPECT_NE(error_of("--merge " + (dir_ / "bad.csv").string()).find("not a qbeam sweep runs file"),
+            std::string::npos);
+}
+
 TEST_F(Cli, IdealSimulationIsTheRollingBallEquation) {
   const Outcome run = qbeamd("simulate --ideal --x0-cm 5 --angle-deg 2 --seconds 1 --dt-s 0.1");
   ASSERT_EQ(run.status, 0) << run.err;

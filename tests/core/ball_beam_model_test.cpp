@@ -78,26 +78,54 @@ TEST(BallBeamModel, InelasticEndStopStopsTheBall) {
   EXPECT_EQ(model.state().velocity_m_s, 0.0);
 }
 
-TEST(BallBeamModel, CoulombFrictionHoldsTheBallBelowItsThreshold) {
+/// Kinetic (rolling) and breakaway (static) friction as the rig's tests use them.
+BallBeamParams with_friction(double rolling_m_s2, double breakaway_m_s2) {
   BallBeamParams params = test::ideal_plant();
-  params.coulomb_friction_m_s2 = 0.225;
-  // (5/7)·g·sin α < 0.225 m/s² for α < 1.84°.
-  BallBeamModel held(params);
-  held.set_state(resting_at(0.2, 1.5 * kRadPerDeg));
-  run(held, 5.0, 1.5 * kRadPerDeg);
-  EXPECT_EQ(held.state().position_m, 0.2);
+  params.coulomb_friction_m_s2 = rolling_m_s2;
+  params.breakaway_friction_m_s2 = breakaway_m_s2;
+  return params;
+}
 
-  BallBeamModel rolls(params);
+TEST(BallBeamModel, BreakawayFrictionHoldsARestingBallBelowItsThreshold) {
+  // (5/7)·g·sin α ≤ 0.30 m/s² for α ≤ 2.45°: held, although the rolling friction (0.225) is
+  // smaller than the push.
+  BallBeamModel held(with_friction(0.225, 0.30));
+  held.set_state(resting_at(0.2, 2.3 * kRadPerDeg));
+  run(held, 5.0, 2.3 * kRadPerDeg);
+  EXPECT_EQ(held.state().position_m, 0.2);
+  EXPECT_EQ(held.state().velocity_m_s, 0.0);
+}
+
+TEST(BallBeamModel, ABallReleasedAboveBreakawayRollsAgainstTheRollingFriction) {
+  BallBeamModel rolls(with_friction(0.225, 0.30));
   rolls.set_state(resting_at(0.2, 3.0 * kRadPerDeg));
   run(rolls, 0.5, 3.0 * kRadPerDeg);
+  // Once it breaks away only the kinetic friction acts: x = x0 + ½(p − μk)t².
   const double net = 5.0 / 7.0 * kG * std::sin(3.0 * kRadPerDeg) - 0.225;
   EXPECT_NEAR(rolls.state().position_m, 0.2 + 0.5 * net * 0.25, 1e-9);
 }
 
+TEST(BallBeamModel, ARollingBallDeceleratesAtTheRollingFrictionBelowBreakaway) {
+  // A push between the two levels: at rest the ball stays, but rolling it only slows down at
+  // μk − p, where it would otherwise have stayed still.
+  const double push = 5.0 / 7.0 * kG * std::sin(2.0 * kRadPerDeg);  // 0.2445 m/s²
+  BallBeamModel model(with_friction(0.30, 0.35));
+  BallBeamState s = resting_at(0.1, 2.0 * kRadPerDeg);
+  s.velocity_m_s = -0.1;  // rolling uphill: friction and push both decelerate it
+  model.set_state(s);
+  run(model, 0.1, 2.0 * kRadPerDeg);
+  EXPECT_NEAR(model.state().velocity_m_s, -0.1 + (push + 0.30) * 0.1, 1e-9);
+  run(model, 1.0, 2.0 * kRadPerDeg);
+  // Stopped uphill, then held: 0.2445 < 0.35, so it never rolls back down.
+  EXPECT_EQ(model.state().velocity_m_s, 0.0);
+  const double stopped_at = model.state().position_m;
+  run(model, 3.0, 2.0 * kRadPerDeg);
+  EXPECT_EQ(model.state().position_m, stopped_at);
+  EXPECT_NEAR(stopped_at, 0.1 - 0.01 / (2.0 * (push + 0.30)), 1e-4);
+}
+
 TEST(BallBeamModel, CoulombFrictionStopsARollingBallOnALevelBeam) {
-  BallBeamParams params = test::ideal_plant();
-  params.coulomb_friction_m_s2 = 0.2;
-  BallBeamModel model(params);
+  BallBeamModel model(with_friction(0.2, 0.2));
   BallBeamState s = resting_at(0.1);
   s.velocity_m_s = 0.1;
   model.set_state(s);

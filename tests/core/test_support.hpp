@@ -10,6 +10,7 @@ inline BallBeamParams ideal_plant() {
   BallBeamParams p;
   p.viscous_friction_per_s = 0.0;
   p.coulomb_friction_m_s2 = 0.0;
+  p.breakaway_friction_m_s2 = 0.0;
   p.servo_time_constant_s = 0.0;
   p.servo_rate_limit_rad_s = 1e6;
   return p;

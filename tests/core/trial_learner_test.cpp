@@ -22,7 +22,7 @@ struct Learning {
   TrialLearner learner;
 };
 
-TEST(TrialLearner, SettlesAfterKIterationsInTheGoalState) {
+TEST(TrialLearner, SettlesOnceTheBallStayedKPeriodsInTheGoalState) {
   LearningParams p;
   p.settle_iterations = 3;
   Learning l(p);
@@ -31,12 +31,26 @@ TEST(TrialLearner, SettlesAfterKIterationsInTheGoalState) {
   learner.step(at(0.05));
   learner.step(at(0.19));
   learner.step(at(0.21));
-  EXPECT_EQ(learner.ended(), TrialEnd::kRunning);
-  learner.step(at(0.20));  // third observation in [16, 24) cm in a row
+  learner.step(at(0.20));
+  EXPECT_EQ(learner.ended(), TrialEnd::kRunning);  // in [16, 24) cm for 2 periods
+  learner.step(at(0.23));                          // ... for 3 periods
   EXPECT_EQ(learner.ended(), TrialEnd::kSettled);
-  EXPECT_EQ(learner.iterations(), 3);
-  EXPECT_EQ(agent.updates(), 3);
+  EXPECT_EQ(learner.iterations(), 4);
+  EXPECT_EQ(agent.updates(), 4);
   EXPECT_EQ(learner.step(at(0.2)), 0.0);  // level once ended
+}
+
+TEST(TrialLearner, ATrialThatStartsInTheGoalStillMakesKUpdates) {
+  LearningParams p;
+  p.settle_iterations = 10;
+  Learning l(p);
+  for (int i = 0; i < 10; ++i) {
+    l.learner.step(at(0.20));
+    EXPECT_EQ(l.learner.ended(), TrialEnd::kRunning) << "observation " << i + 1;
+  }
+  l.learner.step(at(0.20));
+  EXPECT_EQ(l.learner.ended(), TrialEnd::kSettled);
+  EXPECT_EQ(l.agent.updates(), 10);
 }
 
 TEST(TrialLearner, LeavingTheGoalRestartsTheCount) {
@@ -45,7 +59,9 @@ TEST(TrialLearner, LeavingTheGoalRestartsTheCount) {
   Learning l(p);
   auto& learner = l.learner;
   learner.step(at(0.20));
+  learner.step(at(0.22));
   learner.step(at(0.30));
+  learner.step(at(0.20));
   learner.step(at(0.20));
   EXPECT_EQ(learner.ended(), TrialEnd::kRunning);
   learner.step(at(0.20));

@@ -123,6 +123,7 @@ int run_simulate_command(const SimulateOptions& options, std::ostream& out) {
   if (options.ideal) {
     assignments = {"plant.viscous_friction_per_s=0",
                    "plant.coulomb_friction_cm_s2=0",
+                   "plant.breakaway_friction_cm_s2=0",
                    "plant.servo_time_constant_s=0",
                    "plant.servo_rate_limit_deg_s=100000",
                    "sensor.noise_cm=0",

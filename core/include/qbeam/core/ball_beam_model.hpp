@@ -17,10 +17,12 @@ namespace qbeam {
     "Length of the ball's travel; the sensor reads 0 at one end stop and this at the other.") \
   X(double, gravity_m_s2, "gravity_m_s2", "m/s^2", 1.0, 9.81, 1.0, 20.0, \
     "Gravitational acceleration.") \
-  X(double, viscous_friction_per_s, "viscous_friction_per_s", "1/s", 1.0, 2.0, 0.0, 100.0, \
+  X(double, viscous_friction_per_s, "viscous_friction_per_s", "1/s", 1.0, 4.0, 0.0, 100.0, \
     "Viscous rolling resistance c: deceleration c*v.") \
-  X(double, coulomb_friction_m_s2, "coulomb_friction_cm_s2", "cm/s^2", kMPerCm, 22.5, 0.0, 1000.0, \
-    "Coulomb rolling resistance: a constant deceleration against motion; a resting ball stays put while the push is smaller.") \
+  X(double, coulomb_friction_m_s2, "coulomb_friction_cm_s2", "cm/s^2", kMPerCm, 10.0, 0.0, 1000.0, \
+    "Coulomb (kinetic) rolling resistance: a constant deceleration against the motion of a rolling ball.") \
+  X(double, breakaway_friction_m_s2, "breakaway_friction_cm_s2", "cm/s^2", kMPerCm, 28.0, 0.0, 1000.0, \
+    "Breakaway (static) friction: a resting ball stays put while the push along the beam is at most this; at least the Coulomb friction.") \
   X(double, servo_time_constant_s, "servo_time_constant_s", "s", 1.0, 0.05, 0.0, 2.0, \
     "First-order lag of the servo and linkage from commanded to actual beam angle; 0 = none.") \
   X(double, servo_rate_limit_rad_s, "servo_rate_limit_deg_s", "deg/s", kRadPerDeg, 300.0, 1.0, 100000.0, \
@@ -48,8 +50,10 @@ struct BallBeamState {
 /// Ball (solid sphere, J = 2/5 m r^2, rolling without slip), with r_p = x - L/2 the distance
 /// from the pivot:
 /// @f[ (J/r^2 + m)\,\ddot r_p = m g \sin\alpha - m r_p \dot\alpha^2
-///     \;\Rightarrow\; \ddot x = \tfrac{5}{7}(g\sin\alpha - r_p\dot\alpha^2) - c\dot x
-///     - \mu\,\mathrm{sgn}(\dot x) @f]
+///     \;\Rightarrow\; \ddot x = p - c\dot x - \mu_k\,\mathrm{sgn}(\dot x),\quad
+///     p = \tfrac{5}{7}(g\sin\alpha - r_p\dot\alpha^2) @f]
+/// while the ball rolls; at rest (@f$\dot x = 0@f$) it stays while @f$|p| \le \mu_s@f$ and
+/// breaks away with @f$\ddot x = p - \mu_k\,\mathrm{sgn}(p)@f$ otherwise (docs/MODEL.md, eq. M2).
 /// Servo: @f[ \dot\alpha = \mathrm{clamp}((u - \alpha)/\tau, \pm\dot\alpha_{max}) @f], u clipped
 /// to the angle limit. End stops at 0 and L are inelastic. The ball is integrated with RK4 at a
 /// fixed step; the servo is advanced exactly per step and held linear within it.

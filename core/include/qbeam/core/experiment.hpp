@@ -35,6 +35,8 @@ struct TrialRecord {
 
 struct ControllerEvaluation {
   std::string name;                       ///< tabular, network, pid, lqr
+  double start_m = 0.0;                   ///< where the ball rested at the start
+  bool reached_end_stop = false;          ///< the ball touched 0 or the beam's length
   StepMetrics goal_band;                  ///< band = the goal state (the paper's Table 3)
   StepMetrics tight_band;                 ///< band = setpoint ± eval.band_percent of the beam
   std::vector<TrajectoryPoint> response;  ///< the paper's Fig. 9
@@ -73,5 +75,12 @@ Mlp fit_policy_network(const ExperimentConfig& config, const LearningSpace& spac
 /// noise stream, so every controller faces the same start and the same noise.
 ControllerEvaluation evaluate_controller(const ExperimentConfig& config, const LearningSpace& space,
                                          Controller& controller, std::string name);
+/// The same from `start_m`.
+ControllerEvaluation evaluate_controller(const ExperimentConfig& config, const LearningSpace& space,
+                                         Controller& controller, std::string name, double start_m);
+
+/// The starts every controller is tested from ("multiple tests", as the paper did): 2, 5, 10,
+/// 30, 35 and 38 cm on a 40 cm beam, scaled to others.
+std::vector<double> standard_starts_m(double beam_length_m);
 
 }  // namespace qbeam

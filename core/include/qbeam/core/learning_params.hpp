@@ -90,7 +90,7 @@ inline constexpr double kPerDegToPerRad = 1.0 / kRadPerDeg;
   X(int, max_iterations, "max_iterations", "", 1.0, 1000.0, 1.0, 1e7, \
     "Iterations after which a trial ends (paper: 1000).") \
   X(int, settle_iterations, "settle_iterations", "", 1.0, 10.0, 1.0, 1e6, \
-    "A trial also ends once the ball has been in the goal state this many iterations in a row.") \
+    "A trial also ends once the ball has stayed in the goal state for this many periods; a controller is settled when it holds its band as long.") \
   X(double, period_s, "period_s", "s", 1.0, 0.3192, 0.0005, 10.0, \
     "Control and learning period (paper: 0.3192).") \
   X(double, start_min_m, "start_min_cm", "cm", kMPerCm, 0.0, 0.0, 200.0, \
