@@ -42,7 +42,7 @@ qbeam_daemon_library(qbeam_config SOURCES src/config/serve_config.cpp
 qbeam_daemon_library(qbeam_supervisor
   SOURCES src/supervisor/housekeeping.cpp src/supervisor/learning_sessions.cpp
           src/supervisor/model_refiner.cpp src/supervisor/sd_notifier.cpp
-          src/supervisor/session_log.cpp src/supervisor/state_store.cpp
+          src/supervisor/gate.cpp src/supervisor/session_log.cpp src/supervisor/state_store.cpp
           src/supervisor/supervisor.cpp src/supervisor/telemetry_history.cpp
   DEPENDS qbeam_loop qbeam_config qbeam_firmata qbeam_common qbeam::api PkgConfig::SYSTEMD)
 # The REST API's routes, status and metrics on the supervisor.

@@ -240,13 +240,15 @@ std::optional<std::string> q_table_from_json(const json& j, Eigen::Index states,
 
 json experiment_to_json(const ExperimentResult& result) {
   json trials = json::array();
+  // ε only where it selects: greedy selection (the paper) has none to show.
+  const bool uses_epsilon = result.config.learn.selection == Selection::kEpsilonGreedy;
   for (const auto& trial : result.trials) {
     trials.push_back({{"trial", trial.index + 1},
                       {"start_cm", trial.start_m * kCmPerM},
                       {"iterations", trial.iterations},
                       {"ended", kTrialEndNames[static_cast<std::size_t>(trial.ended)]},
                       {"return", trial.trial_return},
-                      {"epsilon", trial.epsilon}});
+                      {"epsilon", uses_epsilon ? json(trial.epsilon) : json(nullptr)}});
   }
   json q_values = json::array();
   json visits = json::array();

@@ -58,7 +58,7 @@ constexpr std::array<std::string_view, 3> kLightFriction{"plant.viscous_friction
 const std::array<Preset, 3> kPresets{
     Preset{"paper", "The paper's protocol: 5 states, 10 angles, greedy, eq. (8), 20 trials.",
            kPaper},
-    Preset{"fine", "Position and velocity state, finer grids, 50 ms period, ε-greedy, model.",
+    Preset{"fine", "Position and velocity state, finer grids, 0.1 s period, ε-greedy, model.",
            kFine},
     Preset{"light-friction", "The paper's protocol on a lightly damped, frictionless rail.",
            kLightFriction},

@@ -70,14 +70,19 @@ TEST_F(Api, ALearningSessionDrivenEntirelyThroughTheApi) {
   EXPECT_EQ(running.at("learning").at("max_iterations"), 150);
   const json done = wait_status(
       [](const json& s) {
-        // The session completes, the network is installed, then the mode switches to
-        // serve.after_learning: a status may fall between any two of them.
+        // The session completes, the network is installed, the gate tests it, then the mode
+        // switches to what the gate chose: a status may fall between any two of them.
+        const json& gate = s.at("learning").at("gate");
         return s.at("learning").at("session").at("state") == "completed" &&
-               s.at("controllers").at("network").get<bool>() && s.at("mode") == "network";
+               s.at("controllers").at("network").get<bool>() && !gate.is_null() &&
+               s.at("mode") == gate.at("chosen");
       },
       60s);
   EXPECT_EQ(done.at("learning").at("ended").size(), 3U);
-  EXPECT_EQ(done.at("mode"), "network");  // serve.after_learning
+  // serve.after_learning if the network passed the gate, the fallback (LQR) if not.
+  const json& gate = done.at("learning").at("gate");
+  EXPECT_EQ(gate.at("wanted"), "network");
+  EXPECT_EQ(gate.at("chosen"), gate.at("tests").at(1).at("passed").get<bool>() ? "network" : "lqr");
 
   const json list = get_json("/api/v1/trials");
   ASSERT_EQ(list.at("total"), 3);
@@ -185,7 +190,10 @@ TEST_F(Api, AResetQLeavesNoTabularPolicyBehind) {
             202);
   wait_status([](const json& s) { return s.at("controllers").at("tabular").get<bool>(); }, 30s);
   wait_status([](const json& s) { return s.at("mode") != "learn"; }, 30s);
-  ASSERT_EQ(send("PUT", "/api/v1/mode", json{{"mode", "tabular"}})->status, 200);
+  // Two short trials learn too little to pass the gate; the test is of what DELETE /q does.
+  ASSERT_EQ(
+      send("PUT", "/api/v1/mode", json{{"mode", "tabular"}, {"accept_failed_gate", true}})->status,
+      200);
   ASSERT_EQ(send("DELETE", "/api/v1/q", nullptr)->status, 200);
   const json st = get_json("/api/v1/status");
   EXPECT_FALSE(st.at("controllers").at("tabular").get<bool>());

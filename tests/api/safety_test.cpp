@@ -139,6 +139,64 @@ TEST_F(Safety, AStoppedOrFaultedSessionIsOnDiskBeforeTheAnswer) {
   }
 }
 
+TEST_F(Safety, ALearnedControllerThatFailsTheGateDoesNotDriveAndStatusSaysWhy) {
+  // One trial of 20 iterations learns next to nothing: the network it fits cannot bring the ball
+  // in from every start, so the session's end switches to the fallback (LQR), not to the
+  // network (serve.after_learning).
+  start({"--sim-speed", "200"});
+  auto res =
+      send("POST", "/api/v1/trials", json{{"trials", 1}, {"max_iterations", 20}, {"seed", 3}});
+  ASSERT_EQ(res->status, 202) << res->body;
+  const json done = wait_status(
+      [](const json& s) {
+        return s.at("learning").at("session").at("state") == "completed" &&
+               !s.at("learning").at("gate").is_null();
+      },
+      30s);
+  const json gate = done.at("learning").at("gate");
+  EXPECT_EQ(gate.at("wanted"), "network") << gate.dump();
+  EXPECT_EQ(gate.at("chosen"), "lqr") << gate.dump();
+  EXPECT_TRUE(gate.at("held_by_fallback").get<bool>());
+  ASSERT_EQ(gate.at("tests").size(), 2U);
+  const json network = gate.at("tests").at(1);
+  EXPECT_EQ(network.at("controller"), "network");
+  EXPECT_FALSE(network.at("passed").get<bool>());
+  EXPECT_EQ(network.at("starts"), 6);
+  EXPECT_FALSE(network.at("failed_starts_cm").empty());
+  EXPECT_EQ(wait_status([](const json& s) { return s.at("mode") == "lqr"; }, 5s).at("mode"), "lqr");
+  EXPECT_NE(daemon_.log().find("gate: tabular"), std::string::npos) << daemon_.log();
+  EXPECT_NE(daemon_.log().find("network is not switched to; lqr holds the ball"), std::string::npos)
+      << daemon_.log();
+  auto metrics = client().Get("/metrics");
+  ASSERT_TRUE(metrics);
+  EXPECT_NE(metrics->body.find("qbeam_gate_passed{controller=\"network\"} 0"), std::string::npos);
+  EXPECT_NE(metrics->body.find("qbeam_gate_fallback 1"), std::string::npos);
+
+  // It can still be chosen, by a client that says it knows.
+  res = send("PUT", "/api/v1/mode", json{{"mode", "network"}});
+  ASSERT_EQ(res->status, 409) << res->body;
+  EXPECT_EQ(error_code(res), "gate_failed");
+  res = send("PUT", "/api/v1/mode", json{{"mode", "network"}, {"accept_failed_gate", "yes"}});
+  EXPECT_EQ(res->status, 400) << res->body;
+  res = send("PUT", "/api/v1/mode", json{{"mode", "network"}, {"accept_failed_gate", true}});
+  EXPECT_EQ(res->status, 200) << res->body;
+  EXPECT_EQ(get_json("/api/v1/status").at("mode"), "network");
+}
+
+TEST_F(Safety, WithTheGateOffTheSessionsEndSwitchesToAfterLearning) {
+  start({"--sim-speed", "200", "--set", "serve.gate=false"});
+  auto res =
+      send("POST", "/api/v1/trials", json{{"trials", 1}, {"max_iterations", 20}, {"seed", 3}});
+  ASSERT_EQ(res->status, 202) << res->body;
+  const json done = wait_status(
+      [](const json& s) {
+        return s.at("learning").at("session").at("state") == "completed" &&
+               s.at("mode") == "network";
+      },
+      30s);
+  EXPECT_TRUE(done.at("learning").at("gate").is_null()) << done.dump();
+}
+
 TEST_F(Safety, APageElsewhereCannotChangeAnythingNorReachTheApiThroughAnotherName) {
   start();
   ASSERT_EQ(send("POST", "/api/v1/estop", nullptr)->status, 200);

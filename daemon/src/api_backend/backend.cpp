@@ -354,6 +354,7 @@ json ApiBackend::put_q(const json& table) {
   post(cmd::ReplaceQ{q.release(), visits.release()});  // the loop's now; they come back retired
   (void)wait_for_q_after(version);
   install_tabular(loop_, extract_policy(loop_.space(), q_copy, visits_copy));
+  supervisor_.sessions().forget_gate("tabular");
   supervisor_.store().save_q(q_copy, visits_copy);
   return json{{"states", q_copy.rows()}, {"actions", q_copy.cols()}, {"replaced", true}};
 }
@@ -369,6 +370,7 @@ json ApiBackend::delete_q() {
   if (applied->mode == Mode::kLearn) {
     throw ApiError(409, "learning", "a learning session started before the reset; nothing reset");
   }
+  supervisor_.sessions().forget_gate("tabular");
   const auto [q, visits, version] = q_snapshot();
   supervisor_.store().save_q(q, visits);
   return json{{"states", q.rows()}, {"actions", q.cols()}, {"reset", true}};
@@ -427,6 +429,7 @@ json ApiBackend::train_network() {
   std::string document = api::network_to_json(fitted).dump();
   supervisor_.store().save_network(document);
   supervisor_.network().set(fitted, std::move(document));
+  supervisor_.sessions().forget_gate("network");
   loop_.wait_for([](const LoopStatus& st) { return st.has_network; });
   return json{{"rmse_deg", report.rmse * kDegPerRad},
               {"max_error_deg", report.max_abs_error * kDegPerRad},
@@ -451,6 +454,7 @@ json ApiBackend::put_network(const json& document) {
     throw ApiError(400, "invalid_network", error);
   }
   install_network(loop_, *net);
+  supervisor_.sessions().forget_gate("network");
   std::string text = document.dump();
   supervisor_.store().save_network(text);
   supervisor_.network().set(*net, std::move(text));
@@ -510,7 +514,7 @@ json ApiBackend::evaluate(const json& request) {
 // --- modes ---
 
 json ApiBackend::set_mode(const json& request) {
-  only_keys(request, {"mode", "setpoint_cm", "angle_deg", "stop_learning"});
+  only_keys(request, {"mode", "setpoint_cm", "angle_deg", "stop_learning", "accept_failed_gate"});
   if (!request.contains("mode") || !request.at("mode").is_string()) {
     throw ApiError(400, "invalid_field", "mode: required, one of " + mode_list());
   }
@@ -562,6 +566,22 @@ json ApiBackend::set_mode(const json& request) {
   }
   if (mode == Mode::kNetwork && !st.has_network) {
     throw ApiError(409, "no_network", "no network yet: learn, train or PUT /api/v1/network first");
+  }
+  if (request.contains("accept_failed_gate") && !request.at("accept_failed_gate").is_boolean()) {
+    throw ApiError(400, "invalid_field",
+                   "accept_failed_gate: expected true or false (true: drive with a controller "
+                   "that failed the gate)");
+  }
+  if (const auto gate = supervisor_.sessions().gate()) {
+    const GateTest* test = gate->test_of(mode);
+    if (test != nullptr && !test->passed && request.value("accept_failed_gate", false) != true) {
+      throw ApiError(409, "gate_failed",
+                     "the " + name + " controller of session " + std::to_string(gate->session) +
+                         " failed the gate (settled from " + std::to_string(test->settled) +
+                         " of " + std::to_string(test->starts) +
+                         " starts on the plant model); send \"accept_failed_gate\": true to "
+                         "drive with it anyway");
+    }
   }
   json out{{"mode", name}};
   // Values before the mode, so that the mode's first period already uses them; the answer waits

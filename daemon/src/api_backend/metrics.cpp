@@ -99,6 +99,17 @@ void ApiBackend::write_metrics(api::MetricsWriter& out) {
               static_cast<double>(st.q_updates));
   out.counter("qbeam_learning_sessions_total", "Learning sessions started.",
               static_cast<double>(st.sessions_started));
+  if (const auto gate = supervisor_.sessions().gate()) {
+    out.family("qbeam_gate_passed", "gauge",
+               "1 if the learned controller passed the gate at its session's end, 0 if it failed.");
+    for (const auto& t : gate->tests) {
+      out.sample("qbeam_gate_passed", "controller=\"" + t.controller + "\"", t.passed ? 1.0 : 0.0);
+    }
+    out.gauge("qbeam_gate_fallback",
+              "1 if the newest session's end switched to the gate's fallback in place of the "
+              "learned controller that failed.",
+              gate->held_by_fallback() ? 1.0 : 0.0);
+  }
   out.family("qbeam_mode", "gauge", "The loop's mode: 1 for the current one.");
   for (std::size_t m = 0; m < kModeNames.size(); ++m) {
     out.sample("qbeam_mode", "mode=\"" + std::string(kModeNames[m]) + "\"",

@@ -92,6 +92,35 @@ json ApiBackend::loop_json(const LoopStatus& st) const {
       {"compute_time_us", latency_json(latency.compute)}};
 }
 
+namespace {
+
+/// The gate's newest verdict: which controller it let drive, and each test's figures.
+json gate_json(const std::optional<GateVerdict>& gate) {
+  if (!gate) {
+    return nullptr;
+  }
+  json tests = json::array();
+  for (const auto& t : gate->tests) {
+    json failed = json::array();
+    for (const double s : t.failed_starts_m) {
+      failed.push_back(s * kCmPerM);
+    }
+    tests.push_back(json{{"controller", t.controller},
+                         {"passed", t.passed},
+                         {"starts", t.starts},
+                         {"settled", t.settled},
+                         {"end_stops", t.end_stops},
+                         {"failed_starts_cm", failed}});
+  }
+  return json{{"session", gate->session},
+              {"wanted", mode_name(gate->wanted)},
+              {"chosen", mode_name(gate->chosen)},
+              {"held_by_fallback", gate->held_by_fallback()},
+              {"tests", tests}};
+}
+
+}  // namespace
+
 json ApiBackend::learning_json(const LoopStatus& st) const {
   json session = nullptr;
   json ended = json::array();
@@ -111,7 +140,8 @@ json ApiBackend::learning_json(const LoopStatus& st) const {
               {"settle_iterations", st.settle_iterations},
               {"settled_trials", st.settled_trials},
               {"ended", ended},
-              {"sessions_completed", st.sessions_completed}};
+              {"sessions_completed", st.sessions_completed},
+              {"gate", gate_json(supervisor_.sessions().gate())}};
 }
 
 }  // namespace qbeam::daemon

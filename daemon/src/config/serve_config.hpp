@@ -30,7 +30,11 @@ namespace qbeam::daemon {
   X(bool, resume, "resume", "", 1.0, 1.0, 0.0, 1.0, \
     "With start_mode learn: when the state directory holds what was learned (Q and a network), start in after_learning with it instead of learning again.") \
   X(Mode, after_learning, "after_learning", "", 1.0, 3.0, 0.0, 7.0, \
-    "Mode once a learning session ends and its policy and network are installed.") \
+    "Mode once a learning session ends and its policy and network are installed (if it passes serve.gate).") \
+  X(bool, gate, "gate", "", 1.0, 1.0, 0.0, 1.0, \
+    "At a session's end, test the learned tabular and network controllers on the plant model from the standard starts (2, 5, 10, 30, 35, 38 cm of 40); one that does not settle and hold from every start, or hits an end stop, is installed but not switched to.") \
+  X(Mode, gate_fallback, "gate_fallback", "", 1.0, 5.0, 0.0, 7.0, \
+    "Mode that holds the ball when the after_learning controller fails the gate.") \
   X(double, duration_s, "duration_s", "s", 1.0, 0.0, 0.0, 1e9, \
     "Stop by itself after this long (wall clock); 0 = run until SIGTERM or SIGINT.") \
   X(int, history_samples, "history_samples", "", 1.0, 30000.0, 100.0, 10000000.0, \

@@ -217,7 +217,7 @@ void LearningSessions::finish(LoopStatus status) {
   // The after-learning mode is queued before the session reads "completed" (under the log's
   // lock): a client that saw "completed" and then sets a mode queues its command behind this
   // one, never ahead of it.
-  const Mode after = config_.read([](const ServeConfig& c) { return c.serve.after_learning; });
+  const Mode after = gated_mode(q, visits, fitted);
   log_.update_last([&](SessionRecord* s) {
     loop_.post(cmd::SetMode{after});
     if (s == nullptr || s->state != SessionState::kRunning) {
@@ -226,6 +226,25 @@ void LearningSessions::finish(LoopStatus status) {
     s->state = SessionState::kCompleted;
     return true;
   });
+}
+
+Mode LearningSessions::gated_mode(const Eigen::MatrixXd& q, const Eigen::MatrixXi& visits,
+                                  const Mlp& fitted) {
+  const auto [after, gate, fallback] = config_.read([](const ServeConfig& c) {
+    return std::tuple{c.serve.after_learning, c.serve.gate, c.serve.gate_fallback};
+  });
+  if (!gate || (after != Mode::kTabular && after != Mode::kNetwork)) {
+    return after;
+  }
+  GateVerdict verdict;
+  verdict.session = log_.last() ? log_.last()->id : 0;
+  verdict.tests = run_gate(loop_.config(), extract_policy(loop_.space(), q, visits), fitted);
+  verdict.wanted = after;
+  const GateTest* test = verdict.test_of(after);
+  verdict.chosen = test != nullptr && test->passed ? after : fallback;
+  log(verdict.held_by_fallback() ? kLogWarning : kLogInfo, verdict.summary());
+  gate_.set(verdict);
+  return verdict.chosen;
 }
 
 void LearningSessions::persist_all() {

@@ -11,6 +11,7 @@
 #include <thread>
 
 #include "loop/loop_handle.hpp"
+#include "supervisor/gate.hpp"
 #include "supervisor/model_refiner.hpp"
 #include "supervisor/network_slot.hpp"
 #include "supervisor/refusal.hpp"
@@ -45,6 +46,9 @@ class LearningSessions {
   ~LearningSessions();
 
   enum class Wait : std::uint8_t { kUntilRunning, kNo };
+  /// The gate's newest verdict (none before a session ended with serve.gate on).
+  [[nodiscard]] std::optional<GateVerdict> gate() const { return gate_.get(); }
+  void forget_gate(std::string_view controller) { gate_.forget(controller); }
   /// Starts a session. kUntilRunning (the API) returns once the loop runs it; kNo (housekeeping)
   /// returns it pending, and follow() records whether the loop ran it. Throws Refused.
   SessionRecord start(const SessionRequest& request, Wait wait);
@@ -67,6 +71,8 @@ class LearningSessions {
   /// applied its command without starting it.
   void promote(const LoopStatus& status);
   void finish(LoopStatus status);
+  /// serve.after_learning if it passes the gate (or the gate is off), else serve.gate_fallback.
+  Mode gated_mode(const Eigen::MatrixXd& q, const Eigen::MatrixXi& visits, const Mlp& fitted);
 
   LoopHandle& loop_;
   SessionLog& log_;
@@ -79,6 +85,7 @@ class LearningSessions {
   std::uint64_t pending_ticket_ = 0;  ///< the pending session's command; under the log's lock
   int completed_seen_ = 0;            ///< housekeeping's
   std::thread worker_;                ///< finishes a completed session; housekeeping's
+  GateRecord gate_;
 };
 
 }  // namespace qbeam::daemon

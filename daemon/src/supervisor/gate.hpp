@@ -1,0 +1,58 @@
+#pragma once
+/// @file The gate before a learned controller drives: at the end of a learning session the new
+/// tabular and network controllers are tested on the plant model from the standard starts, and
+/// the daemon switches to one only if it passed.
+
+#include <mutex>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "common/mode.hpp"
+#include "qbeam/core/experiment_config.hpp"
+#include "qbeam/core/mlp.hpp"
+#include "qbeam/core/policy.hpp"
+
+namespace qbeam::daemon {
+
+/// One controller's test: settled and held in the goal state from every start, never at an end
+/// stop.
+struct GateTest {
+  std::string controller;  ///< tabular or network
+  bool passed = false;
+  int starts = 0;
+  int settled = 0;
+  int end_stops = 0;  ///< runs in which the ball reached an end stop
+  std::vector<double> failed_starts_m;
+};
+
+struct GateVerdict {
+  int session = 0;              ///< the learning session it tested
+  std::vector<GateTest> tests;  ///< tabular, network
+  Mode wanted = Mode::kIdle;    ///< serve.after_learning
+  Mode chosen = Mode::kIdle;    ///< what the loop was switched to
+  [[nodiscard]] const GateTest* test_of(Mode mode) const;
+  /// The wanted mode failed and the fallback holds the ball instead.
+  [[nodiscard]] bool held_by_fallback() const { return chosen != wanted; }
+  /// One line for the log.
+  [[nodiscard]] std::string summary() const;
+};
+
+/// Tests `policy` and `network` on config's plant model from sweep_starts_m(config).
+std::vector<GateTest> run_gate(const ExperimentConfig& config, const TabularPolicy& policy,
+                               const Mlp& network);
+
+/// The newest verdict, shared between the session worker, the API and the metrics.
+class GateRecord {
+ public:
+  void set(GateVerdict verdict);
+  /// A controller was replaced (PUT /q, PUT /network, training): its test no longer applies.
+  void forget(std::string_view controller);
+  [[nodiscard]] std::optional<GateVerdict> get() const;
+
+ private:
+  mutable std::mutex mutex_;
+  std::optional<GateVerdict> verdict_;
+};
+
+}  // namespace qbeam::daemon
