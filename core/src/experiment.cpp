@@ -103,6 +103,7 @@ std::vector<double> standard_starts_m(double beam_length_m) {
   // 2, 5, 10, 30, 35 and 38 cm on the paper's 40 cm beam: both ends and both sides of the goal.
   constexpr std::array<double, 6> kFractions{0.05, 0.125, 0.25, 0.75, 0.875, 0.95};
   std::vector<double> starts;
+  starts.reserve(kFractions.size());
   for (const double f : kFractions) {
     starts.push_back(f * beam_length_m);
   }

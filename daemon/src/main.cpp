@@ -36,12 +36,9 @@ void add_rig_commands(CLI::App& app, RigCommands& rig) {
       ->take_all();
 }
 
-int run(int argc, char** argv) {
-  CLI::App app{"qbeamd: learns to balance a ball on a beam (Q-learning, policy network)"};
-  app.set_version_flag("--version", kVersion);
-  app.require_subcommand(1);
-
-  qbeam::daemon::ExperimentOptions experiment;
+/// `experiment`: one seed, or many (--seeds, --shard, --merge).
+CLI::App* add_experiment_command(CLI::App& app, qbeam::daemon::ExperimentOptions& experiment,
+                                 qbeam::daemon::SweepCommandOptions& sweep) {
   auto* exp_cmd = app.add_subcommand(
       "experiment", "Run the paper's protocol on the simulated plant, faster than real time");
   exp_cmd->add_option("--preset", experiment.preset, "Learning setup: paper, fine, light-friction")
@@ -54,7 +51,6 @@ int run(int argc, char** argv) {
   exp_cmd->add_option("--out", experiment.out_dir,
                       "Write one CSV per figure and result.json into this directory; with "
                       "--seeds, runs.csv, summary.csv and summary.json");
-  qbeam::daemon::SweepCommandOptions sweep;
   auto* seeds_opt = exp_cmd->add_option(
       "--seeds", sweep.seeds,
       "Learn and test on many seeds (21-220, 1,4,9-12) and print Table 3 as a distribution");
@@ -71,6 +67,18 @@ int run(int argc, char** argv) {
                    "With --seeds: goal (default), tight, or wide-tabular (the paper's wider "
                    "zone for the tabular controller)")
       ->capture_default_str();
+
+  return exp_cmd;
+}
+
+int run(int argc, char** argv) {
+  CLI::App app{"qbeamd: learns to balance a ball on a beam (Q-learning, policy network)"};
+  app.set_version_flag("--version", kVersion);
+  app.require_subcommand(1);
+
+  qbeam::daemon::ExperimentOptions experiment;
+  qbeam::daemon::SweepCommandOptions sweep;
+  auto* exp_cmd = add_experiment_command(app, experiment, sweep);
 
   qbeam::daemon::SimulateOptions simulate;
   auto* sim_cmd =

@@ -574,7 +574,7 @@ json ApiBackend::set_mode(const json& request) {
   }
   if (const auto gate = supervisor_.sessions().gate()) {
     const GateTest* test = gate->test_of(mode);
-    if (test != nullptr && !test->passed && request.value("accept_failed_gate", false) != true) {
+    if (test != nullptr && !test->passed && !request.value("accept_failed_gate", false)) {
       throw ApiError(409, "gate_failed",
                      "the " + name + " controller of session " + std::to_string(gate->session) +
                          " failed the gate (settled from " + std::to_string(test->settled) +

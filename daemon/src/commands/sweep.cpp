@@ -268,8 +268,8 @@ std::pair<int, int> parse_shard(const std::string& spec) {
 
 std::vector<std::int64_t> shard_seeds(const std::vector<std::int64_t>& seeds, int k, int n) {
   std::vector<std::int64_t> slice;
-  for (std::size_t i = static_cast<std::size_t>(k - 1); i < seeds.size();
-       i += static_cast<std::size_t>(n)) {
+  const auto step = static_cast<std::size_t>(n);
+  for (auto i = static_cast<std::size_t>(k - 1); i < seeds.size(); i += step) {
     slice.push_back(seeds[i]);
   }
   return slice;
@@ -427,8 +427,12 @@ int run_sweep_command(const SweepCommandOptions& options, std::ostream& out, std
       if (experiment.empty()) {
         experiment = line;
       } else if (line != experiment) {
-        throw UsageError{"--merge: " + file + " is of another experiment ('" + line + "', not '" +
-                         experiment + "')"};
+        std::string message = "--merge: " + file + " is of another experiment ('";
+        message += line;
+        message += "', not '";
+        message += experiment;
+        message += "')";
+        throw UsageError{message};
       }
       for (const auto& r : part) {
         if (!seen.insert({r.seed, r.controller + "@" + shortest(r.start_m)}).second) {
