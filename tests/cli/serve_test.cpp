@@ -196,7 +196,11 @@ TEST_F(Serve, ARestartResumesWithWhatWasLearned) {
   ASSERT_EQ(wait_exit(pid, std::chrono::seconds(10)), 0) << slurp(dir_ / "stderr");
   std::string log = slurp(dir_ / "stderr");
   EXPECT_NE(log.find("resuming with the Q and network of"), std::string::npos) << log;
-  EXPECT_NE(log.find("entering network"), std::string::npos) << log;
+  // The gate tests what was saved, as at a session's end: the network if it passed, LQR if not.
+  ASSERT_NE(log.find("gate: tabular"), std::string::npos) << log;
+  const bool failed =
+      log.find("network is not switched to; lqr holds the ball") != std::string::npos;
+  EXPECT_NE(log.find(failed ? "entering lqr" : "entering network"), std::string::npos) << log;
   EXPECT_EQ(log.find("learning session 2"), std::string::npos) << log;
   pid = spawn({"serve", "--sim-speed", "100", "--state-dir", state(), "--set", "serve.resume=false",
                "serve.duration_s=1"});

@@ -115,12 +115,13 @@ std::string probe_state_dir(const ServeConfig& config) {
 /// serve.start_mode, unless it is learn and the state directory held what was learned: then
 /// (serve.resume) the daemon balances with it, as after a session, and says so. A rig that lost
 /// power comes back holding the ball, not relearning from the first trial.
-Mode start_mode(const ServeConfig& config, bool learned) {
+Mode start_mode(const ServeConfig& config, bool learned, Supervisor& supervisor) {
   const Mode mode = config.serve.start_mode;
   if (mode != Mode::kLearn || !learned || !config.serve.resume) {
     return mode;
   }
-  const Mode resumed = config.serve.after_learning;
+  // As at a session's end: the gate tests what was saved before it drives.
+  const Mode resumed = supervisor.resume_mode();
   log(kLogInfo, "resuming with the Q and network of " + config.state_dir + ": entering " +
                     std::string(mode_name(resumed)) +
                     " (POST /api/v1/trials learns again; serve.resume=false relearns at every "
@@ -200,7 +201,7 @@ int run_serve_command(const ServeOptions& options) {
   log_serving(config, rig != nullptr, rt.realtime(), rest ? rest->port() : -1);
 
   // The rig: once its link is up.
-  supervisor.housekeeping().start_when_ready(start_mode(config, learned));
+  supervisor.housekeeping().start_when_ready(start_mode(config, learned, supervisor));
 
   int exit_signal = 0;
   int exit_code = 0;

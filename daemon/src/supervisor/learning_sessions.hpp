@@ -49,6 +49,9 @@ class LearningSessions {
   /// The gate's newest verdict (none before a session ended with serve.gate on).
   [[nodiscard]] std::optional<GateVerdict> gate() const { return gate_.get(); }
   void forget_gate(std::string_view controller) { gate_.forget(controller); }
+  /// serve.after_learning if its controller passes the gate (or the gate is off), else
+  /// serve.gate_fallback; the verdict is kept for status and logged.
+  Mode gated_mode(const Eigen::MatrixXd& q, const Eigen::MatrixXi& visits, const Mlp& fitted);
   /// Starts a session. kUntilRunning (the API) returns once the loop runs it; kNo (housekeeping)
   /// returns it pending, and follow() records whether the loop ran it. Throws Refused.
   SessionRecord start(const SessionRequest& request, Wait wait);
@@ -71,8 +74,6 @@ class LearningSessions {
   /// applied its command without starting it.
   void promote(const LoopStatus& status);
   void finish(LoopStatus status);
-  /// serve.after_learning if it passes the gate (or the gate is off), else serve.gate_fallback.
-  Mode gated_mode(const Eigen::MatrixXd& q, const Eigen::MatrixXi& visits, const Mlp& fitted);
 
   LoopHandle& loop_;
   SessionLog& log_;

@@ -33,6 +33,7 @@ bool Supervisor::load_saved_state() {
     install_tabular(loop_, extract_policy(loop_.space(), q, visits));
     install_network(loop_, *network);
     network_.set(*network, api::network_to_json(*network).dump());
+    loaded_ = Loaded{q, visits, *network};
     return true;
   }
   if ((visits.array() > 0).any()) {
@@ -41,9 +42,19 @@ bool Supervisor::load_saved_state() {
     network_.set(fitted, api::network_to_json(fitted).dump());
     log(kLogInfo, "policy installed; network fitted (RMSE " +
                       daemon::fixed(report.rmse * kDegPerRad, 3) + " deg)");
+    loaded_ = Loaded{q, visits, fitted};
     return true;
   }
   return false;
+}
+
+Mode Supervisor::resume_mode() {
+  if (!loaded_) {
+    return config_.read([](const ServeConfig& c) { return c.serve.after_learning; });
+  }
+  const Mode mode = sessions_.gated_mode(loaded_->q, loaded_->visits, loaded_->network);
+  loaded_.reset();
+  return mode;
 }
 
 void Supervisor::shut_down() {

@@ -8,6 +8,7 @@
 #include <atomic>
 #include <cstdint>
 #include <mutex>
+#include <optional>
 #include <string>
 
 #include "config/serve_config.hpp"
@@ -59,6 +60,9 @@ class Supervisor {
   /// Loads q.json, network.json and the trial index; a file that does not load is moved aside.
   /// True when it installed what was learned: a tabular policy and a network.
   bool load_saved_state();
+  /// The mode to resume in with what load_saved_state() installed: serve.after_learning if its
+  /// controller passes the gate (as at a session's end), else serve.gate_fallback.
+  Mode resume_mode();
   void tick(std::int64_t now_ns, double wall_period_s) {
     housekeeping_.tick(now_ns, wall_period_s);
   }
@@ -99,6 +103,13 @@ class Supervisor {
   ServeFacts facts_;
   LearningSessions sessions_;
   Housekeeping housekeeping_;
+  /// What load_saved_state() installed, until resume_mode() has tested it.
+  struct Loaded {
+    Eigen::MatrixXd q;
+    Eigen::MatrixXi visits;
+    Mlp network;
+  };
+  std::optional<Loaded> loaded_;
 };
 
 }  // namespace qbeam::daemon
