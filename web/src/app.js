@@ -20,7 +20,11 @@ async function call(method, path, body) {
   let data = null;
   try { data = text ? JSON.parse(text) : null; } catch { data = null; }
   if (res.status === 401 || res.status === 403) $("auth").hidden = false;
-  if (!res.ok) throw new Error(data?.error?.message ?? `${method} ${path}: HTTP ${res.status}`);
+  if (!res.ok) {
+    const error = new Error(data?.error?.message ?? `${method} ${path}: HTTP ${res.status}`);
+    error.code = data?.error?.code;
+    throw error;
+  }
   return data;
 }
 
@@ -149,11 +153,23 @@ let beamLengthCm = 40;
 
 function healthRow(name, value) { return `<tr><td>${name}</td><td>${value}</td></tr>`; }
 
+/// The gate's verdict at the newest session's end: which controller drives, and why.
+function showGate(gate) {
+  const el = $("gate");
+  el.hidden = !gate;
+  if (!gate) return;
+  const tests = gate.tests.map((t) => `${t.controller} ${t.passed ? "passed" : "failed"} (settled from ${t.settled} of ${t.starts} starts${t.end_stops ? `, end stop from ${t.end_stops}` : ""})`);
+  el.dataset.verdict = gate.held_by_fallback ? "fallback" : "passed";
+  el.textContent = `Gate, session ${gate.session}: ${tests.join("; ")}. ` +
+    (gate.held_by_fallback ? `${gate.wanted} was not switched to; ${gate.chosen} holds the ball.` : `${gate.chosen} drives.`);
+}
+
 async function pollStatus() {
   const s = await call("GET", "status");
   $("mode").textContent = s.mode;
   $("mode").dataset.mode = s.mode;
   if (!modePicked && document.activeElement !== $("mode-select")) $("mode-select").value = s.mode;
+  showGate(s.learning.gate);
   $("fault").hidden = !s.fault.latched;
   $("fault-text").textContent = s.fault.latched ? `Safe mode latched (${s.fault.reason}): the beam is level.` : "";
   const p = s.persistence;
@@ -356,7 +372,13 @@ $("mode-apply").onclick = act(async () => {
     body.setpoint_cm = cm;
   }
   if (mode === "manual") body.angle_deg = Number($("angle").value);
-  await call("PUT", "mode", body);
+  try {
+    await call("PUT", "mode", body);
+  } catch (e) {
+    // A controller that failed the gate drives only when the person says so.
+    if (e.code !== "gate_failed" || !window.confirm(`${e.message}\n\nDrive with ${mode} anyway?`)) throw e;
+    await call("PUT", "mode", { ...body, accept_failed_gate: true });
+  }
   modePicked = false;  // applied: the selector follows the loop again
   await pollStatus();
 });
