@@ -89,7 +89,7 @@ qbeam_set_warnings(qbeam_api_unit_tests)
 gtest_discover_tests(qbeam_api_unit_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS unit)
 
 add_executable(qbeam_api_tests api/rest_api_test.cpp api/rig_api_test.cpp api/safety_test.cpp
-                               api/persistence_test.cpp)
+                               api/persistence_test.cpp api/reload_test.cpp)
 target_link_libraries(qbeam_api_tests PRIVATE qbeam::core PkgConfig::HTTPLIB nlohmann_json::nlohmann_json
                                               GTest::gtest GTest::gtest_main Threads::Threads util)
 target_compile_definitions(qbeam_api_tests PRIVATE QBEAMD_PATH="$<TARGET_FILE:qbeamd>"

@@ -288,11 +288,18 @@ class Runner:
             self.prepare_state()
             self.start_daemon()
             # The README's daemon on a state directory that holds what was learned resumes with it
-            # (the README says so): it balances with the network, it does not learn again.
+            # (the README says so): it balances with the network if that passes the gate, with
+            # the gate's fallback (LQR) if not; it does not learn again.
+            def resumed():
+                status = request(self.base, "GET", "/api/v1/status")
+                gate = status["learning"]["gate"]
+                return gate is not None and status["mode"] == gate["chosen"] and \
+                    gate["chosen"] in ("network", "lqr")
             wait_resumed = time.monotonic() + 10
-            while request(self.base, "GET", "/api/v1/status")["mode"] != "network":
+            while not resumed():
                 if time.monotonic() > wait_resumed:
-                    raise SystemExit("the README's daemon did not resume with the saved network")
+                    raise SystemExit("the README's daemon did not resume with the saved network "
+                                     "or the gate's fallback")
                 time.sleep(0.05)
             self.run_documents()
             self.run_transcripts()

@@ -22,11 +22,6 @@ namespace {
 using api::ApiError;
 using nlohmann::json;
 
-/// Keys PATCH /config may change while the daemon runs; they take effect with the next session.
-constexpr std::array<std::string_view, 5> kRuntimeKeys{
-    "learn.trials", "learn.max_iterations", "learn.settle_iterations", "serve.after_learning",
-    "serve.history_samples"};
-
 /// The request object must hold only `allowed` keys.
 void only_keys(const json& body, std::initializer_list<std::string_view> allowed) {
   if (!body.is_object()) {
@@ -159,7 +154,7 @@ json ApiBackend::config() {
   values["api.allowed_origins"] = config.allowed_origins;
   values["api.allowed_hosts"] = config.allowed_hosts;
   json runtime = json::array();
-  for (auto key : kRuntimeKeys) {
+  for (auto key : runtime_keys()) {
     runtime.push_back(key);
   }
   return json{{"preset", config.preset},
@@ -174,7 +169,8 @@ json ApiBackend::patch_config(const json& changes) {
   }
   supervisor_.config().update([&changes](ServeConfig& next) {
     for (const auto& [key, value] : changes.items()) {
-      if (std::find(kRuntimeKeys.begin(), kRuntimeKeys.end(), key) == kRuntimeKeys.end()) {
+      const auto runtime = runtime_keys();
+      if (std::find(runtime.begin(), runtime.end(), key) == runtime.end()) {
         const bool known =
             serve_params().find(key) != nullptr || experiment_params().find(key) != nullptr;
         throw ApiError(400, known ? "not_runtime" : "unknown_key",

@@ -1,6 +1,7 @@
 #include "config/serve_config.hpp"
 
 #include <algorithm>
+#include <array>
 #include <charconv>
 #include <cstdlib>
 #include <fstream>
@@ -9,6 +10,7 @@
 
 #include "common/error.hpp"
 #include "common/text_format.hpp"
+#include "qbeam/api/json_codec.hpp"
 #include "qbeam/api/request_guard.hpp"
 
 namespace qbeam::daemon {
@@ -115,6 +117,46 @@ std::optional<std::string> set_config_key(ServeConfig& config, const std::string
     return key + ": expected a number, boolean or string";
   }
   return set_key(config, key, text);
+}
+
+std::span<const std::string_view> runtime_keys() {
+  static constexpr std::array<std::string_view, 7> kRuntimeKeys{
+      "learn.trials", "learn.max_iterations", "learn.settle_iterations", "serve.after_learning",
+      "serve.gate",   "serve.gate_fallback",  "serve.history_samples"};
+  return kRuntimeKeys;
+}
+
+namespace {
+
+/// Every declared key's value, in its unit, as GET /config shows it.
+json config_values(const ServeConfig& config) {
+  json values = api::config_to_json(config.experiment);
+  values.update(api::params_to_json(serve_params(), config.serve));
+  return values;
+}
+
+}  // namespace
+
+ConfigReload apply_runtime_keys(const ServeConfig& fresh, ServeConfig& running) {
+  const json now = config_values(running);
+  const json next = config_values(fresh);
+  ConfigReload reload;
+  const auto runtime = runtime_keys();
+  for (const auto& [key, value] : next.items()) {
+    if (now.contains(key) && now.at(key) == value) {
+      continue;
+    }
+    if (std::find(runtime.begin(), runtime.end(), key) == runtime.end()) {
+      reload.need_restart.push_back(key);
+      continue;
+    }
+    if (auto error = set_config_key(running, key, value)) {
+      reload.need_restart.push_back(key + " (" + *error + ")");
+      continue;
+    }
+    reload.applied.push_back(key + "=" + value.dump());
+  }
+  return reload;
 }
 
 ServeConfig build_serve_config(const ServeOptions& options) {

@@ -5,6 +5,7 @@
 #include <cstdint>
 #include <nlohmann/json.hpp>
 #include <optional>
+#include <span>
 #include <string>
 #include <vector>
 
@@ -86,6 +87,18 @@ const ParamTable<ServeParams>& serve_params();
 /// returns the sentence naming what was wrong, or nothing.
 std::optional<std::string> set_config_key(ServeConfig& config, const std::string& key,
                                           const nlohmann::json& value);
+
+/// Keys that may change while the daemon runs (PATCH /config, SIGHUP's reload of the config
+/// file); they take effect with the next session, or its end.
+std::span<const std::string_view> runtime_keys();
+
+/// What a reload of the configuration changes: the runtime keys whose value differs (set in
+/// `running`), and the other keys that differ, which need a restart.
+struct ConfigReload {
+  std::vector<std::string> applied;  ///< "key=value"
+  std::vector<std::string> need_restart;
+};
+ConfigReload apply_runtime_keys(const ServeConfig& fresh, ServeConfig& running);
 
 struct ServeOptions {
   std::string config_file;

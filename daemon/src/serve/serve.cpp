@@ -21,6 +21,7 @@
 #include "serve/plant_factory.hpp"
 #include "serve/pm_qos.hpp"
 #include "serve/shutdown.hpp"
+#include "supervisor/sd_notifier.hpp"
 #include "supervisor/supervisor.hpp"
 
 #ifndef QBEAM_VERSION
@@ -129,6 +130,37 @@ Mode start_mode(const ServeConfig& config, bool learned, Supervisor& supervisor)
   return resumed;
 }
 
+/// SIGHUP (systemctl reload): the config file and command line read again; the runtime keys
+/// take effect, the others are named as needing a restart. A file that no longer parses changes
+/// nothing. There are no log files to reopen: the log is stderr (the journal under systemd).
+void reload_config(const ServeOptions& options, Supervisor& supervisor) {
+  SdNotifier::reloading();
+  try {
+    const ServeConfig fresh = build_serve_config(options);
+    ConfigReload reload;
+    supervisor.config().update(
+        [&](ServeConfig& running) { reload = apply_runtime_keys(fresh, running); });
+    std::string line =
+        "SIGHUP: reloaded " +
+        (options.config_file.empty() ? std::string("the command line") : options.config_file) +
+        ": ";
+    line += reload.applied.empty() ? std::string("no runtime key changed") : "";
+    for (std::size_t i = 0; i < reload.applied.size(); ++i) {
+      line += (i == 0 ? "" : ", ") + reload.applied[i];
+    }
+    if (!reload.need_restart.empty()) {
+      line += "; changed but fixed while running (restart to apply):";
+      for (const auto& key : reload.need_restart) {
+        line += " " + key;
+      }
+    }
+    log(reload.need_restart.empty() ? kLogInfo : kLogWarning, line);
+  } catch (const std::exception& e) {
+    log(kLogWarning, std::string("SIGHUP: ") + e.what() + "; the running configuration stays");
+  }
+  SdNotifier::ready();
+}
+
 }  // namespace
 
 int run_serve_command(const ServeOptions& options) {
@@ -140,11 +172,12 @@ int run_serve_command(const ServeOptions& options) {
     throw UsageError{"state directory " + state_dir.string() + ": " + ec.message()};
   }
   const std::string unwritable = probe_state_dir(config);
-  // SIGTERM and SIGINT are taken by sigtimedwait below; every thread inherits the mask.
+  // SIGTERM, SIGINT and SIGHUP are taken by sigtimedwait below; every thread inherits the mask.
   sigset_t signals;
   sigemptyset(&signals);
   sigaddset(&signals, SIGTERM);
   sigaddset(&signals, SIGINT);
+  sigaddset(&signals, SIGHUP);
   pthread_sigmask(SIG_BLOCK, &signals, nullptr);
   // A client that hangs up mid-response must not end the daemon.
   std::signal(SIGPIPE, SIG_IGN);
@@ -207,7 +240,8 @@ int run_serve_command(const ServeOptions& options) {
   int exit_code = 0;
   try {
     exit_signal =
-        housekeep_until_signal(signals, supervisor, config.serve.duration_s, wall_period_s);
+        housekeep_until_signal(signals, supervisor, config.serve.duration_s, wall_period_s,
+                               [&] { reload_config(options, supervisor); });
   } catch (const std::exception& e) {
     log(kLogErr, std::string("housekeeping failed: ") + e.what() + "; shutting down");
     exit_code = 1;

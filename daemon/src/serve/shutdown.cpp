@@ -10,7 +10,7 @@
 namespace qbeam::daemon {
 
 int housekeep_until_signal(const sigset_t& signals, Supervisor& supervisor, double duration_s,
-                           double wall_period_s) {
+                           double wall_period_s, const std::function<void()>& reload) {
   const std::int64_t started = monotonic_ns();
   const auto duration_ns = static_cast<std::int64_t>(duration_s * 1e9);
   while (true) {
@@ -18,6 +18,9 @@ int housekeep_until_signal(const sigset_t& signals, Supervisor& supervisor, doub
     const int sig = sigtimedwait(&signals, nullptr, &tick);
     if (sig == SIGTERM || sig == SIGINT) {
       return sig;
+    }
+    if (sig == SIGHUP) {
+      reload();
     }
     const std::int64_t now = monotonic_ns();
     if (duration_ns > 0 && now - started >= duration_ns) {

@@ -3,6 +3,7 @@
 /// duration, and the one way out, which levels the beam before the loop stops.
 
 #include <csignal>
+#include <functional>
 
 #include "loop/loop_handle.hpp"
 #include "plant/firmata/firmata_plant.hpp"
@@ -12,9 +13,9 @@
 namespace qbeam::daemon {
 
 /// Every 10 ms: the supervisor's tick; until SIGTERM or SIGINT (returned) or `duration_s` of
-/// wall time (0 returned; 0 s = no limit).
+/// wall time (0 returned; 0 s = no limit). SIGHUP calls `reload` and carries on.
 int housekeep_until_signal(const sigset_t& signals, Supervisor& supervisor, double duration_s,
-                           double wall_period_s);
+                           double wall_period_s, const std::function<void()>& reload);
 
 /// Every exit path ends here: command level, wait until the plant has taken it (the rig: the
 /// servo message written to the port), bounded by 2 periods + 0.5 s; then stop the loop (join

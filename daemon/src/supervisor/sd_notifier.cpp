@@ -29,4 +29,8 @@ void SdNotifier::tick(std::int64_t now_ns, std::int64_t heartbeat_ns, double wal
 
 void SdNotifier::stopping() { sd_notify(0, "STOPPING=1"); }
 
+void SdNotifier::reloading() { sd_notify(0, "RELOADING=1"); }
+
+void SdNotifier::ready() { sd_notify(0, "READY=1"); }
+
 }  // namespace qbeam::daemon

@@ -14,6 +14,9 @@ class SdNotifier {
   void tick(std::int64_t now_ns, std::int64_t heartbeat_ns, double wall_period_s,
             const std::string& status_line);
   static void stopping();
+  /// RELOADING=1 and READY=1 around a reload (Type=notify's reload protocol).
+  static void reloading();
+  static void ready();
 
  private:
   bool ready_ = false;
