@@ -12,9 +12,16 @@ install(FILES qbeam.sysusers DESTINATION lib/sysusers.d RENAME qbeam.conf)
 install(FILES qbeam.tmpfiles DESTINATION lib/tmpfiles.d RENAME qbeam.conf)
 install(FILES 99-qbeam-arduino.rules DESTINATION lib/udev/rules.d)
 install(FILES qbeamd.json DESTINATION ${CMAKE_INSTALL_FULL_SYSCONFDIR}/qbeam)
-install(FILES ${PROJECT_SOURCE_DIR}/docs/INSTALL.md ${PROJECT_SOURCE_DIR}/docs/API.md
-              ${PROJECT_SOURCE_DIR}/docs/CONFIG.md ${PROJECT_SOURCE_DIR}/README.md
+# Every document, so that the installed ones' links (HARDWARE.md, PARAMETERS.md, ...) resolve.
+file(GLOB QBEAM_DOCS ${PROJECT_SOURCE_DIR}/docs/*.md)
+# The source tree's layout (README.md beside docs/) keeps the relative links working.
+install(FILES ${QBEAM_DOCS} DESTINATION ${CMAKE_INSTALL_DOCDIR}/docs)
+install(FILES ${PROJECT_SOURCE_DIR}/README.md ${PROJECT_SOURCE_DIR}/LICENSE
         DESTINATION ${CMAKE_INSTALL_DOCDIR})
+install(FILES ${PROJECT_SOURCE_DIR}/api/openapi.json DESTINATION ${CMAKE_INSTALL_DOCDIR}/api)
+install(FILES ${PROJECT_SOURCE_DIR}/web/README.md DESTINATION ${CMAKE_INSTALL_DOCDIR}/web)
+install(DIRECTORY ${PROJECT_SOURCE_DIR}/examples/ DESTINATION ${CMAKE_INSTALL_DOCDIR}/examples
+        PATTERN "__pycache__" EXCLUDE)
 # The dashboard's files, once built (into the build tree's web/dist).
 install(DIRECTORY ${QBEAM_WEB_DIST}/ DESTINATION ${CMAKE_INSTALL_DATADIR}/qbeam/web
         OPTIONAL)

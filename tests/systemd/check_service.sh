@@ -38,7 +38,8 @@ case "$what" in
     DESTDIR="$tmp/root" cmake --install "$build" > /dev/null
     for f in usr/bin/qbeamd usr/lib/systemd/system/qbeamd.service usr/lib/sysusers.d/qbeam.conf \
              usr/lib/tmpfiles.d/qbeam.conf usr/lib/udev/rules.d/99-qbeam-arduino.rules \
-             etc/qbeam/qbeamd.json usr/share/doc/qbeam/INSTALL.md $web; do
+             etc/qbeam/qbeamd.json usr/share/doc/qbeam/docs/INSTALL.md usr/share/doc/qbeam/docs/HARDWARE.md \
+             usr/share/doc/qbeam/docs/PARAMETERS.md usr/share/doc/qbeam/README.md $web; do
       [ -f "$tmp/root/$f" ] || { echo "missing after install: /$f"; exit 1; }
     done
     grep -q '^ExecStart=/usr/bin/qbeamd serve --config /etc/qbeam/qbeamd.json$' \
@@ -51,10 +52,21 @@ case "$what" in
     grep -q '^u qbeam ' "$tmp/root/usr/lib/sysusers.d/qbeam.conf"
     grep -q '^m qbeam dialout$' "$tmp/root/usr/lib/sysusers.d/qbeam.conf"
     rules="$tmp/root/usr/lib/udev/rules.d/99-qbeam-arduino.rules"
-    for id in '"2341".*"0043"' '"1a86".*"7523"'; do
-      grep -E "idVendor}==$id" "$rules" | grep -q 'SYMLINK+="qbeam-arduino"'
+    for id in '"2341".*"0043"' '"2341".*"0001"' '"2341".*"0243"' '"2a03".*"0043"' '"1a86".*"7523"'; do
+      grep -E "idVendor}==$id" "$rules" | grep 'SYMLINK+="qbeam-arduino"' |
+        grep -q 'ENV{ID_MM_DEVICE_IGNORE}="1"' || { echo "udev: no rule for $id"; exit 1; }
     done
-    [ "$(grep -c '^SUBSYSTEM.*TAG+="systemd"' "$rules")" -eq 2 ]
+    [ "$(grep -c '^SUBSYSTEM.*TAG+="systemd"' "$rules")" -eq 5 ]
+    # Every relative link of the installed documents reaches an installed file.
+    doc="$tmp/root/usr/share/doc/qbeam"
+    broken=0
+    while IFS= read -r md; do
+      for target in $(grep -oE '\]\([^)#: ]+' "$md" | sed 's/^](//'); do
+        case "$target" in http*|mailto*) continue ;; esac
+        [ -e "$(dirname "$md")/$target" ] || { echo "broken link in ${md#"$doc"/}: $target"; broken=1; }
+      done
+    done < <(find "$doc" -name '*.md')
+    [ "$broken" -eq 0 ] || exit 1
     echo "install: every file in place"
     ;;
   package)
@@ -64,7 +76,7 @@ case "$what" in
     dpkg-deb -c "$deb" | awk '{print $6}' | sed 's|^\./|/|' > "$tmp/files"
     for f in /usr/bin/qbeamd /usr/lib/systemd/system/qbeamd.service /usr/lib/sysusers.d/qbeam.conf \
              /usr/lib/tmpfiles.d/qbeam.conf /usr/lib/udev/rules.d/99-qbeam-arduino.rules \
-             /etc/qbeam/qbeamd.json /usr/share/doc/qbeam/INSTALL.md $(for w in $web; do echo "/$w"; done); do
+             /etc/qbeam/qbeamd.json /usr/share/doc/qbeam/docs/INSTALL.md $(for w in $web; do echo "/$w"; done); do
       grep -qx "$f" "$tmp/files" || { echo "not in the package: $f"; cat "$tmp/files"; exit 1; }
     done
     dpkg-deb -e "$deb" "$tmp/control"
