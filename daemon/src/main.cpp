@@ -7,6 +7,7 @@
 #include "commands/params.hpp"
 #include "commands/ports.hpp"
 #include "commands/sweep.hpp"
+#include "common/log.hpp"
 #include "serve/serve.hpp"
 
 namespace {
@@ -174,10 +175,11 @@ int run(int argc, char** argv) {
     }
     return qbeam::daemon::run_params_command(markdown, std::cout);
   } catch (const qbeam::daemon::Error& e) {
-    std::cerr << "qbeamd: error: " << e.what() << "\n";
+    // "qbeamd: error: …" on a terminal; at error priority (<3>) under journald.
+    qbeam::daemon::log(qbeam::daemon::kLogErr, std::string("error: ") + e.what());
     return e.exit_status();
   } catch (const std::exception& e) {
-    std::cerr << "qbeamd: error: " << e.what() << "\n";
+    qbeam::daemon::log(qbeam::daemon::kLogErr, std::string("error: ") + e.what());
     return 1;
   }
 }

@@ -416,8 +416,9 @@ TEST_F(Api, ATokenGuardsEveryMutatingRequest) {
 TEST_F(Api, ANonLoopbackAddressWithoutATokenIsRefusedAtStart) {
   daemon_.start({"serve", "--http", "0.0.0.0:0", "--state-dir", (dir_ / "state").string()},
                 dir_ / "stderr");
-  EXPECT_EQ(daemon_.wait_exit(10s), 1);
-  EXPECT_NE(daemon_.log().find("without a token"), std::string::npos) << daemon_.log();
+  // A configuration error: exit 2 (CONFIG.md), which systemd does not restart.
+  EXPECT_EQ(daemon_.wait_exit(10s), 2);
+  EXPECT_NE(daemon_.log().find("needs a token"), std::string::npos) << daemon_.log();
 }
 
 TEST_F(Api, ASecondDaemonOnTheSamePortIsRefusedAtStart) {

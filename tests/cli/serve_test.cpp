@@ -276,6 +276,16 @@ TEST_F(Serve, TheModelRefinementSeesEverySampleTheLearnerUpdatedWith) {
   EXPECT_EQ(visits, iterations);
 }
 
+TEST_F(Serve, ABadConfigUnderSystemdIsAnErrorLineAndExitTwo) {
+  // Exit 2 is what RestartPreventExitStatus= keeps from restarting; the line is at error priority.
+  const pid_t pid = spawn({"serve", "--state-dir", state(), "--set", "serve.rt_priority=100"},
+                          {"JOURNAL_STREAM=8:12345"});
+  ASSERT_EQ(wait_exit(pid, std::chrono::seconds(10)), 2);
+  const std::string log = slurp(dir_ / "stderr");
+  EXPECT_EQ(log.rfind("<3>error: ", 0), 0U) << log;
+  EXPECT_NE(log.find("serve.rt_priority"), std::string::npos) << log;
+}
+
 TEST_F(Serve, LogLinesCarryJournalPrioritiesUnderSystemd) {
   const pid_t pid =
       spawn({"serve", "--sim-speed", "100", "--state-dir", state(), "--set", "serve.duration_s=1"},

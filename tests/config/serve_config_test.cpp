@@ -4,6 +4,8 @@
 
 #include <gtest/gtest.h>
 
+#include <filesystem>
+#include <fstream>
 #include <nlohmann/json.hpp>
 
 #include "common/error.hpp"
@@ -57,6 +59,42 @@ TEST(ServeConfig, EveryBadInputIsNamed) {
   ServeOptions bad_set;
   bad_set.assignments = {"no-equals-sign"};
   EXPECT_NE(refusal(json::object(), bad_set).find("key=value"), std::string::npos);
+}
+
+TEST(ServeConfig, AFileValueIsOfItsKeysJsonType) {
+  EXPECT_EQ(refusal(json{{"serve.lock_memory", "yes"}}),
+            "config: serve.lock_memory: \"yes\" is not true or false");
+  EXPECT_EQ(refusal(json{{"serve.lock_memory", 1}}),
+            "config: serve.lock_memory: 1 is not true or false");
+  EXPECT_EQ(refusal(json{{"learn.trials", "5"}}), "config: learn.trials: \"5\" is not a number");
+  EXPECT_EQ(refusal(json{{"serve.after_learning", 3}}),
+            "config: serve.after_learning: 3 is not a string");
+  EXPECT_EQ(build_serve_config(json{{"serve.lock_memory", false}}, {}).serve.lock_memory, false);
+  // The command line's text keeps its spellings: --set serve.lock_memory=off.
+  ServeOptions options;
+  options.assignments = {"serve.lock_memory=off"};
+  EXPECT_FALSE(build_serve_config(json::object(), options).serve.lock_memory);
+}
+
+TEST(ServeConfig, AKeyGivenTwiceInTheFileIsRefused) {
+  const auto file = std::filesystem::temp_directory_path() / "qbeam-duplicate-key.json";
+  std::ofstream(file) << R"({"learn.trials": 20, "serve.rt_priority": 80, "learn.trials": 5})";
+  ServeOptions options;
+  options.config_file = file.string();
+  try {
+    (void)build_serve_config(options);
+    ADD_FAILURE() << "accepted";
+  } catch (const UsageError& e) {
+    EXPECT_EQ(std::string(e.what()),
+              "--config: " + file.string() + ": key 'learn.trials' is given twice");
+  }
+  std::filesystem::remove(file);
+}
+
+TEST(ServeConfig, AnApiBeyondLoopbackWithoutATokenIsAUsageError) {
+  EXPECT_NE(refusal(json{{"http", "0.0.0.0:8080"}}).find("needs a token"), std::string::npos);
+  EXPECT_EQ(refusal(json{{"http", "127.0.0.1:8080"}}), "accepted");
+  EXPECT_EQ(refusal(json{{"http", "[::1]:8080"}}), "accepted");
 }
 
 TEST(ServeConfig, ListenAddressesParseAsWritten) {

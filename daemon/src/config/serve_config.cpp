@@ -6,12 +6,14 @@
 #include <cstdlib>
 #include <fstream>
 #include <nlohmann/json.hpp>
+#include <set>
 #include <sstream>
 
 #include "common/error.hpp"
 #include "common/text_format.hpp"
 #include "qbeam/api/json_codec.hpp"
 #include "qbeam/api/request_guard.hpp"
+#include "qbeam/api/rest_server.hpp"
 
 namespace qbeam::daemon {
 namespace {
@@ -103,6 +105,27 @@ const ParamTable<ServeParams>& serve_params() { return kServeTable; }
 
 std::optional<std::string> set_config_key(ServeConfig& config, const std::string& key,
                                           const json& value) {
+  // JSON's own types: a boolean key takes true or false, a number key a number, a named choice
+  // a string ("yes" or 1 for a boolean is refused, as is "5" for a number).
+  const ParamSpec* spec = nullptr;
+  if (const auto* b = serve_params().find(key)) {
+    spec = &b->spec;
+  } else if (const auto* e = experiment_params().find(key)) {
+    spec = &e->spec;
+  } else if (const auto* r = rig_params().find(key)) {
+    spec = &r->spec;
+  }
+  if (spec != nullptr) {
+    const bool fits = spec->kind == ParamKind::kBoolean  ? value.is_boolean()
+                      : spec->kind == ParamKind::kChoice ? value.is_string()
+                                                         : value.is_number();
+    if (!fits) {
+      return key + ": " + value.dump() + " is not " +
+             (spec->kind == ParamKind::kBoolean  ? "true or false"
+              : spec->kind == ParamKind::kChoice ? "a string"
+                                                 : "a number");
+    }
+  }
   std::string text;
   if (value.is_string()) {
     text = value.get<std::string>();
@@ -166,10 +189,29 @@ ServeConfig build_serve_config(const ServeOptions& options) {
     if (!in) {
       throw UsageError{"--config: cannot open '" + options.config_file + "'"};
     }
+    // A key given twice would silently take its last value: refused, naming it.
+    std::vector<std::set<std::string>> seen;
+    std::string duplicate;
+    const json::parser_callback_t no_duplicates = [&](int /*depth*/, json::parse_event_t event,
+                                                      json& parsed) {
+      if (event == json::parse_event_t::object_start) {
+        seen.emplace_back();
+      } else if (event == json::parse_event_t::object_end && !seen.empty()) {
+        seen.pop_back();
+      } else if (event == json::parse_event_t::key && !seen.empty() &&
+                 !seen.back().insert(parsed.get<std::string>()).second && duplicate.empty()) {
+        duplicate = parsed.get<std::string>();
+      }
+      return true;
+    };
     try {
-      file = json::parse(in);
+      file = json::parse(in, no_duplicates);
     } catch (const json::parse_error& e) {
       throw UsageError{"--config: " + options.config_file + " is not JSON: " + e.what()};
+    }
+    if (!duplicate.empty()) {
+      throw UsageError{"--config: " + options.config_file + ": key '" + duplicate +
+                       "' is given twice"};
     }
     if (!file.is_object()) {
       throw UsageError{"--config: " + options.config_file + " must hold a JSON object"};
@@ -284,6 +326,12 @@ ServeConfig build_serve_config(const json& file, const ServeOptions& options) {
     if (config.token.empty()) {
       throw UsageError{"api token file: '" + token_file + "' holds no token"};
     }
+  }
+  if (config.http != "off" && config.token.empty() &&
+      !api::is_loopback(parse_listen_address(config.http)->first)) {
+    throw UsageError{"http: serving the API on " + config.http +
+                     " needs a token (api_token_file, --token-file or QBEAM_API_TOKEN), or bind "
+                     "to 127.0.0.1"};
   }
   return config;
 }
