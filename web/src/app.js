@@ -321,6 +321,12 @@ async function evaluate() {
       row("settled position, cm", (m) => fmt(m.settled_position_cm)) +
       row("overshoot, %", (m) => fmt(m.overshoot_pct, 1)) +
       row("IAE, cm·s", (m) => fmt(m.iae, 1));
+    // "Multiple tests": the same controllers from the gate's six starts (2 ... 38 cm of 40).
+    const starts = [0.05, 0.125, 0.25, 0.75, 0.875, 0.95].map((f) => Math.round(f * beamLengthCm * 10) / 10);
+    const runs = await Promise.all(starts.map((start_cm) => call("POST", "evaluate", { start_cm })));
+    const cell = (c) => (c.goal_band.settled ? `held (${c.goal_band.iterations})` : "no");
+    $("starts").innerHTML = `<tr><th>start, cm</th>${names.map((n) => `<th>${n}</th>`).join("")}</tr>` +
+      runs.map((r, i) => `<tr><td>${starts[i]}</td>${r.controllers.map((c) => `<td data-held="${c.goal_band.settled}">${cell(c)}</td>`).join("")}</tr>`).join("");
   } finally {
     $("evaluate").disabled = false;
   }
