@@ -188,12 +188,18 @@ TEST_F(Api, AResetQLeavesNoTabularPolicyBehind) {
   start({"--sim-speed", "400"});
   ASSERT_EQ(send("POST", "/api/v1/trials", json{{"trials", 2}, {"max_iterations", 100}})->status,
             202);
-  wait_status([](const json& s) { return s.at("controllers").at("tabular").get<bool>(); }, 30s);
-  wait_status([](const json& s) { return s.at("mode") != "learn"; }, 30s);
+  // Completed: the policy installed, the gate run and its mode chosen.
+  wait_status(
+      [](const json& s) {
+        return s.at("controllers").at("tabular").get<bool>() &&
+               s.at("learning").at("session").at("state") == "completed" &&
+               s.at("mode") == s.at("learning").at("gate").at("chosen");
+      },
+      30s);
   // Two short trials learn too little to pass the gate; the test is of what DELETE /q does.
-  ASSERT_EQ(
-      send("PUT", "/api/v1/mode", json{{"mode", "tabular"}, {"accept_failed_gate", true}})->status,
-      200);
+  const auto picked =
+      send("PUT", "/api/v1/mode", json{{"mode", "tabular"}, {"accept_failed_gate", true}});
+  ASSERT_EQ(picked->status, 200) << picked->body;
   ASSERT_EQ(send("DELETE", "/api/v1/q", nullptr)->status, 200);
   const json st = get_json("/api/v1/status");
   EXPECT_FALSE(st.at("controllers").at("tabular").get<bool>());

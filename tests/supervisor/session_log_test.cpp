@@ -23,7 +23,7 @@ SessionRecord running(int trials) {
 TEST_F(SessionLogTest, TrialsAreRecordedAndCarryOnAcrossARestart) {
   StateStore store(dir_, 0.0);
   {
-    SessionLog log(store);
+    SessionLog log(store, 0);
     log.load();
     const SessionRecord opened =
         log.open(running(2), [](const SessionRecord* last, SessionRecord& next) {
@@ -45,7 +45,7 @@ TEST_F(SessionLogTest, TrialsAreRecordedAndCarryOnAcrossARestart) {
     EXPECT_EQ(log.last()->settled_trials, 1);
     EXPECT_NE(log.csv("s0001-t0001", -1)->find("1,0.0000,20.000"), std::string::npos);
   }
-  SessionLog again(store);
+  SessionLog again(store, 0);
   again.load();
   ASSERT_TRUE(again.last().has_value());
   EXPECT_EQ(again.last()->state, SessionState::kStopped);  // it was running when the log ended
@@ -63,7 +63,7 @@ TEST_F(SessionLogTest, ACorruptSessionsFileIsMovedAside) {
     std::ofstream(dir_ / "trials" / "sessions.json") << R"({"sessions":[{"id":1,"state":"odd"}]})";
   }
   StateStore store(dir_, 0.0);
-  SessionLog log(store);
+  SessionLog log(store, 0);
   log.load();
   EXPECT_FALSE(log.last().has_value());
   EXPECT_FALSE(fs::exists(dir_ / "trials" / "sessions.json"));
@@ -72,6 +72,58 @@ TEST_F(SessionLogTest, ACorruptSessionsFileIsMovedAside) {
     aside += entry.path().filename().string().starts_with("sessions.json.corrupt-") ? 1 : 0;
   }
   EXPECT_EQ(aside, 1);
+}
+
+/// Ends trial `k` (0-based) of the newest session with one sample.
+void end_trial(SessionLog& log, int k) {
+  TelemetrySample sample;
+  sample.mode = Mode::kLearn;
+  sample.trial = k;
+  sample.iteration = 1;
+  sample.position_m = 0.2;
+  log.add_samples(std::span(&sample, 1));
+  log.record_trial(TrialSummary{k, 1, TrialEnd::kSettled, -5.0, 0.1}, 6);
+}
+
+int trial_files(const fs::path& dir) {
+  int n = 0;
+  for (const auto& entry : fs::directory_iterator(dir / "trials")) {
+    const std::string name = entry.path().filename().string();
+    n += name.ends_with(".csv") && name != "index.csv" ? 1 : 0;
+  }
+  return n;
+}
+
+TEST_F(SessionLogTest, OnlyTheNewestTrialLogsAreKeptAcrossRestartsAndTheIndexKeepsEveryRow) {
+  StateStore store(dir_, 0.0);
+  {
+    SessionLog log(store, 3);
+    log.load();
+    log.open(running(4), [](const SessionRecord*, SessionRecord&) {});
+    for (int k = 0; k < 4; ++k) {
+      end_trial(log, k);
+    }
+    EXPECT_EQ(trial_files(dir_), 3);
+    EXPECT_FALSE(log.csv("s0001-t0001", -1).has_value());  // the oldest went
+    EXPECT_TRUE(log.csv("s0001-t0004", -1).has_value());
+  }
+  // A restart counts what is on disk: two more trials leave the newest three.
+  SessionLog again(store, 3);
+  again.load();
+  again.open(running(2), [](const SessionRecord*, SessionRecord&) {});
+  end_trial(again, 0);
+  end_trial(again, 1);
+  EXPECT_EQ(trial_files(dir_), 3);
+  EXPECT_FALSE(again.csv("s0001-t0003", -1).has_value());
+  EXPECT_TRUE(again.csv("s0001-t0004", -1).has_value());
+  EXPECT_TRUE(again.csv("s0002-t0002", -1).has_value());
+  EXPECT_EQ(again.trials(0, 100).second, 6U);  // every trial stays listed
+  // 0 keeps everything.
+  SessionLog all(store, 0);
+  all.load();
+  all.open(running(1), [](const SessionRecord*, SessionRecord&) {});
+  end_trial(all, 0);
+  EXPECT_EQ(trial_files(dir_), 4);
 }
 
 }  // namespace

@@ -252,6 +252,19 @@ json ApiBackend::trials(std::size_t offset, std::size_t limit) {
               {"trials", page}};
 }
 
+/// 404 for a trial without a log: never recorded, or listed but its file deleted by retention.
+ApiError ApiBackend::no_trial_log(const std::string& id) const {
+  if (supervisor_.session_log().find_trial(id)) {
+    return ApiError(404, "not_found",
+                    "trial '" + id +
+                        "' is listed but its log is gone: older logs are deleted "
+                        "beyond serve.trial_logs_keep (" +
+                        std::to_string(supervisor_.fixed().serve.trial_logs_keep) +
+                        ") or were not written (a full disk)");
+  }
+  return ApiError(404, "not_found", "no trial '" + id + "'");
+}
+
 /// The CSV of a trial: its file once ended, the rows so far while it runs.
 std::optional<std::string> ApiBackend::trial_rows(const std::string& id) const {
   if (!valid_trial_id(id)) {
@@ -264,7 +277,7 @@ std::optional<std::string> ApiBackend::trial_rows(const std::string& id) const {
 json ApiBackend::trial(const std::string& id) {
   const auto csv = trial_rows(id);
   if (!csv) {
-    throw ApiError(404, "not_found", "no trial '" + id + "'");
+    throw no_trial_log(id);
   }
   const auto record = supervisor_.session_log().find_trial(id);
   json summary = record ? trial_json(*record) : json{{"id", id}, {"ended", "running"}};
@@ -299,7 +312,7 @@ json ApiBackend::trial(const std::string& id) {
 std::string ApiBackend::trial_csv(const std::string& id) {
   auto csv = trial_rows(id);
   if (!csv) {
-    throw ApiError(404, "not_found", "no trial '" + id + "'");
+    throw no_trial_log(id);
   }
   return *csv;
 }

@@ -63,6 +63,7 @@ class ApiBackend final : public api::Backend {
   [[nodiscard]] nlohmann::json start_session(const SessionRequest& request);
   [[nodiscard]] std::optional<std::string> trial_rows(const std::string& id) const;
   [[nodiscard]] nlohmann::json loop_json(const LoopStatus& st) const;
+  [[nodiscard]] api::ApiError no_trial_log(const std::string& id) const;
   [[nodiscard]] nlohmann::json learning_json(const LoopStatus& st) const;
 
   Supervisor& supervisor_;

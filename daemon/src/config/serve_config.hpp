@@ -54,6 +54,8 @@ namespace qbeam::daemon {
     "PM QoS: hold /dev/cpu_dma_latency at this bound while the daemon runs, as cyclictest does, so idle CPUs never take slow idle states; -1 = off.") \
   X(bool, state_required, "state_required", "", 1.0, 0.0, 0.0, 1.0, \
     "Refuse to start when the state directory cannot be written (else: run, but refuse learning sessions that would be lost).") \
+  X(int, trial_logs_keep, "trial_logs_keep", "", 1.0, 3000.0, 0.0, 100000000.0, \
+    "Trial logs (trials/*.csv, about 34 KB per 1000-iteration trial) kept in the state directory: the oldest beyond this many are deleted as new ones are written (their index rows stay); 0 = keep all.") \
   X(double, state_reserve_bytes, "state_reserve_kb", "KiB", 1024.0, 1024.0, 0.0, 1048576.0, \
     "Free space on the state directory's filesystem kept for Q and the network: trial logs pause below it.")
 // clang-format on

@@ -192,6 +192,41 @@ void SessionLog::record_trial(const TrialSummary& trial, int loop_trials) {
   fs::create_directories(dir, ec);
   if (store_.save(dir / (id + ".csv"), rows, "trial_logs")) {
     (void)store_.save(dir / "index.csv", index, "trial_logs");
+    on_disk_.push_back(id + ".csv");
+    prune_logs();
+  }
+}
+
+void SessionLog::prune_logs() {
+  if (keep_files_ <= 0) {
+    return;
+  }
+  const fs::path dir = store_.dir() / "trials";
+  if (!listed_) {
+    // Once: what earlier runs left, oldest first (trial ids sort in the order they were made).
+    listed_ = true;
+    std::vector<std::string> found;
+    std::error_code ec;
+    for (const auto& entry : fs::directory_iterator(dir, ec)) {
+      const std::string name = entry.path().filename().string();
+      if (name.size() == 15 && name.ends_with(".csv") && name != "index.csv") {
+        found.push_back(name);
+      }
+    }
+    std::sort(found.begin(), found.end());
+    on_disk_.assign(found.begin(), found.end());
+  }
+  std::size_t removed = 0;
+  while (on_disk_.size() > static_cast<std::size_t>(keep_files_)) {
+    std::error_code ec;
+    fs::remove(dir / on_disk_.front(), ec);
+    on_disk_.pop_front();
+    ++removed;
+  }
+  if (removed > 0 && !pruned_said_) {
+    pruned_said_ = true;
+    log(kLogInfo, "trial logs: keeping the newest " + std::to_string(keep_files_) +
+                      " (serve.trial_logs_keep); older ones are deleted as new ones are written");
   }
 }
 

@@ -3,6 +3,7 @@
 /// and one CSV per trial, carried on across restarts; and the rows of the trial that runs.
 
 #include <cstdint>
+#include <deque>
 #include <functional>
 #include <map>
 #include <mutex>
@@ -58,7 +59,8 @@ nlohmann::json trial_json(const TrialRecord& trial);
 
 class SessionLog {
  public:
-  explicit SessionLog(StateStore& store) : store_(store) {}
+  /// `keep_files`: trial CSVs kept on disk (serve.trial_logs_keep; 0 = all).
+  SessionLog(StateStore& store, int keep_files) : store_(store), keep_files_(keep_files) {}
 
   /// trials/index.csv and trials/sessions.json, so that session and trial numbers carry on
   /// across restarts and the API lists earlier trials. A file that does not load is moved aside.
@@ -97,6 +99,8 @@ class SessionLog {
 
  private:
   void write_sessions_locked();
+  /// Deletes the oldest trial CSVs beyond keep_files_ (the housekeeping thread).
+  void prune_logs();
 
   StateStore& store_;
   mutable std::mutex mutex_;
@@ -104,6 +108,10 @@ class SessionLog {
   std::vector<TrialRecord> trials_;
   std::map<std::int32_t, std::string> rows_;  ///< samples of trials not yet ended
   std::string index_;
+  int keep_files_ = 0;
+  std::deque<std::string> on_disk_;  ///< trial CSV names, oldest first; the housekeeping thread's
+  bool listed_ = false;              ///< on_disk_ read from the directory
+  bool pruned_said_ = false;
 };
 
 }  // namespace qbeam::daemon

@@ -15,7 +15,7 @@ Supervisor::Supervisor(LoopHandle& loop, const ServeConfig& config)
       started_ns_(monotonic_ns()),
       config_(config),
       store_(config.state_dir, config.serve.state_reserve_bytes),
-      log_(store_),
+      log_(store_, config.serve.trial_logs_keep),
       refiner_(loop.space(), config.experiment.learn),
       sessions_(loop, log_, store_, network_, refiner_, config_, closing_),
       housekeeping_(loop, history_, log_, sessions_, refiner_, store_, config_) {}
