@@ -75,8 +75,9 @@ struct Route {
 };
 
 // Every route of version 1; the OpenAPI document lists the same (a test holds them equal).
-constexpr std::array<Route, 25> kRoutes{{
+constexpr std::array<Route, 26> kRoutes{{
     {"get", "/api/v1/status", false},
+    {"get", "/api/v1/health", false},
     {"get", "/api/v1/config", false},
     {"patch", "/api/v1/config", true},
     {"get", "/api/v1/trials", false},
@@ -365,6 +366,11 @@ void RestServer::Impl::install_routes() {
   };
   auto ok = [](Res res, const json& body) { send_json(res, 200, body); };
   add(route("get", "/api/v1/status"), [&](Req, Res res, Body) { ok(res, backend.status()); });
+  add(route("get", "/api/v1/health"), [&](Req, Res res, Body) {
+    // 200 while the daemon can do its job, 503 with the reasons otherwise: for a monitor.
+    const json health = backend.health();
+    send_json(res, health.at("ok").get<bool>() ? 200 : 503, health);
+  });
   add(route("get", "/api/v1/config"), [&](Req, Res res, Body) { ok(res, backend.config()); });
   add(route("patch", "/api/v1/config"),
       [&](Req, Res res, Body body) { ok(res, backend.patch_config(body)); });

@@ -197,6 +197,39 @@ TEST_F(Safety, WithTheGateOffTheSessionsEndSwitchesToAfterLearning) {
   EXPECT_TRUE(done.at("learning").at("gate").is_null()) << done.dump();
 }
 
+TEST_F(Safety, HealthIsWhatAMonitorAlertsOnAndStatusSaysWhatTheDaemonCouldNotGet) {
+  start();
+  auto res = client().Get("/api/v1/health");
+  ASSERT_TRUE(res);
+  EXPECT_EQ(res->status, 200) << res->body;
+  EXPECT_EQ(json::parse(res->body), json({{"ok", true}, {"problems", json::array()}}));
+  // A latched fault: 503, naming it, while /status still answers 200.
+  ASSERT_EQ(send("POST", "/api/v1/estop", nullptr)->status, 200);
+  res = client().Get("/api/v1/health");
+  ASSERT_TRUE(res);
+  EXPECT_EQ(res->status, 503) << res->body;
+  const json health = json::parse(res->body);
+  EXPECT_FALSE(health.at("ok").get<bool>());
+  ASSERT_EQ(health.at("problems").size(), 1U) << res->body;
+  EXPECT_NE(health.at("problems").at(0).get<std::string>().find("a fault is latched (estop)"),
+            std::string::npos)
+      << res->body;
+  EXPECT_EQ(client().Get("/api/v1/status")->status, 200);
+  ASSERT_EQ(send("POST", "/api/v1/fault/reset", nullptr)->status, 200);
+  EXPECT_EQ(client().Get("/api/v1/health")->status, 200);
+
+  // What the daemon asked the kernel for and whether it got it, in status and metrics.
+  const json loop = get_json("/api/v1/status").at("loop");
+  EXPECT_TRUE(loop.at("memory_locked").is_boolean());
+  EXPECT_EQ(loop.at("memory_locked").get<bool>(), loop.at("memory_lock_error").is_null());
+  EXPECT_TRUE(loop.at("realtime").is_boolean());
+  const auto metrics = client().Get("/metrics");
+  ASSERT_TRUE(metrics);
+  EXPECT_NE(metrics->body.find("\nqbeam_memory_locked "), std::string::npos);
+  EXPECT_NE(metrics->body.find("\nqbeam_realtime "), std::string::npos);
+  EXPECT_NE(metrics->body.find("\nqbeam_pm_qos_held "), std::string::npos);
+}
+
 TEST_F(Safety, APageElsewhereCannotChangeAnythingNorReachTheApiThroughAnotherName) {
   start();
   ASSERT_EQ(send("POST", "/api/v1/estop", nullptr)->status, 200);

@@ -19,6 +19,7 @@ class ApiBackend final : public api::Backend {
   explicit ApiBackend(Supervisor& supervisor) : supervisor_(supervisor), loop_(supervisor.loop()) {}
 
   nlohmann::json status() override;
+  nlohmann::json health() override;
   nlohmann::json config() override;
   nlohmann::json patch_config(const nlohmann::json& changes) override;
   nlohmann::json start_trials(const nlohmann::json& request) override;

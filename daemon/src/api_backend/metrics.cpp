@@ -122,6 +122,8 @@ void ApiBackend::write_metrics(api::MetricsWriter& out) {
   const ServeFacts& facts = supervisor_.facts();
   out.gauge("qbeam_realtime", "1 when the control thread runs SCHED_FIFO.",
             facts.realtime ? 1.0 : 0.0);
+  out.gauge("qbeam_memory_locked", "1 if mlockall succeeded (the loop cannot page-fault).",
+            facts.memory_locked ? 1.0 : 0.0);
   out.gauge("qbeam_pm_qos_held",
             "1 while the daemon holds its PM QoS request (/dev/cpu_dma_latency).",
             facts.pm_qos_held ? 1.0 : 0.0);

@@ -1,6 +1,9 @@
 // GET /api/v1/status: one snapshot of the loop, the plant, the session and the saving.
+#include <algorithm>
+
 #include "api_backend/backend.hpp"
 #include "common/clock.hpp"
+#include "common/text_format.hpp"
 #include "qbeam/core/units.hpp"
 
 #ifndef QBEAM_VERSION
@@ -78,6 +81,8 @@ json ApiBackend::loop_json(const LoopStatus& st) const {
       {"period_s", loop_.config().learn.period_s},
       {"wall_period_s", st.wall_period_s},
       {"realtime", facts.realtime},
+      {"memory_locked", facts.memory_locked},
+      {"memory_lock_error", facts.memory_locked ? json(nullptr) : json(facts.memory_lock_error)},
       {"pm_qos",
        {{"held", facts.pm_qos_held},
         {"cpu_dma_latency_us", facts.pm_qos_held ? json(facts.pm_qos_latency_us) : json(nullptr)},
@@ -120,6 +125,26 @@ json gate_json(const std::optional<GateVerdict>& gate) {
 }
 
 }  // namespace
+
+json ApiBackend::health() {
+  const LoopStatus st = loop_.status();
+  json problems = json::array();
+  if (st.mode == Mode::kSafe) {
+    problems.push_back("a fault is latched (" +
+                       std::string(kFaultNames[static_cast<std::size_t>(st.fault)]) +
+                       "): POST /api/v1/fault/reset once its cause is gone");
+  }
+  if (const std::string reason = plant_not_ready_reason(loop_); !reason.empty()) {
+    problems.push_back(reason);
+  }
+  const std::int64_t heartbeat = loop_.heartbeat_ns();
+  const double quiet_s = heartbeat > 0 ? seconds_since(heartbeat) : 0.0;
+  if (quiet_s > std::max(4.0 * st.wall_period_s, 0.5)) {
+    problems.push_back("the control loop has not finished a period for " +
+                       daemon::fixed(quiet_s, 2) + " s");
+  }
+  return json{{"ok", problems.empty()}, {"problems", problems}};
+}
 
 json ApiBackend::learning_json(const LoopStatus& st) const {
   json session = nullptr;

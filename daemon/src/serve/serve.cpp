@@ -200,8 +200,10 @@ int run_serve_command(const ServeOptions& options) {
   rt::set_default_stack_size(kServerThreadStack);
   // Everything mapped now (the loop, its rings and tables) is populated and locked; what is mapped
   // later (server threads' stacks, their malloc arenas) is locked page by page as it is touched.
+  std::string lock_error = "off (serve.lock_memory=false)";
   if (config.serve.lock_memory) {
-    if (const std::string error = rt::lock_memory(); !error.empty()) {
+    lock_error = rt::lock_memory();
+    if (const std::string& error = lock_error; !error.empty()) {
       log(kLogWarning, "mlockall failed (" + error + "); the loop may page-fault");
     }
   }
@@ -211,6 +213,8 @@ int run_serve_command(const ServeOptions& options) {
   }
   const PmQosRequest pm_qos(config.serve.cpu_dma_latency_us);  // held until the daemon exits
   ServeFacts& facts = supervisor.facts();
+  facts.memory_locked = lock_error.empty();
+  facts.memory_lock_error = lock_error;
   facts.pm_qos_held = pm_qos.held();
   facts.pm_qos_latency_us = pm_qos.latency_us();
   facts.pm_qos_error = pm_qos.error();

@@ -28,6 +28,8 @@ namespace qbeam::daemon {
 /// How serve set the process up, as status and metrics report it. Set before the API starts.
 struct ServeFacts {
   bool realtime = false;  ///< the loop runs SCHED_FIFO
+  bool memory_locked = false;
+  std::string memory_lock_error;  ///< why mlockall failed, or "off" (serve.lock_memory=false)
   bool pm_qos_held = false;
   int pm_qos_latency_us = -1;
   std::string pm_qos_error;  ///< why the PM QoS request is not held

@@ -46,6 +46,9 @@ class Backend {
   virtual ~Backend() = default;
 
   virtual nlohmann::json status() = 0;
+  /// {"ok": bool, "problems": [sentences]}: not ok while the rig's link is down, a fault is
+  /// latched or the loop has stalled (GET /api/v1/health answers 503 then).
+  virtual nlohmann::json health() = 0;
   virtual nlohmann::json config() = 0;
   virtual nlohmann::json patch_config(const nlohmann::json& changes) = 0;
 
