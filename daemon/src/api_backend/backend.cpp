@@ -255,14 +255,14 @@ json ApiBackend::trials(std::size_t offset, std::size_t limit) {
 /// 404 for a trial without a log: never recorded, or listed but its file deleted by retention.
 ApiError ApiBackend::no_trial_log(const std::string& id) const {
   if (supervisor_.session_log().find_trial(id)) {
-    return ApiError(404, "not_found",
-                    "trial '" + id +
-                        "' is listed but its log is gone: older logs are deleted "
-                        "beyond serve.trial_logs_keep (" +
-                        std::to_string(supervisor_.fixed().serve.trial_logs_keep) +
-                        ") or were not written (a full disk)");
+    return {404, "not_found",
+            "trial '" + id +
+                "' is listed but its log is gone: older logs are deleted beyond "
+                "serve.trial_logs_keep (" +
+                std::to_string(supervisor_.fixed().serve.trial_logs_keep) +
+                ") or were not written (a full disk)"};
   }
-  return ApiError(404, "not_found", "no trial '" + id + "'");
+  return {404, "not_found", "no trial '" + id + "'"};
 }
 
 /// The CSV of a trial: its file once ended, the rows so far while it runs.
