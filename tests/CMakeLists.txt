@@ -106,13 +106,15 @@ find_package(Python3 COMPONENTS Interpreter)
 if(Python3_FOUND)
   if(QBEAM_SANITIZE)
     set(QBEAM_DOC_TIME_LIMIT 5)  # the sanitized daemon answers 2-10 times slower
+    set(QBEAM_DOC_TIMEOUT 900)
   else()
     set(QBEAM_DOC_TIME_LIMIT 1)
+    set(QBEAM_DOC_TIMEOUT 300)
   endif()
   add_test(NAME docs.commands
            COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/docs/doc_commands_test.py
                    $<TARGET_FILE:qbeamd> ${PROJECT_SOURCE_DIR} --time-limit-s ${QBEAM_DOC_TIME_LIMIT})
-  set_tests_properties(docs.commands PROPERTIES LABELS docs TIMEOUT 300)
+  set_tests_properties(docs.commands PROPERTIES LABELS docs TIMEOUT ${QBEAM_DOC_TIMEOUT})
 endif()
 
 find_program(SYSTEMD_ANALYZE systemd-analyze)

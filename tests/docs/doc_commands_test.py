@@ -272,8 +272,11 @@ class Runner:
                     if follow.startswith("$ ") or follow.startswith("```"):
                         break
                     expected.append(follow)
+                # A transcript may be a whole sweep (qbeamd experiment --seeds 21-220: 6 s in
+                # release); a sanitized binary runs it several times slower.
                 proc = subprocess.run(["bash", "-c", line[2:]], cwd=self.scratch, env=self.env,
-                                      capture_output=True, text=True, timeout=60)
+                                      capture_output=True, text=True,
+                                      timeout=60 * self.args.time_limit_s)
                 said = (proc.stdout + proc.stderr).splitlines()
                 missing = [e for e in expected if e.strip() and e not in said]
                 where = f"{name}:{i + 1}"
