@@ -47,7 +47,8 @@ TEST_F(Reload, SighupAppliesTheRuntimeKeysNamesTheOthersAndKeepsRunning) {
   start({"--config", config_.string()});
   EXPECT_EQ(get_json("/api/v1/config").at("values").at("learn.trials"), 20);
 
-  write_config(json{{"learn.trials", 5}, {"serve.gate_fallback", "pid"}, {"serve.rt_priority", 70}});
+  write_config(
+      json{{"learn.trials", 5}, {"serve.gate_fallback", "pid"}, {"serve.rt_priority", 70}});
   const std::string line = hup(1);
   EXPECT_NE(line.find("learn.trials=5"), std::string::npos) << line;
   EXPECT_NE(line.find("serve.gate_fallback=\"pid\""), std::string::npos) << line;
