@@ -36,6 +36,14 @@ class Safety : public test::ApiTest {
             json::parse(reply.substr(body_at + 4), nullptr, false)};
   }
 
+  /// A session of one 20-iteration trial: too little learning for its controllers to pass the
+  /// gate.
+  void learn_too_little() {
+    const auto res =
+        send("POST", "/api/v1/trials", json{{"trials", 1}, {"max_iterations", 20}, {"seed", 3}});
+    ASSERT_EQ(res->status, 202) << res->body;
+  }
+
   /// Visits summed over the Q table: one per update (eq. 8).
   static long total_visits(const json& q) {
     long sum = 0;
@@ -144,9 +152,7 @@ TEST_F(Safety, ALearnedControllerThatFailsTheGateDoesNotDriveAndStatusSaysWhy) {
   // in from every start, so the session's end switches to the fallback (LQR), not to the
   // network (serve.after_learning).
   start({"--sim-speed", "200"});
-  auto res =
-      send("POST", "/api/v1/trials", json{{"trials", 1}, {"max_iterations", 20}, {"seed", 3}});
-  ASSERT_EQ(res->status, 202) << res->body;
+  ASSERT_NO_FATAL_FAILURE(learn_too_little());
   const json done = wait_status(
       [](const json& s) {
         return s.at("learning").at("session").at("state") == "completed" &&
@@ -173,7 +179,7 @@ TEST_F(Safety, ALearnedControllerThatFailsTheGateDoesNotDriveAndStatusSaysWhy) {
   EXPECT_NE(metrics->body.find("qbeam_gate_fallback 1"), std::string::npos);
 
   // It can still be chosen, by a client that says it knows.
-  res = send("PUT", "/api/v1/mode", json{{"mode", "network"}});
+  auto res = send("PUT", "/api/v1/mode", json{{"mode", "network"}});
   ASSERT_EQ(res->status, 409) << res->body;
   EXPECT_EQ(error_code(res), "gate_failed");
   res = send("PUT", "/api/v1/mode", json{{"mode", "network"}, {"accept_failed_gate", "yes"}});
@@ -185,9 +191,7 @@ TEST_F(Safety, ALearnedControllerThatFailsTheGateDoesNotDriveAndStatusSaysWhy) {
 
 TEST_F(Safety, WithTheGateOffTheSessionsEndSwitchesToAfterLearning) {
   start({"--sim-speed", "200", "--set", "serve.gate=false"});
-  auto res =
-      send("POST", "/api/v1/trials", json{{"trials", 1}, {"max_iterations", 20}, {"seed", 3}});
-  ASSERT_EQ(res->status, 202) << res->body;
+  ASSERT_NO_FATAL_FAILURE(learn_too_little());
   const json done = wait_status(
       [](const json& s) {
         return s.at("learning").at("session").at("state") == "completed" &&

@@ -237,7 +237,8 @@ Mode LearningSessions::gated_mode(const Eigen::MatrixXd& q, const Eigen::MatrixX
     return after;
   }
   GateVerdict verdict;
-  verdict.session = log_.last() ? log_.last()->id : 0;
+  const auto last = log_.last();
+  verdict.session = last ? last->id : 0;
   verdict.tests = run_gate(loop_.config(), extract_policy(loop_.space(), q, visits), fitted);
   verdict.wanted = after;
   const GateTest* test = verdict.test_of(after);
