@@ -210,6 +210,53 @@ TEST_F(Api, AResetQLeavesNoTabularPolicyBehind) {
   EXPECT_EQ(error_code(res), "no_policy");
 }
 
+// A session's seed reproduces it: the auto-started session reports the seed it used (run.seed),
+// and the same seed from an empty Q gives the same trials (starts, lengths, returns), the
+// simulated sensor's noise included. A later unseeded session gets a seed of its own.
+TEST_F(Api, ASessionsSeedReproducesIt) {
+  start({"--sim-speed", "400", "--set", "serve.start_mode=learn", "--set", "learn.trials=4",
+         "--set", "learn.max_iterations=200", "--set", "serve.resume=false"});
+  const auto completed = [](const json& s) {
+    const json& session = s.at("learning").at("session");
+    return !session.is_null() && session.at("state") == "completed" &&
+           !s.at("learning").at("gate").is_null() && s.at("mode") == s.at("learning").at("gate").at("chosen");
+  };
+  const json first = wait_status(completed, 60s);
+  EXPECT_EQ(first.at("learning").at("session").at("seed"), 1);  // run.seed
+  const auto trials_of = [&](int session) {
+    std::vector<std::string> out;
+    const json list = get_json("/api/v1/trials?limit=1000");
+    for (const auto& t : list.at("trials")) {
+      if (t.at("session") == session) {
+        out.push_back(t.at("start_cm").dump() + " " + t.at("iterations").dump() + " " +
+                      t.at("ended").get<std::string>() + " " + t.at("return").dump());
+      }
+    }
+    return out;
+  };
+  const auto auto_started = trials_of(1);
+  ASSERT_EQ(auto_started.size(), 4U);
+
+  ASSERT_EQ(send("DELETE", "/api/v1/q", nullptr)->status, 200);
+  auto res = send("POST", "/api/v1/trials", json{{"seed", 1}});
+  ASSERT_EQ(res->status, 202) << res->body;
+  EXPECT_EQ(json::parse(res->body).at("seed"), 1);
+  wait_status(
+      [&](const json& s) { return completed(s) && s.at("learning").at("session").at("id") == 2; },
+      60s);
+  EXPECT_EQ(trials_of(2), auto_started);
+
+  // Unseeded: a seed of its own, reported (not 0), different from the first.
+  ASSERT_EQ(send("DELETE", "/api/v1/q", nullptr)->status, 200);
+  res = send("POST", "/api/v1/trials", json::object());
+  ASSERT_EQ(res->status, 202) << res->body;
+  const auto seed = json::parse(res->body).at("seed").get<std::uint64_t>();
+  EXPECT_NE(seed, 0U);
+  EXPECT_NE(seed, 1U);
+  EXPECT_LE(seed, (std::uint64_t{1} << 53) - 1);
+  EXPECT_EQ(get_json("/api/v1/status").at("learning").at("session").at("seed"), seed);
+}
+
 TEST_F(Api, NetworkDownloadUploadDownloadIsByteIdentical) {
   start({"--sim-speed", "400"});
   ASSERT_EQ(send("POST", "/api/v1/trials", json{{"trials", 2}, {"max_iterations", 100}})->status,

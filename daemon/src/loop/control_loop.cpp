@@ -245,8 +245,10 @@ void ControlLoop::start_learning(const cmd::StartLearning& c) {
     return;
   }
   if (c.seed != 0) {
+    // The streams a seed names (the plant's is the one serve gives it at construction).
     starts_ = Rng(derive_seed(c.seed, 1));
     agent_.reseed(derive_seed(c.seed, 2));
+    plant_->reseed(derive_seed(c.seed, 3));
   }
   learner_.set_limits(c.max_iterations > 0 ? c.max_iterations : learner_.max_iterations(),
                       c.settle_iterations > 0 ? c.settle_iterations : learner_.settle_iterations());

@@ -72,6 +72,10 @@ class Plant {
   /// Places the ball for a trial start where the plant can (the simulation); false on a rig,
   /// where a trial starts wherever the ball is. @note Must be real-time safe.
   virtual bool place_ball(double /*position_m*/) { return false; }
+  /// Restarts the plant's own random streams from `seed` (the simulation's sensor noise; a rig
+  /// has none): a seeded session then meets the same noise each time. @note Must be real-time
+  /// safe.
+  virtual void reseed(std::uint64_t /*seed*/) {}
   [[nodiscard]] virtual PlantKind kind() const = 0;
   [[nodiscard]] std::string_view name() const {
     return kPlantKindNames[static_cast<std::size_t>(kind())];

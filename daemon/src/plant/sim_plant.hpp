@@ -40,6 +40,7 @@ class SimPlant final : public Plant {
     rig_.place_ball(position_m);
     return true;
   }
+  void reseed(std::uint64_t seed) override { rig_.reseed(seed); }
   [[nodiscard]] PlantKind kind() const override { return PlantKind::kSim; }
   [[nodiscard]] nlohmann::json describe() const override {
     return {{"kind", "simulated"}, {"sim_speed", sim_speed_}};

@@ -1,9 +1,12 @@
 #include "supervisor/learning_sessions.hpp"
 
+#include <algorithm>
+
 #include "common/clock.hpp"
 #include "common/log.hpp"
 #include "common/text_format.hpp"
 #include "qbeam/api/json_codec.hpp"
+#include "qbeam/core/random.hpp"
 #include "qbeam/core/units.hpp"
 
 namespace qbeam::daemon {
@@ -39,6 +42,15 @@ LearningSessions::LearningSessions(LoopHandle& loop, SessionLog& log, StateStore
       closing_(closing),
       completed_seen_(loop.status().sessions_completed) {}
 
+std::uint64_t session_seed(std::uint64_t run_seed, std::uint64_t ordinal) {
+  if (ordinal <= 1) {
+    return std::max<std::uint64_t>(run_seed, 1);
+  }
+  // 53 bits at most: the seed is a JSON number a browser reads exactly.
+  constexpr std::uint64_t kLargestExact = (std::uint64_t{1} << 53) - 1;
+  return 1 + derive_seed(run_seed, 1000 + ordinal) % kLargestExact;
+}
+
 LearningSessions::~LearningSessions() {
   if (worker_.joinable()) {
     worker_.join();
@@ -55,7 +67,7 @@ SessionRecord LearningSessions::start(const SessionRequest& request, Wait wait) 
       request.max_iterations > 0 ? request.max_iterations : learn.max_iterations;
   record.settle_iterations =
       request.settle_iterations > 0 ? request.settle_iterations : learn.settle_iterations;
-  record.seed = request.seed;
+  const auto run_seed = config_.read([](const ServeConfig& c) { return c.experiment.run.seed; });
   record.started_at = utc_timestamp();
   record = log_.open(record, [&](const SessionRecord* last, SessionRecord& next) {
     const LoopStatus st = loop_.status();
@@ -82,6 +94,8 @@ SessionRecord LearningSessions::start(const SessionRequest& request, Wait wait) 
     // No other session is open, so the loop's next session is this one.
     next.ordinal = static_cast<std::uint64_t>(st.sessions_started) + 1;
     next.completed_before = st.sessions_completed;
+    next.seed = request.seed != 0 ? request.seed
+                                  : session_seed(static_cast<std::uint64_t>(run_seed), next.ordinal);
     pending_ticket_ = loop_.post(
         cmd::StartLearning{next.trials, next.seed, next.max_iterations, next.settle_iterations});
     if (pending_ticket_ == 0) {

@@ -32,6 +32,11 @@ struct SessionRequest {
   bool save = true;
 };
 
+/// The seed of a session asked for without one: run.seed for the daemon's first session (1 if it
+/// is 0), a seed derived from run.seed and the session's ordinal for later ones. Every session
+/// is seeded, so the seed it reports reproduces it (POST /trials with that seed, from the same Q).
+std::uint64_t session_seed(std::uint64_t run_seed, std::uint64_t ordinal);
+
 /// Why the plant cannot be controlled now, as a sentence; empty when it can.
 std::string plant_not_ready_reason(const LoopHandle& loop);
 

@@ -37,6 +37,8 @@ class SensorModel {
   void reset(double true_position_m);
   /// The reading now: delayed, noisy, clipped to the rail, quantised.
   [[nodiscard]] double read();
+  /// Restarts the noise stream from `seed`. @note Real-time safe.
+  void reseed(std::uint64_t seed) { rng_ = Rng(seed); }
 
  private:
   SensorParams params_;

@@ -23,6 +23,9 @@ class SimulatedRig {
   void place_ball(double position_m, double angle_rad = 0.0);
   void advance(double duration_s, double command_rad);
   [[nodiscard]] Measurement measure();
+  /// Restarts the rig's random streams (the sensor's noise) from `seed`, as at construction.
+  /// @note Real-time safe.
+  void reseed(std::uint64_t seed) { sensor_.reseed(seed); }
 
   [[nodiscard]] const BallBeamModel& model() const { return model_; }
   [[nodiscard]] double time_s() const { return time_s_; }
