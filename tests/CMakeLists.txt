@@ -135,7 +135,7 @@ if(CHROMIUM AND NODE AND EXISTS ${PROJECT_SOURCE_DIR}/web/node_modules/playwrigh
   add_test(NAME browser.dashboard
            COMMAND ${NODE} --test ${PROJECT_SOURCE_DIR}/web/tests/
            WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}/web)
-  set_tests_properties(browser.dashboard PROPERTIES LABELS browser TIMEOUT 180
+  set_tests_properties(browser.dashboard PROPERTIES LABELS browser TIMEOUT 300
     ENVIRONMENT "QBEAMD=$<TARGET_FILE:qbeamd>;CHROMIUM=${CHROMIUM};QBEAM_TEST_OUTPUT=${CMAKE_BINARY_DIR}/test-output;QBEAM_WEB_DIR=${QBEAM_WEB_DIST}")
 endif()
 

@@ -3,6 +3,7 @@
 #include <cmath>
 #include <string>
 
+#include "qbeam/core/grid.hpp"
 #include "qbeam/core/units.hpp"
 
 namespace qbeam::api {
@@ -290,22 +291,33 @@ json experiment_to_json(const ExperimentResult& result) {
     evaluation[e.name] = entry;
   }
   const int velocity_levels = result.config.learn.velocity_levels;
+  json q_table = {{"states", result.q.rows()},
+                  {"actions", result.q.cols()},
+                  {"position_levels", result.config.learn.position_levels},
+                  {"velocity_levels", velocity_levels},
+                  {"state_edges_cm", edges_cm},
+                  {"action_angles_deg", angles_deg},
+                  {"values", q_values},
+                  {"visits", visits},
+                  {"model_sweeps", result.model_sweeps}};
+  if (velocity_levels > 1) {
+    // As GET /q has them: state s is position level s / velocity_levels, velocity level
+    // s % velocity_levels.
+    const Grid1D velocity(-result.config.learn.velocity_limit_m_s,
+                          result.config.learn.velocity_limit_m_s, velocity_levels);
+    json velocity_edges = json::array();
+    for (int i = 0; i <= velocity_levels; ++i) {
+      velocity_edges.push_back(velocity.edge(i) * kCmPerM);
+    }
+    q_table["velocity_edges_cm_s"] = velocity_edges;
+  }
   return json{
       {"format", "qbeam-experiment-1"},
       {"seed", result.config.run.seed},
       {"config", config_to_json(result.config)},
       {"trials", trials},
       {"settled_trials", result.settled_trials},
-      {"q",
-       {{"states", result.q.rows()},
-        {"actions", result.q.cols()},
-        {"position_levels", result.config.learn.position_levels},
-        {"velocity_levels", velocity_levels},
-        {"state_edges_cm", edges_cm},
-        {"action_angles_deg", angles_deg},
-        {"values", q_values},
-        {"visits", visits},
-        {"model_sweeps", result.model_sweeps}}},
+      {"q", q_table},
       {"policy", {{"action", policy_action}, {"angle_deg", policy_angle}}},
       {"network",
        {{"fit_rmse_deg", result.fit.rmse * kDegPerRad},

@@ -50,8 +50,10 @@ CLI::App* add_experiment_command(CLI::App& app, qbeam::daemon::ExperimentOptions
       ->take_all();
   exp_cmd->add_flag("--json", experiment.json, "Print result.json on stdout instead of the report");
   exp_cmd->add_option("--out", experiment.out_dir,
-                      "Write one CSV per figure and result.json into this directory; with "
-                      "--seeds, runs.csv, summary.csv and summary.json");
+                      "Write the paper's Figs. 5-9 (SVG and CSV) and result.json into this "
+                      "directory; with --seeds, runs.csv, summary.csv and summary.json");
+  exp_cmd->add_option("--figure-style", experiment.figure_style,
+                      "With --out: a CSS file added to the figures' stylesheet (its rules win)");
   auto* seeds_opt = exp_cmd->add_option(
       "--seeds", sweep.seeds,
       "Learn and test on many seeds (21-220, 1,4,9-12) and print Table 3 as a distribution");
@@ -158,6 +160,9 @@ int run(int argc, char** argv) {
       }
       if (!sweep.shard.empty() || sweep.jobs != 0 || sweep.band != "goal") {
         throw qbeam::daemon::UsageError{"--shard, --jobs and --band need --seeds"};
+      }
+      if (!experiment.figure_style.empty() && experiment.out_dir.empty()) {
+        throw qbeam::daemon::UsageError{"--figure-style needs --out (the figures' directory)"};
       }
       return qbeam::daemon::run_experiment_command(experiment, std::cout);
     }

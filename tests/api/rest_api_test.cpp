@@ -219,7 +219,8 @@ TEST_F(Api, ASessionsSeedReproducesIt) {
   const auto completed = [](const json& s) {
     const json& session = s.at("learning").at("session");
     return !session.is_null() && session.at("state") == "completed" &&
-           !s.at("learning").at("gate").is_null() && s.at("mode") == s.at("learning").at("gate").at("chosen");
+           !s.at("learning").at("gate").is_null() &&
+           s.at("mode") == s.at("learning").at("gate").at("chosen");
   };
   const json first = wait_status(completed, 60s);
   EXPECT_EQ(first.at("learning").at("session").at("seed"), 1);  // run.seed

@@ -138,6 +138,99 @@ TEST_F(Cli, OutWritesOneCsvPerFigureAndTheResult) {
   }
 }
 
+// Figs. 5-9 as SVG beside the CSVs, well-formed XML, with the series and cells the data has, and
+// a person's stylesheet after the default one.
+TEST_F(Cli, OutDrawsThePapersFiguresAndTakesAStyle) {
+  const fs::path out = dir_ / "figures";
+  std::ofstream(dir_ / "print.css") << ".series { stroke-width: 3; } .lqr { stroke: black; }\n";
+  const Outcome run = qbeamd("experiment --preset paper --out " + out.string() +
+                             " --figure-style " + (dir_ / "print.css").string());
+  ASSERT_EQ(run.status, 0) << run.err;
+  // Python's XML parser reads each figure and counts what it holds.
+  const fs::path counts = dir_ / "counts.txt";
+  const std::string check =
+      "python3 -c \"import sys, xml.etree.ElementTree as ET\n"
+      "ns = '{http://www.w3.org/2000/svg}'\n"
+      "for name in sys.argv[1:]:\n"
+      "    root = ET.parse(name).getroot()\n"
+      "    lines = [(p.get('data-label'), p.get('data-points')) for p in root.iter(ns + "
+      "'polyline')]\n"
+      "    cells = [c for c in root.iter(ns + 'rect') if 'cell' in (c.get('class') or '')]\n"
+      "    style = root.find(ns + 'style').text\n"
+      "    print(name.rsplit('/', 1)[1], len(cells), 'stroke: black' in style, *[l + '=' + n for "
+      "l, n in lines])\n"
+      "\" " +
+      (out / "fig5_trials.svg").string() + " " + (out / "fig6_q.svg").string() + " " +
+      (out / "fig7_policy.svg").string() + " " + (out / "fig8_network.svg").string() + " " +
+      (out / "fig9_response.svg").string() + " > " + counts.string();
+  ASSERT_EQ(std::system(check.c_str()), 0);  // NOLINT(cert-env33-c)
+  std::istringstream listing(slurp(counts));
+  std::string line;
+  std::vector<std::string> figures;
+  while (std::getline(listing, line)) {
+    figures.push_back(line);
+  }
+  ASSERT_EQ(figures.size(), 5U) << slurp(counts);
+  // Fig. 5: four of the 20 trials, each with its iterations + 1 samples.
+  const auto result = nlohmann::json::parse(slurp(out / "result.json"));
+  const auto& trials = result.at("trials");
+  std::string fig5 = "fig5_trials.svg 0 True";
+  for (const std::size_t i : {std::size_t{0}, std::size_t{6}, std::size_t{13}, std::size_t{19}}) {
+    fig5 += " trial " + std::to_string(i + 1) + " (" + trials.at(i).at("ended").get<std::string>() +
+            ")=" + std::to_string(trials.at(i).at("iterations").get<int>() + 1);
+  }
+  EXPECT_EQ(figures[0], fig5);
+  EXPECT_EQ(figures[1], "fig6_q.svg 50 True");                        // 5 states x 10 actions
+  EXPECT_EQ(figures[2], "fig7_policy.svg 0 True tabular policy=10");  // 5 steps
+  EXPECT_EQ(figures[3], "fig8_network.svg 0 True tabular policy=10 network=81");
+  EXPECT_EQ(figures[4], "fig9_response.svg 0 True tabular=120 network=120 pid=120 lqr=120");
+
+  // A style that cannot be read fails before the run, naming the file.
+  const Outcome missing =
+      qbeamd("experiment --out " + out.string() + " --figure-style " + (dir_ / "no.css").string());
+  EXPECT_EQ(missing.status, 2);
+  EXPECT_NE(missing.err.find("--figure-style: cannot read"), std::string::npos) << missing.err;
+  EXPECT_EQ(qbeamd("experiment --figure-style " + (dir_ / "print.css").string()).status, 2);
+}
+
+// The fine preset's report and files: a policy section, a band named for what it is, the
+// velocity bins in the CSVs and result.json, round column names, unvisited pairs without a value.
+TEST_F(Cli, TheFinePresetsReportAndFilesNameTheirBins) {
+  const fs::path out = dir_ / "fine";
+  const Outcome run =
+      qbeamd("experiment --preset fine --set learn.trials=30 --out " + out.string());
+  ASSERT_EQ(run.status, 0) << run.err;
+  EXPECT_NE(run.out.find("Policy (Fig. 7, eq. 9): beam angle in degrees per state; rows = ball "
+                         "position, columns = velocity bin centre"),
+            std::string::npos)
+      << run.out;
+  EXPECT_NE(run.out.find("\nBand: setpoint +/- 1.00 cm"), std::string::npos) << run.out;
+  EXPECT_EQ(run.out.find("Tight band"), std::string::npos);
+  EXPECT_EQ(run.out.find("-0.0"), std::string::npos);
+  const std::string fig6 = slurp(out / "fig6_q.csv");
+  const std::string header = fig6.substr(0, fig6.find('\n'));
+  EXPECT_EQ(header.rfind("state,position_lo_cm,position_hi_cm,velocity_lo_cm_s,velocity_hi_cm_s,"
+                         "q_-6_deg,",
+                         0),
+            0U)
+      << header;
+  EXPECT_NE(header.find(",q_0_deg,"), std::string::npos) << header;
+  EXPECT_NE(header.find(",visits_6_deg"), std::string::npos) << header;
+  EXPECT_EQ(header.find("e-"), std::string::npos) << header;
+  // State 0 (the first 0.98 cm, -15 to -13 cm/s) is never reached in 30 trials: no Q values.
+  EXPECT_EQ(fig6.substr(fig6.find('\n') + 1, 46), "0,0,0.975609756,-15,-13,,,,,,,,,,,,,,0,0,0,0,0")
+      << fig6.substr(0, 400);
+  const std::string fig7 = slurp(out / "fig7_policy.csv");
+  EXPECT_EQ(fig7.substr(0, fig7.find('\n')),
+            "state,position_lo_cm,position_hi_cm,velocity_lo_cm_s,velocity_hi_cm_s,visited,action,"
+            "angle_deg");
+  const auto result = nlohmann::json::parse(slurp(out / "result.json"));
+  const auto& edges = result.at("q").at("velocity_edges_cm_s");
+  ASSERT_EQ(edges.size(), 16U);
+  EXPECT_DOUBLE_EQ(edges.front().get<double>(), -15.0);
+  EXPECT_DOUBLE_EQ(edges.back().get<double>(), 15.0);
+}
+
 TEST_F(Cli, SeedSweepDoesNotDependOnWorkersAndShardsMergeToTheWholeRun) {
   const fs::path one = dir_ / "one";
   const fs::path two = dir_ / "two";

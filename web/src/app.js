@@ -21,11 +21,27 @@ async function call(method, path, body) {
   try { data = text ? JSON.parse(text) : null; } catch { data = null; }
   if (res.status === 401 || res.status === 403) $("auth").hidden = false;
   if (!res.ok) {
-    const error = new Error(data?.error?.message ?? `${method} ${path}: HTTP ${res.status}`);
+    const error = new Error(forPeople(data?.error?.message ?? `${method} ${path}: HTTP ${res.status}`));
     error.code = data?.error?.code;
     throw error;
   }
   return data;
+}
+
+/// The daemon's messages name API requests (they are written for curl as much as for this
+/// page); on the page they name the control that does the same. Longest first.
+const controls = [
+  [/send "stop_learning": true to end it, or POST \/api\/v1\/trials\/stop first/g, "confirm the switch to end it, or press Stop under Learning first"],
+  [/POST \/api\/v1\/fault\/reset/g, "press Reset in the safe-mode banner"],
+  [/POST \/api\/v1\/trials\/stop/g, "press Stop under Learning"],
+  [/POST \/api\/v1\/trials/g, "Start session under Learning"],
+  [/POST \/api\/v1\/network\/train or PUT one/g, "press Fit network to policy, or upload one"],
+  [/POST \/api\/v1\/network\/train/g, "Fit network to policy"],
+  [/train or PUT \/api\/v1\/network first/g, "fit or upload a network first"],
+  [/PUT \/api\/v1\/network/g, "Upload network"],
+];
+function forPeople(message) {
+  return controls.reduce((text, [pattern, words]) => text.replace(pattern, words), message);
 }
 
 /// The error banner: until the next action that succeeds, or 8 s; a sticky one (an e-stop that
@@ -194,8 +210,8 @@ async function pollStatus() {
   const g = s.learning;
   const session = g.session;
   $("progress").textContent = g.active
-    ? `Session ${session.id}: trial ${g.trial} of ${g.trials}, iteration ${g.iteration} of ${g.max_iterations}; ${g.settled_trials} settled so far.`
-    : session ? `Session ${session.id} ${session.state}: ${session.settled_trials} of ${session.ended_trials} trials settled.` : "No session yet.";
+    ? `Session ${session.id} (seed ${session.seed}): trial ${g.trial} of ${g.trials}, iteration ${g.iteration} of ${g.max_iterations}; ${g.settled_trials} settled so far.`
+    : session ? `Session ${session.id} (seed ${session.seed}) ${session.state}: ${session.settled_trials} of ${session.ended_trials} trials settled.` : "No session yet.";
   $("progress").dataset.session = session ? String(session.id) : "";
   $("progress").dataset.state = session ? session.state : "";
   const ended = session ? session.ended_trials : 0;
@@ -231,17 +247,31 @@ const trajectoryPlot = chart($("trajectory"), [
 ], [{ label: "t, s" }, { label: "cm" }, { label: "deg", scale: "deg", side: 1, grid: { show: false } }],
 220, { scales: { x: { time: false } } });
 
+// One session at a time: its trials numbered as the session numbers them. The newest session
+// until the person picks another.
+let sessionPicked = false;
+$("session-select").onchange = () => { sessionPicked = true; act(loadTrials)(); };
+
 async function loadTrials() {
   const list = await call("GET", "trials?offset=0&limit=1000");
-  const x = list.trials.map((_, i) => i + 1);
-  const settled = list.trials.map((t) => (t.ended === "settled" ? t.iterations : null));
-  const capped = list.trials.map((t) => (t.ended === "settled" ? null : t.iterations));
-  trialsPlot.setData([x, settled, capped, list.trials.map((t) => t.return)]);
+  const sessionSelect = $("session-select");
+  const newest = list.sessions.length ? list.sessions[list.sessions.length - 1].id : null;
+  const shown = sessionPicked && list.sessions.some((s) => String(s.id) === sessionSelect.value)
+    ? Number(sessionSelect.value) : newest;
+  sessionSelect.innerHTML = list.sessions.map((s) => `<option value="${s.id}">session ${s.id} (${s.state}, ${s.ended_trials} trials)</option>`).join("");
+  if (shown !== null) sessionSelect.value = String(shown);
+  const trials = list.trials.filter((t) => t.session === shown);
+  const x = trials.map((t) => t.trial);
+  const settled = trials.map((t) => (t.ended === "settled" ? t.iterations : null));
+  const capped = trials.map((t) => (t.ended === "settled" ? null : t.iterations));
+  trialsPlot.setData([x, settled, capped, trials.map((t) => t.return)]);
+  $("trials-chart").dataset.session = shown === null ? "" : String(shown);
+  $("trials-chart").dataset.trials = String(trials.length);
   const select = $("trial-select");
   const chosen = select.value;
-  select.innerHTML = list.trials.map((t) => `<option value="${t.id}">${t.id} (${t.ended}, ${t.iterations})</option>`).join("");
-  if (list.trials.length) {
-    select.value = list.trials.some((t) => t.id === chosen) ? chosen : list.trials[list.trials.length - 1].id;
+  select.innerHTML = trials.map((t) => `<option value="${t.id}">trial ${t.trial} (${t.ended}, ${t.iterations})</option>`).join("");
+  if (trials.length) {
+    select.value = trials.some((t) => t.id === chosen) ? chosen : trials[trials.length - 1].id;
     await loadTrajectory();
   }
 }
@@ -256,16 +286,26 @@ async function loadTrajectory() {
 
 // --- Q heat map -------------------------------------------------------------------------------
 
+/// A number for a label: rounded, without trailing zeros' noise and without a minus on zero.
+function number(value, digits) {
+  const text = Number(value).toFixed(digits);
+  return Number(text) === 0 ? (0).toFixed(digits) : text.replace("-", "−");
+}
+/// A bin as "lo to hi": "−15 to −13" reads where "-15--13" does not.
+const range = (lo, hi, digits) => `${number(lo, digits)} to ${number(hi, digits)}`;
+
 async function loadQ() {
   const q = await call("GET", "q");
   const edges = q.state_edges_cm;
   const levels = q.position_levels;
   const vEdges = q.velocity_edges_cm_s;
-  const head = `<tr><th>state</th>${q.action_angles_deg.map((a) => `<th>${a.toFixed(1)}°</th>`).join("")}</tr>`;
+  const vLevels = q.velocity_levels || 1;
+  const head = `<tr><th>state</th>${q.action_angles_deg.map((a) => `<th>${number(a, 1)}°</th>`).join("")}</tr>`;
   const rows = q.values.map((row, s) => {
-    const p = s % levels;
-    const v = Math.floor(s / levels);
-    const name = `${edges[p]}–${edges[p + 1]} cm${vEdges ? `, ${vEdges[v].toFixed(0)}–${vEdges[v + 1].toFixed(0)} cm/s` : ""}`;
+    // Position-major, as the daemon counts states: s = position level × velocity levels + velocity level.
+    const p = Math.floor(s / vLevels);
+    const v = s % vLevels;
+    const name = `${range(edges[p], edges[p + 1], 1)} cm${vEdges ? `, ${range(vEdges[v], vEdges[v + 1], 0)} cm/s` : ""}`;
     const lo = Math.min(...row);
     const hi = Math.max(...row);
     const cells = row.map((value, a) => {
@@ -274,7 +314,7 @@ async function loadQ() {
       const color = visits > 0 ? `hsl(${Math.round(share * 120)}, 70%, ${90 - share * 30}%)` : "#f0f0f0";
       return `<td data-state="${s}" data-action="${a}" data-value="${value}" style="background:${color}" title="${visits} visits">${value.toFixed(0)}</td>`;
     }).join("");
-    return `<tr><th>${name}</th>${cells}</tr>`;
+    return `<tr><th data-position="${p}" data-velocity="${v}">${name}</th>${cells}</tr>`;
   });
   $("heatmap").innerHTML = head + rows.join("");
   $("heatmap").dataset.version = String(q.version);
@@ -407,9 +447,19 @@ $("network-train").onclick = act(async () => {
 $("network-upload").onchange = act(async (event) => {
   const file = event.target.files[0];
   if (!file) return;
-  const result = await call("PUT", "network", await file.text());
+  event.target.value = "";  // the same file may be picked again after a fix
+  let result;
+  try {
+    result = await call("PUT", "network", await file.text());
+  } catch (e) {
+    // The line under the picker and the banner both say it was this upload, and what stays.
+    const message = `Upload of ${file.name} refused: ${e.message}. The network that was installed is unchanged.`;
+    $("network-status").textContent = message;
+    $("network-status").dataset.outcome = "refused";
+    throw new Error(message);
+  }
   $("network-status").textContent = `Uploaded ${file.name}: ${result.hidden} hidden units, installed.`;
-  event.target.value = "";
+  $("network-status").dataset.outcome = "installed";
   await loadPolicy();
 });
 

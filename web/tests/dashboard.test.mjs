@@ -75,7 +75,7 @@ test("a learning session started from the page shows its progress and trials", a
   await page.fill("#max-iterations", "60");
   await page.fill("#seed", "9");
   await page.click("#learn-start");
-  await until("progress text", async () => /Session 1: trial \d of 3/.test(await page.locator("#progress").innerText()));
+  await until("progress text", async () => /Session 1 \(seed \d+\): trial \d of 3/.test(await page.locator("#progress").innerText()));
   await until("the session to complete", async () => (await page.locator("#progress").getAttribute("data-state")) === "completed");
   const status = await (await api("status")).json();
   assert.equal(status.learning.session.id, 1);

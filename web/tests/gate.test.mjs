@@ -2,38 +2,22 @@
 // control panel says why, and picking the failed network asks before it drives.
 import { test, before, after } from "node:test";
 import assert from "node:assert/strict";
-import { mkdtempSync, rmSync } from "node:fs";
-import { tmpdir } from "node:os";
 import { join } from "node:path";
-import { output, startDaemon, stopDaemon, launchBrowser, until } from "./support.mjs";
+import { output, openDashboard, postJson, until } from "./support.mjs";
 
-let dir;
-let browser;
+let dash;
 let page;
-let current;
 
 before(async () => {
-  dir = mkdtempSync(join(tmpdir(), "qbeam-web-gate-"));
-  current = await startDaemon(["--state-dir", join(dir, "state"), "--sim-speed", "200",
-    "--set", "serve.start_mode=idle"]);
-  browser = await launchBrowser();
-  page = await browser.newPage({ viewport: { width: 1280, height: 900 } });
-  await page.goto(current.base + "/");
+  dash = await openDashboard(["--sim-speed", "200", "--set", "serve.start_mode=idle"]);
+  ({ page } = dash);
 });
 
-after(async () => {
-  if (browser) await browser.close();
-  if (current) await stopDaemon(current.daemon);
-  rmSync(dir, { recursive: true, force: true });
-});
+after(async () => { if (dash) await dash.close(); });
 
 test("a controller that failed the gate is named and drives only when the person says so", async () => {
   // One trial of 20 iterations learns too little to bring the ball in from every start.
-  const res = await fetch(`${current.base}/api/v1/trials`, {
-    method: "POST", headers: { "Content-Type": "application/json" },
-    body: JSON.stringify({ trials: 1, max_iterations: 20, seed: 3 }),
-  });
-  assert.equal(res.status, 202, await res.text());
+  await postJson(dash.base, "trials", { trials: 1, max_iterations: 20, seed: 3 });
   await page.waitForSelector("#gate[data-verdict='fallback']");
   assert.match(await page.locator("#gate").innerText(), /network was not switched to; lqr holds the ball/);
   await until("the mode badge on lqr", async () => (await page.locator("#mode").getAttribute("data-mode")) === "lqr");

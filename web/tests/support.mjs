@@ -2,7 +2,8 @@
 // Debian's Chromium through playwright-core.
 import assert from "node:assert/strict";
 import { spawn } from "node:child_process";
-import { mkdirSync } from "node:fs";
+import { mkdirSync, mkdtempSync, rmSync } from "node:fs";
+import { tmpdir } from "node:os";
 import { createServer } from "node:net";
 import { join, dirname } from "node:path";
 import { fileURLToPath } from "node:url";
@@ -72,4 +73,31 @@ export async function until(what, fn, timeoutMs = 30000) {
     await new Promise((r) => setTimeout(r, 100));
   }
   throw new Error(`timed out waiting for ${what} (last: ${JSON.stringify(lastValue)})`);
+}
+
+/// A daemon on a fresh state directory and a page of its dashboard: what most browser tests
+/// start from. `close()` ends all three.
+export async function openDashboard(args, viewport = { width: 1280, height: 900 }) {
+  const dir = mkdtempSync(join(tmpdir(), "qbeam-web-"));
+  const current = await startDaemon(["--state-dir", join(dir, "state"), ...args]);
+  const browser = await launchBrowser();
+  const page = await browser.newPage({ viewport });
+  await page.goto(current.base + "/");
+  const api = async (path, init) => fetch(`${current.base}/api/v1/${path}`, init);
+  const close = async () => {
+    await browser.close();
+    await stopDaemon(current.daemon);
+    rmSync(dir, { recursive: true, force: true });
+  };
+  return { dir, daemon: current.daemon, base: current.base, browser, page, api, close };
+}
+
+/// A JSON request to the daemon's API that must succeed; resolves with its parsed body.
+export async function postJson(base, path, body, method = "POST") {
+  const res = await fetch(`${base}/api/v1/${path}`, {
+    method, headers: { "Content-Type": "application/json" }, body: JSON.stringify(body),
+  });
+  const text = await res.text();
+  assert.ok(res.ok, `${method} ${path}: ${res.status} ${text}`);
+  return text ? JSON.parse(text) : null;
 }

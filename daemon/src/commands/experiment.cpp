@@ -7,6 +7,8 @@
 #include <sstream>
 
 #include "commands/experiment_report.hpp"
+#include "commands/figures.hpp"
+#include "common/atomic_file.hpp"
 #include "common/text_format.hpp"
 #include "config/serve_config.hpp"
 #include "qbeam/api/json_codec.hpp"
@@ -101,17 +103,32 @@ ExperimentConfig build_config(const std::string& preset, std::optional<std::int6
 
 int run_experiment_command(const ExperimentOptions& options, std::ostream& out) {
   const ExperimentConfig config = build_config(options.preset, options.seed, options.assignments);
+  std::string extra_css;
+  if (!options.figure_style.empty()) {
+    // Read before the run: a missing file fails at once, not after minutes of learning.
+    std::error_code ec;
+    const std::string css = read_text_file(options.figure_style);
+    if (!std::filesystem::is_regular_file(options.figure_style, ec)) {
+      throw UsageError{"--figure-style: cannot read '" + options.figure_style + "'"};
+    }
+    if (css.find("</style") != std::string::npos) {
+      throw UsageError{"--figure-style: " + options.figure_style +
+                       " holds '</style': give CSS rules only"};
+    }
+    extra_css = "/* " + options.figure_style + " */\n" + css + "\n";
+  }
   const ExperimentResult result = run_experiment(config);
   if (!options.out_dir.empty()) {
     write_outputs(result, options.out_dir);
+    write_figures(result, options.out_dir, extra_css);
   }
   if (options.json) {
     out << api::experiment_to_json(result).dump(2) << "\n";
   } else {
     print_report(result, options.preset, out);
     if (!options.out_dir.empty()) {
-      out << "\nWrote fig5_trials.csv, fig6_q.csv, fig7_policy.csv, fig8_network.csv, "
-             "fig9_response.csv and result.json to "
+      out << "\nWrote fig5_trials, fig6_q, fig7_policy, fig8_network and fig9_response (.svg "
+             "and .csv) and result.json to "
           << options.out_dir << "\n";
     }
   }

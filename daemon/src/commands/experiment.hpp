@@ -23,6 +23,7 @@ struct ExperimentOptions {
   std::vector<std::string> assignments;
   bool json = false;
   std::string out_dir;
+  std::string figure_style;  ///< a CSS file appended to the figures' stylesheet
 };
 int run_experiment_command(const ExperimentOptions& options, std::ostream& out);
 

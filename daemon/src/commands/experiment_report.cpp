@@ -15,6 +15,7 @@
 #include "common/atomic_file.hpp"
 #include "common/text_format.hpp"
 #include "qbeam/api/json_codec.hpp"
+#include "qbeam/core/grid.hpp"
 #include "qbeam/core/units.hpp"
 
 namespace qbeam::daemon {
@@ -31,6 +32,57 @@ std::string state_label(const ExperimentResult& result, int state) {
          "," +
          fixed(result.state_edges_m[static_cast<std::size_t>(position_level) + 1] * kCmPerM, 0) +
          ")";
+}
+
+/// An angle as a column name or label: rounded to 1e-9 deg, so the level action computed as
+/// -7.95e-16 deg reads 0.
+std::string angle_name(double angle_rad) {
+  const double deg = std::round(angle_rad * kDegPerRad * 1e9) / 1e9;
+  return shortest(deg == 0.0 ? 0.0 : deg);
+}
+
+/// The position and velocity bins of a flat state (position-major: s = p * V + v).
+struct StateBins {
+  double position_lo_cm, position_hi_cm, velocity_lo_cm_s, velocity_hi_cm_s;
+};
+StateBins state_bins(const ExperimentResult& result, const Grid1D& velocity, Eigen::Index s) {
+  const auto v_levels = static_cast<Eigen::Index>(result.config.learn.velocity_levels);
+  const auto p = static_cast<std::size_t>(s / v_levels);
+  const auto v = static_cast<int>(s % v_levels);
+  return {result.state_edges_m[p] * kCmPerM, result.state_edges_m[p + 1] * kCmPerM,
+          velocity.edge(v) * kCmPerM, velocity.edge(v + 1) * kCmPerM};
+}
+
+Grid1D velocity_grid(const ExperimentConfig& config) {
+  return {-config.learn.velocity_limit_m_s, config.learn.velocity_limit_m_s,
+          config.learn.velocity_levels};
+}
+
+/// The greedy angle per (position, velocity) bin, a row per position level: the policy of a
+/// state space too large to list a state a line.
+void print_policy_map(const ExperimentResult& result, std::ostream& out) {
+  const int v_levels = result.config.learn.velocity_levels;
+  const Grid1D velocity = velocity_grid(result.config);
+  out << "\nPolicy (Fig. 7, eq. 9): beam angle in degrees per state; rows = ball position, "
+         "columns = velocity bin centre in cm/s; . = never visited (level)\n";
+  out << "  position_cm ";
+  for (int v = 0; v < v_levels; ++v) {
+    out << pad(fixed(velocity.centre(v) * kCmPerM, 0), 6);
+  }
+  out << "\n";
+  const auto p_levels = result.state_edges_m.size() - 1;
+  for (std::size_t p = 0; p < p_levels; ++p) {
+    out << pad(fixed(0.5 * (result.state_edges_m[p] + result.state_edges_m[p + 1]) * kCmPerM, 1),
+               13)
+        << ' ';
+    for (int v = 0; v < v_levels; ++v) {
+      const auto k = p * static_cast<std::size_t>(v_levels) + static_cast<std::size_t>(v);
+      out << pad(result.policy.action[k] >= 0 ? fixed(result.policy.angle_rad[k] * kDegPerRad, 0)
+                                              : std::string("."),
+                 6);
+    }
+    out << "\n";
+  }
 }
 
 std::string metric_or_dash(bool present, double value, int decimals) {
@@ -111,6 +163,7 @@ void print_report(const ExperimentResult& result, std::string_view preset, std::
     out << "Q matrix (Fig. 6): " << states << " states x " << result.q.cols() << " actions, "
         << visited << " states visited; model sweeps " << result.model_sweeps
         << " (values in fig6_q.csv)\n";
+    print_policy_map(result, out);
   }
 
   out << "\nNetwork (Fig. 8): " << result.network.inputs() << "-" << result.network.hidden()
@@ -147,8 +200,13 @@ void print_report(const ExperimentResult& result, std::string_view preset, std::
     print_metrics_row(out, e.name, e.goal_band);
   }
   const double half_band_cm = cfg.eval.band_fraction * cfg.plant.beam_length_m * kCmPerM;
-  out << "\nTight band: setpoint +/- " << fixed(half_band_cm, 2) << " cm ("
-      << fixed(cfg.eval.band_fraction * 100.0, 1) << " % of the beam)\n";
+  const double goal_half_cm = 0.5 * (result.goal_hi_m - result.goal_lo_m) * kCmPerM;
+  // "Tight" only when it is: on a fine grid the goal state is narrower than eval.band_fraction.
+  out << "\n"
+      << (half_band_cm < goal_half_cm ? "Tight band" : "Band") << ": setpoint +/- "
+      << fixed(half_band_cm, 2) << " cm (eval.band_fraction, "
+      << fixed(cfg.eval.band_fraction * 100.0, 1) << " % of the beam; the goal state is +/- "
+      << fixed(goal_half_cm, 2) << " cm)\n";
   for (const auto& e : result.evaluations) {
     print_metrics_row(out, e.name, e.tight_band);
   }
@@ -172,31 +230,50 @@ void write_outputs(const ExperimentResult& result, const std::filesystem::path& 
   }
   write_file_atomically(dir / "fig5_trials.csv", fig5.str());
 
+  // Fig. 6: a row per state, its position and velocity bins (velocity only when the state has
+  // it), Q per action and the visits per action; an unvisited pair has no Q value (an empty
+  // cell), not the initial 0 that would sit above every visited value.
+  const bool with_velocity = result.config.learn.velocity_levels > 1;
+  const Grid1D velocity = velocity_grid(result.config);
+  const auto bins = [&](std::ostream& row, Eigen::Index s) {
+    const StateBins b = state_bins(result, velocity, s);
+    row << s << ',' << shortest(b.position_lo_cm) << ',' << shortest(b.position_hi_cm);
+    if (with_velocity) {
+      row << ',' << shortest(b.velocity_lo_cm_s) << ',' << shortest(b.velocity_hi_cm_s);
+    }
+  };
+  const char* bin_header =
+      with_velocity ? "state,position_lo_cm,position_hi_cm,velocity_lo_cm_s,velocity_hi_cm_s"
+                    : "state,position_lo_cm,position_hi_cm";
   std::ostringstream fig6;
-  fig6 << "state,position_lo_cm,position_hi_cm";
+  fig6 << bin_header;
   for (double a : result.action_angles_rad) {
-    fig6 << ",q_" << shortest(a * kDegPerRad) << "_deg";
+    fig6 << ",q_" << angle_name(a) << "_deg";
+  }
+  for (double a : result.action_angles_rad) {
+    fig6 << ",visits_" << angle_name(a) << "_deg";
   }
   fig6 << '\n';
-  const int velocity_levels = result.config.learn.velocity_levels;
   for (Eigen::Index s = 0; s < result.q.rows(); ++s) {
-    const auto level = static_cast<std::size_t>(s / velocity_levels);
-    fig6 << s << ',' << shortest(result.state_edges_m[level] * kCmPerM) << ','
-         << shortest(result.state_edges_m[level + 1] * kCmPerM);
+    bins(fig6, s);
     for (Eigen::Index a = 0; a < result.q.cols(); ++a) {
-      fig6 << ',' << shortest(result.q(s, a));
+      fig6 << ',';
+      if (result.visits(s, a) > 0) {
+        fig6 << shortest(result.q(s, a));
+      }
+    }
+    for (Eigen::Index a = 0; a < result.q.cols(); ++a) {
+      fig6 << ',' << result.visits(s, a);
     }
     fig6 << '\n';
   }
   write_file_atomically(dir / "fig6_q.csv", fig6.str());
 
   std::ostringstream fig7;
-  fig7 << "state,position_lo_cm,position_hi_cm,visited,action,angle_deg\n";
+  fig7 << bin_header << ",visited,action,angle_deg\n";
   for (std::size_t s = 0; s < result.policy.action.size(); ++s) {
-    const auto level = s / static_cast<std::size_t>(velocity_levels);
-    fig7 << s << ',' << shortest(result.state_edges_m[level] * kCmPerM) << ','
-         << shortest(result.state_edges_m[level + 1] * kCmPerM) << ','
-         << (result.policy.action[s] >= 0 ? 1 : 0) << ',' << result.policy.action[s] << ','
+    bins(fig7, static_cast<Eigen::Index>(s));
+    fig7 << ',' << (result.policy.action[s] >= 0 ? 1 : 0) << ',' << result.policy.action[s] << ','
          << shortest(result.policy.angle_rad[s] * kDegPerRad) << '\n';
   }
   write_file_atomically(dir / "fig7_policy.csv", fig7.str());

@@ -94,8 +94,9 @@ SessionRecord LearningSessions::start(const SessionRequest& request, Wait wait) 
     // No other session is open, so the loop's next session is this one.
     next.ordinal = static_cast<std::uint64_t>(st.sessions_started) + 1;
     next.completed_before = st.sessions_completed;
-    next.seed = request.seed != 0 ? request.seed
-                                  : session_seed(static_cast<std::uint64_t>(run_seed), next.ordinal);
+    next.seed = request.seed != 0
+                    ? request.seed
+                    : session_seed(static_cast<std::uint64_t>(run_seed), next.ordinal);
     pending_ticket_ = loop_.post(
         cmd::StartLearning{next.trials, next.seed, next.max_iterations, next.settle_iterations});
     if (pending_ticket_ == 0) {
