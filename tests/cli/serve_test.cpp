@@ -317,38 +317,42 @@ TEST_F(Serve, BadConfigIsOneLineNamingTheKeyAndExitTwo) {
   EXPECT_NE(slurp(dir_ / "stderr").find("serve.sim_speed"), std::string::npos);
 }
 
-TEST_F(Serve, TellsSystemdReadyStatusAndStopping) {
-  const std::string socket_path = (dir_ / "notify").string();
-  const int fd = bind_notify_socket(socket_path, 100000);
-  ASSERT_GE(fd, 0);
-  const pid_t pid = spawn({"serve", "--sim-speed", "50", "--state-dir", state()},
-                          {"NOTIFY_SOCKET=" + socket_path});
-  std::string messages;
-  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(3);
-  bool stopped = false;
-  while (std::chrono::steady_clock::now() < deadline || !stopped) {
-    char buffer[512];  // NOLINT(cppcoreguidelines-avoid-c-arrays)
-    const ssize_t n = recv(fd, buffer, sizeof buffer, 0);
-    if (n > 0) {
-      messages.append(buffer, static_cast<std::size_t>(n)).append("\n");
-    }
-    if (!stopped && std::chrono::steady_clock::now() >= deadline) {
-      kill(pid, SIGTERM);
-      stopped = true;
-      for (int i = 0; i < 20; ++i) {  // collect STOPPING=1
-        const ssize_t m = recv(fd, buffer, sizeof buffer, 0);
-        if (m > 0) {
-          messages.append(buffer, static_cast<std::size_t>(m)).append("\n");
+// READY=1, a STATUS= line naming the mode and STOPPING=1, whatever mode the daemon starts in.
+TEST_F(Serve, TellsSystemdReadyStatusAndStoppingInEveryStartMode) {
+  for (const std::string mode : {"learn", "idle", "pid", "lqr", "manual"}) {
+    const std::string socket_path = (dir_ / ("notify-" + mode)).string();
+    const int fd = bind_notify_socket(socket_path, 100000);
+    ASSERT_GE(fd, 0);
+    const pid_t pid = spawn({"serve", "--sim-speed", "50", "--state-dir", state() + "-" + mode,
+                             "--set", "serve.start_mode=" + mode},
+                            {"NOTIFY_SOCKET=" + socket_path});
+    std::string messages;
+    const auto deadline = std::chrono::steady_clock::now() + std::chrono::milliseconds(1500);
+    bool stopped = false;
+    while (std::chrono::steady_clock::now() < deadline || !stopped) {
+      char buffer[512];  // NOLINT(cppcoreguidelines-avoid-c-arrays)
+      const ssize_t n = recv(fd, buffer, sizeof buffer, 0);
+      if (n > 0) {
+        messages.append(buffer, static_cast<std::size_t>(n)).append("\n");
+      }
+      if (!stopped && std::chrono::steady_clock::now() >= deadline) {
+        kill(pid, SIGTERM);
+        stopped = true;
+        for (int i = 0; i < 20; ++i) {  // collect STOPPING=1
+          const ssize_t m = recv(fd, buffer, sizeof buffer, 0);
+          if (m > 0) {
+            messages.append(buffer, static_cast<std::size_t>(m)).append("\n");
+          }
         }
       }
     }
+    EXPECT_EQ(wait_exit(pid, std::chrono::seconds(5)), 0) << mode;
+    close(fd);
+    EXPECT_NE(messages.find("READY=1"), std::string::npos) << mode << ": " << messages;
+    EXPECT_NE(messages.find("STATUS=mode " + mode), std::string::npos) << mode << ": " << messages;
+    EXPECT_NE(messages.find("STOPPING=1"), std::string::npos) << mode << ": " << messages;
+    EXPECT_LT(messages.find("READY=1"), messages.find("STOPPING=1")) << mode;
   }
-  EXPECT_EQ(wait_exit(pid, std::chrono::seconds(5)), 0);
-  close(fd);
-  EXPECT_NE(messages.find("READY=1"), std::string::npos) << messages;
-  EXPECT_NE(messages.find("STATUS=mode learn"), std::string::npos) << messages;
-  EXPECT_NE(messages.find("STOPPING=1"), std::string::npos) << messages;
-  EXPECT_LT(messages.find("READY=1"), messages.find("STOPPING=1"));
 }
 
 /// Every file of a state directory loads: JSON parses with the right format, CSVs are whole lines.

@@ -21,6 +21,11 @@ case "$what" in
     if [ -n "$out" ]; then echo "$out"; echo "systemd-analyze verify printed warnings"; exit 1; fi
     grep -q '^Type=notify$' "$unit"
     grep -q '^WatchdogSec=' "$unit"
+    # The tty drivers' modules load before DeviceAllow= resolves char-ttyACM and char-ttyUSB.
+    for m in cdc_acm usbserial; do
+      grep -Eq "^Wants=.*modprobe@$m\.service" "$unit" && grep -Eq "^After=.*modprobe@$m\.service" "$unit" ||
+        { echo "the unit does not load $m before it starts (DeviceAllow=char-tty... needs it)"; exit 1; }
+    done
     if grep -Eq '^(RestrictRealtime|PrivateDevices|CPUSchedulingPolicy)=' "$unit"; then
       echo "the unit sets a key that forbids SCHED_FIFO, hides the Arduino or makes every thread FIFO"
       exit 1
