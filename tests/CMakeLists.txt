@@ -128,6 +128,16 @@ foreach(check verify security install package)
   set_tests_properties(systemd.${check} PROPERTIES LABELS systemd TIMEOUT 120)
 endforeach()
 
+# Fleet monitoring (examples/monitoring/): promtool checks and tests the alert rules, and every
+# metric the rules and the Grafana dashboard query is one the real daemon exports.
+find_program(PROMTOOL promtool)
+if(PROMTOOL AND Python3_EXECUTABLE)
+  add_test(NAME systemd.monitoring
+           COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/systemd/monitoring_test.py
+                   $<TARGET_FILE:qbeamd> ${PROMTOOL} ${PROJECT_SOURCE_DIR})
+  set_tests_properties(systemd.monitoring PROPERTIES LABELS systemd TIMEOUT 120)
+endif()
+
 # The dashboard in headless Chromium (Debian's) through playwright-core, against the real daemon.
 find_program(CHROMIUM chromium)
 find_program(NODE node)
