@@ -35,6 +35,17 @@ if(QBEAM_SANITIZE)
   add_link_options(-fsanitize=${QBEAM_SANITIZE})
 endif()
 
+if(NOT QBEAM_SANITIZE)
+  # Debian's hardening (dpkg-buildflags): stack protector and clash protection, fortified libc
+  # calls (optimised builds only: glibc needs -O), full RELRO with immediate binding, PIE.
+  add_compile_options(-fstack-protector-strong -fstack-clash-protection -fcf-protection
+                      $<$<NOT:$<CONFIG:Debug>>:-D_FORTIFY_SOURCE=2>)
+  add_link_options(-Wl,-z,relro,-z,now)
+  set(CMAKE_POSITION_INDEPENDENT_CODE ON)
+  include(CheckPIESupported)
+  check_pie_supported()
+endif()
+
 add_subdirectory(core)
 add_subdirectory(api)
 add_subdirectory(web)
@@ -51,13 +62,34 @@ endif()
 set(CPACK_GENERATOR DEB)
 set(CPACK_PACKAGE_NAME qbeam)
 set(CPACK_PACKAGE_VENDOR "qbeam")
-set(CPACK_PACKAGE_CONTACT "qbeam maintainers <qbeam@localhost>")
+set(CPACK_PACKAGE_CONTACT "qbeam maintainers <maintainers@qbeam.dev>")
 set(CPACK_PACKAGE_DESCRIPTION_SUMMARY "${PROJECT_DESCRIPTION}")
+# The extended description (CPack puts the summary first and indents these lines).
+set(CPACK_DEBIAN_PACKAGE_DESCRIPTION "qbeamd learns to balance a ball on a beam by tabular Q-learning, extracts the
+greedy policy and fits a small neural network to it for continuous control.
+A SCHED_FIFO thread reads the ball's position, learns and controls at a fixed
+period, on an in-process simulated plant or on an Arduino Uno running
+StandardFirmata; a REST API, a browser dashboard and Prometheus metrics let
+people and scripts start trials, fetch the Q matrix and move networks.
+
+The package holds the daemon, its systemd service (not enabled), the udev rule
+for the Arduino, the dashboard, the manual page, bash completion and the
+documentation.")
+set(CPACK_STRIP_FILES ON)
 set(CPACK_PACKAGING_INSTALL_PREFIX ${CMAKE_INSTALL_PREFIX})
 set(CPACK_DEBIAN_FILE_NAME DEB-DEFAULT)
 set(CPACK_DEBIAN_PACKAGE_SECTION misc)
 set(CPACK_DEBIAN_PACKAGE_SHLIBDEPS ON)
-set(CPACK_DEBIAN_PACKAGE_DEPENDS "systemd (>= 247), udev")
+set(CPACK_DEBIAN_PACKAGE_DEPENDS "systemd (>= 247), udev, init-system-helpers (>= 1.54)")
+# Debian's changelog and copyright, in /usr/share/doc/qbeam as policy wants them.
+configure_file(packaging/changelog.in ${CMAKE_BINARY_DIR}/packaging/changelog @ONLY)
+add_custom_command(OUTPUT ${CMAKE_BINARY_DIR}/packaging/changelog.gz
+                   COMMAND gzip -9n -c ${CMAKE_BINARY_DIR}/packaging/changelog >
+                           ${CMAKE_BINARY_DIR}/packaging/changelog.gz
+                   DEPENDS ${CMAKE_BINARY_DIR}/packaging/changelog)
+add_custom_target(debian_changelog ALL DEPENDS ${CMAKE_BINARY_DIR}/packaging/changelog.gz)
+install(FILES ${CMAKE_BINARY_DIR}/packaging/changelog.gz packaging/copyright
+        DESTINATION ${CMAKE_INSTALL_DOCDIR})
 file(WRITE ${CMAKE_BINARY_DIR}/packaging/conffiles
      "${CMAKE_INSTALL_FULL_SYSCONFDIR}/qbeam/qbeamd.json\n")
 set(CPACK_DEBIAN_PACKAGE_CONTROL_EXTRA ${PROJECT_SOURCE_DIR}/packaging/postinst

@@ -66,8 +66,23 @@ target_compile_definitions(qbeam_serve PRIVATE
   QBEAM_INSTALLED_WEB_DIR="${CMAKE_INSTALL_FULL_DATADIR}/qbeam/web"
   QBEAM_BUILD_WEB_DIR="${PROJECT_BINARY_DIR}/web/dist")
 
-add_executable(qbeamd src/main.cpp)
+add_executable(qbeamd src/main.cpp src/cli_reference.cpp)
 target_link_libraries(qbeamd PRIVATE qbeam_serve qbeam_commands CLI11::CLI11)
 target_compile_definitions(qbeamd PRIVATE QBEAM_VERSION="${PROJECT_VERSION}")
 qbeam_set_warnings(qbeamd)
 install(TARGETS qbeamd RUNTIME DESTINATION bin)
+
+# qbeamd(1) and the bash completion, printed by the built qbeamd from its own command line.
+add_custom_command(
+  OUTPUT ${CMAKE_CURRENT_BINARY_DIR}/qbeamd.1.gz ${CMAKE_CURRENT_BINARY_DIR}/qbeamd.bash
+  COMMAND $<TARGET_FILE:qbeamd> manual > qbeamd.1
+  COMMAND gzip -9nf qbeamd.1
+  COMMAND $<TARGET_FILE:qbeamd> completion bash > qbeamd.bash
+  DEPENDS qbeamd
+  WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}
+  COMMENT "qbeamd(1) and the bash completion, from qbeamd itself")
+add_custom_target(qbeamd_reference ALL DEPENDS ${CMAKE_CURRENT_BINARY_DIR}/qbeamd.1.gz
+                                               ${CMAKE_CURRENT_BINARY_DIR}/qbeamd.bash)
+install(FILES ${CMAKE_CURRENT_BINARY_DIR}/qbeamd.1.gz DESTINATION ${CMAKE_INSTALL_MANDIR}/man1)
+install(FILES ${CMAKE_CURRENT_BINARY_DIR}/qbeamd.bash
+        DESTINATION ${CMAKE_INSTALL_DATADIR}/bash-completion/completions RENAME qbeamd)

@@ -2,12 +2,14 @@
 #include <CLI/CLI.hpp>
 #include <iostream>
 
+#include "cli_reference.hpp"
 #include "commands/calibrate.hpp"
 #include "commands/experiment.hpp"
 #include "commands/params.hpp"
 #include "commands/ports.hpp"
 #include "commands/sweep.hpp"
 #include "common/log.hpp"
+#include "qbeam/core/experiment_config.hpp"
 #include "serve/serve.hpp"
 
 namespace {
@@ -35,6 +37,39 @@ void add_rig_commands(CLI::App& app, RigCommands& rig) {
                   "Where calibration.json is saved (default $STATE_DIRECTORY, else ./state)");
   cal->add_option("--set", rig.calibrate.assignments, "Override a parameter, key=value")
       ->take_all();
+}
+
+/// `qbeamd completion bash` and the hidden `qbeamd manual` (the build's qbeamd.1).
+struct ReferenceCommands {
+  std::string shell;
+  CLI::App* completion = nullptr;
+  CLI::App* manual = nullptr;
+};
+
+void add_reference_commands(CLI::App& app, ReferenceCommands& reference) {
+  reference.completion = app.add_subcommand(
+      "completion", "Print a shell completion script: source <(qbeamd completion bash)");
+  reference.completion->add_option("shell", reference.shell, "The shell (bash)")
+      ->required()
+      ->check(CLI::IsMember({"bash"}));
+  // Not a command people need: the build prints the manual page with it.
+  reference.manual = app.add_subcommand("manual", "Print the qbeamd(1) manual page")->group("");
+}
+
+int run_reference_command(const CLI::App& app, const ReferenceCommands& reference) {
+  if (reference.manual->parsed()) {
+    qbeam::daemon::print_man_page(app, kVersion, std::cout);
+    return 0;
+  }
+  std::vector<std::string> presets;
+  for (const auto& p : qbeam::presets()) {
+    presets.emplace_back(p.name);
+  }
+  const qbeam::daemon::OptionChoices choices{{"--preset", presets},
+                                             {"--plant", {"sim", "firmata"}},
+                                             {"--band", {"goal", "tight", "wide-tabular"}}};
+  qbeam::daemon::print_bash_completion(app, choices, std::cout);
+  return 0;
 }
 
 /// `experiment`: one seed, or many (--seeds, --shard, --merge).
@@ -136,6 +171,9 @@ int run(int argc, char** argv) {
       app.add_subcommand("params", "List every parameter with unit, default, bounds");
   params_cmd->add_flag("--markdown", markdown, "As the Markdown table of docs/PARAMETERS.md");
 
+  ReferenceCommands reference;
+  add_reference_commands(app, reference);
+
   try {
     app.parse(argc, argv);
   } catch (const CLI::CallForHelp& e) {
@@ -177,6 +215,9 @@ int run(int argc, char** argv) {
     }
     if (rig.calibrate_cmd->parsed()) {
       return qbeam::daemon::run_calibrate_command(rig.calibrate, std::cin, std::cout);
+    }
+    if (reference.completion->parsed() || reference.manual->parsed()) {
+      return run_reference_command(app, reference);
     }
     return qbeam::daemon::run_params_command(markdown, std::cout);
   } catch (const qbeam::daemon::Error& e) {

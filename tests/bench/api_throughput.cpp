@@ -113,7 +113,9 @@ pid_t spawn(const std::vector<std::string>& args, int& out_fd, const std::string
   if (pid == 0) {
     dup2(fds[1], 1);
     close(fds[0]);
-    (void)freopen(err_file.c_str(), "w", stderr);
+    if (freopen(err_file.c_str(), "w", stderr) == nullptr) {
+      _exit(126);
+    }
     std::vector<char*> argv;
     for (const auto& a : args) {
       argv.push_back(const_cast<char*>(a.c_str()));  // NOLINT

@@ -231,6 +231,35 @@ TEST_F(Cli, TheFinePresetsReportAndFilesNameTheirBins) {
   EXPECT_DOUBLE_EQ(edges.back().get<double>(), 15.0);
 }
 
+// The completion and the manual page come from the command line itself: every command and
+// option it has, in valid bash and in man macros that render.
+TEST_F(Cli, CompletionAndManualPageListEveryCommand) {
+  const Outcome completion = qbeamd("completion bash");
+  ASSERT_EQ(completion.status, 0) << completion.err;
+  std::ofstream(dir_ / "qbeamd.bash") << completion.out;
+  // What bash asks for: the words so far, the one being completed.
+  std::ofstream(dir_ / "complete.sh")
+      << "source " << (dir_ / "qbeamd.bash").string() << "\n"
+      << "COMP_WORDS=(qbeamd serve --pre); COMP_CWORD=2; _qbeamd; echo \"${COMPREPLY[*]}\"\n"
+      << "COMP_WORDS=(qbeamd serve --preset ''); COMP_CWORD=3; _qbeamd; echo \"${COMPREPLY[*]}\"\n"
+      << "COMP_WORDS=(qbeamd ''); COMP_CWORD=1; _qbeamd; echo \"${COMPREPLY[*]}\"\n";
+  const std::string script =
+      "bash " + (dir_ / "complete.sh").string() + " > " + (dir_ / "completed").string();
+  ASSERT_EQ(std::system(script.c_str()), 0);  // NOLINT(cert-env33-c)
+  EXPECT_EQ(slurp(dir_ / "completed"),
+            "--preset\npaper fine light-friction\nexperiment simulate serve ports calibrate params "
+            "completion --help --version\n");
+  EXPECT_EQ(qbeamd("completion zsh").status, 2);
+
+  const Outcome manual = qbeamd("manual");
+  ASSERT_EQ(manual.status, 0) << manual.err;
+  for (const char* text : {".TH QBEAMD 1", ".SS \"qbeamd serve\"", "\\fB\\-\\-figure\\-style\\fR",
+                           "\\fB\\-\\-plant\\fR", ".SH EXIT STATUS"}) {
+    EXPECT_NE(manual.out.find(text), std::string::npos) << text;
+  }
+  EXPECT_EQ(manual.out.find(".SS \"qbeamd manual\""), std::string::npos);  // hidden
+}
+
 TEST_F(Cli, SeedSweepDoesNotDependOnWorkersAndShardsMergeToTheWholeRun) {
   const fs::path one = dir_ / "one";
   const fs::path two = dir_ / "two";

@@ -26,8 +26,10 @@ inline pid_t spawn_qbeamd(const std::vector<std::string>& args,
   const pid_t pid = fork();
   if (pid == 0) {
     const std::string err = log_file.string();
-    (void)freopen(err.c_str(), "w", stderr);
-    (void)freopen("/dev/null", "r", stdin);
+    if (freopen(err.c_str(), "w", stderr) == nullptr ||
+        freopen("/dev/null", "r", stdin) == nullptr) {
+      _exit(126);  // the test sees the exit status: no log, no daemon
+    }
     for (const auto& e : env) {
       putenv(const_cast<char*>(e.c_str()));  // NOLINT: the child's own copy
     }

@@ -127,7 +127,9 @@ class FakeArduino {
     cfmakeraw(&tio);
     tcsetattr(slave, TCSANOW, &tio);
     std::array<char, 128> name{};
-    ttyname_r(slave, name.data(), name.size());
+    if (ttyname_r(slave, name.data(), name.size()) != 0) {
+      throw std::runtime_error("ttyname_r failed on the pty");
+    }
     path_ = name.data();
     ::close(slave);  // nobody has the port open: the master reads POLLHUP until the host opens it
     fcntl(master_, F_SETFL, fcntl(master_, F_GETFL) | O_NONBLOCK);

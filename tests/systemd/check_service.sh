@@ -44,6 +44,7 @@ case "$what" in
     for f in usr/bin/qbeamd usr/lib/systemd/system/qbeamd.service usr/lib/sysusers.d/qbeam.conf \
              usr/lib/tmpfiles.d/qbeam.conf usr/lib/udev/rules.d/99-qbeam-arduino.rules \
              etc/qbeam/qbeamd.json usr/share/doc/qbeam/docs/INSTALL.md usr/share/doc/qbeam/docs/HARDWARE.md \
+             usr/share/man/man1/qbeamd.1.gz usr/share/bash-completion/completions/qbeamd \
              usr/share/doc/qbeam/docs/PARAMETERS.md usr/share/doc/qbeam/README.md $web; do
       [ -f "$tmp/root/$f" ] || { echo "missing after install: /$f"; exit 1; }
     done
@@ -87,17 +88,46 @@ case "$what" in
     dpkg-deb -e "$deb" "$tmp/control"
     grep -qx '/etc/qbeam/qbeamd.json' "$tmp/control/conffiles"
     depends=$(sed -n 's/^Depends: //p' "$tmp/control/control")
-    for d in systemd udev libc6 libcpp-httplib0.11 libsystemd0 libstdc++6; do
+    for d in systemd udev init-system-helpers libc6 libcpp-httplib0.11 libsystemd0 libstdc++6; do
       echo "$depends" | grep -q "$d" || { echo "Depends lacks $d: $depends"; exit 1; }
     done
     grep -q 'systemd-sysusers' "$tmp/control/postinst"
     grep -q 'udevadm control --reload-rules' "$tmp/control/postinst"
     grep -q 'daemon-reload' "$tmp/control/postinst"
-    if grep -q 'systemctl enable' "$tmp/control/postinst"; then
+    if grep -Eq '(systemctl|deb-systemd-helper) enable' "$tmp/control/postinst"; then
       echo "postinst enables the service; that is left to the user"; exit 1
     fi
-    grep -q 'systemctl stop qbeamd' "$tmp/control/prerm"
+    grep -q "deb-systemd-invoke stop 'qbeamd.service'" "$tmp/control/prerm"
+    grep -q "deb-systemd-helper purge 'qbeamd.service'" "$tmp/control/postrm"
     for s in postinst prerm postrm; do sh -n "$tmp/control/$s"; done
+    # The manual page and the completion, and Debian's files for a native package.
+    for f in /usr/share/man/man1/qbeamd.1.gz /usr/share/bash-completion/completions/qbeamd \
+             /usr/share/doc/qbeam/copyright /usr/share/doc/qbeam/changelog.gz; do
+      grep -qx "$f" "$tmp/files" || { echo "not in the package: $f"; exit 1; }
+    done
+    # The packaged binary is stripped and hardened as dpkg-buildflags would build it.
+    dpkg-deb -x "$deb" "$tmp/root"
+    bin="$tmp/root/usr/bin/qbeamd"
+    readelf -S -d -l -h "$bin" > "$tmp/elf"
+    if grep -q '\.debug_info' "$tmp/elf"; then echo "qbeamd is not stripped"; exit 1; fi
+    grep -q 'BIND_NOW' "$tmp/elf" || { echo "qbeamd: no -z now"; exit 1; }
+    grep -q 'GNU_RELRO' "$tmp/elf" || { echo "qbeamd: no RELRO"; exit 1; }
+    grep -q 'DYN (Position-Independent Executable' "$tmp/elf" || { echo "qbeamd: not PIE"; exit 1; }
+    nm -D "$bin" > "$tmp/symbols"  # a file: grep -q ending a pipe early fails it under pipefail
+    grep -q '__stack_chk_fail' "$tmp/symbols" || { echo "qbeamd: no stack protector"; exit 1; }
+    grep -Eq '__[a-z]+_chk@' "$tmp/symbols" || { echo "qbeamd: no fortified calls (_FORTIFY_SOURCE)"; exit 1; }
+    # The man page renders without a warning, and the completion is valid bash.
+    if command -v groff >/dev/null; then
+      warnings=$(zcat "$tmp/root/usr/share/man/man1/qbeamd.1.gz" | groff -man -Tutf8 -ww -z 2>&1)
+      [ -z "$warnings" ] || { echo "qbeamd(1): $warnings"; exit 1; }
+    fi
+    bash -n "$tmp/root/usr/share/bash-completion/completions/qbeamd"
+    # lintian, Debian's own package checker: no error and no warning.
+    if command -v lintian >/dev/null; then
+      report=$(lintian --tag-display-limit 0 "$deb" 2>&1 | grep -v 'running with root privileges' || true)
+      if echo "$report" | grep -Eq '^[EW]: '; then echo "lintian:"; echo "$report"; exit 1; fi
+      echo "lintian: no error, no warning"
+    fi
     echo "package: $(basename "$deb"), Depends: $depends"
     ;;
   *) echo "check_service.sh: unknown check $what" >&2; exit 2 ;;

@@ -28,7 +28,7 @@ TEST_F(SerialPortTest, APtyGoesThroughTermiosAndSaysWhy) {
   int slave = -1;
   ASSERT_EQ(openpty(&master, &slave, nullptr, nullptr, nullptr), 0);
   std::array<char, 128> name{};
-  ttyname_r(slave, name.data(), name.size());
+  ASSERT_EQ(ttyname_r(slave, name.data(), name.size()), 0);
   ::close(slave);
   const auto port = open_serial_port(name.data(), 57600);
   EXPECT_EQ(port->backend(), "termios");
