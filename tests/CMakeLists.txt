@@ -138,6 +138,15 @@ if(PROMTOOL AND Python3_EXECUTABLE)
   set_tests_properties(systemd.monitoring PROPERTIES LABELS systemd TIMEOUT 120)
 endif()
 
+# The API against its OpenAPI document through Prism, a validating proxy from npm (web/'s tools).
+find_program(NODE node)
+if(NODE AND EXISTS ${PROJECT_SOURCE_DIR}/web/node_modules/.bin/prism)
+  add_test(NAME api.contract
+           COMMAND ${NODE} --test ${CMAKE_CURRENT_SOURCE_DIR}/api/contract.test.mjs)
+  set_tests_properties(api.contract PROPERTIES LABELS api TIMEOUT 300
+    ENVIRONMENT "QBEAMD=$<TARGET_FILE:qbeamd>")
+endif()
+
 # The dashboard in headless Chromium (Debian's) through playwright-core, against the real daemon.
 find_program(CHROMIUM chromium)
 find_program(NODE node)
