@@ -128,6 +128,16 @@ foreach(check verify security install package)
   set_tests_properties(systemd.${check} PROPERTIES LABELS systemd TIMEOUT 120)
 endforeach()
 
+# The udev rule under udev itself, each board emulated by umockdev (root: a mount namespace).
+find_program(UMOCKDEV_RUN umockdev-run)
+find_program(UDEVADM udevadm PATHS /usr/bin /bin /sbin)
+if(UMOCKDEV_RUN AND UDEVADM)
+  add_test(NAME systemd.udev
+           COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/systemd/udev_rule_test.sh
+                   ${PROJECT_SOURCE_DIR}/systemd/99-qbeam-arduino.rules)
+  set_tests_properties(systemd.udev PROPERTIES LABELS systemd TIMEOUT 60 SKIP_RETURN_CODE 77)
+endif()
+
 # Fleet monitoring (examples/monitoring/): promtool checks and tests the alert rules, and every
 # metric the rules and the Grafana dashboard query is one the real daemon exports.
 find_program(PROMTOOL promtool)
