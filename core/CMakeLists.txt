@@ -1,11 +1,13 @@
 # core/: pure computation, no I/O, no threads.
 add_library(qbeam_core
   src/ball_beam_model.cpp
+  src/ball_observer.cpp
   src/controller.cpp
   src/experiment.cpp
   src/experiment_config.cpp
   src/grid.cpp
   src/learning_space.cpp
+  src/linear_model.cpp
   src/lqr_controller.cpp
   src/mlp.cpp
   src/network_controller.cpp
@@ -15,6 +17,7 @@ add_library(qbeam_core
   src/policy.cpp
   src/q_agent.cpp
   src/random.cpp
+  src/robustness.cpp
   src/sensor_model.cpp
   src/simulated_rig.cpp
   src/step_metrics.cpp

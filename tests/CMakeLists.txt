@@ -18,6 +18,7 @@ add_executable(qbeam_unit_tests
   core/step_metrics_test.cpp
   core/trial_learner_test.cpp)
 target_link_libraries(qbeam_unit_tests PRIVATE qbeam::core qbeam::api GTest::gtest GTest::gtest_main)
+target_include_directories(qbeam_unit_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 qbeam_set_warnings(qbeam_unit_tests)
 gtest_discover_tests(qbeam_unit_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS unit)
 
@@ -127,6 +128,11 @@ foreach(check verify security install package)
                    $<TARGET_FILE:qbeamd>)
   set_tests_properties(systemd.${check} PROPERTIES LABELS systemd TIMEOUT 120)
 endforeach()
+# The package check runs cpack and lintian, seconds of both cores: alone, so that the rig tests'
+# fake boards (threads that report every 10 ms) are not starved beside it.
+if(TARGET qbeamd)
+  set_tests_properties(systemd.package PROPERTIES RUN_SERIAL TRUE)
+endif()
 
 # The udev rule under udev itself, each board emulated by umockdev (root: a mount namespace).
 find_program(UMOCKDEV_RUN umockdev-run)

@@ -182,9 +182,10 @@ ExperimentResult run_experiment(const ExperimentConfig& config) {
   const double limit = config.learn.action_limit_rad;
   TabularController tabular(space, result.policy);
   NetworkController network(result.network, limit);
-  PidController pid(config.pid, config.learn.setpoint_m, config.plant.angle_limit_rad);
-  LqrController lqr(config.lqr, config.plant, config.learn.period_s, config.learn.setpoint_m,
-                    config.plant.angle_limit_rad);
+  PidController pid(config.pid, config.plant, config.sensor, config.learn.period_s,
+                    config.learn.setpoint_m, config.plant.angle_limit_rad);
+  LqrController lqr(config.lqr, config.plant, config.sensor, config.learn.period_s,
+                    config.learn.setpoint_m, config.plant.angle_limit_rad);
   result.evaluations.push_back(evaluate_controller(config, space, tabular, "tabular"));
   result.evaluations.push_back(evaluate_controller(config, space, network, "network"));
   result.evaluations.push_back(evaluate_controller(config, space, pid, "pid"));

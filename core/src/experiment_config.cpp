@@ -37,18 +37,30 @@ constexpr std::array<std::string_view, 0> kPaper{};
 // rule, and value iteration on the estimated transition model after every trial (warm-started,
 // to 0.1 % of the largest |Q|). Smaller angles in finer steps (1°) keep the greedy policy from
 // overshooting; the tight band is the ±1 cm of the target this preset is held to.
-constexpr std::array<std::string_view, 28> kFine{
-    "learn.position_levels=41", "learn.velocity_levels=15", "learn.velocity_limit_cm_s=15",
-    "learn.action_levels=13", "learn.action_limit_deg=6", "learn.period_s=0.1",
-    "learn.update=alpha", "learn.alpha=0.3", "learn.selection=epsilon_greedy",
-    "learn.epsilon_start=0.5", "learn.epsilon_end=0.05", "learn.epsilon_decay=0.995",
-    "learn.tie_break=random", "learn.trials=800", "learn.max_iterations=400",
-    "learn.settle_iterations=30", "learn.model=seed", "learn.model_tolerance=1e-3",
-    "learn.angle_change_penalty_per_deg=2", "net.hidden_units=10", "eval.start_cm=15",
-    "eval.iterations=100", "eval.settle_window_s=2", "eval.band_percent=2.5",
-    // Baselines tuned for the 0.1 s period.
-    "pid.kp_deg_per_cm=1.5", "pid.kd_deg_s_per_cm=0.6", "pid.ki_deg_per_cm_s=0.1",
-    "lqr.r_angle_per_deg2=0.5"};
+constexpr std::array<std::string_view, 24> kFine{"learn.position_levels=41",
+                                                 "learn.velocity_levels=15",
+                                                 "learn.velocity_limit_cm_s=15",
+                                                 "learn.action_levels=13",
+                                                 "learn.action_limit_deg=6",
+                                                 "learn.period_s=0.1",
+                                                 "learn.update=alpha",
+                                                 "learn.alpha=0.3",
+                                                 "learn.selection=epsilon_greedy",
+                                                 "learn.epsilon_start=0.5",
+                                                 "learn.epsilon_end=0.05",
+                                                 "learn.epsilon_decay=0.995",
+                                                 "learn.tie_break=random",
+                                                 "learn.trials=800",
+                                                 "learn.max_iterations=400",
+                                                 "learn.settle_iterations=30",
+                                                 "learn.model=seed",
+                                                 "learn.model_tolerance=1e-3",
+                                                 "learn.angle_change_penalty_per_deg=2",
+                                                 "net.hidden_units=10",
+                                                 "eval.start_cm=15",
+                                                 "eval.iterations=100",
+                                                 "eval.settle_window_s=2",
+                                                 "eval.band_percent=2.5"};
 
 // The paper's scheme on a lightly damped rig: what five position-only states cannot do.
 constexpr std::array<std::string_view, 3> kLightFriction{"plant.viscous_friction_per_s=0.5",

@@ -1,121 +1,39 @@
 #include "qbeam/core/lqr_controller.hpp"
 
-#include <Eigen/LU>
 #include <algorithm>
 #include <cmath>
 
 namespace qbeam {
-namespace {
 
-/// exp(M) by scaling and squaring with a Taylor series (ample for a 4×4 at control periods).
-Eigen::Matrix4d matrix_exponential(const Eigen::Matrix4d& m) {
-  const double norm = m.lpNorm<Eigen::Infinity>();
-  int squarings = 0;
-  if (norm > 0.5) {
-    squarings = static_cast<int>(std::ceil(std::log2(norm / 0.5)));
-  }
-  const Eigen::Matrix4d scaled = m / std::ldexp(1.0, squarings);
-  Eigen::Matrix4d term = Eigen::Matrix4d::Identity();
-  Eigen::Matrix4d sum = Eigen::Matrix4d::Identity();
-  for (int k = 1; k <= 20; ++k) {
-    term = term * scaled / k;
-    sum += term;
-  }
-  for (int i = 0; i < squarings; ++i) {
-    sum = sum * sum;
-  }
-  return sum;
+Eigen::RowVector3d design_lqr_gain(const BallBeamParams& plant, double period_s,
+                                   double position_scale_m, double angle_scale_rad) {
+  // Bryson's rule as continuous-time costs, each period's share T of them: ∫ (e/e_s)² + (u/u_s)²
+  // dt.
+  Eigen::Matrix3d q = Eigen::Matrix3d::Zero();
+  q(0, 0) = period_s / (position_scale_m * position_scale_m);
+  return solve_discrete_lqr(discretise_ball_beam(plant, period_s), q,
+                            period_s / (angle_scale_rad * angle_scale_rad));
 }
 
-}  // namespace
-
-LinearModel discretise_ball_beam(const BallBeamParams& plant, double period_s) {
-  const double tau = std::max(plant.servo_time_constant_s, 1e-4);
-  Eigen::Matrix4d m = Eigen::Matrix4d::Zero();
-  m(0, 1) = 1.0;
-  m(1, 1) = -plant.viscous_friction_per_s;
-  m(1, 2) = 5.0 / 7.0 * plant.gravity_m_s2;
-  m(2, 2) = -1.0 / tau;
-  m(2, 3) = 1.0 / tau;
-  // exp([[A, B], [0, 0]]·T) = [[Ad, Bd], [0, 1]]
-  const Eigen::Matrix4d e = matrix_exponential(m * period_s);
-  return LinearModel{e.topLeftCorner<3, 3>(), e.topRightCorner<3, 1>()};
-}
-
-IntegralModel with_integral_state(const LinearModel& model, double period_s) {
-  IntegralModel out;
-  out.a.setZero();
-  out.a.topLeftCorner<3, 3>() = model.a;
-  out.a(3, 0) = period_s;
-  out.a(3, 3) = 1.0;
-  out.b << model.b, 0.0;
-  return out;
-}
-
-namespace {
-
-template <int N>
-Eigen::Matrix<double, 1, N> riccati(const Eigen::Matrix<double, N, N>& a,
-                                    const Eigen::Matrix<double, N, 1>& b,
-                                    const Eigen::Matrix<double, N, N>& q, double r) {
-  Eigen::Matrix<double, N, N> p = q;
-  Eigen::Matrix<double, 1, N> k = Eigen::Matrix<double, 1, N>::Zero();
-  for (int i = 0; i < 100000; ++i) {
-    const double s = r + b.dot(p * b);
-    k = (b.transpose() * p * a) / s;
-    const Eigen::Matrix<double, N, N> next = q + a.transpose() * p * (a - b * k);
-    const double change = (next - p).template lpNorm<Eigen::Infinity>();
-    p = next;
-    if (change <= 1e-10 * std::max(1.0, p.template lpNorm<Eigen::Infinity>())) {
-      break;
-    }
-  }
-  return k;
-}
-
-}  // namespace
-
-Eigen::RowVector3d solve_discrete_lqr(const LinearModel& model, const Eigen::Matrix3d& q,
-                                      double r) {
-  return riccati<3>(model.a, model.b, q, r);
-}
-
-Eigen::RowVector4d solve_discrete_lqr(const IntegralModel& model, const Eigen::Matrix4d& q,
-                                      double r) {
-  return riccati<4>(model.a, model.b, q, r);
-}
-
-LqrController::LqrController(const LqrParams& params, const BallBeamParams& plant, double period_s,
-                             double setpoint_m, double limit_rad)
-    : servo_time_constant_s_(plant.servo_time_constant_s),
+LqrController::LqrController(const LqrParams& params, const BallBeamParams& plant,
+                             const SensorParams& sensor, double period_s, double setpoint_m,
+                             double limit_rad)
+    : gain_(design_lqr_gain(plant, period_s, params.position_scale_m,
+                            params.angle_scale_fraction * limit_rad)),
+      observer_(plant, sensor, period_s),
+      friction_(plant, params.friction_band_m),
+      error_clip_m_(params.error_clip_m),
       setpoint_m_(setpoint_m),
-      limit_rad_(limit_rad) {
-  const LinearModel model = discretise_ball_beam(plant, period_s);
-  if (params.q_integral_per_m2_s2 > 0.0) {
-    Eigen::Matrix4d q = Eigen::Matrix4d::Zero();
-    q(0, 0) = params.q_position_per_m2;
-    q(1, 1) = params.q_velocity_per_m2_s2;
-    q(3, 3) = params.q_integral_per_m2_s2;
-    gain_ = solve_discrete_lqr(with_integral_state(model, period_s), q, params.r_angle_per_rad2);
-    integral_limit_m_s_ = params.integral_limit_rad / std::abs(gain_(3));
-  } else {
-    Eigen::Matrix3d q = Eigen::Matrix3d::Zero();
-    q(0, 0) = params.q_position_per_m2;
-    q(1, 1) = params.q_velocity_per_m2_s2;
-    gain_ << solve_discrete_lqr(model, q, params.r_angle_per_rad2), 0.0;
-  }
-}
+      limit_rad_(limit_rad) {}
 
-double LqrController::update(const Observation& observation, double dt_s) {
-  const double error = observation.position_m - setpoint_m_;
-  const Eigen::Vector4d z(error, observation.velocity_m_s, angle_estimate_rad_, integral_m_s_);
-  const double u = std::clamp(-gain_.dot(z), -limit_rad_, limit_rad_);
-  integral_m_s_ =
-      std::clamp(integral_m_s_ + dt_s * error, -integral_limit_m_s_, integral_limit_m_s_);
-  // Servo model: the beam approaches u with the plant's time constant over the coming period.
-  const double follow =
-      servo_time_constant_s_ > 0.0 ? -std::expm1(-dt_s / servo_time_constant_s_) : 1.0;
-  angle_estimate_rad_ += follow * (u - angle_estimate_rad_);
+double LqrController::update(const Observation& observation, double /*dt_s*/) {
+  const Eigen::Vector3d& z = observer_.correct(observation.position_m);
+  const double error = std::clamp(z(0) - setpoint_m_, -error_clip_m_, error_clip_m_);
+  const double linear = -(gain_(0) * error + gain_(1) * z(1) + gain_(2) * z(2));
+  const double compensation = friction_.angle_rad(setpoint_m_ - z(0), z(1));
+  const double u = std::clamp(linear + compensation, -limit_rad_, limit_rad_);
+  // The compensation cancels friction, which the linear model lacks: it predicts with the rest.
+  observer_.predict(u - compensation);
   return u;
 }
 

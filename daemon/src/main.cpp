@@ -87,6 +87,9 @@ CLI::App* add_experiment_command(CLI::App& app, qbeam::daemon::ExperimentOptions
   exp_cmd->add_option("--out", experiment.out_dir,
                       "Write the paper's Figs. 5-9 (SVG and CSV) and result.json into this "
                       "directory; with --seeds, runs.csv, summary.csv and summary.json");
+  exp_cmd->add_flag("--robustness", experiment.robustness,
+                    "Also evaluate every controller on the 96 rigs of the robustness grid "
+                    "(docs/MODEL.md) and print the table");
   exp_cmd->add_option("--figure-style", experiment.figure_style,
                       "With --out: a CSS file added to the figures' stylesheet (its rules win)");
   auto* seeds_opt = exp_cmd->add_option(

@@ -4,6 +4,11 @@ add_executable(qbeam_core_bench core_bench.cpp)
 target_link_libraries(qbeam_core_bench PRIVATE qbeam::core benchmark::benchmark)
 qbeam_set_warnings(qbeam_core_bench)
 
+# The model-based baselines on rigs their design was not chosen on (docs/MODEL.md).
+add_executable(baselines_held_out baselines_held_out.cpp)
+target_link_libraries(baselines_held_out PRIVATE qbeam::core)
+qbeam_set_warnings(baselines_held_out)
+
 add_executable(loop_latency loop_latency.cpp)
 target_link_libraries(loop_latency PRIVATE qbeam_loop)
 qbeam_set_warnings(loop_latency)

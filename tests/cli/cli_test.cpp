@@ -260,6 +260,22 @@ TEST_F(Cli, CompletionAndManualPageListEveryCommand) {
   EXPECT_EQ(manual.out.find(".SS \"qbeamd manual\""), std::string::npos);  // hidden
 }
 
+// Learned on the nominal plant, every controller on the 96 rigs of the grid: the model-based
+// baselines meet the target on every one (their design's test is in tests/core).
+TEST_F(Cli, TheRobustnessTableCountsTheRigsEachControllerHolds) {
+  const fs::path out = dir_ / "robust";
+  const Outcome run = qbeamd("experiment --robustness --out " + out.string());
+  ASSERT_EQ(run.status, 0) << run.err;
+  EXPECT_NE(run.out.find("\nRobustness: learned on this plant, evaluated on 96 rigs"),
+            std::string::npos)
+      << run.out;
+  const std::string csv = slurp(out / "robustness.csv");
+  EXPECT_EQ(csv.rfind("controller,settled,points,median_itae_cm_s2\ntabular,", 0), 0U) << csv;
+  EXPECT_NE(csv.find("\npid,96,96,"), std::string::npos) << csv;
+  EXPECT_NE(csv.find("\nlqr,96,96,"), std::string::npos) << csv;
+  EXPECT_EQ(lines(csv), 5);
+}
+
 TEST_F(Cli, SeedSweepDoesNotDependOnWorkersAndShardsMergeToTheWholeRun) {
   const fs::path one = dir_ / "one";
   const fs::path two = dir_ / "two";

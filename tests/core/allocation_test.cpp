@@ -52,8 +52,8 @@ TEST(Allocation, ControllersAndThePlantAllocateNothingPerPeriod) {
   net.set_input_range(1, -0.15, 0.15);
   net.set_output_range(-0.1, 0.1);
   NetworkController network(net, 0.1);
-  PidController pid(config.pid, 0.2, 0.35);
-  LqrController lqr(config.lqr, config.plant, 0.01, 0.2, 0.35);
+  PidController pid(config.pid, config.plant, config.sensor, 0.01, 0.2, 0.35);
+  LqrController lqr(config.lqr, config.plant, config.sensor, 0.01, 0.2, 0.35);
   ConstantController manual(0.01);
   EXPECT_EQ(allocations_of(tabular, config), 0);
   EXPECT_EQ(allocations_of(network, config), 0);

@@ -5,6 +5,8 @@
 #include <Eigen/Eigenvalues>
 #include <cmath>
 
+#include "support/robustness_grid.hpp"
+
 namespace qbeam {
 namespace {
 
@@ -48,40 +50,78 @@ TEST(Lqr, DiscretisationMatchesIntegratingTheLinearModel) {
 
 TEST(Lqr, ClosedLoopIsStableAtThePapersAndAFastPeriod) {
   for (double period : {0.3192, 0.1, 0.01}) {
-    const LqrController lqr(LqrParams{}, BallBeamParams{}, period, 0.2, 0.35);
+    const LqrController lqr(LqrParams{}, BallBeamParams{}, SensorParams{}, period, 0.2, 0.35);
     const LinearModel m = discretise_ball_beam(BallBeamParams{}, period);
-    const Eigen::Matrix4d closed =
-        with_integral_state(m, period).a - with_integral_state(m, period).b * lqr.gain();
+    const Eigen::Matrix3d closed = m.a - m.b * lqr.gain();
     const auto eigenvalues = closed.eigenvalues();
-    for (Eigen::Index i = 0; i < 4; ++i) {
+    for (Eigen::Index i = 0; i < 3; ++i) {
       EXPECT_LT(std::abs(eigenvalues(i)), 1.0) << "period " << period;
+    }
+    // The filter converges too: the error dynamics (I − K C) A are stable.
+    Eigen::Matrix3d error = m.a - lqr.observer().gain() * m.a.row(0);
+    const auto filter = error.eigenvalues();
+    for (Eigen::Index i = 0; i < 3; ++i) {
+      EXPECT_LT(std::abs(filter(i)), 1.0) << "period " << period;
     }
   }
 }
 
-TEST(Lqr, PlainLqrLeavesTheIntegralOut) {
-  LqrParams params;
-  params.q_integral_per_m2_s2 = 0.0;
-  const LqrController lqr(params, BallBeamParams{}, 0.1, 0.2, 0.35);
-  EXPECT_EQ(lqr.gain()(3), 0.0);
-  EXPECT_GT(lqr.gain()(0), 0.0);
+TEST(Lqr, BrysonsScalesSetTheStiffness) {
+  // A smaller position scale is a stiffer controller (a larger position gain).
+  const BallBeamParams plant;
+  const Eigen::RowVector3d loose = design_lqr_gain(plant, 0.1, 0.05, 0.35);
+  const Eigen::RowVector3d stiff = design_lqr_gain(plant, 0.1, 0.01, 0.35);
+  EXPECT_GT(loose(0), 0.0);
+  EXPECT_GT(stiff(0), loose(0));
 }
 
-TEST(Lqr, IntegralActionRemovesAFrictionOffset) {
-  // A ball held by Coulomb friction short of the setpoint: the integral tilts the beam further
-  // each period until the push breaks the friction.
-  LqrController lqr(LqrParams{}, BallBeamParams{}, 0.1, 0.2, 0.35);
-  const Observation stuck{0.0, 0.19, 0.0};
-  const double first = lqr.update(stuck, 0.1);
-  double later = first;
-  for (int i = 0; i < 20; ++i) {
-    later = lqr.update(stuck, 0.1);
+TEST(Lqr, FrictionCompensationBreaksABallAwayOutsideTheBandOnly) {
+  // A ball at rest 1.5 cm short of the setpoint: the compensation alone is the breakaway tilt,
+  // asin(7/5 · μs / g); within the band, none; rolling away from the setpoint, none.
+  BallBeamParams plant;
+  plant.breakaway_friction_m_s2 = 0.4;
+  plant.coulomb_friction_m_s2 = 0.25;
+  const FrictionCompensation friction(plant, 0.007);
+  EXPECT_NEAR(friction.angle_rad(0.015, 0.0), std::asin(1.4 * 0.4 / plant.gravity_m_s2), 1e-12);
+  EXPECT_NEAR(friction.angle_rad(-0.015, 0.0), -std::asin(1.4 * 0.4 / plant.gravity_m_s2), 1e-12);
+  EXPECT_NEAR(friction.angle_rad(0.015, 0.05), std::asin(1.4 * 0.25 / plant.gravity_m_s2), 1e-12);
+  EXPECT_EQ(friction.angle_rad(0.015, -0.05), 0.0);
+  EXPECT_EQ(friction.angle_rad(0.005, 0.0), 0.0);
+}
+
+TEST(Lqr, TheFilterFindsTheVelocityOfABallRollingAtConstantSpeed) {
+  // Readings of a ball rolling at 5 cm/s on a level beam without drag: the estimate converges to
+  // 5 cm/s.
+  BallBeamParams plant;
+  plant.viscous_friction_per_s = 0.0;
+  BallObserver observer(plant, SensorParams{}, 0.02);
+  double v = 0.0;
+  for (int i = 0; i < 500; ++i) {
+    v = observer.correct(0.05 + 0.05 * 0.02 * i)(1);
+    observer.predict(0.0);
   }
-  EXPECT_GT(later, first);
+  EXPECT_NEAR(v, 0.05, 0.002);
+}
+
+// Designed from each rig's model, the LQR brings the ball from 5 cm into ±1 cm of 20 cm and holds
+// it, in under 8 s at the paper's period and under 3 s at 20 ms, on every point of the grid.
+TEST(Lqr, SettlesOnEveryPointOfTheRobustnessGrid) {
+  std::string failures;
+  int points = 0;
+  for (const auto& p : robustness_grid()) {
+    const ExperimentConfig config = test::grid_config(p);
+    LqrController lqr(config.lqr, config.plant, config.sensor, p.period_s, 0.2,
+                      config.plant.angle_limit_rad);
+    const std::string failure = test::grid_failure(p, lqr, "lqr");
+    failures += failure.empty() ? "" : failure + "\n";
+    ++points;
+  }
+  EXPECT_EQ(points, 96);
+  EXPECT_EQ(failures, "");
 }
 
 TEST(Lqr, PushesTheBallTowardsTheSetpoint) {
-  LqrController lqr(LqrParams{}, BallBeamParams{}, 0.1, 0.2, 0.35);
+  LqrController lqr(LqrParams{}, BallBeamParams{}, SensorParams{}, 0.1, 0.2, 0.35);
   EXPECT_GT(lqr.update(Observation{0.0, 0.1, 0.0}, 0.1), 0.0);
   lqr.reset();
   EXPECT_LT(lqr.update(Observation{0.0, 0.3, 0.0}, 0.1), 0.0);

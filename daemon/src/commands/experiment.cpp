@@ -13,6 +13,7 @@
 #include "config/serve_config.hpp"
 #include "qbeam/api/json_codec.hpp"
 #include "qbeam/core/experiment.hpp"
+#include "qbeam/core/robustness.hpp"
 #include "qbeam/core/simulated_rig.hpp"
 #include "qbeam/core/units.hpp"
 
@@ -122,10 +123,30 @@ int run_experiment_command(const ExperimentOptions& options, std::ostream& out) 
     write_outputs(result, options.out_dir);
     write_figures(result, options.out_dir, extra_css);
   }
+  std::vector<RobustnessRow> robustness;
+  if (options.robustness) {
+    robustness = robustness_table(result);
+    if (!options.out_dir.empty()) {
+      write_robustness(robustness, options.out_dir);
+    }
+  }
   if (options.json) {
-    out << api::experiment_to_json(result).dump(2) << "\n";
+    nlohmann::json j = api::experiment_to_json(result);
+    if (options.robustness) {
+      j["robustness"] = nlohmann::json::array();
+      for (const auto& row : robustness) {
+        j["robustness"].push_back({{"controller", row.controller},
+                                   {"settled", row.settled},
+                                   {"points", row.points},
+                                   {"median_itae_cm_s2", row.median_itae_cm_s2}});
+      }
+    }
+    out << j.dump(2) << "\n";
   } else {
     print_report(result, options.preset, out);
+    if (options.robustness) {
+      print_robustness(robustness, out);
+    }
     if (!options.out_dir.empty()) {
       out << "\nWrote fig5_trials, fig6_q, fig7_policy, fig8_network and fig9_response (.svg "
              "and .csv) and result.json to "

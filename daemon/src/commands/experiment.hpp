@@ -24,6 +24,7 @@ struct ExperimentOptions {
   bool json = false;
   std::string out_dir;
   std::string figure_style;  ///< a CSS file appended to the figures' stylesheet
+  bool robustness = false;   ///< also every controller on the robustness grid
 };
 int run_experiment_command(const ExperimentOptions& options, std::ostream& out);
 

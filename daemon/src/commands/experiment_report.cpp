@@ -212,6 +212,32 @@ void print_report(const ExperimentResult& result, std::string_view preset, std::
   }
 }
 
+void print_robustness(const std::vector<RobustnessRow>& rows, std::ostream& out) {
+  out << "\nRobustness: learned on this plant, evaluated on " << (rows.empty() ? 0 : rows[0].points)
+      << " rigs (c 0.2-10 1/s, rolling friction 0-40 cm/s2, servo lag 0.02-0.1 s, at 0.3192 s "
+         "and 0.02 s);\nmet = from the start into +/- 1 cm and held, in under 8 s (3 s at "
+         "0.02 s); PID and LQR designed from each rig's model\n";
+  out << "  controller        met   median ITAE cm*s^2\n";
+  for (const auto& row : rows) {
+    out << "  " << row.controller
+        << std::string(row.controller.size() < 14 ? 14 - row.controller.size() : 1, ' ')
+        << pad(std::to_string(row.settled) + "/" + std::to_string(row.points), 7)
+        << pad(fixed(row.median_itae_cm_s2, 1), 21) << "\n";
+  }
+}
+
+void write_robustness(const std::vector<RobustnessRow>& rows, const std::filesystem::path& dir) {
+  std::ostringstream csv;
+  csv << "controller,settled,points,median_itae_cm_s2\n";
+  for (const auto& row : rows) {
+    csv << row.controller << ',' << row.settled << ',' << row.points << ','
+        << shortest(row.median_itae_cm_s2) << '\n';
+  }
+  std::error_code ec;
+  std::filesystem::create_directories(dir, ec);
+  write_file_atomically(dir / "robustness.csv", csv.str());
+}
+
 void write_outputs(const ExperimentResult& result, const std::filesystem::path& dir) {
   std::error_code ec;
   std::filesystem::create_directories(dir, ec);

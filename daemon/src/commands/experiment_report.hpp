@@ -7,6 +7,7 @@
 #include <string>
 
 #include "qbeam/core/experiment.hpp"
+#include "qbeam/core/robustness.hpp"
 
 namespace qbeam::daemon {
 
@@ -18,5 +19,11 @@ void print_report(const ExperimentResult& result, std::string_view preset, std::
 /// result.json into `dir` (created if missing), each atomically (temporary file, rename).
 /// Throws std::runtime_error naming the file on failure.
 void write_outputs(const ExperimentResult& result, const std::filesystem::path& dir);
+
+/// The robustness table: per controller, the grid points where it met the target and its median
+/// ITAE.
+void print_robustness(const std::vector<RobustnessRow>& rows, std::ostream& out);
+/// robustness.csv: controller,settled,points,median_itae_cm_s2.
+void write_robustness(const std::vector<RobustnessRow>& rows, const std::filesystem::path& dir);
 
 }  // namespace qbeam::daemon

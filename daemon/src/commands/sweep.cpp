@@ -465,6 +465,10 @@ int run_sweep_command(const SweepCommandOptions& options, std::ostream& out, std
                          : static_cast<int>(std::max(1U, std::thread::hardware_concurrency()));
     experiment = experiment_line(preset, sets);
     runs = run_seeds(config, seeds, jobs, options.progress, err);
+    // The table is computed from what runs.csv holds (9 significant digits), as --merge computes
+    // it from the shards' files: both give the same figures to the last digit.
+    std::string line;
+    runs = runs_from_csv(runs_to_csv(runs, experiment), "the runs", line);
   }
   const std::string title = "qbeam experiment: preset " + preset + ", " + label;
   if (!options.out_dir.empty()) {

@@ -42,8 +42,9 @@ ControlLoop::ControlLoop(const ExperimentConfig& config, std::unique_ptr<Plant> 
       learner_(space_, agent_, config.learn),
       estimator_(config.estimator),
       starts_(derive_seed(static_cast<std::uint64_t>(config.run.seed), 1)),
-      pid_(config.pid, config.learn.setpoint_m, config.plant.angle_limit_rad),
-      lqr_(config.lqr, config.plant, config.learn.period_s, config.learn.setpoint_m,
+      pid_(config.pid, config.plant, config.sensor, config.learn.period_s, config.learn.setpoint_m,
+           config.plant.angle_limit_rad),
+      lqr_(config.lqr, config.plant, config.sensor, config.learn.period_s, config.learn.setpoint_m,
            config.plant.angle_limit_rad),
       period_s_(config.learn.period_s),
       q_out_(2 * static_cast<std::size_t>(space_.states() * space_.actions())) {

@@ -1,0 +1,88 @@
+#include "qbeam/core/robustness.hpp"
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <utility>
+
+#include "qbeam/core/learning_space.hpp"
+#include "qbeam/core/lqr_controller.hpp"
+#include "qbeam/core/network_controller.hpp"
+#include "qbeam/core/pid_controller.hpp"
+#include "qbeam/core/policy.hpp"
+#include "qbeam/core/units.hpp"
+
+namespace qbeam {
+
+std::vector<RobustnessPoint> robustness_grid() {
+  std::vector<RobustnessPoint> grid;
+  grid.reserve(96);
+  for (const double period : {0.3192, 0.02}) {
+    for (const double c : {0.2, 0.5, 2.0, 10.0}) {
+      for (const double mu_cm : {0.0, 10.0, 25.0, 40.0}) {
+        for (const double tau : {0.02, 0.05, 0.1}) {
+          grid.push_back({c, mu_cm * kMPerCm, tau, period});
+        }
+      }
+    }
+  }
+  return grid;
+}
+
+ExperimentConfig robustness_config(const ExperimentConfig& nominal, const RobustnessPoint& point) {
+  ExperimentConfig config = nominal;
+  config.plant.viscous_friction_per_s = point.viscous_per_s;
+  config.plant.coulomb_friction_m_s2 = point.rolling_m_s2;
+  config.plant.breakaway_friction_m_s2 =
+      std::max(nominal.plant.breakaway_friction_m_s2, point.rolling_m_s2);
+  config.plant.servo_time_constant_s = point.servo_time_constant_s;
+  config.learn.period_s = point.period_s;
+  config.learn.settle_iterations = static_cast<int>(std::ceil(3.0 / point.period_s));
+  config.eval.iterations = static_cast<int>(std::ceil(38.0 / point.period_s));
+  config.eval.band_fraction = 0.01 / config.plant.beam_length_m;  // ±1 cm
+  return config;
+}
+
+double robustness_limit_s(double period_s) { return period_s < 0.1 ? 3.0 : 8.0; }
+
+bool meets_robustness_target(const ControllerEvaluation& evaluation, double period_s) {
+  const StepMetrics& m = evaluation.tight_band;
+  return m.settled && m.settling_time_s < robustness_limit_s(period_s) &&
+         !evaluation.reached_end_stop;
+}
+
+std::vector<RobustnessRow> robustness_table(const ExperimentResult& learned) {
+  const std::array<const char*, 4> names{"tabular", "network", "pid", "lqr"};
+  std::array<std::vector<double>, 4> itae;
+  std::array<int, 4> settled{};
+  const auto grid = robustness_grid();
+  for (const RobustnessPoint& point : grid) {
+    const ExperimentConfig config = robustness_config(learned.config, point);
+    const LearningSpace space(config.learn, config.plant.beam_length_m);
+    TabularController tabular(space, learned.policy);
+    NetworkController network(learned.network, config.learn.action_limit_rad);
+    PidController pid(config.pid, config.plant, config.sensor, config.learn.period_s,
+                      config.learn.setpoint_m, config.plant.angle_limit_rad);
+    LqrController lqr(config.lqr, config.plant, config.sensor, config.learn.period_s,
+                      config.learn.setpoint_m, config.plant.angle_limit_rad);
+    const std::array<Controller*, 4> controllers{&tabular, &network, &pid, &lqr};
+    for (std::size_t k = 0; k < controllers.size(); ++k) {
+      const ControllerEvaluation e =
+          evaluate_controller(config, space, *controllers[k], names[k], config.eval.start_m);
+      settled[k] += meets_robustness_target(e, point.period_s) ? 1 : 0;
+      itae[k].push_back(e.tight_band.itae_m_s2 * kCmPerM);
+    }
+  }
+  std::vector<RobustnessRow> rows;
+  rows.reserve(names.size());
+  for (std::size_t k = 0; k < names.size(); ++k) {
+    auto& values = itae[k];
+    std::nth_element(values.begin(),
+                     values.begin() + static_cast<std::ptrdiff_t>(values.size() / 2), values.end());
+    rows.push_back(
+        {names[k], settled[k], static_cast<int>(grid.size()), values[values.size() / 2]});
+  }
+  return rows;
+}
+
+}  // namespace qbeam
