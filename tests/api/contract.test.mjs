@@ -155,20 +155,24 @@ test("a fresh daemon's reads match the document", async () => {
 });
 
 test("a session, its trials, Q, the network and the modes match the document", async () => {
-  const started = await call("POST", "/api/v1/trials", { trials: 2, max_iterations: 60, seed: 3 });
-  assert.equal(started.status, 202);
+  // A long session, so that it is still running when the refusals are asked for; then stopped.
+  const long = await call("POST", "/api/v1/trials", { trials: 50, max_iterations: 1000, seed: 3 });
+  assert.equal(long.status, 202);
   const busy = await call("POST", "/api/v1/trials", {});
   assert.equal(busy.status, 409);
   assertError(busy.data, "learning");
   const refused = await call("PUT", "/api/v1/mode", { mode: "pid", setpoint_cm: 20 });
   assert.equal(refused.status, 409);
   assertError(refused.data, "learning");
+  assert.equal((await call("POST", "/api/v1/trials/stop")).status, 200);
+  // A short one that completes: its policy and network are installed.
+  assert.equal((await call("POST", "/api/v1/trials", { trials: 2, max_iterations: 60, seed: 4 })).status, 202);
   await until("the session's end", async () => {
     const s = (await call("GET", "/api/v1/status")).data;
     return s.learning.session?.state === "completed" && s.learning.gate && s.mode === s.learning.gate.chosen;
   });
-  const list = await call("GET", "/api/v1/trials?offset=0&limit=10");
-  assert.equal(list.data.trials.length, 2);
+  const list = await call("GET", "/api/v1/trials?offset=0&limit=100");
+  assert.ok(list.data.trials.length >= 2);
   assert.equal((await call("GET", `/api/v1/trials/${list.data.trials[0].id}`)).status, 200);
   const q = await call("GET", "/api/v1/q");
   assert.equal((await call("PUT", "/api/v1/q", q.data)).status, 200);  // a download uploads as is
