@@ -105,8 +105,14 @@ case "$what" in
              /usr/share/doc/qbeam/copyright /usr/share/doc/qbeam/changelog.gz; do
       grep -qx "$f" "$tmp/files" || { echo "not in the package: $f"; exit 1; }
     done
-    # The packaged binary is stripped and hardened as dpkg-buildflags would build it.
+    # The packaged binary is stripped and hardened as dpkg-buildflags would build it. A sanitized
+    # build (the asan and tsan presets) is not hardened and not what is shipped: its package is
+    # checked for its files and scripts only.
     dpkg-deb -x "$deb" "$tmp/root"
+    if grep -Eq '^QBEAM_SANITIZE:STRING=.+' "$build/CMakeCache.txt"; then
+      echo "package: $(basename "$deb") (a sanitized build: hardening and lintian are the release build's checks)"
+      exit 0
+    fi
     bin="$tmp/root/usr/bin/qbeamd"
     readelf -S -d -l -h "$bin" > "$tmp/elf"
     if grep -q '\.debug_info' "$tmp/elf"; then echo "qbeamd is not stripped"; exit 1; fi
