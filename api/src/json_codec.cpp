@@ -3,7 +3,7 @@
 #include <cmath>
 #include <string>
 
-#include "qbeam/core/grid.hpp"
+#include "qbeam/core/learning_space.hpp"
 #include "qbeam/core/units.hpp"
 
 namespace qbeam::api {
@@ -303,8 +303,7 @@ json experiment_to_json(const ExperimentResult& result) {
   if (velocity_levels > 1) {
     // As GET /q has them: state s is position level s / velocity_levels, velocity level
     // s % velocity_levels.
-    const Grid1D velocity(-result.config.learn.velocity_limit_m_s,
-                          result.config.learn.velocity_limit_m_s, velocity_levels);
+    const Grid1D velocity = velocity_grid(result.config.learn);
     json velocity_edges = json::array();
     for (int i = 0; i <= velocity_levels; ++i) {
       velocity_edges.push_back(velocity.edge(i) * kCmPerM);

@@ -110,6 +110,24 @@ std::vector<double> standard_starts_m(double beam_length_m) {
   return starts;
 }
 
+PidController make_pid(const ExperimentConfig& config) {
+  return {config.pid,
+          config.plant,
+          config.sensor,
+          config.learn.period_s,
+          config.learn.setpoint_m,
+          config.plant.angle_limit_rad};
+}
+
+LqrController make_lqr(const ExperimentConfig& config) {
+  return {config.lqr,
+          config.plant,
+          config.sensor,
+          config.learn.period_s,
+          config.learn.setpoint_m,
+          config.plant.angle_limit_rad};
+}
+
 ControllerEvaluation evaluate_controller(const ExperimentConfig& config, const LearningSpace& space,
                                          Controller& controller, std::string name, double start_m) {
   SimulatedRig rig(config.plant, config.sensor, stream_seed(config, kEvalNoise));
@@ -182,10 +200,8 @@ ExperimentResult run_experiment(const ExperimentConfig& config) {
   const double limit = config.learn.action_limit_rad;
   TabularController tabular(space, result.policy);
   NetworkController network(result.network, limit);
-  PidController pid(config.pid, config.plant, config.sensor, config.learn.period_s,
-                    config.learn.setpoint_m, config.plant.angle_limit_rad);
-  LqrController lqr(config.lqr, config.plant, config.sensor, config.learn.period_s,
-                    config.learn.setpoint_m, config.plant.angle_limit_rad);
+  PidController pid = make_pid(config);
+  LqrController lqr = make_lqr(config);
   result.evaluations.push_back(evaluate_controller(config, space, tabular, "tabular"));
   result.evaluations.push_back(evaluate_controller(config, space, network, "network"));
   result.evaluations.push_back(evaluate_controller(config, space, pid, "pid"));

@@ -7,13 +7,16 @@ namespace qbeam {
 namespace {
 
 StateGrid make_grid(const LearningParams& params, double beam_length_m) {
-  std::array<Grid1D, 2> dims{
-      Grid1D(0.0, beam_length_m, params.position_levels),
-      Grid1D(-params.velocity_limit_m_s, params.velocity_limit_m_s, params.velocity_levels)};
+  std::array<Grid1D, 2> dims{Grid1D(0.0, beam_length_m, params.position_levels),
+                             velocity_grid(params)};
   return StateGrid(std::span<const Grid1D>(dims.data(), params.velocity_levels > 1 ? 2U : 1U));
 }
 
 }  // namespace
+
+Grid1D velocity_grid(const LearningParams& params) {
+  return {-params.velocity_limit_m_s, params.velocity_limit_m_s, params.velocity_levels};
+}
 
 LearningSpace::LearningSpace(const LearningParams& params, double beam_length_m)
     : params_(params),

@@ -61,10 +61,8 @@ std::vector<RobustnessRow> robustness_table(const ExperimentResult& learned) {
     const LearningSpace space(config.learn, config.plant.beam_length_m);
     TabularController tabular(space, learned.policy);
     NetworkController network(learned.network, config.learn.action_limit_rad);
-    PidController pid(config.pid, config.plant, config.sensor, config.learn.period_s,
-                      config.learn.setpoint_m, config.plant.angle_limit_rad);
-    LqrController lqr(config.lqr, config.plant, config.sensor, config.learn.period_s,
-                      config.learn.setpoint_m, config.plant.angle_limit_rad);
+    PidController pid = make_pid(config);
+    LqrController lqr = make_lqr(config);
     const std::array<Controller*, 4> controllers{&tabular, &network, &pid, &lqr};
     for (std::size_t k = 0; k < controllers.size(); ++k) {
       const ControllerEvaluation e =

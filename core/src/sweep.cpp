@@ -20,10 +20,8 @@ std::vector<SweepRun> runs_of_seed(const ExperimentConfig& base, std::int64_t se
   const LearningSpace space(config.learn, config.plant.beam_length_m);
   TabularController tabular(space, result.policy);
   NetworkController network(result.network, config.learn.action_limit_rad);
-  PidController pid(config.pid, config.plant, config.sensor, config.learn.period_s,
-                    config.learn.setpoint_m, config.plant.angle_limit_rad);
-  LqrController lqr(config.lqr, config.plant, config.sensor, config.learn.period_s,
-                    config.learn.setpoint_m, config.plant.angle_limit_rad);
+  PidController pid = make_pid(config);
+  LqrController lqr = make_lqr(config);
   const std::array<std::pair<const char*, Controller*>, 4> controllers{
       {{"tabular", &tabular}, {"network", &network}, {"pid", &pid}, {"lqr", &lqr}}};
   std::vector<SweepRun> rows;

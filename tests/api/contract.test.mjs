@@ -9,10 +9,10 @@ import { test, before, after } from "node:test";
 import assert from "node:assert/strict";
 import { spawn } from "node:child_process";
 import { mkdtempSync, readFileSync, readdirSync, rmSync } from "node:fs";
-import { createServer } from "node:net";
 import { tmpdir } from "node:os";
 import { dirname, join } from "node:path";
 import { fileURLToPath } from "node:url";
+import { freePort } from "../../web/tests/support.mjs";
 
 const source = join(dirname(fileURLToPath(import.meta.url)), "..", "..");
 const qbeamd = process.env.QBEAMD;
@@ -26,17 +26,6 @@ let prism;
 let direct;  // the daemon itself
 let proxied;  // through Prism
 const seen = [];  // "METHOD path -> status" of every exchange through Prism
-
-async function freePort() {
-  return new Promise((resolve, reject) => {
-    const server = createServer();
-    server.listen(0, "127.0.0.1", () => {
-      const { port } = server.address();
-      server.close(() => resolve(port));
-    });
-    server.on("error", reject);
-  });
-}
 
 /// Spawns `command` and resolves once its output matches `ready` (with the match).
 function startAndWait(command, args, ready, what) {

@@ -33,10 +33,8 @@ int main() {
             ExperimentConfig config = robustness_config(paper, point);
             config.eval.start_m = start_cm * kMPerCm;
             const LearningSpace space(config.learn, config.plant.beam_length_m);
-            PidController pid(config.pid, config.plant, config.sensor, period,
-                              config.learn.setpoint_m, config.plant.angle_limit_rad);
-            LqrController lqr(config.lqr, config.plant, config.sensor, period,
-                              config.learn.setpoint_m, config.plant.angle_limit_rad);
+            PidController pid = make_pid(config);
+            LqrController lqr = make_lqr(config);
             ++runs;
             for (auto [controller, name, met] :
                  {std::tuple<Controller*, const char*, int*>{&pid, "pid", &pid_met},

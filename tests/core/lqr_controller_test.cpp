@@ -106,18 +106,9 @@ TEST(Lqr, TheFilterFindsTheVelocityOfABallRollingAtConstantSpeed) {
 // Designed from each rig's model, the LQR brings the ball from 5 cm into ±1 cm of 20 cm and holds
 // it, in under 8 s at the paper's period and under 3 s at 20 ms, on every point of the grid.
 TEST(Lqr, SettlesOnEveryPointOfTheRobustnessGrid) {
-  std::string failures;
   int points = 0;
-  for (const auto& p : robustness_grid()) {
-    const ExperimentConfig config = test::grid_config(p);
-    LqrController lqr(config.lqr, config.plant, config.sensor, p.period_s, 0.2,
-                      config.plant.angle_limit_rad);
-    const std::string failure = test::grid_failure(p, lqr, "lqr");
-    failures += failure.empty() ? "" : failure + "\n";
-    ++points;
-  }
+  EXPECT_EQ(test::grid_failures(make_lqr, "lqr", points), "");
   EXPECT_EQ(points, 96);
-  EXPECT_EQ(failures, "");
 }
 
 TEST(Lqr, PushesTheBallTowardsTheSetpoint) {

@@ -84,15 +84,8 @@ TEST(PidController, OutputIsLimited) {
 
 // The same grid as the LQR's (lqr_controller_test.cpp), with the PID designed from each model.
 TEST(PidController, SettlesOnEveryPointOfTheRobustnessGrid) {
-  std::string failures;
-  for (const auto& p : robustness_grid()) {
-    const ExperimentConfig config = test::grid_config(p);
-    PidController pid(config.pid, config.plant, config.sensor, p.period_s, 0.2,
-                      config.plant.angle_limit_rad);
-    const std::string failure = test::grid_failure(p, pid, "pid");
-    failures += failure.empty() ? "" : failure + "\n";
-  }
-  EXPECT_EQ(failures, "");
+  int points = 0;
+  EXPECT_EQ(test::grid_failures(make_pid, "pid", points), "");
 }
 
 }  // namespace

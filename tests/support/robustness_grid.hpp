@@ -39,4 +39,19 @@ inline std::string grid_failure(const RobustnessPoint& point, Controller& contro
   return out.str();
 }
 
+/// Every point's failure, a line each ("" when the controller `make` designs for each point's
+/// config meets the target everywhere), and how many points there were.
+template <class Make>
+std::string grid_failures(Make make, const char* name, int& points) {
+  std::string failures;
+  points = 0;
+  for (const auto& p : robustness_grid()) {
+    auto controller = make(grid_config(p));
+    const std::string failure = grid_failure(p, controller, name);
+    failures += failure.empty() ? "" : failure + "\n";
+    ++points;
+  }
+  return failures;
+}
+
 }  // namespace qbeam::test

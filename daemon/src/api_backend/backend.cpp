@@ -494,11 +494,9 @@ json ApiBackend::evaluate(const json& request) {
     NetworkController network(*net, config.learn.action_limit_rad);
     runs.push_back(evaluate_controller(config, space, network, "network"));
   }
-  PidController pid(config.pid, config.plant, config.sensor, config.learn.period_s,
-                    config.learn.setpoint_m, config.plant.angle_limit_rad);
+  PidController pid = make_pid(config);
   runs.push_back(evaluate_controller(config, space, pid, "pid"));
-  LqrController lqr(config.lqr, config.plant, config.sensor, config.learn.period_s,
-                    config.learn.setpoint_m, config.plant.angle_limit_rad);
+  LqrController lqr = make_lqr(config);
   runs.push_back(evaluate_controller(config, space, lqr, "lqr"));
   json controllers = json::array();
   for (const auto& run : runs) {

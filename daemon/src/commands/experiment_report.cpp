@@ -15,7 +15,7 @@
 #include "common/atomic_file.hpp"
 #include "common/text_format.hpp"
 #include "qbeam/api/json_codec.hpp"
-#include "qbeam/core/grid.hpp"
+#include "qbeam/core/learning_space.hpp"
 #include "qbeam/core/units.hpp"
 
 namespace qbeam::daemon {
@@ -53,16 +53,11 @@ StateBins state_bins(const ExperimentResult& result, const Grid1D& velocity, Eig
           velocity.edge(v) * kCmPerM, velocity.edge(v + 1) * kCmPerM};
 }
 
-Grid1D velocity_grid(const ExperimentConfig& config) {
-  return {-config.learn.velocity_limit_m_s, config.learn.velocity_limit_m_s,
-          config.learn.velocity_levels};
-}
-
 /// The greedy angle per (position, velocity) bin, a row per position level: the policy of a
 /// state space too large to list a state a line.
 void print_policy_map(const ExperimentResult& result, std::ostream& out) {
   const int v_levels = result.config.learn.velocity_levels;
-  const Grid1D velocity = velocity_grid(result.config);
+  const Grid1D velocity = velocity_grid(result.config.learn);
   out << "\nPolicy (Fig. 7, eq. 9): beam angle in degrees per state; rows = ball position, "
          "columns = velocity bin centre in cm/s; . = never visited (level)\n";
   out << "  position_cm ";
@@ -260,7 +255,7 @@ void write_outputs(const ExperimentResult& result, const std::filesystem::path& 
   // it), Q per action and the visits per action; an unvisited pair has no Q value (an empty
   // cell), not the initial 0 that would sit above every visited value.
   const bool with_velocity = result.config.learn.velocity_levels > 1;
-  const Grid1D velocity = velocity_grid(result.config);
+  const Grid1D velocity = velocity_grid(result.config.learn);
   const auto bins = [&](std::ostream& row, Eigen::Index s) {
     const StateBins b = state_bins(result, velocity, s);
     row << s << ',' << shortest(b.position_lo_cm) << ',' << shortest(b.position_hi_cm);

@@ -11,7 +11,7 @@
 
 #include "common/atomic_file.hpp"
 #include "common/text_format.hpp"
-#include "qbeam/core/grid.hpp"
+#include "qbeam/core/learning_space.hpp"
 #include "qbeam/core/units.hpp"
 
 namespace qbeam::daemon {
@@ -295,15 +295,15 @@ std::string fig6(const ExperimentResult& result, const std::string& css) {
   const auto share = [&](double q) { return (q - values.lo) / (values.hi - values.lo); };
   if (v_levels > 1) {
     const double v_cm = result.config.learn.velocity_limit_m_s * kCmPerM;
-    const Grid1D velocity(-v_cm, v_cm, v_levels);
+    const Grid1D velocity = velocity_grid(result.config.learn);
     Chart chart("Fig. 6: max Q over the actions, per position and velocity", "ball velocity, cm/s",
                 "ball position, cm", {-v_cm, v_cm}, {0.0, length_cm});
     for (Eigen::Index s = 0; s < result.q.rows(); ++s) {
       const auto p = static_cast<std::size_t>(s / v_levels);
       const int v = static_cast<int>(s % v_levels);
       const double best = max_visited_q(result, s);
-      chart.cell({velocity.edge(v), velocity.edge(v + 1), result.state_edges_m[p] * kCmPerM,
-                  result.state_edges_m[p + 1] * kCmPerM},
+      chart.cell({velocity.edge(v) * kCmPerM, velocity.edge(v + 1) * kCmPerM,
+                  result.state_edges_m[p] * kCmPerM, result.state_edges_m[p + 1] * kCmPerM},
                  std::isnan(best) ? "" : ramp(share(best)),
                  "data-state='" + std::to_string(s) + "'",
                  "state " + std::to_string(s) + ": " +
@@ -368,7 +368,7 @@ std::string fig7(const ExperimentResult& result, const std::string& css) {
   const int v_levels = result.config.learn.velocity_levels;
   if (v_levels > 1) {
     const double v_cm = result.config.learn.velocity_limit_m_s * kCmPerM;
-    const Grid1D velocity(-v_cm, v_cm, v_levels);
+    const Grid1D velocity = velocity_grid(result.config.learn);
     Chart chart("Fig. 7: the policy extracted, eq. (9): beam angle per state",
                 "ball velocity, cm/s", "ball position, cm", {-v_cm, v_cm}, {0.0, length_cm});
     for (std::size_t s = 0; s < result.policy.action.size(); ++s) {
@@ -376,8 +376,8 @@ std::string fig7(const ExperimentResult& result, const std::string& css) {
       const int v = static_cast<int>(s % static_cast<std::size_t>(v_levels));
       const bool visited = result.policy.action[s] >= 0;
       const double deg = result.policy.angle_rad[s] * kDegPerRad;
-      chart.cell({velocity.edge(v), velocity.edge(v + 1), result.state_edges_m[p] * kCmPerM,
-                  result.state_edges_m[p + 1] * kCmPerM},
+      chart.cell({velocity.edge(v) * kCmPerM, velocity.edge(v + 1) * kCmPerM,
+                  result.state_edges_m[p] * kCmPerM, result.state_edges_m[p + 1] * kCmPerM},
                  visited ? ramp(0.5 + 0.5 * deg / limit_deg) : "",
                  "data-state='" + std::to_string(s) + "'",
                  visited ? fixed(deg, 1) + " deg" : "never visited (level)");

@@ -7,6 +7,7 @@
 #include <ctime>
 
 #include "common/clock.hpp"
+#include "qbeam/core/experiment.hpp"
 #include "qbeam/core/learning_space.hpp"
 #include "qbeam/core/random.hpp"
 
@@ -42,10 +43,8 @@ ControlLoop::ControlLoop(const ExperimentConfig& config, std::unique_ptr<Plant> 
       learner_(space_, agent_, config.learn),
       estimator_(config.estimator),
       starts_(derive_seed(static_cast<std::uint64_t>(config.run.seed), 1)),
-      pid_(config.pid, config.plant, config.sensor, config.learn.period_s, config.learn.setpoint_m,
-           config.plant.angle_limit_rad),
-      lqr_(config.lqr, config.plant, config.sensor, config.learn.period_s, config.learn.setpoint_m,
-           config.plant.angle_limit_rad),
+      pid_(make_pid(config)),
+      lqr_(make_lqr(config)),
       period_s_(config.learn.period_s),
       q_out_(2 * static_cast<std::size_t>(space_.states() * space_.actions())) {
   state_.setpoint_m = config.learn.setpoint_m;

@@ -7,8 +7,10 @@
 #include <vector>
 
 #include "qbeam/core/experiment_config.hpp"
+#include "qbeam/core/lqr_controller.hpp"
 #include "qbeam/core/mlp.hpp"
 #include "qbeam/core/network_fit.hpp"
+#include "qbeam/core/pid_controller.hpp"
 #include "qbeam/core/policy.hpp"
 #include "qbeam/core/step_metrics.hpp"
 #include "qbeam/core/trial_learner.hpp"
@@ -70,6 +72,11 @@ ExperimentResult run_experiment(const ExperimentConfig& config);
 Mlp fit_policy_network(const ExperimentConfig& config, const LearningSpace& space,
                        const TabularPolicy& policy, const Eigen::MatrixXi& visits,
                        FitReport& report);
+
+/// The baselines of `config`, designed from its plant, sensor and period (docs/MODEL.md, eqs.
+/// M6-M7), aimed at learn.setpoint_cm within the angle limit.
+PidController make_pid(const ExperimentConfig& config);
+LqrController make_lqr(const ExperimentConfig& config);
 
 /// One closed-loop run of `controller` on a fresh rig from eval.start_cm, with the evaluation's
 /// noise stream, so every controller faces the same start and the same noise.

@@ -9,6 +9,10 @@
 
 namespace qbeam {
 
+/// The velocity levels of the state (eq. grid of the fine preset): [−limit, limit] in
+/// params.velocity_levels, m/s. The state has velocity only when there is more than one level.
+Grid1D velocity_grid(const LearningParams& params);
+
 /// Maps observations to states (position, optionally velocity), actions to beam angles, and
 /// scores observations with the paper's reward.
 /// @note state_of(), in_goal() and reward() are real-time safe.
