@@ -53,12 +53,42 @@ target_include_directories(qbeam_daemon_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR
 qbeam_set_warnings(qbeam_daemon_tests)
 gtest_discover_tests(qbeam_daemon_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS daemon)
 
+# The boards the rig's tests run on: the fake Uno, and an Uno emulated by simavr running the real
+# StandardFirmata 2.4 (tests/uno/fetch-firmware puts it in tests/uno/firmware/; .ci/install-deps
+# runs it).
+find_library(SIMAVR_LIBRARY simavr)
+find_path(SIMAVR_INCLUDE_DIR simavr/sim_avr.h)
+set(QBEAM_UNO_FIRMWARE ${CMAKE_CURRENT_SOURCE_DIR}/uno/firmware/StandardFirmata-2.4-uno.hex)
+set(QBEAM_UNO_FIRMWARE_SHA256 6d57ea7cf30e26c9c2f3a01ee37907d2c951f8bc9c27f84dddad12fa9c8b8f36)
+if(NOT SIMAVR_LIBRARY OR NOT SIMAVR_INCLUDE_DIR)
+  message(FATAL_ERROR "simavr is missing (Debian: libsimavr-dev); .ci/install-deps installs it")
+endif()
+if(NOT EXISTS ${QBEAM_UNO_FIRMWARE})
+  message(FATAL_ERROR "${QBEAM_UNO_FIRMWARE} is missing; tests/uno/fetch-firmware (run by "
+                      ".ci/install-deps) fetches it")
+endif()
+file(SHA256 ${QBEAM_UNO_FIRMWARE} uno_firmware_sha256)
+if(NOT uno_firmware_sha256 STREQUAL QBEAM_UNO_FIRMWARE_SHA256)
+  message(FATAL_ERROR "${QBEAM_UNO_FIRMWARE} is not the build expected (sha256 "
+                      "${uno_firmware_sha256}); run tests/uno/fetch-firmware again")
+endif()
+add_library(qbeam_test_boards STATIC uno/emulated_uno.cpp uno/boards.cpp)
+target_link_libraries(qbeam_test_boards PUBLIC qbeam::core ${SIMAVR_LIBRARY} Threads::Threads util)
+target_include_directories(qbeam_test_boards PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_include_directories(qbeam_test_boards SYSTEM PRIVATE ${SIMAVR_INCLUDE_DIR})
+target_compile_definitions(qbeam_test_boards PRIVATE QBEAM_UNO_FIRMWARE="${QBEAM_UNO_FIRMWARE}")
+qbeam_set_warnings(qbeam_test_boards)
+# For people without a rig: the emulated Uno on its own, for qbeamd serve --plant firmata.
+add_executable(qbeam-uno uno/main.cpp)
+target_link_libraries(qbeam-uno PRIVATE qbeam_test_boards CLI11::CLI11)
+qbeam_set_warnings(qbeam-uno)
+
 # The rig's serial and Firmata code against a fake Uno on a pseudo-terminal, and calibrate.
 add_executable(qbeam_rig_tests commands/calibrate_test.cpp plant/firmata/calibration_test.cpp
                                plant/firmata/firmata_decoder_test.cpp
                                plant/firmata/firmata_plant_test.cpp
                                plant/firmata/serial_port_test.cpp)
-target_link_libraries(qbeam_rig_tests PRIVATE qbeam_commands qbeam_firmata GTest::gtest
+target_link_libraries(qbeam_rig_tests PRIVATE qbeam_commands qbeam_firmata qbeam_test_boards GTest::gtest
                                               GTest::gtest_main Threads::Threads util)
 target_include_directories(qbeam_rig_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 qbeam_set_warnings(qbeam_rig_tests)
@@ -91,7 +121,7 @@ gtest_discover_tests(qbeam_api_unit_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS
 
 add_executable(qbeam_api_tests api/rest_api_test.cpp api/rig_api_test.cpp api/safety_test.cpp
                                api/persistence_test.cpp api/reload_test.cpp)
-target_link_libraries(qbeam_api_tests PRIVATE qbeam::core PkgConfig::HTTPLIB nlohmann_json::nlohmann_json
+target_link_libraries(qbeam_api_tests PRIVATE qbeam::core qbeam_test_boards PkgConfig::HTTPLIB nlohmann_json::nlohmann_json
                                               GTest::gtest GTest::gtest_main Threads::Threads util)
 target_compile_definitions(qbeam_api_tests PRIVATE QBEAMD_PATH="$<TARGET_FILE:qbeamd>"
                                                    QBEAM_SOURCE_DIR="${PROJECT_SOURCE_DIR}"

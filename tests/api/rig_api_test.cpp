@@ -1,14 +1,17 @@
-// The real qbeamd on the Firmata plant, driving a fake Uno on a pseudo-terminal: learning,
-// control, faults and calibration through the same serial code path real hardware takes.
+// The real qbeamd on the Firmata plant, driving a board on a pseudo-terminal: learning, control,
+// faults and calibration through the same serial code path real hardware takes. Each test runs on
+// the fake Uno and on the emulated Uno running the real StandardFirmata 2.4.
 #include <gtest/gtest.h>
 
 #include <chrono>
+#include <iostream>
 #include <nlohmann/json.hpp>
 #include <thread>
 
 // Eigen (behind the fake's plant model) before httplib, whose system headers define macros that
 // break Eigen's.
 #include "support/fake_arduino.hpp"
+#include "uno/emulated_uno.hpp"
 // (keep this order)
 #include "support/api_fixture.hpp"
 #include "support/stall_watch.hpp"
@@ -19,16 +22,20 @@ namespace {
 using nlohmann::json;
 using namespace std::chrono_literals;
 
-class RigApi : public test::ApiTest {
+class RigTest : public test::ApiTest {
  protected:
-  void start_on_rig(test::FakeArduino& board, std::vector<std::string> extra = {}) {
+  void start_on_rig(test::Board& board, std::vector<std::string> extra = {}) {
     board.link_at(dir_ / "arduino");
     std::vector<std::string> args{"--plant",  "firmata",
                                   "--serial", (dir_ / "arduino").string(),
                                   "--set",    "learn.period_s=0.02",
-                                  "--set",    "rig.banner_timeout_s=1",
                                   "--set",    "rig.reconnect_min_s=0.05",
                                   "--set",    "rig.reconnect_max_s=0.2"};
+    if (dynamic_cast<test::FakeArduino*>(&board) != nullptr) {
+      // The fake announces itself in 0.3 s; the real firmware takes 2.9 s after the reset, within
+      // the default 5 s.
+      args.insert(args.end(), {"--set", "rig.banner_timeout_s=1"});
+    }
 #if defined(__SANITIZE_THREAD__)
     // ThreadSanitizer slows the daemon and the fake board alike; 3 periods without a report
     // (60 ms) happen there without any fault of the link.
@@ -46,8 +53,16 @@ class RigApi : public test::ApiTest {
   }
 };
 
-TEST_F(RigApi, LearnsAndControlsThroughTheSerialPath) {
-  test::FakeArduino board(test::FakeArduino::Options{});
+class RigApi : public RigTest, public ::testing::WithParamInterface<test::BoardKind> {
+ protected:
+  std::unique_ptr<test::Board> board(const test::BoardOptions& options = {}) {
+    return test::make_board(GetParam(), options);
+  }
+};
+
+TEST_P(RigApi, LearnsAndControlsThroughTheSerialPath) {
+  const auto rig = board();
+  test::Board& board = *rig;
   start_on_rig(board);
   const json up = wait_link_up();
   EXPECT_EQ(up.at("plant").at("kind"), "firmata");
@@ -95,9 +110,10 @@ TEST_F(RigApi, LearnsAndControlsThroughTheSerialPath) {
   EXPECT_NEAR(board.servo_deg(), 90.0, 0.2);  // levelled at shutdown
 }
 
-TEST_F(RigApi, APulledCableLatchesSafeKeepsWhatWasLearnedAndReconnects) {
+TEST_P(RigApi, APulledCableLatchesSafeKeepsWhatWasLearnedAndReconnects) {
   const test::StallWatch machine(0.019);  // the rig's tests run the loop at 20 ms
-  test::FakeArduino board(test::FakeArduino::Options{});
+  const auto rig = board();
+  test::Board& board = *rig;
   start_on_rig(board);
   wait_link_up();
   auto res =
@@ -137,10 +153,11 @@ TEST_F(RigApi, APulledCableLatchesSafeKeepsWhatWasLearnedAndReconnects) {
   EXPECT_NE(daemon_.log().find("fault: hangup"), std::string::npos) << daemon_.log();
 }
 
-TEST_F(RigApi, TheRigStartsLearningOnceItsLinkIsUp) {
-  test::FakeArduino::Options options;
-  options.boot_delay_s = 1.0;
-  test::FakeArduino board(options);
+TEST_P(RigApi, TheRigStartsLearningOnceItsLinkIsUp) {
+  test::BoardOptions options;
+  options.fake_boot_delay_s = 1.0;
+  const auto rig = board(options);
+  test::Board& board = *rig;
   start_on_rig(board, {"--set", "serve.start_mode=learn", "--set", "learn.trials=1", "--set",
                        "learn.max_iterations=50"});
   const json learning =
@@ -150,8 +167,9 @@ TEST_F(RigApi, TheRigStartsLearningOnceItsLinkIsUp) {
       << daemon_.log();
 }
 
-TEST_F(RigApi, CalibrationIsValidatedPersistedAndApplied) {
-  test::FakeArduino board(test::FakeArduino::Options{});
+TEST_P(RigApi, CalibrationIsValidatedPersistedAndApplied) {
+  const auto rig = board();
+  test::Board& board = *rig;
   start_on_rig(board);
   wait_link_up();
   json c = get_json("/api/v1/calibration");
@@ -188,17 +206,19 @@ TEST_F(RigApi, CalibrationIsValidatedPersistedAndApplied) {
   EXPECT_NE(again.log().find("calibration.json"), std::string::npos) << again.log();
 }
 
-TEST_F(RigApi, SigtermLevelsTheBeamBeforeTheDaemonExits) {
+TEST_P(RigApi, SigtermLevelsTheBeamBeforeTheDaemonExits) {
   // At the paper's period (0.3192 s, longer than the 0.2 s shutdown used to wait): manual -5°,
-  // then SIGTERM; the last servo command the board received is level, every run.
+  // then SIGTERM; the last servo command the board received is level, every run. On the emulated
+  // Uno, the servo's last pulses are level.
 #if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
-  constexpr int kRuns = 8;  // the sanitized builds take 2-4 times longer per run
+  const int runs = GetParam() == test::BoardKind::fake ? 8 : 2;  // 2-4 times longer per run
 #else
-  constexpr int kRuns = 20;
+  const int runs = GetParam() == test::BoardKind::fake ? 20 : 4;  // the Uno boots in 2.9 s
 #endif
   int levelled = 0;
-  for (int run = 0; run < kRuns; ++run) {
-    test::FakeArduino board(test::FakeArduino::Options{});
+  for (int run = 0; run < runs; ++run) {
+    const auto rig = board();
+    test::Board& board = *rig;
     start_on_rig(board, {"--set", "learn.period_s=0.3192"});
     wait_link_up();
     auto res = send("PUT", "/api/v1/mode", json{{"mode", "manual"}, {"angle_deg", -5}});
@@ -210,15 +230,17 @@ TEST_F(RigApi, SigtermLevelsTheBeamBeforeTheDaemonExits) {
     }
     ASSERT_GT(std::abs(board.servo_deg() - 90.0), 1.0) << "the beam never tilted";
     ASSERT_EQ(daemon_.stop(), 0) << daemon_.log();
+    std::this_thread::sleep_for(60ms);  // the emulated servo's next pulses (every 20 ms)
     levelled += std::abs(board.servo_deg() - 90.0) < 0.2 ? 1 : 0;
     std::filesystem::remove(dir_ / "stderr");
   }
-  EXPECT_EQ(levelled, kRuns);
+  EXPECT_EQ(levelled, runs);
 }
 
-TEST_F(RigApi, ASecondProgramOnThePortIsRefusedAndToldWhoHasIt) {
+TEST_P(RigApi, ASecondProgramOnThePortIsRefusedAndToldWhoHasIt) {
   // As root TIOCEXCL does not keep a second opener out; the advisory lock does.
-  test::FakeArduino board(test::FakeArduino::Options{});
+  const auto rig = board();
+  test::Board& board = *rig;
   start_on_rig(board);
   wait_link_up();
   test::DaemonProcess second;
@@ -236,7 +258,86 @@ TEST_F(RigApi, ASecondProgramOnThePortIsRefusedAndToldWhoHasIt) {
   EXPECT_FALSE(st.at("fault").at("latched").get<bool>());
 }
 
-TEST_F(RigApi, BadRigOptionsAreRefusedAtStart) {
+TEST_P(RigApi, ABoardThatDoesNotResetOnOpenIsAskedWhoItIs) {
+  // An Uno with its auto-reset cut (or a clone without): it booted at power-up and announced
+  // itself to nobody; opening the port says nothing. The daemon asks, and drives it.
+  test::BoardOptions options;
+  options.resets_on_open = false;
+  const auto rig = board(options);
+  test::Board& board = *rig;
+  std::this_thread::sleep_for(3500ms);  // powered up and booted (the Uno's sketch in 2.9 s)
+  start_on_rig(board, {"--set", "rig.banner_timeout_s=0.5"});
+  const json up = wait_link_up();
+  EXPECT_FALSE(up.at("plant").at("board").at("announced").get<bool>());
+  EXPECT_EQ(up.at("plant").at("board").at("firmware"), "StandardFirmata.ino");
+  EXPECT_EQ(up.at("plant").at("connects"), 1);
+  auto res = send("PUT", "/api/v1/mode", json{{"mode", "manual"}, {"angle_deg", 5}});
+  ASSERT_EQ(res->status, 200) << res->body;
+  std::this_thread::sleep_for(200ms);
+  EXPECT_NEAR(board.servo_deg(), 95.0, 0.2);
+}
+
+INSTANTIATE_TEST_SUITE_P(Boards, RigApi,
+                         ::testing::Values(test::BoardKind::fake, test::BoardKind::uno),
+                         [](const auto& param_info) { return test::board_name(param_info.param); });
+
+using UnoRig = RigTest;
+
+TEST_F(UnoRig, TheFirmwareAnnouncesReportsEvery10msAndPulsesAsTheCalibrationPredicts) {
+  // What only the real firmware can show: its banner, the reports on its own 10 ms clock (2.4's
+  // minimum), and the servo pulses on D9, measured in CPU cycles, against the calibration.
+  const auto rig = test::make_board(test::BoardKind::uno);
+  auto& uno = dynamic_cast<test::EmulatedUno&>(*rig);
+  start_on_rig(uno);
+  const json up = wait_link_up();
+  const json& board = up.at("plant").at("board");
+  EXPECT_EQ(board.at("firmware"), "StandardFirmata.ino");
+  EXPECT_EQ(board.at("firmware_version"), "2.4");
+  EXPECT_EQ(board.at("protocol_version"), "2.4");
+  EXPECT_EQ(board.at("sampling_interval_ms"), 10.0);
+  const std::vector<std::uint8_t> boot = uno.boot_output();
+  ASSERT_GE(boot.size(), 3U);
+  EXPECT_EQ(boot[0], 0xF9);  // REPORT_VERSION 2.4, then the firmware's name
+  EXPECT_EQ(boot[1], 2);
+  EXPECT_EQ(boot[2], 4);
+  // millis() on a 16 MHz Uno ticks every 1.024 ms and skips a count every 42 ticks: each
+  // interval is 9 to 11 of its ticks, 10 ms on average.
+  uno.clear_report_intervals();
+  const double from_s = uno.emulated_s();
+  std::this_thread::sleep_for(1s);
+  const auto intervals = uno.report_intervals();
+  const double window_ms = (uno.emulated_s() - from_s) * 1000.0;
+  EXPECT_GT(window_ms, 500.0);
+  EXPECT_NEAR(static_cast<double>(intervals.count), window_ms / 10.0, 2.0);
+  EXPECT_NEAR(intervals.mean_ms(), 10.0, 0.05);
+  EXPECT_GE(intervals.min_ms, 9.0);
+  EXPECT_LE(intervals.max_ms, 11.3);
+
+  uno.hold_ball(0.20);  // kept in the middle while the beam tilts
+  const json c = get_json("/api/v1/calibration");
+  const json& servo = c.at("calibration").at("servo");
+  for (const double angle_deg : {0.0, -10.0, 7.5, 15.0, -20.0}) {
+    auto res = send("PUT", "/api/v1/mode", json{{"mode", "manual"}, {"angle_deg", angle_deg}});
+    ASSERT_EQ(res->status, 200) << res->body;
+    std::this_thread::sleep_for(150ms);  // the servo's pulses come every 20 ms
+    const double servo_deg =
+        servo.at("level_deg").get<double>() +
+        servo.at("sign").get<double>() * servo.at("deg_per_beam_deg").get<double>() * angle_deg;
+    const double predicted_us =
+        servo.at("pulse_min_us").get<double>() +
+        (servo.at("pulse_max_us").get<double>() - servo.at("pulse_min_us").get<double>()) *
+            servo_deg / 180.0;
+    EXPECT_NEAR(uno.servo_pulse_us(), predicted_us, 2.0) << "beam at " << angle_deg << " deg";
+  }
+  EXPECT_GT(uno.servo_pulses(), 20);
+  RecordProperty("time_ratio", std::to_string(uno.time_ratio()));
+  std::cout << "emulated Uno: " << uno.emulated_s() << " s at " << uno.time_ratio()
+            << "x real time possible\n";
+}
+
+using RigOptions = test::ApiTest;
+
+TEST_F(RigOptions, BadRigOptionsAreRefusedAtStart) {
   test::DaemonProcess d;
   d.start({"serve", "--plant", "firmata", "--http", "off", "--state-dir", (dir_ / "s").string()},
           dir_ / "a.log");

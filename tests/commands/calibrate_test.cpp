@@ -1,5 +1,6 @@
-// `qbeamd calibrate` against the fake Uno: a person's answers on a pipe, the prompts read back
-// from another, the ball moved between them as the person would.
+// `qbeamd calibrate` against the fake Uno and the emulated Uno running the real StandardFirmata:
+// a person's answers on a pipe, the prompts read back from another, the ball moved between them
+// as the person would.
 #include "commands/calibrate.hpp"
 
 #include <gtest/gtest.h>
@@ -15,6 +16,7 @@
 #include <thread>
 
 #include "commands/experiment.hpp"
+#include "support/board.hpp"
 #include "support/fake_arduino.hpp"
 #include "support/temp_dir.hpp"
 
@@ -23,7 +25,7 @@ namespace {
 
 using namespace std::chrono_literals;
 
-class Calibrate : public test::TempDirTest {
+class CalibrateTest : public test::TempDirTest {
  protected:
   void SetUp() override {
     TempDirTest::SetUp();
@@ -55,12 +57,14 @@ class Calibrate : public test::TempDirTest {
     });
   }
   /// The command's options for the fake board behind dir_/arduino.
-  CalibrateOptions options_for(test::FakeArduino& board) const {
+  CalibrateOptions options_for(test::Board& board) const {
     board.link_at(dir_ / "arduino");
     CalibrateOptions options;
     options.serial = (dir_ / "arduino").string();
     options.state_dir = (dir_ / "state").string();
-    options.assignments = {"rig.banner_timeout_s=1"};
+    if (dynamic_cast<test::FakeArduino*>(&board) != nullptr) {
+      options.assignments = {"rig.banner_timeout_s=1"};  // the real firmware takes 2.9 s
+    }
     return options;
   }
   /// Reads the prompts until `marker` appears.
@@ -86,7 +90,7 @@ class Calibrate : public test::TempDirTest {
   }
 
   /// Steps 1-2 as a person does them: each end held, then the ball let go; up to the level.
-  void hold_both_ends(test::FakeArduino& board) {
+  void hold_both_ends(test::Board& board) {
     ASSERT_TRUE(wait_for("1/4")) << seen_;
     board.hold_ball(0.0);
     answer("");
@@ -97,7 +101,7 @@ class Calibrate : public test::TempDirTest {
     board.hold_ball(std::numeric_limits<double>::quiet_NaN());  // both ends read: let go
   }
   /// Steps 1-3, the level kept as it is; up to the sign question.
-  void ends_then_level(test::FakeArduino& board) {
+  void ends_then_level(test::Board& board) {
     hold_both_ends(board);
     answer("");
     ASSERT_TRUE(wait_for("[y/n]")) << seen_;
@@ -109,8 +113,17 @@ class Calibrate : public test::TempDirTest {
   std::size_t consumed_ = 0;
 };
 
-TEST_F(Calibrate, WalksThroughEveryStepAndSavesTheResult) {
-  test::FakeArduino board(test::FakeArduino::Options{});
+/// On both boards.
+class Calibrate : public CalibrateTest, public ::testing::WithParamInterface<test::BoardKind> {
+ protected:
+  std::unique_ptr<test::Board> board() const { return test::make_board(GetParam()); }
+};
+/// With a fault only the fake can make.
+using CalibrateOnTheFake = CalibrateTest;
+
+TEST_P(Calibrate, WalksThroughEveryStepAndSavesTheResult) {
+  const auto rig = board();
+  test::Board& board = *rig;
   auto done = run(options_for(board));
   hold_both_ends(board);
   answer("95");
@@ -120,11 +133,11 @@ TEST_F(Calibrate, WalksThroughEveryStepAndSavesTheResult) {
   answer("sideways");  // not an angle: asked again
   ASSERT_TRUE(wait_for("not an angle")) << seen_;
   ASSERT_TRUE(wait_for("deg> ")) << seen_;
-  std::this_thread::sleep_for(50ms);
+  std::this_thread::sleep_for(100ms);  // the servo pulses every 20 ms
   EXPECT_NEAR(board.servo_deg(), 96.0, 0.2);
   answer("");
   ASSERT_TRUE(wait_for("[y/n]")) << seen_;
-  std::this_thread::sleep_for(50ms);
+  std::this_thread::sleep_for(100ms);          // the servo pulses every 20 ms
   EXPECT_NEAR(board.servo_deg(), 106.0, 0.2);  // 10 degrees further, to show the direction
   answer("y");
   ASSERT_TRUE(wait_for("tilt?")) << seen_;
@@ -139,14 +152,16 @@ TEST_F(Calibrate, WalksThroughEveryStepAndSavesTheResult) {
   EXPECT_EQ(saved.at("servo").at("level_deg"), 96.0);
   EXPECT_EQ(saved.at("servo").at("sign"), 1);
   EXPECT_EQ(saved.at("servo").at("deg_per_beam_deg"), 2.0);
+  std::this_thread::sleep_for(100ms);         // the emulated servo's next pulses
   EXPECT_NEAR(board.servo_deg(), 96.0, 0.2);  // left level
 }
 
-TEST_F(Calibrate, ReadsOnlyWhatArrivesAfterEnterAndOnlyAStillBall) {
+TEST_P(Calibrate, ReadsOnlyWhatArrivesAfterEnterAndOnlyAStillBall) {
   // The person pauses with the ball mid-rail, then holds it at the far end and presses Enter at
   // once: the reports from the pause are not averaged in. A ball that still moves while it is
   // sampled is refused, and the step asked again.
-  test::FakeArduino board(test::FakeArduino::Options{});
+  const auto rig = board();
+  test::Board& board = *rig;
   auto done = run(options_for(board));
   ASSERT_TRUE(wait_for("1/4")) << seen_;
   board.hold_ball(0.0);
@@ -181,11 +196,12 @@ TEST_F(Calibrate, ReadsOnlyWhatArrivesAfterEnterAndOnlyAStillBall) {
   EXPECT_NEAR(saved.at("adc_points")[1].at("adc").get<double>(), 1023.0, 15.0);
 }
 
-TEST_F(Calibrate, ALinkageThatCannotReachTheAngleLimitIsCheckedWhenAnswered) {
+TEST_P(Calibrate, ALinkageThatCannotReachTheAngleLimitIsCheckedWhenAnswered) {
   // The rig's true ratio is 4.5 (2.222 degrees of tilt for the 10-degree test): from level at
   // 90 the servo reaches ±19.998 degrees, short of the ±20 limit. Said at once, with the limit
   // it can hold offered; a tilt that is no angle is asked again.
-  test::FakeArduino board(test::FakeArduino::Options{});
+  const auto rig = board();
+  test::Board& board = *rig;
   auto done = run(options_for(board));
   ends_then_level(board);
   answer("y");
@@ -206,7 +222,7 @@ TEST_F(Calibrate, ALinkageThatCannotReachTheAngleLimitIsCheckedWhenAnswered) {
   EXPECT_EQ(saved.at("servo").at("beam_limit_deg"), 19.9);
 }
 
-TEST_F(Calibrate, ARailThatDoesNotMoveSavesNothing) {
+TEST_F(CalibrateOnTheFake, ARailThatDoesNotMoveSavesNothing) {
   test::FakeArduino board(test::FakeArduino::Options{});
   board.stick_at(512);
   auto done = run(options_for(board));
@@ -219,8 +235,9 @@ TEST_F(Calibrate, ARailThatDoesNotMoveSavesNothing) {
   EXPECT_FALSE(std::filesystem::exists(dir_ / "state" / "calibration.json"));
 }
 
-TEST_F(Calibrate, InputThatEndsEarlySavesNothing) {
-  test::FakeArduino board(test::FakeArduino::Options{});
+TEST_P(Calibrate, InputThatEndsEarlySavesNothing) {
+  const auto rig = board();
+  test::Board& board = *rig;
   auto done = run(options_for(board));
   ASSERT_TRUE(wait_for("1/4")) << seen_;
   ::close(answers_[1]);
@@ -228,6 +245,10 @@ TEST_F(Calibrate, InputThatEndsEarlySavesNothing) {
   EXPECT_NE(done.get().find("nothing saved"), std::string::npos);
   EXPECT_FALSE(std::filesystem::exists(dir_ / "state" / "calibration.json"));
 }
+
+INSTANTIATE_TEST_SUITE_P(Boards, Calibrate,
+                         ::testing::Values(test::BoardKind::fake, test::BoardKind::uno),
+                         [](const auto& param_info) { return test::board_name(param_info.param); });
 
 }  // namespace
 }  // namespace qbeam::daemon

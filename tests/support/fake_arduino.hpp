@@ -24,10 +24,11 @@
 
 #include "qbeam/core/experiment_config.hpp"
 #include "qbeam/core/simulated_rig.hpp"
+#include "support/board.hpp"
 
 namespace qbeam::test {
 
-class FakeArduino {
+class FakeArduino : public Board {
  public:
   struct Options {
     bool banner = true;         ///< announce after the port opens (an Uno that resets)
@@ -50,36 +51,29 @@ class FakeArduino {
   FakeArduino& operator=(const FakeArduino&) = delete;
   FakeArduino(FakeArduino&&) = delete;
   FakeArduino& operator=(FakeArduino&&) = delete;
-  ~FakeArduino() {
+  ~FakeArduino() override {
     stop_ = true;
     thread_.join();
     close_master();
   }
 
   /// The board's port (/dev/pts/N).
-  std::string path() {
+  std::string path() override {
     const std::lock_guard<std::mutex> lock(mutex_);
     return path_;
   }
-  /// Points `link` (a symlink, like /dev/qbeam-arduino) at the current port.
-  void link_at(const std::filesystem::path& link) {
-    const std::filesystem::path tmp = link.string() + ".new";
-    std::filesystem::remove(tmp);
-    std::filesystem::create_symlink(path(), tmp);
-    std::filesystem::rename(tmp, link);
-  }
   /// The cable is pulled: the pseudo-terminal goes away.
-  void unplug() {
+  void unplug() override {
     const std::lock_guard<std::mutex> lock(mutex_);
     close_master();
   }
   /// Plugged in again: a new pseudo-terminal (a new path, as a USB device may get).
-  void plug_in() {
+  void plug_in() override {
     const std::lock_guard<std::mutex> lock(mutex_);
     open_pty();
   }
   /// Raw bytes into the board's output, between its messages.
-  void inject(const std::vector<std::uint8_t>& bytes) {
+  void inject(const std::vector<std::uint8_t>& bytes) override {
     const std::lock_guard<std::mutex> lock(mutex_);
     send_locked(bytes.data(), bytes.size());
   }
@@ -87,13 +81,13 @@ class FakeArduino {
   void stick_at(int adc) { stuck_adc_ = adc; }
   /// Stops (or resumes) the analog reports, as a hung sketch would.
   void pause_reports(bool paused) { paused_ = paused; }
-  void place_ball(double position_m) {
+  void place_ball(double position_m) override {
     const std::lock_guard<std::mutex> lock(mutex_);
     rig_.place_ball(position_m, beam_rad_);
   }
   /// A hand holding the ball at `position_m` (NaN: let go), as calibrate's prompts ask; a placed
   /// ball rolls away on a beam that is not yet level.
-  void hold_ball(double position_m) {
+  void hold_ball(double position_m) override {
     const std::lock_guard<std::mutex> lock(mutex_);
     held_m_ = position_m;
     if (!std::isnan(held_m_)) {
@@ -102,16 +96,16 @@ class FakeArduino {
   }
 
   // What the host did.
-  [[nodiscard]] int opens() const { return opens_; }
+  [[nodiscard]] int opens() const override { return opens_; }
   [[nodiscard]] int version_queries() const { return version_queries_; }
-  [[nodiscard]] int servo_writes() const { return servo_writes_; }
-  [[nodiscard]] double servo_deg() const { return servo_deg_; }
+  [[nodiscard]] int servo_writes() const override { return servo_writes_; }
+  [[nodiscard]] double servo_deg() const override { return servo_deg_; }
   /// When the newest servo command arrived (steady_clock, ns since its epoch).
   [[nodiscard]] std::int64_t servo_written_ns() const { return servo_written_ns_; }
   [[nodiscard]] int sampling_interval_ms() const { return interval_ms_; }
   [[nodiscard]] bool reporting() const { return reporting_; }
   [[nodiscard]] int servo_pulse_min_us() const { return pulse_min_us_; }
-  [[nodiscard]] double position_m() {
+  [[nodiscard]] double position_m() override {
     const std::lock_guard<std::mutex> lock(mutex_);
     return rig_.model().state().position_m;
   }

@@ -1,0 +1,64 @@
+#pragma once
+// A board on a pseudo-terminal with the simulated ball and beam behind it, as the rig's tests
+// see it: the fake Uno (tests/support/fake_arduino.hpp: fast, and with faults a firmware cannot
+// make) or the emulated Uno running the real StandardFirmata (tests/uno/emulated_uno.hpp: the
+// firmware's own timing). The rig suite runs on both, chosen by a parameter.
+
+#include <cstdint>
+#include <filesystem>
+#include <memory>
+#include <string>
+#include <vector>
+
+namespace qbeam::test {
+
+class Board {
+ public:
+  Board() = default;
+  Board(const Board&) = delete;
+  Board& operator=(const Board&) = delete;
+  Board(Board&&) = delete;
+  Board& operator=(Board&&) = delete;
+  virtual ~Board() = default;
+
+  /// The board's port (/dev/pts/N).
+  virtual std::string path() = 0;
+  /// Points `link` (a symlink, like /dev/qbeam-arduino) at the current port.
+  void link_at(const std::filesystem::path& link) {
+    const std::filesystem::path tmp = link.string() + ".new";
+    std::filesystem::remove(tmp);
+    std::filesystem::create_symlink(path(), tmp);
+    std::filesystem::rename(tmp, link);
+  }
+  /// The cable is pulled: the pseudo-terminal goes away.
+  virtual void unplug() = 0;
+  /// Plugged in again: a new pseudo-terminal (a new path, as a USB device may get).
+  virtual void plug_in() = 0;
+  /// Raw bytes onto the line towards the host, between the board's messages.
+  virtual void inject(const std::vector<std::uint8_t>& bytes) = 0;
+  virtual void place_ball(double position_m) = 0;
+  /// A hand holding the ball at `position_m` (NaN: let go).
+  virtual void hold_ball(double position_m) = 0;
+  /// How often the host opened the port.
+  [[nodiscard]] virtual int opens() const = 0;
+  /// Servo commands the host sent.
+  [[nodiscard]] virtual int servo_writes() const = 0;
+  /// Where the servo is told to go, degrees (90: the middle of its range).
+  [[nodiscard]] virtual double servo_deg() const = 0;
+  [[nodiscard]] virtual double position_m() = 0;
+};
+
+enum class BoardKind { fake, uno };
+
+struct BoardOptions {
+  bool resets_on_open = true;  ///< false: a board that does not reset (nor announce) on open
+  double ball_start_m = 0.10;
+  double fake_boot_delay_s = 0.3;  ///< the fake's; the emulated Uno boots as the firmware does
+};
+
+std::unique_ptr<Board> make_board(BoardKind kind, const BoardOptions& options = {});
+
+/// For INSTANTIATE_TEST_SUITE_P's names.
+inline std::string board_name(BoardKind kind) { return kind == BoardKind::fake ? "Fake" : "Uno"; }
+
+}  // namespace qbeam::test

@@ -1,0 +1,24 @@
+#include <memory>
+
+#include "support/board.hpp"
+#include "support/fake_arduino.hpp"
+#include "uno/emulated_uno.hpp"
+
+namespace qbeam::test {
+
+std::unique_ptr<Board> make_board(BoardKind kind, const BoardOptions& options) {
+  if (kind == BoardKind::fake) {
+    FakeArduino::Options fake;
+    fake.banner = options.resets_on_open;
+    fake.boot_delay_s = options.fake_boot_delay_s;
+    fake.ball_start_m = options.ball_start_m;
+    return std::make_unique<FakeArduino>(fake);
+  }
+  EmulatedUno::Options uno;
+  uno.firmware_hex = QBEAM_UNO_FIRMWARE;
+  uno.reset_on_open = options.resets_on_open;
+  uno.ball_start_m = options.ball_start_m;
+  return std::make_unique<EmulatedUno>(uno);
+}
+
+}  // namespace qbeam::test

@@ -1,0 +1,72 @@
+// qbeam-uno: an emulated Arduino Uno running a StandardFirmata build, with the simulated ball and
+// beam wired to its pins, on a pseudo-terminal that qbeamd opens as it would the real board.
+//
+//   qbeam-uno --firmware StandardFirmata.cpp.hex --link /tmp/qbeam-uno
+//   qbeamd serve --plant firmata --serial /tmp/qbeam-uno
+#include <CLI/CLI.hpp>
+#include <csignal>
+#include <cstdio>
+#include <filesystem>
+#include <thread>
+
+#include "uno/emulated_uno.hpp"
+
+namespace {
+volatile std::sig_atomic_t g_stop = 0;
+void on_signal(int /*sig*/) { g_stop = 1; }
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{
+      "An emulated Arduino Uno (simavr) running StandardFirmata, with the simulated "
+      "ball and beam on D9 (servo) and A0 (rail)."};
+  qbeam::test::EmulatedUno::Options options;
+  std::filesystem::path link;
+  double ball_cm = 10.0;
+  bool no_reset = false;
+  app.add_option("--firmware", options.firmware_hex, "The firmware, Intel HEX for the ATmega328P")
+      ->required()
+      ->check(CLI::ExistingFile);
+  app.add_option("--link", link, "Also point this symlink at the board's pseudo-terminal");
+  app.add_option("--boot-delay-s", options.boot_delay_s,
+                 "The bootloader's wait after a reset before the sketch starts")
+      ->capture_default_str()
+      ->check(CLI::Range(0.0, 10.0));
+  app.add_option("--ball-cm", ball_cm, "Where the ball starts on the 40 cm beam")
+      ->capture_default_str()
+      ->check(CLI::Range(0.0, 40.0));
+  app.add_flag("--no-reset-on-open", no_reset,
+               "A board whose auto-reset is cut: opening the port does not restart the sketch");
+  CLI11_PARSE(app, argc, argv);
+  options.reset_on_open = !no_reset;
+  options.ball_start_m = ball_cm / 100.0;
+
+  std::signal(SIGINT, on_signal);
+  std::signal(SIGTERM, on_signal);
+  try {
+    qbeam::test::EmulatedUno uno(options);
+    if (!link.empty()) {
+      uno.link_at(link);
+    }
+    std::printf("%s\n", uno.path().c_str());
+    std::fflush(stdout);
+    long seconds = 0;
+    while (g_stop == 0) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(100));
+      if (++seconds % 50 == 0) {
+        std::fprintf(stderr,
+                     "qbeam-uno: %.0f s emulated, %.1fx real time possible, ball %.1f cm, "
+                     "servo %.0f us, %ld reports\n",
+                     uno.emulated_s(), uno.time_ratio(), uno.position_m() * 100.0,
+                     uno.servo_pulse_us(), uno.reports());
+      }
+    }
+    if (!link.empty()) {
+      std::filesystem::remove(link);
+    }
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "qbeam-uno: %s\n", e.what());
+    return 1;
+  }
+  return 0;
+}
