@@ -106,6 +106,10 @@ TEST(FirmataCapabilities, FindsModesAndAnalogPins) {
   EXPECT_EQ(pin_modes(caps, 1), (1U << kModeServo) | (1U << kModeAnalog));
   EXPECT_EQ(pin_modes(caps, 2), 0U);
   EXPECT_EQ(pin_modes(caps, 9), 0U);
+  EXPECT_EQ(mode_resolution(caps, 1, kModeAnalog), 10);
+  EXPECT_EQ(mode_resolution(caps, 1, kModeServo), 14);
+  EXPECT_EQ(mode_resolution(caps, 0, kModeAnalog), 0);
+  EXPECT_EQ(mode_resolution(caps, 9, kModeAnalog), 0);
   const std::vector<std::uint8_t> mapping{0x7F, 0x7F, 0x00, 0x01};
   EXPECT_EQ(analog_channel_pin(mapping, 0), 2);
   EXPECT_EQ(analog_channel_pin(mapping, 1), 3);

@@ -135,6 +135,10 @@ TEST_F(FirmataPlantTest, ASilentBoardNeverComesUpAndSaysWhy) {
   EXPECT_NE(status.at("last_error").get<std::string>().find("no Firmata version report"),
             std::string::npos)
       << status.dump();
+  // A banner timeout shorter than an Uno's boot never lets it announce itself: said.
+  EXPECT_NE(status.at("last_error").get<std::string>().find("after rig.banner_timeout_s (0.2 s)"),
+            std::string::npos)
+      << status.dump();
   EXPECT_GE(status.at("failed_attempts").get<int>(), 2);
   EXPECT_EQ(plant.fault(), Fault::kNone);  // never linked: nothing to latch
 }
@@ -149,11 +153,14 @@ TEST_F(FirmataPlantTest, GarbageCostsOnlyTheBrokenMessages) {
   board.inject({0xF0, 0x71, 0x41, 0x00});  // a string sysex cut short by the next report
   board.inject({0xF0, 0x79});              // and a firmware report never finished
   board.inject({0x22, 0xF7});
+  // A whole report whose value no 10-bit converter reads (a data byte corrupted on the line):
+  // dropped, not taken for a ball at 16 m.
+  board.inject({0xE0, 0x7F, 0x7F});
   for (int i = 0; i < 30; ++i) {
     period(plant);
   }
   const auto after = plant.counters();
-  EXPECT_GE(after.decode_errors - before.decode_errors, 4U);
+  EXPECT_GE(after.decode_errors - before.decode_errors, 5U);
   EXPECT_GT(after.samples - before.samples, 20U);  // reports kept coming through
   EXPECT_EQ(plant.fault(), Fault::kNone);
   EXPECT_TRUE(plant.ready());

@@ -162,6 +162,25 @@ std::uint32_t pin_modes(std::span<const std::uint8_t> data, int pin) {
   return 0;
 }
 
+int mode_resolution(std::span<const std::uint8_t> data, int pin, std::uint8_t mode) {
+  int current = 0;
+  for (std::size_t i = 0; i < data.size();) {
+    if (data[i] == kNone) {
+      ++current;
+      ++i;
+      continue;
+    }
+    if (i + 1 >= data.size()) {
+      break;
+    }
+    if (current == pin && data[i] == mode) {
+      return data[i + 1];
+    }
+    i += 2;
+  }
+  return 0;
+}
+
 int analog_channel_pin(std::span<const std::uint8_t> data, int channel) {
   for (std::size_t pin = 0; pin < data.size(); ++pin) {
     if (data[pin] == channel) {

@@ -122,6 +122,8 @@ Packet analog_write(int pin, int value);
 /// The modes pin `pin` supports according to a capability response's data (after 6C): bit m set
 /// for mode m (modes < 32). 0 when the response does not list the pin.
 std::uint32_t pin_modes(std::span<const std::uint8_t> capability_data, int pin);
+/// In a capability response, the resolution in bits of `mode` on `pin` (0: the pin lacks it).
+int mode_resolution(std::span<const std::uint8_t> capability_data, int pin, std::uint8_t mode);
 /// The pin an analog channel is on according to an analog mapping response's data (after 6A);
 /// -1 when no pin has it.
 int analog_channel_pin(std::span<const std::uint8_t> mapping_data, int channel);

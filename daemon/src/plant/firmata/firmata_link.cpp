@@ -86,6 +86,7 @@ void FirmataPlant::link_main() {
     const double timeout_s =
         std::max(params_.sample_timeout_periods * period_s_, 3.0 * info.sampling_interval_s);
     sample_timeout_ns_.store(static_cast<std::int64_t>(timeout_s * 1e9), std::memory_order_relaxed);
+    analog_max_.store(info.analog_max, std::memory_order_relaxed);
     generation_.fetch_add(1, std::memory_order_relaxed);
     link_.store(kUp, std::memory_order_release);
     connects_.fetch_add(1, std::memory_order_relaxed);

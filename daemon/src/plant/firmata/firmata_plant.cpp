@@ -47,7 +47,11 @@ void FirmataPlant::drain(std::int64_t now_ns) {
     bool reset_seen = false;
     decoder_.feed(
         std::span<const std::uint8_t>(buffer.data(), r.bytes), [&](const firmata::Message& m) {
-          if (m.kind == firmata::Message::Kind::kAnalog && m.channel == params_.analog_channel) {
+          if (m.kind == firmata::Message::Kind::kAnalog && m.channel == params_.analog_channel &&
+              m.value > analog_max_.load(std::memory_order_relaxed)) {
+            ++impossible_readings_;  // no converter reading: a message corrupted on the line
+          } else if (m.kind == firmata::Message::Kind::kAnalog &&
+                     m.channel == params_.analog_channel) {
             local_.adc = m.value;
             fresh_ = true;
             ++local_.samples;
@@ -120,7 +124,8 @@ Measurement FirmataPlant::read() {
     check_sample(now);
   }
   const firmata::DecoderCounters& d = decoder_.counters();
-  local_.decode_errors = d.partial_dropped + d.stray_bytes + d.oversized_sysex;
+  local_.decode_errors =
+      d.partial_dropped + d.stray_bytes + d.oversized_sysex + impossible_readings_;
   counters_.write(local_);
   return Measurement{static_cast<double>(now - start_ns_) * 1e-9, local_.position_m};
 }

@@ -30,7 +30,8 @@ struct RigCounters {
   std::uint64_t bytes_read = 0;
   std::uint64_t servo_writes = 0;
   std::uint64_t serial_errors = 0;  ///< read/write failures and hang-ups
-  std::uint64_t decode_errors = 0;  ///< partial messages, stray bytes, oversized sysex
+  std::uint64_t decode_errors = 0;  ///< partial messages, stray bytes, oversized sysex, readings
+                                    ///< above the converter's range
   std::uint64_t write_retries = 0;  ///< servo writes that found the output full
   std::int64_t last_sample_ns = 0;  ///< CLOCK_MONOTONIC of the read that brought the newest
   double adc = -1.0;                ///< newest reading; -1 before the first
@@ -92,6 +93,7 @@ class FirmataPlant final : public Plant {
   std::atomic<std::uint8_t> link_{kConnecting};
   std::atomic<std::uint64_t> generation_{0};        ///< +1 per handshake
   std::atomic<std::int64_t> sample_timeout_ns_{0};  ///< set before each kUp
+  std::atomic<int> analog_max_{16383};              ///< set before each kUp
   std::unique_ptr<SerialPort> port_;                ///< the loop uses it only while link_ == kUp
   std::atomic<std::uint64_t> connects_{0};
   std::atomic<bool> stop_{false};
@@ -123,6 +125,7 @@ class FirmataPlant final : public Plant {
   double stuck_min_rad_ = 0.0;
   double stuck_max_rad_ = 0.0;
   double commanded_rad_ = 0.0;
+  std::uint64_t impossible_readings_ = 0;  ///< reports above the converter's range
   bool fresh_ = false;      ///< this period brought a sample
   bool delivered_ = false;  ///< the newest write() went out whole (or the servo held it already)
   int last_written_ = -1;

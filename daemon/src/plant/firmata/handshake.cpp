@@ -58,6 +58,9 @@ bool read_messages(SerialPort& port, firmata::Decoder& decoder, double timeout_s
 
 BoardInfo firmata_handshake(SerialPort& port, const RigParams& params,
                             const Calibration& calibration, const std::atomic<bool>& stop) {
+  // An Uno's optiboot waits 1 s after the reset; StandardFirmata then blinks its version on the
+  // LED (1.9 s) before it announces itself (measured on the emulated Uno).
+  constexpr double kUnoBootS = 2.9;
   firmata::Decoder decoder;
   BoardInfo info;
   bool version = false;
@@ -90,11 +93,18 @@ BoardInfo firmata_handshake(SerialPort& port, const RigParams& params,
                         std::string(version ? "firmware report" : "version report") + " within " +
                         fixed(params.banner_timeout_s + params.reply_timeout_s, 2) +
                         " s (is StandardFirmata flashed, at " + std::to_string(params.baud) +
-                        " baud?)");
+                        " baud?" +
+                        (params.banner_timeout_s < kUnoBootS
+                             ? std::string(" An Uno that resets on open announces itself ") +
+                                   fixed(kUnoBootS, 1) + " s later, after rig.banner_timeout_s (" +
+                                   fixed(params.banner_timeout_s, 1) +
+                                   " s); each new attempt resets it again.)"
+                             : std::string(")")));
     }
   }
 
   std::uint32_t servo_modes = 0;
+  std::vector<std::uint8_t> capability;
   bool capabilities = false;
   send(port, firmata::query_capabilities(), "the capability query");
   if (!read_messages(port, decoder, params.reply_timeout_s, stop, [&](const firmata::Message& m) {
@@ -102,6 +112,7 @@ BoardInfo firmata_handshake(SerialPort& port, const RigParams& params,
             m.sysex[0] == firmata::kCapabilityResponse) {
           capabilities = true;
           servo_modes = firmata::pin_modes(m.sysex.subspan(1), params.servo_pin);
+          capability.assign(m.sysex.begin() + 1, m.sysex.end());
         }
         return capabilities;
       })) {
@@ -126,6 +137,11 @@ BoardInfo firmata_handshake(SerialPort& port, const RigParams& params,
   if (info.analog_pin < 0) {
     throw SerialError(port.path() + ": the board has no analog input A" +
                       std::to_string(params.analog_channel) + " (rig.analog_channel)");
+  }
+
+  const int analog_bits = firmata::mode_resolution(capability, info.analog_pin, firmata::kModeAnalog);
+  if (analog_bits > 0 && analog_bits <= 14) {
+    info.analog_max = (1 << analog_bits) - 1;
   }
 
   // 2.4 never samples faster than every 10 ms; 2.5 every 1 ms.

@@ -24,6 +24,9 @@ struct BoardInfo {
   bool banner = false;  ///< it announced itself (reset on open) rather than being queried
   int analog_pin = -1;  ///< the digital pin number of the analog channel (A0 = 14 on an Uno)
   double sampling_interval_s = 0.0;  ///< what the firmware will actually use
+  /// The largest reading the analog pin's converter can make (the Uno's 10 bits: 1023); a report
+  /// above it is a corrupted message, not a reading.
+  int analog_max = 16383;
 };
 
 /// Reads and decodes what `port` brings until `done(message)` returns true (then true),
