@@ -146,6 +146,11 @@ if(Python3_FOUND)
            COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/docs/doc_commands_test.py
                    $<TARGET_FILE:qbeamd> ${PROJECT_SOURCE_DIR} --time-limit-s ${QBEAM_DOC_TIME_LIMIT})
   set_tests_properties(docs.commands PROPERTIES LABELS docs TIMEOUT ${QBEAM_DOC_TIMEOUT})
+  # docs/HARDWARE.md's emulated-Uno walkthrough, as written.
+  add_test(NAME uno.walkthrough
+           COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/uno/walkthrough_test.py
+                   ${PROJECT_BINARY_DIR} ${PROJECT_SOURCE_DIR})
+  set_tests_properties(uno.walkthrough PROPERTIES LABELS "docs;rig" TIMEOUT 180)
 endif()
 
 find_program(SYSTEMD_ANALYZE systemd-analyze)

@@ -15,6 +15,7 @@
 
 extern "C" {
 #include <simavr/avr_adc.h>
+#include <simavr/avr_extint.h>
 #include <simavr/avr_ioport.h>
 #include <simavr/avr_uart.h>
 #include <simavr/sim_avr.h>
@@ -213,6 +214,10 @@ void EmulatedUno::power_up_locked() {
   // A reset (power-up, or DTR through the auto-reset capacitor): the bootloader waits, then the
   // sketch starts from scratch. Bytes in flight are lost.
   avr_reset(avr_);
+  // At reset INT0/INT1 are low-level triggered (EICRA = 0): simavr then checks PD2/PD3 on every
+  // cycle, which costs half its speed, for interrupts the firmware never enables.
+  avr_extint_set_strict_lvl_trig(avr_, 0, 0);
+  avr_extint_set_strict_lvl_trig(avr_, 1, 0);
   powered_ = true;
   running_at_ns_ = emulated_ns_ + static_cast<std::int64_t>(options_.boot_delay_s * 1e9);
   to_board_.clear();

@@ -126,7 +126,7 @@ class FirmataPlant final : public Plant {
   double stuck_max_rad_ = 0.0;
   double commanded_rad_ = 0.0;
   std::uint64_t impossible_readings_ = 0;  ///< reports above the converter's range
-  bool fresh_ = false;      ///< this period brought a sample
+  bool fresh_ = false;                     ///< this period brought a sample
   bool delivered_ = false;  ///< the newest write() went out whole (or the servo held it already)
   int last_written_ = -1;
   Fault fault_ = Fault::kNone;

@@ -89,17 +89,16 @@ BoardInfo firmata_handshake(SerialPort& port, const RigParams& params,
     send(port, firmata::query_version(), "the version query");
     send(port, firmata::query_firmware(), "the firmware query");
     if (!read_messages(port, decoder, params.reply_timeout_s, stop, banner)) {
-      throw SerialError(port.path() + ": no Firmata " +
-                        std::string(version ? "firmware report" : "version report") + " within " +
-                        fixed(params.banner_timeout_s + params.reply_timeout_s, 2) +
-                        " s (is StandardFirmata flashed, at " + std::to_string(params.baud) +
-                        " baud?" +
-                        (params.banner_timeout_s < kUnoBootS
-                             ? std::string(" An Uno that resets on open announces itself ") +
-                                   fixed(kUnoBootS, 1) + " s later, after rig.banner_timeout_s (" +
-                                   fixed(params.banner_timeout_s, 1) +
-                                   " s); each new attempt resets it again.)"
-                             : std::string(")")));
+      throw SerialError(
+          port.path() + ": no Firmata " +
+          std::string(version ? "firmware report" : "version report") + " within " +
+          fixed(params.banner_timeout_s + params.reply_timeout_s, 2) +
+          " s (is StandardFirmata flashed, at " + std::to_string(params.baud) + " baud?" +
+          (params.banner_timeout_s < kUnoBootS
+               ? std::string(" An Uno that resets on open announces itself ") +
+                     fixed(kUnoBootS, 1) + " s later, after rig.banner_timeout_s (" +
+                     fixed(params.banner_timeout_s, 1) + " s); each new attempt resets it again.)"
+               : std::string(")")));
     }
   }
 
@@ -139,7 +138,8 @@ BoardInfo firmata_handshake(SerialPort& port, const RigParams& params,
                       std::to_string(params.analog_channel) + " (rig.analog_channel)");
   }
 
-  const int analog_bits = firmata::mode_resolution(capability, info.analog_pin, firmata::kModeAnalog);
+  const int analog_bits =
+      firmata::mode_resolution(capability, info.analog_pin, firmata::kModeAnalog);
   if (analog_bits > 0 && analog_bits <= 14) {
     info.analog_max = (1 << analog_bits) - 1;
   }
