@@ -328,6 +328,8 @@ TEST_F(UnoRig, TheFirmwareAnnouncesReportsEvery10msAndPulsesAsTheCalibrationPred
         (servo.at("pulse_max_us").get<double>() - servo.at("pulse_min_us").get<double>()) *
             servo_deg / 180.0;
     EXPECT_NEAR(uno.servo_pulse_us(), predicted_us, 2.0) << "beam at " << angle_deg << " deg";
+    std::cout << "beam " << angle_deg << " deg: D9 pulse " << uno.servo_pulse_us()
+              << " us, the calibration predicts " << predicted_us << " us\n";
   }
   EXPECT_GT(uno.servo_pulses(), 20);
   RecordProperty("time_ratio", std::to_string(uno.time_ratio()));
