@@ -313,6 +313,19 @@ TEST_F(UnoRig, TheFirmwareAnnouncesReportsEvery10msAndPulsesAsTheCalibrationPred
   EXPECT_GE(intervals.min_ms, 9.0);
   EXPECT_LE(intervals.max_ms, 11.3);
 
+  // Noise inside a report, between its data bytes (the fake injects only between messages): a
+  // data byte there makes a 14-bit value no 10-bit converter reads, which the daemon drops as a
+  // decode error. It once took it for a ball 4 m down the beam and latched out_of_range.
+  const long decode_errors = up.at("plant").at("decode_errors").get<long>();
+  for (int i = 0; i < 10; ++i) {
+    uno.inject_inside_report({0x55});
+    std::this_thread::sleep_for(50ms);
+  }
+  const json noisy = get_json("/api/v1/status");
+  EXPECT_FALSE(noisy.at("fault").at("latched").get<bool>()) << noisy.at("fault").dump();
+  EXPECT_EQ(noisy.at("mode"), "idle");
+  EXPECT_GE(noisy.at("plant").at("decode_errors").get<long>() - decode_errors, 10);
+
   uno.hold_ball(0.20);  // kept in the middle while the beam tilts
   const json c = get_json("/api/v1/calibration");
   const json& servo = c.at("calibration").at("servo");

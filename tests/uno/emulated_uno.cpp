@@ -139,6 +139,13 @@ void EmulatedUno::inject(const std::vector<std::uint8_t>& bytes) {
   }
 }
 
+void EmulatedUno::inject_inside_report(const std::vector<std::uint8_t>& bytes) {
+  const std::lock_guard<std::mutex> lock(mutex_);
+  if (host_open_) {
+    injected_inside_.insert(injected_inside_.end(), bytes.begin(), bytes.end());
+  }
+}
+
 void EmulatedUno::place_ball(double position_m) {
   const std::lock_guard<std::mutex> lock(mutex_);
   rig_.place_ball(position_m, rig_.model().state().angle_rad);
@@ -222,6 +229,7 @@ void EmulatedUno::power_up_locked() {
   running_at_ns_ = emulated_ns_ + static_cast<std::int64_t>(options_.boot_delay_s * 1e9);
   to_board_.clear();
   injected_.clear();
+  injected_inside_.clear();
   xon_ = true;
   host_need_ = 0;
   host_sysex_ = false;
@@ -393,6 +401,11 @@ void EmulatedUno::on_uart_output(avr_irq_t* /*irq*/, std::uint32_t value, void* 
   uno->board_byte_locked(b);
   if (uno->host_open_) {
     uno->to_host_.push_back(b);
+    if (!uno->injected_inside_.empty() && uno->board_command_ == 0xE0 && uno->board_need_ == 1) {
+      uno->to_host_.insert(uno->to_host_.end(), uno->injected_inside_.begin(),
+                           uno->injected_inside_.end());
+      uno->injected_inside_.clear();
+    }
     if (!uno->injected_.empty() && uno->board_need_ == 0 && !uno->board_sysex_) {
       // Between the firmware's messages, where the fake puts them too.
       uno->to_host_.insert(uno->to_host_.end(), uno->injected_.begin(), uno->injected_.end());

@@ -52,6 +52,9 @@ class EmulatedUno : public Board {
   void plug_in() override;
   /// Raw bytes onto the line towards the host, as noise on a cable would put there.
   void inject(const std::vector<std::uint8_t>& bytes) override;
+  /// Raw bytes onto the line inside the next analog report, between its two data bytes: noise
+  /// that a decoder cannot tell from a reading when the bytes look like data.
+  void inject_inside_report(const std::vector<std::uint8_t>& bytes);
   void place_ball(double position_m) override;
   /// A hand holding the ball at `position_m` (NaN: let go).
   void hold_ball(double position_m) override;
@@ -120,7 +123,8 @@ class EmulatedUno : public Board {
   std::atomic<std::int64_t> busy_ns_{0};
   std::deque<std::uint8_t> to_board_;
   std::vector<std::uint8_t> to_host_;
-  std::vector<std::uint8_t> injected_;  ///< inject()'s bytes, waiting for a message boundary
+  std::vector<std::uint8_t> injected_;         ///< inject()'s bytes, waiting for a message boundary
+  std::vector<std::uint8_t> injected_inside_;  ///< waiting for a report's first data byte
   bool xon_ = true;
   std::thread thread_;
   std::atomic<bool> stop_{false};
