@@ -5,6 +5,11 @@
       the loop's wake-up latency in qbeamd serve (1 ms period, SCHED_FIFO, PID), with wrk
       hammering GET /api/v1/status (4 connections) for the whole window; prints
       "samples p50 p99 p99.9 max overruns wrk-requests/s" (µs)
+  qbeamd_bench.py aba    --qbeamd PATH --seconds S --load idle|stress|wrk
+      the daemon itself beside cyclictest in one run, A-B-A: cyclictest, then qbeamd serve's own
+      loop, then cyclictest again, each S seconds at 1 ms and SCHED_FIFO 80, under one load
+      (nothing; stress-ng on every CPU; wrk on the API, which during the A phases a qbeamd with
+      its loop at FIFO 1 answers); both histograms reach 10 ms. Prints markdown rows and ratios
   qbeamd_bench.py sse    --qbeamd PATH --seconds 60 --clients 4
       that many SSE clients at a 10 ms period (100 Hz): events, rate, sequence gaps
   qbeamd_bench.py soak   --qbeamd PATH --minutes 10
@@ -100,6 +105,97 @@ def loop(args):
     w = s["loop"]["wakeup_latency_us"]
     print(f"{w['samples']} {w['p50']:.0f} {w['p99']:.0f} {w['p999']:.0f} {w['max']:.0f} "
           f"{s['loop']['overruns']} {rate}")
+
+
+def cyclictest(seconds):
+    """cyclictest at 1 ms, FIFO 80, one thread, histogram to 10 ms: (p50, p99, p999, max, n, late)
+    in µs, late = wake-ups of 1 ms or more (a whole period)."""
+    out = subprocess.run(["cyclictest", "-m", "-p", "80", "-i", "1000", "-t", "1", "-D",
+                          f"{int(seconds)}", "-h", "10000", "-q"],
+                         capture_output=True, text=True, check=True).stdout
+    hist, mx, overflow = [], 0, 0
+    for line in out.splitlines():
+        parts = line.split()
+        if len(parts) == 2 and parts[0].isdigit() and parts[1].isdigit():
+            hist.append((int(parts[0]), int(parts[1])))
+        elif line.startswith("# Max Latencies:"):
+            mx = int(line.split(":")[1].split()[0])
+        elif line.startswith("# Histogram Overflows:"):
+            overflow = int(line.split(":")[1].split()[0])
+    total = sum(n for _, n in hist) + overflow
+    res = []
+    for q in (0.5, 0.99, 0.999):
+        rank, seen, value = int(q * (total - 1)) + 1, 0, 10000
+        for us, n in hist:  # the bucket's upper edge, as the daemon's histogram reports it
+            seen += n
+            if seen >= rank:
+                value = us + 1
+                break
+        res.append(value)
+    late = sum(n for us, n in hist if us >= 1000) + overflow
+    return (*res, mx, total, late)
+
+
+def aba(args):
+    stress = None
+    if args.load == "stress":
+        stress = subprocess.Popen(["stress-ng", "--cpu", str(os.cpu_count()), "--cpu-load", "90",
+                                   "--quiet", "--timeout", f"{int(3 * args.seconds + 60)}s"])
+        time.sleep(1)
+
+    def with_wrk(port, seconds):
+        return subprocess.Popen(["wrk", "-t", "1", "-c", "4", "-d", f"{int(seconds)}s",
+                                 f"http://127.0.0.1:{port}/api/v1/status"],
+                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+
+    def rate(wrk):
+        m = re.search(r"Requests/sec:\s*([\d.]+)", wrk.communicate()[0])
+        return float(m.group(1)) if m else 0.0
+
+    def phase_a():
+        beside, wrk = None, None
+        if args.load == "wrk":  # the same API load, answered by a daemon whose loop is below
+            beside = Daemon(args.qbeamd, ["--set", "learn.period_s=0.001", "--set",
+                                          "serve.start_mode=pid", "--set", "serve.rt_priority=1"])
+            wrk = with_wrk(beside.port, args.seconds + 2)
+            time.sleep(1)
+        try:
+            return cyclictest(args.seconds), (rate(wrk) if wrk else None)
+        finally:
+            if beside:
+                beside.stop()
+
+    def phase_b():
+        d = Daemon(args.qbeamd, ["--set", "learn.period_s=0.001", "--set", "serve.start_mode=pid",
+                                 "--set", "serve.rt_priority=80"])
+        wrk = with_wrk(d.port, args.seconds) if args.load == "wrk" else None
+        time.sleep(args.seconds)
+        s = d.status()
+        r = rate(wrk) if wrk else None
+        d.stop()
+        w = s["loop"]["wakeup_latency_us"]
+        late = w["over_range"]
+        return (w["p50"], w["p99"], w["p999"], w["max"], w["samples"], s["loop"]["overruns"],
+                late, s["loop"]["pm_qos"]["held"]), r
+
+    try:
+        a1, r1 = phase_a()
+        b, rb = phase_b()
+        a2, r2 = phase_a()
+    finally:
+        if stress:
+            stress.terminate()
+            stress.wait()
+    label = {"idle": "idle", "stress": "stress-ng, every CPU", "wrk": "wrk on GET /status"}[args.load]
+    print(f"| {label} | A | cyclictest | {a1[4]} | {a1[0]} | {a1[1]} | {a1[2]} | {a1[3]} | "
+          f"{a1[5]} wake-ups ≥ 1 ms | {'' if r1 is None else f'{r1:.0f}'} |")
+    print(f"| {label} | B | qbeamd serve (PM QoS {'held' if b[7] else 'not held'}) | {b[4]} | "
+          f"{b[0]:.0f} | {b[1]:.0f} | {b[2]:.0f} | {b[3]:.0f} | {b[5]} overruns, {b[6]} ≥ 10 ms | "
+          f"{'' if rb is None else f'{rb:.0f}'} |")
+    print(f"| {label} | A | cyclictest | {a2[4]} | {a2[0]} | {a2[1]} | {a2[2]} | {a2[3]} | "
+          f"{a2[5]} wake-ups ≥ 1 ms | {'' if r2 is None else f'{r2:.0f}'} |")
+    p99, p999 = (a1[1] + a2[1]) / 2, (a1[2] + a2[2]) / 2
+    print(f"RATIO | {label} | {b[1] / p99:.2f} | {b[2] / p999:.2f}")
 
 
 def sse_client(port, seconds, result):
@@ -208,14 +304,15 @@ def soak(args):
 
 def main():
     p = argparse.ArgumentParser()
-    p.add_argument("what", choices=["loop", "sse", "soak"])
+    p.add_argument("what", choices=["loop", "aba", "sse", "soak"])
+    p.add_argument("--load", choices=["idle", "stress", "wrk"], default="idle")
     p.add_argument("--qbeamd", required=True)
     p.add_argument("--seconds", type=float, default=60)
     p.add_argument("--clients", type=int, default=4)
     p.add_argument("--minutes", type=float, default=10)
     p.add_argument("--priority", type=int, default=80)
     args = p.parse_args()
-    {"loop": loop, "sse": sse, "soak": soak}[args.what](args)
+    {"loop": loop, "aba": aba, "sse": sse, "soak": soak}[args.what](args)
 
 
 if __name__ == "__main__":

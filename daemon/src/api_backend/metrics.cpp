@@ -42,9 +42,10 @@ std::uint64_t ApiBackend::newest_sequence() { return supervisor_.history().newes
 void ApiBackend::write_metrics(api::MetricsWriter& out) {
   const LoopStatus st = loop_.status();
   const LoopLatency latency = loop_.latency();
-  constexpr std::array<double, 10> kBoundsUs{1, 2, 5, 10, 20, 50, 100, 200, 500, 1000};
-  auto histogram = [&](const char* name, const char* help,
-                       const rt::LatencyHistogram<kHistogramBuckets>& h) {
+  constexpr std::array<double, 13> kBoundsUs{1,   2,   5,    10,   20,   50,   100,
+                                            200, 500, 1000, 2000, 5000, 10000};
+  auto histogram = [&](const char* name, const char* help, const auto& h) {
+    const std::size_t buckets = h.counts.size();
     std::array<double, kBoundsUs.size()> bounds_s{};
     std::array<std::uint64_t, kBoundsUs.size()> cumulative{};
     std::size_t used = 0;
@@ -52,7 +53,10 @@ void ApiBackend::write_metrics(api::MetricsWriter& out) {
     std::size_t bucket = 0;
     for (const double bound_us : kBoundsUs) {
       // Bucket b holds [b, b + 1) µs: below `bound_us` are buckets 0 … bound_us − 1.
-      while (bucket < static_cast<std::size_t>(bound_us) && bucket < kHistogramBuckets) {
+      if (static_cast<std::size_t>(bound_us) > buckets) {
+        break;  // beyond this histogram's range: +Inf (all samples) covers it
+      }
+      while (bucket < static_cast<std::size_t>(bound_us)) {
         seen += h.counts[bucket++];
       }
       bounds_s[used] = bound_us / 1e6;

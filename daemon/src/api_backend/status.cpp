@@ -15,7 +15,8 @@ namespace {
 
 using nlohmann::json;
 
-json latency_json(const rt::LatencyHistogram<kHistogramBuckets>& h) {
+template <std::size_t Buckets>
+json latency_json(const rt::LatencyHistogram<Buckets>& h) {
   return json{{"samples", h.samples},
               {"p50", h.quantile_us(0.5)},
               {"p99", h.quantile_us(0.99)},

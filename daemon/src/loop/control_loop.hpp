@@ -44,7 +44,11 @@ struct TrialSummary {
   double start_m = 0.0;
 };
 
-inline constexpr std::size_t kHistogramBuckets = 1000;  // 1 µs each, up to 1 ms
+/// Wake-ups in 1 µs buckets up to 10 ms, as `cyclictest -h 10000` keeps them, so the tail's
+/// p99.9 and maximum are numbers, not "over range".
+inline constexpr std::size_t kWakeupBuckets = 10000;
+/// A period's work, 1 µs buckets up to 1 ms.
+inline constexpr std::size_t kComputeBuckets = 1000;
 
 /// What other threads may read about the loop, republished every few periods.
 struct LoopStatus {
@@ -82,10 +86,10 @@ struct LoopStatus {
 };
 
 /// The loop's timing, as cyclictest reports it. Published on its own, about once a second (and
-/// when run() ends): at 8 KB it would make every status snapshot eight times larger.
+/// when run() ends): at 44 KB it would make every status snapshot fifty times larger.
 struct LoopLatency {
-  rt::LatencyHistogram<kHistogramBuckets> wakeup;   ///< deadline → wake
-  rt::LatencyHistogram<kHistogramBuckets> compute;  ///< wake → work done
+  rt::LatencyHistogram<kWakeupBuckets> wakeup;    ///< deadline → wake
+  rt::LatencyHistogram<kComputeBuckets> compute;  ///< wake → work done
 };
 
 /// The loop. Construct it, load its state, attach its one LoopHandle; then run() (or step())
