@@ -4,6 +4,9 @@
 // make) or the emulated Uno running the real StandardFirmata (tests/uno/emulated_uno.hpp: the
 // firmware's own timing). The rig suite runs on both, chosen by a parameter.
 
+#include <pthread.h>
+#include <sched.h>
+
 #include <cstdint>
 #include <filesystem>
 #include <memory>
@@ -47,6 +50,14 @@ class Board {
   [[nodiscard]] virtual double servo_deg() const = 0;
   [[nodiscard]] virtual double position_m() = 0;
 };
+
+/// A board is hardware: nothing on the host starves it. Its thread (the caller) takes SCHED_FIFO
+/// at a priority below the daemon's loop (80), where the process may; otherwise it stays as it is.
+inline void run_as_hardware() {
+  sched_param param{};
+  param.sched_priority = 10;
+  (void)pthread_setschedparam(pthread_self(), SCHED_FIFO, &param);
+}
 
 enum class BoardKind { fake, uno };
 

@@ -298,6 +298,7 @@ class FakeArduino : public Board {
   }
 
   void run() {
+    run_as_hardware();
     using clock = std::chrono::steady_clock;
     auto next_report = clock::now();
     auto boot_at = clock::time_point::max();

@@ -242,6 +242,7 @@ void EmulatedUno::power_up_locked() {
 }
 
 void EmulatedUno::run() {
+  run_as_hardware();
   const std::int64_t start_ns = wall_ns();
   const std::int64_t emulated_at_start = emulated_ns_;
   while (!stop_) {
