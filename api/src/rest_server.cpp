@@ -75,7 +75,7 @@ struct Route {
 };
 
 // Every route of version 1; the OpenAPI document lists the same (a test holds them equal).
-constexpr std::array<Route, 26> kRoutes{{
+constexpr std::array<Route, 27> kRoutes{{
     {"get", "/api/v1/status", false},
     {"get", "/api/v1/health", false},
     {"get", "/api/v1/config", false},
@@ -83,6 +83,7 @@ constexpr std::array<Route, 26> kRoutes{{
     {"get", "/api/v1/trials", false},
     {"post", "/api/v1/trials", true},
     {"post", "/api/v1/trials/stop", false},
+    {"post", "/api/v1/trials/continue", false},
     {"get", "/api/v1/trials/{id}", false},
     {"get", "/api/v1/q", false},
     {"put", "/api/v1/q", true},
@@ -383,6 +384,8 @@ void RestServer::Impl::install_routes() {
       [&](Req, Res res, Body body) { send_json(res, 202, backend.start_trials(body)); });
   add(route("post", "/api/v1/trials/stop"),
       [&](Req, Res res, Body) { ok(res, backend.stop_trials()); });
+  add(route("post", "/api/v1/trials/continue"),
+      [&](Req, Res res, Body) { ok(res, backend.continue_trial()); });
   add(route("get", "/api/v1/trials/{id}"), [&](Req req, Res res, Body) {
     const std::string id = req.matches[1];
     if (req.get_header_value("Accept").find("text/csv") != std::string::npos) {

@@ -153,6 +153,95 @@ TEST_P(RigApi, APulledCableLatchesSafeKeepsWhatWasLearnedAndReconnects) {
   EXPECT_NE(daemon_.log().find("fault: hangup"), std::string::npos) << daemon_.log();
 }
 
+TEST_P(RigApi, LearnsUnattendedThePlacementCarryingTheBallToEachStart) {
+  // Nobody places the ball: before each trial the LQR carries it to the trial's random start and
+  // waits until it rests there, then the beam is levelled and the trial starts.
+  const auto rig = board();
+  test::Board& board = *rig;
+  start_on_rig(board,
+               {"--set", "learn.placement_rest_s=0.3", "--set", "learn.placement_timeout_s=15",
+                "--set", "learn.start_min_cm=8", "--set", "learn.start_max_cm=32"});
+  wait_link_up();
+  auto res =
+      send("POST", "/api/v1/trials",
+           json{{"trials", 3}, {"max_iterations", 40}, {"settle_iterations", 5}, {"seed", 4}});
+  ASSERT_EQ(res->status, 202) << res->body;
+  std::vector<double> targets;
+  std::string message;
+  const auto deadline = std::chrono::steady_clock::now() + 90s;
+  json st;
+  while (std::chrono::steady_clock::now() < deadline) {
+    st = get_json("/api/v1/status");
+    const json& placement = st.at("learning").at("placement");
+    if (!placement.is_null() && placement.at("state") == "placing") {
+      const double target = placement.at("target_cm").get<double>();
+      if (targets.empty() || std::abs(targets.back() - target) > 1e-9) {
+        targets.push_back(target);
+        message = placement.at("message").get<std::string>();
+      }
+    }
+    if (st.at("learning").at("session").is_object() &&
+        st.at("learning").at("session").at("state") == "completed") {
+      break;
+    }
+    std::this_thread::sleep_for(20ms);
+  }
+  ASSERT_EQ(st.at("learning").at("session").at("state"), "completed") << st.dump();
+  EXPECT_NE(message.find("placing the ball at"), std::string::npos) << message;
+  const json trials = get_json("/api/v1/trials");
+  ASSERT_EQ(trials.at("trials").size(), 3U);
+  ASSERT_EQ(targets.size(), 3U);  // each trial's placement seen
+  for (std::size_t i = 0; i < 3; ++i) {
+    // The trial starts where the placement left the ball: within learn.placement_tolerance_cm.
+    EXPECT_NEAR(trials.at("trials")[i].at("start_cm").get<double>(), targets[i], 1.0) << i;
+  }
+  EXPECT_FALSE(st.at("fault").at("latched").get<bool>());
+}
+
+TEST_P(RigApi, ManualPlacementAsksForTheBallAndContinueStartsTheTrial) {
+  const auto rig = board();
+  test::Board& board = *rig;
+  start_on_rig(board, {"--set", "learn.placement=manual"});
+  wait_link_up();
+  auto res = send("POST", "/api/v1/trials/continue", json());
+  EXPECT_EQ(res->status, 409);
+  EXPECT_EQ(error_code(res), "not_learning");
+  res = send("POST", "/api/v1/trials",
+             json{{"trials", 1}, {"max_iterations", 30}, {"settle_iterations", 5}, {"seed", 5}});
+  ASSERT_EQ(res->status, 202) << res->body;
+  const json waiting = wait_status(
+      [](const json& s) {
+        const json& p = s.at("learning").at("placement");
+        return !p.is_null() && p.at("state") == "waiting_for_person";
+      },
+      5s);
+  const json& placement = waiting.at("learning").at("placement");
+  const double target_cm = placement.at("target_cm").get<double>();
+  EXPECT_NE(placement.at("message").get<std::string>().find("put the ball at"), std::string::npos)
+      << placement.dump();
+  std::this_thread::sleep_for(300ms);
+  EXPECT_EQ(get_json("/api/v1/status").at("learning").at("iteration"), 0);  // nothing runs
+  board.place_ball(target_cm / 100.0);                                      // the person's hand
+  std::this_thread::sleep_for(100ms);
+  res = send("POST", "/api/v1/trials/continue", json());
+  ASSERT_EQ(res->status, 200) << res->body;
+  res = send("POST", "/api/v1/trials/continue", json());  // the trial runs (30 periods of 20 ms)
+  EXPECT_EQ(res->status, 409);
+  EXPECT_EQ(error_code(res), "not_waiting") << res->body;
+  const json done = wait_status(
+      [](const json& s) {
+        return s.at("learning").at("session").is_object() &&
+               s.at("learning").at("session").at("state") == "completed";
+      },
+      20s);
+  const json trials = get_json("/api/v1/trials");
+  ASSERT_EQ(trials.at("trials").size(), 1U);
+  EXPECT_NEAR(trials.at("trials")[0].at("start_cm").get<double>(), target_cm, 2.0);
+  res = send("POST", "/api/v1/trials/continue", json());
+  EXPECT_EQ(res->status, 409);
+  EXPECT_EQ(error_code(res), "not_learning");
+}
+
 TEST_P(RigApi, TheRigStartsLearningOnceItsLinkIsUp) {
   test::BoardOptions options;
   options.fake_boot_delay_s = 1.0;

@@ -116,6 +116,112 @@ TEST(ControlLoop, FinePresetLearnedOnlineSettlesTheBallWithTabularAndNetwork) {
   EXPECT_GE(tabular_held, 2);
 }
 
+TEST(ControlLoop, BaselinePlacementCarriesTheBallToEachStartAndOnlyTrialsLearn) {
+  // learn.placement baseline on the simulation, as on a rig that cannot teleport the ball: before
+  // each trial the LQR carries the ball to the random start and waits until it rests there.
+  ExperimentConfig config = preset("paper");
+  config.learn.placement = Placement::kBaseline;
+  config.learn.trials = 5;
+  auto loop = make_loop(config);
+  ASSERT_NE((*loop)->post(cmd::StartLearning{config.learn.trials, 7}), 0U);
+  std::vector<double> targets;
+  std::vector<int> placing_periods(5, 0);
+  std::uint64_t q_updates_while_placing = 0;
+  std::uint64_t q_at_placement = 0;  // published as each placement begins and ends
+  for (int i = 0; i < 200'000; ++i) {
+    const LoopStatus before = (*loop)->status();
+    loop->step();
+    while ((*loop)->pop_telemetry()) {
+    }
+    const LoopStatus st = (*loop)->status();
+    if (st.placement == PlacementState::kPlacing) {
+      if (before.placement != PlacementState::kPlacing) {
+        targets.push_back(st.placement_target_m);
+        q_at_placement = st.q_updates;
+        EXPECT_EQ(st.placement_attempt, 1);  // the simulated ball always gets there first time
+      }
+      ++placing_periods[std::min<std::size_t>(targets.size() - 1, 4)];
+    } else if (before.placement == PlacementState::kPlacing) {
+      q_updates_while_placing += st.q_updates - q_at_placement;
+    }
+    if (st.sessions_completed > 0 && st.mode == Mode::kIdle) {
+      break;
+    }
+  }
+  ASSERT_EQ(targets.size(), 5U);
+  EXPECT_EQ(q_updates_while_placing, 0U);  // placement periods are not learning periods
+  std::uint64_t iterations = 0;
+  int n = 0;
+  while (auto t = (*loop)->pop_trial()) {
+    ASSERT_LT(n, 5);
+    // Each trial starts where its placement left the ball: at the start, within the tolerance.
+    EXPECT_NEAR(t->start_m, targets[static_cast<std::size_t>(n)],
+                config.learn.placement_tolerance_m)
+        << "trial " << n;
+    iterations += static_cast<std::uint64_t>(t->iterations);
+    ++n;
+  }
+  EXPECT_EQ(n, 5);
+  EXPECT_EQ((*loop)->status().q_updates, iterations);
+  // Resting takes learn.placement_rest_s (1 s: 4 periods of 0.3192 s) at least.
+  for (const int periods : placing_periods) {
+    EXPECT_GE(periods, 4);
+  }
+}
+
+TEST(ControlLoop, ManualPlacementWaitsForThePersonAndAPausedPlacementResumes) {
+  ExperimentConfig config = preset("paper");
+  config.learn.placement = Placement::kManual;
+  auto loop = make_loop(config);
+  ASSERT_NE((*loop)->post(cmd::StartLearning{2}), 0U);
+  for (int i = 0; i < 50; ++i) {
+    loop->step();
+  }
+  LoopStatus st = (*loop)->status();
+  EXPECT_EQ(st.mode, Mode::kLearn);
+  EXPECT_EQ(st.placement, PlacementState::kWaiting);
+  EXPECT_EQ(st.iteration, 0);
+  EXPECT_EQ(st.q_updates, 0U);
+  EXPECT_EQ(st.angle_rad, 0.0);  // level for the person's hand
+  EXPECT_GT(st.placement_elapsed_s, 10.0);
+  ASSERT_NE((*loop)->post(cmd::ContinueTrial{}), 0U);
+  for (int i = 0; i < 40; ++i) {
+    loop->step();
+  }
+  st = (*loop)->status();
+  EXPECT_NE(st.placement, PlacementState::kPlacing);  // manual: never the baseline
+  EXPECT_GT(st.q_updates, 0U);                        // trial 1 ran and learned
+  // Continue when nothing waits is refused.
+  const auto rejected = st.rejected_commands;
+  ASSERT_NE((*loop)->post(cmd::ContinueTrial{}), 0U);
+  loop->step();
+  EXPECT_EQ((*loop)->status().rejected_commands, rejected + 1);
+
+  // A baseline placement that never gets the ball to rest (a 0.1 mm tolerance) pauses the
+  // session after its attempts, the baseline holding the ball; continue tries again.
+  ExperimentConfig strict = preset("paper");
+  strict.learn.placement = Placement::kBaseline;
+  strict.learn.placement_tolerance_m = 1e-4;
+  strict.learn.placement_rest_speed_m_s = 1e-4;
+  strict.learn.placement_timeout_s = 3.0;
+  strict.learn.placement_attempts = 2;
+  auto paused = make_loop(strict);
+  ASSERT_NE((*paused)->post(cmd::StartLearning{1}), 0U);
+  for (int i = 0; i < 40; ++i) {  // 12.8 s: two attempts of 3 s, then paused
+    paused->step();
+  }
+  st = (*paused)->status();
+  EXPECT_EQ(st.placement, PlacementState::kPaused);
+  EXPECT_EQ(st.placement_attempt, 2);
+  EXPECT_EQ(st.q_updates, 0U);
+  EXPECT_NEAR(st.position_m, st.placement_target_m, 0.03);  // held near the start
+  ASSERT_NE((*paused)->post(cmd::ContinueTrial{}), 0U);
+  paused->step();
+  st = (*paused)->status();
+  EXPECT_EQ(st.placement, PlacementState::kPlacing);
+  EXPECT_EQ(st.placement_attempt, 1);
+}
+
 TEST(ControlLoop, ModesNeedWhatTheyRunAndSafeIsLatched) {
   auto loop = make_loop(preset("paper"));
   TestLoop& l = *loop;

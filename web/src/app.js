@@ -34,6 +34,7 @@ const controls = [
   [/send "stop_learning": true to end it, or POST \/api\/v1\/trials\/stop first/g, "confirm the switch to end it, or press Stop under Learning first"],
   [/POST \/api\/v1\/fault\/reset/g, "press Reset in the safe-mode banner"],
   [/POST \/api\/v1\/trials\/stop/g, "press Stop under Learning"],
+  [/POST \/api\/v1\/trials\/continue/g, "press Continue under Learning"],
   [/POST \/api\/v1\/trials/g, "Start session under Learning"],
   [/POST \/api\/v1\/network\/train or PUT one/g, "press Fit network to policy, or upload one"],
   [/POST \/api\/v1\/network\/train/g, "Fit network to policy"],
@@ -212,6 +213,13 @@ async function pollStatus() {
   $("progress").textContent = g.active
     ? `Session ${session.id} (seed ${session.seed}): trial ${g.trial} of ${g.trials}, iteration ${g.iteration} of ${g.max_iterations}; ${g.settled_trials} settled so far.`
     : session ? `Session ${session.id} (seed ${session.seed}) ${session.state}: ${session.settled_trials} of ${session.ended_trials} trials settled.` : "No session yet.";
+  // Before each trial the ball goes to its start (learn.placement): the baseline carries it, or
+  // the page asks the person and Continue starts the trial.
+  const placement = g.active ? g.placement : null;
+  $("placement").hidden = !placement;
+  $("placement").textContent = placement ? forPeople(placement.message) + "." : "";
+  $("placement").dataset.state = placement ? placement.state : "";
+  $("learn-continue").hidden = !placement || placement.state === "placing";
   $("progress").dataset.session = session ? String(session.id) : "";
   $("progress").dataset.state = session ? session.state : "";
   const ended = session ? session.ended_trials : 0;
@@ -436,6 +444,7 @@ async function startSession() {
 }
 $("learn-start").onclick = act(startSession);
 $("learn-stop").onclick = act(() => call("POST", "trials/stop").then(pollStatus));
+$("learn-continue").onclick = act(() => call("POST", "trials/continue").then(pollStatus));
 $("trial-select").onchange = act(loadTrajectory);
 $("q-refresh").onclick = act(loadQ);
 $("evaluate").onclick = act(evaluate);

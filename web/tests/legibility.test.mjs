@@ -107,3 +107,29 @@ test("the fine preset's heat map labels each row with its position and velocity 
     await fine.close();
   }
 });
+
+test("manual placement asks for the ball on the page and Continue starts the trial", async () => {
+  const manual = await openDashboard(["--sim-speed", "50", "--set", "serve.start_mode=idle",
+    "--set", "learn.placement=manual"]);
+  try {
+    const p = manual.page;
+    assert.equal(await p.locator("#learn-continue").isHidden(), true);
+    await postJson(manual.base, "trials", { trials: 1, max_iterations: 30, seed: 6 });
+    await until("the request for the ball", async () =>
+      (await p.locator("#placement").getAttribute("data-state")) === "waiting_for_person");
+    const s = await (await manual.api("status")).json();
+    const at = s.learning.placement.target_cm.toFixed(1);
+    assert.equal(await p.locator("#placement").innerText(),
+      `put the ball at ${at} cm, then press Continue under Learning to start trial 1.`);
+    assert.equal(await p.locator("#learn-continue").isVisible(), true);
+    await p.click("#learn-continue");
+    await until("the session completed", async () => {
+      const st = await (await manual.api("status")).json();
+      return st.learning.session && st.learning.session.state === "completed";
+    });
+    await until("the request gone", async () => await p.locator("#placement").isHidden());
+    assert.equal(await p.locator("#learn-continue").isHidden(), true);
+  } finally {
+    await manual.close();
+  }
+});

@@ -235,6 +235,27 @@ json ApiBackend::stop_trials() {
   return last ? session_json(*last) : json(nullptr);
 }
 
+json ApiBackend::continue_trial() {
+  const LoopStatus before = loop_.status();
+  if (before.mode != Mode::kLearn) {
+    throw ApiError(409, "not_learning", "no learning session is running");
+  }
+  if (before.placement != PlacementState::kWaiting && before.placement != PlacementState::kPaused) {
+    throw ApiError(
+        409, "not_waiting",
+        "the session is not waiting for the ball (learn.placement " +
+            std::string(kPlacementNames[static_cast<std::size_t>(loop_.config().learn.placement)]) +
+            (before.placement == PlacementState::kPlacing
+                 ? "; the baseline is placing it now)"
+                 : "; trial " + std::to_string(before.trial + 1) + " is running)"));
+  }
+  const auto st = loop_.wait_applied(post(cmd::ContinueTrial{}));
+  if (!st) {
+    throw ApiError(503, "loop_stalled", "the control loop did not take the request in time");
+  }
+  return learning_json(*st);
+}
+
 json ApiBackend::trials(std::size_t offset, std::size_t limit) {
   json sessions = json::array();
   for (const auto& s : supervisor_.session_log().sessions()) {

@@ -24,6 +24,7 @@ class ApiBackend final : public api::Backend {
   nlohmann::json patch_config(const nlohmann::json& changes) override;
   nlohmann::json start_trials(const nlohmann::json& request) override;
   nlohmann::json stop_trials() override;
+  nlohmann::json continue_trial() override;
   nlohmann::json trials(std::size_t offset, std::size_t limit) override;
   nlohmann::json trial(const std::string& id) override;
   std::string trial_csv(const std::string& id) override;

@@ -43,7 +43,7 @@ void ApiBackend::write_metrics(api::MetricsWriter& out) {
   const LoopStatus st = loop_.status();
   const LoopLatency latency = loop_.latency();
   constexpr std::array<double, 13> kBoundsUs{1,   2,   5,    10,   20,   50,   100,
-                                            200, 500, 1000, 2000, 5000, 10000};
+                                             200, 500, 1000, 2000, 5000, 10000};
   auto histogram = [&](const char* name, const char* help, const auto& h) {
     const std::size_t buckets = h.counts.size();
     std::array<double, kBoundsUs.size()> bounds_s{};

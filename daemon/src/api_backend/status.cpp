@@ -157,7 +157,39 @@ json ApiBackend::learning_json(const LoopStatus& st) const {
     }
   }
   const bool learning = st.mode == Mode::kLearn;
+  json placement = nullptr;
+  if (learning && st.placement != PlacementState::kNone) {
+    const std::string target = fixed(st.placement_target_m * kCmPerM, 1) + " cm";
+    const int attempts = loop_.config().learn.placement_attempts;
+    std::string message;
+    switch (st.placement) {
+      case PlacementState::kPlacing:
+        message = "placing the ball at " + target + " with the baseline (attempt " +
+                  std::to_string(st.placement_attempt) + " of " + std::to_string(attempts) + ")";
+        break;
+      case PlacementState::kWaiting:
+        message = "put the ball at " + target +
+                  ", then POST /api/v1/trials/continue to start trial " +
+                  std::to_string(st.trial + 1);
+        break;
+      case PlacementState::kPaused:
+        message = "paused: the ball did not come to rest at " + target + " in " +
+                  std::to_string(attempts) + " attempts of " +
+                  fixed(loop_.config().learn.placement_timeout_s, 0) +
+                  " s; the baseline holds it; POST /api/v1/trials/continue tries again";
+        break;
+      case PlacementState::kNone:
+        break;
+    }
+    placement = json{{"state", kPlacementStateNames[static_cast<std::size_t>(st.placement)]},
+                     {"target_cm", st.placement_target_m * kCmPerM},
+                     {"attempt", st.placement_attempt},
+                     {"attempts", attempts},
+                     {"elapsed_s", st.placement_elapsed_s},
+                     {"message", message}};
+  }
   return json{{"active", learning},
+              {"placement", placement},
               {"session", session},
               {"trial", learning ? json(st.trial + 1) : json(nullptr)},
               {"trials", st.trials},

@@ -30,6 +30,9 @@ struct StartLearning {
   int settle_iterations = 0;
 };
 struct StopLearning {};
+/// While learning: the ball is where a person was asked to put it (manual placement), or a paused
+/// placement is to be tried again. Refused otherwise.
+struct ContinueTrial {};
 /// Latch safe: the beam levelled in this period.
 struct Estop {};
 /// safe → idle, when the plant's fault has cleared.
@@ -60,8 +63,8 @@ namespace qbeam::daemon {
 
 using CommandBody =
     std::variant<cmd::SetMode, cmd::SetManualAngle, cmd::StartLearning, cmd::StopLearning,
-                 cmd::Estop, cmd::ResetFault, cmd::InstallTabular, cmd::InstallNetwork,
-                 cmd::ReplaceQ, cmd::ResetQ, cmd::SetSetpoint>;
+                 cmd::ContinueTrial, cmd::Estop, cmd::ResetFault, cmd::InstallTabular,
+                 cmd::InstallNetwork, cmd::ReplaceQ, cmd::ResetQ, cmd::SetSetpoint>;
 
 /// A request into the loop (or an object retired from it), as the rings carry it.
 struct Command {

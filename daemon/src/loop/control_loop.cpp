@@ -120,9 +120,11 @@ void ControlLoop::set_mode(Mode mode) {
   }
   if (state_.mode == Mode::kLearn) {
     state_.trial = -1;
+    state_.placement = PlacementState::kNone;
   }
   pid_.reset();
   lqr_.reset();
+  lqr_.set_setpoint(state_.setpoint_m);  // a placement may have moved it
   state_.mode = mode;
 }
 
@@ -131,18 +133,105 @@ void ControlLoop::enter_safe(Fault fault) {
     publish_q();  // what this session learned so far stays
   }
   state_.trial = -1;
+  state_.placement = PlacementState::kNone;
   state_.mode = Mode::kSafe;
   state_.fault = fault;
 }
 
 void ControlLoop::begin_trial() {
-  // Table 2, step 4.i: the simulation places the ball at random; on a rig the trial starts
-  // wherever the ball is.
+  // Table 2, step 4.i: "each trial starts with locating the ball randomly on the beam". The
+  // simulation places it; on a rig the baseline carries it there, or a person does.
   const double x0 = starts_.uniform(config_.learn.start_min_m, config_.learn.start_max_m);
-  trial_start_m_ = plant_->place_ball(x0) ? x0 : state_.position_m;
+  state_.placement_target_m = x0;
+  state_.placement_attempt = 0;
+  continue_requested_ = false;
+  const Placement how = config_.learn.placement;
+  if (how == Placement::kAuto && plant_->place_ball(x0)) {
+    start_trial(x0);
+  } else if (how == Placement::kManual) {
+    state_.placement = PlacementState::kWaiting;
+    placement_since_ = state_.periods;
+    state_.placement_elapsed_s = 0.0;
+  } else {
+    start_placement_attempt();
+  }
+}
+
+void ControlLoop::start_placement_attempt() {
+  ++state_.placement_attempt;
+  state_.placement = PlacementState::kPlacing;
+  placement_since_ = state_.periods;
+  placement_rest_ = 0;
+  state_.placement_elapsed_s = 0.0;
+  lqr_.reset();
+  lqr_.set_setpoint(state_.placement_target_m);
+}
+
+void ControlLoop::start_trial(double position_m) {
+  state_.placement = PlacementState::kNone;
+  continue_requested_ = false;
+  trial_start_m_ = position_m;
   estimator_.reset();
   learner_.begin_trial(state_.trial);
   state_.iteration = 0;
+}
+
+double ControlLoop::update_placement(const Observation& obs) {
+  // Placement periods are not learning periods: no Q update, no trial iteration.
+  state_.placement_elapsed_s = static_cast<double>(state_.periods - placement_since_) * period_s_;
+  switch (state_.placement) {
+    case PlacementState::kWaiting:
+      if (continue_requested_) {
+        start_trial(obs.position_m);  // the person's ball, where it is
+      }
+      return 0.0;  // level, for the person's hand
+    case PlacementState::kPaused:
+      lqr_.set_setpoint(state_.placement_target_m);  // a baseline's setpoint may have been set
+      return lqr_.update(obs, period_s_);            // held near the start until someone continues
+    case PlacementState::kNone:
+      return 0.0;
+    case PlacementState::kPlacing:
+      break;
+  }
+  const LearningParams& p = config_.learn;
+  lqr_.set_setpoint(state_.placement_target_m);
+  const double angle = lqr_.update(obs, period_s_);
+  // At rest: every reading of the last learn.placement_rest_s within the tolerance of the start,
+  // and their spread no more than the rest speed covers in that time plus the sensor's noise
+  // (4σ). Neither a differenced reading (mostly noise at a short period) nor a model's velocity
+  // (which friction holding the ball on a tilted beam biases) tells rest reliably.
+  const double x = obs.position_m;
+  if (std::abs(x - state_.placement_target_m) > p.placement_tolerance_m) {
+    placement_rest_ = 0;
+  } else {
+    if (placement_rest_ == 0) {
+      rest_min_m_ = x;
+      rest_max_m_ = x;
+    }
+    rest_min_m_ = std::min(rest_min_m_, x);
+    rest_max_m_ = std::max(rest_max_m_, x);
+    ++placement_rest_;
+    const double allowed_m =
+        p.placement_rest_speed_m_s * p.placement_rest_s + 4.0 * config_.sensor.noise_m;
+    if (rest_max_m_ - rest_min_m_ > allowed_m) {
+      placement_rest_ = 0;  // still moving: the next reading starts the window again
+    }
+  }
+  const auto rest_periods =
+      static_cast<std::uint64_t>(std::max(1LL, std::llround(p.placement_rest_s / period_s_)));
+  if (placement_rest_ >= rest_periods) {
+    start_trial(obs.position_m);  // the beam is levelled now; the learner acts from the next period
+    return 0.0;
+  }
+  if (state_.placement_elapsed_s > p.placement_timeout_s) {
+    if (state_.placement_attempt < p.placement_attempts) {
+      start_placement_attempt();
+    } else {
+      state_.placement = PlacementState::kPaused;
+      placement_since_ = state_.periods;
+    }
+  }
+  return angle;
 }
 
 double ControlLoop::update_learning(const Observation& obs) {
@@ -166,6 +255,7 @@ double ControlLoop::update_learning(const Observation& obs) {
     state_.trial = -1;
     ++state_.sessions_completed;
     state_.mode = Mode::kIdle;
+    lqr_.set_setpoint(state_.setpoint_m);  // placements moved it
   } else {
     begin_trial();
   }
@@ -184,8 +274,20 @@ void ControlLoop::apply(const Command& command) {
           [this](const cmd::StopLearning&) {
             if (state_.mode == Mode::kLearn) {
               state_.trial = -1;
+              state_.placement = PlacementState::kNone;
               state_.mode = Mode::kIdle;
+              lqr_.set_setpoint(state_.setpoint_m);
               publish_q();
+            }
+          },
+          [this](const cmd::ContinueTrial&) {
+            if (state_.mode == Mode::kLearn && state_.placement == PlacementState::kWaiting) {
+              continue_requested_ = true;  // the trial starts from the next observation
+            } else if (state_.mode == Mode::kLearn && state_.placement == PlacementState::kPaused) {
+              state_.placement_attempt = 0;
+              start_placement_attempt();
+            } else {
+              ++state_.rejected_commands;
             }
           },
           [this](const cmd::Estop&) { enter_safe(Fault::kEstop); },
@@ -259,6 +361,7 @@ void ControlLoop::start_learning(const cmd::StartLearning& c) {
   state_.trials = c.trials;
   state_.trial = 0;
   state_.settled_trials = 0;
+  state_.placement = PlacementState::kNone;
   state_.mode = Mode::kLearn;
   trial_pending_ = true;  // begun after this period's write (step())
 }
@@ -302,6 +405,7 @@ void ControlLoop::step() {
   const Observation obs = estimator_.update(measurement);
   double angle = 0.0;
   const Mode mode = state_.mode;
+  const PlacementState placement_before = state_.placement;
   sample_trial_ = -1;
   sample_iteration_ = 0;
   switch (state_.mode) {
@@ -311,7 +415,9 @@ void ControlLoop::step() {
     case Mode::kLearn:
       // A session that started this period begins its first trial after this period's write:
       // the ball is placed then, and the next read observes it.
-      angle = trial_pending_ ? 0.0 : update_learning(obs);
+      angle = trial_pending_                              ? 0.0
+              : state_.placement != PlacementState::kNone ? update_placement(obs)
+                                                          : update_learning(obs);
       break;
     case Mode::kTabular:
       angle = tabular_->update(obs, period_s_);
@@ -340,7 +446,8 @@ void ControlLoop::step() {
   state_.position_m = obs.position_m;
   state_.angle_rad = angle;
   const bool delivered = plant_->delivered();
-  applied = applied || delivered != state_.angle_delivered;
+  applied = applied || delivered != state_.angle_delivered ||
+            state_.placement != placement_before;  // readers see each placement step
   state_.angle_delivered = delivered;
   const double setpoint_m =
       mode == Mode::kPid || mode == Mode::kLqr ? state_.setpoint_m : config_.learn.setpoint_m;

@@ -3,9 +3,11 @@
 /// Everything here runs on the loop's thread alone, after construction; the other threads reach
 /// the loop only through its LoopHandle (loop_handle.hpp), which is the boundary.
 
+#include <array>
 #include <atomic>
 #include <cstdint>
 #include <memory>
+#include <string_view>
 
 #include "common/mode.hpp"
 #include "loop/command.hpp"
@@ -50,6 +52,16 @@ inline constexpr std::size_t kWakeupBuckets = 10000;
 /// A period's work, 1 µs buckets up to 1 ms.
 inline constexpr std::size_t kComputeBuckets = 1000;
 
+/// Where the ball's placement before a trial stands (learn.placement).
+enum class PlacementState : std::uint8_t {
+  kNone,     ///< no placement under way (a trial runs, or the plant placed the ball itself)
+  kPlacing,  ///< the baseline carries the ball to the start and waits for it to rest
+  kWaiting,  ///< a person is asked to put the ball at the start and continue
+  kPaused,   ///< every attempt timed out: the baseline holds the ball; continue tries again
+};
+inline constexpr std::array<std::string_view, 4> kPlacementStateNames{
+    "none", "placing", "waiting_for_person", "paused"};
+
 /// What other threads may read about the loop, republished every few periods.
 struct LoopStatus {
   Mode mode = Mode::kIdle;
@@ -73,6 +85,10 @@ struct LoopStatus {
   std::int32_t max_iterations = 0;     ///< of the running (or last) session
   std::int32_t settle_iterations = 0;  ///< of the running (or last) session
   bool has_tabular = false;
+  PlacementState placement = PlacementState::kNone;
+  std::int32_t placement_attempt = 0;  ///< 1-based, of learn.placement_attempts
+  double placement_target_m = 0.0;     ///< the start being placed
+  double placement_elapsed_s = 0.0;    ///< of this attempt (or of the wait)
   bool has_network = false;
   bool plant_ready = true;  ///< the plant can be controlled (a rig: linked and reporting)
   double position_m = 0.0;
@@ -127,6 +143,11 @@ class ControlLoop {
   void enter_safe(Fault fault);
   double update_learning(const Observation& obs);
   void begin_trial();
+  /// Starts the trial whose placement is done, from where the ball is.
+  void start_trial(double position_m);
+  /// One period of placement (learn.placement): the angle to write.
+  double update_placement(const Observation& obs);
+  void start_placement_attempt();
   void publish_q();
   void publish_status();
   /// Hands an object the loop no longer uses back to housekeeping, which frees it.
@@ -154,6 +175,11 @@ class ControlLoop {
   std::int32_t sample_trial_ = -1;  ///< trial and iteration the period's telemetry belongs to
   std::int32_t sample_iteration_ = 0;
   double trial_start_m_ = 0.0;
+  std::uint64_t placement_since_ = 0;  ///< the period the current attempt (or wait) began
+  std::uint64_t placement_rest_ = 0;   ///< periods in a row at the start and at rest
+  double rest_min_m_ = 0.0;            ///< the readings' spread over the rest window
+  double rest_max_m_ = 0.0;
+  bool continue_requested_ = false;  ///< the person's ball is in place (manual placement)
   TrialSummary pending_summary_;
   bool have_pending_summary_ = false;
   bool trial_pending_ = false;  ///< a session started this period: its first trial begins after it

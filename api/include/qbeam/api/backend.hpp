@@ -55,6 +55,9 @@ class Backend {
   /// Starts a learning session; returns its id and parameters.
   virtual nlohmann::json start_trials(const nlohmann::json& request) = 0;
   virtual nlohmann::json stop_trials() = 0;
+  /// The ball is where a person was asked to put it, or a paused placement is to be tried again;
+  /// returns status.learning.
+  virtual nlohmann::json continue_trial() = 0;
   virtual nlohmann::json trials(std::size_t offset, std::size_t limit) = 0;
   virtual nlohmann::json trial(const std::string& id) = 0;
   virtual std::string trial_csv(const std::string& id) = 0;

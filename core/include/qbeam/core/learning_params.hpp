@@ -31,14 +31,24 @@ enum class ModelUse {
   kRefine,  ///< value iteration once, after the last trial
 };
 
+/// How the ball gets to each trial's random start (Table 2, step 4.i: "locating the ball randomly
+/// on the beam").
+enum class Placement {
+  kAuto,  ///< a plant that can place the ball (the simulation) does; a rig is placed by kBaseline
+  kBaseline,  ///< the stabilising baseline (LQR) carries the ball there and waits until it rests
+  kManual,    ///< a person puts it there and says so (POST /api/v1/trials/continue)
+};
+
 constexpr std::array<std::string_view, 2> kUpdateRuleNames{"paper", "alpha"};
 constexpr std::array<std::string_view, 3> kSelectionNames{"greedy", "epsilon_greedy", "boltzmann"};
 constexpr std::array<std::string_view, 2> kTieBreakNames{"first", "random"};
 constexpr std::array<std::string_view, 3> kModelUseNames{"off", "seed", "refine"};
+constexpr std::array<std::string_view, 3> kPlacementNames{"auto", "baseline", "manual"};
 constexpr std::span<const std::string_view> choice_names(UpdateRule) { return kUpdateRuleNames; }
 constexpr std::span<const std::string_view> choice_names(Selection) { return kSelectionNames; }
 constexpr std::span<const std::string_view> choice_names(TieBreak) { return kTieBreakNames; }
 constexpr std::span<const std::string_view> choice_names(ModelUse) { return kModelUseNames; }
+constexpr std::span<const std::string_view> choice_names(Placement) { return kPlacementNames; }
 
 inline constexpr double kPerCmToPerM = 1.0 / kMPerCm;
 inline constexpr double kPerDegToPerRad = 1.0 / kRadPerDeg;
@@ -97,6 +107,18 @@ inline constexpr double kPerDegToPerRad = 1.0 / kRadPerDeg;
     "Each trial places the ball uniformly at random in [start_min_cm, start_max_cm].") \
   X(double, start_max_m, "start_max_cm", "cm", kMPerCm, 40.0, 0.0, 200.0, \
     "Upper end of the random start range.") \
+  X(Placement, placement, "placement", "", 1.0, 0.0, 0.0, 2.0, \
+    "How the ball gets to each trial's start: auto (the simulation places it, a rig uses baseline), baseline (the LQR carries it there and waits for rest) or manual (a person, then POST /api/v1/trials/continue).") \
+  X(double, placement_tolerance_m, "placement_tolerance_cm", "cm", kMPerCm, 1.0, 0.05, 20.0, \
+    "Baseline placement: the ball counts as there within this distance of the start.") \
+  X(double, placement_rest_speed_m_s, "placement_rest_speed_cm_s", "cm/s", kMPerCm, 1.0, 0.01, 100.0, \
+    "Baseline placement: at rest when the readings of the last placement_rest_s spread no more than this speed covers in that time, plus 4 sigma of the sensor noise.") \
+  X(double, placement_rest_s, "placement_rest_s", "s", 1.0, 1.0, 0.0, 60.0, \
+    "Baseline placement: how long the ball must stay there and at rest before the trial starts.") \
+  X(double, placement_timeout_s, "placement_timeout_s", "s", 1.0, 30.0, 0.1, 3600.0, \
+    "Baseline placement: an attempt that has not brought the ball to rest at its start by then is retried.") \
+  X(int, placement_attempts, "placement_attempts", "", 1.0, 3.0, 1.0, 100.0, \
+    "Baseline placement: attempts per trial before the session pauses (POST /api/v1/trials/continue tries again).") \
   X(ModelUse, model, "model", "", 1.0, 0.0, 0.0, 2.0, \
     "Value iteration on the transition model estimated from the samples: off, seed or refine.") \
   X(int, model_sweeps, "model_sweeps", "", 1.0, 500.0, 1.0, 1e6, \
