@@ -366,14 +366,29 @@ void expect_state_loads(const fs::path& state, int kill) {
     }
   }
   if (fs::exists(state / "trials" / "index.csv")) {
+    // The index keeps every trial's row; of the logs only the newest serve.trial_logs_keep (3000)
+    // stay, so a row may name a pruned log, but only one older than every log still there.
+    std::string oldest_log;
+    std::size_t logs = 0;
+    for (const auto& entry : fs::directory_iterator(state / "trials")) {
+      const std::string name = entry.path().filename().string();
+      if (name.size() == 15 && name.ends_with(".csv") && name != "index.csv") {
+        oldest_log = logs++ == 0 ? name : std::min(oldest_log, name);
+      }
+    }
+    EXPECT_LE(logs, 3000U) << "kill " << kill;
     std::istringstream index(slurp(state / "trials" / "index.csv"));
     std::string line;
     std::getline(index, line);
     ASSERT_EQ(line, "file,session,trial,iterations,ended,return,start_cm") << "kill " << kill;
     while (std::getline(index, line)) {
       ASSERT_EQ(std::count(line.begin(), line.end(), ','), 6) << line << ", kill " << kill;
-      const fs::path csv = state / "trials" / line.substr(0, line.find(','));
-      ASSERT_TRUE(fs::exists(csv)) << csv << ", kill " << kill;  // the log is written first
+      const std::string name = line.substr(0, line.find(','));
+      const fs::path csv = state / "trials" / name;
+      if (!fs::exists(csv)) {
+        ASSERT_LT(name, oldest_log) << csv << " is missing but not pruned, kill " << kill;
+        continue;
+      }
       const std::string rows = slurp(csv);
       ASSERT_EQ(rows.rfind("iteration,t_s,", 0), 0U) << csv;
       ASSERT_EQ(rows.back(), '\n') << csv;
