@@ -437,9 +437,14 @@ void EmulatedUno::on_servo_pin(avr_irq_t* /*irq*/, std::uint32_t value, void* se
   } else if (!high && uno->pin_high_ && uno->rise_cycle_ != 0) {
     const double us = static_cast<double>(uno->avr_->cycle - uno->rise_cycle_) * 1e6 / kClockHz;
     if (us > 100.0 && us < 3000.0) {  // a servo pulse, not the pin's use as a plain output
-      uno->pulse_us_ = us;
+      // A pulse whose end met another interrupt (the UART's, millis()') runs a few µs long; a
+      // servo's dead band ignores that. What it follows: the median of the last three.
+      uno->recent_us_[static_cast<std::size_t>(uno->pulses_ % 3)] = us;
+      auto sorted = uno->recent_us_;
+      std::sort(sorted.begin(), sorted.end());
+      uno->pulse_us_ = uno->pulses_ < 2 ? us : sorted[1];
       ++uno->pulses_;
-      const double deg = 180.0 * (us - kPulseMinUs) / (kPulseMaxUs - kPulseMinUs);
+      const double deg = 180.0 * (uno->pulse_us_ - kPulseMinUs) / (kPulseMaxUs - kPulseMinUs);
       uno->beam_command_rad_ = (deg - 90.0) * kPi / 180.0;  // linkage 1:1, level at 90°
     }
   }

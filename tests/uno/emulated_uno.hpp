@@ -9,6 +9,7 @@
 // - the ball's position drives the ADC on A0 (0–5 V over the beam's length).
 // The emulation is paced to real time; time_ratio() tells how much faster it could run.
 
+#include <array>
 #include <atomic>
 #include <cstdint>
 #include <deque>
@@ -63,7 +64,8 @@ class EmulatedUno : public Board {
   [[nodiscard]] int opens() const override { return opens_; }
   [[nodiscard]] int servo_writes() const override { return servo_writes_; }
   // What the board did, measured on its pins and its line (board to host).
-  /// The newest servo pulse on D9, µs (0 before the first).
+  /// The servo pulse on D9 as a servo follows it: the median of the last three, µs (0 before the
+  /// first).
   [[nodiscard]] double servo_pulse_us() const { return pulse_us_; }
   /// The angle a standard servo turns to for that pulse, degrees.
   [[nodiscard]] double servo_deg() const override;
@@ -142,6 +144,7 @@ class EmulatedUno : public Board {
   // the servo
   std::uint64_t rise_cycle_ = 0;
   bool pin_high_ = false;
+  std::array<double, 3> recent_us_{};  ///< the last three pulses, µs
   std::atomic<double> pulse_us_{0.0};
   std::atomic<long> pulses_{0};
   double beam_command_rad_ = 0.0;

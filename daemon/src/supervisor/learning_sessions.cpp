@@ -226,9 +226,11 @@ void LearningSessions::finish(LoopStatus status) {
   log(kLogInfo,
       "policy installed; network fitted (RMSE " + fixed(report.rmse * kDegPerRad, 3) + " deg)");
   std::string document = api::network_to_json(fitted).dump();
+  // What GET /network serves is set before the files are written (an fsync each): the loop shows
+  // the network installed within a period, and GET must not answer 404 meanwhile.
+  network_.set(fitted, document);
   store_.save_q(q, visits);
   store_.save_network(document);
-  network_.set(fitted, std::move(document));
   // The after-learning mode is queued before the session reads "completed" (under the log's
   // lock): a client that saw "completed" and then sets a mode queues its command behind this
   // one, never ahead of it.
