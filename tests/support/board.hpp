@@ -4,12 +4,18 @@
 // make) or the emulated Uno running the real StandardFirmata (tests/uno/emulated_uno.hpp: the
 // firmware's own timing). The rig suite runs on both, chosen by a parameter.
 
+#include <fcntl.h>
 #include <pthread.h>
+#include <pty.h>
 #include <sched.h>
+#include <termios.h>
+#include <unistd.h>
 
+#include <array>
 #include <cstdint>
 #include <filesystem>
 #include <memory>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
@@ -50,6 +56,29 @@ class Board {
   [[nodiscard]] virtual double servo_deg() const = 0;
   [[nodiscard]] virtual double position_m() = 0;
 };
+
+/// The board's side of a new pseudo-terminal, raw, non-blocking and not inherited by children,
+/// in `master`; returns the port's path (/dev/pts/N). Nobody has the port open yet: the master
+/// reads POLLHUP until the host opens it.
+inline std::string open_board_pty(int& master) {
+  int slave = -1;
+  if (openpty(&master, &slave, nullptr, nullptr, nullptr) != 0) {
+    throw std::runtime_error("openpty failed");
+  }
+  termios tio{};
+  tcgetattr(slave, &tio);
+  cfmakeraw(&tio);
+  tcsetattr(slave, TCSANOW, &tio);
+  std::array<char, 128> name{};
+  if (ttyname_r(slave, name.data(), name.size()) != 0) {
+    ::close(slave);
+    throw std::runtime_error("ttyname_r failed on the pty");
+  }
+  ::close(slave);
+  fcntl(master, F_SETFL, fcntl(master, F_GETFL) | O_NONBLOCK);
+  fcntl(master, F_SETFD, FD_CLOEXEC);  // a daemon forked by the test must not hold the board
+  return name.data();
+}
 
 /// A board is hardware: nothing on the host starves it. Its thread (the caller) takes SCHED_FIFO
 /// at a priority below the daemon's loop (80), where the process may; otherwise it stays as it is.

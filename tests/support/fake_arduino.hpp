@@ -112,22 +112,7 @@ class FakeArduino : public Board {
 
  private:
   void open_pty() {
-    int slave = -1;
-    if (openpty(&master_, &slave, nullptr, nullptr, nullptr) != 0) {
-      throw std::runtime_error("openpty failed");
-    }
-    termios tio{};
-    tcgetattr(slave, &tio);
-    cfmakeraw(&tio);
-    tcsetattr(slave, TCSANOW, &tio);
-    std::array<char, 128> name{};
-    if (ttyname_r(slave, name.data(), name.size()) != 0) {
-      throw std::runtime_error("ttyname_r failed on the pty");
-    }
-    path_ = name.data();
-    ::close(slave);  // nobody has the port open: the master reads POLLHUP until the host opens it
-    fcntl(master_, F_SETFL, fcntl(master_, F_GETFL) | O_NONBLOCK);
-    fcntl(master_, F_SETFD, FD_CLOEXEC);  // a daemon forked by the test must not hold the board
+    path_ = open_board_pty(master_);
     host_open_ = false;
     parser_state_ = 0;
     sysex_.clear();

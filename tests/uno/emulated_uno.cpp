@@ -190,22 +190,7 @@ double EmulatedUno::time_ratio() const {
 }
 
 void EmulatedUno::open_pty_locked() {
-  int slave = -1;
-  if (openpty(&master_, &slave, nullptr, nullptr, nullptr) != 0) {
-    throw std::runtime_error("openpty failed");
-  }
-  termios tio{};
-  tcgetattr(slave, &tio);
-  cfmakeraw(&tio);
-  tcsetattr(slave, TCSANOW, &tio);
-  std::array<char, 128> name{};
-  if (ttyname_r(slave, name.data(), name.size()) != 0) {
-    throw std::runtime_error("ttyname_r failed on the pty");
-  }
-  path_ = name.data();
-  ::close(slave);  // nobody has the port open: the master reads POLLHUP until the host opens it
-  fcntl(master_, F_SETFL, fcntl(master_, F_GETFL) | O_NONBLOCK);
-  fcntl(master_, F_SETFD, FD_CLOEXEC);  // a daemon forked by the test must not hold the board
+  path_ = open_board_pty(master_);
   host_open_ = false;
 }
 
@@ -293,11 +278,7 @@ void EmulatedUno::step_locked() {
   const std::int64_t chunk_start = emulated_ns_;
   chunk_cycle_ = avr_->cycle;
   if (powered_ && chunk_start >= running_at_ns_) {
-    while (xon_ && !to_board_.empty()) {
-      const std::uint8_t b = to_board_.front();
-      to_board_.pop_front();
-      avr_raise_irq(uart_in_, b);
-    }
+    feed_board_locked();
     const avr_cycle_count_t target = avr_->cycle + kChunkNs * kClockHz / 1'000'000'000;
     while (avr_->cycle < target) {
       const int state = avr_run(avr_);
@@ -418,10 +399,15 @@ void EmulatedUno::on_uart_output(avr_irq_t* /*irq*/, std::uint32_t value, void* 
 void EmulatedUno::on_uart_xon(avr_irq_t* /*irq*/, std::uint32_t /*value*/, void* self) {
   auto* uno = static_cast<EmulatedUno*>(self);
   uno->xon_ = true;
-  while (uno->xon_ && !uno->to_board_.empty()) {
-    const std::uint8_t b = uno->to_board_.front();
-    uno->to_board_.pop_front();
-    avr_raise_irq(uno->uart_in_, b);
+  uno->feed_board_locked();
+}
+
+void EmulatedUno::feed_board_locked() {
+  // Into the UART's receive FIFO while it has room (XOFF, raised from within, stops it).
+  while (xon_ && !to_board_.empty()) {
+    const std::uint8_t b = to_board_.front();
+    to_board_.pop_front();
+    avr_raise_irq(uart_in_, b);
   }
 }
 

@@ -99,6 +99,7 @@ class EmulatedUno : public Board {
   void power_up_locked();
   void run();
   void step_locked();
+  void feed_board_locked();
   void host_byte_locked(std::uint8_t b);
   void board_byte_locked(std::uint8_t b);
   static void on_uart_output(avr_irq_t* irq, std::uint32_t value, void* self);
