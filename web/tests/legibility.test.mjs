@@ -65,7 +65,9 @@ test("a refusal names the page's controls, not API paths", async () => {
   await page.waitForSelector("#fault:not([hidden])");
   await page.selectOption("#mode-select", "idle");
   await page.click("#mode-apply");
-  await until("the refusal", async () => !(await page.locator("#error").isHidden()));
+  // The upload refused by the test before may still be on show: wait for this refusal's own text.
+  await until("the refusal of the mode", async () => !(await page.locator("#error").isHidden())
+    && !/^Upload of /.test(await page.locator("#error").innerText()));
   const text = await page.locator("#error").innerText();
   assert.match(text, /press Reset in the safe-mode banner/);
   assert.doesNotMatch(text, /\/api\/v1\//);
