@@ -13,6 +13,7 @@
 #include <random>
 #include <regex>
 #include <string_view>
+#include <unordered_map>
 
 #include "connection_pool.hpp"
 #include "qbeam/api/metrics_writer.hpp"
@@ -175,6 +176,9 @@ struct RestServer::Impl {
   std::array<std::atomic<std::uint64_t>, kCountedStatuses.size() + 1> requests{};
   std::vector<std::regex> route_regex;
   std::array<Handler, kRoutes.size()> handlers;  ///< by route, for requests without a body
+  /// GET routes without a parameter, by path: answered from pre_route without httplib's
+  /// per-request look for a static file and its regex match over every route.
+  std::unordered_map<std::string, std::size_t> exact_gets;
 
   void count(int status) {
     std::size_t i = 0;
@@ -211,6 +215,12 @@ struct RestServer::Impl {
       }
     }
     if (!is_mutating(req.method)) {
+      if (req.method == "GET") {
+        if (const auto hit = exact_gets.find(req.path); hit != exact_gets.end()) {
+          handlers[hit->second](req, res);
+          return httplib::Server::HandlerResponse::Handled;
+        }
+      }
       return httplib::Server::HandlerResponse::Unhandled;
     }
     if (lower(req.get_header_value("Transfer-Encoding")).find("chunked") != std::string::npos) {
@@ -325,6 +335,10 @@ struct RestServer::Impl {
       } catch (const std::exception& e) {
         send_error(res, 500, "internal", e.what());
       }
+      // Answered or refused, what it changed shows in the next GET /status.
+      if (is_mutating(req.method)) {
+        backend.changed();
+      }
     };
   }
 
@@ -366,7 +380,12 @@ void RestServer::Impl::install_routes() {
     throw std::logic_error("no route " + std::string(path));
   };
   auto ok = [](Res res, const json& body) { send_json(res, 200, body); };
-  add(route("get", "/api/v1/status"), [&](Req, Res res, Body) { ok(res, backend.status()); });
+  auto bytes = [](Res res, const Backend::SharedBody& body) {
+    res.status = 200;
+    res.set_content(*body, std::string(kJson));
+  };
+  add(route("get", "/api/v1/status"),
+      [&](Req, Res res, Body) { bytes(res, backend.status_body()); });
   add(route("get", "/api/v1/health"), [&](Req, Res res, Body) {
     // 200 while the daemon can do its job, 503 with the reasons otherwise: for a monitor.
     const json health = backend.health();
@@ -394,7 +413,7 @@ void RestServer::Impl::install_routes() {
       ok(res, backend.trial(id));
     }
   });
-  add(route("get", "/api/v1/q"), [&](Req, Res res, Body) { ok(res, backend.q()); });
+  add(route("get", "/api/v1/q"), [&](Req, Res res, Body) { bytes(res, backend.q_body()); });
   add(route("put", "/api/v1/q"), [&](Req, Res res, Body body) { ok(res, backend.put_q(body)); });
   add(route("delete", "/api/v1/q"), [&](Req, Res res, Body) { ok(res, backend.delete_q()); });
   add(route("get", "/api/v1/policy"), [&](Req, Res res, Body) { ok(res, backend.policy()); });
@@ -562,8 +581,14 @@ void RestServer::start() {
     throw std::runtime_error("refusing to serve the API on " + options.address +
                              " without a token: set one, or bind to 127.0.0.1");
   }
-  for (const auto& r : kRoutes) {
+  for (std::size_t i = 0; i < kRoutes.size(); ++i) {
+    const Route& r = kRoutes[i];
     impl.route_regex.emplace_back(path_regex(r.path));
+    // "/" is the dashboard's index.html where a web directory is mounted.
+    if (std::string_view(r.method) == "get" && std::string_view(r.path) != "/" &&
+        std::string_view(r.path).find('{') == std::string_view::npos) {
+      impl.exact_gets.emplace(r.path, i);
+    }
   }
   const std::size_t threads =
       static_cast<std::size_t>(options.workers) + static_cast<std::size_t>(options.max_streams);

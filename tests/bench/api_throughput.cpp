@@ -211,8 +211,8 @@ int main(int argc, char** argv) {
           << ours.p99_us / std::max(bare_result.p99_us, 1.0) << " |";
     ratios.push_back(ratio.str());
   }
-  std::cout
-      << "\n| route | throughput qbeamd/bare (target ≥ 0.70) | p99 qbeamd/bare |\n|---|---|---|\n";
+  std::cout << "\n| route | throughput qbeamd/bare (target ≥ 0.9) | p99 qbeamd/bare (target ≤ 1.1) "
+               "|\n|---|---|---|\n";
   for (const auto& r : ratios) {
     std::cout << r << "\n";
   }

@@ -9,6 +9,7 @@
 
 #include "api_backend/api_errors.hpp"
 #include "common/atomic_file.hpp"
+#include "common/clock.hpp"
 #include "common/log.hpp"
 #include "common/text_format.hpp"
 #include "common/trial_id.hpp"
@@ -368,6 +369,10 @@ json ApiBackend::q() {
   }
   out["version"] = version;
   return out;
+}
+
+api::Backend::SharedBody ApiBackend::q_body() {
+  return q_cache_.get({loop_.q_version(), 0}, monotonic_ns(), [this] { return q().dump(); });
 }
 
 json ApiBackend::put_q(const json& table) {

@@ -6,6 +6,7 @@
 
 #include <mutex>
 
+#include "api_backend/body_cache.hpp"
 #include "qbeam/api/backend.hpp"
 #include "supervisor/supervisor.hpp"
 
@@ -14,11 +15,18 @@ namespace qbeam::daemon {
 /// The body of POST /api/v1/trials; throws api::ApiError 400 naming the field.
 SessionRequest parse_session_request(const nlohmann::json& request);
 
+/// The longest a GET /status body is served after it was rendered: what the loop publishes is
+/// keyed, the rest (the session log, the gate, the saving) at most this stale.
+inline constexpr std::int64_t kStatusBodyMaxAge_ns = 20'000'000;
+
 class ApiBackend final : public api::Backend {
  public:
   explicit ApiBackend(Supervisor& supervisor) : supervisor_(supervisor), loop_(supervisor.loop()) {}
 
   nlohmann::json status() override;
+  SharedBody status_body() override;
+  SharedBody q_body() override;
+  void changed() override { status_cache_.invalidate(); }
   nlohmann::json health() override;
   nlohmann::json config() override;
   nlohmann::json patch_config(const nlohmann::json& changes) override;
@@ -71,6 +79,11 @@ class ApiBackend final : public api::Backend {
   Supervisor& supervisor_;
   LoopHandle& loop_;
   std::mutex calibration_writers_;  ///< orders PUT /calibration: file, state and plant agree
+  /// Keyed on the loop's status and latency versions; besides those the status shows the
+  /// supervisor's (session, gate, saving, plant link), at most this old, or rendered again after
+  /// any request that changes something.
+  BodyCache status_cache_{kStatusBodyMaxAge_ns};
+  BodyCache q_cache_;  ///< keyed on Q's version: nothing else in it changes
 };
 
 }  // namespace qbeam::daemon

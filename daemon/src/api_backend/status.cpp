@@ -75,6 +75,11 @@ json ApiBackend::status() {
   };
 }
 
+api::Backend::SharedBody ApiBackend::status_body() {
+  const BodyCache::Key key{loop_.status_version(), loop_.latency_version()};
+  return status_cache_.get(key, monotonic_ns(), [this] { return status().dump(); });
+}
+
 json ApiBackend::loop_json(const LoopStatus& st) const {
   const LoopLatency latency = loop_.latency();
   const ServeFacts& facts = supervisor_.facts();

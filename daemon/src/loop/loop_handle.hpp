@@ -42,6 +42,10 @@ class LoopHandle {
   /// A consistent snapshot (waits out a publication in progress; never the loop's thread).
   [[nodiscard]] LoopStatus status() const { return loop_.status_.read(); }
   [[nodiscard]] LoopLatency latency() const { return loop_.latency_out_.read(); }
+  /// Publications so far of the status, the latency and Q: what a rendered copy is keyed on.
+  [[nodiscard]] std::uint64_t status_version() const { return loop_.status_.version(); }
+  [[nodiscard]] std::uint64_t latency_version() const { return loop_.latency_out_.version(); }
+  [[nodiscard]] std::uint64_t q_version() const { return loop_.q_out_.version(); }
   /// The Q table as last published (at every trial end, stop, fault, load or replacement; rows =
   /// states) with its visit counts, always whole; returns its version (publications so far).
   std::uint64_t read_q(Eigen::MatrixXd& q, Eigen::MatrixXi& visits) const;

@@ -4,6 +4,7 @@
 
 #include <chrono>
 #include <cstdint>
+#include <memory>
 #include <nlohmann/json.hpp>
 #include <optional>
 #include <stdexcept>
@@ -45,7 +46,17 @@ class Backend {
   Backend& operator=(Backend&&) = delete;
   virtual ~Backend() = default;
 
+  /// A response body shared by the requests that read it until what it shows changes.
+  using SharedBody = std::shared_ptr<const std::string>;
+
   virtual nlohmann::json status() = 0;
+  /// GET /status and GET /q as the bytes served: by default rendered per request; a backend may
+  /// render them once per change of what they show.
+  virtual SharedBody status_body() { return std::make_shared<const std::string>(status().dump()); }
+  virtual SharedBody q_body() { return std::make_shared<const std::string>(q().dump()); }
+  /// A request that may have changed what the daemon shows has been answered: what a later
+  /// status_body() serves reflects it.
+  virtual void changed() {}
   /// {"ok": bool, "problems": [sentences]}: not ok while the rig's link is down, a fault is
   /// latched or the loop has stalled (GET /api/v1/health answers 503 then).
   virtual nlohmann::json health() = 0;
