@@ -6,6 +6,7 @@ add_library(qbeam_core
   src/experiment.cpp
   src/experiment_config.cpp
   src/grid.cpp
+  src/identification.cpp
   src/learning_space.cpp
   src/linear_model.cpp
   src/lqr_controller.cpp

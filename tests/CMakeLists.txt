@@ -7,6 +7,7 @@ add_executable(qbeam_unit_tests
   core/ball_beam_model_test.cpp
   core/experiment_test.cpp
   core/grid_test.cpp
+  core/identification_test.cpp
   core/lqr_controller_test.cpp
   core/mlp_test.cpp
   core/network_fit_test.cpp

@@ -1,0 +1,102 @@
+#pragma once
+/// @file System identification (docs/MODEL.md, "Identification"): a safe excitation — the LQR
+/// keeps the ball near the middle while a pseudo-random sequence of angle steps is added to its
+/// command — and a nonlinear least-squares fit of the plant model's parameters to what it
+/// recorded: the beam's level offset, the servo's lag and rate limit, the viscous, rolling and
+/// breakaway friction, and the sensor's noise.
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "qbeam/core/ball_beam_model.hpp"
+#include "qbeam/core/lqr_controller.hpp"
+#include "qbeam/core/random.hpp"
+#include "qbeam/core/sensor_model.hpp"
+#include "qbeam/core/simulated_rig.hpp"
+
+namespace qbeam {
+
+struct ExcitationParams {
+  double duration_s = 60.0;
+  double period_s = 0.02;
+  double amplitude_rad = 10.0 * kRadPerDeg;  ///< each step adds ± this to the LQR's angle
+  double hold_min_s = 0.1;                   ///< a step lasts a uniform time in [min, max]
+  double hold_max_s = 0.4;
+  /// Farther than this from the middle the steps pause and the LQR alone brings the ball back.
+  double excursion_m = 0.12;
+  std::uint64_t seed = 1;
+};
+
+/// What an excitation recorded, one row per period: the reading at the start of period k and the
+/// angle commanded for it (held until period k + 1).
+struct IdentRecord {
+  double period_s = 0.0;
+  std::vector<double> position_m;
+  std::vector<double> command_rad;
+};
+
+/// The excitation as a controller: the LQR designed on the nominal model, to the middle of the
+/// beam, plus the step sequence. @note command() is real-time safe.
+class Excitation {
+ public:
+  Excitation(const ExcitationParams& params, const BallBeamParams& nominal,
+             const SensorParams& sensor);
+  /// The angle to command for the period whose reading is `measurement`.
+  double command(const Measurement& measurement);
+  [[nodiscard]] int periods() const;
+
+ private:
+  ExcitationParams params_;
+  LqrController lqr_;
+  StateEstimator estimator_;
+  Rng random_;
+  double middle_m_;
+  double limit_rad_;
+  double step_rad_ = 0.0;
+  double step_left_s_ = 0.0;
+};
+
+/// Records an excitation on the simulated rig `truth`; `level_offset_rad` is added to every
+/// command the rig receives (a beam that is not level at a commanded 0, as a miscalibrated rig).
+IdentRecord record_excitation(const ExcitationParams& params, const BallBeamParams& truth,
+                              const SensorParams& sensor, double level_offset_rad,
+                              std::uint64_t seed);
+
+struct IdentifyOptions {
+  double segment_s = 1.0;             ///< the record is fitted in pieces this long
+  double validation_fraction = 0.25;  ///< the record's end, not fitted: predicted and compared
+  double validation_lead_s = 0.2;     ///< of each validation piece: its start state is fitted
+  int max_iterations = 40;            ///< Levenberg–Marquardt
+  double initial_offset_rad = 0.0;    ///< where the level offset's fit starts
+};
+
+/// One fitted parameter, in the units of its configuration key.
+struct IdentifiedParameter {
+  std::string key;  ///< "plant.viscous_friction_per_s", "level_offset_deg", ...
+  std::string unit;
+  double value = 0.0;
+  double sigma = 0.0;    ///< one standard deviation, from the fit's curvature
+  bool excited = true;   ///< false: the record never exercised it; the initial value is kept
+  double initial = 0.0;  ///< where the fit started
+};
+
+struct IdentificationResult {
+  BallBeamParams plant;           ///< the initial parameters with the fitted ones replaced
+  double noise_m = 0.0;           ///< the sensor's noise: the fit's residual
+  double level_offset_rad = 0.0;  ///< the beam's angle when level is commanded
+  std::vector<IdentifiedParameter> parameters;
+  double fit_rms_m = 0.0;         ///< over the fitted rows
+  double validation_rms_m = 0.0;  ///< predicted from each validation piece's start state
+  double initial_rms_m = 0.0;     ///< the fitted rows under the initial parameters
+  int iterations = 0;
+  std::size_t validation_start = 0;  ///< the first row not fitted
+  std::vector<double> simulated_m;   ///< per row: the model with the fitted parameters
+};
+
+/// Fits the model to `record`, starting from `initial`. Throws std::invalid_argument naming
+/// what is wrong with a record too short or inconsistent to fit.
+IdentificationResult identify(const IdentRecord& record, const BallBeamParams& initial,
+                              const IdentifyOptions& options = {});
+
+}  // namespace qbeam

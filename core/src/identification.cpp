@@ -1,0 +1,500 @@
+// System identification: the excitation, and the fit (docs/MODEL.md, "Identification").
+//
+// The model is fitted by simulating it over the record in pieces (multiple shooting): the servo
+// runs through the whole record from the commands, while each piece's ball starts from a state
+// of its own, fitted to that piece (position and velocity: two nuisance parameters per piece, so
+// that an error in one piece does not grow into the next). Levenberg–Marquardt then moves the
+// plant's parameters, with a Jacobian by finite differences at fixed start states, and re-fits
+// the start states at every trial point.
+#include "qbeam/core/identification.hpp"
+
+#include <Eigen/Dense>
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <stdexcept>
+
+namespace qbeam {
+
+Excitation::Excitation(const ExcitationParams& params, const BallBeamParams& nominal,
+                       const SensorParams& sensor)
+    : params_(params),
+      lqr_(LqrParams{}, nominal, sensor, params.period_s, 0.5 * nominal.beam_length_m,
+           nominal.angle_limit_rad),
+      estimator_(EstimatorParams{}),
+      random_(derive_seed(params.seed, 0x1de4)),
+      middle_m_(0.5 * nominal.beam_length_m),
+      limit_rad_(nominal.angle_limit_rad) {}
+
+int Excitation::periods() const {
+  return static_cast<int>(std::lround(params_.duration_s / params_.period_s));
+}
+
+double Excitation::command(const Measurement& measurement) {
+  const Observation obs = estimator_.update(measurement);
+  const double base = lqr_.update(obs, params_.period_s);
+  step_left_s_ -= params_.period_s;
+  if (step_left_s_ <= 0.0) {
+    // Full steps (the servo's lag and rate limit, the viscous friction), a fifth of one and
+    // none (a slow ball that stops: the rolling and the breakaway friction), a third each.
+    const double draw = random_.uniform01();
+    const double size = draw < 1.0 / 3.0 ? 1.0 : draw < 2.0 / 3.0 ? 0.2 : 0.0;
+    step_rad_ = (random_.uniform01() < 0.5 ? -size : size) * params_.amplitude_rad;
+    step_left_s_ = random_.uniform(params_.hold_min_s, params_.hold_max_s);
+  }
+  // Far out, only the steps that bring the ball back are kept: the LQR wins the way home.
+  const double away = measurement.position_m - middle_m_;
+  const bool out = std::abs(away) > params_.excursion_m;
+  const double step = out && step_rad_ * away > 0.0 ? 0.0 : step_rad_;
+  return std::clamp(base + step, -limit_rad_, limit_rad_);
+}
+
+IdentRecord record_excitation(const ExcitationParams& params, const BallBeamParams& truth,
+                              const SensorParams& sensor, double level_offset_rad,
+                              std::uint64_t seed) {
+  SimulatedRig rig(truth, sensor, seed);
+  rig.place_ball(0.5 * truth.beam_length_m);
+  Excitation excitation(params, truth, sensor);
+  IdentRecord record;
+  record.period_s = params.period_s;
+  const int n = excitation.periods();
+  record.position_m.reserve(static_cast<std::size_t>(n));
+  record.command_rad.reserve(static_cast<std::size_t>(n));
+  for (int k = 0; k < n; ++k) {
+    const Measurement m = rig.measure();
+    const double u = excitation.command(m);
+    record.position_m.push_back(m.position_m);
+    record.command_rad.push_back(u);
+    rig.advance(params.period_s, u + level_offset_rad);
+  }
+  return record;
+}
+
+namespace {
+
+// The fitted vector, each in a scale of its typical size so that the steps are comparable.
+enum Index : int { kOffset, kLag, kRate, kViscous, kCoulomb, kBreakawayExtra, kCount };
+constexpr std::array<double, kCount> kScale{
+    1.0 * kRadPerDeg, 0.01, 50.0 * kRadPerDeg, 1.0, 0.05, 0.05};
+
+using Theta = Eigen::Matrix<double, kCount, 1>;
+/// The finite-difference steps, in scales: a first descent with steps large enough to see past a
+/// single stick or slip, then a finer one from where it ended.
+constexpr std::array<double, 2> kDeltas{0.05, 0.01};
+
+struct Piece {
+  std::size_t begin = 0;
+  std::size_t end = 0;   ///< one past the last row
+  std::size_t lead = 0;  ///< rows its start state is fitted to (all of a fitted piece)
+  double x0_m = 0.0;
+  double v0_m_s = 0.0;
+};
+
+Theta theta_of(const BallBeamParams& p, double offset_rad) {
+  Theta t;
+  t[kOffset] = offset_rad;
+  t[kLag] = p.servo_time_constant_s;
+  t[kRate] = p.servo_rate_limit_rad_s;
+  t[kViscous] = p.viscous_friction_per_s;
+  t[kCoulomb] = p.coulomb_friction_m_s2;
+  t[kBreakawayExtra] = std::max(p.breakaway_friction_m_s2 - p.coulomb_friction_m_s2, 0.0);
+  return t;
+}
+
+/// Keeps each parameter where the model is defined.
+Theta feasible(Theta t) {
+  t[kLag] = std::clamp(t[kLag], 0.0, 2.0);
+  t[kRate] = std::clamp(t[kRate], 1.0 * kRadPerDeg, 5000.0 * kRadPerDeg);
+  t[kViscous] = std::clamp(t[kViscous], 0.0, 100.0);
+  t[kCoulomb] = std::clamp(t[kCoulomb], 0.0, 10.0);
+  t[kBreakawayExtra] = std::clamp(t[kBreakawayExtra], 0.0, 10.0);
+  return t;
+}
+
+BallBeamParams params_of(BallBeamParams p, const Theta& t) {
+  p.servo_time_constant_s = t[kLag];
+  p.servo_rate_limit_rad_s = t[kRate];
+  p.viscous_friction_per_s = t[kViscous];
+  p.coulomb_friction_m_s2 = t[kCoulomb];
+  p.breakaway_friction_m_s2 = t[kCoulomb] + t[kBreakawayExtra];
+  return p;
+}
+
+class Fit {
+ public:
+  Fit(const IdentRecord& record, const BallBeamParams& base) : record_(record), base_(base) {}
+
+  /// The servo's state at every row under `t`, and whether its rate limit ever held it.
+  void run_servo(const Theta& t) {
+    BallBeamModel model(params_of(base_, t));
+    model.set_state(
+        {0.5 * base_.beam_length_m, 0.0, record_.command_rad.front() + t[kOffset], 0.0});
+    const int steps = model.steps_for(record_.period_s);
+    const double h = record_.period_s / steps;
+    angle_.resize(rows());
+    rate_.resize(rows());
+    rate_bound_ = false;
+    for (std::size_t k = 0; k < rows(); ++k) {
+      angle_[k] = model.state().angle_rad;
+      rate_[k] = model.state().angle_rate_rad_s;
+      for (int i = 0; i < steps; ++i) {
+        model.step(h, record_.command_rad[k] + t[kOffset]);
+        rate_bound_ = rate_bound_ || std::abs(model.state().angle_rate_rad_s) >=
+                                         0.999 * model.params().servo_rate_limit_rad_s;
+      }
+    }
+  }
+
+  /// The piece simulated from its start state: positions for its rows, into `out`.
+  void simulate(const Theta& t, const Piece& piece, double x0, double v0, double* out) const {
+    BallBeamModel model(params_of(base_, t));
+    model.set_state({x0, v0, angle_[piece.begin], rate_[piece.begin]});
+    const int steps = model.steps_for(record_.period_s);
+    const double h = record_.period_s / steps;
+    for (std::size_t k = piece.begin; k < piece.end; ++k) {
+      out[k - piece.begin] = model.state().position_m;
+      for (int i = 0; i < steps; ++i) {
+        model.step(h, record_.command_rad[k] + t[kOffset]);
+      }
+    }
+  }
+
+  /// Fits the piece's start state to its first `lead` rows: Gauss–Newton, each step shortened
+  /// until it lowers the cost (a ball that sticks makes the map from start to path uneven).
+  void fit_start(const Theta& t, Piece& piece) const {
+    const auto lead = static_cast<Eigen::Index>(piece.lead);
+    const auto n = static_cast<Eigen::Index>(piece.end - piece.begin);
+    Eigen::VectorXd y(n);
+    Eigen::VectorXd y1(n);
+    const Eigen::Map<const Eigen::VectorXd> measured(&record_.position_m[piece.begin], lead);
+    auto cost = [&](double x0, double v0) {
+      simulate(t, piece, x0, v0, y1.data());
+      return (measured - y1.head(lead)).squaredNorm();
+    };
+    for (int iteration = 0; iteration < 6; ++iteration) {
+      simulate(t, piece, piece.x0_m, piece.v0_m_s, y.data());
+      const Eigen::VectorXd r = measured - y.head(lead);
+      const double now = r.squaredNorm();
+      Eigen::MatrixXd j(lead, 2);
+      constexpr double kDx = 1e-4;
+      constexpr double kDv = 1e-3;
+      simulate(t, piece, piece.x0_m + kDx, piece.v0_m_s, y1.data());
+      j.col(0) = (y1.head(lead) - y.head(lead)) / kDx;
+      simulate(t, piece, piece.x0_m, piece.v0_m_s + kDv, y1.data());
+      j.col(1) = (y1.head(lead) - y.head(lead)) / kDv;
+      const Eigen::Matrix2d a = j.transpose() * j + 1e-9 * Eigen::Matrix2d::Identity();
+      Eigen::Vector2d d = a.ldlt().solve(j.transpose() * r);
+      bool lowered = false;
+      for (int halving = 0; halving < 6 && !lowered; ++halving, d *= 0.5) {
+        const double x0 = std::clamp(piece.x0_m + d[0], 0.0, base_.beam_length_m);
+        const double v0 = std::clamp(piece.v0_m_s + d[1], -2.0, 2.0);
+        if (cost(x0, v0) < now) {
+          piece.x0_m = x0;
+          piece.v0_m_s = v0;
+          lowered = true;
+        }
+      }
+      if (!lowered || d.squaredNorm() < 1e-14) {
+        break;
+      }
+    }
+  }
+
+  /// Residuals (simulated − measured) of `pieces` over their rows, start states fitted when
+  /// `refit`; their sum of squares.
+  double residuals(const Theta& t, std::vector<Piece>& pieces, bool refit, Eigen::VectorXd& r) {
+    run_servo(t);
+    std::size_t total = 0;
+    for (const auto& p : pieces) {
+      total += p.end - p.begin;
+    }
+    r.resize(static_cast<Eigen::Index>(total));
+    std::size_t at = 0;
+    std::vector<double> y;
+    for (auto& p : pieces) {
+      if (refit) {
+        fit_start(t, p);
+      }
+      y.resize(p.end - p.begin);
+      simulate(t, p, p.x0_m, p.v0_m_s, y.data());
+      for (std::size_t k = 0; k < y.size(); ++k) {
+        r[static_cast<Eigen::Index>(at + k)] = y[k] - record_.position_m[p.begin + k];
+      }
+      at += y.size();
+    }
+    return r.squaredNorm();
+  }
+
+  [[nodiscard]] std::size_t rows() const { return record_.position_m.size(); }
+  [[nodiscard]] bool rate_bound() const { return rate_bound_; }
+
+ private:
+  const IdentRecord& record_;
+  BallBeamParams base_;
+  std::vector<double> angle_;
+  std::vector<double> rate_;
+  bool rate_bound_ = false;
+};
+
+/// Pieces of `rows_per` rows over [begin, end), each started from its first readings.
+std::vector<Piece> pieces_over(const IdentRecord& record, std::size_t begin, std::size_t end,
+                               std::size_t rows_per, std::size_t lead) {
+  std::vector<Piece> out;
+  for (std::size_t b = begin; b + rows_per <= end; b += rows_per) {
+    Piece p{b, b + rows_per, std::min(lead, rows_per)};
+    // The start: the first reading, and the slope of the first five.
+    const std::size_t n = std::min<std::size_t>(5, rows_per);
+    double mean_t = 0.0;
+    double mean_x = 0.0;
+    for (std::size_t k = 0; k < n; ++k) {
+      mean_t += static_cast<double>(k) * record.period_s / static_cast<double>(n);
+      mean_x += record.position_m[b + k] / static_cast<double>(n);
+    }
+    double sxy = 0.0;
+    double sxx = 0.0;
+    for (std::size_t k = 0; k < n; ++k) {
+      const double dt = static_cast<double>(k) * record.period_s - mean_t;
+      sxy += dt * (record.position_m[b + k] - mean_x);
+      sxx += dt * dt;
+    }
+    p.v0_m_s = sxx > 0.0 ? sxy / sxx : 0.0;
+    p.x0_m = mean_x - p.v0_m_s * mean_t;
+    out.push_back(p);
+  }
+  return out;
+}
+
+/// The residuals' Jacobian over the parameters with each piece's start state projected out
+/// (variable projection): how the residuals move when the parameters do and every start state is
+/// re-fitted. `r` holds the residuals at `t` and `pieces`. A parameter that moves nothing is not
+/// `free`.
+Eigen::MatrixXd projected_jacobian(Fit& fit, const Theta& t, std::vector<Piece>& pieces,
+                                   const Eigen::VectorXd& r, double step,
+                                   std::array<bool, kCount>& free) {
+  Eigen::MatrixXd j(r.size(), kCount);
+  Eigen::VectorXd r1;
+  for (int i = 0; i < kCount; ++i) {
+    const double delta = step * kScale[static_cast<std::size_t>(i)];
+    Theta ti = t;
+    ti[i] += delta;
+    fit.residuals(ti, pieces, false, r1);
+    j.col(i) = (r1 - r) / delta;
+    free[static_cast<std::size_t>(i)] = j.col(i).squaredNorm() > 0.0;
+  }
+  fit.run_servo(t);
+  Eigen::Index at = 0;
+  for (const auto& p : pieces) {
+    const auto n = static_cast<Eigen::Index>(p.end - p.begin);
+    Eigen::VectorXd y0(n);
+    Eigen::VectorXd y1(n);
+    Eigen::MatrixXd jn(n, 2);
+    constexpr double kDx = 1e-4;
+    constexpr double kDv = 1e-3;
+    fit.simulate(t, p, p.x0_m, p.v0_m_s, y0.data());
+    fit.simulate(t, p, p.x0_m + kDx, p.v0_m_s, y1.data());
+    jn.col(0) = (y1 - y0) / kDx;
+    fit.simulate(t, p, p.x0_m, p.v0_m_s + kDv, y1.data());
+    jn.col(1) = (y1 - y0) / kDv;
+    auto block = j.middleRows(at, n);
+    const Eigen::MatrixXd coef = (jn.transpose() * jn + 1e-12 * Eigen::Matrix2d::Identity())
+                                     .ldlt()
+                                     .solve(jn.transpose() * block);
+    block -= jn * coef;
+    at += n;
+  }
+  return j;
+}
+
+double rms(const Eigen::VectorXd& r) {
+  return r.size() > 0 ? std::sqrt(r.squaredNorm() / static_cast<double>(r.size())) : 0.0;
+}
+
+}  // namespace
+
+IdentificationResult identify(const IdentRecord& record, const BallBeamParams& initial,
+                              const IdentifyOptions& options) {
+  if (record.position_m.size() != record.command_rad.size()) {
+    throw std::invalid_argument("the record has " + std::to_string(record.position_m.size()) +
+                                " readings but " + std::to_string(record.command_rad.size()) +
+                                " commands");
+  }
+  if (!(record.period_s > 0.0)) {
+    throw std::invalid_argument("the record's period must be positive");
+  }
+  const auto rows_per =
+      static_cast<std::size_t>(std::max(std::lround(options.segment_s / record.period_s), 10L));
+  const std::size_t rows = record.position_m.size();
+  const auto split = static_cast<std::size_t>(
+      std::llround(static_cast<double>(rows) * (1.0 - options.validation_fraction)));
+  if (split < 8 * rows_per || rows - split < rows_per) {
+    throw std::invalid_argument("the record's " + std::to_string(rows) +
+                                " periods are too few: the fit needs 8 pieces of " +
+                                std::to_string(rows_per) + " and the validation one");
+  }
+  for (std::size_t k = 0; k < rows; ++k) {
+    if (!std::isfinite(record.position_m[k]) || !std::isfinite(record.command_rad[k])) {
+      throw std::invalid_argument("row " + std::to_string(k) + " of the record is not a number");
+    }
+  }
+
+  Fit fit(record, initial);
+  std::vector<Piece> pieces = pieces_over(record, 0, split, rows_per, rows_per);
+  Theta t = feasible(theta_of(initial, options.initial_offset_rad));
+  // The rate limit starts low: one the model never reaches has no gradient to bring it down to
+  // the rig's, while one that binds too often is raised by the fit until it binds as the rig's.
+  t[kRate] *= 0.5;
+  Eigen::VectorXd r;
+  double cost = fit.residuals(t, pieces, true, r);
+  IdentificationResult result;
+  result.initial_rms_m = rms(r);
+  double lambda = 1e-2;
+  std::array<bool, kCount> free{};
+  for (const double fd_step : kDeltas) {
+    lambda = 1e-2;
+    for (int iteration = 0; iteration < options.max_iterations; ++iteration) {
+      ++result.iterations;
+      const Eigen::MatrixXd j = projected_jacobian(fit, t, pieces, r, fd_step, free);
+      // In scaled units; a parameter the record does not move is held.
+      Eigen::MatrixXd js = j;
+      for (int i = 0; i < kCount; ++i) {
+        js.col(i) *= kScale[static_cast<std::size_t>(i)];
+      }
+      const Eigen::MatrixXd a = js.transpose() * js;
+      const Eigen::VectorXd g = js.transpose() * r;
+      bool improved = false;
+      for (int attempt = 0; attempt < 8 && !improved; ++attempt) {
+        Eigen::MatrixXd damped = a;
+        for (int i = 0; i < kCount; ++i) {
+          damped(i, i) += lambda * (a(i, i) + 1e-12);
+          if (!free[static_cast<std::size_t>(i)]) {
+            damped.row(i).setZero();
+            damped.col(i).setZero();
+            damped(i, i) = 1.0;
+          }
+        }
+        Eigen::VectorXd step = damped.ldlt().solve(-g);
+        Theta trial = t;
+        for (int i = 0; i < kCount; ++i) {
+          if (free[static_cast<std::size_t>(i)]) {
+            trial[i] += step[i] * kScale[static_cast<std::size_t>(i)];
+          }
+        }
+        trial = feasible(trial);
+        std::vector<Piece> trial_pieces = pieces;
+        Eigen::VectorXd trial_r;
+        const double trial_cost = fit.residuals(trial, trial_pieces, true, trial_r);
+        if (trial_cost < cost) {
+          improved = true;
+          const double gain = (cost - trial_cost) / cost;
+          t = trial;
+          pieces = std::move(trial_pieces);
+          r = std::move(trial_r);
+          cost = trial_cost;
+          lambda = std::max(lambda / 3.0, 1e-7);
+          if (gain < 1e-6) {
+            iteration = options.max_iterations;  // converged
+          }
+        } else {
+          lambda *= 4.0;
+        }
+      }
+      if (!improved) {
+        break;
+      }
+    }
+  }
+  fit.residuals(t, pieces, false, r);
+  const bool rate_bound = fit.rate_bound();
+
+  // Uncertainties: the Jacobian at the optimum with each piece's start state projected out.
+  const Eigen::MatrixXd jp = projected_jacobian(fit, t, pieces, r, kDeltas.back(), free);
+  const double dof = static_cast<double>(r.size()) - static_cast<double>(kCount) -
+                     2.0 * static_cast<double>(pieces.size());
+  const double s2 = r.squaredNorm() / std::max(dof, 1.0);
+  std::array<double, kCount> sigma{};
+  {
+    Eigen::MatrixXd a = jp.transpose() * jp;
+    for (int i = 0; i < kCount; ++i) {
+      if (!free[static_cast<std::size_t>(i)] || a(i, i) <= 0.0) {
+        a.row(i).setZero();
+        a.col(i).setZero();
+        a(i, i) = 1.0;
+      }
+    }
+    const Eigen::MatrixXd cov = s2 * a.inverse();
+    for (int i = 0; i < kCount; ++i) {
+      sigma[static_cast<std::size_t>(i)] = free[static_cast<std::size_t>(i)]
+                                               ? std::sqrt(std::max(cov(i, i), 0.0))
+                                               : std::numeric_limits<double>::infinity();
+    }
+  }
+
+  result.plant = params_of(initial, t);
+  result.level_offset_rad = t[kOffset];
+  result.noise_m = std::sqrt(s2);
+  result.fit_rms_m = rms(r);
+  result.validation_start = split;
+  result.simulated_m.assign(rows, std::numeric_limits<double>::quiet_NaN());
+  {
+    std::size_t at = 0;
+    for (const auto& p : pieces) {
+      for (std::size_t k = p.begin; k < p.end; ++k, ++at) {
+        result.simulated_m[k] = record.position_m[k] + r[static_cast<Eigen::Index>(at)];
+      }
+    }
+  }
+  // Validation: each piece's start state from its lead only, the rest predicted.
+  const auto lead = static_cast<std::size_t>(
+      std::max(std::lround(options.validation_lead_s / record.period_s), 3L));
+  std::vector<Piece> held_out = pieces_over(record, split, rows, rows_per, lead);
+  fit.run_servo(t);
+  double sum = 0.0;
+  std::size_t count = 0;
+  std::vector<double> y;
+  for (auto& p : held_out) {
+    fit.fit_start(t, p);
+    y.resize(p.end - p.begin);
+    fit.simulate(t, p, p.x0_m, p.v0_m_s, y.data());
+    for (std::size_t k = 0; k < y.size(); ++k) {
+      result.simulated_m[p.begin + k] = y[k];
+      if (k >= p.lead) {
+        const double e = y[k] - record.position_m[p.begin + k];
+        sum += e * e;
+        ++count;
+      }
+    }
+  }
+  result.validation_rms_m = count > 0 ? std::sqrt(sum / static_cast<double>(count)) : 0.0;
+
+  const Theta start = theta_of(initial, options.initial_offset_rad);
+  auto add = [&](Index i, std::string key, std::string unit, double per_si) {
+    const auto u = static_cast<std::size_t>(i);
+    result.parameters.push_back(
+        IdentifiedParameter{std::move(key), std::move(unit), t[i] * per_si, sigma[u] * per_si,
+                            free[u] && (i != kRate || rate_bound), start[i] * per_si});
+  };
+  add(kOffset, "level_offset_deg", "deg", kDegPerRad);
+  add(kLag, "plant.servo_time_constant_s", "s", 1.0);
+  add(kRate, "plant.servo_rate_limit_deg_s", "deg/s", kDegPerRad);
+  add(kViscous, "plant.viscous_friction_per_s", "1/s", 1.0);
+  add(kCoulomb, "plant.coulomb_friction_cm_s2", "cm/s^2", kCmPerM);
+  {
+    // Breakaway is fitted as its excess over Coulomb; reported as the configured key.
+    const double value = result.plant.breakaway_friction_m_s2 * kCmPerM;
+    const double s = std::hypot(sigma[kCoulomb], sigma[kBreakawayExtra]) * kCmPerM;
+    result.parameters.push_back(IdentifiedParameter{"plant.breakaway_friction_cm_s2", "cm/s^2",
+                                                    value, s, free[kBreakawayExtra],
+                                                    initial.breakaway_friction_m_s2 * kCmPerM});
+  }
+  result.parameters.push_back(IdentifiedParameter{
+      "sensor.noise_cm", "cm", result.noise_m * kCmPerM,
+      result.noise_m * kCmPerM / std::sqrt(2.0 * std::max(dof, 1.0)), true, 0.0});
+  // A rate limit the record never reached is not identified: the initial value stays.
+  if (!rate_bound) {
+    result.plant.servo_rate_limit_rad_s = initial.servo_rate_limit_rad_s;
+    result.parameters[kRate].value = initial.servo_rate_limit_rad_s * kDegPerRad;
+  }
+  return result;
+}
+
+}  // namespace qbeam
