@@ -134,15 +134,16 @@ class Fit {
     angle_.resize(rows());
     rate_.resize(rows());
     rate_bound_ = false;
+    peak_rate_ = 0.0;
     for (std::size_t k = 0; k < rows(); ++k) {
       angle_[k] = model.state().angle_rad;
       rate_[k] = model.state().angle_rate_rad_s;
       for (int i = 0; i < steps; ++i) {
         model.step(h, record_.command_rad[k] + t[kOffset]);
-        rate_bound_ = rate_bound_ || std::abs(model.state().angle_rate_rad_s) >=
-                                         0.999 * model.params().servo_rate_limit_rad_s;
+        peak_rate_ = std::max(peak_rate_, std::abs(model.state().angle_rate_rad_s));
       }
     }
+    rate_bound_ = peak_rate_ >= 0.999 * params_of(base_, t).servo_rate_limit_rad_s;
   }
 
   /// The piece simulated from its start state: positions for its rows, into `out`.
@@ -227,6 +228,8 @@ class Fit {
 
   [[nodiscard]] std::size_t rows() const { return record_.position_m.size(); }
   [[nodiscard]] bool rate_bound() const { return rate_bound_; }
+  /// The fastest the servo moved in the last run_servo().
+  [[nodiscard]] double peak_rate() const { return peak_rate_; }
 
  private:
   const IdentRecord& record_;
@@ -234,6 +237,7 @@ class Fit {
   std::vector<double> angle_;
   std::vector<double> rate_;
   bool rate_bound_ = false;
+  double peak_rate_ = 0.0;
 };
 
 /// Pieces of `rows_per` rows over [begin, end), each started from its first readings.
@@ -305,6 +309,74 @@ Eigen::MatrixXd projected_jacobian(Fit& fit, const Theta& t, std::vector<Piece>&
   return j;
 }
 
+struct Descent {
+  Theta t;
+  std::vector<Piece> pieces;
+  Eigen::VectorXd r;
+  double cost = 0.0;
+  int iterations = 0;
+};
+
+/// Levenberg–Marquardt from `t`, in scaled units, once per finite-difference step of kDeltas.
+Descent descend(Fit& fit, const Theta& start, std::vector<Piece> pieces, int max_iterations) {
+  Descent d{start, std::move(pieces), {}, 0.0, 0};
+  d.cost = fit.residuals(d.t, d.pieces, true, d.r);
+  std::array<bool, kCount> free{};
+  for (const double fd_step : kDeltas) {
+    double lambda = 1e-2;
+    for (int iteration = 0; iteration < max_iterations; ++iteration) {
+      ++d.iterations;
+      Eigen::MatrixXd js = projected_jacobian(fit, d.t, d.pieces, d.r, fd_step, free);
+      for (int i = 0; i < kCount; ++i) {
+        js.col(i) *= kScale[static_cast<std::size_t>(i)];
+      }
+      const Eigen::MatrixXd a = js.transpose() * js;
+      const Eigen::VectorXd g = js.transpose() * d.r;
+      bool improved = false;
+      for (int attempt = 0; attempt < 8 && !improved; ++attempt) {
+        Eigen::MatrixXd damped = a;
+        for (int i = 0; i < kCount; ++i) {
+          damped(i, i) += lambda * (a(i, i) + 1e-12);
+          if (!free[static_cast<std::size_t>(i)]) {  // a parameter the record does not move
+            damped.row(i).setZero();
+            damped.col(i).setZero();
+            damped(i, i) = 1.0;
+          }
+        }
+        const Eigen::VectorXd step = damped.ldlt().solve(-g);
+        Theta trial = d.t;
+        for (int i = 0; i < kCount; ++i) {
+          if (free[static_cast<std::size_t>(i)]) {
+            trial[i] += step[i] * kScale[static_cast<std::size_t>(i)];
+          }
+        }
+        trial = feasible(trial);
+        std::vector<Piece> trial_pieces = d.pieces;
+        Eigen::VectorXd trial_r;
+        const double trial_cost = fit.residuals(trial, trial_pieces, true, trial_r);
+        if (trial_cost < d.cost) {
+          improved = true;
+          const double gain = (d.cost - trial_cost) / d.cost;
+          d.t = trial;
+          d.pieces = std::move(trial_pieces);
+          d.r = std::move(trial_r);
+          d.cost = trial_cost;
+          lambda = std::max(lambda / 3.0, 1e-7);
+          if (gain < 1e-6) {
+            iteration = max_iterations;  // converged
+          }
+        } else {
+          lambda *= 4.0;
+        }
+      }
+      if (!improved) {
+        break;
+      }
+    }
+  }
+  return d;
+}
+
 double rms(const Eigen::VectorXd& r) {
   return r.size() > 0 ? std::sqrt(r.squaredNorm() / static_cast<double>(r.size())) : 0.0;
 }
@@ -338,76 +410,54 @@ IdentificationResult identify(const IdentRecord& record, const BallBeamParams& i
   }
 
   Fit fit(record, initial);
-  std::vector<Piece> pieces = pieces_over(record, 0, split, rows_per, rows_per);
-  Theta t = feasible(theta_of(initial, options.initial_offset_rad));
-  // The rate limit starts low: one the model never reaches has no gradient to bring it down to
-  // the rig's, while one that binds too often is raised by the fit until it binds as the rig's.
-  t[kRate] *= 0.5;
-  Eigen::VectorXd r;
-  double cost = fit.residuals(t, pieces, true, r);
+  const std::vector<Piece> first_pieces = pieces_over(record, 0, split, rows_per, rows_per);
+  const Theta first = feasible(theta_of(initial, options.initial_offset_rad));
   IdentificationResult result;
-  result.initial_rms_m = rms(r);
-  double lambda = 1e-2;
-  std::array<bool, kCount> free{};
-  for (const double fd_step : kDeltas) {
-    lambda = 1e-2;
-    for (int iteration = 0; iteration < options.max_iterations; ++iteration) {
-      ++result.iterations;
-      const Eigen::MatrixXd j = projected_jacobian(fit, t, pieces, r, fd_step, free);
-      // In scaled units; a parameter the record does not move is held.
-      Eigen::MatrixXd js = j;
-      for (int i = 0; i < kCount; ++i) {
-        js.col(i) *= kScale[static_cast<std::size_t>(i)];
-      }
-      const Eigen::MatrixXd a = js.transpose() * js;
-      const Eigen::VectorXd g = js.transpose() * r;
-      bool improved = false;
-      for (int attempt = 0; attempt < 8 && !improved; ++attempt) {
-        Eigen::MatrixXd damped = a;
-        for (int i = 0; i < kCount; ++i) {
-          damped(i, i) += lambda * (a(i, i) + 1e-12);
-          if (!free[static_cast<std::size_t>(i)]) {
-            damped.row(i).setZero();
-            damped.col(i).setZero();
-            damped(i, i) = 1.0;
-          }
-        }
-        Eigen::VectorXd step = damped.ldlt().solve(-g);
-        Theta trial = t;
-        for (int i = 0; i < kCount; ++i) {
-          if (free[static_cast<std::size_t>(i)]) {
-            trial[i] += step[i] * kScale[static_cast<std::size_t>(i)];
-          }
-        }
-        trial = feasible(trial);
-        std::vector<Piece> trial_pieces = pieces;
-        Eigen::VectorXd trial_r;
-        const double trial_cost = fit.residuals(trial, trial_pieces, true, trial_r);
-        if (trial_cost < cost) {
-          improved = true;
-          const double gain = (cost - trial_cost) / cost;
-          t = trial;
-          pieces = std::move(trial_pieces);
-          r = std::move(trial_r);
-          cost = trial_cost;
-          lambda = std::max(lambda / 3.0, 1e-7);
-          if (gain < 1e-6) {
-            iteration = options.max_iterations;  // converged
-          }
-        } else {
-          lambda *= 4.0;
-        }
-      }
-      if (!improved) {
-        break;
-      }
+  {
+    std::vector<Piece> p = first_pieces;
+    Eigen::VectorXd r0;
+    fit.residuals(first, p, true, r0);
+    result.initial_rms_m = rms(r0);
+  }
+  // The non-smooth parameters give no gradient where the model never reaches them: a rate limit
+  // above every rate the record asks for, a breakaway the ball never meets. The fit starts from
+  // the initial values and from each of these moved to where it binds (a rate limit at half, a
+  // breakaway at twice the excess), and keeps the lowest cost.
+  std::vector<Theta> starts{first, first, first};
+  starts[1][kRate] *= 0.5;
+  starts[2][kRate] *= 0.5;
+  starts[2][kBreakawayExtra] = 2.0 * std::max(first[kBreakawayExtra], kScale[kBreakawayExtra]);
+  Descent best;
+  best.cost = std::numeric_limits<double>::infinity();
+  for (const Theta& start : starts) {
+    Descent d = descend(fit, start, first_pieces, options.max_iterations);
+    result.iterations += d.iterations;
+    if (d.cost < best.cost) {
+      best = std::move(d);
     }
   }
+  // A rate limit the best fit never reaches may still be the rig's, hidden by a longer lag: try
+  // it once where it just binds.
+  fit.run_servo(best.t);
+  if (!fit.rate_bound()) {
+    Theta probe = best.t;
+    probe[kRate] = 0.9 * fit.peak_rate();
+    Descent d = descend(fit, feasible(probe), best.pieces, options.max_iterations);
+    result.iterations += d.iterations;
+    if (d.cost < best.cost) {
+      best = std::move(d);
+    }
+  }
+  Theta t = best.t;
+  std::vector<Piece> pieces = std::move(best.pieces);
+  Eigen::VectorXd r = std::move(best.r);
+  std::array<bool, kCount> free{};
   fit.residuals(t, pieces, false, r);
   const bool rate_bound = fit.rate_bound();
 
   // Uncertainties: the Jacobian at the optimum with each piece's start state projected out.
-  const Eigen::MatrixXd jp = projected_jacobian(fit, t, pieces, r, kDeltas.back(), free);
+  // At the coarse step: a parameter moves the residuals if a change of a few per cent does.
+  const Eigen::MatrixXd jp = projected_jacobian(fit, t, pieces, r, kDeltas.front(), free);
   const double dof = static_cast<double>(r.size()) - static_cast<double>(kCount) -
                      2.0 * static_cast<double>(pieces.size());
   const double s2 = r.squaredNorm() / std::max(dof, 1.0);
