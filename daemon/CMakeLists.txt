@@ -54,7 +54,7 @@ target_compile_definitions(qbeam_api_backend PRIVATE QBEAM_VERSION="${PROJECT_VE
 qbeam_daemon_library(qbeam_commands
   SOURCES src/commands/calibrate.cpp src/commands/experiment.cpp
           src/commands/experiment_report.cpp src/commands/figures.cpp src/commands/params.cpp src/commands/ports.cpp
-          src/commands/sweep.cpp
+          src/commands/sweep.cpp src/commands/identify.cpp
   DEPENDS qbeam_config qbeam_firmata qbeam_common qbeam::api qbeam::core)
 # `qbeamd serve`: the wiring, the plant factory, PM QoS, shutdown.
 qbeam_daemon_library(qbeam_serve

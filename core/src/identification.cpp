@@ -227,6 +227,7 @@ class Fit {
   }
 
   [[nodiscard]] std::size_t rows() const { return record_.position_m.size(); }
+  [[nodiscard]] double measured(std::size_t row) const { return record_.position_m[row]; }
   [[nodiscard]] bool rate_bound() const { return rate_bound_; }
   /// The fastest the servo moved in the last run_servo().
   [[nodiscard]] double peak_rate() const { return peak_rate_; }
@@ -383,6 +384,92 @@ double rms(const Eigen::VectorXd& r) {
 
 }  // namespace
 
+/// The lowest-cost descent from `first` and from the non-smooth parameters moved to where they
+/// bind; its iterations count every descent's.
+Descent best_descent(Fit& fit, const Theta& first, const std::vector<Piece>& pieces,
+                     int max_iterations) {
+  int total = 0;
+  // The non-smooth parameters give no gradient where the model never reaches them: a rate limit
+  // above every rate the record asks for, a breakaway the ball never meets. The fit starts from
+  // the initial values and from each of these moved to where it binds (a rate limit at half, a
+  // breakaway at twice the excess), and keeps the lowest cost.
+  std::vector<Theta> starts{first, first, first};
+  starts[1][kRate] *= 0.5;
+  starts[2][kRate] *= 0.5;
+  starts[2][kBreakawayExtra] = 2.0 * std::max(first[kBreakawayExtra], kScale[kBreakawayExtra]);
+  Descent best;
+  best.cost = std::numeric_limits<double>::infinity();
+  for (const Theta& start : starts) {
+    Descent d = descend(fit, start, pieces, max_iterations);
+    total += d.iterations;
+    if (d.cost < best.cost) {
+      best = std::move(d);
+    }
+  }
+  // A rate limit the best fit never reaches may still be the rig's, hidden by a longer lag: try
+  // it once where it just binds.
+  fit.run_servo(best.t);
+  if (!fit.rate_bound()) {
+    Theta probe = best.t;
+    probe[kRate] = 0.9 * fit.peak_rate();
+    Descent d = descend(fit, feasible(probe), best.pieces, max_iterations);
+    total += d.iterations;
+    if (d.cost < best.cost) {
+      best = std::move(d);
+    }
+  }
+  best.iterations = total;
+  return best;
+}
+
+/// One standard deviation of each parameter from the projected Jacobian's curvature and the
+/// residual variance `s2`; infinite for a parameter that is not free.
+std::array<double, kCount> sigmas(const Eigen::MatrixXd& jp, const std::array<bool, kCount>& free,
+                                  double s2) {
+  std::array<double, kCount> sigma{};
+  {
+    Eigen::MatrixXd a = jp.transpose() * jp;
+    for (int i = 0; i < kCount; ++i) {
+      if (!free[static_cast<std::size_t>(i)] || a(i, i) <= 0.0) {
+        a.row(i).setZero();
+        a.col(i).setZero();
+        a(i, i) = 1.0;
+      }
+    }
+    const Eigen::MatrixXd cov = s2 * a.inverse();
+    for (int i = 0; i < kCount; ++i) {
+      sigma[static_cast<std::size_t>(i)] = free[static_cast<std::size_t>(i)]
+                                               ? std::sqrt(std::max(cov(i, i), 0.0))
+                                               : std::numeric_limits<double>::infinity();
+    }
+  }
+  return sigma;
+}
+
+/// Validation: each held-out piece's start state fitted to its lead only, the rest predicted;
+/// the prediction goes into `simulated`; the rms of the predicted rows.
+double validate(Fit& fit, const Theta& t, std::vector<Piece> held_out,
+                std::vector<double>& simulated) {
+  fit.run_servo(t);
+  double sum = 0.0;
+  std::size_t count = 0;
+  std::vector<double> y;
+  for (auto& p : held_out) {
+    fit.fit_start(t, p);
+    y.resize(p.end - p.begin);
+    fit.simulate(t, p, p.x0_m, p.v0_m_s, y.data());
+    for (std::size_t k = 0; k < y.size(); ++k) {
+      simulated[p.begin + k] = y[k];
+      if (k >= p.lead) {
+        const double e = y[k] - fit.measured(p.begin + k);
+        sum += e * e;
+        ++count;
+      }
+    }
+  }
+  return count > 0 ? std::sqrt(sum / static_cast<double>(count)) : 0.0;
+}
+
 IdentificationResult identify(const IdentRecord& record, const BallBeamParams& initial,
                               const IdentifyOptions& options) {
   if (record.position_m.size() != record.command_rad.size()) {
@@ -419,35 +506,8 @@ IdentificationResult identify(const IdentRecord& record, const BallBeamParams& i
     fit.residuals(first, p, true, r0);
     result.initial_rms_m = rms(r0);
   }
-  // The non-smooth parameters give no gradient where the model never reaches them: a rate limit
-  // above every rate the record asks for, a breakaway the ball never meets. The fit starts from
-  // the initial values and from each of these moved to where it binds (a rate limit at half, a
-  // breakaway at twice the excess), and keeps the lowest cost.
-  std::vector<Theta> starts{first, first, first};
-  starts[1][kRate] *= 0.5;
-  starts[2][kRate] *= 0.5;
-  starts[2][kBreakawayExtra] = 2.0 * std::max(first[kBreakawayExtra], kScale[kBreakawayExtra]);
-  Descent best;
-  best.cost = std::numeric_limits<double>::infinity();
-  for (const Theta& start : starts) {
-    Descent d = descend(fit, start, first_pieces, options.max_iterations);
-    result.iterations += d.iterations;
-    if (d.cost < best.cost) {
-      best = std::move(d);
-    }
-  }
-  // A rate limit the best fit never reaches may still be the rig's, hidden by a longer lag: try
-  // it once where it just binds.
-  fit.run_servo(best.t);
-  if (!fit.rate_bound()) {
-    Theta probe = best.t;
-    probe[kRate] = 0.9 * fit.peak_rate();
-    Descent d = descend(fit, feasible(probe), best.pieces, options.max_iterations);
-    result.iterations += d.iterations;
-    if (d.cost < best.cost) {
-      best = std::move(d);
-    }
-  }
+  Descent best = best_descent(fit, first, first_pieces, options.max_iterations);
+  result.iterations = best.iterations;
   Theta t = best.t;
   std::vector<Piece> pieces = std::move(best.pieces);
   Eigen::VectorXd r = std::move(best.r);
@@ -461,23 +521,7 @@ IdentificationResult identify(const IdentRecord& record, const BallBeamParams& i
   const double dof = static_cast<double>(r.size()) - static_cast<double>(kCount) -
                      2.0 * static_cast<double>(pieces.size());
   const double s2 = r.squaredNorm() / std::max(dof, 1.0);
-  std::array<double, kCount> sigma{};
-  {
-    Eigen::MatrixXd a = jp.transpose() * jp;
-    for (int i = 0; i < kCount; ++i) {
-      if (!free[static_cast<std::size_t>(i)] || a(i, i) <= 0.0) {
-        a.row(i).setZero();
-        a.col(i).setZero();
-        a(i, i) = 1.0;
-      }
-    }
-    const Eigen::MatrixXd cov = s2 * a.inverse();
-    for (int i = 0; i < kCount; ++i) {
-      sigma[static_cast<std::size_t>(i)] = free[static_cast<std::size_t>(i)]
-                                               ? std::sqrt(std::max(cov(i, i), 0.0))
-                                               : std::numeric_limits<double>::infinity();
-    }
-  }
+  const std::array<double, kCount> sigma = sigmas(jp, free, s2);
 
   result.plant = params_of(initial, t);
   result.level_offset_rad = t[kOffset];
@@ -493,28 +537,10 @@ IdentificationResult identify(const IdentRecord& record, const BallBeamParams& i
       }
     }
   }
-  // Validation: each piece's start state from its lead only, the rest predicted.
   const auto lead = static_cast<std::size_t>(
       std::max(std::lround(options.validation_lead_s / record.period_s), 3L));
-  std::vector<Piece> held_out = pieces_over(record, split, rows, rows_per, lead);
-  fit.run_servo(t);
-  double sum = 0.0;
-  std::size_t count = 0;
-  std::vector<double> y;
-  for (auto& p : held_out) {
-    fit.fit_start(t, p);
-    y.resize(p.end - p.begin);
-    fit.simulate(t, p, p.x0_m, p.v0_m_s, y.data());
-    for (std::size_t k = 0; k < y.size(); ++k) {
-      result.simulated_m[p.begin + k] = y[k];
-      if (k >= p.lead) {
-        const double e = y[k] - record.position_m[p.begin + k];
-        sum += e * e;
-        ++count;
-      }
-    }
-  }
-  result.validation_rms_m = count > 0 ? std::sqrt(sum / static_cast<double>(count)) : 0.0;
+  result.validation_rms_m =
+      validate(fit, t, pieces_over(record, split, rows, rows_per, lead), result.simulated_m);
 
   const Theta start = theta_of(initial, options.initial_offset_rad);
   auto add = [&](Index i, std::string key, std::string unit, double per_si) {

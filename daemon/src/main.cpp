@@ -5,10 +5,12 @@
 #include "cli_reference.hpp"
 #include "commands/calibrate.hpp"
 #include "commands/experiment.hpp"
+#include "commands/identify.hpp"
 #include "commands/params.hpp"
 #include "commands/ports.hpp"
 #include "commands/sweep.hpp"
 #include "common/log.hpp"
+#include "config/serve_config.hpp"
 #include "qbeam/core/experiment_config.hpp"
 #include "serve/serve.hpp"
 
@@ -74,7 +76,8 @@ int run_reference_command(const CLI::App& app, const ReferenceCommands& referenc
 
 /// `experiment`: one seed, or many (--seeds, --shard, --merge).
 CLI::App* add_experiment_command(CLI::App& app, qbeam::daemon::ExperimentOptions& experiment,
-                                 qbeam::daemon::SweepCommandOptions& sweep) {
+                                 qbeam::daemon::SweepCommandOptions& sweep,
+                                 std::string& experiment_profile) {
   auto* exp_cmd = app.add_subcommand(
       "experiment", "Run the paper's protocol on the simulated plant, faster than real time");
   exp_cmd->add_option("--preset", experiment.preset, "Learning setup: paper, fine, light-friction")
@@ -83,6 +86,9 @@ CLI::App* add_experiment_command(CLI::App& app, qbeam::daemon::ExperimentOptions
       ->add_option("--set", experiment.assignments,
                    "Override a parameter, key=value in its unit (see 'qbeamd params')")
       ->take_all();
+  exp_cmd->add_option("--plant-profile", experiment_profile,
+                      "A plant profile (JSON of plant.* and sensor.* keys, as qbeamd identify "
+                      "writes): the simulated plant's parameters, before --set");
   exp_cmd->add_flag("--json", experiment.json, "Print result.json on stdout instead of the report");
   exp_cmd->add_option("--out", experiment.out_dir,
                       "Write the paper's Figs. 5-9 (SVG and CSV) and result.json into this "
@@ -112,32 +118,33 @@ CLI::App* add_experiment_command(CLI::App& app, qbeam::daemon::ExperimentOptions
   return exp_cmd;
 }
 
-int run(int argc, char** argv) {
-  CLI::App app{"qbeamd: learns to balance a ball on a beam (Q-learning, policy network)"};
-  app.set_version_flag("--version", kVersion);
-  app.require_subcommand(1);
-
-  qbeam::daemon::ExperimentOptions experiment;
-  qbeam::daemon::SweepCommandOptions sweep;
-  auto* exp_cmd = add_experiment_command(app, experiment, sweep);
-
-  qbeam::daemon::SimulateOptions simulate;
-  auto* sim_cmd =
-      app.add_subcommand("simulate", "Print an open-loop trajectory of the plant model as CSV");
-  sim_cmd->add_option("--x0-cm", simulate.x0_cm, "Where the ball rests at t = 0")
+/// `identify`: the model fitted to an excitation on the simulated plant, or to a recorded CSV.
+CLI::App* add_identify_command(CLI::App& app, qbeam::daemon::IdentifyCommandOptions& identify) {
+  auto* cmd = app.add_subcommand(
+      "identify", "Fit the plant model's parameters to an excitation and write a plant profile");
+  cmd->add_option("--set", identify.assignments,
+                  "The model's parameters, key=value: the simulated rig's, or with --record "
+                  "where the fit starts")
+      ->take_all();
+  cmd->add_option("--level-offset-deg", identify.level_offset_deg,
+                  "The simulated beam's angle when level is commanded")
       ->capture_default_str();
-  sim_cmd->add_option("--angle-deg", simulate.angle_deg, "Constant commanded beam angle")
+  cmd->add_option("--duration-s", identify.duration_s, "Length of the excitation")
       ->capture_default_str();
-  sim_cmd->add_option("--profile", simulate.profile,
-                      "CSV of t_s,angle_deg: the commanded angle from each time on");
-  sim_cmd->add_option("--seconds", simulate.seconds, "Duration")->capture_default_str();
-  sim_cmd->add_option("--dt-s", simulate.dt_s, "Output sample interval")->capture_default_str();
-  sim_cmd->add_flag("--ideal", simulate.ideal,
-                    "No friction, servo lag, noise or quantisation: the bare rolling ball");
-  sim_cmd->add_option("--seed", simulate.seed, "Seed of the sensor noise");
-  sim_cmd->add_option("--set", simulate.assignments, "Override a parameter, key=value")->take_all();
+  cmd->add_option("--period-s", identify.period_s, "Control period of the excitation")
+      ->capture_default_str();
+  cmd->add_option("--seed", identify.seed, "Seed of the excitation and the sensor noise");
+  cmd->add_option("--record", identify.record,
+                  "Fit this CSV of t_s,command_deg,position_cm (one row per period) instead");
+  cmd->add_option("--out", identify.out_dir,
+                  "Write profile.json, identification.json, identification.csv and "
+                  "identification.svg into this directory");
+  cmd->add_flag("--json", identify.json, "Print identification.json instead of the report");
+  return cmd;
+}
 
-  qbeam::daemon::ServeOptions serve;
+/// `serve`: the daemon.
+CLI::App* add_serve_command(CLI::App& app, qbeam::daemon::ServeOptions& serve) {
   auto* serve_cmd = app.add_subcommand(
       "serve", "Run the real-time control loop on the simulated plant or the rig until SIGTERM");
   serve_cmd->add_option("--config", serve.config_file,
@@ -158,6 +165,9 @@ int run(int argc, char** argv) {
                         "sim (default) or firmata: an Arduino with StandardFirmata on --serial");
   serve_cmd->add_option("--serial", serve.serial,
                         "The rig's serial port, e.g. /dev/ttyACM0 or /dev/qbeam-arduino");
+  serve_cmd->add_option("--plant-profile", serve.plant_profile,
+                        "A plant profile (JSON of plant.* and sensor.* keys, as qbeamd identify "
+                        "writes): the simulated plant's parameters, after --config, before --set");
   serve_cmd->footer(
       "Every key (experiment and serve.*) with unit, default and bounds: qbeamd params.\n"
       "Configuration order: defaults, preset, --config file, --set, --sim-speed/--state-dir.");
@@ -165,6 +175,40 @@ int run(int argc, char** argv) {
       ->add_option("--set", serve.assignments,
                    "Override a parameter, key=value (serve.* keys too; see 'qbeamd params')")
       ->take_all();
+  return serve_cmd;
+}
+
+int run(int argc, char** argv) {
+  CLI::App app{"qbeamd: learns to balance a ball on a beam (Q-learning, policy network)"};
+  app.set_version_flag("--version", kVersion);
+  app.require_subcommand(1);
+
+  qbeam::daemon::ExperimentOptions experiment;
+  qbeam::daemon::SweepCommandOptions sweep;
+  std::string experiment_profile;
+  auto* exp_cmd = add_experiment_command(app, experiment, sweep, experiment_profile);
+
+  qbeam::daemon::IdentifyCommandOptions identify;
+  auto* identify_cmd = add_identify_command(app, identify);
+
+  qbeam::daemon::SimulateOptions simulate;
+  auto* sim_cmd =
+      app.add_subcommand("simulate", "Print an open-loop trajectory of the plant model as CSV");
+  sim_cmd->add_option("--x0-cm", simulate.x0_cm, "Where the ball rests at t = 0")
+      ->capture_default_str();
+  sim_cmd->add_option("--angle-deg", simulate.angle_deg, "Constant commanded beam angle")
+      ->capture_default_str();
+  sim_cmd->add_option("--profile", simulate.profile,
+                      "CSV of t_s,angle_deg: the commanded angle from each time on");
+  sim_cmd->add_option("--seconds", simulate.seconds, "Duration")->capture_default_str();
+  sim_cmd->add_option("--dt-s", simulate.dt_s, "Output sample interval")->capture_default_str();
+  sim_cmd->add_flag("--ideal", simulate.ideal,
+                    "No friction, servo lag, noise or quantisation: the bare rolling ball");
+  sim_cmd->add_option("--seed", simulate.seed, "Seed of the sensor noise");
+  sim_cmd->add_option("--set", simulate.assignments, "Override a parameter, key=value")->take_all();
+
+  qbeam::daemon::ServeOptions serve;
+  auto* serve_cmd = add_serve_command(app, serve);
 
   RigCommands rig;
   add_rig_commands(app, rig);
@@ -191,6 +235,14 @@ int run(int argc, char** argv) {
   }
 
   try {
+    if (exp_cmd->parsed() && !experiment_profile.empty()) {
+      auto profile = qbeam::daemon::plant_profile_assignments(experiment_profile);
+      profile.insert(profile.end(), experiment.assignments.begin(), experiment.assignments.end());
+      experiment.assignments = std::move(profile);
+    }
+    if (identify_cmd->parsed()) {
+      return qbeam::daemon::run_identify_command(identify, std::cout);
+    }
     if (exp_cmd->parsed()) {
       if (!sweep.seeds.empty() || !sweep.merge.empty()) {
         sweep.preset = experiment.preset;

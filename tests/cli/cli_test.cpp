@@ -246,14 +246,16 @@ TEST_F(Cli, CompletionAndManualPageListEveryCommand) {
   const std::string script =
       "bash " + (dir_ / "complete.sh").string() + " > " + (dir_ / "completed").string();
   ASSERT_EQ(std::system(script.c_str()), 0);  // NOLINT(cert-env33-c)
-  EXPECT_EQ(slurp(dir_ / "completed"),
-            "--preset\npaper fine light-friction\nexperiment simulate serve ports calibrate params "
-            "completion --help --version\n");
+  EXPECT_EQ(
+      slurp(dir_ / "completed"),
+      "--preset\npaper fine light-friction\nexperiment identify simulate serve ports calibrate "
+      "params completion --help --version\n");
   EXPECT_EQ(qbeamd("completion zsh").status, 2);
 
   const Outcome manual = qbeamd("manual");
   ASSERT_EQ(manual.status, 0) << manual.err;
-  for (const char* text : {".TH QBEAMD 1", ".SS \"qbeamd serve\"", "\\fB\\-\\-figure\\-style\\fR",
+  for (const char* text : {".TH QBEAMD 1", ".SS \"qbeamd serve\"", ".SS \"qbeamd identify\"",
+                           "\\fB\\-\\-figure\\-style\\fR", "\\fB\\-\\-plant\\-profile\\fR",
                            "\\fB\\-\\-plant\\fR", ".SH EXIT STATUS"}) {
     EXPECT_NE(manual.out.find(text), std::string::npos) << text;
   }
@@ -435,6 +437,118 @@ TEST_F(Cli, HelpAndVersionExitZero) {
   const Outcome version = qbeamd("--version");
   EXPECT_EQ(version.status, 0);
   EXPECT_EQ(version.out, std::string(QBEAM_VERSION) + "\n");  // CMake's PROJECT_VERSION
+}
+
+}  // namespace
+}  // namespace qbeam
+
+namespace qbeam {
+namespace {
+
+// qbeamd identify on a simulated rig with known friction and lag: the report names each
+// parameter beside its truth, the profile it writes is what experiment and serve then simulate,
+// and the same rows given back as a recorded CSV fit to nearly the same values.
+TEST_F(Cli, IdentifyWritesAProfileThatExperimentSimulatesAndARecordFitsNearlyTheSame) {
+  const fs::path out = dir_ / "identified";
+  const std::string truth =
+      "--set plant.viscous_friction_per_s=2 plant.coulomb_friction_cm_s2=6 "
+      "plant.breakaway_friction_cm_s2=18 plant.servo_time_constant_s=0.07 "
+      "plant.servo_rate_limit_deg_s=200";
+  Outcome run = qbeamd("identify --duration-s 24 --seed 11 --level-offset-deg 1.5 --out " +
+                       out.string() + " --json " + truth);
+  ASSERT_EQ(run.status, 0) << run.err;
+  const auto doc = nlohmann::json::parse(run.out);
+  EXPECT_EQ(nlohmann::json::parse(slurp(out / "identification.json")), doc);
+  EXPECT_EQ(doc.at("periods"), 1200);
+  EXPECT_EQ(doc.at("validation_start"), 900);
+  for (const auto& p : doc.at("parameters")) {
+    ASSERT_FALSE(p.at("truth").is_null()) << p.dump();
+    EXPECT_NEAR(p.at("value").get<double>(), p.at("truth").get<double>(),
+                0.2 * std::abs(p.at("truth").get<double>()))
+        << p.dump();
+  }
+  const auto profile = nlohmann::json::parse(slurp(out / "profile.json"));
+  EXPECT_EQ(profile, doc.at("profile"));
+  EXPECT_EQ(profile.size(), 6U) << profile.dump();     // every plant.* and sensor.* key fitted
+  EXPECT_FALSE(profile.contains("level_offset_deg"));  // a calibration, not the model's
+  EXPECT_NE(slurp(out / "identification.svg").find("data-label='predicted'"), std::string::npos);
+  EXPECT_EQ(lines(slurp(out / "identification.csv")), 1201);
+
+  // The profile is the plant experiment simulates; --set still wins over it.
+  run = qbeamd("experiment --json --plant-profile " + (out / "profile.json").string() +
+               " --set plant.servo_time_constant_s=0.09");
+  ASSERT_EQ(run.status, 0) << run.err;
+  const auto config = nlohmann::json::parse(run.out).at("config");
+  EXPECT_DOUBLE_EQ(config.at("plant.viscous_friction_per_s").get<double>(),
+                   profile.at("plant.viscous_friction_per_s").get<double>());
+  EXPECT_DOUBLE_EQ(config.at("plant.servo_time_constant_s").get<double>(), 0.09);
+
+  // The same rows as a record: the same fit, and no truth to show.
+  std::istringstream rows(slurp(out / "identification.csv"));
+  std::ofstream record(dir_ / "record.csv");
+  record << "t_s,command_deg,position_cm\n";
+  std::string line;
+  std::getline(rows, line);  // t_s,command_deg,measured_cm,simulated_cm,part
+  while (std::getline(rows, line)) {
+    const auto third = line.find(',', line.find(',') + 1);
+    const auto fourth = line.find(',', third + 1);
+    record << line.substr(0, fourth) << '\n';
+  }
+  record.close();
+  run = qbeamd("identify --json --record " + (dir_ / "record.csv").string());
+  ASSERT_EQ(run.status, 0) << run.err;
+  const auto again = nlohmann::json::parse(run.out);
+  ASSERT_EQ(again.at("parameters").size(), doc.at("parameters").size());
+  for (std::size_t i = 0; i < doc.at("parameters").size(); ++i) {
+    const auto& a = again.at("parameters").at(i);
+    const auto& b = doc.at("parameters").at(i);
+    EXPECT_TRUE(a.at("truth").is_null());
+    // The CSV holds 9 significant digits; that rounding alone moves the fit by up to 1.2 % (the
+    // rate limit: each stick, slip and accepted step is a threshold).
+    EXPECT_NEAR(a.at("value").get<double>(), b.at("value").get<double>(),
+                0.03 * std::abs(b.at("value").get<double>()))
+        << b.at("key");
+  }
+}
+
+TEST_F(Cli, AProfileOrARecordThatIsWrongIsNamed) {
+  std::ofstream(dir_ / "bad.json") << R"({"plant.viscous_friction_per_s": 2, "learn.trials": 3})";
+  Outcome run = qbeamd("experiment --plant-profile " + (dir_ / "bad.json").string());
+  EXPECT_EQ(run.status, 2);
+  EXPECT_NE(run.err.find("'learn.trials' is not a plant.* or sensor.* key"), std::string::npos)
+      << run.err;
+  std::ofstream(dir_ / "text.json") << R"({"plant.viscous_friction_per_s": "2"})";
+  run = qbeamd("experiment --plant-profile " + (dir_ / "text.json").string());
+  EXPECT_EQ(run.status, 2);
+  EXPECT_NE(run.err.find("plant.viscous_friction_per_s: expected a number, got \"2\""),
+            std::string::npos)
+      << run.err;
+  std::ofstream(dir_ / "far.json") << R"({"plant.viscous_friction_per_s": 500})";
+  run = qbeamd("experiment --plant-profile " + (dir_ / "far.json").string());
+  EXPECT_EQ(run.status, 2);
+  EXPECT_NE(run.err.find("plant.viscous_friction_per_s: 500 is outside [0, 100]"),
+            std::string::npos)
+      << run.err;
+  run = qbeamd("serve --http off --plant-profile " + (dir_ / "missing.json").string());
+  EXPECT_EQ(run.status, 2);
+  EXPECT_NE(run.err.find("--plant-profile: cannot open"), std::string::npos) << run.err;
+
+  std::ofstream(dir_ / "record.csv")
+      << "t_s,command_deg,position_cm\n0,0,20\n0.02,0,20\n0.05,0,20\n";
+  run = qbeamd("identify --record " + (dir_ / "record.csv").string());
+  EXPECT_EQ(run.status, 2);
+  EXPECT_NE(run.err.find("line 4: rows must be evenly spaced (0.02 s apart"), std::string::npos)
+      << run.err;
+  std::ofstream(dir_ / "short.csv") << "t_s,command_deg,position_cm\n0,0,20\n0.02,0,20\n";
+  run = qbeamd("identify --record " + (dir_ / "short.csv").string());
+  EXPECT_EQ(run.status, 2);
+  EXPECT_NE(run.err.find("--record: the record's 2 periods are too few"), std::string::npos)
+      << run.err;
+  std::ofstream(dir_ / "header.csv") << "time,angle,x\n";
+  run = qbeamd("identify --record " + (dir_ / "header.csv").string());
+  EXPECT_EQ(run.status, 2);
+  EXPECT_NE(run.err.find("expected the header t_s,command_deg,position_cm"), std::string::npos)
+      << run.err;
 }
 
 }  // namespace

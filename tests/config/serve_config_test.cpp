@@ -91,6 +91,27 @@ TEST(ServeConfig, AKeyGivenTwiceInTheFileIsRefused) {
   std::filesystem::remove(file);
 }
 
+// A plant profile (qbeamd identify's) is the simulated plant: over the config file, under --set.
+TEST(ServeConfig, APlantProfileSitsBetweenTheFileAndTheCommandLine) {
+  const auto file = std::filesystem::temp_directory_path() / "qbeam-plant-profile.json";
+  std::ofstream(file) << R"({"plant.viscous_friction_per_s": 2.5, "sensor.noise_cm": 0.2,
+                            "plant.servo_time_constant_s": 0.08})";
+  ServeOptions options;
+  options.plant_profile = file.string();
+  options.assignments = {"plant.servo_time_constant_s=0.09"};
+  const ServeConfig config = build_serve_config(
+      json{{"plant.viscous_friction_per_s", 7}, {"plant.coulomb_friction_cm_s2", 12}}, options);
+  EXPECT_DOUBLE_EQ(config.experiment.plant.viscous_friction_per_s, 2.5);
+  EXPECT_DOUBLE_EQ(config.experiment.plant.coulomb_friction_m_s2, 0.12);  // the file's
+  EXPECT_DOUBLE_EQ(config.experiment.sensor.noise_m, 0.002);
+  EXPECT_DOUBLE_EQ(config.experiment.plant.servo_time_constant_s, 0.09);  // --set wins
+  std::ofstream(file) << R"({"serve.rt_priority": 70})";
+  EXPECT_EQ(refusal(json::object(), options),
+            "--plant-profile: " + file.string() +
+                ": 'serve.rt_priority' is not a plant.* or sensor.* key (see 'qbeamd params')");
+  std::filesystem::remove(file);
+}
+
 TEST(ServeConfig, AnApiBeyondLoopbackWithoutATokenIsAUsageError) {
   EXPECT_NE(refusal(json{{"http", "0.0.0.0:8080"}}).find("needs a token"), std::string::npos);
   EXPECT_EQ(refusal(json{{"http", "127.0.0.1:8080"}}), "accepted");

@@ -20,16 +20,6 @@
 namespace qbeam::daemon {
 namespace {
 
-std::optional<double> parse_number(std::string_view text) {
-  double value = 0.0;
-  const auto [end, ec] = std::from_chars(text.data(), text.data() + text.size(), value);
-  if (text.empty() || ec != std::errc() || end != text.data() + text.size() ||
-      !std::isfinite(value)) {
-    return std::nullopt;
-  }
-  return value;
-}
-
 UsageError profile_error(const std::string& path, int line_number, const std::string& what) {
   std::string message = "--profile: ";
   message += path;
@@ -48,15 +38,9 @@ std::vector<std::array<double, 2>> read_profile(const std::string& path) {
     throw UsageError{"--profile: cannot open '" + path + "'"};
   }
   std::vector<std::array<double, 2>> rows;
-  std::string line;
-  int line_number = 0;
-  while (std::getline(in, line)) {
-    ++line_number;
-    if (!line.empty() && line.back() == '\r') {
-      line.pop_back();
-    }
+  for_each_line(in, [&](int line_number, const std::string& line) {
     if (line.empty() || (line_number == 1 && line == "t_s,angle_deg")) {
-      continue;
+      return;
     }
     const auto comma = line.find(',');
     const auto t = comma == std::string::npos
@@ -72,7 +56,7 @@ std::vector<std::array<double, 2>> read_profile(const std::string& path) {
       throw profile_error(path, line_number, "times must increase");
     }
     rows.push_back({*t, *angle});
-  }
+  });
   if (rows.empty()) {
     throw UsageError{"--profile: " + path + " has no rows"};
   }

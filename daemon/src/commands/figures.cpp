@@ -460,6 +460,33 @@ const std::string& default_figure_style() {
   return kStyle;
 }
 
+void write_identification_figure(const IdentRecord& record, const IdentificationResult& result,
+                                 const std::filesystem::path& path) {
+  const double end_s = static_cast<double>(record.position_m.size()) * record.period_s;
+  double lo_cm = std::numeric_limits<double>::infinity();
+  double hi_cm = -lo_cm;
+  Points measured;
+  Points fitted;
+  Points predicted;
+  for (std::size_t k = 0; k < record.position_m.size(); ++k) {
+    const double t = static_cast<double>(k) * record.period_s;
+    const double x = record.position_m[k] * kCmPerM;
+    lo_cm = std::min(lo_cm, x);
+    hi_cm = std::max(hi_cm, x);
+    measured.push_back({t, x});
+    if (std::isfinite(result.simulated_m[k])) {
+      (k < result.validation_start ? fitted : predicted)
+          .push_back({t, result.simulated_m[k] * kCmPerM});
+    }
+  }
+  Chart chart("Identification: measured and simulated", "t, s", "ball position, cm", {0.0, end_s},
+              {std::floor(lo_cm - 1.0), std::ceil(hi_cm + 1.0)});
+  chart.line(measured, "s5", "measured");
+  chart.line(fitted, "s0", "fitted model");
+  chart.line(predicted, "s1", "predicted");
+  write_file_atomically(path, chart.finish(default_figure_style()));
+}
+
 void write_figures(const ExperimentResult& result, const std::filesystem::path& dir,
                    const std::string& extra_css) {
   const std::string css = default_figure_style() + extra_css;

@@ -6,6 +6,7 @@
 #include <string>
 
 #include "qbeam/core/experiment.hpp"
+#include "qbeam/core/identification.hpp"
 
 namespace qbeam::daemon {
 
@@ -20,5 +21,10 @@ namespace qbeam::daemon {
 /// its rules win. Throws std::runtime_error naming the file on failure.
 void write_figures(const ExperimentResult& result, const std::filesystem::path& dir,
                    const std::string& extra_css);
+
+/// The identification's record against the fitted model, fitted and validation rows apart, as
+/// one SVG at `path` (atomically).
+void write_identification_figure(const IdentRecord& record, const IdentificationResult& result,
+                                 const std::filesystem::path& path);
 
 }  // namespace qbeam::daemon

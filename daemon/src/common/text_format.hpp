@@ -1,9 +1,14 @@
 #pragma once
 /// @file Numbers as the daemon's text outputs (reports, CSVs, log lines, errors) print them.
 
+#include <charconv>
+#include <cmath>
 #include <cstdio>
+#include <istream>
+#include <optional>
 #include <sstream>
 #include <string>
+#include <string_view>
 
 namespace qbeam::daemon {
 
@@ -17,6 +22,33 @@ inline std::string fixed(double value, int decimals) {
     text.erase(0, 1);
   }
   return text;
+}
+
+/// The whole of `text` as a finite number ("1.5", "-2e-3"); nothing for "", "1.5x", "nan", "inf".
+/// For numbers read from files people write (profiles, records).
+inline std::optional<double> parse_number(std::string_view text) {
+  double value = 0.0;
+  const auto [end, ec] = std::from_chars(text.data(), text.data() + text.size(), value);
+  if (text.empty() || ec != std::errc() || end != text.data() + text.size() ||
+      !std::isfinite(value)) {
+    return std::nullopt;
+  }
+  return value;
+}
+
+/// Calls `f(line_number, line)` for each line of `in` (1-based; a Windows line end's '\r'
+/// dropped): the loop of every CSV a person hands the commands.
+template <class F>
+void for_each_line(std::istream& in, F&& f) {
+  std::string line;
+  int line_number = 0;
+  while (std::getline(in, line)) {
+    ++line_number;
+    if (!line.empty() && line.back() == '\r') {
+      line.pop_back();
+    }
+    f(line_number, line);
+  }
 }
 
 /// Up to 9 significant digits, no trailing zeros: for CSV cells and echoed input.

@@ -182,6 +182,45 @@ ConfigReload apply_runtime_keys(const ServeConfig& fresh, ServeConfig& running) 
   return reload;
 }
 
+std::vector<std::string> plant_profile_assignments(const std::string& path) {
+  const std::string where = "--plant-profile: " + path;
+  std::ifstream in(path);
+  if (!in) {
+    throw UsageError{"--plant-profile: cannot open '" + path + "'"};
+  }
+  json profile;
+  try {
+    profile = json::parse(in);
+  } catch (const json::parse_error& e) {
+    throw UsageError{where + " is not JSON: " + e.what()};
+  }
+  if (!profile.is_object()) {
+    throw UsageError{where + " must hold a JSON object of plant.* and sensor.* keys"};
+  }
+  const auto not_a_model_key = [&where](const std::string& key) {
+    return UsageError{where + ": '" + key +
+                      "' is not a plant.* or sensor.* key (see 'qbeamd params')"};
+  };
+  const auto not_a_number = [&where](const std::string& key, const json& value) {
+    return UsageError{where + ": " + key + ": expected a number, got " + value.dump()};
+  };
+  std::vector<std::string> out;
+  for (const auto& [key, value] : profile.items()) {
+    if ((key.rfind("plant.", 0) != 0 && key.rfind("sensor.", 0) != 0) ||
+        experiment_params().find(key) == nullptr) {
+      throw not_a_model_key(key);
+    }
+    if (!value.is_number()) {
+      throw not_a_number(key, value);
+    }
+    std::string assignment = key;
+    assignment += '=';
+    assignment += value.dump();
+    out.push_back(std::move(assignment));
+  }
+  return out;
+}
+
 ServeConfig build_serve_config(const ServeOptions& options) {
   json file = json::object();
   if (!options.config_file.empty()) {
@@ -264,6 +303,11 @@ ServeConfig build_serve_config(const json& file, const ServeOptions& options) {
       throw UsageError{"config: unknown key '" + key + "'"};
     }
     set_from_json(config, key, value);
+  }
+  if (options.plant_profile) {
+    for (const auto& assignment : plant_profile_assignments(*options.plant_profile)) {
+      set_from_text(config, assignment);
+    }
   }
   for (const auto& assignment : options.assignments) {
     set_from_text(config, assignment);

@@ -112,11 +112,17 @@ struct ServeOptions {
   std::optional<std::string> web_dir;
   std::optional<std::string> plant;
   std::optional<std::string> serial;
-  std::vector<std::string> assignments;  ///< key=value, experiment or serve.* keys
+  std::optional<std::string> plant_profile;  ///< a profile of plant.* and sensor.* keys
+  std::vector<std::string> assignments;      ///< key=value, experiment or serve.* keys
 };
 
-/// The config file (JSON object of "preset", "state_dir" and declared keys), then the command
-/// line over it. Throws UsageError naming the first bad key or value.
+/// A plant profile (what qbeamd identify writes): a JSON object of plant.* and sensor.* keys with
+/// numbers in their units, as key=value assignments. Throws UsageError naming the file and what
+/// is wrong (not JSON, another key, not a number); the values' bounds are checked where applied.
+std::vector<std::string> plant_profile_assignments(const std::string& path);
+
+/// The config file (JSON object of "preset", "state_dir" and declared keys), then the plant
+/// profile, then the command line over it. Throws UsageError naming the first bad key or value.
 ServeConfig build_serve_config(const ServeOptions& options);
 /// The same from an already parsed config file (`options.config_file` is not read).
 ServeConfig build_serve_config(const nlohmann::json& file, const ServeOptions& options);

@@ -1,0 +1,229 @@
+#include "commands/identify.hpp"
+
+#include <charconv>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <ostream>
+#include <sstream>
+
+#include "commands/experiment.hpp"
+#include "commands/figures.hpp"
+#include "common/atomic_file.hpp"
+#include "common/error.hpp"
+#include "common/text_format.hpp"
+#include "qbeam/core/identification.hpp"
+#include "qbeam/core/units.hpp"
+
+namespace qbeam::daemon {
+namespace {
+
+using nlohmann::json;
+
+/// A record as CSV: the header t_s,command_deg,position_cm, then one row per period, evenly
+/// spaced in time.
+IdentRecord read_record(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) {
+    throw UsageError{"--record: cannot open '" + path + "'"};
+  }
+  auto fail = [&](int line, const std::string& what) {
+    return UsageError{"--record: " + path + " line " + std::to_string(line) + ": " + what};
+  };
+  IdentRecord record;
+  std::vector<double> times;
+  for_each_line(in, [&](int line_number, const std::string& line) {
+    if (line_number == 1) {
+      if (line != "t_s,command_deg,position_cm") {
+        throw fail(1, "expected the header t_s,command_deg,position_cm, got '" + line + "'");
+      }
+      return;
+    }
+    if (line.empty()) {
+      return;
+    }
+    const auto a = line.find(',');
+    const auto b = a == std::string::npos ? a : line.find(',', a + 1);
+    const auto t = a == std::string::npos ? std::nullopt : parse_number(line.substr(0, a));
+    const auto u =
+        b == std::string::npos ? std::nullopt : parse_number(line.substr(a + 1, b - a - 1));
+    const auto x = b == std::string::npos ? std::nullopt : parse_number(line.substr(b + 1));
+    if (!t || !u || !x) {
+      throw fail(line_number, "expected three numbers, got '" + line + "'");
+    }
+    if (times.size() >= 2) {
+      const double period = times[1] - times[0];
+      if (std::abs((*t - times.back()) - period) > 0.01 * period) {
+        throw fail(line_number, "rows must be evenly spaced (" + shortest(period) +
+                                    " s apart, as the first two)");
+      }
+    } else if (!times.empty() && !(*t > times.back())) {
+      throw fail(line_number, "times must increase");
+    }
+    times.push_back(*t);
+    record.command_rad.push_back(*u * kRadPerDeg);
+    record.position_m.push_back(*x * kMPerCm);
+  });
+  if (times.size() < 2) {
+    throw UsageError{"--record: " + path + " has fewer than two rows"};
+  }
+  record.period_s = times[1] - times[0];
+  return record;
+}
+
+/// The fitted keys as a plant profile: what --plant-profile and a serve config file read.
+json profile_json(const IdentificationResult& result) {
+  json profile = json::object();
+  for (const auto& p : result.parameters) {
+    if (p.excited && p.key.find('.') != std::string::npos) {
+      profile[p.key] = std::round(p.value * 1e6) / 1e6;
+    }
+  }
+  return profile;
+}
+
+/// The document identification.json holds; `truth` is the simulated rig's, when it was one.
+json result_json(const IdentRecord& record, const IdentificationResult& result,
+                 const std::optional<ExperimentConfig>& truth, double truth_offset_deg) {
+  json parameters = json::array();
+  for (const auto& p : result.parameters) {
+    // The noise is not fitted from a start: it is what the fit leaves.
+    const bool started = p.key != "sensor.noise_cm";
+    json row{{"key", p.key},         {"unit", p.unit},
+             {"value", p.value},     {"sigma", p.excited ? json(p.sigma) : json(nullptr)},
+             {"excited", p.excited}, {"initial", started ? json(p.initial) : json(nullptr)},
+             {"truth", nullptr}};
+    if (truth) {
+      if (p.key == "level_offset_deg") {
+        row["truth"] = truth_offset_deg;
+      } else if (const auto* param = experiment_params().find(p.key)) {
+        row["truth"] = experiment_params().get_edge(*truth, *param);
+      }
+    }
+    parameters.push_back(row);
+  }
+  return json{{"periods", record.position_m.size()},
+              {"period_s", record.period_s},
+              {"validation_start", result.validation_start},
+              {"parameters", parameters},
+              {"initial_rms_cm", result.initial_rms_m * kCmPerM},
+              {"fit_rms_cm", result.fit_rms_m * kCmPerM},
+              {"validation_rms_cm", result.validation_rms_m * kCmPerM},
+              {"iterations", result.iterations},
+              {"profile", profile_json(result)}};
+}
+
+void write_csv(const IdentRecord& record, const IdentificationResult& result,
+               const std::filesystem::path& path) {
+  std::ostringstream csv;
+  csv << "t_s,command_deg,measured_cm,simulated_cm,part\n";
+  for (std::size_t k = 0; k < record.position_m.size(); ++k) {
+    csv << shortest(static_cast<double>(k) * record.period_s) << ','
+        << shortest(record.command_rad[k] * kDegPerRad) << ','
+        << shortest(record.position_m[k] * kCmPerM) << ','
+        << (std::isfinite(result.simulated_m[k]) ? shortest(result.simulated_m[k] * kCmPerM)
+                                                 : std::string())
+        << ',' << (k < result.validation_start ? "fit" : "validation") << '\n';
+  }
+  write_file_atomically(path, csv.str());
+}
+
+void print_report(const json& doc, const std::string& out_dir, std::ostream& out) {
+  const auto periods = doc.at("periods").get<std::size_t>();
+  const double period_s = doc.at("period_s").get<double>();
+  const auto split = doc.at("validation_start").get<std::size_t>();
+  out << "Identification: " << periods << " periods of " << shortest(period_s) << " s ("
+      << fixed(static_cast<double>(periods) * period_s, 1) << " s), fitted on the first "
+      << fixed(static_cast<double>(split) * period_s, 1) << " s, validated on the rest\n\n"
+      << "| parameter | fitted | ± 1 sigma | from | truth |\n|---|---|---|---|---|\n";
+  for (const auto& p : doc.at("parameters")) {
+    const bool excited = p.at("excited").get<bool>();
+    out << "| " << p.at("key").get<std::string>() << " (" << p.at("unit").get<std::string>()
+        << ") | " << fixed(p.at("value").get<double>(), 4) << " | "
+        << (excited ? fixed(p.at("sigma").get<double>(), 4) : std::string("not excited")) << " | "
+        << (p.at("initial").is_null() ? std::string("-") : fixed(p.at("initial").get<double>(), 4))
+        << " | "
+        << (p.at("truth").is_null() ? std::string("-") : fixed(p.at("truth").get<double>(), 4))
+        << " |\n";
+  }
+  out << "\nresidual: fit " << fixed(doc.at("fit_rms_cm").get<double>(), 3) << " cm, validation "
+      << fixed(doc.at("validation_rms_cm").get<double>(), 3)
+      << " cm (the initial parameters: " << fixed(doc.at("initial_rms_cm").get<double>(), 3)
+      << " cm)\n";
+  for (const auto& p : doc.at("parameters")) {
+    if (p.at("key") == "level_offset_deg" && std::abs(p.at("value").get<double>()) > 0.5) {
+      out << "the beam is " << fixed(p.at("value").get<double>(), 2)
+          << " deg off level at a commanded 0: calibrate the level again (qbeamd calibrate)\n";
+    }
+  }
+  if (!out_dir.empty()) {
+    const std::string profile = (std::filesystem::path(out_dir) / "profile.json").string();
+    out << "profile: " << profile << " (qbeamd experiment --plant-profile " << profile << ")\n";
+  }
+}
+
+}  // namespace
+
+int run_identify_command(const IdentifyCommandOptions& options, std::ostream& out) {
+  const ExperimentConfig config = build_config("paper", options.seed, options.assignments);
+  if (!(options.duration_s >= 10.0 && options.duration_s <= 3600.0)) {
+    throw UsageError{"--duration-s: " + shortest(options.duration_s) + " is outside [10, 3600] s"};
+  }
+  if (!(options.period_s >= 0.005 && options.period_s <= 0.5)) {
+    throw UsageError{"--period-s: " + shortest(options.period_s) + " is outside [0.005, 0.5] s"};
+  }
+  if (!(std::abs(options.level_offset_deg) <= 5.0)) {
+    throw UsageError{"--level-offset-deg: " + shortest(options.level_offset_deg) +
+                     " is beyond +/-5 deg"};
+  }
+  IdentRecord record;
+  std::optional<ExperimentConfig> truth;
+  // The fit starts from the declared defaults; what it does not fit (length, limits, the
+  // integration step) is the configured model's.
+  BallBeamParams initial;
+  initial.beam_length_m = config.plant.beam_length_m;
+  initial.gravity_m_s2 = config.plant.gravity_m_s2;
+  initial.angle_limit_rad = config.plant.angle_limit_rad;
+  initial.step_s = config.plant.step_s;
+  if (options.record.empty()) {
+    ExcitationParams excitation;
+    excitation.duration_s = options.duration_s;
+    excitation.period_s = options.period_s;
+    excitation.seed = static_cast<std::uint64_t>(config.run.seed);
+    record = record_excitation(excitation, config.plant, config.sensor,
+                               options.level_offset_deg * kRadPerDeg,
+                               static_cast<std::uint64_t>(config.run.seed));
+    truth = config;
+  } else {
+    record = read_record(options.record);
+    initial = config.plant;
+  }
+  IdentificationResult result;
+  try {
+    result = identify(record, initial);
+  } catch (const std::invalid_argument& e) {
+    throw UsageError{std::string(options.record.empty() ? "identify: " : "--record: ") + e.what()};
+  }
+  const json doc = result_json(record, result, truth, options.level_offset_deg);
+  if (!options.out_dir.empty()) {
+    const std::filesystem::path dir(options.out_dir);
+    std::error_code ec;
+    std::filesystem::create_directories(dir, ec);
+    if (ec) {
+      throw UsageError{"--out: cannot create '" + options.out_dir + "': " + ec.message()};
+    }
+    write_file_atomically(dir / "profile.json", doc.at("profile").dump(2) + "\n");
+    write_file_atomically(dir / "identification.json", doc.dump(2) + "\n");
+    write_csv(record, result, dir / "identification.csv");
+    write_identification_figure(record, result, dir / "identification.svg");
+  }
+  if (options.json) {
+    out << doc.dump(2) << '\n';
+  } else {
+    print_report(doc, options.out_dir, out);
+  }
+  return 0;
+}
+
+}  // namespace qbeam::daemon

@@ -1,0 +1,27 @@
+#pragma once
+/// @file `qbeamd identify`: the plant model's parameters fitted to an excitation, recorded on
+/// the simulated plant or read from a CSV, and written as a plant profile.
+
+#include <cstdint>
+#include <iosfwd>
+#include <optional>
+#include <string>
+#include <vector>
+
+namespace qbeam::daemon {
+
+struct IdentifyCommandOptions {
+  /// The model's parameters: the simulated rig's (its truth), or with --record the fit's start.
+  std::vector<std::string> assignments;
+  double level_offset_deg = 0.0;  ///< the simulated beam's angle at a commanded 0
+  double duration_s = 60.0;
+  double period_s = 0.02;
+  std::optional<std::int64_t> seed;
+  std::string record;   ///< CSV of t_s,command_deg,position_cm: fitted instead of a simulation
+  std::string out_dir;  ///< profile.json, identification.json, .csv and .svg
+  bool json = false;
+};
+
+int run_identify_command(const IdentifyCommandOptions& options, std::ostream& out);
+
+}  // namespace qbeam::daemon
