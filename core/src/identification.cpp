@@ -4,8 +4,9 @@
 // runs through the whole record from the commands, while each piece's ball starts from a state
 // of its own, fitted to that piece (position and velocity: two nuisance parameters per piece, so
 // that an error in one piece does not grow into the next). Levenberg–Marquardt then moves the
-// plant's parameters, with a Jacobian by finite differences at fixed start states, and re-fits
-// the start states at every trial point.
+// plant's parameters, with a Jacobian by finite differences from which the start states'
+// directions are projected out (variable projection), and re-fits the start states at every
+// trial point.
 #include "qbeam/core/identification.hpp"
 
 #include <Eigen/Dense>
@@ -160,6 +161,21 @@ class Fit {
     }
   }
 
+  /// How the piece's rows move with its start position and velocity (finite differences from
+  /// `y`, the piece simulated from its start state); `y1` is scratch of the piece's length.
+  [[nodiscard]] Eigen::MatrixX2d start_jacobian(const Theta& t, const Piece& piece,
+                                                const Eigen::VectorXd& y,
+                                                Eigen::VectorXd& y1) const {
+    constexpr double kDx = 1e-4;
+    constexpr double kDv = 1e-3;
+    Eigen::MatrixX2d j(y.size(), 2);
+    simulate(t, piece, piece.x0_m + kDx, piece.v0_m_s, y1.data());
+    j.col(0) = (y1 - y) / kDx;
+    simulate(t, piece, piece.x0_m, piece.v0_m_s + kDv, y1.data());
+    j.col(1) = (y1 - y) / kDv;
+    return j;
+  }
+
   /// Fits the piece's start state to its first `lead` rows: Gauss–Newton, each step shortened
   /// until it lowers the cost (a ball that sticks makes the map from start to path uneven).
   void fit_start(const Theta& t, Piece& piece) const {
@@ -176,13 +192,7 @@ class Fit {
       simulate(t, piece, piece.x0_m, piece.v0_m_s, y.data());
       const Eigen::VectorXd r = measured - y.head(lead);
       const double now = r.squaredNorm();
-      Eigen::MatrixXd j(lead, 2);
-      constexpr double kDx = 1e-4;
-      constexpr double kDv = 1e-3;
-      simulate(t, piece, piece.x0_m + kDx, piece.v0_m_s, y1.data());
-      j.col(0) = (y1.head(lead) - y.head(lead)) / kDx;
-      simulate(t, piece, piece.x0_m, piece.v0_m_s + kDv, y1.data());
-      j.col(1) = (y1.head(lead) - y.head(lead)) / kDv;
+      const Eigen::MatrixX2d j = start_jacobian(t, piece, y, y1).topRows(lead);
       const Eigen::Matrix2d a = j.transpose() * j + 1e-9 * Eigen::Matrix2d::Identity();
       Eigen::Vector2d d = a.ldlt().solve(j.transpose() * r);
       bool lowered = false;
@@ -292,14 +302,8 @@ Eigen::MatrixXd projected_jacobian(Fit& fit, const Theta& t, std::vector<Piece>&
     const auto n = static_cast<Eigen::Index>(p.end - p.begin);
     Eigen::VectorXd y0(n);
     Eigen::VectorXd y1(n);
-    Eigen::MatrixXd jn(n, 2);
-    constexpr double kDx = 1e-4;
-    constexpr double kDv = 1e-3;
     fit.simulate(t, p, p.x0_m, p.v0_m_s, y0.data());
-    fit.simulate(t, p, p.x0_m + kDx, p.v0_m_s, y1.data());
-    jn.col(0) = (y1 - y0) / kDx;
-    fit.simulate(t, p, p.x0_m, p.v0_m_s + kDv, y1.data());
-    jn.col(1) = (y1 - y0) / kDv;
+    const Eigen::MatrixX2d jn = fit.start_jacobian(t, p, y0, y1);
     auto block = j.middleRows(at, n);
     const Eigen::MatrixXd coef = (jn.transpose() * jn + 1e-12 * Eigen::Matrix2d::Identity())
                                      .ldlt()
@@ -382,8 +386,6 @@ double rms(const Eigen::VectorXd& r) {
   return r.size() > 0 ? std::sqrt(r.squaredNorm() / static_cast<double>(r.size())) : 0.0;
 }
 
-}  // namespace
-
 /// The lowest-cost descent from `first` and from the non-smooth parameters moved to where they
 /// bind; its iterations count every descent's.
 Descent best_descent(Fit& fit, const Theta& first, const std::vector<Piece>& pieces,
@@ -426,22 +428,20 @@ Descent best_descent(Fit& fit, const Theta& first, const std::vector<Piece>& pie
 /// residual variance `s2`; infinite for a parameter that is not free.
 std::array<double, kCount> sigmas(const Eigen::MatrixXd& jp, const std::array<bool, kCount>& free,
                                   double s2) {
+  Eigen::MatrixXd a = jp.transpose() * jp;
+  for (int i = 0; i < kCount; ++i) {
+    if (!free[static_cast<std::size_t>(i)] || a(i, i) <= 0.0) {
+      a.row(i).setZero();
+      a.col(i).setZero();
+      a(i, i) = 1.0;
+    }
+  }
+  const Eigen::MatrixXd cov = s2 * a.inverse();
   std::array<double, kCount> sigma{};
-  {
-    Eigen::MatrixXd a = jp.transpose() * jp;
-    for (int i = 0; i < kCount; ++i) {
-      if (!free[static_cast<std::size_t>(i)] || a(i, i) <= 0.0) {
-        a.row(i).setZero();
-        a.col(i).setZero();
-        a(i, i) = 1.0;
-      }
-    }
-    const Eigen::MatrixXd cov = s2 * a.inverse();
-    for (int i = 0; i < kCount; ++i) {
-      sigma[static_cast<std::size_t>(i)] = free[static_cast<std::size_t>(i)]
-                                               ? std::sqrt(std::max(cov(i, i), 0.0))
-                                               : std::numeric_limits<double>::infinity();
-    }
+  for (int i = 0; i < kCount; ++i) {
+    sigma[static_cast<std::size_t>(i)] = free[static_cast<std::size_t>(i)]
+                                             ? std::sqrt(std::max(cov(i, i), 0.0))
+                                             : std::numeric_limits<double>::infinity();
   }
   return sigma;
 }
@@ -469,6 +469,8 @@ double validate(Fit& fit, const Theta& t, std::vector<Piece> held_out,
   }
   return count > 0 ? std::sqrt(sum / static_cast<double>(count)) : 0.0;
 }
+
+}  // namespace
 
 IdentificationResult identify(const IdentRecord& record, const BallBeamParams& initial,
                               const IdentifyOptions& options) {
@@ -512,7 +514,7 @@ IdentificationResult identify(const IdentRecord& record, const BallBeamParams& i
   std::vector<Piece> pieces = std::move(best.pieces);
   Eigen::VectorXd r = std::move(best.r);
   std::array<bool, kCount> free{};
-  fit.residuals(t, pieces, false, r);
+  fit.run_servo(t);  // best.r is the residual at t already; the servo's run says if it bound
   const bool rate_bound = fit.rate_bound();
 
   // Uncertainties: the Jacobian at the optimum with each piece's start state projected out.
