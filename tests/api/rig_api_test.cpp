@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <chrono>
+#include <cmath>
 #include <iostream>
 #include <nlohmann/json.hpp>
 #include <thread>
@@ -44,10 +45,16 @@ class RigTest : public test::ApiTest {
     args.insert(args.end(), extra.begin(), extra.end());
     start(args);
   }
+  // The link is up and the loop has read the board: the plant's fields are live at each status
+  // request, the loop's position is its newest period's (up to a snapshot interval older), so the
+  // first status with the link up can still show the position from before the first report.
   json wait_link_up() {
     return wait_status(
         [](const json& s) {
-          return s.at("plant").at("link") == "up" && s.at("plant").at("adc").is_number();
+          const json& plant = s.at("plant");
+          return plant.at("link") == "up" && plant.at("adc").is_number() &&
+                 std::abs(s.at("position_cm").get<double>() -
+                          plant.at("position_cm").get<double>()) < 0.5;
         },
         10s);
   }
