@@ -2,33 +2,38 @@ include(GoogleTest)
 # tests/ mirrors the tree: tests/core for core/, tests/api for api/ (and the real daemon over
 # HTTP), tests/<folder> for each folder of daemon/src, tests/cli for the qbeamd binary.
 
-# One test file per unit, same stem as the unit; one binary so the suite links once.
-add_executable(qbeam_unit_tests
-  core/ball_beam_model_test.cpp
-  core/experiment_test.cpp
-  core/grid_test.cpp
-  core/identification_test.cpp
-  core/lqr_controller_test.cpp
-  core/mlp_test.cpp
-  core/network_fit_test.cpp
-  core/params_test.cpp
-  core/pid_controller_test.cpp
-  core/q_agent_test.cpp
-  core/random_test.cpp
-  core/sensor_model_test.cpp
-  core/step_metrics_test.cpp
-  core/trial_learner_test.cpp)
-target_link_libraries(qbeam_unit_tests PRIVATE qbeam::core qbeam::api GTest::gtest GTest::gtest_main)
-target_include_directories(qbeam_unit_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
-qbeam_set_warnings(qbeam_unit_tests)
-gtest_discover_tests(qbeam_unit_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS unit)
+# ThreadSanitizer checks what runs on more than one thread. core/ and the API's codec and guard
+# have no threads: under TSan their tests would run ten times slower and check nothing, so the
+# tsan preset does not build them (release and asan do).
+if(NOT QBEAM_SANITIZE STREQUAL "thread")
+  # One test file per unit, same stem as the unit; one binary so the suite links once.
+  add_executable(qbeam_unit_tests
+    core/ball_beam_model_test.cpp
+    core/experiment_test.cpp
+    core/grid_test.cpp
+    core/identification_test.cpp
+    core/lqr_controller_test.cpp
+    core/mlp_test.cpp
+    core/network_fit_test.cpp
+    core/params_test.cpp
+    core/pid_controller_test.cpp
+    core/q_agent_test.cpp
+    core/random_test.cpp
+    core/sensor_model_test.cpp
+    core/step_metrics_test.cpp
+    core/trial_learner_test.cpp)
+  target_link_libraries(qbeam_unit_tests PRIVATE qbeam::core qbeam::api GTest::gtest GTest::gtest_main)
+  target_include_directories(qbeam_unit_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+  qbeam_set_warnings(qbeam_unit_tests)
+  gtest_discover_tests(qbeam_unit_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS unit)
 
-# Counts every heap allocation: a binary of its own because it replaces operator new.
-add_executable(qbeam_allocation_tests core/allocation_test.cpp)
-target_link_libraries(qbeam_allocation_tests PRIVATE qbeam::core GTest::gtest GTest::gtest_main)
-target_include_directories(qbeam_allocation_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
-qbeam_set_warnings(qbeam_allocation_tests)
-gtest_discover_tests(qbeam_allocation_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS unit)
+  # Counts every heap allocation: a binary of its own because it replaces operator new.
+  add_executable(qbeam_allocation_tests core/allocation_test.cpp)
+  target_link_libraries(qbeam_allocation_tests PRIVATE qbeam::core GTest::gtest GTest::gtest_main)
+  target_include_directories(qbeam_allocation_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+  qbeam_set_warnings(qbeam_allocation_tests)
+  gtest_discover_tests(qbeam_allocation_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS unit)
+endif()
 
 # The real-time hand-offs and histograms, with threads (run under TSan by the tsan preset); and
 # the daemon's common pieces.
@@ -114,11 +119,13 @@ qbeam_set_warnings(qbeam_cli_tests)
 gtest_discover_tests(qbeam_cli_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS cli)
 
 # The REST API: the OpenAPI document against the routes, and the real daemon over HTTP.
-add_executable(qbeam_api_unit_tests api/openapi_test.cpp api/request_guard_test.cpp
-                                    api/json_codec_test.cpp)
-target_link_libraries(qbeam_api_unit_tests PRIVATE qbeam::api GTest::gtest GTest::gtest_main)
-qbeam_set_warnings(qbeam_api_unit_tests)
-gtest_discover_tests(qbeam_api_unit_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS unit)
+if(NOT QBEAM_SANITIZE STREQUAL "thread")  # single-threaded, as the unit tests above
+  add_executable(qbeam_api_unit_tests api/openapi_test.cpp api/request_guard_test.cpp
+                                      api/json_codec_test.cpp)
+  target_link_libraries(qbeam_api_unit_tests PRIVATE qbeam::api GTest::gtest GTest::gtest_main)
+  qbeam_set_warnings(qbeam_api_unit_tests)
+  gtest_discover_tests(qbeam_api_unit_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS unit)
+endif()
 
 add_executable(qbeam_api_tests api/rest_api_test.cpp api/rig_api_test.cpp api/safety_test.cpp
                                api/persistence_test.cpp api/reload_test.cpp)
