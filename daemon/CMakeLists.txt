@@ -50,12 +50,13 @@ qbeam_daemon_library(qbeam_api_backend
   SOURCES src/api_backend/backend.cpp src/api_backend/metrics.cpp src/api_backend/status.cpp
   DEPENDS qbeam_supervisor qbeam::api)
 target_compile_definitions(qbeam_api_backend PRIVATE QBEAM_VERSION="${PROJECT_VERSION}")
-# The offline subcommands: experiment, simulate, params, ports, calibrate.
+# The offline subcommands: experiment, simulate, params, ports, calibrate, identify; and deploy,
+# a client of a running daemon's API.
 qbeam_daemon_library(qbeam_commands
   SOURCES src/commands/calibrate.cpp src/commands/experiment.cpp
           src/commands/experiment_report.cpp src/commands/figures.cpp src/commands/params.cpp src/commands/ports.cpp
-          src/commands/sweep.cpp src/commands/identify.cpp
-  DEPENDS qbeam_config qbeam_firmata qbeam_common qbeam::api qbeam::core)
+          src/commands/sweep.cpp src/commands/identify.cpp src/commands/deploy.cpp
+  DEPENDS qbeam_config qbeam_firmata qbeam_common qbeam::api qbeam::core PkgConfig::HTTPLIB)
 # `qbeamd serve`: the wiring, the plant factory, PM QoS, shutdown.
 qbeam_daemon_library(qbeam_serve
   SOURCES src/serve/plant_factory.cpp src/serve/pm_qos.cpp src/serve/serve.cpp

@@ -1,7 +1,9 @@
 #include "qbeam/api/json_codec.hpp"
 
+#include <array>
 #include <cmath>
 #include <string>
+#include <tuple>
 
 #include "qbeam/core/learning_space.hpp"
 #include "qbeam/core/units.hpp"
@@ -239,6 +241,99 @@ std::optional<std::string> q_table_from_json(const json& j, Eigen::Index states,
   return std::nullopt;
 }
 
+namespace {
+
+/// The grid's edges and angles in the edge units, as q_document_to_json writes them.
+struct GridJson {
+  json state_edges_cm = json::array();
+  json velocity_edges_cm_s;  // null without velocity
+  json action_angles_deg = json::array();
+};
+
+GridJson grid_json(const LearningSpace& space) {
+  GridJson g;
+  const Grid1D& position = space.grid().dim(0);
+  for (int i = 0; i <= position.levels(); ++i) {
+    g.state_edges_cm.push_back(position.edge(i) * kCmPerM);
+  }
+  if (space.uses_velocity()) {
+    g.velocity_edges_cm_s = json::array();
+    const Grid1D& velocity = space.grid().dim(1);
+    for (int i = 0; i <= velocity.levels(); ++i) {
+      g.velocity_edges_cm_s.push_back(velocity.edge(i) * kCmPerM);
+    }
+  }
+  for (int a = 0; a < space.actions(); ++a) {
+    g.action_angles_deg.push_back(space.action_rad(a) * kDegPerRad);
+  }
+  return g;
+}
+
+/// The first place `got` differs from `want` (same length, each number within 1e-6 of it).
+std::optional<std::string> array_mismatch(const json& got, const json& want, const char* field,
+                                          const char* unit) {
+  if (!got.is_array()) {
+    return std::string(field) + ": expected an array of numbers";
+  }
+  if (got.size() != want.size()) {
+    return std::string(field) + ": " + std::to_string(got.size()) +
+           " entries; this daemon's grid has " + std::to_string(want.size());
+  }
+  for (std::size_t i = 0; i < got.size(); ++i) {
+    if (!got[i].is_number() || std::abs(got[i].get<double>() - want[i].get<double>()) > 1e-6) {
+      return std::string(field) + "[" + std::to_string(i) + "]: " + got[i].dump() +
+             "; this daemon's is " + want[i].dump() + " " + unit +
+             " (the table was learned on another grid)";
+    }
+  }
+  return std::nullopt;
+}
+
+}  // namespace
+
+json q_document_to_json(const LearningSpace& space, const LearningParams& learn,
+                        const Eigen::MatrixXd& q, const Eigen::MatrixXi& visits) {
+  json out = q_table_to_json(q, visits);
+  GridJson grid = grid_json(space);
+  out["state_edges_cm"] = std::move(grid.state_edges_cm);
+  out["action_angles_deg"] = std::move(grid.action_angles_deg);
+  out["position_levels"] = learn.position_levels;
+  out["velocity_levels"] = learn.velocity_levels;
+  if (!grid.velocity_edges_cm_s.is_null()) {
+    out["velocity_edges_cm_s"] = std::move(grid.velocity_edges_cm_s);
+  }
+  out["period_s"] = learn.period_s;
+  return out;
+}
+
+std::optional<std::string> q_grid_mismatch(const json& j, const LearningSpace& space,
+                                           const LearningParams& learn) {
+  if (j.is_object() && j.contains("period_s")) {
+    const json& period = j.at("period_s");
+    if (!period.is_number() || std::abs(period.get<double>() - learn.period_s) > 1e-9) {
+      return "period_s: the table was learned at " + period.dump() +
+             " s; this daemon's period is " + json(learn.period_s).dump() + " s (learn.period_s)";
+    }
+  }
+  const GridJson grid = grid_json(space);
+  const std::array<std::tuple<const char*, const json*, const char*>, 3> fields{
+      {{"state_edges_cm", &grid.state_edges_cm, "cm"},
+       {"action_angles_deg", &grid.action_angles_deg, "deg"},
+       {"velocity_edges_cm_s", &grid.velocity_edges_cm_s, "cm/s"}}};
+  for (const auto& [field, want, unit] : fields) {
+    if (!j.is_object() || !j.contains(field)) {
+      continue;
+    }
+    if (want->is_null()) {
+      return std::string(field) + ": this daemon's state has no velocity";
+    }
+    if (auto error = array_mismatch(j.at(field), *want, field, unit)) {
+      return error;
+    }
+  }
+  return std::nullopt;
+}
+
 json experiment_to_json(const ExperimentResult& result) {
   json trials = json::array();
   // ε only where it selects: greedy selection (the paper) has none to show.
@@ -250,26 +345,6 @@ json experiment_to_json(const ExperimentResult& result) {
                       {"ended", kTrialEndNames[static_cast<std::size_t>(trial.ended)]},
                       {"return", trial.trial_return},
                       {"epsilon", uses_epsilon ? json(trial.epsilon) : json(nullptr)}});
-  }
-  json q_values = json::array();
-  json visits = json::array();
-  for (Eigen::Index s = 0; s < result.q.rows(); ++s) {
-    json row = json::array();
-    json count_row = json::array();
-    for (Eigen::Index a = 0; a < result.q.cols(); ++a) {
-      row.push_back(result.q(s, a));
-      count_row.push_back(result.visits(s, a));
-    }
-    q_values.push_back(row);
-    visits.push_back(count_row);
-  }
-  json angles_deg = json::array();
-  for (double a : result.action_angles_rad) {
-    angles_deg.push_back(a * kDegPerRad);
-  }
-  json edges_cm = json::array();
-  for (double e : result.state_edges_m) {
-    edges_cm.push_back(e * kCmPerM);
   }
   json policy_angle = json::array();
   json policy_action = json::array();
@@ -290,26 +365,11 @@ json experiment_to_json(const ExperimentResult& result) {
     entry["tight_band"] = metrics_to_json(e.tight_band);
     evaluation[e.name] = entry;
   }
-  const int velocity_levels = result.config.learn.velocity_levels;
-  json q_table = {{"states", result.q.rows()},
-                  {"actions", result.q.cols()},
-                  {"position_levels", result.config.learn.position_levels},
-                  {"velocity_levels", velocity_levels},
-                  {"state_edges_cm", edges_cm},
-                  {"action_angles_deg", angles_deg},
-                  {"values", q_values},
-                  {"visits", visits},
-                  {"model_sweeps", result.model_sweeps}};
-  if (velocity_levels > 1) {
-    // As GET /q has them: state s is position level s / velocity_levels, velocity level
-    // s % velocity_levels.
-    const Grid1D velocity = velocity_grid(result.config.learn);
-    json velocity_edges = json::array();
-    for (int i = 0; i <= velocity_levels; ++i) {
-      velocity_edges.push_back(velocity.edge(i) * kCmPerM);
-    }
-    q_table["velocity_edges_cm_s"] = velocity_edges;
-  }
+  // The document PUT /q takes, with the model sweeps that shaped it.
+  json q_table =
+      q_document_to_json(LearningSpace(result.config.learn, result.config.plant.beam_length_m),
+                         result.config.learn, result.q, result.visits);
+  q_table["model_sweeps"] = result.model_sweeps;
   return json{
       {"format", "qbeam-experiment-1"},
       {"seed", result.config.run.seed},

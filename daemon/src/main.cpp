@@ -4,6 +4,7 @@
 
 #include "cli_reference.hpp"
 #include "commands/calibrate.hpp"
+#include "commands/deploy.hpp"
 #include "commands/experiment.hpp"
 #include "commands/identify.hpp"
 #include "commands/params.hpp"
@@ -39,6 +40,28 @@ void add_rig_commands(CLI::App& app, RigCommands& rig) {
                   "Where calibration.json is saved (default $STATE_DIRECTORY, else ./state)");
   cal->add_option("--set", rig.calibrate.assignments, "Override a parameter, key=value")
       ->take_all();
+}
+
+/// `deploy`: an experiment's Q and network into a running daemon, through its API.
+CLI::App* add_deploy_command(CLI::App& app, qbeam::daemon::DeployOptions& deploy) {
+  auto* cmd = app.add_subcommand(
+      "deploy", "Put what qbeamd experiment --out DIR learned into a running daemon (a rig's)");
+  cmd->add_option("dir", deploy.from_dir, "The experiment's --out directory (q.json, network.json)")
+      ->required();
+  cmd->add_option("--to", deploy.to_url, "The daemon's API")->capture_default_str();
+  cmd->add_option("--token-file", deploy.token_file,
+                  "File holding the daemon's bearer token (or set QBEAM_API_TOKEN)");
+  cmd->add_option("--mode", deploy.mode,
+                  "The mode to drive with once installed: network, tabular or none")
+      ->capture_default_str();
+  cmd->add_flag("--accept-failed-gate", deploy.accept_failed_gate,
+                "Drive with the controller even if it failed the daemon's gate");
+  cmd->add_option("--timeout-s", deploy.timeout_s, "Per request (the gate runs inside each)")
+      ->capture_default_str();
+  cmd->footer(
+      "Each upload is tested by the daemon's gate on its plant model (its --plant-profile): a "
+      "mode that would drive a controller that failed is not set.");
+  return cmd;
 }
 
 /// `qbeamd completion bash` and the hidden `qbeamd manual` (the build's qbeamd.1).
@@ -210,6 +233,9 @@ int run(int argc, char** argv) {
   qbeam::daemon::ServeOptions serve;
   auto* serve_cmd = add_serve_command(app, serve);
 
+  qbeam::daemon::DeployOptions deploy;
+  auto* deploy_cmd = add_deploy_command(app, deploy);
+
   RigCommands rig;
   add_rig_commands(app, rig);
 
@@ -264,6 +290,9 @@ int run(int argc, char** argv) {
     }
     if (serve_cmd->parsed()) {
       return qbeam::daemon::run_serve_command(serve);
+    }
+    if (deploy_cmd->parsed()) {
+      return qbeam::daemon::run_deploy_command(deploy, std::cout);
     }
     if (rig.ports->parsed()) {
       return qbeam::daemon::run_ports_command(rig.ports_json, std::cout);

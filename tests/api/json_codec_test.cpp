@@ -140,5 +140,40 @@ TEST(QTableJson, RoundTripsAndNamesWhatIsMissingOrMistyped) {
             std::string::npos);
 }
 
+TEST(QTableJson, ATableOfAnotherGridOrPeriodIsNamedWhereItDiffers) {
+  ExperimentConfig config;
+  ASSERT_FALSE(apply_preset(config, "paper"));
+  const LearningSpace space(config.learn, config.plant.beam_length_m);
+  const Eigen::MatrixXd q = Eigen::MatrixXd::Zero(space.states(), space.actions());
+  const Eigen::MatrixXi visits = Eigen::MatrixXi::Zero(space.states(), space.actions());
+  const nlohmann::json doc = q_document_to_json(space, config.learn, q, visits);
+  EXPECT_EQ(doc.at("period_s"), config.learn.period_s);
+  EXPECT_EQ(doc.at("action_angles_deg").size(), 10U);
+  EXPECT_FALSE(doc.contains("velocity_edges_cm_s"));
+  EXPECT_EQ(q_grid_mismatch(doc, space, config.learn), std::nullopt);
+  // Without the grid's fields (a document of q_table_to_json alone) nothing is compared.
+  EXPECT_EQ(q_grid_mismatch(q_table_to_json(q, visits), space, config.learn), std::nullopt);
+
+  nlohmann::json angles = doc;
+  angles["action_angles_deg"][3] = -1.0;
+  EXPECT_EQ(q_grid_mismatch(angles, space, config.learn).value_or(""),
+            "action_angles_deg[3]: -1.0; this daemon's is " +
+                doc.at("action_angles_deg")[3].dump() +
+                " deg (the table was learned on another grid)");
+  nlohmann::json edges = doc;
+  edges["state_edges_cm"].erase(0);
+  EXPECT_EQ(q_grid_mismatch(edges, space, config.learn).value_or(""),
+            "state_edges_cm: 5 entries; this daemon's grid has 6");
+  nlohmann::json period = doc;
+  period["period_s"] = 0.02;
+  EXPECT_EQ(q_grid_mismatch(period, space, config.learn).value_or(""),
+            "period_s: the table was learned at 0.02 s; this daemon's period is 0.3192 s "
+            "(learn.period_s)");
+  nlohmann::json velocity = doc;
+  velocity["velocity_edges_cm_s"] = {-15, 0, 15};
+  EXPECT_EQ(q_grid_mismatch(velocity, space, config.learn).value_or(""),
+            "velocity_edges_cm_s: this daemon's state has no velocity");
+}
+
 }  // namespace
 }  // namespace qbeam::api

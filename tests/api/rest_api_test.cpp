@@ -297,7 +297,15 @@ TEST_F(Api, AnUploadedNetworkIsValidatedAndNamesTheBrokenField) {
   res = send("PUT", "/api/v1/network", net);
   ASSERT_EQ(res->status, 200) << res->body;
   EXPECT_TRUE(get_json("/api/v1/status").at("controllers").at("network").get<bool>());
-  EXPECT_EQ(send("PUT", "/api/v1/mode", json{{"mode", "network"}})->status, 200);
+  // Three arbitrary hidden units do not balance anything: the gate says so, and the mode that
+  // would drive with them is refused unless the request accepts that.
+  const json gate = json::parse(res->body).at("gate");
+  EXPECT_EQ(gate.at("source"), "PUT /network");
+  EXPECT_FALSE(gate.at("passed").get<bool>());
+  EXPECT_EQ(error_code(send("PUT", "/api/v1/mode", json{{"mode", "network"}})), "gate_failed");
+  EXPECT_EQ(
+      send("PUT", "/api/v1/mode", json{{"mode", "network"}, {"accept_failed_gate", true}})->status,
+      200);
   net["w2"][1] = "x";
   res = send("PUT", "/api/v1/network", net);
   EXPECT_EQ(res->status, 400);
@@ -324,7 +332,10 @@ TEST_F(Api, QUploadMustMatchTheGridAndInstallsItsPolicy) {
     EXPECT_EQ(policy.at("states")[s].at("action"), static_cast<int>(s));
   }
   wait_status([](const json& s) { return s.at("controllers").at("tabular").get<bool>(); }, 5s);
-  EXPECT_EQ(send("PUT", "/api/v1/mode", json{{"mode", "tabular"}})->status, 200);
+  EXPECT_FALSE(json::parse(res->body).at("gate").at("passed").get<bool>()) << res->body;
+  EXPECT_EQ(
+      send("PUT", "/api/v1/mode", json{{"mode", "tabular"}, {"accept_failed_gate", true}})->status,
+      200);
   q["values"].erase(4);
   q["states"] = 4;
   res = send("PUT", "/api/v1/q", q);

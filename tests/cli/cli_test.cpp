@@ -10,6 +10,7 @@
 #include <sstream>
 #include <string>
 
+#include "support/qbeamd_command.hpp"
 #include "support/temp_dir.hpp"
 
 namespace qbeam {
@@ -17,28 +18,12 @@ namespace {
 
 namespace fs = std::filesystem;
 
-struct Outcome {
-  int status = -1;
-  std::string out;
-  std::string err;
-};
-
+using test::Outcome;
 using test::slurp;
 
 class Cli : public test::TempDirTest {
  protected:
-  Outcome qbeamd(const std::string& args) {
-    const fs::path out = dir_ / "stdout";
-    const fs::path err = dir_ / "stderr";
-    const std::string command = std::string(QBEAMD_PATH) + " " + args + " >" + out.string() +
-                                " 2>" + err.string() + " </dev/null";
-    const int raw = std::system(command.c_str());  // NOLINT(cert-env33-c): the binary under test
-    Outcome run;
-    run.status = WIFEXITED(raw) ? WEXITSTATUS(raw) : -1;
-    run.out = slurp(out);
-    run.err = slurp(err);
-    return run;
-  }
+  Outcome qbeamd(const std::string& args) { return test::run_qbeamd(dir_, args); }
 };
 
 int lines(const std::string& text) {
@@ -246,10 +231,9 @@ TEST_F(Cli, CompletionAndManualPageListEveryCommand) {
   const std::string script =
       "bash " + (dir_ / "complete.sh").string() + " > " + (dir_ / "completed").string();
   ASSERT_EQ(std::system(script.c_str()), 0);  // NOLINT(cert-env33-c)
-  EXPECT_EQ(
-      slurp(dir_ / "completed"),
-      "--preset\npaper fine light-friction\nexperiment identify simulate serve ports calibrate "
-      "params completion --help --version\n");
+  EXPECT_EQ(slurp(dir_ / "completed"),
+            "--preset\npaper fine light-friction\nexperiment identify simulate serve deploy ports "
+            "calibrate params completion --help --version\n");
   EXPECT_EQ(qbeamd("completion zsh").status, 2);
 
   const Outcome manual = qbeamd("manual");

@@ -92,9 +92,11 @@ def request(base, method, path, body=None):
         return json.load(r)
 
 
-def prepare(base):
+def prepare(base, qbeamd, scratch):
     """A learned state, so that every documented line has something to act on: session 1 of
-    three short trials (trials s0001-t0001..3, Q, the network)."""
+    three short trials (trials s0001-t0001..3), then the Q table and network of the paper's
+    protocol learned offline on seed 1 (docs/HARDWARE.md: they pass the gate), as a bench would
+    have them after a deployment."""
     request(base, "POST", "/api/v1/trials",
             {"trials": 3, "max_iterations": 60, "settle_iterations": 5, "seed": 2})
     deadline = time.monotonic() + 60
@@ -102,9 +104,18 @@ def prepare(base):
         status = request(base, "GET", "/api/v1/status")
         session = status["learning"]["session"]
         if session and session["state"] == "completed" and status["controllers"]["network"]:
-            return
+            break
         time.sleep(0.1)
-    raise SystemExit("the preparing session did not complete: " + json.dumps(status))
+    else:
+        raise SystemExit("the preparing session did not complete: " + json.dumps(status))
+    learned = scratch / "prepared"
+    subprocess.run([qbeamd, "experiment", "--preset", "paper", "--seed", "1", "--out",
+                    str(learned)], check=True, stdout=subprocess.DEVNULL)
+    deploy = subprocess.run([qbeamd, "deploy", str(learned), "--to", base, "--mode", "none"],
+                            capture_output=True, text=True)
+    if deploy.returncode != 0 or "FAILED" in deploy.stdout:
+        raise SystemExit("the prepared controllers were not deployed: " + deploy.stdout +
+                         deploy.stderr)
 
 
 class Runner:
@@ -151,7 +162,7 @@ class Runner:
             try:
                 base = f"http://127.0.0.1:{port}"
                 wait_ready(base)
-                prepare(base)
+                prepare(base, self.args.qbeamd, self.scratch)
             finally:
                 daemon.send_signal(signal.SIGTERM)
                 daemon.wait(timeout=10)
@@ -274,7 +285,10 @@ class Runner:
                     expected.append(follow)
                 # A transcript may be a whole sweep (qbeamd experiment --seeds 21-220: 6 s in
                 # release); a sanitized binary runs it several times slower.
-                proc = subprocess.run(["bash", "-c", line[2:]], cwd=self.scratch, env=self.env,
+                # As the curl lines: a transcript that talks to a daemon (qbeamd deploy --to …)
+                # talks to this one.
+                proc = subprocess.run(["bash", "-c", self.address(line[2:])], cwd=self.scratch,
+                                      env=self.env,
                                       capture_output=True, text=True,
                                       timeout=60 * self.args.time_limit_s)
                 said = (proc.stdout + proc.stderr).splitlines()
@@ -305,6 +319,7 @@ class Runner:
                                      "or the gate's fallback")
                 time.sleep(0.05)
             self.run_documents()
+            self.end_session()  # a transcript may put a Q table in, which learning refuses
             self.run_transcripts()
             self.stop_daemon()
         finally:

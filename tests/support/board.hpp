@@ -19,6 +19,8 @@
 #include <string>
 #include <vector>
 
+#include "qbeam/core/experiment_config.hpp"
+
 namespace qbeam::test {
 
 class Board {
@@ -94,6 +96,7 @@ struct BoardOptions {
   bool resets_on_open = true;  ///< false: a board that does not reset (nor announce) on open
   double ball_start_m = 0.10;
   double fake_boot_delay_s = 0.3;  ///< the fake's; the emulated Uno boots as the firmware does
+  ExperimentConfig config;         ///< the plant and sensor behind the board
 };
 
 std::unique_ptr<Board> make_board(BoardKind kind, const BoardOptions& options = {});

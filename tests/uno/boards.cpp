@@ -12,13 +12,13 @@ std::unique_ptr<Board> make_board(BoardKind kind, const BoardOptions& options) {
     fake.banner = options.resets_on_open;
     fake.boot_delay_s = options.fake_boot_delay_s;
     fake.ball_start_m = options.ball_start_m;
-    return std::make_unique<FakeArduino>(fake);
+    return std::make_unique<FakeArduino>(fake, options.config);
   }
   EmulatedUno::Options uno;
   uno.firmware_hex = QBEAM_UNO_FIRMWARE;
   uno.reset_on_open = options.resets_on_open;
   uno.ball_start_m = options.ball_start_m;
-  return std::make_unique<EmulatedUno>(uno);
+  return std::make_unique<EmulatedUno>(uno, options.config);
 }
 
 }  // namespace qbeam::test

@@ -448,9 +448,18 @@ $("learn-continue").onclick = act(() => call("POST", "trials/continue").then(pol
 $("trial-select").onchange = act(loadTrajectory);
 $("q-refresh").onclick = act(loadQ);
 $("evaluate").onclick = act(evaluate);
+// What the daemon's gate said of a controller just put in (the answer's `gate`; null: gate off).
+function gateNote(gate) {
+  if (!gate) return "";
+  const starts = `settled from ${gate.settled} of ${gate.starts} starts`;
+  if (gate.passed) return ` Passed the gate (${starts}).`;
+  const held = gate.fallback ? ` ${gate.fallback} holds the ball instead.` : "";
+  return ` Failed the gate (${starts}): driving with it asks first.${held}`;
+}
+
 $("network-train").onclick = act(async () => {
   const fit = await call("POST", "network/train");
-  $("network-status").textContent = `Fitted: RMSE ${fit.rmse_deg.toFixed(3)}°, ${fit.hidden} hidden units.`;
+  $("network-status").textContent = `Fitted: RMSE ${fit.rmse_deg.toFixed(3)}°, ${fit.hidden} hidden units.${gateNote(fit.gate)}`;
   await loadPolicy();
 });
 $("network-upload").onchange = act(async (event) => {
@@ -467,7 +476,7 @@ $("network-upload").onchange = act(async (event) => {
     $("network-status").dataset.outcome = "refused";
     throw new Error(message);
   }
-  $("network-status").textContent = `Uploaded ${file.name}: ${result.hidden} hidden units, installed.`;
+  $("network-status").textContent = `Uploaded ${file.name}: ${result.hidden} hidden units, installed.${gateNote(result.gate)}`;
   $("network-status").dataset.outcome = "installed";
   await loadPolicy();
 });

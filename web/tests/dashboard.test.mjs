@@ -167,6 +167,8 @@ test("a network uploaded through the page is what the API then serves", async ()
   writeFileSync(file, JSON.stringify(net));
   await page.setInputFiles("#network-upload", file);
   await until("the upload message", async () => /Uploaded uploaded-network\.json/.test(await page.locator("#network-status").innerText()));
+  // Two arbitrary hidden units balance nothing: the page says what the daemon's gate found.
+  assert.match(await page.locator("#network-status").innerText(), /Failed the gate \(settled from \d of 6 starts\)/);
   const served = await (await api("network")).json();
   assert.deepEqual(served, JSON.parse(readFileSync(file, "utf8")));
   await shoot("policy");

@@ -343,30 +343,7 @@ std::string ApiBackend::trial_csv(const std::string& id) {
 
 json ApiBackend::q() {
   auto [q, visits, version] = q_snapshot();
-  json out = api::q_table_to_json(q, visits);
-  const LearningSpace& space = loop_.space();
-  const auto& learn = loop_.config().learn;
-  json edges = json::array();
-  const Grid1D& position = space.grid().dim(0);
-  for (int i = 0; i <= position.levels(); ++i) {
-    edges.push_back(position.edge(i) * kCmPerM);
-  }
-  json angles = json::array();
-  for (int a = 0; a < space.actions(); ++a) {
-    angles.push_back(space.action_rad(a) * kDegPerRad);
-  }
-  out["state_edges_cm"] = edges;
-  out["action_angles_deg"] = angles;
-  out["position_levels"] = learn.position_levels;
-  out["velocity_levels"] = learn.velocity_levels;
-  if (space.uses_velocity()) {
-    json velocity_edges = json::array();
-    const Grid1D& velocity = space.grid().dim(1);
-    for (int i = 0; i <= velocity.levels(); ++i) {
-      velocity_edges.push_back(velocity.edge(i) * kCmPerM);
-    }
-    out["velocity_edges_cm_s"] = velocity_edges;
-  }
+  json out = api::q_document_to_json(loop_.space(), loop_.config().learn, q, visits);
   out["version"] = version;
   return out;
 }
@@ -383,15 +360,45 @@ json ApiBackend::put_q(const json& table) {
                                           *q, *visits)) {
     throw ApiError(400, "invalid_q", *error);
   }
+  if (auto error = api::q_grid_mismatch(table, loop_.space(), loop_.config().learn)) {
+    throw ApiError(400, "invalid_q", *error);
+  }
   const Eigen::MatrixXd q_copy = *q;
   const Eigen::MatrixXi visits_copy = *visits;
   const std::uint64_t version = q_snapshot().version;
   post(cmd::ReplaceQ{q.release(), visits.release()});  // the loop's now; they come back retired
   (void)wait_for_q_after(version);
-  install_tabular(loop_, extract_policy(loop_.space(), q_copy, visits_copy));
-  supervisor_.sessions().forget_gate("tabular");
+  TabularPolicy policy = extract_policy(loop_.space(), q_copy, visits_copy);
+  const json gate =
+      gate_replaced("tabular", [&] { return gate_tabular(loop_.config(), policy, "PUT /q"); });
+  install_tabular(loop_, std::move(policy));
   supervisor_.store().save_q(q_copy, visits_copy);
-  return json{{"states", q_copy.rows()}, {"actions", q_copy.cols()}, {"replaced", true}};
+  return json{
+      {"states", q_copy.rows()}, {"actions", q_copy.cols()}, {"replaced", true}, {"gate", gate}};
+}
+
+json ApiBackend::gate_replaced(std::string_view controller, const std::function<GateTest()>& test) {
+  if (!supervisor_.config().get().serve.gate) {
+    supervisor_.sessions().forget_gate(controller);
+    return nullptr;
+  }
+  GateTest verdict = test();
+  json out = gate_test_json(verdict);
+  const Mode driving = controller == "tabular" ? Mode::kTabular : Mode::kNetwork;
+  if (!verdict.passed && loop_.status().mode == driving) {
+    // The loop takes the fallback before the new controller: the failed one never drives.
+    const Mode fallback = supervisor_.config().get().serve.gate_fallback;
+    if (!loop_.wait_applied(post(cmd::SetMode{fallback}))) {
+      throw ApiError(503, "loop_stalled", "the control loop did not take the fallback in time");
+    }
+    log(kLogWarning, "gate: " + verdict.summary() + "; " + std::string(mode_name(fallback)) +
+                         " holds the ball instead");
+    out["fallback"] = mode_name(fallback);
+  } else {
+    log(verdict.passed ? kLogInfo : kLogWarning, "gate: " + verdict.summary());
+  }
+  supervisor_.sessions().record_gate(std::move(verdict));
+  return out;
 }
 
 json ApiBackend::delete_q() {
@@ -464,13 +471,15 @@ json ApiBackend::train_network() {
   std::string document = api::network_to_json(fitted).dump();
   supervisor_.store().save_network(document);
   supervisor_.network().set(fitted, std::move(document));
-  supervisor_.sessions().forget_gate("network");
+  const json gate = gate_replaced(
+      "network", [&] { return gate_network(loop_.config(), fitted, "POST /network/train"); });
   loop_.wait_for([](const LoopStatus& st) { return st.has_network; });
   return json{{"rmse_deg", report.rmse * kDegPerRad},
               {"max_error_deg", report.max_abs_error * kDegPerRad},
               {"iterations", report.iterations},
               {"hidden", fitted.hidden()},
-              {"inputs", fitted.inputs()}};
+              {"inputs", fitted.inputs()},
+              {"gate", gate}};
 }
 
 json ApiBackend::network() {
@@ -488,13 +497,15 @@ json ApiBackend::put_network(const json& document) {
   if (!net) {
     throw ApiError(400, "invalid_network", error);
   }
+  const json gate =
+      gate_replaced("network", [&] { return gate_network(loop_.config(), *net, "PUT /network"); });
   install_network(loop_, *net);
-  supervisor_.sessions().forget_gate("network");
   std::string text = document.dump();
   supervisor_.store().save_network(text);
   supervisor_.network().set(*net, std::move(text));
   loop_.wait_for([](const LoopStatus& st) { return st.has_network; });
-  return json{{"installed", true}, {"hidden", net->hidden()}, {"inputs", net->inputs()}};
+  return json{
+      {"installed", true}, {"hidden", net->hidden()}, {"inputs", net->inputs()}, {"gate", gate}};
 }
 
 // --- evaluation ---
@@ -610,8 +621,8 @@ json ApiBackend::set_mode(const json& request) {
     const GateTest* test = gate->test_of(mode);
     if (test != nullptr && !test->passed && !request.value("accept_failed_gate", false)) {
       throw ApiError(409, "gate_failed",
-                     "the " + name + " controller of session " + std::to_string(gate->session) +
-                         " failed the gate (settled from " + std::to_string(test->settled) +
+                     "the " + name + " controller (from " + test->source +
+                         ") failed the gate (settled from " + std::to_string(test->settled) +
                          " of " + std::to_string(test->starts) +
                          " starts on the plant model); send \"accept_failed_gate\": true to "
                          "drive with it anyway");

@@ -4,7 +4,9 @@
 /// (metrics.cpp), the rest (backend.cpp). Nothing here waits on the loop except by polling its
 /// published status.
 
+#include <functional>
 #include <mutex>
+#include <string_view>
 
 #include "api_backend/body_cache.hpp"
 #include "qbeam/api/backend.hpp"
@@ -18,6 +20,9 @@ SessionRequest parse_session_request(const nlohmann::json& request);
 /// The longest a GET /status body is served after it was rendered: what the loop publishes is
 /// keyed, the rest (the session log, the gate, the saving) at most this stale.
 inline constexpr std::int64_t kStatusBodyMaxAge_ns = 20'000'000;
+
+/// One controller's gate test as status and the upload answers show it.
+nlohmann::json gate_test_json(const GateTest& test);
 
 class ApiBackend final : public api::Backend {
  public:
@@ -75,6 +80,10 @@ class ApiBackend final : public api::Backend {
   [[nodiscard]] nlohmann::json loop_json(const LoopStatus& st) const;
   [[nodiscard]] api::ApiError no_trial_log(const std::string& id) const;
   [[nodiscard]] nlohmann::json learning_json(const LoopStatus& st) const;
+  /// A controller was replaced by an upload or a training: with serve.gate on, `test` runs it
+  /// on the plant model and its verdict takes the old one's place (answered, logged); with the
+  /// gate off the old verdict is forgotten and null answered.
+  nlohmann::json gate_replaced(std::string_view controller, const std::function<GateTest()>& test);
 
   Supervisor& supervisor_;
   LoopHandle& loop_;

@@ -112,16 +112,7 @@ json gate_json(const std::optional<GateVerdict>& gate) {
   }
   json tests = json::array();
   for (const auto& t : gate->tests) {
-    json failed = json::array();
-    for (const double s : t.failed_starts_m) {
-      failed.push_back(s * kCmPerM);
-    }
-    tests.push_back(json{{"controller", t.controller},
-                         {"passed", t.passed},
-                         {"starts", t.starts},
-                         {"settled", t.settled},
-                         {"end_stops", t.end_stops},
-                         {"failed_starts_cm", failed}});
+    tests.push_back(gate_test_json(t));
   }
   return json{{"session", gate->session},
               {"wanted", mode_name(gate->wanted)},
@@ -131,6 +122,17 @@ json gate_json(const std::optional<GateVerdict>& gate) {
 }
 
 }  // namespace
+
+json gate_test_json(const GateTest& test) {
+  json failed = json::array();
+  for (const double s : test.failed_starts_m) {
+    failed.push_back(s * kCmPerM);
+  }
+  return json{{"controller", test.controller}, {"source", test.source},
+              {"passed", test.passed},         {"starts", test.starts},
+              {"settled", test.settled},       {"end_stops", test.end_stops},
+              {"failed_starts_cm", failed}};
+}
 
 json ApiBackend::health() {
   const LoopStatus st = loop_.status();

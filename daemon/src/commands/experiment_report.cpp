@@ -317,6 +317,12 @@ void write_outputs(const ExperimentResult& result, const std::filesystem::path& 
   }
   write_file_atomically(dir / "fig9_response.csv", fig9.str());
   write_file_atomically(dir / "result.json", api::experiment_to_json(result).dump(2) + "\n");
+  // What a rig's daemon takes as they are: PUT /q and PUT /network (or qbeamd deploy).
+  const LearningSpace space(result.config.learn, result.config.plant.beam_length_m);
+  write_file_atomically(
+      dir / "q.json",
+      api::q_document_to_json(space, result.config.learn, result.q, result.visits).dump() + "\n");
+  write_file_atomically(dir / "network.json", api::network_to_json(result.network).dump() + "\n");
 }
 
 }  // namespace qbeam::daemon

@@ -182,6 +182,28 @@ ConfigReload apply_runtime_keys(const ServeConfig& fresh, ServeConfig& running) 
   return reload;
 }
 
+std::string api_token(const std::string& token_file) {
+  if (const char* env = std::getenv("QBEAM_API_TOKEN"); env != nullptr && *env != '\0') {
+    return env;
+  }
+  if (token_file.empty()) {
+    return {};
+  }
+  std::ifstream in(token_file);
+  if (!in) {
+    throw UsageError{"api token file: cannot open '" + token_file + "'"};
+  }
+  std::string token;
+  std::getline(in, token);
+  while (!token.empty() && std::isspace(static_cast<unsigned char>(token.back())) != 0) {
+    token.pop_back();
+  }
+  if (token.empty()) {
+    throw UsageError{"api token file: '" + token_file + "' holds no token"};
+  }
+  return token;
+}
+
 std::vector<std::string> plant_profile_assignments(const std::string& path) {
   const std::string where = "--plant-profile: " + path;
   std::ifstream in(path);
@@ -355,22 +377,7 @@ ServeConfig build_serve_config(const json& file, const ServeOptions& options) {
   } catch (const std::invalid_argument& e) {
     throw UsageError{std::string("config: ") + e.what()};
   }
-  if (const char* env = std::getenv("QBEAM_API_TOKEN"); env != nullptr && *env != '\0') {
-    config.token = env;
-  } else if (!token_file.empty()) {
-    std::ifstream in(token_file);
-    if (!in) {
-      throw UsageError{"api token file: cannot open '" + token_file + "'"};
-    }
-    std::getline(in, config.token);
-    while (!config.token.empty() &&
-           std::isspace(static_cast<unsigned char>(config.token.back())) != 0) {
-      config.token.pop_back();
-    }
-    if (config.token.empty()) {
-      throw UsageError{"api token file: '" + token_file + "' holds no token"};
-    }
-  }
+  config.token = api_token(token_file);
   if (config.http != "off" && config.token.empty() &&
       !api::is_loopback(parse_listen_address(config.http)->first)) {
     throw UsageError{"http: serving the API on " + config.http +

@@ -116,6 +116,10 @@ struct ServeOptions {
   std::vector<std::string> assignments;      ///< key=value, experiment or serve.* keys
 };
 
+/// The API's bearer token: $QBEAM_API_TOKEN, else the first line of `token_file` (trailing
+/// blanks dropped), else empty. Throws UsageError when the file cannot be read or is empty.
+std::string api_token(const std::string& token_file);
+
 /// A plant profile (what qbeamd identify writes): a JSON object of plant.* and sensor.* keys with
 /// numbers in their units, as key=value assignments. Throws UsageError naming the file and what
 /// is wrong (not JSON, another key, not a number); the values' bounds are checked where applied.

@@ -17,22 +17,27 @@ const GateTest* GateVerdict::test_of(Mode mode) const {
   return nullptr;
 }
 
+std::string GateTest::summary() const {
+  std::string line = controller + " (" + source + ")" + (passed ? " passed" : " FAILED") +
+                     " (settled from " + std::to_string(settled) + " of " + std::to_string(starts) +
+                     " starts";
+  if (end_stops > 0) {
+    line += ", at an end stop from " + std::to_string(end_stops);
+  }
+  if (!failed_starts_m.empty()) {
+    line += "; failed from";
+    for (const double s : failed_starts_m) {
+      line += " " + fixed(s * kCmPerM, 0);
+    }
+    line += " cm";
+  }
+  return line + ")";
+}
+
 std::string GateVerdict::summary() const {
   std::string line = "gate:";
   for (const auto& t : tests) {
-    line += " " + t.controller + (t.passed ? " passed" : " FAILED") + " (settled from " +
-            std::to_string(t.settled) + " of " + std::to_string(t.starts) + " starts";
-    if (t.end_stops > 0) {
-      line += ", at an end stop from " + std::to_string(t.end_stops);
-    }
-    if (!t.failed_starts_m.empty()) {
-      line += "; failed from";
-      for (const double s : t.failed_starts_m) {
-        line += " " + fixed(s * kCmPerM, 0);
-      }
-      line += " cm";
-    }
-    line += ");";
+    line += " " + t.summary() + ";";
   }
   line += held_by_fallback() ? " " + std::string(mode_name(wanted)) + " is not switched to; " +
                                    std::string(mode_name(chosen)) + " holds the ball"
@@ -40,31 +45,45 @@ std::string GateVerdict::summary() const {
   return line;
 }
 
-std::vector<GateTest> run_gate(const ExperimentConfig& config, const TabularPolicy& policy,
-                               const Mlp& network) {
+namespace {
+
+GateTest test_controller(const ExperimentConfig& config, const LearningSpace& space,
+                         Controller& controller, const char* name, std::string source) {
+  GateTest t;
+  t.controller = name;
+  t.source = std::move(source);
+  for (const double start : sweep_starts_m(config)) {
+    const ControllerEvaluation e = evaluate_controller(config, space, controller, name, start);
+    ++t.starts;
+    const bool ok = e.goal_band.settled && !e.reached_end_stop;
+    t.settled += e.goal_band.settled ? 1 : 0;
+    t.end_stops += e.reached_end_stop ? 1 : 0;
+    if (!ok) {
+      t.failed_starts_m.push_back(start);
+    }
+  }
+  t.passed = t.failed_starts_m.empty();
+  return t;
+}
+
+}  // namespace
+
+GateTest gate_tabular(const ExperimentConfig& config, const TabularPolicy& policy,
+                      std::string source) {
   const LearningSpace space(config.learn, config.plant.beam_length_m);
   TabularController tabular(space, policy);
+  return test_controller(config, space, tabular, "tabular", std::move(source));
+}
+
+GateTest gate_network(const ExperimentConfig& config, const Mlp& network, std::string source) {
+  const LearningSpace space(config.learn, config.plant.beam_length_m);
   NetworkController net(network, config.learn.action_limit_rad);
-  const std::array<std::pair<const char*, Controller*>, 2> controllers{
-      {{"tabular", &tabular}, {"network", &net}}};
-  std::vector<GateTest> tests;
-  for (const auto& [name, controller] : controllers) {
-    GateTest t;
-    t.controller = name;
-    for (const double start : sweep_starts_m(config)) {
-      const ControllerEvaluation e = evaluate_controller(config, space, *controller, name, start);
-      ++t.starts;
-      const bool ok = e.goal_band.settled && !e.reached_end_stop;
-      t.settled += e.goal_band.settled ? 1 : 0;
-      t.end_stops += e.reached_end_stop ? 1 : 0;
-      if (!ok) {
-        t.failed_starts_m.push_back(start);
-      }
-    }
-    t.passed = t.failed_starts_m.empty();
-    tests.push_back(std::move(t));
-  }
-  return tests;
+  return test_controller(config, space, net, "network", std::move(source));
+}
+
+std::vector<GateTest> run_gate(const ExperimentConfig& config, const TabularPolicy& policy,
+                               const Mlp& network, const std::string& source) {
+  return {gate_tabular(config, policy, source), gate_network(config, network, source)};
 }
 
 void GateRecord::set(GateVerdict verdict) {
@@ -77,6 +96,16 @@ void GateRecord::forget(std::string_view controller) {
   if (verdict_) {
     std::erase_if(verdict_->tests, [&](const GateTest& t) { return t.controller == controller; });
   }
+}
+
+void GateRecord::replace(GateTest test) {
+  const std::lock_guard lock(mutex_);
+  if (!verdict_) {
+    verdict_ = GateVerdict{};  // no session tested anything: the wanted and chosen modes stay idle
+  }
+  auto& tests = verdict_->tests;
+  std::erase_if(tests, [&](const GateTest& t) { return t.controller == test.controller; });
+  tests.push_back(std::move(test));
 }
 
 std::optional<GateVerdict> GateRecord::get() const {

@@ -19,15 +19,20 @@ namespace qbeam::daemon {
 /// stop.
 struct GateTest {
   std::string controller;  ///< tabular or network
+  /// What put the controller in: "learning session N", "PUT /q", "PUT /network" or
+  /// "POST /network/train".
+  std::string source;
   bool passed = false;
   int starts = 0;
   int settled = 0;
   int end_stops = 0;  ///< runs in which the ball reached an end stop
   std::vector<double> failed_starts_m;
+  /// "network (PUT /network) passed (settled from 6 of 6 starts)"
+  [[nodiscard]] std::string summary() const;
 };
 
 struct GateVerdict {
-  int session = 0;              ///< the learning session it tested
+  int session = 0;              ///< the learning session it tested; 0 when none did (uploads)
   std::vector<GateTest> tests;  ///< tabular, network
   Mode wanted = Mode::kIdle;    ///< serve.after_learning
   Mode chosen = Mode::kIdle;    ///< what the loop was switched to
@@ -40,7 +45,11 @@ struct GateVerdict {
 
 /// Tests `policy` and `network` on config's plant model from sweep_starts_m(config).
 std::vector<GateTest> run_gate(const ExperimentConfig& config, const TabularPolicy& policy,
-                               const Mlp& network);
+                               const Mlp& network, const std::string& source);
+/// The same test for one controller put in by an upload or a training (`source`).
+GateTest gate_tabular(const ExperimentConfig& config, const TabularPolicy& policy,
+                      std::string source);
+GateTest gate_network(const ExperimentConfig& config, const Mlp& network, std::string source);
 
 /// The newest verdict, shared between the session worker, the API and the metrics.
 class GateRecord {
@@ -48,6 +57,8 @@ class GateRecord {
   void set(GateVerdict verdict);
   /// A controller was replaced (PUT /q, PUT /network, training): its test no longer applies.
   void forget(std::string_view controller);
+  /// A controller was replaced and tested again: `test` takes the place of its old one.
+  void replace(GateTest test);
   [[nodiscard]] std::optional<GateVerdict> get() const;
 
  private:

@@ -256,7 +256,8 @@ Mode LearningSessions::gated_mode(const Eigen::MatrixXd& q, const Eigen::MatrixX
   GateVerdict verdict;
   const auto last = log_.last();
   verdict.session = last ? last->id : 0;
-  verdict.tests = run_gate(loop_.config(), extract_policy(loop_.space(), q, visits), fitted);
+  verdict.tests = run_gate(loop_.config(), extract_policy(loop_.space(), q, visits), fitted,
+                           "learning session " + std::to_string(verdict.session));
   verdict.wanted = after;
   const GateTest* test = verdict.test_of(after);
   verdict.chosen = test != nullptr && test->passed ? after : fallback;

@@ -54,6 +54,7 @@ class LearningSessions {
   /// The gate's newest verdict (none before a session ended with serve.gate on).
   [[nodiscard]] std::optional<GateVerdict> gate() const { return gate_.get(); }
   void forget_gate(std::string_view controller) { gate_.forget(controller); }
+  void record_gate(GateTest test) { gate_.replace(std::move(test)); }
   /// serve.after_learning if its controller passes the gate (or the gate is off), else
   /// serve.gate_fallback; the verdict is kept for status and logged.
   Mode gated_mode(const Eigen::MatrixXd& q, const Eigen::MatrixXi& visits, const Mlp& fitted);

@@ -7,6 +7,7 @@
 #include <string>
 
 #include "qbeam/core/experiment.hpp"
+#include "qbeam/core/learning_space.hpp"
 #include "qbeam/core/mlp.hpp"
 
 namespace qbeam::api {
@@ -57,6 +58,18 @@ nlohmann::json q_table_to_json(const Eigen::MatrixXd& q, const Eigen::MatrixXi& 
 std::optional<std::string> q_table_from_json(const nlohmann::json& j, Eigen::Index states,
                                              Eigen::Index actions, Eigen::MatrixXd& q,
                                              Eigen::MatrixXi& visits);
+
+/// The Q table as GET /q serves it and PUT /q takes it: q_table_to_json's fields and the grid and
+/// period it was learned on (`position_levels`, `velocity_levels`, `state_edges_cm`,
+/// `action_angles_deg`, `velocity_edges_cm_s` when the state has velocity, `period_s`).
+nlohmann::json q_document_to_json(const LearningSpace& space, const LearningParams& learn,
+                                  const Eigen::MatrixXd& q, const Eigen::MatrixXi& visits);
+/// Where a Q document's grid or period (those of the fields it has) differs from `space`'s and
+/// `learn`'s: the sentence naming the field and the first difference, or nothing. A table
+/// learned with other angles or state edges would drive the wrong angle from the right state
+/// index; one learned at another period holds values of other transitions.
+std::optional<std::string> q_grid_mismatch(const nlohmann::json& j, const LearningSpace& space,
+                                           const LearningParams& learn);
 
 /// The whole experiment result (schema in docs/EXPERIMENT.md); trajectories are left to the CSVs.
 nlohmann::json experiment_to_json(const ExperimentResult& result);

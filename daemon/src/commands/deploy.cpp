@@ -1,0 +1,175 @@
+#include "commands/deploy.hpp"
+
+#include <chrono>
+#include <filesystem>
+#include <nlohmann/json.hpp>
+#include <optional>
+#include <ostream>
+
+#include "common/atomic_file.hpp"
+#include "common/error.hpp"
+#include "common/text_format.hpp"
+#include "config/serve_config.hpp"
+// httplib last: its system headers define macros other headers trip on.
+#include <httplib.h>
+
+namespace qbeam::daemon {
+namespace {
+
+using nlohmann::json;
+
+/// The daemon answered with an error: its status, code and sentence; exit status 1.
+class Refused : public Error {
+ public:
+  explicit Refused(const std::string& message) : Error(message, 1) {}
+};
+
+/// The document in `path` as text, checked to be JSON; nothing when the file is absent.
+std::optional<std::string> read_document(const std::filesystem::path& path) {
+  std::error_code ec;
+  if (!std::filesystem::exists(path, ec)) {
+    return std::nullopt;
+  }
+  std::string text;
+  try {
+    text = read_text_file(path);
+  } catch (const std::exception& e) {
+    throw UsageError{path.string() + ": " + e.what()};
+  }
+  if (!json::accept(text)) {
+    throw UsageError{path.string() + ": not JSON (qbeamd experiment --out writes it)"};
+  }
+  return text;
+}
+
+class ApiClient {
+ public:
+  ApiClient(const DeployOptions& options, std::string token)
+      : url_(options.to_url), client_(options.to_url), token_(std::move(token)) {
+    if (!client_.is_valid()) {
+      throw UsageError{"--to: '" + url_ + "' is not an http:// URL (e.g. http://127.0.0.1:8080)"};
+    }
+    const auto timeout = std::chrono::duration<double>(options.timeout_s);
+    client_.set_connection_timeout(std::chrono::seconds(5));
+    client_.set_read_timeout(std::chrono::duration_cast<std::chrono::microseconds>(timeout));
+    client_.set_write_timeout(std::chrono::duration_cast<std::chrono::microseconds>(timeout));
+  }
+
+  /// PUTs `body` to /api/v1/`route`; the answer, or Refused naming the route and the reason.
+  json put(const std::string& route, const std::string& body) {
+    httplib::Headers headers;
+    if (!token_.empty()) {
+      headers.emplace("Authorization", "Bearer " + token_);
+    }
+    const std::string path = "/api/v1/" + route;
+    const auto res = client_.Put(path, headers, body, "application/json");
+    if (!res) {
+      throw Refused{"PUT " + path + ": no answer from " + url_ + " (" +
+                    httplib::to_string(res.error()) + "); is qbeamd serve running there?"};
+    }
+    json answer = json::parse(res->body, nullptr, false);
+    if (res->status / 100 != 2) {
+      std::string why = res->body;
+      if (answer.is_object() && answer.contains("error") && answer.at("error").is_object()) {
+        const json& e = answer.at("error");
+        why = e.value("code", "") + ": " + e.value("message", "");
+      }
+      throw Refused{"PUT " + path + ": " + std::to_string(res->status) + " " + why};
+    }
+    if (answer.is_discarded()) {
+      throw Refused{"PUT " + path + ": the answer is not JSON"};
+    }
+    return answer;
+  }
+
+ private:
+  std::string url_;
+  httplib::Client client_;
+  std::string token_;
+};
+
+/// "passed (settled from 6 of 6 starts)", from an upload's `gate` member.
+std::string gate_line(const json& gate) {
+  if (gate.is_null()) {
+    return "gate off (serve.gate)";
+  }
+  std::string line = std::string(gate.value("passed", false) ? "passed" : "FAILED") +
+                     " the gate on the daemon's plant model (settled from " +
+                     std::to_string(gate.value("settled", 0)) + " of " +
+                     std::to_string(gate.value("starts", 0)) + " starts";
+  if (gate.value("end_stops", 0) > 0) {
+    line += ", at an end stop from " + std::to_string(gate.value("end_stops", 0));
+  }
+  if (gate.contains("failed_starts_cm") && !gate.at("failed_starts_cm").empty()) {
+    line += "; failed from";
+    for (const auto& start : gate.at("failed_starts_cm")) {
+      line += " " + fixed(start.get<double>(), 0);
+    }
+    line += " cm";
+  }
+  line += ")";
+  if (gate.contains("fallback")) {
+    line += "; it was driving, so " + gate.at("fallback").get<std::string>() + " holds the ball";
+  }
+  return line;
+}
+
+}  // namespace
+
+int run_deploy_command(const DeployOptions& options, std::ostream& out) {
+  if (options.mode != "network" && options.mode != "tabular" && options.mode != "none") {
+    throw UsageError{"--mode: '" + options.mode + "' is not network, tabular or none"};
+  }
+  if (!(options.timeout_s > 0.0)) {
+    throw UsageError{"--timeout-s: must be above 0"};
+  }
+  const std::filesystem::path dir(options.from_dir);
+  const auto q = read_document(dir / "q.json");
+  const auto network = read_document(dir / "network.json");
+  if (!q && !network) {
+    throw UsageError{dir.string() +
+                     ": holds neither q.json nor network.json (qbeamd experiment --out DIR "
+                     "writes both)"};
+  }
+  if ((options.mode == "tabular" && !q) || (options.mode == "network" && !network)) {
+    throw UsageError{"--mode " + options.mode + ": " + dir.string() + " has no " +
+                     (options.mode == "tabular" ? "q.json" : "network.json")};
+  }
+  ApiClient api(options, api_token(options.token_file));
+  // The controller the mode would drive with failed the daemon's gate.
+  const auto failed = [&](const json& answer, const char* controller) {
+    return options.mode == controller && answer.contains("gate") && answer.at("gate").is_object() &&
+           !answer.at("gate").value("passed", false);
+  };
+  bool failed_gate = false;
+  if (q) {
+    const json answer = api.put("q", *q);
+    out << "q: " << answer.value("states", 0) << " states x " << answer.value("actions", 0)
+        << " actions installed; tabular " << gate_line(answer.value("gate", json())) << "\n";
+    failed_gate = failed_gate || failed(answer, "tabular");
+  }
+  if (network) {
+    const json answer = api.put("network", *network);
+    out << "network: " << answer.value("hidden", 0) << " hidden units installed; network "
+        << gate_line(answer.value("gate", json())) << "\n";
+    failed_gate = failed_gate || failed(answer, "network");
+  }
+  if (options.mode == "none") {
+    out << "mode: unchanged (--mode none)\n";
+    return 0;
+  }
+  if (failed_gate && !options.accept_failed_gate) {
+    out << "mode: not switched to " << options.mode
+        << ": it failed the gate (--accept-failed-gate drives with it anyway)\n";
+    return 1;
+  }
+  json request{{"mode", options.mode}};
+  if (options.accept_failed_gate) {
+    request["accept_failed_gate"] = true;
+  }
+  const json answer = api.put("mode", request.dump());
+  out << "mode: " << answer.value("mode", options.mode) << "\n";
+  return 0;
+}
+
+}  // namespace qbeam::daemon
