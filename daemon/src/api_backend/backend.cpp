@@ -370,24 +370,25 @@ json ApiBackend::put_q(const json& table) {
   (void)wait_for_q_after(version);
   TabularPolicy policy = extract_policy(loop_.space(), q_copy, visits_copy);
   const json gate =
-      gate_replaced("tabular", [&] { return gate_tabular(loop_.config(), policy, "PUT /q"); });
+      gate_replaced(Mode::kTabular, [&] { return gate_tabular(loop_.config(), policy, "PUT /q"); });
   install_tabular(loop_, std::move(policy));
   supervisor_.store().save_q(q_copy, visits_copy);
   return json{
       {"states", q_copy.rows()}, {"actions", q_copy.cols()}, {"replaced", true}, {"gate", gate}};
 }
 
-json ApiBackend::gate_replaced(std::string_view controller, const std::function<GateTest()>& test) {
-  if (!supervisor_.config().get().serve.gate) {
-    supervisor_.sessions().forget_gate(controller);
+json ApiBackend::gate_replaced(Mode driving, const std::function<GateTest()>& test) {
+  const auto [gate, fallback] = supervisor_.config().read([](const ServeConfig& c) {
+    return std::pair{c.serve.gate, c.serve.gate_fallback};
+  });
+  if (!gate) {
+    supervisor_.sessions().forget_gate(mode_name(driving));
     return nullptr;
   }
   GateTest verdict = test();
   json out = gate_test_json(verdict);
-  const Mode driving = controller == "tabular" ? Mode::kTabular : Mode::kNetwork;
   if (!verdict.passed && loop_.status().mode == driving) {
     // The loop takes the fallback before the new controller: the failed one never drives.
-    const Mode fallback = supervisor_.config().get().serve.gate_fallback;
     if (!loop_.wait_applied(post(cmd::SetMode{fallback}))) {
       throw ApiError(503, "loop_stalled", "the control loop did not take the fallback in time");
     }
@@ -472,7 +473,7 @@ json ApiBackend::train_network() {
   supervisor_.store().save_network(document);
   supervisor_.network().set(fitted, std::move(document));
   const json gate = gate_replaced(
-      "network", [&] { return gate_network(loop_.config(), fitted, "POST /network/train"); });
+      Mode::kNetwork, [&] { return gate_network(loop_.config(), fitted, "POST /network/train"); });
   loop_.wait_for([](const LoopStatus& st) { return st.has_network; });
   return json{{"rmse_deg", report.rmse * kDegPerRad},
               {"max_error_deg", report.max_abs_error * kDegPerRad},
@@ -497,8 +498,8 @@ json ApiBackend::put_network(const json& document) {
   if (!net) {
     throw ApiError(400, "invalid_network", error);
   }
-  const json gate =
-      gate_replaced("network", [&] { return gate_network(loop_.config(), *net, "PUT /network"); });
+  const json gate = gate_replaced(
+      Mode::kNetwork, [&] { return gate_network(loop_.config(), *net, "PUT /network"); });
   install_network(loop_, *net);
   std::string text = document.dump();
   supervisor_.store().save_network(text);

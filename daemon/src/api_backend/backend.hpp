@@ -6,7 +6,6 @@
 
 #include <functional>
 #include <mutex>
-#include <string_view>
 
 #include "api_backend/body_cache.hpp"
 #include "qbeam/api/backend.hpp"
@@ -80,10 +79,11 @@ class ApiBackend final : public api::Backend {
   [[nodiscard]] nlohmann::json loop_json(const LoopStatus& st) const;
   [[nodiscard]] api::ApiError no_trial_log(const std::string& id) const;
   [[nodiscard]] nlohmann::json learning_json(const LoopStatus& st) const;
-  /// A controller was replaced by an upload or a training: with serve.gate on, `test` runs it
-  /// on the plant model and its verdict takes the old one's place (answered, logged); with the
-  /// gate off the old verdict is forgotten and null answered.
-  nlohmann::json gate_replaced(std::string_view controller, const std::function<GateTest()>& test);
+  /// The controller that `driving` (tabular or network) drives with was replaced by an upload or
+  /// a training: with serve.gate on, `test` runs it on the plant model and its verdict takes the
+  /// old one's place (answered, logged); with the gate off the old verdict is forgotten and null
+  /// answered.
+  nlohmann::json gate_replaced(Mode driving, const std::function<GateTest()>& test);
 
   Supervisor& supervisor_;
   LoopHandle& loop_;

@@ -15,7 +15,6 @@
 #include "common/atomic_file.hpp"
 #include "common/text_format.hpp"
 #include "qbeam/api/json_codec.hpp"
-#include "qbeam/core/learning_space.hpp"
 #include "qbeam/core/units.hpp"
 
 namespace qbeam::daemon {
@@ -316,13 +315,14 @@ void write_outputs(const ExperimentResult& result, const std::filesystem::path& 
     }
   }
   write_file_atomically(dir / "fig9_response.csv", fig9.str());
-  write_file_atomically(dir / "result.json", api::experiment_to_json(result).dump(2) + "\n");
-  // What a rig's daemon takes as they are: PUT /q and PUT /network (or qbeamd deploy).
-  const LearningSpace space(result.config.learn, result.config.plant.beam_length_m);
-  write_file_atomically(
-      dir / "q.json",
-      api::q_document_to_json(space, result.config.learn, result.q, result.visits).dump() + "\n");
-  write_file_atomically(dir / "network.json", api::network_to_json(result.network).dump() + "\n");
+  const nlohmann::json document = api::experiment_to_json(result);
+  write_file_atomically(dir / "result.json", document.dump(2) + "\n");
+  // What a rig's daemon takes as they are (PUT /q and PUT /network, or qbeamd deploy):
+  // result.json's Q document without the model sweeps, and its network's weights.
+  nlohmann::json q = document.at("q");
+  q.erase("model_sweeps");
+  write_file_atomically(dir / "q.json", q.dump() + "\n");
+  write_file_atomically(dir / "network.json", document.at("network").at("weights").dump() + "\n");
 }
 
 }  // namespace qbeam::daemon
