@@ -55,7 +55,8 @@ target_compile_definitions(qbeam_api_backend PRIVATE QBEAM_VERSION="${PROJECT_VE
 qbeam_daemon_library(qbeam_commands
   SOURCES src/commands/calibrate.cpp src/commands/experiment.cpp
           src/commands/experiment_report.cpp src/commands/figures.cpp src/commands/params.cpp src/commands/ports.cpp
-          src/commands/sweep.cpp src/commands/identify.cpp src/commands/deploy.cpp
+          src/commands/sweep.cpp src/commands/identify.cpp src/commands/rig_excitation.cpp
+          src/commands/deploy.cpp
   DEPENDS qbeam_config qbeam_firmata qbeam_common qbeam::api qbeam::core PkgConfig::HTTPLIB)
 # `qbeamd serve`: the wiring, the plant factory, PM QoS, shutdown.
 qbeam_daemon_library(qbeam_serve

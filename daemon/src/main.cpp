@@ -147,7 +147,7 @@ CLI::App* add_identify_command(CLI::App& app, qbeam::daemon::IdentifyCommandOpti
       "identify", "Fit the plant model's parameters to an excitation and write a plant profile");
   cmd->add_option("--set", identify.assignments,
                   "The model's parameters, key=value: the simulated rig's, or with --record "
-                  "where the fit starts")
+                  "or --serial where the fit starts (and rig.* keys with --serial)")
       ->take_all();
   cmd->add_option("--level-offset-deg", identify.level_offset_deg,
                   "The simulated beam's angle when level is commanded")
@@ -159,6 +159,15 @@ CLI::App* add_identify_command(CLI::App& app, qbeam::daemon::IdentifyCommandOpti
   cmd->add_option("--seed", identify.seed, "Seed of the excitation and the sensor noise");
   cmd->add_option("--record", identify.record,
                   "Fit this CSV of t_s,command_deg,position_cm (one row per period) instead");
+  cmd->add_option("--serial", identify.serial,
+                  "Run the excitation on the rig on this port (an Arduino with StandardFirmata) "
+                  "and fit what it recorded; the profile goes to the state directory's "
+                  "identification/ unless --out says otherwise");
+  cmd->add_option("--config", identify.config_file,
+                  "With --serial: the daemon's config file (rig.* keys, state_dir)");
+  cmd->add_option("--state-dir", identify.state_dir,
+                  "With --serial: where calibration.json is and the profile goes (default "
+                  "$STATE_DIRECTORY, else ./state)");
   cmd->add_option("--out", identify.out_dir,
                   "Write profile.json, identification.json, identification.csv and "
                   "identification.svg into this directory");

@@ -278,8 +278,18 @@ class FakeArduino : public Board {
     servo_written_ns_ = std::chrono::duration_cast<std::chrono::nanoseconds>(
                             std::chrono::steady_clock::now().time_since_epoch())
                             .count();
+    catch_up_locked();                                          // the old angle held until now
     beam_rad_ = (deg - 90.0) * 3.14159265358979323846 / 180.0;  // linkage 1:1, level at 90°
     ++servo_writes_;
+  }
+
+  /// The plant runs on the wall clock: each step covers the time since the last one, at the angle
+  /// the servo held meanwhile, so a second of the host's is a second of the ball's and a command
+  /// acts from when it arrived.
+  void catch_up_locked() {
+    const auto now = std::chrono::steady_clock::now();
+    rig_.advance(std::chrono::duration<double>(now - last_step_).count(), beam_rad_);
+    last_step_ = now;
   }
 
   void run() {
@@ -317,12 +327,16 @@ class FakeArduino : public Board {
           }
           const auto now = clock::now();
           if (now >= next_report) {
-            const double dt = interval_ms_ / 1000.0;
-            rig_.advance(dt, beam_rad_);
+            catch_up_locked();
             if (!std::isnan(held_m_)) {
               rig_.place_ball(held_m_, beam_rad_);
             }
-            next_report = now + std::chrono::milliseconds(interval_ms_);
+            // Reports keep their own schedule (the sketch's millis() test), and skip what a
+            // stalled thread missed rather than bursting to catch up.
+            next_report += std::chrono::milliseconds(interval_ms_);
+            if (next_report <= now) {
+              next_report = now + std::chrono::milliseconds(interval_ms_);
+            }
             if (host_open_ && reporting_ && !paused_) {
               const double x = rig_.measure().position_m;
               int adc = static_cast<int>(
@@ -370,6 +384,7 @@ class FakeArduino : public Board {
   std::atomic<int> pulse_min_us_{544};
   std::atomic<int> pulse_max_us_{2400};
   double beam_rad_ = 0.0;
+  std::chrono::steady_clock::time_point last_step_ = std::chrono::steady_clock::now();
   double held_m_ = std::numeric_limits<double>::quiet_NaN();
 };
 

@@ -4,15 +4,18 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <iostream>
 #include <nlohmann/json.hpp>
 #include <ostream>
 #include <sstream>
 
 #include "commands/experiment.hpp"
 #include "commands/figures.hpp"
+#include "commands/rig_excitation.hpp"
 #include "common/atomic_file.hpp"
 #include "common/error.hpp"
 #include "common/text_format.hpp"
+#include "config/serve_config.hpp"
 #include "qbeam/core/identification.hpp"
 #include "qbeam/core/units.hpp"
 
@@ -163,10 +166,54 @@ void print_report(const json& doc, const std::string& out_dir, std::ostream& out
   }
 }
 
+/// The rig's configuration as serve would build it from the same --config, --state-dir and
+/// --set; reports every 2 ms unless they say otherwise (StandardFirmata 2.4 never goes below
+/// 10 ms), so that a reading is at most that old when the period starts.
+ServeConfig serve_config_for_rig(const IdentifyCommandOptions& options) {
+  ServeOptions serve;
+  serve.config_file = options.config_file;
+  serve.state_dir = options.state_dir;
+  serve.plant = "firmata";
+  serve.serial = options.serial;
+  serve.http = "off";
+  serve.assignments.emplace_back("rig.sampling_interval_ms=2");
+  serve.assignments.insert(serve.assignments.end(), options.assignments.begin(),
+                           options.assignments.end());
+  ServeConfig config = build_serve_config(serve);
+  if (options.seed) {
+    config.experiment.run.seed = *options.seed;
+  }
+  return config;
+}
+
+/// How the rig's periods kept time: a record whose periods started late is a record of another
+/// period than the fit assumes.
+void report_rig_record(const RigRecord& rig, std::ostream& out) {
+  const auto periods = rig.record.position_m.size();
+  out << "recorded " << periods << " periods from " << rig.board << ", reports every "
+      << shortest(rig.sampling_interval_s * 1000.0) << " ms; "
+      << (rig.realtime ? "SCHED_FIFO" : "not real-time (no privilege for SCHED_FIFO)") << ", "
+      << rig.late_periods << " periods started over a tenth of a period late (worst "
+      << fixed(rig.worst_late_s * 1000.0, 2) << " ms)\n";
+  if (rig.late_periods * 100 > static_cast<int>(periods)) {
+    out << "warning: over 1 % of the periods started late; the fit assumes even periods, so "
+           "its lag and friction may be off (run it where the thread gets SCHED_FIFO)\n";
+  }
+}
+
 }  // namespace
 
 int run_identify_command(const IdentifyCommandOptions& options, std::ostream& out) {
-  const ExperimentConfig config = build_config("paper", options.seed, options.assignments);
+  if (!options.serial.empty() && !options.record.empty()) {
+    throw UsageError{"--serial and --record: the record comes from one of them, not both"};
+  }
+  // With --serial the assignments are the daemon's (rig.* keys too), and the model the fit
+  // starts from is the one serve would run.
+  const std::optional<ServeConfig> rig_config =
+      options.serial.empty() ? std::nullopt : std::optional(serve_config_for_rig(options));
+  const ExperimentConfig config = rig_config
+                                      ? rig_config->experiment
+                                      : build_config("paper", options.seed, options.assignments);
   if (!(options.duration_s >= 10.0 && options.duration_s <= 3600.0)) {
     throw UsageError{"--duration-s: " + shortest(options.duration_s) + " is outside [10, 3600] s"};
   }
@@ -179,6 +226,7 @@ int run_identify_command(const IdentifyCommandOptions& options, std::ostream& ou
   }
   IdentRecord record;
   std::optional<ExperimentConfig> truth;
+  std::string out_dir = options.out_dir;
   // The fit starts from the declared defaults; what it does not fit (length, limits, the
   // integration step) is the configured model's.
   BallBeamParams initial;
@@ -186,11 +234,21 @@ int run_identify_command(const IdentifyCommandOptions& options, std::ostream& ou
   initial.gravity_m_s2 = config.plant.gravity_m_s2;
   initial.angle_limit_rad = config.plant.angle_limit_rad;
   initial.step_s = config.plant.step_s;
-  if (options.record.empty()) {
-    ExcitationParams excitation;
-    excitation.duration_s = options.duration_s;
-    excitation.period_s = options.period_s;
-    excitation.seed = static_cast<std::uint64_t>(config.run.seed);
+  ExcitationParams excitation;
+  excitation.duration_s = options.duration_s;
+  excitation.period_s = options.period_s;
+  excitation.seed = static_cast<std::uint64_t>(config.run.seed);
+  if (rig_config) {
+    std::ostream& progress = options.json ? std::cerr : out;
+    const RigRecord on_rig = record_excitation_on_rig(
+        *rig_config, excitation, rig_config->rig.banner_timeout_s + 10.0, progress);
+    report_rig_record(on_rig, progress);
+    record = on_rig.record;
+    initial = config.plant;
+    if (out_dir.empty()) {
+      out_dir = (std::filesystem::path(rig_config->state_dir) / "identification").string();
+    }
+  } else if (options.record.empty()) {
     record = record_excitation(excitation, config.plant, config.sensor,
                                options.level_offset_deg * kRadPerDeg,
                                static_cast<std::uint64_t>(config.run.seed));
@@ -203,15 +261,16 @@ int run_identify_command(const IdentifyCommandOptions& options, std::ostream& ou
   try {
     result = identify(record, initial);
   } catch (const std::invalid_argument& e) {
-    throw UsageError{std::string(options.record.empty() ? "identify: " : "--record: ") + e.what()};
+    throw UsageError{std::string(options.record.empty() ? "identify: " : "--record: ") + e.what() +
+                     (options.serial.empty() ? "" : " (nothing saved)")};
   }
   const json doc = result_json(record, result, truth, options.level_offset_deg);
-  if (!options.out_dir.empty()) {
-    const std::filesystem::path dir(options.out_dir);
+  if (!out_dir.empty()) {
+    const std::filesystem::path dir(out_dir);
     std::error_code ec;
     std::filesystem::create_directories(dir, ec);
     if (ec) {
-      throw UsageError{"--out: cannot create '" + options.out_dir + "': " + ec.message()};
+      throw UsageError{"--out: cannot create '" + out_dir + "': " + ec.message()};
     }
     write_file_atomically(dir / "profile.json", doc.at("profile").dump(2) + "\n");
     write_file_atomically(dir / "identification.json", doc.dump(2) + "\n");
@@ -221,7 +280,7 @@ int run_identify_command(const IdentifyCommandOptions& options, std::ostream& ou
   if (options.json) {
     out << doc.dump(2) << '\n';
   } else {
-    print_report(doc, options.out_dir, out);
+    print_report(doc, out_dir, out);
   }
   return 0;
 }

@@ -17,8 +17,12 @@ struct IdentifyCommandOptions {
   double duration_s = 60.0;
   double period_s = 0.02;
   std::optional<std::int64_t> seed;
-  std::string record;   ///< CSV of t_s,command_deg,position_cm: fitted instead of a simulation
-  std::string out_dir;  ///< profile.json, identification.json, .csv and .svg
+  std::string record;       ///< CSV of t_s,command_deg,position_cm: fitted instead of a simulation
+  std::string serial;       ///< the rig's port: the excitation runs there instead of a simulation
+  std::string config_file;  ///< with serial: the daemon's (rig.* keys, state_dir)
+  std::optional<std::string> state_dir;  ///< with serial: the calibration's; the profile's home
+  std::string out_dir;  ///< profile.json, identification.json, .csv and .svg (with serial: by
+                        ///< default the state directory's identification/)
   bool json = false;
 };
 

@@ -1,0 +1,174 @@
+#include "commands/rig_excitation.hpp"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <csignal>
+#include <ctime>
+#include <ostream>
+#include <thread>
+
+#include "common/clock.hpp"
+#include "common/error.hpp"
+#include "common/text_format.hpp"
+#include "plant/firmata/firmata_plant.hpp"
+#include "rt/thread.hpp"
+
+namespace qbeam::daemon {
+namespace {
+
+/// SIGINT and SIGTERM blocked in every thread started while it lives; poll() takes one that came.
+class SignalWatch {
+ public:
+  SignalWatch() {
+    sigemptyset(&signals_);
+    sigaddset(&signals_, SIGINT);
+    sigaddset(&signals_, SIGTERM);
+    pthread_sigmask(SIG_BLOCK, &signals_, &old_);
+  }
+  SignalWatch(const SignalWatch&) = delete;
+  SignalWatch& operator=(const SignalWatch&) = delete;
+  SignalWatch(SignalWatch&&) = delete;
+  SignalWatch& operator=(SignalWatch&&) = delete;
+  ~SignalWatch() { pthread_sigmask(SIG_SETMASK, &old_, nullptr); }
+  /// Waits up to `timeout_s` for a signal; true when one came.
+  [[nodiscard]] bool poll(double timeout_s) const {
+    const timespec wait = to_timespec(static_cast<std::int64_t>(timeout_s * 1e9));
+    return sigtimedwait(&signals_, nullptr, &wait) > 0;
+  }
+
+ private:
+  sigset_t signals_{};
+  sigset_t old_{};
+};
+
+/// The saved calibration, or the default one (said on `out`): a wrong map moves the beam wrong,
+/// so one that does not load ends the command.
+Calibration rig_calibration(const ServeConfig& config, bool& saved, std::ostream& out) {
+  const ExperimentConfig& experiment = config.experiment;
+  const std::filesystem::path file = std::filesystem::path(config.state_dir) / "calibration.json";
+  std::optional<Calibration> loaded;
+  try {
+    loaded =
+        load_calibration(file, experiment.plant.beam_length_m, experiment.plant.angle_limit_rad);
+  } catch (const std::exception& e) {
+    throw UsageError{std::string("calibration: ") + e.what()};
+  }
+  saved = loaded.has_value();
+  if (!saved) {
+    out << "no calibration.json in " << config.state_dir
+        << ": using 0-1023 over the beam and the servo level at 90 degrees (qbeamd calibrate "
+           "first on a real rig)\n";
+  }
+  return loaded.value_or(default_calibration(experiment.plant.beam_length_m));
+}
+
+}  // namespace
+
+RigRecord record_excitation_on_rig(const ServeConfig& config, const ExcitationParams& params,
+                                   double connect_timeout_s, std::ostream& out) {
+  const SignalWatch signals;
+  RigRecord result;
+  const Calibration calibration = rig_calibration(config, result.saved_calibration, out);
+  out << "connecting to " << config.serial << " (the board resets; a few seconds)...\n"
+      << std::flush;
+  FirmataPlant rig(config.serial, config.rig, config.experiment, calibration);
+  rig.start();
+
+  Excitation excitation(params, config.experiment.plant, config.experiment.sensor);
+  const int periods = excitation.periods();
+  IdentRecord& record = result.record;
+  record.period_s = params.period_s;
+  record.position_m.reserve(static_cast<std::size_t>(periods));
+  record.command_rad.reserve(static_cast<std::size_t>(periods));
+
+  // The thread reads the rig every period from the start, as serve's loop does: the plant
+  // comes up (linked, a report read) only when read.
+  const auto period_ns = static_cast<std::int64_t>(std::llround(params.period_s * 1e9));
+  const auto connect_periods = static_cast<int>(std::ceil(connect_timeout_s / params.period_s));
+  Fault fault = Fault::kNone;
+  bool came_up = false;
+  std::atomic<bool> up{false};
+  std::atomic<bool> stop{false};
+  std::atomic<bool> done{false};
+  rt::FifoThread thread(
+      {"qbeam-identify", "excitation", config.serve.rt_priority, config.serve.cpu}, [&] {
+        std::int64_t next_ns = monotonic_ns();
+        auto next_period = [&] {
+          const timespec at = to_timespec(next_ns);
+          clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &at, nullptr);
+          const std::int64_t late_ns = monotonic_ns() - next_ns;
+          next_ns += period_ns;
+          return late_ns;
+        };
+        for (int k = 0; k < connect_periods && !stop && !came_up; ++k) {
+          next_period();
+          (void)rig.read();
+          came_up = rig.ready();
+        }
+        up = came_up;
+        for (int k = 0; came_up && k < periods && !stop; ++k) {
+          const std::int64_t late_ns = next_period();
+          if (late_ns * 10 > period_ns) {
+            ++result.late_periods;
+          }
+          result.worst_late_s = std::max(result.worst_late_s, static_cast<double>(late_ns) * 1e-9);
+          const Measurement m = rig.read();
+          if (rig.fault() != Fault::kNone) {
+            fault = rig.fault();
+            break;
+          }
+          const double command_rad = excitation.command(m);
+          rig.write(command_rad);
+          record.position_m.push_back(m.position_m);
+          record.command_rad.push_back(command_rad);
+        }
+        rig.write(0.0);  // level
+        done = true;
+      });
+  bool announced = false;
+  while (!done) {
+    if (signals.poll(0.05)) {
+      stop = true;
+    }
+    if (up && !announced) {
+      announced = true;
+      out << "excitation: " << fixed(params.duration_s, 0) << " s at " << shortest(params.period_s)
+          << " s; the ball stays within " << fixed(params.excursion_m * kCmPerM, 0)
+          << " cm of the middle (Ctrl-C levels the beam and stops)\n"
+          << std::flush;
+    }
+  }
+  result.realtime = thread.realtime();
+  thread.join();
+  if (!rig.drain_output(1.0)) {
+    out << "the beam may not be level: the last command did not leave the port\n";
+  }
+  if (!came_up) {
+    const std::string why = rig.health().last_error;
+    throw stop ? Error{"identify: stopped before the rig on " + config.serial + " came up", 2}
+               : Error{"identify: the rig on " + config.serial + " did not come up in " +
+                           fixed(connect_timeout_s, 0) + " s" + (why.empty() ? "" : ": " + why),
+                       1};
+  }
+  const nlohmann::json described = rig.describe();
+  const auto& board = described.at("board");
+  result.board = board.at("firmware").get<std::string>() + " " +
+                 board.at("firmware_version").get<std::string>() + " over " +
+                 described.at("backend").get<std::string>();
+  result.sampling_interval_s = board.at("sampling_interval_ms").get<double>() / 1000.0;
+  if (fault != Fault::kNone) {
+    throw SerialError{"identify: the rig faulted after " +
+                      fixed(static_cast<double>(record.position_m.size()) * params.period_s, 1) +
+                      " s: " + std::string(kFaultNames[static_cast<std::size_t>(fault)]) +
+                      " (the beam was levelled; nothing saved)"};
+  }
+  if (stop) {
+    throw UsageError{"identify: stopped after " +
+                     fixed(static_cast<double>(record.position_m.size()) * params.period_s, 1) +
+                     " s (the beam was levelled; nothing saved)"};
+  }
+  return result;
+}
+
+}  // namespace qbeam::daemon

@@ -1,0 +1,32 @@
+#pragma once
+/// @file The excitation of `qbeamd identify --serial`, run on the rig itself: the Firmata plant
+/// on its port, a SCHED_FIFO thread at the excitation's period (the LQR holding the ball near
+/// the middle, steps added to its angle), the beam levelled at the end and on every way out.
+
+#include <cstdint>
+#include <iosfwd>
+#include <string>
+
+#include "config/serve_config.hpp"
+#include "qbeam/core/identification.hpp"
+
+namespace qbeam::daemon {
+
+/// What the rig recorded, and how well the periods kept time.
+struct RigRecord {
+  IdentRecord record;
+  std::string board;               ///< "StandardFirmata.ino 2.5 over libserialport"
+  double sampling_interval_s = 0;  ///< the board's analog reporting interval
+  bool realtime = false;           ///< the thread got SCHED_FIFO
+  int late_periods = 0;            ///< started more than a tenth of a period late
+  double worst_late_s = 0.0;
+  bool saved_calibration = false;  ///< calibration.json was found in the state directory
+};
+
+/// Connects to `config.serial` (within `connect_timeout_s`), runs `params` on the rig and levels
+/// the beam. SIGINT or SIGTERM ends it early, levelled. Throws SerialError when the rig does not
+/// come up or faults (named), UsageError for a calibration that does not load or a signal.
+RigRecord record_excitation_on_rig(const ServeConfig& config, const ExcitationParams& params,
+                                   double connect_timeout_s, std::ostream& out);
+
+}  // namespace qbeam::daemon

@@ -1,0 +1,129 @@
+// qbeamd identify --serial: the excitation run through the serial path on a board with known
+// parameters (the fake Uno, a pseudo-terminal with the plant model behind it), the model fitted
+// to what it recorded, and the profile saved in the state directory.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <fstream>
+#include <map>
+#include <nlohmann/json.hpp>
+
+#include "qbeam/core/experiment_config.hpp"
+#include "support/board.hpp"
+#include "support/qbeamd_command.hpp"
+#include "support/temp_dir.hpp"
+
+namespace qbeam {
+namespace {
+
+using nlohmann::json;
+
+/// A rig unlike the defaults the fit starts from: lighter rolling friction, a slower servo.
+const std::vector<std::string> kRig{
+    "plant.viscous_friction_per_s=2",    "plant.coulomb_friction_cm_s2=6",
+    "plant.breakaway_friction_cm_s2=18", "plant.servo_time_constant_s=0.07",
+    "plant.servo_rate_limit_deg_s=200",  "sensor.noise_cm=0.1",
+};
+
+std::map<std::string, json> rows_by_key(const json& identification) {
+  std::map<std::string, json> rows;
+  for (const auto& p : identification.at("parameters")) {
+    rows[p.at("key").get<std::string>()] = p;
+  }
+  return rows;
+}
+
+using IdentifyOnTheRig = test::TempDirTest;
+
+TEST_F(IdentifyOnTheRig, TheFitRecoversTheBoardsParametersThroughTheSerialPath) {
+  test::BoardOptions options;
+  options.ball_start_m = 0.15;
+  ASSERT_FALSE(experiment_params().apply(options.config, kRig)) << "the rig's keys";
+  const auto board = test::make_board(test::BoardKind::fake, options);
+  board->link_at(dir_ / "arduino");
+  const auto state = dir_ / "state";
+
+  const test::Outcome run =
+      test::run_qbeamd(dir_, "identify --serial " + (dir_ / "arduino").string() + " --state-dir " +
+                                 state.string() + " --seed 5");
+  ASSERT_EQ(run.status, 0) << run.out << run.err;
+  EXPECT_NE(run.out.find("recorded 3000 periods from StandardFirmata.ino 2.5"), std::string::npos)
+      << run.out;
+  EXPECT_NE(run.out.find("reports every 2 ms"), std::string::npos) << run.out;
+  // The beam is levelled at the end.
+  EXPECT_NEAR(board->servo_deg(), 90.0, 0.5);
+
+  // Saved where serve and experiment take it from.
+  const auto saved = state / "identification";
+  ASSERT_TRUE(std::filesystem::exists(saved / "profile.json")) << run.out;
+  for (const char* file : {"identification.json", "identification.csv", "identification.svg"}) {
+    EXPECT_TRUE(std::filesystem::exists(saved / file)) << file;
+  }
+  const json doc = json::parse(std::ifstream(saved / "identification.json"));
+  const auto rows = rows_by_key(doc);
+#if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
+  // The sanitized builds check the serial path's code; the fit's accuracy is asserted on the
+  // release build, whose timing is the product's.
+  for (const char* key : {"plant.servo_time_constant_s", "plant.viscous_friction_per_s"}) {
+    EXPECT_TRUE(rows.at(key).at("excited").get<bool>()) << key;
+  }
+  GTEST_SKIP() << "the fit's accuracy is asserted on the release build";
+#endif
+  // Every parameter is fitted (excited), ...
+  const std::map<std::string, double> truth{
+      {"plant.viscous_friction_per_s", 2.0},    {"plant.coulomb_friction_cm_s2", 6.0},
+      {"plant.breakaway_friction_cm_s2", 18.0}, {"plant.servo_time_constant_s", 0.07},
+      {"plant.servo_rate_limit_deg_s", 200.0},  {"sensor.noise_cm", 0.1},
+  };
+  for (const auto& [key, value] : truth) {
+    ASSERT_EQ(rows.count(key), 1U) << key;
+    EXPECT_TRUE(rows.at(key).at("excited").get<bool>()) << key;
+  }
+  // ... and those the serial path's timing leaves alone are within 10 % of the board's (in the
+  // runs of docs/MODEL.md, "Identification": lag 0.0666-0.0706 s, viscous 1.97-2.07 1/s).
+  auto fitted = [&](const std::string& key) { return rows.at(key).at("value").get<double>(); };
+  for (const char* key : {"plant.servo_time_constant_s", "plant.viscous_friction_per_s"}) {
+    EXPECT_NEAR(fitted(key), truth.at(key), 0.1 * truth.at(key)) << key << "\n" << run.out;
+  }
+  // The rate limit, the rolling friction and the noise vary more from run to run with when the
+  // board's thread and the command's ran (there: 177.6-200.5 deg/s, 4.25-5.88 cm/s2, 0.102-0.151
+  // cm): held to what tells a rig apart, not to 10 %.
+  EXPECT_NEAR(fitted("plant.servo_rate_limit_deg_s"), 200.0, 30.0) << run.out;
+  EXPECT_NEAR(fitted("plant.coulomb_friction_cm_s2"), 6.0, 3.0) << run.out;
+  EXPECT_LT(fitted("sensor.noise_cm"), 0.2) << run.out;
+  // The stiction is found: a breakaway well above the rolling friction.
+  EXPECT_GT(fitted("plant.breakaway_friction_cm_s2"), 1.5 * fitted("plant.coulomb_friction_cm_s2"))
+      << run.out;
+  // The board's beam is level at 90 degrees, as the default calibration says.
+  EXPECT_NEAR(rows.at("level_offset_deg").at("value").get<double>(), 0.0, 0.2) << run.out;
+  // What the fit did not see predicts what it did not fit.
+  EXPECT_LT(doc.at("validation_rms_cm").get<double>(), 0.3) << run.out;
+
+  // The profile is the fitted values, in the keys' units.
+  const json profile = json::parse(std::ifstream(saved / "profile.json"));
+  for (const auto& [key, value] : truth) {
+    EXPECT_NEAR(profile.at(key).get<double>(), rows.at(key).at("value").get<double>(), 1e-6) << key;
+  }
+}
+
+TEST_F(IdentifyOnTheRig, ABoardThatNeverAnswersEndsWithTheReasonAndNothingSaved) {
+  const test::Outcome run =
+      test::run_qbeamd(dir_, "identify --serial " + (dir_ / "no-such-port").string() +
+                                 " --state-dir " + (dir_ / "state").string() +
+                                 " --duration-s 10 --set rig.banner_timeout_s=0 "
+                                 "rig.reconnect_min_s=0.1 rig.reconnect_max_s=0.2");
+  EXPECT_EQ(run.status, 1) << run.out << run.err;
+  EXPECT_NE(run.err.find("did not come up"), std::string::npos) << run.err;
+  EXPECT_NE(run.err.find("no-such-port"), std::string::npos) << run.err;
+  EXPECT_FALSE(std::filesystem::exists(dir_ / "state" / "identification"));
+}
+
+TEST_F(IdentifyOnTheRig, ARigAndARecordAtOnceAreRefusedNamingBoth) {
+  const test::Outcome run =
+      test::run_qbeamd(dir_, "identify --serial /dev/null --record " + (dir_ / "r.csv").string());
+  EXPECT_EQ(run.status, 2) << run.out << run.err;
+  EXPECT_NE(run.err.find("--serial and --record"), std::string::npos) << run.err;
+}
+
+}  // namespace
+}  // namespace qbeam
