@@ -25,6 +25,16 @@ const std::vector<std::string> kRig{
     "plant.servo_rate_limit_deg_s=200",  "sensor.noise_cm=0.1",
 };
 
+#if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
+// The sanitized builds run the same path on a shorter record: the fit alone takes several times
+// longer there, and only the release build's figures are asserted.
+constexpr const char* kDuration = " --duration-s 20";
+constexpr const char* kPeriods = "1000";
+#else
+constexpr const char* kDuration = "";  // the default, 60 s
+constexpr const char* kPeriods = "3000";
+#endif
+
 std::map<std::string, json> rows_by_key(const json& identification) {
   std::map<std::string, json> rows;
   for (const auto& p : identification.at("parameters")) {
@@ -45,9 +55,11 @@ TEST_F(IdentifyOnTheRig, TheFitRecoversTheBoardsParametersThroughTheSerialPath) 
 
   const test::Outcome run =
       test::run_qbeamd(dir_, "identify --serial " + (dir_ / "arduino").string() + " --state-dir " +
-                                 state.string() + " --seed 5");
+                                 state.string() + " --seed 5" + kDuration);
   ASSERT_EQ(run.status, 0) << run.out << run.err;
-  EXPECT_NE(run.out.find("recorded 3000 periods from StandardFirmata.ino 2.5"), std::string::npos)
+  EXPECT_NE(
+      run.out.find(std::string("recorded ") + kPeriods + " periods from StandardFirmata.ino 2.5"),
+      std::string::npos)
       << run.out;
   EXPECT_NE(run.out.find("reports every 2 ms"), std::string::npos) << run.out;
   // The beam is levelled at the end.
