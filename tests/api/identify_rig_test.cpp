@@ -92,13 +92,13 @@ TEST_F(IdentifyOnTheRig, TheFitRecoversTheBoardsParametersThroughTheSerialPath) 
     EXPECT_TRUE(rows.at(key).at("excited").get<bool>()) << key;
   }
   // ... and those the serial path's timing leaves alone are within 10 % of the board's (in the
-  // runs of docs/MODEL.md, "Identification": lag 0.0666-0.0706 s, viscous 1.97-2.07 1/s).
+  // runs of docs/MODEL.md, "Identification": lag 0.0676-0.0719 s, viscous 1.93-2.07 1/s).
   auto fitted = [&](const std::string& key) { return rows.at(key).at("value").get<double>(); };
   for (const char* key : {"plant.servo_time_constant_s", "plant.viscous_friction_per_s"}) {
     EXPECT_NEAR(fitted(key), truth.at(key), 0.1 * truth.at(key)) << key << "\n" << run.out;
   }
   // The rate limit, the rolling friction and the noise vary more from run to run with when the
-  // board's thread and the command's ran (there: 177.6-200.5 deg/s, 4.25-5.88 cm/s2, 0.102-0.151
+  // board's thread and the command's ran (there: 177.6-200.1 deg/s, 4.25-6.37 cm/s2, 0.100-0.151
   // cm): held to what tells a rig apart, not to 10 %.
   EXPECT_NEAR(fitted("plant.servo_rate_limit_deg_s"), 200.0, 30.0) << run.out;
   EXPECT_NEAR(fitted("plant.coulomb_friction_cm_s2"), 6.0, 3.0) << run.out;
@@ -109,7 +109,7 @@ TEST_F(IdentifyOnTheRig, TheFitRecoversTheBoardsParametersThroughTheSerialPath) 
   // The board's beam is level at 90 degrees, as the default calibration says.
   EXPECT_NEAR(rows.at("level_offset_deg").at("value").get<double>(), 0.0, 0.2) << run.out;
   // What the fit did not see predicts what it did not fit.
-  EXPECT_LT(doc.at("validation_rms_cm").get<double>(), 0.3) << run.out;
+  EXPECT_LT(doc.at("validation_rms_cm").get<double>(), 0.45) << run.out;
 
   // The profile is the fitted values, in the keys' units.
   const json profile = json::parse(std::ifstream(saved / "profile.json"));

@@ -24,3 +24,8 @@ target_include_directories(estop_latency PRIVATE ${PROJECT_SOURCE_DIR}/tests)
 target_compile_definitions(estop_latency PRIVATE QBEAMD_PATH="$<TARGET_FILE:qbeamd>")
 add_dependencies(estop_latency qbeamd)
 qbeam_set_warnings(estop_latency)
+
+# The plant model's fixed-step RK4 against its converged solution, per friction regime.
+add_executable(integrator_accuracy integrator_accuracy.cpp)
+target_link_libraries(integrator_accuracy PRIVATE qbeam::core)
+qbeam_set_warnings(integrator_accuracy)
