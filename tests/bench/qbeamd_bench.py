@@ -10,6 +10,11 @@
       loop, then cyclictest again, each S seconds at 1 ms and SCHED_FIFO 80, under one load
       (nothing; stress-ng on every CPU; wrk on the API, which during the A phases a qbeamd with
       its loop at FIFO 1 answers); both histograms reach 10 ms. Prints markdown rows and ratios
+  qbeamd_bench.py interference --qbeamd PATH --seconds S --load idle|wrk
+      what reaches the loop's CPU while qbeamd serve runs (1 ms, SCHED_FIFO 80, PID, the loop
+      pinned to the last CPU): the interrupts that CPU took, per kind (function-call IPIs,
+      TLB shootdowns, rescheduling IPIs, timer), and the loop thread's page faults and context
+      switches, over S seconds; prints a markdown row
   qbeamd_bench.py sse    --qbeamd PATH --seconds 60 --clients 4
       that many SSE clients at a 10 ms period (100 Hz): events, rate, sequence gaps
   qbeamd_bench.py soak   --qbeamd PATH --minutes 10
@@ -302,9 +307,73 @@ def soak(args):
     print("RSS over time (s, MiB): " + ", ".join(f"{t:.0f} {kib / 1024:.1f}" for t, kib in samples))
 
 
+def interrupts(cpu):
+    """Per kind, this CPU's count in /proc/interrupts."""
+    counts = {}
+    with open("/proc/interrupts") as f:
+        cpus = f.readline().split()
+        column = cpus.index(f"CPU{cpu}")
+        for line in f:
+            parts = line.split()
+            if parts and parts[0].endswith(":") and len(parts) > column + 1:
+                try:
+                    counts[parts[0][:-1]] = int(parts[column + 1])
+                except ValueError:
+                    pass
+    return counts
+
+
+def thread_counters(pid, name):
+    """minflt, majflt, voluntary and involuntary context switches of the thread called name."""
+    for tid in os.listdir(f"/proc/{pid}/task"):
+        with open(f"/proc/{pid}/task/{tid}/comm") as f:
+            if f.read().strip() != name:
+                continue
+        with open(f"/proc/{pid}/task/{tid}/stat") as f:
+            fields = f.read().rsplit(")", 1)[1].split()
+        minflt, majflt = int(fields[7]), int(fields[9])
+        switches = {}
+        with open(f"/proc/{pid}/task/{tid}/status") as f:
+            for line in f:
+                if "ctxt_switches" in line:
+                    key, value = line.split(":")
+                    switches[key.strip()] = int(value)
+        return minflt, majflt, switches["voluntary_ctxt_switches"], \
+            switches["nonvoluntary_ctxt_switches"]
+    raise SystemExit(f"no thread {name} in {pid}")
+
+
+def interference(args):
+    cpu = os.cpu_count() - 1
+    d = Daemon(args.qbeamd, ["--set", "learn.period_s=0.001", "--set", "serve.start_mode=pid",
+                             "--set", "serve.rt_priority=80", "--set", f"serve.cpu={cpu}"])
+    time.sleep(2)  # past start-up
+    wrk = None
+    try:
+        s0 = d.status()
+        i0, t0 = interrupts(cpu), thread_counters(d.proc.pid, "qbeam-loop")
+        if args.load == "wrk":
+            wrk = subprocess.Popen(["wrk", "-t", "1", "-c", "4", "-d", f"{int(args.seconds)}s",
+                                    f"http://127.0.0.1:{d.port}/api/v1/status"],
+                                   stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+            wrk.communicate()
+        else:
+            time.sleep(args.seconds)
+        i1, t1 = interrupts(cpu), thread_counters(d.proc.pid, "qbeam-loop")
+        s1 = d.status()
+    finally:
+        d.stop()
+    per_s = {k: (i1.get(k, 0) - i0.get(k, 0)) / args.seconds for k in ("CAL", "TLB", "RES", "LOC")}
+    t = [b - a for a, b in zip(t0, t1)]
+    overruns = s1["loop"]["overruns"] - s0["loop"]["overruns"]
+    label = {"idle": "idle", "wrk": "wrk on GET /status"}[args.load]
+    print(f"| {label} | {cpu} | {per_s['CAL']:.1f} | {per_s['TLB']:.1f} | {per_s['RES']:.1f} | "
+          f"{per_s['LOC']:.0f} | {t[0]} | {t[1]} | {t[2] / args.seconds:.0f} | {t[3]} | {overruns} |")
+
+
 def main():
     p = argparse.ArgumentParser()
-    p.add_argument("what", choices=["loop", "aba", "sse", "soak"])
+    p.add_argument("what", choices=["loop", "aba", "interference", "sse", "soak"])
     p.add_argument("--load", choices=["idle", "stress", "wrk"], default="idle")
     p.add_argument("--qbeamd", required=True)
     p.add_argument("--seconds", type=float, default=60)
@@ -312,7 +381,8 @@ def main():
     p.add_argument("--minutes", type=float, default=10)
     p.add_argument("--priority", type=int, default=80)
     args = p.parse_args()
-    {"loop": loop, "aba": aba, "sse": sse, "soak": soak}[args.what](args)
+    {"loop": loop, "aba": aba, "interference": interference, "sse": sse,
+     "soak": soak}[args.what](args)
 
 
 if __name__ == "__main__":
