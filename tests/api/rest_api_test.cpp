@@ -11,7 +11,9 @@
 #include <atomic>
 #include <chrono>
 #include <csignal>
+#include <filesystem>
 #include <iostream>
+#include <map>
 #include <nlohmann/json.hpp>
 #include <regex>
 #include <set>
@@ -47,6 +49,49 @@ TEST_F(Api, StatusReportsModeLoopStatisticsAndVersion) {
             s.at("loop").at("wakeup_latency_us").at("p50").get<double>() - 1.0);
   EXPECT_DOUBLE_EQ(s.at("loop").at("period_s").get<double>(), 0.3192);
   EXPECT_FALSE(s.at("learning").at("active").get<bool>());
+}
+
+/// Each thread of `pid`: its name and the CPUs it may run on (Cpus_allowed_list).
+std::map<std::string, std::vector<std::string>> threads_cpus(pid_t pid) {
+  std::map<std::string, std::vector<std::string>> out;
+  const std::filesystem::path tasks = "/proc/" + std::to_string(pid) + "/task";
+  for (const auto& task : std::filesystem::directory_iterator(tasks)) {
+    std::string name = test::slurp(task.path() / "comm");
+    name.erase(name.find_last_not_of('\n') + 1);
+    std::istringstream status(test::slurp(task.path() / "status"));
+    for (std::string line; std::getline(status, line);) {
+      if (line.rfind("Cpus_allowed_list:", 0) == 0) {
+        out[name].push_back(line.substr(line.find_first_not_of(" \t", 18)));
+      }
+    }
+  }
+  return out;
+}
+
+TEST_F(Api, WithTheLoopPinnedEveryOtherThreadIsKeptOffItsCpu) {
+  const auto cpus = std::thread::hardware_concurrency();
+  if (cpus < 2) {
+    GTEST_SKIP() << "one CPU: nowhere else to keep the other threads";
+  }
+  const std::string loop_cpu = std::to_string(cpus - 1);
+  start({"--sim-speed", "10", "--set", "serve.cpu=" + loop_cpu});
+  wait_status([](const json& st) { return st.at("loop").at("periods").get<int>() > 0; }, 5s);
+  get_json("/api/v1/status");  // the API's pool has served
+  const auto threads = threads_cpus(daemon_.pid());
+  ASSERT_EQ(threads.count("qbeam-loop"), 1U) << "the loop names itself";
+  EXPECT_EQ(threads.at("qbeam-loop"), std::vector<std::string>{loop_cpu});
+  const std::string others = cpus == 2 ? "0" : "0-" + std::to_string(cpus - 2);
+  std::size_t checked = 0;
+  for (const auto& [name, lists] : threads) {
+    if (name == "qbeam-loop") {
+      continue;
+    }
+    for (const auto& list : lists) {
+      EXPECT_EQ(list, others) << name;
+      ++checked;
+    }
+  }
+  EXPECT_GE(checked, 2U) << "the main thread and the API's";
 }
 
 TEST_F(Api, ALearningSessionDrivenEntirelyThroughTheApi) {

@@ -12,7 +12,8 @@
       its loop at FIFO 1 answers); both histograms reach 10 ms. Prints markdown rows and ratios
   qbeamd_bench.py interference --qbeamd PATH --seconds S --load idle|wrk
       what reaches the loop's CPU while qbeamd serve runs (1 ms, SCHED_FIFO 80, PID, the loop
-      pinned to the last CPU): the interrupts that CPU took, per kind (function-call IPIs,
+      pinned to the last CPU; wrk, under --load wrk, on CPU 0): the interrupts that CPU took,
+      per kind (function-call IPIs,
       TLB shootdowns, rescheduling IPIs, timer), and the loop thread's page faults and context
       switches, over S seconds; prints a markdown row
   qbeamd_bench.py sse    --qbeamd PATH --seconds 60 --clients 4
@@ -353,7 +354,9 @@ def interference(args):
         s0 = d.status()
         i0, t0 = interrupts(cpu), thread_counters(d.proc.pid, "qbeam-loop")
         if args.load == "wrk":
-            wrk = subprocess.Popen(["wrk", "-t", "1", "-c", "4", "-d", f"{int(args.seconds)}s",
+            # wrk on CPU 0, off the loop's CPU, so that what is counted there is the daemon's.
+            wrk = subprocess.Popen(["taskset", "-c", "0", "wrk", "-t", "1", "-c", "4", "-d",
+                                    f"{int(args.seconds)}s",
                                     f"http://127.0.0.1:{d.port}/api/v1/status"],
                                    stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
             wrk.communicate()

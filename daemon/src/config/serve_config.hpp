@@ -23,7 +23,7 @@ namespace qbeam::daemon {
   X(int, rt_priority, "rt_priority", "", 1.0, 80.0, 1.0, 99.0, \
     "SCHED_FIFO priority of the control thread.") \
   X(int, cpu, "cpu", "", 1.0, -1.0, -1.0, 1023.0, \
-    "CPU the control thread is pinned to; -1 = any.") \
+    "CPU the control thread is pinned to, and every other thread of the daemon kept off; -1 = any.") \
   X(bool, lock_memory, "lock_memory", "", 1.0, 1.0, 0.0, 1.0, \
     "mlockall: what is mapped at start populated and locked, later mappings locked as touched (MCL_ONFAULT); the loop never page-faults.") \
   X(Mode, start_mode, "start_mode", "", 1.0, 1.0, 0.0, 7.0, \

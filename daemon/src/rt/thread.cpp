@@ -57,6 +57,25 @@ FifoThread::FifoThread(const FifoThreadOptions& options, std::function<void()> b
 
 FifoThread::~FifoThread() { join(); }
 
+std::string keep_off_cpu(int cpu) {
+  if (cpu < 0) {
+    return {};
+  }
+  cpu_set_t set;
+  CPU_ZERO(&set);
+  if (const int rc = pthread_getaffinity_np(pthread_self(), sizeof set, &set); rc != 0) {
+    return std::string("cannot read the CPUs: ") + std::strerror(rc);
+  }
+  CPU_CLR(static_cast<std::size_t>(cpu), &set);
+  if (CPU_COUNT(&set) == 0) {
+    return "CPU " + std::to_string(cpu) + " is the only one the process may use";
+  }
+  if (const int rc = pthread_setaffinity_np(pthread_self(), sizeof set, &set); rc != 0) {
+    return std::string("cannot set the CPUs: ") + std::strerror(rc);
+  }
+  return {};
+}
+
 void FifoThread::join() {
   if (joinable_) {
     pthread_join(thread_, nullptr);

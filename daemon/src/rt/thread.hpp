@@ -49,6 +49,12 @@ class FifoThread {
   std::string warning_;
 };
 
+/// Takes `cpu` out of the calling thread's CPUs, so that it and every thread it starts from now
+/// on run elsewhere: the real-time thread pinned to `cpu` then shares it with no thread of the
+/// process (their wake-ups would send it rescheduling interrupts). Empty on success or when `cpu`
+/// is -1; else why not (`cpu` is the only CPU the process may use, or the call failed).
+std::string keep_off_cpu(int cpu);
+
 /// mlockall: what is mapped now populated and locked, later mappings locked as they are touched
 /// (MCL_ONFAULT). Empty on success, else the error.
 std::string lock_memory();

@@ -208,6 +208,11 @@ int run_serve_command(const ServeOptions& options) {
     }
   }
   const double wall_period_s = experiment.learn.period_s / config.serve.sim_speed;
+  // With the loop pinned, every other thread (this one, the rig's link, the API's pool, the
+  // refiner) is started off its CPU.
+  if (const std::string error = rt::keep_off_cpu(config.serve.cpu); !error.empty()) {
+    log(kLogWarning, "the other threads share the control thread's CPU: " + error);
+  }
   if (rig != nullptr) {
     rig->start();  // the link thread: after mlockall, with a small stack
   }
