@@ -133,6 +133,15 @@ RigRecord record_excitation_on_rig(const ServeConfig& config, const ExcitationPa
     }
     if (up && !announced) {
       announced = true;
+      // What came up, read while the link is: the answer has no board once it is down.
+      const nlohmann::json described = rig.describe();
+      const nlohmann::json board = described.value("board", nlohmann::json::object());
+      result.board = board.value("firmware", std::string("a board")) + " " +
+                     board.value("firmware_version", std::string()) + " over " +
+                     (described.value("backend", nlohmann::json()).is_string()
+                          ? described.at("backend").get<std::string>()
+                          : std::string("the serial port"));
+      result.sampling_interval_s = board.value("sampling_interval_ms", 0.0) / 1000.0;
       out << "excitation: " << fixed(params.duration_s, 0) << " s at " << shortest(params.period_s)
           << " s; the ball stays within " << fixed(params.excursion_m * kCmPerM, 0)
           << " cm of the middle (Ctrl-C levels the beam and stops)\n"
@@ -151,17 +160,11 @@ RigRecord record_excitation_on_rig(const ServeConfig& config, const ExcitationPa
                            fixed(connect_timeout_s, 0) + " s" + (why.empty() ? "" : ": " + why),
                        1};
   }
-  const nlohmann::json described = rig.describe();
-  const auto& board = described.at("board");
-  result.board = board.at("firmware").get<std::string>() + " " +
-                 board.at("firmware_version").get<std::string>() + " over " +
-                 described.at("backend").get<std::string>();
-  result.sampling_interval_s = board.at("sampling_interval_ms").get<double>() / 1000.0;
   if (fault != Fault::kNone) {
     throw SerialError{"identify: the rig faulted after " +
                       fixed(static_cast<double>(record.position_m.size()) * params.period_s, 1) +
                       " s: " + std::string(kFaultNames[static_cast<std::size_t>(fault)]) +
-                      " (the beam was levelled; nothing saved)"};
+                      " (level commanded; nothing saved)"};
   }
   if (stop) {
     throw UsageError{"identify: stopped after " +
