@@ -6,7 +6,8 @@
 # tag; an adapter of another make must get none of them.
 #
 # udevadm test creates the links it computes, so it runs in a private mount namespace whose
-# /dev, /run/udev and /etc/udev/rules.d are scratch directories: the machine's are not touched.
+# /dev, /run/udev and /etc/udev/rules.d are scratch directories (and /run is an overlay where no
+# udevd ever made /run/udev, as in a container): the machine's are not touched.
 # Needs root (unshare -m); exits 77 (skipped) without it.
 #   udev_rule_test.sh RULES_FILE
 set -euo pipefail
@@ -64,7 +65,12 @@ run_udev() {  # VID PID DRIVER TTY MAJOR
     mount --bind /dev/pts "$tmp/pts"
     mount -t overlay overlay -o "lowerdir=/dev,upperdir=$tmp/dev-up,workdir=$tmp/dev-work" /dev
     mount --bind "$tmp/pts" /dev/pts  # umockdev emulates the ttys on ptys
-    mount --bind "$tmp/run-udev" /run/udev 2>/dev/null || mount -t tmpfs tmpfs /run/udev
+    if [ ! -d /run/udev ]; then  # no udevd has run here (a container): /run as an overlay too
+      mkdir -p "$tmp/run-up" "$tmp/run-work"
+      mount -t overlay overlay -o "lowerdir=/run,upperdir=$tmp/run-up,workdir=$tmp/run-work" /run
+      mkdir -p /run/udev
+    fi
+    mount --bind "$tmp/run-udev" /run/udev
     mount --bind "$tmp/rules" /etc/udev/rules.d
     umockdev-run -d "$tmp/device.umockdev" -- udevadm test --action=add "/sys/class/tty/$tty"
   ' sh "$tmp" "$4" 2>&1
