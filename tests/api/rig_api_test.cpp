@@ -114,7 +114,12 @@ TEST_P(RigApi, LearnsAndControlsThroughTheSerialPath) {
   EXPECT_NE(metrics->body.find("qbeam_plant_link_up 1"), std::string::npos);
   EXPECT_NE(metrics->body.find("qbeam_serial_connects_total 1"), std::string::npos);
   EXPECT_EQ(daemon_.stop(), 0);
-  EXPECT_NEAR(board.servo_deg(), 90.0, 0.2);  // levelled at shutdown
+  // Levelled at shutdown: the daemon exits once the level command has left the port; the board
+  // shows it at its next servo pulse (every 20 ms), after it has read the message.
+  for (int i = 0; i < 25 && std::abs(board.servo_deg() - 90.0) > 0.2; ++i) {
+    std::this_thread::sleep_for(20ms);
+  }
+  EXPECT_NEAR(board.servo_deg(), 90.0, 0.2);
 }
 
 TEST_P(RigApi, APulledCableLatchesSafeKeepsWhatWasLearnedAndReconnects) {

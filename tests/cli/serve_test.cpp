@@ -376,7 +376,9 @@ void expect_state_loads(const fs::path& state, int kill) {
         oldest_log = logs++ == 0 ? name : std::min(oldest_log, name);
       }
     }
-    EXPECT_LE(logs, 3000U) << "kill " << kill;
+    // A new log is written before the oldest is pruned, so a kill between the two leaves one
+    // over; the next trial's prune takes it.
+    EXPECT_LE(logs, 3001U) << "kill " << kill;
     std::istringstream index(slurp(state / "trials" / "index.csv"));
     std::string line;
     std::getline(index, line);
