@@ -13,6 +13,7 @@ add_library(qbeam_core
   src/mlp.cpp
   src/network_controller.cpp
   src/network_fit.cpp
+  src/network_refine.cpp
   src/params.cpp
   src/pid_controller.cpp
   src/policy.cpp

@@ -15,6 +15,7 @@ if(NOT QBEAM_SANITIZE STREQUAL "thread")
     core/lqr_controller_test.cpp
     core/mlp_test.cpp
     core/network_fit_test.cpp
+    core/network_refine_test.cpp
     core/params_test.cpp
     core/pid_controller_test.cpp
     core/q_agent_test.cpp

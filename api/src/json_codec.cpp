@@ -35,6 +35,14 @@ json metrics_to_json(const StepMetrics& m) {
   };
 }
 
+json refine_to_json(const RefineReport& refine) {
+  return json{{"generations", refine.generations},
+              {"trials", refine.episodes},
+              {"validation_return_before", refine.validation_return_before},
+              {"validation_return_after", refine.validation_return_after},
+              {"kept", refine.kept}};
+}
+
 json network_to_json(const Mlp& net) {
   json input_ranges = json::array();
   for (int i = 0; i < net.inputs(); ++i) {
@@ -363,6 +371,7 @@ json experiment_to_json(const ExperimentResult& result) {
   for (const auto& e : result.evaluations) {
     json entry = metrics_to_json(e.goal_band);
     entry["tight_band"] = metrics_to_json(e.tight_band);
+    entry["ball_band"] = metrics_to_json(e.ball_band);
     evaluation[e.name] = entry;
   }
   // The document PUT /q takes, with the model sweeps that shaped it.
@@ -382,6 +391,7 @@ json experiment_to_json(const ExperimentResult& result) {
        {{"fit_rmse_deg", result.fit.rmse * kDegPerRad},
         {"fit_max_error_deg", result.fit.max_abs_error * kDegPerRad},
         {"fit_iterations", result.fit.iterations},
+        {"refine", refine_to_json(result.refine)},
         {"curve", {{"position_cm", curve_x}, {"angle_deg", curve_angle}}},
         {"weights", network_to_json(result.network)}}},
       {"evaluation", evaluation},

@@ -3,6 +3,7 @@
 #include <array>
 
 #include "qbeam/core/network_controller.hpp"
+#include "qbeam/core/network_refine.hpp"
 #include "qbeam/core/random.hpp"
 #include "qbeam/core/simulated_rig.hpp"
 
@@ -10,7 +11,7 @@ namespace qbeam {
 namespace {
 
 // Independent random streams of one experiment seed.
-enum Stream : std::uint64_t { kStarts = 1, kAgent, kLearnNoise, kEvalNoise, kNetInit };
+enum Stream : std::uint64_t { kStarts = 1, kAgent, kLearnNoise, kEvalNoise, kNetInit, kNetRefine };
 
 std::uint64_t stream_seed(const ExperimentConfig& config, Stream stream) {
   return derive_seed(static_cast<std::uint64_t>(config.run.seed), stream);
@@ -94,6 +95,18 @@ Mlp fit_policy_network(const ExperimentConfig& config, const LearningSpace& spac
   return network;
 }
 
+PolicyNetwork learn_policy_network(const ExperimentConfig& config, const LearningSpace& space,
+                                   const TabularPolicy& policy, const Eigen::MatrixXi& visits,
+                                   const std::function<bool()>& cancelled) {
+  PolicyNetwork learned;
+  learned.network = fit_policy_network(config, space, policy, visits, learned.fit);
+  if (learned.fit.iterations > 0) {
+    learned.refine =
+        refine_network(config, space, learned.network, stream_seed(config, kNetRefine), cancelled);
+  }
+  return learned;
+}
+
 ControllerEvaluation evaluate_controller(const ExperimentConfig& config, const LearningSpace& space,
                                          Controller& controller, std::string name) {
   return evaluate_controller(config, space, controller, std::move(name), config.eval.start_m);
@@ -142,6 +155,7 @@ ControllerEvaluation evaluate_controller(const ExperimentConfig& config, const L
   evaluation.response.reserve(static_cast<std::size_t>(config.eval.iterations));
   std::vector<double> time;
   std::vector<double> position;
+  std::vector<double> ball_position;
   for (int i = 0; i < config.eval.iterations; ++i) {
     const Observation obs = estimator.update(rig.measure());
     const double angle = controller.update(obs, period);
@@ -150,6 +164,7 @@ ControllerEvaluation evaluate_controller(const ExperimentConfig& config, const L
     time.push_back(obs.time_s);
     position.push_back(obs.position_m);
     const double x = rig.model().state().position_m;
+    ball_position.push_back(x);
     evaluation.reached_end_stop = evaluation.reached_end_stop || x <= 0.0 || x >= length;
     rig.advance(period, angle);
   }
@@ -160,9 +175,11 @@ ControllerEvaluation evaluate_controller(const ExperimentConfig& config, const L
   evaluation.goal_band =
       step_metrics(time, position, start_m, setpoint, Band{space.goal_lo_m(), space.goal_hi_m()},
                    hold, config.eval.settle_window_s);
-  evaluation.tight_band = step_metrics(time, position, start_m, setpoint,
-                                       Band{setpoint - half_band, setpoint + half_band}, hold,
-                                       config.eval.settle_window_s);
+  const Band tight{setpoint - half_band, setpoint + half_band};
+  evaluation.tight_band =
+      step_metrics(time, position, start_m, setpoint, tight, hold, config.eval.settle_window_s);
+  evaluation.ball_band = step_metrics(time, ball_position, start_m, setpoint, tight, hold,
+                                      config.eval.settle_window_s);
   return evaluation;
 }
 
@@ -185,7 +202,10 @@ ExperimentResult run_experiment(const ExperimentConfig& config) {
   result.q = agent.q();
   result.visits = agent.visits();
   result.policy = extract_policy(space, agent);  // eq. (9)
-  result.network = fit_policy_network(config, space, result.policy, result.visits, result.fit);
+  PolicyNetwork learned = learn_policy_network(config, space, result.policy, result.visits);
+  result.network = std::move(learned.network);
+  result.fit = learned.fit;
+  result.refine = learned.refine;
   // Fig. 8: what the network controller commands over the beam (at zero velocity).
   {
     NetworkController controller(result.network, config.learn.action_limit_rad);

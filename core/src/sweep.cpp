@@ -29,7 +29,8 @@ std::vector<SweepRun> runs_of_seed(const ExperimentConfig& base, std::int64_t se
     for (const double start : starts) {
       ControllerEvaluation e = evaluate_controller(config, space, *controller, name, start);
       rows.push_back(SweepRun{seed, result.settled_trials, static_cast<int>(result.trials.size()),
-                              name, start, e.reached_end_stop, e.goal_band, e.tight_band});
+                              name, start, e.reached_end_stop, e.goal_band, e.tight_band,
+                              e.ball_band});
     }
   }
   return rows;
@@ -71,6 +72,8 @@ const StepMetrics& judged(const SweepRun& run, SweepBand band) {
       return run.goal_band;
     case SweepBand::kTight:
       return run.tight_band;
+    case SweepBand::kBall:
+      return run.ball_band;
     case SweepBand::kWideTabular:
       return run.controller == "tabular" ? run.goal_band : run.tight_band;
   }

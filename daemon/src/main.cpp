@@ -92,7 +92,7 @@ int run_reference_command(const CLI::App& app, const ReferenceCommands& referenc
   }
   const qbeam::daemon::OptionChoices choices{{"--preset", presets},
                                              {"--plant", {"sim", "firmata"}},
-                                             {"--band", {"goal", "tight", "wide-tabular"}}};
+                                             {"--band", {"goal", "tight", "wide-tabular", "ball"}}};
   qbeam::daemon::print_bash_completion(app, choices, std::cout);
   return 0;
 }
@@ -134,8 +134,9 @@ CLI::App* add_experiment_command(CLI::App& app, qbeam::daemon::ExperimentOptions
       ->excludes(seeds_opt);
   exp_cmd
       ->add_option("--band", sweep.band,
-                   "With --seeds: goal (default), tight, or wide-tabular (the paper's wider "
-                   "zone for the tabular controller)")
+                   "With --seeds: goal (default), tight, wide-tabular (the paper's wider "
+                   "zone for the tabular controller), or ball (tight, on the simulated ball's "
+                   "true position)")
       ->capture_default_str();
 
   return exp_cmd;

@@ -318,6 +318,30 @@ TEST_F(Api, NetworkDownloadUploadDownloadIsByteIdentical) {
   EXPECT_EQ(test::slurp(dir_ / "state" / "network.json"), first->body + "\n");
 }
 
+TEST_F(Api, WithRefinementSetTheNetworkIsRefinedAtSessionEndAndByTrain) {
+  // net.refine_generations: the session's end and POST /network/train refine the fitted network
+  // in simulated trials on the daemon's plant model (3 generations of 16 pairs × 2 × 4 trials,
+  // and 2 × 32 validation trials).
+  start({"--sim-speed", "400", "--set", "net.refine_generations=3"});
+  ASSERT_EQ(send("POST", "/api/v1/trials", json{{"trials", 2}, {"max_iterations", 100}})->status,
+            202);
+  wait_status([](const json& s) { return s.at("controllers").at("network").get<bool>(); }, 30s);
+  auto res = send("POST", "/api/v1/network/train", nullptr);
+  ASSERT_EQ(res->status, 200) << res->body;
+  const json body = json::parse(res->body);
+  const json& refine = body.at("refine");
+  EXPECT_EQ(refine.at("generations"), 3);
+  EXPECT_EQ(refine.at("trials"), 3 * 16 * 2 * 4 + 2 * 32);
+  const double before = refine.at("validation_return_before").get<double>();
+  const double after = refine.at("validation_return_after").get<double>();
+  EXPECT_LT(before, 0.0);
+  EXPECT_EQ(refine.at("kept").get<bool>(), after > before) << before << " -> " << after;
+  const std::string log = test::slurp(dir_ / "stderr");
+  EXPECT_NE(log.find("refining the network in 384 simulated trials"), std::string::npos) << log;
+  EXPECT_NE(log.find("refined in 448 simulated trials, validation return"), std::string::npos)
+      << log;
+}
+
 TEST_F(Api, AnUploadedNetworkIsValidatedAndNamesTheBrokenField) {
   start();
   EXPECT_EQ(client().Get("/api/v1/network")->status, 404);

@@ -91,14 +91,20 @@ void BM_PaperProtocol(benchmark::State& state) {
 }
 BENCHMARK(BM_PaperProtocol)->Unit(benchmark::kMillisecond);
 
+// The fine preset with its network refinement (range 1) and without it (range 0): the 800
+// trials, value iteration, the fit and the evaluations are the same in both.
 void BM_FineProtocol(benchmark::State& state) {
   ExperimentConfig config;
   (void)apply_preset(config, "fine");
+  if (state.range(0) == 0) {
+    config.net.refine_generations = 0;
+  }
   for (auto _ : state) {
     benchmark::DoNotOptimize(run_experiment(config).q.data());
   }
+  state.SetLabel(state.range(0) == 0 ? "without the network's refinement" : "as the preset");
 }
-BENCHMARK(BM_FineProtocol)->Unit(benchmark::kMillisecond)->Iterations(2);
+BENCHMARK(BM_FineProtocol)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond)->Iterations(2);
 
 }  // namespace
 }  // namespace qbeam

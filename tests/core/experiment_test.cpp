@@ -2,6 +2,10 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <cmath>
+#include <vector>
+
 #include "qbeam/api/json_codec.hpp"
 
 namespace qbeam {
@@ -66,23 +70,36 @@ TEST(Experiment, EveryControllerIsEvaluatedFromTheSameStart) {
 }
 
 TEST(Experiment, FinePresetNetworkMeetsItsTargetOnMostSeeds) {
-  // Target: from a 15 cm start to 20 cm, within ±1 cm in under 3 s with under 5 % overshoot.
-  // Over seeds 1–8 the network settles and holds within ±1 cm in under 3 s on all 8 and meets
-  // the whole target on 5 (seeds 2, 7 and 8 overshoot by 7.4-12.1 %); the README has the
-  // figures over 16 seeds.
-  int settled_in_time = 0;
+  // Target: from a 15 cm start to 20 cm, within ±1 cm in under 2 s, overshoot under 5 %, steady-
+  // state error under 0.3 cm, judged on the simulated ball (a noise peak of the readings is no
+  // overshoot), and an ITAE on the readings within 1.3× the LQR's. The refined network meets the
+  // whole target on all of seeds 1-8 (on seed 5 the refined weights did not
+  // score better, so the fitted ones drive) with ITAE 0.91-1.46× the LQR's (median 1.10); the
+  // README and tests/bench/fine_network.py have seeds 1-16 and the held-out 17-116.
+#if defined(__SANITIZE_ADDRESS__)
+  constexpr int kSeeds = 2;  // the code under ASan; the figures are the release build's
+#else
+  constexpr int kSeeds = 8;
+#endif
   int met = 0;
-  for (int seed = 1; seed <= 8; ++seed) {
+  std::vector<double> itae_ratio;
+  for (int seed = 1; seed <= kSeeds; ++seed) {
     const ExperimentResult r = run_experiment(preset("fine", seed));
+    EXPECT_EQ(r.refine.generations, 100);  // kept on 7 of the 8 (not on seed 5)
     const auto& network = r.evaluations[1];
+    const auto& lqr = r.evaluations[3];
     ASSERT_EQ(network.name, "network");
-    const bool in_time = network.tight_band.settled && network.tight_band.settling_time_s < 3.0;
-    settled_in_time += in_time ? 1 : 0;
-    met += in_time && network.tight_band.overshoot_pct < 5.0 ? 1 : 0;
+    ASSERT_EQ(lqr.name, "lqr");
+    const StepMetrics& m = network.ball_band;
+    const bool ok = m.settled && m.settling_time_s < 2.0 && m.overshoot_pct < 5.0 &&
+                    std::abs(m.steady_state_error_m) < 0.003 && !network.reached_end_stop;
+    met += ok ? 1 : 0;
+    itae_ratio.push_back(network.tight_band.itae_m_s2 / lqr.tight_band.itae_m_s2);
     EXPECT_NEAR(network.tight_band.settled_position_m, 0.20, 0.01) << "seed " << seed;
   }
-  EXPECT_GE(settled_in_time, 7);
-  EXPECT_GE(met, 5);
+  EXPECT_GE(met, kSeeds - 1);
+  std::sort(itae_ratio.begin(), itae_ratio.end());
+  EXPECT_LE(0.5 * (itae_ratio[(kSeeds - 1) / 2] + itae_ratio[kSeeds / 2]), 1.3);
 }
 
 TEST(Experiment, LightFrictionRigDefeatsThePapersScheme) {

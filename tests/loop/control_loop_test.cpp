@@ -98,6 +98,7 @@ TEST(ControlLoop, FinePresetLearnedOnlineSettlesTheBallWithTabularAndNetwork) {
     ExperimentConfig config = preset("fine");
     config.run.seed = static_cast<int>(seed);
     config.learn.model = ModelUse::kOff;  // the loop learns model-free (value iteration: offline)
+    config.net.refine_generations = 0;    // the network as fitted to what the loop learned
     auto loop = std::make_unique<TestLoop>(config, derive_seed(seed, 3));
     learn(*loop, 300);
     install_controllers(*loop);

@@ -48,6 +48,7 @@ class LoopAllocation : public ::testing::TestWithParam<const char*> {};
 TEST_P(LoopAllocation, NoneInAnyModeOverThousandsOfPeriods) {
   ExperimentConfig config;
   ASSERT_FALSE(apply_preset(config, GetParam()));
+  config.net.refine_generations = 0;  // off the loop, and uncounted: seconds of simulation here
   TestLoop loop(config, 7);
   // Learning: a whole session of trials, trial ends and Q publication included.
   ASSERT_NE(loop->post(cmd::StartLearning{5}), 0U);

@@ -468,7 +468,8 @@ json ApiBackend::train_network() {
     throw ApiError(409, "nothing_learned", "Q has no visited state to fit a network to");
   }
   Mlp fitted;
-  const FitReport report = install_learned(loop_, q, visits, fitted);
+  const PolicyNetwork learned = install_learned(loop_, q, visits, fitted);
+  const FitReport& report = learned.fit;
   std::string document = api::network_to_json(fitted).dump();
   supervisor_.store().save_network(document);
   supervisor_.network().set(fitted, std::move(document));
@@ -480,6 +481,7 @@ json ApiBackend::train_network() {
               {"iterations", report.iterations},
               {"hidden", fitted.hidden()},
               {"inputs", fitted.inputs()},
+              {"refine", api::refine_to_json(learned.refine)},
               {"gate", gate}};
 }
 

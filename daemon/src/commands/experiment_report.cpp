@@ -164,6 +164,13 @@ void print_report(const ExperimentResult& result, std::string_view preset, std::
       << "-1 tanh, fit RMSE " << fixed(result.fit.rmse * kDegPerRad, 3) << " deg (max "
       << fixed(result.fit.max_abs_error * kDegPerRad, 3) << " deg) after " << result.fit.iterations
       << " iterations";
+  if (result.refine.generations > 0) {
+    out << "; refined by " << result.refine.generations << " generations ("
+        << result.refine.episodes << " simulated trials): validation return "
+        << fixed(result.refine.validation_return_before, 0) << " -> "
+        << fixed(result.refine.validation_return_after, 0)
+        << (result.refine.kept ? ", kept" : ", not better: the fitted weights kept");
+  }
   out << (result.network.inputs() > 1 ? "; curve at zero velocity\n" : "\n");
   out << "  position_cm ";
   for (std::size_t i = 0; i < result.network_curve.size(); i += 8) {

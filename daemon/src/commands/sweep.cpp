@@ -70,7 +70,10 @@ SweepBand parse_band(const std::string& name) {
   if (name == "wide-tabular") {
     return SweepBand::kWideTabular;
   }
-  throw UsageError{"--band: '" + name + "' is not one of goal, tight, wide-tabular"};
+  if (name == "ball") {
+    return SweepBand::kBall;
+  }
+  throw UsageError{"--band: '" + name + "' is not one of goal, tight, wide-tabular, ball"};
 }
 
 std::string experiment_line(const std::string& preset, const std::vector<std::string>& sets) {
@@ -132,7 +135,7 @@ json spread_json(const Spread& s, double scale) {
               {"max", s.max * scale}};
 }
 
-constexpr std::array<std::string_view, 3> kBandNames{"goal", "tight", "wide-tabular"};
+constexpr std::array<std::string_view, 4> kBandNames{"goal", "tight", "wide-tabular", "ball"};
 
 json summary_json(const SweepSummary& s, const std::string& title) {
   json controllers = json::array();
@@ -281,6 +284,7 @@ std::string runs_to_csv(const std::vector<SweepRun>& runs, const std::string& ex
   for (const auto& r : runs) {
     append_metrics_row(out, r, "goal", r.goal_band);
     append_metrics_row(out, r, "tight", r.tight_band);
+    append_metrics_row(out, r, "ball", r.ball_band);
   }
   return out.str();
 }
@@ -325,15 +329,22 @@ std::vector<SweepRun> runs_from_csv(const std::string& text, const std::string& 
     const double start_m = *numbers[0] / kCmPerM;
     if (f[6] == "goal") {
       runs.push_back(SweepRun{*seed, static_cast<int>(*settled_trials), static_cast<int>(*trials),
-                              std::string(f[3]), start_m, f[5] == "1", m, StepMetrics{}});
+                              std::string(f[3]), start_m, f[5] == "1", m, StepMetrics{},
+                              StepMetrics{}});
     } else if (f[6] == "tight") {
       if (runs.empty() || runs.back().seed != *seed || runs.back().controller != f[3] ||
           std::abs(runs.back().start_m - start_m) > 1e-9) {
         throw bad("a tight-band row without its goal-band row before it");
       }
       runs.back().tight_band = m;
+    } else if (f[6] == "ball") {
+      if (runs.empty() || runs.back().seed != *seed || runs.back().controller != f[3] ||
+          std::abs(runs.back().start_m - start_m) > 1e-9) {
+        throw bad("a ball-band row without its goal-band row before it");
+      }
+      runs.back().ball_band = m;
     } else {
-      throw bad("band '" + std::string(f[6]) + "' is not goal or tight");
+      throw bad("band '" + std::string(f[6]) + "' is not goal, tight or ball");
     }
   }
   return runs;
@@ -355,6 +366,10 @@ void print_sweep_table(const SweepSummary& s, const ExperimentConfig& config,
       break;
     case SweepBand::kTight:
       out << "Band: " << tight << " for every controller\n";
+      break;
+    case SweepBand::kBall:
+      out << "Band: " << tight
+          << " for every controller, on the simulated ball's true position (no sensor noise)\n";
       break;
     case SweepBand::kWideTabular:
       out << "Band: WIDE FOR TABULAR (the paper's option): tabular in " << goal

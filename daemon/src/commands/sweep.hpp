@@ -19,7 +19,7 @@ struct SweepCommandOptions {
   int jobs = 0;                    ///< 0 = one per core
   std::string shard;               ///< "K/N": the K-th of N slices of the seeds, 1-based
   std::vector<std::string> merge;  ///< runs CSVs of shards to join instead of running
-  std::string band = "goal";       ///< goal, tight, wide-tabular
+  std::string band = "goal";       ///< goal, tight, wide-tabular, ball
   std::string out_dir;
   bool json = false;
   bool progress = true;  ///< progress lines on stderr

@@ -132,17 +132,19 @@ void install_network(LoopHandle& loop, const Mlp& network) {
       network, loop.config().learn.action_limit_rad)});
 }
 
-FitReport install_learned(LoopHandle& loop, const Eigen::MatrixXd& q, const Eigen::MatrixXi& visits,
-                          Mlp& fitted) {
+PolicyNetwork install_learned(LoopHandle& loop, const Eigen::MatrixXd& q,
+                              const Eigen::MatrixXi& visits, Mlp& fitted,
+                              const std::function<bool()>& cancelled) {
   TabularPolicy policy = extract_policy(loop.space(), q, visits);
-  FitReport report;
-  fitted = fit_policy_network(loop.config(), loop.space(), policy, visits, report);
+  PolicyNetwork learned =
+      learn_policy_network(loop.config(), loop.space(), policy, visits, cancelled);
+  fitted = learned.network;
   install_tabular(loop, std::move(policy));
   install_network(loop, fitted);
-  return report;
+  return learned;
 }
 
-FitReport install_learned(LoopHandle& loop, Mlp& fitted) {
+PolicyNetwork install_learned(LoopHandle& loop, Mlp& fitted) {
   Eigen::MatrixXd q;
   Eigen::MatrixXi visits;
   loop.read_q(q, visits);

@@ -11,6 +11,7 @@
 
 #include "loop/command.hpp"
 #include "loop/control_loop.hpp"
+#include "qbeam/core/experiment.hpp"
 #include "qbeam/core/mlp.hpp"
 #include "qbeam/core/network_fit.hpp"
 
@@ -98,11 +99,15 @@ void install_tabular(LoopHandle& loop, TabularPolicy policy);
 /// Builds a network controller off the loop and hands it over.
 void install_network(LoopHandle& loop, const Mlp& network);
 
-/// Extracts the greedy policy (eq. 9) from Q, fits the network to it (Table 2, step 6), and hands
-/// both to the loop. `fitted` receives the network; returns the fit.
-FitReport install_learned(LoopHandle& loop, const Eigen::MatrixXd& q, const Eigen::MatrixXi& visits,
-                          Mlp& fitted);
+/// Extracts the greedy policy (eq. 9) from Q, fits the network to it (Table 2, step 6) and, with
+/// net.refine_generations set, refines it in simulated trials on the configured plant model
+/// (learn_policy_network), and hands both to the loop. `fitted` receives the network; returns
+/// the fit and the refinement.
+/// `cancelled` (the daemon closing) ends the refinement early, with the fitted weights.
+PolicyNetwork install_learned(LoopHandle& loop, const Eigen::MatrixXd& q,
+                              const Eigen::MatrixXi& visits, Mlp& fitted,
+                              const std::function<bool()>& cancelled = {});
 /// The same from the loop's latest Q snapshot.
-FitReport install_learned(LoopHandle& loop, Mlp& fitted);
+PolicyNetwork install_learned(LoopHandle& loop, Mlp& fitted);
 
 }  // namespace qbeam::daemon

@@ -42,6 +42,19 @@ LearningSessions::LearningSessions(LoopHandle& loop, SessionLog& log, StateStore
       closing_(closing),
       completed_seen_(loop.status().sessions_completed) {}
 
+std::string network_fit_text(const PolicyNetwork& learned) {
+  std::string text = "network fitted (RMSE " + fixed(learned.fit.rmse * kDegPerRad, 3) + " deg)";
+  const RefineReport& r = learned.refine;
+  if (r.cancelled) {
+    text += "; its refinement was cut short by the shutdown: the fitted weights kept";
+  } else if (r.generations > 0) {
+    text += "; refined in " + std::to_string(r.episodes) + " simulated trials, validation return " +
+            fixed(r.validation_return_before, 0) + " -> " + fixed(r.validation_return_after, 0) +
+            (r.kept ? " (kept)" : " (not better: the fitted weights kept)");
+  }
+  return text;
+}
+
 std::uint64_t session_seed(std::uint64_t run_seed, std::uint64_t ordinal) {
   if (ordinal <= 1) {
     return std::max<std::uint64_t>(run_seed, 1);
@@ -221,10 +234,17 @@ void LearningSessions::finish(LoopStatus status) {
   }
   log(kLogInfo, "learning session done: " + std::to_string(status.settled_trials) + " of " +
                     std::to_string(status.trials) + " trials settled");
+  const NetworkParams& net = loop_.config().net;
+  if (net.refine_generations > 0) {
+    log(kLogInfo,
+        "refining the network in " +
+            std::to_string(net.refine_generations * net.refine_pairs * 2 * net.refine_starts) +
+            " simulated trials on the plant's model (net.refine_generations)");
+  }
   Mlp fitted;
-  const FitReport report = install_learned(loop_, q, visits, fitted);
-  log(kLogInfo,
-      "policy installed; network fitted (RMSE " + fixed(report.rmse * kDegPerRad, 3) + " deg)");
+  const PolicyNetwork learned =
+      install_learned(loop_, q, visits, fitted, [this] { return closing_.load(); });
+  log(kLogInfo, "policy installed; " + network_fit_text(learned));
   std::string document = api::network_to_json(fitted).dump();
   // What GET /network serves is set before the files are written (an fsync each): the loop shows
   // the network installed within a period, and GET must not answer 404 meanwhile.

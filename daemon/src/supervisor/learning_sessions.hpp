@@ -32,6 +32,10 @@ struct SessionRequest {
   bool save = true;
 };
 
+/// "network fitted (RMSE … deg)", and the refinement's validation returns when it ran: the log's
+/// line for a network learned at the end of a session or from a loaded Q.
+std::string network_fit_text(const PolicyNetwork& learned);
+
 /// The seed of a session asked for without one: run.seed for the daemon's first session (1 if it
 /// is 0), a seed derived from run.seed and the session's ordinal for later ones. Every session
 /// is seeded, so the seed it reports reproduces it (POST /trials with that seed, from the same Q).

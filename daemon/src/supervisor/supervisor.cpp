@@ -38,10 +38,9 @@ bool Supervisor::load_saved_state() {
   }
   if ((visits.array() > 0).any()) {
     Mlp fitted;
-    const FitReport report = install_learned(loop_, q, visits, fitted);
+    const PolicyNetwork learned = install_learned(loop_, q, visits, fitted);
     network_.set(fitted, api::network_to_json(fitted).dump());
-    log(kLogInfo, "policy installed; network fitted (RMSE " +
-                      daemon::fixed(report.rmse * kDegPerRad, 3) + " deg)");
+    log(kLogInfo, "policy installed; " + network_fit_text(learned));
     loaded_ = Loaded{q, visits, fitted};
     return true;
   }

@@ -43,6 +43,9 @@ nlohmann::json config_to_json(const ExperimentConfig& config);
 nlohmann::json metrics_to_json(const StepMetrics& metrics);
 /// The network with its normalisation (schema in docs/EXPERIMENT.md).
 nlohmann::json network_to_json(const Mlp& net);
+/// {generations, trials, validation_return_before, validation_return_after, kept}: what refining
+/// a fitted network in simulated trials did (all 0 and false when it did not run).
+nlohmann::json refine_to_json(const RefineReport& refine);
 /// Reads a network written by network_to_json, checking everything: the format, the input names
 /// (`expected_inputs` of them), sizes (1–256 hidden units), ranges (finite, hi > lo) and that every
 /// weight is a finite number. On failure returns nothing and sets `error` to a sentence naming

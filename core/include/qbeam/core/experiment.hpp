@@ -3,6 +3,7 @@
 /// real time, and the Table 3 comparison with the PID and LQR baselines.
 
 #include <Eigen/Core>
+#include <functional>
 #include <string>
 #include <vector>
 
@@ -10,6 +11,7 @@
 #include "qbeam/core/lqr_controller.hpp"
 #include "qbeam/core/mlp.hpp"
 #include "qbeam/core/network_fit.hpp"
+#include "qbeam/core/network_refine.hpp"
 #include "qbeam/core/pid_controller.hpp"
 #include "qbeam/core/policy.hpp"
 #include "qbeam/core/step_metrics.hpp"
@@ -36,11 +38,14 @@ struct TrialRecord {
 };
 
 struct ControllerEvaluation {
-  std::string name;                       ///< tabular, network, pid, lqr
-  double start_m = 0.0;                   ///< where the ball rested at the start
-  bool reached_end_stop = false;          ///< the ball touched 0 or the beam's length
-  StepMetrics goal_band;                  ///< band = the goal state (the paper's Table 3)
-  StepMetrics tight_band;                 ///< band = setpoint ± eval.band_percent of the beam
+  std::string name;               ///< tabular, network, pid, lqr
+  double start_m = 0.0;           ///< where the ball rested at the start
+  bool reached_end_stop = false;  ///< the ball touched 0 or the beam's length
+  StepMetrics goal_band;          ///< band = the goal state (the paper's Table 3)
+  StepMetrics tight_band;         ///< band = setpoint ± eval.band_percent of the beam
+  /// The tight band judged on where the simulated ball really was, not on its noisy readings:
+  /// a peak of the sensor's noise is no overshoot of the ball.
+  StepMetrics ball_band;
   std::vector<TrajectoryPoint> response;  ///< the paper's Fig. 9
 };
 
@@ -58,6 +63,7 @@ struct ExperimentResult {
   TabularPolicy policy;  ///< Fig. 7
   Mlp network;
   FitReport fit;
+  RefineReport refine;  ///< the learning trials that refined the fitted network, if any
   /// (position m, angle rad) at v = 0 as the network controller commands it (clipped), Fig. 8.
   std::vector<std::array<double, 2>> network_curve;
   std::vector<ControllerEvaluation> evaluations;
@@ -72,6 +78,18 @@ ExperimentResult run_experiment(const ExperimentConfig& config);
 Mlp fit_policy_network(const ExperimentConfig& config, const LearningSpace& space,
                        const TabularPolicy& policy, const Eigen::MatrixXi& visits,
                        FitReport& report);
+
+struct PolicyNetwork {
+  Mlp network;
+  FitReport fit;
+  RefineReport refine;
+};
+
+/// fit_policy_network, then (net.refine_generations > 0) refine_network on the configured plant:
+/// what `qbeamd experiment` and the daemon's end of learning both run, on the same streams.
+PolicyNetwork learn_policy_network(const ExperimentConfig& config, const LearningSpace& space,
+                                   const TabularPolicy& policy, const Eigen::MatrixXi& visits,
+                                   const std::function<bool()>& cancelled = {});
 
 /// The baselines of `config`, designed from its plant, sensor and period (docs/MODEL.md, eqs.
 /// M6-M7), aimed at learn.setpoint_cm within the angle limit.

@@ -31,7 +31,23 @@ constexpr std::span<const std::string_view> choice_names(Trainer) { return kTrai
   X(double, weight_decay, "weight_decay", "", 1.0, 1e-4, 0.0, 10.0, \
     "L2 penalty on the parameters, relative to the mean squared error in normalised units.") \
   X(int, min_visits, "min_visits", "", 1.0, 1.0, 1.0, 1e9, \
-    "A state enters the fit only if it was updated at least this often while learning.")
+    "A state enters the fit only if it was updated at least this often while learning.") \
+  X(int, refine_generations, "refine_generations", "", 1.0, 0.0, 0.0, 1e6, \
+    "Generations of learning trials that refine the fitted network's weights (evolution strategy on the return of eq. 7); 0 = none (the paper).") \
+  X(int, refine_pairs, "refine_pairs", "", 1.0, 16.0, 1.0, 1e4, \
+    "Refinement: antithetic pairs of perturbed networks per generation.") \
+  X(int, refine_starts, "refine_starts", "", 1.0, 4.0, 1.0, 1e4, \
+    "Refinement: trials from random starts per perturbed network (the same for all of a generation).") \
+  X(int, refine_validation, "refine_validation", "", 1.0, 32.0, 1.0, 1e5, \
+    "Refinement: validation trials that decide whether the refined weights replace the fitted ones.") \
+  X(double, refine_episode_s, "refine_episode_s", "s", 1.0, 10.0, 0.01, 1e4, \
+    "Refinement: length of each trial.") \
+  X(double, refine_sigma, "refine_sigma", "", 1.0, 0.05, 1e-6, 10.0, \
+    "Refinement: standard deviation of the perturbation of each (normalised) weight.") \
+  X(double, refine_overshoot_per_cm, "refine_overshoot_per_cm", "1/cm", 1.0, 30000.0, 0.0, 1e9, \
+    "Refinement: a trial's score also loses this much per cm the simulated ball went past the setpoint (its true position: a noise peak is no overshoot).") \
+  X(double, refine_step, "refine_step", "", 1.0, 0.01, 1e-8, 10.0, \
+    "Refinement: Adam step size on the weights.")
 // clang-format on
 
 struct NetworkParams {

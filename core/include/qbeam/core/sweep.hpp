@@ -14,6 +14,7 @@ namespace qbeam {
 enum class SweepBand {
   kGoal,   ///< every controller in the goal state (the paper's Table 3 band), the default
   kTight,  ///< every controller in setpoint ± eval.band_percent
+  kBall,   ///< the tight band, judged on the simulated ball's true position (no sensor noise)
   /// The paper's "wider settling zone for the normal Q-learning controller": tabular in the goal
   /// state, the others in the tight band.
   kWideTabular,
@@ -29,6 +30,7 @@ struct SweepRun {
   bool reached_end_stop = false;
   StepMetrics goal_band;
   StepMetrics tight_band;
+  StepMetrics ball_band;  ///< the tight band on the ball's true position
 };
 
 /// The starts a sweep runs every controller from: eval.start_cm first, then the standard

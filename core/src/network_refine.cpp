@@ -1,0 +1,144 @@
+#include "qbeam/core/network_refine.hpp"
+
+#include <Eigen/Core>
+#include <algorithm>
+#include <cmath>
+#include <numeric>
+#include <vector>
+
+#include "qbeam/core/network_controller.hpp"
+#include "qbeam/core/random.hpp"
+#include "qbeam/core/simulated_rig.hpp"
+#include "qbeam/core/trial_learner.hpp"
+#include "qbeam/core/units.hpp"
+
+namespace qbeam {
+namespace {
+
+struct Episode {
+  double start_m;
+  std::uint64_t noise_seed;
+};
+
+std::vector<Episode> draw_episodes(const LearningParams& learn, Rng& rng, int count) {
+  // Stratified: the k-th start is uniform in the k-th of `count` equal slices of the range, so
+  // every set covers the whole beam.
+  std::vector<Episode> episodes(static_cast<std::size_t>(count));
+  const double width = (learn.start_max_m - learn.start_min_m) / count;
+  for (int k = 0; k < count; ++k) {
+    auto& e = episodes[static_cast<std::size_t>(k)];
+    e.start_m = learn.start_min_m + (k + rng.uniform01()) * width;
+    e.noise_seed = rng.next_u64();
+  }
+  return episodes;
+}
+
+/// Mean return of `net` over `episodes`: the learning reward summed over each trial.
+double mean_return(const ExperimentConfig& config, const LearningSpace& space, const Mlp& net,
+                   const std::vector<Episode>& episodes, int periods) {
+  const double limit = config.learn.action_limit_rad;
+  double total = 0.0;
+  for (const Episode& e : episodes) {
+    SimulatedRig rig(config.plant, config.sensor, e.noise_seed);
+    StateEstimator estimator(config.estimator);
+    NetworkController controller(net, limit);
+    rig.place_ball(e.start_m);
+    double previous = 0.0;
+    const double setpoint = config.learn.setpoint_m;
+    const double direction = setpoint >= e.start_m ? 1.0 : -1.0;
+    double beyond_m = 0.0;
+    for (int i = 0; i < periods; ++i) {
+      const Observation obs = estimator.update(rig.measure());
+      const double angle = controller.update(obs, config.learn.period_s);
+      total += space.reward(obs, angle, previous);
+      // The overshoot is judged on the simulated ball, not on the readings: a peak of the
+      // sensor's noise would hide how far the ball went.
+      beyond_m = std::max(beyond_m, direction * (rig.model().state().position_m - setpoint));
+      previous = angle;
+      rig.advance(config.learn.period_s, angle);
+    }
+    total -= config.net.refine_overshoot_per_cm * beyond_m * kCmPerM;
+  }
+  return total / static_cast<double>(episodes.size());
+}
+
+}  // namespace
+
+RefineReport refine_network(const ExperimentConfig& config, const LearningSpace& space, Mlp& net,
+                            std::uint64_t seed, const std::function<bool()>& cancelled) {
+  const NetworkParams& p = config.net;
+  RefineReport report;
+  if (p.refine_generations <= 0) {
+    return report;
+  }
+  Rng rng(seed);
+  const int periods =
+      std::max(1, static_cast<int>(std::lround(p.refine_episode_s / config.learn.period_s)));
+  const std::vector<Episode> validation = draw_episodes(config.learn, rng, p.refine_validation);
+  report.validation_return_before = mean_return(config, space, net, validation, periods);
+
+  const Eigen::VectorXd initial = net.parameters();
+  Eigen::VectorXd mean = initial;
+  const auto n = mean.size();
+  Eigen::VectorXd m = Eigen::VectorXd::Zero(n);
+  Eigen::VectorXd v = Eigen::VectorXd::Zero(n);
+  const int pairs = p.refine_pairs;
+  std::vector<Eigen::VectorXd> noise(static_cast<std::size_t>(pairs), Eigen::VectorXd(n));
+  std::vector<double> fitness(static_cast<std::size_t>(2 * pairs));
+  std::vector<int> order(fitness.size());
+  Mlp candidate = net;
+  for (int g = 1; g <= p.refine_generations; ++g) {
+    if (cancelled && cancelled()) {
+      report.cancelled = true;
+      return report;
+    }
+    const std::vector<Episode> episodes = draw_episodes(config.learn, rng, p.refine_starts);
+    for (int k = 0; k < pairs; ++k) {
+      auto& eps = noise[static_cast<std::size_t>(k)];
+      for (Eigen::Index i = 0; i < n; ++i) {
+        eps(i) = rng.normal();
+      }
+      for (std::size_t sign = 0; sign < 2; ++sign) {
+        candidate.set_parameters(mean + (sign == 0 ? 1.0 : -1.0) * p.refine_sigma * eps);
+        fitness[2 * static_cast<std::size_t>(k) + sign] =
+            mean_return(config, space, candidate, episodes, periods);
+      }
+    }
+    report.episodes += 2 * pairs * p.refine_starts;
+    // Centred ranks in [−0.5, 0.5]: the step does not depend on the return's scale.
+    std::iota(order.begin(), order.end(), 0);
+    std::sort(order.begin(), order.end(), [&](int a, int b) {
+      return fitness[static_cast<std::size_t>(a)] < fitness[static_cast<std::size_t>(b)];
+    });
+    std::vector<double> rank(fitness.size());
+    for (std::size_t r = 0; r < order.size(); ++r) {
+      rank[static_cast<std::size_t>(order[r])] =
+          static_cast<double>(r) / static_cast<double>(order.size() - 1) - 0.5;
+    }
+    Eigen::VectorXd gradient = Eigen::VectorXd::Zero(n);
+    for (int k = 0; k < pairs; ++k) {
+      const auto kk = static_cast<std::size_t>(k);
+      gradient += (rank[2 * kk] - rank[2 * kk + 1]) * noise[kk];
+    }
+    gradient /= static_cast<double>(2 * pairs) * p.refine_sigma;
+    // Adam ascent on the mean.
+    constexpr double kBeta1 = 0.9;
+    constexpr double kBeta2 = 0.999;
+    m = kBeta1 * m + (1.0 - kBeta1) * gradient;
+    v = kBeta2 * v + (1.0 - kBeta2) * gradient.cwiseProduct(gradient);
+    const double c1 = 1.0 - std::pow(kBeta1, g);
+    const double c2 = 1.0 - std::pow(kBeta2, g);
+    mean.array() += p.refine_step * (m / c1).array() / ((v / c2).array().sqrt() + 1e-8);
+    report.generations = g;
+  }
+  candidate.set_parameters(mean);
+  report.validation_return_after = mean_return(config, space, candidate, validation, periods);
+  report.episodes += 2 * p.refine_validation;
+  report.kept = report.validation_return_after > report.validation_return_before;
+  if (report.kept) {
+    net.set_parameters(mean);
+  }
+  return report;
+}
+
+}  // namespace qbeam

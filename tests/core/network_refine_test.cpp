@@ -1,0 +1,87 @@
+#include "qbeam/core/network_refine.hpp"
+
+#include <gtest/gtest.h>
+
+#include "qbeam/core/experiment.hpp"
+
+namespace qbeam {
+namespace {
+
+// The fine preset's fitted network, unrefined, and what it was learned with.
+struct Fitted {
+  ExperimentConfig config;
+  Mlp network;
+};
+
+Fitted fitted_fine_network(std::int64_t seed) {
+  ExperimentConfig config;
+  EXPECT_FALSE(apply_preset(config, "fine"));
+  config.run.seed = seed;
+  config.net.refine_generations = 0;
+  ExperimentResult result = run_experiment(config);
+  EXPECT_EQ(result.refine.generations, 0);
+  return {config, result.network};
+}
+
+TEST(NetworkRefine, OffLeavesTheFittedWeights) {
+  Fitted f = fitted_fine_network(3);
+  const LearningSpace space(f.config.learn, f.config.plant.beam_length_m);
+  const Eigen::VectorXd before = f.network.parameters();
+  const RefineReport report = refine_network(f.config, space, f.network, 7);
+  EXPECT_EQ(report.generations, 0);
+  EXPECT_EQ(report.episodes, 0);
+  EXPECT_FALSE(report.kept);
+  EXPECT_EQ(f.network.parameters(), before);
+}
+
+TEST(NetworkRefine, RaisesTheReturnOnTrialsItDidNotLearnFromAndIsDeterministic) {
+  Fitted f = fitted_fine_network(3);
+  f.config.net.refine_generations = 20;
+  const LearningSpace space(f.config.learn, f.config.plant.beam_length_m);
+  Mlp a = f.network;
+  Mlp b = f.network;
+  const RefineReport ra = refine_network(f.config, space, a, 7);
+  const RefineReport rb = refine_network(f.config, space, b, 7);
+  EXPECT_EQ(ra.generations, 20);
+  // 20 generations × 16 pairs × 2 × 4 trials, and the validation trials before and after.
+  EXPECT_EQ(ra.episodes, 20 * 16 * 2 * 4 + 2 * 32);
+  ASSERT_TRUE(ra.kept) << ra.validation_return_before << " -> " << ra.validation_return_after;
+  EXPECT_GT(ra.validation_return_after, ra.validation_return_before);
+  EXPECT_NE(a.parameters(), f.network.parameters());
+  EXPECT_EQ(a.parameters(), b.parameters());
+  EXPECT_EQ(ra.validation_return_after, rb.validation_return_after);
+}
+
+TEST(NetworkRefine, RefinedWeightsThatScoreWorseAreNotKept) {
+  // Perturbations as large as the weights themselves, with a large step: the mean wanders off and
+  // scores worse on the validation trials, so the fitted weights stay.
+  Fitted f = fitted_fine_network(3);
+  f.config.net.refine_generations = 5;
+  f.config.net.refine_sigma = 5.0;
+  f.config.net.refine_step = 2.0;
+  const LearningSpace space(f.config.learn, f.config.plant.beam_length_m);
+  const Eigen::VectorXd before = f.network.parameters();
+  const RefineReport report = refine_network(f.config, space, f.network, 7);
+  EXPECT_EQ(report.generations, 5);
+  EXPECT_LT(report.validation_return_after, report.validation_return_before);
+  EXPECT_FALSE(report.kept);
+  EXPECT_EQ(f.network.parameters(), before);
+}
+
+TEST(NetworkRefine, ACancelledRefinementStopsAtOnceAndKeepsTheFittedWeights) {
+  Fitted f = fitted_fine_network(3);
+  f.config.net.refine_generations = 1000;
+  const LearningSpace space(f.config.learn, f.config.plant.beam_length_m);
+  const Eigen::VectorXd before = f.network.parameters();
+  int asked = 0;
+  const RefineReport report =
+      refine_network(f.config, space, f.network, 7, [&asked] { return ++asked > 3; });
+  EXPECT_TRUE(report.cancelled);
+  EXPECT_EQ(report.generations, 3);
+  EXPECT_EQ(asked, 4);
+  EXPECT_FALSE(report.kept);
+  EXPECT_EQ(f.network.parameters(), before);
+}
+
+}  // namespace
+}  // namespace qbeam
