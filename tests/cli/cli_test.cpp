@@ -182,9 +182,13 @@ TEST_F(Cli, OutDrawsThePapersFiguresAndTakesAStyle) {
 // velocity bins in the CSVs and result.json, round column names, unvisited pairs without a value.
 TEST_F(Cli, TheFinePresetsReportAndFilesNameTheirBins) {
   const fs::path out = dir_ / "fine";
-  const Outcome run =
-      qbeamd("experiment --preset fine --set learn.trials=30 --out " + out.string());
+  const Outcome run = qbeamd(
+      "experiment --preset fine --set learn.trials=30 --set net.refine_generations=2 --out " +
+      out.string());
   ASSERT_EQ(run.status, 0) << run.err;
+  EXPECT_NE(run.out.find("; refined by 2 generations (320 simulated trials): validation return "),
+            std::string::npos)
+      << run.out;
   EXPECT_NE(run.out.find("Policy (Fig. 7, eq. 9): beam angle in degrees per state; rows = ball "
                          "position, columns = velocity bin centre"),
             std::string::npos)
