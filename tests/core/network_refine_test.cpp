@@ -13,18 +13,22 @@ struct Fitted {
   Mlp network;
 };
 
-Fitted fitted_fine_network(std::int64_t seed) {
-  ExperimentConfig config;
-  EXPECT_FALSE(apply_preset(config, "fine"));
-  config.run.seed = seed;
-  config.net.refine_generations = 0;
-  ExperimentResult result = run_experiment(config);
-  EXPECT_EQ(result.refine.generations, 0);
-  return {config, result.network};
+// Seed 3's, learned once for every test here (a fine session is the slow part).
+Fitted fitted_fine_network() {
+  static const Fitted fitted = [] {
+    ExperimentConfig config;
+    EXPECT_FALSE(apply_preset(config, "fine"));
+    config.run.seed = 3;
+    config.net.refine_generations = 0;
+    ExperimentResult result = run_experiment(config);
+    EXPECT_EQ(result.refine.generations, 0);
+    return Fitted{config, result.network};
+  }();
+  return fitted;
 }
 
 TEST(NetworkRefine, OffLeavesTheFittedWeights) {
-  Fitted f = fitted_fine_network(3);
+  Fitted f = fitted_fine_network();
   const LearningSpace space(f.config.learn, f.config.plant.beam_length_m);
   const Eigen::VectorXd before = f.network.parameters();
   const RefineReport report = refine_network(f.config, space, f.network, 7);
@@ -35,7 +39,7 @@ TEST(NetworkRefine, OffLeavesTheFittedWeights) {
 }
 
 TEST(NetworkRefine, RaisesTheReturnOnTrialsItDidNotLearnFromAndIsDeterministic) {
-  Fitted f = fitted_fine_network(3);
+  Fitted f = fitted_fine_network();
   f.config.net.refine_generations = 20;
   const LearningSpace space(f.config.learn, f.config.plant.beam_length_m);
   Mlp a = f.network;
@@ -55,7 +59,7 @@ TEST(NetworkRefine, RaisesTheReturnOnTrialsItDidNotLearnFromAndIsDeterministic) 
 TEST(NetworkRefine, RefinedWeightsThatScoreWorseAreNotKept) {
   // Perturbations as large as the weights themselves, with a large step: the mean wanders off and
   // scores worse on the validation trials, so the fitted weights stay.
-  Fitted f = fitted_fine_network(3);
+  Fitted f = fitted_fine_network();
   f.config.net.refine_generations = 5;
   f.config.net.refine_sigma = 5.0;
   f.config.net.refine_step = 2.0;
@@ -69,7 +73,7 @@ TEST(NetworkRefine, RefinedWeightsThatScoreWorseAreNotKept) {
 }
 
 TEST(NetworkRefine, ACancelledRefinementStopsAtOnceAndKeepsTheFittedWeights) {
-  Fitted f = fitted_fine_network(3);
+  Fitted f = fitted_fine_network();
   f.config.net.refine_generations = 1000;
   const LearningSpace space(f.config.learn, f.config.plant.beam_length_m);
   const Eigen::VectorXd before = f.network.parameters();
