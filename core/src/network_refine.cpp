@@ -64,6 +64,10 @@ double mean_return(const ExperimentConfig& config, const LearningSpace& space, c
 
 }  // namespace
 
+int refinement_trials(const NetworkParams& params) {
+  return std::max(params.refine_generations, 0) * 2 * params.refine_pairs * params.refine_starts;
+}
+
 RefineReport refine_network(const ExperimentConfig& config, const LearningSpace& space, Mlp& net,
                             std::uint64_t seed, const std::function<bool()>& cancelled) {
   const NetworkParams& p = config.net;
@@ -77,8 +81,7 @@ RefineReport refine_network(const ExperimentConfig& config, const LearningSpace&
   const std::vector<Episode> validation = draw_episodes(config.learn, rng, p.refine_validation);
   report.validation_return_before = mean_return(config, space, net, validation, periods);
 
-  const Eigen::VectorXd initial = net.parameters();
-  Eigen::VectorXd mean = initial;
+  Eigen::VectorXd mean = net.parameters();
   const auto n = mean.size();
   Eigen::VectorXd m = Eigen::VectorXd::Zero(n);
   Eigen::VectorXd v = Eigen::VectorXd::Zero(n);

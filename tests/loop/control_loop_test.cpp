@@ -44,8 +44,7 @@ void learn(TestLoop& loop, int trials) {
 
 /// Off the loop: extract the policy, fit the network, hand both in by pointer.
 void install_controllers(TestLoop& loop) {
-  Mlp fitted;
-  install_learned(loop.handle(), fitted);
+  install_learned(loop.handle());
   loop.step();
 }
 

@@ -38,8 +38,7 @@ Counts count_steps(TestLoop& loop, int periods) {
 }
 
 void install(TestLoop& loop) {
-  Mlp fitted;
-  install_learned(loop.handle(), fitted);
+  install_learned(loop.handle());
   loop.step();
 }
 

@@ -467,8 +467,8 @@ json ApiBackend::train_network() {
   if (!(visits.array() > 0).any()) {
     throw ApiError(409, "nothing_learned", "Q has no visited state to fit a network to");
   }
-  Mlp fitted;
-  const PolicyNetwork learned = install_learned(loop_, q, visits, fitted);
+  const PolicyNetwork learned = install_learned(loop_, q, visits);
+  const Mlp& fitted = learned.network;
   const FitReport& report = learned.fit;
   std::string document = api::network_to_json(fitted).dump();
   supervisor_.store().save_network(document);

@@ -331,18 +331,12 @@ std::vector<SweepRun> runs_from_csv(const std::string& text, const std::string& 
       runs.push_back(SweepRun{*seed, static_cast<int>(*settled_trials), static_cast<int>(*trials),
                               std::string(f[3]), start_m, f[5] == "1", m, StepMetrics{},
                               StepMetrics{}});
-    } else if (f[6] == "tight") {
+    } else if (f[6] == "tight" || f[6] == "ball") {
       if (runs.empty() || runs.back().seed != *seed || runs.back().controller != f[3] ||
           std::abs(runs.back().start_m - start_m) > 1e-9) {
-        throw bad("a tight-band row without its goal-band row before it");
+        throw bad("a " + std::string(f[6]) + "-band row without its goal-band row before it");
       }
-      runs.back().tight_band = m;
-    } else if (f[6] == "ball") {
-      if (runs.empty() || runs.back().seed != *seed || runs.back().controller != f[3] ||
-          std::abs(runs.back().start_m - start_m) > 1e-9) {
-        throw bad("a ball-band row without its goal-band row before it");
-      }
-      runs.back().ball_band = m;
+      (f[6] == "tight" ? runs.back().tight_band : runs.back().ball_band) = m;
     } else {
       throw bad("band '" + std::string(f[6]) + "' is not goal, tight or ball");
     }

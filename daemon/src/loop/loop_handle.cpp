@@ -133,22 +133,21 @@ void install_network(LoopHandle& loop, const Mlp& network) {
 }
 
 PolicyNetwork install_learned(LoopHandle& loop, const Eigen::MatrixXd& q,
-                              const Eigen::MatrixXi& visits, Mlp& fitted,
+                              const Eigen::MatrixXi& visits,
                               const std::function<bool()>& cancelled) {
   TabularPolicy policy = extract_policy(loop.space(), q, visits);
   PolicyNetwork learned =
       learn_policy_network(loop.config(), loop.space(), policy, visits, cancelled);
-  fitted = learned.network;
   install_tabular(loop, std::move(policy));
-  install_network(loop, fitted);
+  install_network(loop, learned.network);
   return learned;
 }
 
-PolicyNetwork install_learned(LoopHandle& loop, Mlp& fitted) {
+PolicyNetwork install_learned(LoopHandle& loop) {
   Eigen::MatrixXd q;
   Eigen::MatrixXi visits;
   loop.read_q(q, visits);
-  return install_learned(loop, q, visits, fitted);
+  return install_learned(loop, q, visits);
 }
 
 }  // namespace qbeam::daemon

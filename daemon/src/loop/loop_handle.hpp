@@ -101,13 +101,13 @@ void install_network(LoopHandle& loop, const Mlp& network);
 
 /// Extracts the greedy policy (eq. 9) from Q, fits the network to it (Table 2, step 6) and, with
 /// net.refine_generations set, refines it in simulated trials on the configured plant model
-/// (learn_policy_network), and hands both to the loop. `fitted` receives the network; returns
-/// the fit and the refinement.
-/// `cancelled` (the daemon closing) ends the refinement early, with the fitted weights.
+/// (learn_policy_network), and hands both to the loop; returns the network with its fit and
+/// refinement. `cancelled` (the daemon closing) ends the refinement early, with the fitted
+/// weights.
 PolicyNetwork install_learned(LoopHandle& loop, const Eigen::MatrixXd& q,
-                              const Eigen::MatrixXi& visits, Mlp& fitted,
+                              const Eigen::MatrixXi& visits,
                               const std::function<bool()>& cancelled = {});
 /// The same from the loop's latest Q snapshot.
-PolicyNetwork install_learned(LoopHandle& loop, Mlp& fitted);
+PolicyNetwork install_learned(LoopHandle& loop);
 
 }  // namespace qbeam::daemon

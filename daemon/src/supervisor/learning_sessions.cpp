@@ -234,16 +234,13 @@ void LearningSessions::finish(LoopStatus status) {
   }
   log(kLogInfo, "learning session done: " + std::to_string(status.settled_trials) + " of " +
                     std::to_string(status.trials) + " trials settled");
-  const NetworkParams& net = loop_.config().net;
-  if (net.refine_generations > 0) {
-    log(kLogInfo,
-        "refining the network in " +
-            std::to_string(net.refine_generations * net.refine_pairs * 2 * net.refine_starts) +
-            " simulated trials on the plant's model (net.refine_generations)");
+  if (const int trials = refinement_trials(loop_.config().net); trials > 0) {
+    log(kLogInfo, "refining the network in " + std::to_string(trials) +
+                      " simulated trials on the plant's model (net.refine_generations)");
   }
-  Mlp fitted;
   const PolicyNetwork learned =
-      install_learned(loop_, q, visits, fitted, [this] { return closing_.load(); });
+      install_learned(loop_, q, visits, [this] { return closing_.load(); });
+  const Mlp& fitted = learned.network;
   log(kLogInfo, "policy installed; " + network_fit_text(learned));
   std::string document = api::network_to_json(fitted).dump();
   // What GET /network serves is set before the files are written (an fsync each): the loop shows

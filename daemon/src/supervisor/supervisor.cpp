@@ -37,11 +37,10 @@ bool Supervisor::load_saved_state() {
     return true;
   }
   if ((visits.array() > 0).any()) {
-    Mlp fitted;
-    const PolicyNetwork learned = install_learned(loop_, q, visits, fitted);
-    network_.set(fitted, api::network_to_json(fitted).dump());
+    const PolicyNetwork learned = install_learned(loop_, q, visits);
+    network_.set(learned.network, api::network_to_json(learned.network).dump());
     log(kLogInfo, "policy installed; " + network_fit_text(learned));
-    loaded_ = Loaded{q, visits, fitted};
+    loaded_ = Loaded{q, visits, learned.network};
     return true;
   }
   return false;

@@ -13,14 +13,20 @@ namespace qbeam {
 
 struct RefineReport {
   int generations = 0;
-  int episodes = 0;  ///< simulated trials run, validation included
-  double validation_return_before =
-      0.0;                               ///< mean return per validation trial of the fitted network
-  double validation_return_after = 0.0;  ///< the same of the refined one
-  bool kept = false;                     ///< whether the refined weights replaced the fitted ones
-  bool cancelled =
-      false;  ///< `cancelled` said stop before the last generation: fitted weights kept
+  /// Simulated trials run, validation included.
+  int episodes = 0;
+  /// Mean return per validation trial of the fitted network.
+  double validation_return_before = 0.0;
+  /// The same of the refined one.
+  double validation_return_after = 0.0;
+  /// Whether the refined weights replaced the fitted ones.
+  bool kept = false;
+  /// `cancelled` said stop before the last generation: the fitted weights kept.
+  bool cancelled = false;
 };
+
+/// The trials refine_network's generations run (validation aside): 0 when it is off.
+int refinement_trials(const NetworkParams& params);
 
 /// Runs config.net.refine_generations generations of an antithetic evolution strategy on `net`'s
 /// parameters: each candidate drives config.net.refine_starts trials from random starts (the
