@@ -1,5 +1,6 @@
 # core/: pure computation, no I/O, no threads.
 add_library(qbeam_core
+  src/ball_beam_events.cpp
   src/ball_beam_model.cpp
   src/ball_observer.cpp
   src/controller.cpp

@@ -8,6 +8,7 @@ include(GoogleTest)
 if(NOT QBEAM_SANITIZE STREQUAL "thread")
   # One test file per unit, same stem as the unit; one binary so the suite links once.
   add_executable(qbeam_unit_tests
+    core/ball_beam_events_test.cpp
     core/ball_beam_model_test.cpp
     core/experiment_test.cpp
     core/grid_test.cpp

@@ -31,19 +31,6 @@ void BallBeamModel::set_state(const BallBeamState& state) {
       std::clamp(state_.angle_rad, -params_.angle_limit_rad, params_.angle_limit_rad);
 }
 
-double BallBeamModel::drive(double position_m, double sin_angle, double angle_rate_rad_s) const {
-  constexpr double kRollingFactor = 5.0 / 7.0;  // m / (J/r^2 + m) for a solid sphere
-  const double from_pivot_m = position_m - params_.beam_length_m / 2.0;
-  return kRollingFactor *
-         (params_.gravity_m_s2 * sin_angle - from_pivot_m * angle_rate_rad_s * angle_rate_rad_s);
-}
-
-double BallBeamModel::moving_acceleration(double position_m, double velocity_m_s, double sin_angle,
-                                          double angle_rate_rad_s, double direction) const {
-  return drive(position_m, sin_angle, angle_rate_rad_s) -
-         params_.viscous_friction_per_s * velocity_m_s - direction * params_.coulomb_friction_m_s2;
-}
-
 double BallBeamModel::acceleration(double position_m, double velocity_m_s, double angle_rad,
                                    double angle_rate_rad_s) const {
   const double push = drive(position_m, std::sin(angle_rad), angle_rate_rad_s);

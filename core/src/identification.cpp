@@ -113,6 +113,11 @@ Theta feasible(Theta t) {
 }
 
 BallBeamParams params_of(BallBeamParams p, const Theta& t) {
+  // The fit integrates with fixed RK4 steps. With the event integrator it went wrong on the
+  // seed-11 record of identification_test (breakaway 5.9 against 18 cm/s², lag 0.075 against
+  // 0.07 s). Likely reason, not proven: its step sizes follow the parameters, so its output is
+  // only piecewise smooth in them, and the Jacobian here is by finite differences.
+  p.integrator = Integrator::kRk4;
   p.servo_time_constant_s = t[kLag];
   p.servo_rate_limit_rad_s = t[kRate];
   p.viscous_friction_per_s = t[kViscous];
@@ -151,13 +156,9 @@ class Fit {
   void simulate(const Theta& t, const Piece& piece, double x0, double v0, double* out) const {
     BallBeamModel model(params_of(base_, t));
     model.set_state({x0, v0, angle_[piece.begin], rate_[piece.begin]});
-    const int steps = model.steps_for(record_.period_s);
-    const double h = record_.period_s / steps;
     for (std::size_t k = piece.begin; k < piece.end; ++k) {
       out[k - piece.begin] = model.state().position_m;
-      for (int i = 0; i < steps; ++i) {
-        model.step(h, record_.command_rad[k] + t[kOffset]);
-      }
+      model.advance(record_.period_s, record_.command_rad[k] + t[kOffset]);
     }
   }
 

@@ -23,11 +23,17 @@ void SimulatedRig::advance(double duration_s, double command_rad) {
   if (duration_s <= 0.0) {
     return;
   }
-  const int n = model_.steps_for(duration_s);
-  const double h = duration_s / n;
-  for (int i = 0; i < n; ++i) {
-    model_.step(h, command_rad);
+  // The sensor's delay line records the ball every step_s; with no delay it needs only the end.
+  if (model_.params().integrator == Integrator::kEvents && !sensor_.delayed()) {
+    model_.advance_events(duration_s, command_rad);
     sensor_.sample(model_.state().position_m);
+  } else {
+    const int n = model_.steps_for(duration_s);
+    const double h = duration_s / n;
+    for (int i = 0; i < n; ++i) {
+      model_.advance(h, command_rad);
+      sensor_.sample(model_.state().position_m);
+    }
   }
   time_s_ += duration_s;
 }

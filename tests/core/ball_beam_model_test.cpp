@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <string>
 
 #include "test_support.hpp"
 
@@ -19,16 +20,23 @@ BallBeamState resting_at(double x_m, double angle_rad = 0.0) {
 }
 
 void run(BallBeamModel& model, double seconds, double command_rad) {
-  const int n = model.steps_for(seconds);
-  for (int i = 0; i < n; ++i) {
-    model.step(seconds / n, command_rad);
-  }
+  model.advance(seconds, command_rad);
 }
 
-TEST(BallBeamModel, FrictionlessBallAcceleratesAtFiveSeventhsGSinAlpha) {
-  // A constant tilt with α̇ = 0: x(t) = x0 + ½·(5/7)·g·sin α·t², exactly (RK4 is exact for it).
+/// The physics tests run on both integrators.
+class BallBeamModelBoth : public ::testing::TestWithParam<Integrator> {
+ protected:
+  [[nodiscard]] static BallBeamParams plant(BallBeamParams params) {
+    params.integrator = GetParam();
+    return params;
+  }
+};
+
+TEST_P(BallBeamModelBoth, FrictionlessBallAcceleratesAtFiveSeventhsGSinAlpha) {
+  // A constant tilt with α̇ = 0: x(t) = x0 + ½·(5/7)·g·sin α·t², exactly (RK4 is exact for it,
+  // and so is the event integrator's closed form).
   const double alpha = 3.0 * kRadPerDeg;
-  BallBeamModel model(test::ideal_plant());
+  BallBeamModel model(plant(test::ideal_plant()));
   model.set_state(resting_at(0.10, alpha));
   run(model, 0.5, alpha);
   const double a = 5.0 / 7.0 * kG * std::sin(alpha);
@@ -46,9 +54,9 @@ TEST(BallBeamModel, AccelerationMatchesTheRollingBallEquation) {
               5.0 / 7.0 * (kG * std::sin(alpha) - from_pivot * rate * rate), 1e-12);
 }
 
-TEST(BallBeamModel, LevelBeamKeepsARestingBallAtRest) {
+TEST_P(BallBeamModelBoth, LevelBeamKeepsARestingBallAtRest) {
   for (const auto& params : {test::ideal_plant(), BallBeamParams{}}) {
-    BallBeamModel model(params);
+    BallBeamModel model(plant(params));
     model.set_state(resting_at(0.137));
     run(model, 10.0, 0.0);
     EXPECT_EQ(model.state().position_m, 0.137);
@@ -56,22 +64,22 @@ TEST(BallBeamModel, LevelBeamKeepsARestingBallAtRest) {
   }
 }
 
-TEST(BallBeamModel, EndStopsKeepTheBallOnTheBeam) {
-  BallBeamModel model(BallBeamParams{});
+TEST_P(BallBeamModelBoth, EndStopsKeepTheBallOnTheBeam) {
+  BallBeamModel model(plant(BallBeamParams{}));
   model.set_state(resting_at(0.2));
   const double limit = model.params().angle_limit_rad;
   for (int k = 0; k < 20; ++k) {
     const double command = (k % 2 == 0 ? 1.0 : -1.0) * limit;
     for (int i = 0; i < 1500; ++i) {
-      model.step(0.001, command);
+      model.advance(0.001, command);
       ASSERT_GE(model.state().position_m, 0.0);
       ASSERT_LE(model.state().position_m, model.params().beam_length_m);
     }
   }
 }
 
-TEST(BallBeamModel, InelasticEndStopStopsTheBall) {
-  BallBeamModel model(test::ideal_plant());
+TEST_P(BallBeamModelBoth, InelasticEndStopStopsTheBall) {
+  BallBeamModel model(plant(test::ideal_plant()));
   model.set_state(resting_at(0.35, 10.0 * kRadPerDeg));
   run(model, 3.0, 10.0 * kRadPerDeg);
   EXPECT_EQ(model.state().position_m, model.params().beam_length_m);
@@ -86,18 +94,18 @@ BallBeamParams with_friction(double rolling_m_s2, double breakaway_m_s2) {
   return params;
 }
 
-TEST(BallBeamModel, BreakawayFrictionHoldsARestingBallBelowItsThreshold) {
+TEST_P(BallBeamModelBoth, BreakawayFrictionHoldsARestingBallBelowItsThreshold) {
   // (5/7)·g·sin α ≤ 0.30 m/s² for α ≤ 2.45°: held, although the rolling friction (0.225) is
   // smaller than the push.
-  BallBeamModel held(with_friction(0.225, 0.30));
+  BallBeamModel held(plant(with_friction(0.225, 0.30)));
   held.set_state(resting_at(0.2, 2.3 * kRadPerDeg));
   run(held, 5.0, 2.3 * kRadPerDeg);
   EXPECT_EQ(held.state().position_m, 0.2);
   EXPECT_EQ(held.state().velocity_m_s, 0.0);
 }
 
-TEST(BallBeamModel, ABallReleasedAboveBreakawayRollsAgainstTheRollingFriction) {
-  BallBeamModel rolls(with_friction(0.225, 0.30));
+TEST_P(BallBeamModelBoth, ABallReleasedAboveBreakawayRollsAgainstTheRollingFriction) {
+  BallBeamModel rolls(plant(with_friction(0.225, 0.30)));
   rolls.set_state(resting_at(0.2, 3.0 * kRadPerDeg));
   run(rolls, 0.5, 3.0 * kRadPerDeg);
   // Once it breaks away only the kinetic friction acts: x = x0 + ½(p − μk)t².
@@ -105,11 +113,11 @@ TEST(BallBeamModel, ABallReleasedAboveBreakawayRollsAgainstTheRollingFriction) {
   EXPECT_NEAR(rolls.state().position_m, 0.2 + 0.5 * net * 0.25, 1e-9);
 }
 
-TEST(BallBeamModel, ARollingBallDeceleratesAtTheRollingFrictionBelowBreakaway) {
+TEST_P(BallBeamModelBoth, ARollingBallDeceleratesAtTheRollingFrictionBelowBreakaway) {
   // A push between the two levels: at rest the ball stays, but rolling it only slows down at
   // μk − p, where it would otherwise have stayed still.
   const double push = 5.0 / 7.0 * kG * std::sin(2.0 * kRadPerDeg);  // 0.2445 m/s²
-  BallBeamModel model(with_friction(0.30, 0.35));
+  BallBeamModel model(plant(with_friction(0.30, 0.35)));
   BallBeamState s = resting_at(0.1, 2.0 * kRadPerDeg);
   s.velocity_m_s = -0.1;  // rolling uphill: friction and push both decelerate it
   model.set_state(s);
@@ -124,8 +132,8 @@ TEST(BallBeamModel, ARollingBallDeceleratesAtTheRollingFrictionBelowBreakaway) {
   EXPECT_NEAR(stopped_at, 0.1 - 0.01 / (2.0 * (push + 0.30)), 1e-4);
 }
 
-TEST(BallBeamModel, CoulombFrictionStopsARollingBallOnALevelBeam) {
-  BallBeamModel model(with_friction(0.2, 0.2));
+TEST_P(BallBeamModelBoth, CoulombFrictionStopsARollingBallOnALevelBeam) {
+  BallBeamModel model(plant(with_friction(0.2, 0.2)));
   BallBeamState s = resting_at(0.1);
   s.velocity_m_s = 0.1;
   model.set_state(s);
@@ -135,10 +143,10 @@ TEST(BallBeamModel, CoulombFrictionStopsARollingBallOnALevelBeam) {
   EXPECT_EQ(model.state().velocity_m_s, 0.0);
 }
 
-TEST(BallBeamModel, ViscousFrictionDecaysVelocityExponentially) {
+TEST_P(BallBeamModelBoth, ViscousFrictionDecaysVelocityExponentially) {
   BallBeamParams params = test::ideal_plant();
   params.viscous_friction_per_s = 2.0;
-  BallBeamModel model(params);
+  BallBeamModel model(plant(params));
   BallBeamState s = resting_at(0.1);
   s.velocity_m_s = 0.05;
   model.set_state(s);
@@ -146,24 +154,24 @@ TEST(BallBeamModel, ViscousFrictionDecaysVelocityExponentially) {
   EXPECT_NEAR(model.state().velocity_m_s, 0.05 * std::exp(-2.0), 1e-9);
 }
 
-TEST(BallBeamModel, ServoFollowsAFirstOrderLagWithinItsRateLimit) {
+TEST_P(BallBeamModelBoth, ServoFollowsAFirstOrderLagWithinItsRateLimit) {
   BallBeamParams params = test::ideal_plant();
   params.servo_time_constant_s = 0.1;
-  BallBeamModel lag(params);
+  BallBeamModel lag(plant(params));
   lag.set_state(resting_at(0.2));
   run(lag, 0.1, 10.0 * kRadPerDeg);
   EXPECT_NEAR(lag.state().angle_rad, 10.0 * kRadPerDeg * (1.0 - std::exp(-1.0)), 1e-12);
 
   params.servo_time_constant_s = 0.0;
   params.servo_rate_limit_rad_s = 50.0 * kRadPerDeg;
-  BallBeamModel rate(params);
+  BallBeamModel rate(plant(params));
   rate.set_state(resting_at(0.2));
   run(rate, 0.1, 20.0 * kRadPerDeg);
   EXPECT_NEAR(rate.state().angle_rad, 5.0 * kRadPerDeg, 1e-12);
 }
 
-TEST(BallBeamModel, CommandsBeyondTheAngleLimitAreClipped) {
-  BallBeamModel model(test::ideal_plant());
+TEST_P(BallBeamModelBoth, CommandsBeyondTheAngleLimitAreClipped) {
+  BallBeamModel model(plant(test::ideal_plant()));
   run(model, 0.01, 1.0);
   EXPECT_DOUBLE_EQ(model.state().angle_rad, model.params().angle_limit_rad);
 }
@@ -174,6 +182,13 @@ TEST(BallBeamModel, StepsForCoversTheDurationWithStepsNoLongerThanTheStep) {
   EXPECT_EQ(model.steps_for(0.001), 1);
   EXPECT_EQ(model.steps_for(0.05), 50);
 }
+
+INSTANTIATE_TEST_SUITE_P(Integrators, BallBeamModelBoth,
+                         ::testing::Values(Integrator::kEvents, Integrator::kRk4),
+                         [](const ::testing::TestParamInfo<Integrator>& param) {
+                           return std::string(
+                               kIntegratorNames.at(static_cast<std::size_t>(param.param)));
+                         });
 
 }  // namespace
 }  // namespace qbeam

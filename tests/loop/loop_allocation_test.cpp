@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <chrono>
+#include <string>
 #include <thread>
 
 #include "loop/control_loop.hpp"
@@ -42,11 +43,18 @@ void install(TestLoop& loop) {
   loop.step();
 }
 
+/// A preset, and "+events" for the plant's event integrator (the simulation's default is rk4).
 class LoopAllocation : public ::testing::TestWithParam<const char*> {};
 
 TEST_P(LoopAllocation, NoneInAnyModeOverThousandsOfPeriods) {
   ExperimentConfig config;
-  ASSERT_FALSE(apply_preset(config, GetParam()));
+  const std::string param = GetParam();
+  const auto plus = param.find('+');
+  ASSERT_FALSE(apply_preset(config, param.substr(0, plus)));
+  if (plus != std::string::npos) {
+    ASSERT_EQ(param.substr(plus + 1), "events");
+    config.plant.integrator = Integrator::kEvents;
+  }
   config.net.refine_generations = 0;  // off the loop, and uncounted: seconds of simulation here
   TestLoop loop(config, 7);
   // Learning: a whole session of trials, trial ends and Q publication included.
@@ -100,7 +108,8 @@ TEST_P(LoopAllocation, NoneInAnyModeOverThousandsOfPeriods) {
   }
 }
 
-INSTANTIATE_TEST_SUITE_P(Presets, LoopAllocation, ::testing::Values("paper", "fine"));
+INSTANTIATE_TEST_SUITE_P(Presets, LoopAllocation,
+                         ::testing::Values("paper", "fine", "paper+events", "fine+events"));
 
 /// Steps the loop every `period_s` of wall time, `periods` times, counting the loop thread's
 /// allocations (the fake board and the link thread allocate by design).

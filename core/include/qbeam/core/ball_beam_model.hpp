@@ -1,6 +1,7 @@
 #pragma once
 /// @file The ball-and-beam plant: a solid ball rolling without slip on a servo-driven beam.
 
+#include <array>
 #include <span>
 #include <string_view>
 
@@ -8,6 +9,14 @@
 #include "qbeam/core/units.hpp"
 
 namespace qbeam {
+
+/// How the plant is integrated in time (docs/MODEL.md, "Integration").
+enum class Integrator {
+  kEvents,  ///< servo in closed form; ball in closed form or adaptive RK4; events located in time
+  kRk4,     ///< fixed RK4 steps of step_s, servo linear within a step, events at step ends
+};
+constexpr std::array<std::string_view, 2> kIntegratorNames{"events", "rk4"};
+constexpr std::span<const std::string_view> choice_names(Integrator) { return kIntegratorNames; }
 
 // clang-format off
 /// Plant parameters. Friction defaults are calibrated so that the paper's protocol behaves as the
@@ -29,8 +38,14 @@ namespace qbeam {
     "Largest beam angular speed the servo can drive.") \
   X(double, angle_limit_rad, "angle_limit_deg", "deg", kRadPerDeg, 20.0, 1.0, 45.0, \
     "Mechanical beam angle limit, symmetric about level; commands beyond it are clipped.") \
+  X(Integrator, integrator, "integrator", "", 1.0, 1.0, 0.0, 1.0, \
+    "events: the servo's path in closed form, the ball in closed form or by adaptive RK4 steps, stops, breakaways and end stops located in time (faster, and converged: docs/MODEL.md); rk4: fixed RK4 steps of step_s (the default, so that seeded results stay as documented).") \
+  X(double, tolerance_m_s, "tolerance_cm_s", "cm/s", kMPerCm, 1e-7, 1e-12, 1.0, \
+    "events: the largest error in the ball's speed one RK4 step may add while the servo moves.") \
+  X(double, max_step_s, "max_step_s", "s", 1.0, 0.05, 1e-4, 1.0, \
+    "events: the longest RK4 step while the servo moves.") \
   X(double, step_s, "step_s", "s", 1.0, 0.001, 1e-5, 0.05, \
-    "Largest fixed RK4 integration step.")
+    "rk4: the largest fixed integration step. Both: the interval at which the sensor's delay line records the ball.")
 // clang-format on
 
 struct BallBeamParams {
@@ -68,20 +83,45 @@ class BallBeamModel {
 
   /// The number of equal steps, none longer than params().step_s, that cover `duration_s`.
   [[nodiscard]] int steps_for(double duration_s) const;
-  /// One integration step of `h_s` (at most params().step_s for the stated accuracy).
+  /// One fixed RK4 step of `h_s` (at most params().step_s for the stated accuracy).
   void step(double h_s, double command_rad);
+  /// Advances the plant by `duration_s` under a held command, by params().integrator: fixed
+  /// steps (steps_for) or the event-locating integrator (advance_events).
+  void advance(double duration_s, double command_rad);
+  /// The event-locating integrator: the servo's path is exact (a ramp at the rate limit, then
+  /// the first-order approach); the ball is integrated in closed form once the servo rests and by
+  /// RK4 with the exact servo path, steps sized to params().tolerance_m_s, while it moves; the
+  /// instants the ball stops, breaks away or reaches an end stop are located within the step.
+  /// @note Real-time safe: no allocation, bounded work per call.
+  void advance_events(double duration_s, double command_rad);
 
   /// The ball's acceleration for a given state (drive, friction and stiction included).
   [[nodiscard]] double acceleration(double position_m, double velocity_m_s, double angle_rad,
                                     double angle_rate_rad_s) const;
 
  private:
-  /// Gravity and centripetal terms only: (5/7)(g sin α − r_p α̇²), given sin α.
-  [[nodiscard]] double drive(double position_m, double sin_angle, double angle_rate_rad_s) const;
+  /// Gravity and centripetal terms only: (5/7)(g sin α − r_p α̇²), given sin α (eq. M1).
+  [[nodiscard]] double drive(double position_m, double sin_angle, double angle_rate_rad_s) const {
+    constexpr double kRollingFactor = 5.0 / 7.0;  // m / (J/r^2 + m) for a solid sphere
+    const double from_pivot_m = position_m - params_.beam_length_m / 2.0;
+    return kRollingFactor *
+           (params_.gravity_m_s2 * sin_angle - from_pivot_m * angle_rate_rad_s * angle_rate_rad_s);
+  }
   /// Acceleration with the Coulomb term's direction given (+1, −1), so that RK4 sees a smooth
-  /// right-hand side within a step; a zero crossing of the velocity ends the motion.
+  /// right-hand side within a step; a zero crossing of the velocity ends the motion (eq. M2).
   [[nodiscard]] double moving_acceleration(double position_m, double velocity_m_s, double sin_angle,
-                                           double angle_rate_rad_s, double direction) const;
+                                           double angle_rate_rad_s, double direction) const {
+    return drive(position_m, sin_angle, angle_rate_rad_s) -
+           params_.viscous_friction_per_s * velocity_m_s -
+           direction * params_.coulomb_friction_m_s2;
+  }
+
+  struct Path;
+  struct Rolling;
+  /// advance_events's phases, each from `t_s` and returning where it stopped (docs/MODEL.md).
+  [[nodiscard]] double hold(const Path& path, double t_s, double end_s);
+  [[nodiscard]] double roll(const Path& path, double t_s, double end_s);
+  [[nodiscard]] double coast(const Path& path, double t_s, double end_s);
 
   BallBeamParams params_;
   BallBeamState state_;

@@ -31,6 +31,8 @@ class SensorModel {
               std::uint64_t seed);
 
   [[nodiscard]] const SensorParams& params() const { return params_; }
+  /// Whether readings lag the ball (the delay line holds more than the newest position).
+  [[nodiscard]] bool delayed() const { return delay_line_.size() > 1; }
   /// Records the true position after one plant step (feeds the delay line).
   void sample(double true_position_m);
   /// Fills the delay line with a resting position (after the ball is placed).
