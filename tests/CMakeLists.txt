@@ -148,10 +148,10 @@ find_package(Python3 COMPONENTS Interpreter)
 if(Python3_FOUND)
   if(QBEAM_SANITIZE)
     set(QBEAM_DOC_TIME_LIMIT 5)  # the sanitized daemon answers 2-10 times slower
-    set(QBEAM_DOC_TIMEOUT 900)
+    set(QBEAM_DOC_TIMEOUT 1800)  # a hang guard; the sweep transcript alone may take 180 s x 5
   else()
     set(QBEAM_DOC_TIME_LIMIT 1)
-    set(QBEAM_DOC_TIMEOUT 300)
+    set(QBEAM_DOC_TIMEOUT 600)  # a hang guard: a loaded day runs the 21-220 sweep for 60 s+
   endif()
   add_test(NAME docs.commands
            COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/docs/doc_commands_test.py

@@ -284,16 +284,21 @@ class Runner:
                         break
                     expected.append(follow)
                 # A transcript may be a whole sweep (qbeamd experiment --seeds 21-220: 6 s in
-                # release); a sanitized binary runs it several times slower.
+                # release on a quiet day, over 60 s on a loaded one); a sanitized binary runs it
+                # several times slower. The bound only catches a hang.
                 # As the curl lines: a transcript that talks to a daemon (qbeamd deploy --to …)
                 # talks to this one.
-                proc = subprocess.run(["bash", "-c", self.address(line[2:])], cwd=self.scratch,
-                                      env=self.env,
-                                      capture_output=True, text=True,
-                                      timeout=60 * self.args.time_limit_s)
+                where = f"{name}:{i + 1}"
+                bound_s = 180 * self.args.time_limit_s
+                try:
+                    proc = subprocess.run(["bash", "-c", self.address(line[2:])],
+                                          cwd=self.scratch, env=self.env,
+                                          capture_output=True, text=True, timeout=bound_s)
+                except subprocess.TimeoutExpired:
+                    self.fail(where, line, f"did not finish in {bound_s:.0f} s", "")
+                    continue
                 said = (proc.stdout + proc.stderr).splitlines()
                 missing = [e for e in expected if e.strip() and e not in said]
-                where = f"{name}:{i + 1}"
                 if missing:
                     self.fail(where, line, "printed something else", "\n".join(said[:10]))
                 else:
