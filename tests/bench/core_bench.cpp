@@ -27,8 +27,12 @@ void BM_PlantStep(benchmark::State& state) {
 }
 BENCHMARK(BM_PlantStep);
 
+/// One paper period of the simulated rig: /0 the event integrator (the default), /1 fixed RK4
+/// steps of 1 ms (plant.integrator = rk4).
 void BM_RigPeriodPaper(benchmark::State& state) {
-  SimulatedRig rig(BallBeamParams{}, SensorParams{}, 1);
+  BallBeamParams plant;
+  plant.integrator = state.range(0) == 0 ? Integrator::kEvents : Integrator::kRk4;
+  SimulatedRig rig(plant, SensorParams{}, 1);
   rig.place_ball(0.05);
   double command = 0.1;
   for (auto _ : state) {
@@ -38,7 +42,7 @@ void BM_RigPeriodPaper(benchmark::State& state) {
     benchmark::DoNotOptimize(x);
   }
 }
-BENCHMARK(BM_RigPeriodPaper);
+BENCHMARK(BM_RigPeriodPaper)->Arg(0)->Arg(1);
 
 void BM_LearnerStep(benchmark::State& state) {
   ExperimentConfig config;
@@ -79,8 +83,11 @@ void BM_NetworkForward(benchmark::State& state) {
 }
 BENCHMARK(BM_NetworkForward)->Arg(1)->Arg(2);
 
+// The paper protocol on the event integrator (range 0, the default) and on fixed RK4 steps
+// (range 1).
 void BM_PaperProtocol(benchmark::State& state) {
   ExperimentConfig config;
+  config.plant.integrator = state.range(0) == 0 ? Integrator::kEvents : Integrator::kRk4;
   int settled = 0;
   for (auto _ : state) {
     const ExperimentResult result = run_experiment(config);
@@ -89,7 +96,7 @@ void BM_PaperProtocol(benchmark::State& state) {
   }
   state.counters["settled_trials"] = settled;
 }
-BENCHMARK(BM_PaperProtocol)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_PaperProtocol)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond);
 
 // The fine preset with its network refinement (range 1) and without it (range 0): the 800
 // trials, value iteration, the fit and the evaluations are the same in both.

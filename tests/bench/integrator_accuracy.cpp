@@ -1,12 +1,15 @@
-// How far the plant model's fixed-step RK4 is from its own converged solution, per friction
-// regime: the question behind a faster integrator held to 1e-4 cm of today's 1 ms steps.
+// The plant's two integrators against converged solutions, per friction regime, and their cost.
 //
 // For each regime, 20 runs of 120 paper periods (0.3192 s each) from a random start under a
-// random sequence of commanded angles (one per period, uniform over the action range, as a
-// learner's exploration) are simulated at step_s = 0.1 ms, 1 ms (today's), 2 ms and 5 ms, and
-// compared with step_s = 0.01 ms at each period's end. Prints the largest position difference.
+// random sequence of commanded angles (one per period, uniform over ±5°, as a learner's
+// exploration). Each run is simulated by
+//  - rk4 at step_s = 1 ms (the model before the event integrator) and at 0.01 ms;
+//  - events (the default) at its default tolerance, and converged (tolerance 1e-12 cm/s,
+//    steps of at most 1 ms).
+// It prints the largest position difference at any period's end, and the time per period.
 //   build/release/tests/bench/integrator_accuracy
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <vector>
@@ -31,25 +34,39 @@ struct Regime {
   double beam_length_cm = 40.0;     ///< 200: the ends are never reached
 };
 
-/// Positions at each period's end, m.
-std::vector<double> trajectory(BallBeamParams params, double step_s, std::uint64_t seed) {
-  params.step_s = step_s;
+struct Run {
+  std::vector<double> position_m;  ///< at each period's end
+  double seconds = 0.0;            ///< wall time of the simulation
+};
+
+Run trajectory(const BallBeamParams& params, std::uint64_t seed) {
   BallBeamModel model(params);
   Rng random(seed);
   BallBeamState start;
   start.position_m = params.beam_length_m / 2.0 + random.uniform(-0.18, 0.18);
   model.set_state(start);
-  std::vector<double> out;
-  out.reserve(kPeriods);
-  for (int k = 0; k < kPeriods; ++k) {
-    const double command = random.uniform(-params.angle_limit_rad, params.angle_limit_rad) * 0.25;
-    const int n = model.steps_for(kPeriodS);
-    for (int i = 0; i < n; ++i) {
-      model.step(kPeriodS / n, command);
-    }
-    out.push_back(model.state().position_m);
+  std::vector<double> commands(kPeriods);
+  for (auto& command : commands) {
+    command = random.uniform(-params.angle_limit_rad, params.angle_limit_rad) * 0.25;
   }
-  return out;
+  Run run;
+  run.position_m.reserve(kPeriods);
+  const auto begin = std::chrono::steady_clock::now();
+  for (const double command : commands) {
+    model.advance(kPeriodS, command);
+    run.position_m.push_back(model.state().position_m);
+  }
+  run.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - begin).count();
+  return run;
+}
+
+BallBeamParams with(BallBeamParams p, Integrator integrator, double step_s, double tolerance_m_s,
+                    double max_step_s) {
+  p.integrator = integrator;
+  p.step_s = step_s;
+  p.tolerance_m_s = tolerance_m_s;
+  p.max_step_s = max_step_s;
+  return p;
 }
 
 }  // namespace
@@ -57,9 +74,11 @@ std::vector<double> trajectory(BallBeamParams params, double step_s, std::uint64
 
 int main() {
   using qbeam::BallBeamParams;
+  using qbeam::Integrator;
   const std::vector<qbeam::Regime> regimes{
       {"frictionless", 0.0, 0.0, 0.0},
       {"viscous only (c 4)", 4.0, 0.0, 0.0},
+      {"light viscous only (c 0.5)", 0.5, 0.0, 0.0},
       {"viscous only, a rate limit that never binds", 4.0, 0.0, 0.0, 1e5},
       {"viscous only, a 200 cm beam (no end stops)", 4.0, 0.0, 0.0, 300.0, 200.0},
       {"default, a 200 cm beam (no end stops)", 4.0, 10.0, 28.0, 300.0, 200.0},
@@ -67,11 +86,10 @@ int main() {
       {"default (c 4, Coulomb 10, breakaway 28)", 4.0, 10.0, 28.0},
       {"sticky (c 2, Coulomb 25, breakaway 40)", 2.0, 25.0, 40.0},
   };
-  const std::vector<double> steps{1e-4, 1e-3, 2e-3, 5e-3};
+  const BallBeamParams defaults;
   std::printf(
-      "| regime | max |x - x_ref| over %d runs x %d periods, cm: 0.1 ms | 1 ms (today) | 2 ms | "
-      "5 ms |\n|---|---|---|---|---|\n",
-      qbeam::kRuns, qbeam::kPeriods);
+      "| regime | events − converged, cm | rk4 1 ms − converged | rk4 0.01 ms − converged | "
+      "events µs/period | rk4 1 ms µs/period | speed-up |\n|---|---|---|---|---|---|---|\n");
   for (const auto& regime : regimes) {
     BallBeamParams params;
     params.viscous_friction_per_s = regime.viscous_per_s;
@@ -79,20 +97,35 @@ int main() {
     params.breakaway_friction_m_s2 = regime.breakaway_cm_s2 * 0.01;
     params.servo_rate_limit_rad_s = regime.rate_limit_deg_s * qbeam::kRadPerDeg;
     params.beam_length_m = regime.beam_length_cm * 0.01;
-    std::vector<double> worst(steps.size(), 0.0);
+    const auto events = qbeam::with(params, Integrator::kEvents, defaults.step_s,
+                                    defaults.tolerance_m_s, defaults.max_step_s);
+    const auto converged = qbeam::with(params, Integrator::kEvents, defaults.step_s, 1e-14, 1e-3);
+    const auto rk4 = qbeam::with(params, Integrator::kRk4, 1e-3, 0.0, 0.0);
+    const auto rk4_fine = qbeam::with(params, Integrator::kRk4, 1e-5, 0.0, 0.0);
+    double worst_events = 0.0;
+    double worst_rk4 = 0.0;
+    double worst_rk4_fine = 0.0;
+    double events_s = 0.0;
+    double rk4_s = 0.0;
     for (int run = 0; run < qbeam::kRuns; ++run) {
       const auto seed = static_cast<std::uint64_t>(run + 1);
-      const auto reference = qbeam::trajectory(params, 1e-5, seed);
-      for (std::size_t s = 0; s < steps.size(); ++s) {
-        const auto x = qbeam::trajectory(params, steps[s], seed);
-        for (int k = 0; k < qbeam::kPeriods; ++k) {
-          const auto i = static_cast<std::size_t>(k);
-          worst[s] = std::max(worst[s], std::abs(x[i] - reference[i]) * 100.0);
-        }
+      const auto reference = qbeam::trajectory(converged, seed);
+      const auto a = qbeam::trajectory(events, seed);
+      const auto b = qbeam::trajectory(rk4, seed);
+      const auto f = qbeam::trajectory(rk4_fine, seed);
+      events_s += a.seconds;
+      rk4_s += b.seconds;
+      for (std::size_t k = 0; k < reference.position_m.size(); ++k) {
+        const double x = reference.position_m[k];
+        worst_events = std::max(worst_events, std::abs(a.position_m[k] - x) * 100.0);
+        worst_rk4 = std::max(worst_rk4, std::abs(b.position_m[k] - x) * 100.0);
+        worst_rk4_fine = std::max(worst_rk4_fine, std::abs(f.position_m[k] - x) * 100.0);
       }
     }
-    std::printf("| %s | %.2g | %.2g | %.2g | %.2g |\n", regime.name, worst[0], worst[1], worst[2],
-                worst[3]);
+    const double periods = static_cast<double>(qbeam::kRuns) * qbeam::kPeriods;
+    std::printf("| %s | %.2g | %.2g | %.2g | %.2f | %.2f | %.1f× |\n", regime.name, worst_events,
+                worst_rk4, worst_rk4_fine, events_s / periods * 1e6, rk4_s / periods * 1e6,
+                rk4_s / events_s);
   }
   return 0;
 }
