@@ -243,7 +243,9 @@ if(RUN_CLANG_TIDY)
   add_test(NAME lint.clang_tidy
            COMMAND ${RUN_CLANG_TIDY} -p ${CMAKE_BINARY_DIR} -quiet
                    "${PROJECT_SOURCE_DIR}/(core|api|daemon)/src/")
-  set_tests_properties(lint.clang_tidy PROPERTIES LABELS lint TIMEOUT 900)
+  # A hang guard: 435-600 s on a quiet day; it ran past 900 s beside the other tests on a day
+  # this VM ran about 3x slower.
+  set_tests_properties(lint.clang_tidy PROPERTIES LABELS lint TIMEOUT 2400)
 endif()
 
 if(QBEAM_BUILD_BENCH)
