@@ -159,70 +159,51 @@ struct BallBeamModel::Path {
   }
 };
 
-/// A rolling ball's state and the Coulomb term's direction.
+/// A rolling ball's state.
 struct BallBeamModel::Rolling {
   double x = 0.0;
   double v = 0.0;
-  double direction = 0.0;
 };
 
 namespace {
 
-/// The largest RK4 step at `t_s` that adds at most `tolerance` to the speed, from Simpson's
-/// error bound on the servo's pull: g δ e^(−t/τ)/τ⁴ for the gravity term (and its centripetal
-/// companion, δ² terms decaying at 2/τ), g R⁴ along the ramp.
+/// Simpson's bound on the fourth time derivative of the servo's pull at `t_s` (`lag` = u − α
+/// there): (5/7)(g δ + 16 |r_p| δ²/τ²)/τ⁴ along the approach (the gravity term decays at 1/τ,
+/// its centripetal companion at 2/τ), (5/7) g R⁴ along the ramp.
 template <class P>
-double servo_step(const P& path, double t_s, double lag, double gravity, double from_pivot_m,
-                  double tolerance) {
-  double fourth = 0.0;
+double servo_fourth(const P& path, double t_s, double lag, double gravity, double from_pivot_m) {
   if (t_s < path.ramp_end_s) {
     const double r2 = path.ramp_rate_rad_s * path.ramp_rate_rad_s;
-    fourth = kRollingFactor * gravity * r2 * r2;
-  } else {
-    const double lag_rad = std::abs(lag);
-    const double tau2 = path.tau_s * path.tau_s;
-    fourth = kRollingFactor *
-             (gravity * lag_rad + 16.0 * std::abs(from_pivot_m) * lag_rad * lag_rad / tau2) /
-             (tau2 * tau2);
-  }
-  if (fourth <= 0.0) {
-    return std::numeric_limits<double>::infinity();
-  }
-  return std::pow(tolerance * kSimpson / fourth, 0.2);
-}
-
-/// The same bound from the one at the previous step, `previous_s`: two Newton steps on
-/// h⁵ = tolerance·2880/fourth, which the servo's smooth decay keeps close (a pow each step costs
-/// as much as the RK4 step).
-template <class P>
-double servo_step_near(const P& path, double t_s, double lag, double gravity, double from_pivot_m,
-                       double tolerance, double previous_s) {
-  if (!(previous_s > 0.0) || !std::isfinite(previous_s) || t_s < path.ramp_end_s) {
-    return servo_step(path, t_s, lag, gravity, from_pivot_m, tolerance);
+    return kRollingFactor * gravity * r2 * r2;
   }
   const double lag_rad = std::abs(lag);
   const double tau2 = path.tau_s * path.tau_s;
-  const double fourth =
-      kRollingFactor *
-      (gravity * lag_rad + 16.0 * std::abs(from_pivot_m) * lag_rad * lag_rad / tau2) /
-      (tau2 * tau2);
+  return kRollingFactor *
+         (gravity * lag_rad + 16.0 * std::abs(from_pivot_m) * lag_rad * lag_rad / tau2) /
+         (tau2 * tau2);
+}
+
+/// The largest RK4 step at `t_s` that adds at most `tolerance` to the speed: RK4 on y' = f(t)
+/// errs by h⁵ f⁗/2880 per step. With `previous_s` (the bound at the previous step, along the
+/// approach) two Newton steps on h⁵ = tolerance·2880/f⁗ replace the pow, which costs as much as
+/// an RK4 step; the servo's smooth decay keeps the two bounds close.
+template <class P>
+double servo_step(const P& path, double t_s, double lag, double gravity, double from_pivot_m,
+                  double tolerance, double previous_s = 0.0) {
+  const double fourth = servo_fourth(path, t_s, lag, gravity, from_pivot_m);
   if (fourth <= 0.0) {
     return std::numeric_limits<double>::infinity();
   }
   const double target = tolerance * kSimpson / fourth;
+  if (!(previous_s > 0.0) || !std::isfinite(previous_s) || t_s < path.ramp_end_s) {
+    return std::pow(target, 0.2);
+  }
   double h = previous_s;
   for (int i = 0; i < 2; ++i) {
     const double h2 = h * h;
     h = 0.8 * h + 0.2 * target / (h2 * h2);
   }
   return h;
-}
-
-template <class P>
-double servo_step(const P& path, double t_s, double gravity, double from_pivot_m,
-                  double tolerance) {
-  return servo_step(path, t_s, t_s < path.ramp_end_s ? 0.0 : path.lag(t_s), gravity, from_pivot_m,
-                    tolerance);
 }
 
 /// The cubic Hermite interpolant over a step through (f0, d0) and (f1, d1): values at θ = 0 and 1
@@ -359,8 +340,8 @@ double BallBeamModel::hold(const Path& path, double t_s, double end_s) {
   while (t < end_s) {
     const double h = monotonic ? end_s - t
                                : std::min({end_s - t, params_.max_step_s,
-                                           servo_step(path, t, params_.gravity_m_s2, from_pivot_m,
-                                                      params_.tolerance_m_s)});
+                                           servo_step(path, t, path.lag(t), params_.gravity_m_s2,
+                                                      from_pivot_m, params_.tolerance_m_s)});
     // At end_s the path changes form: probe just before it, where this form still holds.
     const double next = t + h >= end_s ? std::nextafter(end_s, t) : t + h;
     const double p_next = push(next);
@@ -407,15 +388,13 @@ double BallBeamModel::roll(const Path& path, double t_s, double end_s) {
   const double mu = params_.coulomb_friction_m_s2;
   const double c = params_.viscous_friction_per_s;
   const bool ramp = t_s < path.ramp_end_s;
-  Rolling ball{state_.position_m, state_.velocity_m_s, 0.0};
+  Rolling ball{state_.position_m, state_.velocity_m_s};
   Drive d0 = path.drive(t_s);
-  if (ball.v != 0.0) {
-    ball.direction = std::copysign(1.0, ball.v);
-  } else {
-    ball.direction = std::copysign(1.0, drive(ball.x, d0.sin_angle, d0.rate_rad_s));
-  }
+  // The Coulomb term's direction: of the motion, or of the push that breaks the ball away.
+  const double direction =
+      std::copysign(1.0, ball.v != 0.0 ? ball.v : drive(ball.x, d0.sin_angle, d0.rate_rad_s));
   auto accel = [&](double x, double v, const Drive& d) {
-    return moving_acceleration(x, v, d.sin_angle, d.rate_rad_s, ball.direction);
+    return moving_acceleration(x, v, d.sin_angle, d.rate_rad_s, direction);
   };
   // One RK4 step from (x0, v0), a1 the acceleration at its start, given the drives at the step's
   // middle and end.
@@ -428,7 +407,7 @@ double BallBeamModel::roll(const Path& path, double t_s, double end_s) {
     const double v3 = v0 + h * a3;
     const double a4 = accel(x0 + h * v2, v3, end);
     return Rolling{x0 + h / 6.0 * (v0 + 2.0 * v1 + 2.0 * v2 + v3),
-                   v0 + h / 6.0 * (a1 + 2.0 * a2 + 2.0 * a3 + a4), ball.direction};
+                   v0 + h / 6.0 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)};
   };
   // The drive in this phase's form of the path, up to and including its end.
   auto form_drive = [&](double t) { return ramp ? path.ramp(t) : path.lagged(path.lag(t)); };
@@ -437,8 +416,8 @@ double BallBeamModel::roll(const Path& path, double t_s, double end_s) {
   double t = t_s;
   double a0 = accel(ball.x, ball.v, d0);
   while (t < end_s) {
-    h_servo = servo_step_near(path, t, lag, params_.gravity_m_s2, ball.x - half_length,
-                              params_.tolerance_m_s, h_servo);
+    h_servo = servo_step(path, t, lag, params_.gravity_m_s2, ball.x - half_length,
+                         params_.tolerance_m_s, h_servo);
     double h = std::min({end_s - t, params_.max_step_s, h_servo});
     if (c > 0.0) {
       h = std::min(h, 0.5 / c);
@@ -460,7 +439,6 @@ double BallBeamModel::roll(const Path& path, double t_s, double end_s) {
     const double a1 = accel(next.x, next.v, d1);
     // Events within the step, from the Hermite interpolants of v (the ball stops: only with
     // Coulomb friction, else it turns smoothly) and of the distance to each end stop.
-    const double direction = ball.direction;
     double theta = 2.0;
     bool wall = false;
     double bound = 0.0;
@@ -487,7 +465,7 @@ double BallBeamModel::roll(const Path& path, double t_s, double end_s) {
     }
     // Cut the step at the event: from the interpolant's instant, Newton on real RK4 steps.
     double h_event = theta * h;
-    Rolling at = next;
+    Rolling at;
     for (int i = 0; i < 3; ++i) {
       const Drive at_mid = form_drive(t + 0.5 * h_event);
       const Drive at_end = form_drive(t + h_event);
@@ -518,7 +496,7 @@ double BallBeamModel::coast(const Path& path, double t_s, double end_s) {
   const double length = params_.beam_length_m;
   const double x0 = state_.position_m;
   const double v0 = state_.velocity_m_s;
-  const double push = kRollingFactor * params_.gravity_m_s2 * std::sin(path.target_rad);
+  const double push = drive(x0, path.sin_target, 0.0);
   const double direction = v0 != 0.0 ? std::copysign(1.0, v0) : std::copysign(1.0, push);
   const double a = push - direction * mu;
   auto position = [&](double t) { return x0 + v0 * t * phi1(c * t) + a * t * t * phi2(c * t); };
