@@ -142,6 +142,22 @@ target_include_directories(qbeam_api_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 qbeam_set_warnings(qbeam_api_tests)
 gtest_discover_tests(qbeam_api_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS api TIMEOUT 120)
 
+# The tests that take minutes under a sanitizer get the label `long` (tests/long_tests.cmake).
+set_property(DIRECTORY APPEND PROPERTY TEST_INCLUDE_FILES ${CMAKE_CURRENT_SOURCE_DIR}/long_tests.cmake)
+
+# Under a sanitizer the test sources themselves build at -O0: gtest's macros and nlohmann-json's
+# templates make them the longest to compile (3x longer at -O1), while the time they run is spent
+# in the libraries under test, which keep the preset's -O1.
+if(QBEAM_SANITIZE)
+  foreach(target qbeam_unit_tests qbeam_allocation_tests qbeam_rt_tests qbeam_daemon_tests
+                 qbeam_rig_tests qbeam_loop_allocation_tests qbeam_cli_tests qbeam_api_unit_tests
+                 qbeam_api_tests)
+    if(TARGET ${target})
+      target_compile_options(${target} PRIVATE -O0)
+    endif()
+  endforeach()
+endif()
+
 # The service files as shipped (systemd-analyze, cmake --install, cpack).
 # Every command line of README.md and docs/*.md, as written, against the real daemon.
 find_package(Python3 COMPONENTS Interpreter)
@@ -156,7 +172,7 @@ if(Python3_FOUND)
   add_test(NAME docs.commands
            COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/docs/doc_commands_test.py
                    $<TARGET_FILE:qbeamd> ${PROJECT_SOURCE_DIR} --time-limit-s ${QBEAM_DOC_TIME_LIMIT})
-  set_tests_properties(docs.commands PROPERTIES LABELS docs TIMEOUT ${QBEAM_DOC_TIMEOUT})
+  set_tests_properties(docs.commands PROPERTIES LABELS docs TIMEOUT ${QBEAM_DOC_TIMEOUT} COST 100)
   # docs/HARDWARE.md's emulated-Uno walkthrough, as written.
   add_test(NAME uno.walkthrough
            COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/uno/walkthrough_test.py
@@ -216,7 +232,7 @@ if(CHROMIUM AND NODE AND EXISTS ${PROJECT_SOURCE_DIR}/web/node_modules/playwrigh
   add_test(NAME browser.dashboard
            COMMAND ${NODE} --test ${PROJECT_SOURCE_DIR}/web/tests/
            WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}/web)
-  set_tests_properties(browser.dashboard PROPERTIES LABELS browser TIMEOUT 300
+  set_tests_properties(browser.dashboard PROPERTIES LABELS browser TIMEOUT 300 COST 100
     ENVIRONMENT "QBEAMD=$<TARGET_FILE:qbeamd>;CHROMIUM=${CHROMIUM};QBEAM_TEST_OUTPUT=${CMAKE_BINARY_DIR}/test-output;QBEAM_WEB_DIR=${QBEAM_WEB_DIST}")
 endif()
 
@@ -245,8 +261,16 @@ if(RUN_CLANG_TIDY)
                    "${PROJECT_SOURCE_DIR}/(core|api|daemon)/src/")
   # A hang guard: 435-600 s on a quiet day; it ran past 900 s beside the other tests on a day
   # this VM ran about 3x slower.
-  set_tests_properties(lint.clang_tidy PROPERTIES LABELS lint TIMEOUT 2400)
+  # COST: the longest test of all starts first, beside the others, not alone at the end.
+  set_tests_properties(lint.clang_tidy PROPERTIES LABELS lint TIMEOUT 2400 COST 1000)
 endif()
+
+# Lint: every entry of tests/long_tests.cmake names a test of this build.
+add_test(NAME lint.long_tests
+         COMMAND ${CMAKE_COMMAND} -DBINARY_DIR=${CMAKE_BINARY_DIR}
+                 -DLIST=${CMAKE_CURRENT_SOURCE_DIR}/long_tests.cmake
+                 -P ${PROJECT_SOURCE_DIR}/cmake/CheckLongTests.cmake)
+set_tests_properties(lint.long_tests PROPERTIES LABELS lint)
 
 if(QBEAM_BUILD_BENCH)
   add_subdirectory(bench)

@@ -1,0 +1,29 @@
+# Read by ctest after the gtest tests are discovered (tests/CMakeLists.txt adds it to the
+# directory's TEST_INCLUDE_FILES). Each entry is "label|test": the test keeps its label and also
+# gets `long`.
+#
+# A long test computes a figure over many seeds, a whole learning protocol or a least-squares fit:
+# minutes of one core under a sanitizer, spent in code that shorter tests already run there. The
+# asan and tsan test presets leave `long` out (CMakePresets.json); release runs every test.
+# lint.long_tests fails when an entry here names no test, so the list cannot rot silently.
+set(qbeam_long_tests
+    "unit|Experiment.FinePresetNetworkMeetsItsTargetOnMostSeeds"
+    "unit|Experiment.OnTheCalibrationSeedsTheTabularControllerHoldsTheBallAndTrialsEndSettled"
+    "unit|Identification.RecoversEveryParameterOfAKnownPlantWithin10Percent"
+    "unit|NetworkRefine.RaisesTheReturnOnTrialsItDidNotLearnFromAndIsDeterministic"
+    "unit|NetworkRefine.RefinedWeightsThatScoreWorseAreNotKept"
+    "unit|NetworkRefine.OffLeavesTheFittedWeights"
+    "daemon|ControlLoop.FinePresetLearnedOnlineSettlesTheBallWithTabularAndNetwork"
+    "api|IdentifyOnTheRig.TheFitRecoversTheBoardsParametersThroughTheSerialPath"
+    "cli|Cli.SeedSweepKeyFiguresOnAFixedRange"
+    "cli|Cli.IdentifyWritesAProfileThatExperimentSimulatesAndARecordFitsNearlyTheSame")
+# Release has no history on a fresh clone, and ctest then starts tests in the order they were
+# added: the longest would start last and run alone at the end. A COST starts them first.
+foreach(entry IN LISTS qbeam_long_tests)
+  string(REPLACE "|" ";" parts "${entry}")
+  list(GET parts 0 label)
+  list(GET parts 1 name)
+  # One call per test: a call naming a test that is not built here (tsan builds no unit tests)
+  # would set nothing for the others either.
+  set_tests_properties("${name}" PROPERTIES LABELS "${label};long" COST 100)
+endforeach()
