@@ -979,6 +979,9 @@ TEST_F(Api, EvaluateGivesEachControllersStepResponseAndMetrics) {
   ASSERT_EQ(e.at("controllers").size(), 2U);  // nothing learned yet: the baselines only
   for (const auto& c : e.at("controllers")) {
     EXPECT_TRUE(c.at("goal_band").at("settled").get<bool>()) << c.at("name");
+    // The baselines hold the simulated ball itself in the tight band, from 5 cm, on no end stop.
+    EXPECT_TRUE(c.at("ball_band").at("settled").get<bool>()) << c.at("name");
+    EXPECT_FALSE(c.at("reached_end_stop").get<bool>()) << c.at("name");
     EXPECT_EQ(c.at("response").at("t_s").size(), c.at("response").at("position_cm").size());
     EXPECT_EQ(c.at("response").at("t_s").size(), 120U);  // eval.iterations
   }

@@ -551,6 +551,8 @@ json ApiBackend::evaluate(const json& request) {
     controllers.push_back(json{{"name", run.name},
                                {"goal_band", api::metrics_to_json(run.goal_band)},
                                {"tight_band", api::metrics_to_json(run.tight_band)},
+                               {"ball_band", api::metrics_to_json(run.ball_band)},
+                               {"reached_end_stop", run.reached_end_stop},
                                {"response", {{"t_s", t}, {"position_cm", x}, {"angle_deg", a}}}});
   }
   return json{{"start_cm", config.eval.start_m * kCmPerM},
