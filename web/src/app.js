@@ -361,14 +361,19 @@ async function evaluate() {
       [{ label: "t, s" }, { label: "cm" }], 240, { scales: { x: { time: false } } });
     stepsPlot.setData([e.controllers[0].response.t_s, ...e.controllers.map((c) => c.response.position_cm)]);
     const fmt = (v, d = 2) => (v === null || v === undefined ? "—" : Number(v).toFixed(d));
-    const row = (label, f) => `<tr><td>${label}</td>${e.controllers.map((c) => `<td>${f(c.goal_band)}</td>`).join("")}</tr>`;
+    const row = (label, f, band = "goal_band") =>
+      `<tr><td>${label}</td>${e.controllers.map((c) => `<td>${f(c[band])}</td>`).join("")}</tr>`;
     $("metrics").innerHTML = `<tr><th></th>${names.map((n) => `<th>${n}</th>`).join("")}</tr>` +
       row("settled in the goal state", (m) => (m.settled ? "yes" : "no")) +
       row("iterations", (m) => fmt(m.iterations, 0)) +
       row("settling time, s", (m) => fmt(m.settling_time_s)) +
       row("settled position, cm", (m) => fmt(m.settled_position_cm)) +
       row("overshoot, %", (m) => fmt(m.overshoot_pct, 1)) +
-      row("IAE, cm·s", (m) => fmt(m.iae, 1));
+      row("IAE, cm·s", (m) => fmt(m.iae, 1)) +
+      // The tight band on the simulated ball itself: a peak of the sensor's noise is no overshoot.
+      row("ball settled in the tight band, s", (m) => (m.settled ? fmt(m.settling_time_s) : "no"), "ball_band") +
+      row("ball's overshoot, %", (m) => fmt(m.overshoot_pct, 1), "ball_band") +
+      `<tr><td>touched an end</td>${e.controllers.map((c) => `<td>${c.reached_end_stop ? "yes" : "no"}</td>`).join("")}</tr>`;
     // "Multiple tests": the same controllers from the gate's six starts (2 ... 38 cm of 40).
     const starts = [0.05, 0.125, 0.25, 0.75, 0.875, 0.95].map((f) => Math.round(f * beamLengthCm * 10) / 10);
     const runs = await Promise.all(starts.map((start_cm) => call("POST", "evaluate", { start_cm })));

@@ -179,6 +179,11 @@ test("the step responses of every controller, with their metrics", async () => {
   await until("the metrics table", async () => (await page.locator("#metrics th").count()) >= 5);
   const headers = await page.locator("#metrics th").allInnerTexts();
   for (const name of ["tabular", "network", "pid", "lqr"]) assert.ok(headers.includes(name), headers.join());
+  // The ball's own band beside the readings': the baselines hold it from the default start.
+  const ballRow = await page.locator("#metrics tr", { hasText: "ball settled in the tight band" }).locator("td").allInnerTexts();
+  assert.equal(ballRow.length, headers.length);
+  const lqrCell = ballRow[headers.indexOf("lqr")];
+  assert.match(lqrCell, /^\d+\.\d\d$/, ballRow.join("|"));
   // The six starts the gate tests from, one row each, a cell per controller.
   await until("the table of starts", async () => (await page.locator("#starts tr").count()) === 7);
   const first = await page.locator("#starts tr").nth(1).locator("td").allInnerTexts();
