@@ -261,8 +261,10 @@ if(RUN_CLANG_TIDY)
                    "${PROJECT_SOURCE_DIR}/(core|api|daemon)/src/")
   # A hang guard: 435-600 s on a quiet day; it ran past 900 s beside the other tests on a day
   # this VM ran about 3x slower.
-  # COST: the longest test of all starts first, beside the others, not alone at the end.
-  set_tests_properties(lint.clang_tidy PROPERTIES LABELS lint TIMEOUT 2400 COST 1000)
+  # run-clang-tidy keeps both cores busy: PROCESSORS 2 runs it alone, so that the emulated Uno
+  # beside it does not fall behind real time (its reports then come late and the daemon it
+  # feeds latches no_sample). COST starts it first rather than last.
+  set_tests_properties(lint.clang_tidy PROPERTIES LABELS lint TIMEOUT 2400 COST 1000 PROCESSORS 2)
 endif()
 
 # Lint: every entry of tests/long_tests.cmake names a test of this build.

@@ -4,14 +4,18 @@
 #include "commands/calibrate.hpp"
 
 #include <gtest/gtest.h>
+#include <poll.h>
 #include <unistd.h>
 
 #include <atomic>
 #include <chrono>
+#include <cmath>
+#include <cstdlib>
 #include <ext/stdio_filebuf.h>
 #include <fstream>
 #include <future>
 #include <limits>
+#include <memory>
 #include <nlohmann/json.hpp>
 #include <thread>
 
@@ -33,13 +37,43 @@ class CalibrateTest : public test::TempDirTest {
     ASSERT_EQ(pipe(prompts_), 0);
   }
   void TearDown() override {
-    ::close(answers_[1]);
+    end_input();
     ::close(prompts_[0]);
     TempDirTest::TearDown();
   }
+  /// The person walks away: the command reads the end of its input (and saves nothing).
+  void end_input() {
+    if (answers_[1] >= 0) {
+      ::close(answers_[1]);
+      answers_[1] = -1;
+    }
+  }
+  /// The command running on its thread. A test that stops early (a failed ASSERT) leaves it
+  /// waiting for an answer; going out of scope ends the input first, so that waiting for the
+  /// thread ends too and the test fails at once rather than at ctest's timeout.
+  class Running {
+   public:
+    Running(CalibrateTest& test, std::future<std::string> done)
+        : test_(test), done_(std::move(done)) {}
+    Running(const Running&) = delete;
+    Running& operator=(const Running&) = delete;
+    Running(Running&&) = delete;
+    Running& operator=(Running&&) = delete;
+    ~Running() {
+      if (done_.valid()) {
+        test_.end_input();
+        done_.wait();
+      }
+    }
+    std::string get() { return done_.get(); }
+
+   private:
+    CalibrateTest& test_;
+    std::future<std::string> done_;
+  };
   /// Runs the command on its own thread over the two pipes.
-  std::future<std::string> run(const CalibrateOptions& options) {
-    return std::async(std::launch::async, [this, options] {
+  [[nodiscard]] std::unique_ptr<Running> run(const CalibrateOptions& options) {
+    return std::make_unique<Running>(*this, std::async(std::launch::async, [this, options] {
       __gnu_cxx::stdio_filebuf<char> in_buf(answers_[0], std::ios::in);
       __gnu_cxx::stdio_filebuf<char> out_buf(prompts_[1], std::ios::out);
       std::istream in(&in_buf);
@@ -54,7 +88,7 @@ class CalibrateTest : public test::TempDirTest {
       }
       out.flush();
       return error;  // the filebufs close both pipe ends here
-    });
+    }));
   }
   /// The command's options for the fake board behind dir_/arduino.
   CalibrateOptions options_for(test::Board& board) const {
@@ -67,21 +101,54 @@ class CalibrateTest : public test::TempDirTest {
     }
     return options;
   }
-  /// Reads the prompts until `marker` appears.
+  /// Reads what the command printed next; false once `deadline` passed or the prompts ended.
+  bool read_more(std::chrono::steady_clock::time_point deadline) {
+    const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(
+        deadline - std::chrono::steady_clock::now());
+    pollfd readable{prompts_[0], POLLIN, 0};
+    if (left <= 0ms || ::poll(&readable, 1, static_cast<int>(left.count())) <= 0) {
+      return false;
+    }
+    std::array<char, 512> buffer{};
+    const ssize_t n = ::read(prompts_[0], buffer.data(), buffer.size());
+    if (n <= 0) {
+      return false;
+    }
+    seen_.append(buffer.data(), static_cast<std::size_t>(n));
+    return true;
+  }
+  /// Reads the prompts until `marker` appears, for at most 15 s.
   bool wait_for(const std::string& marker) {
     const auto deadline = std::chrono::steady_clock::now() + 15s;
-    while (std::chrono::steady_clock::now() < deadline) {
-      if (seen_.find(marker, consumed_) != std::string::npos) {
-        consumed_ = seen_.find(marker, consumed_) + marker.size();
+    do {
+      const auto at = seen_.find(marker, consumed_);
+      if (at != std::string::npos) {
+        consumed_ = at + marker.size();
         return true;
       }
-      std::array<char, 512> buffer{};
-      const ssize_t n = ::read(prompts_[0], buffer.data(), buffer.size());
-      if (n <= 0) {
-        return false;
+    } while (read_more(deadline));
+    return false;
+  }
+  /// As a person watches the live reading before pressing Enter: waits (at most 15 s) until it
+  /// shows the ball within 0.5 cm of `position_cm`. Reports arrive in order, so what arrives
+  /// after that is no older. The emulated Uno runs behind real time on a loaded machine, and a
+  /// report it sends just after Enter may still show the ball where it was before it was held.
+  bool wait_for_live_near(double position_cm) {
+    const auto deadline = std::chrono::steady_clock::now() + 15s;
+    do {
+      for (auto at = seen_.find("live: ", consumed_); at != std::string::npos;
+           at = seen_.find("live: ", consumed_)) {
+        const auto cm_at = seen_.find(" (", at);
+        const auto end = seen_.find(" cm)", at);
+        if (cm_at == std::string::npos || end == std::string::npos) {
+          break;  // the rest of this reading is still on its way
+        }
+        consumed_ = end + 4;
+        if (std::abs(std::strtod(seen_.c_str() + cm_at + 2, nullptr) - position_cm) <= 0.5) {
+          return true;
+        }
       }
-      seen_.append(buffer.data(), static_cast<std::size_t>(n));
-    }
+    } while (read_more(deadline));
     return false;
   }
   void answer(const std::string& line) {
@@ -93,9 +160,11 @@ class CalibrateTest : public test::TempDirTest {
   void hold_both_ends(test::Board& board) {
     ASSERT_TRUE(wait_for("1/4")) << seen_;
     board.hold_ball(0.0);
+    ASSERT_TRUE(wait_for_live_near(0.0)) << seen_;
     answer("");
     ASSERT_TRUE(wait_for("2/4")) << seen_;
     board.hold_ball(0.40);
+    ASSERT_TRUE(wait_for_live_near(40.0)) << seen_;
     answer("");
     ASSERT_TRUE(wait_for("deg> ")) << seen_;
     board.hold_ball(std::numeric_limits<double>::quiet_NaN());  // both ends read: let go
@@ -142,7 +211,7 @@ TEST_P(Calibrate, WalksThroughEveryStepAndSavesTheResult) {
   answer("y");
   ASSERT_TRUE(wait_for("tilt?")) << seen_;
   answer("5");
-  EXPECT_EQ(done.get(), "");
+  EXPECT_EQ(done->get(), "");
   wait_for("saved");
   const auto saved = nlohmann::json::parse(test::slurp(dir_ / "state" / "calibration.json"));
   EXPECT_NEAR(saved.at("adc_points")[0].at("adc").get<double>(), 0.0, 15.0);
@@ -165,7 +234,7 @@ TEST_P(Calibrate, ReadsOnlyWhatArrivesAfterEnterAndOnlyAStillBall) {
   auto done = run(options_for(board));
   ASSERT_TRUE(wait_for("1/4")) << seen_;
   board.hold_ball(0.0);
-  ASSERT_TRUE(wait_for("live: ")) << seen_;  // the reading shows while the ball is held
+  ASSERT_TRUE(wait_for_live_near(0.0)) << seen_;  // the reading shows while the ball is held
   answer("");
   ASSERT_TRUE(wait_for("2/4")) << seen_;
   std::atomic<bool> wiggle{true};
@@ -190,7 +259,7 @@ TEST_P(Calibrate, ReadsOnlyWhatArrivesAfterEnterAndOnlyAStillBall) {
   answer("y");
   ASSERT_TRUE(wait_for("tilt?")) << seen_;
   answer("");
-  EXPECT_EQ(done.get(), "");
+  EXPECT_EQ(done->get(), "");
   const auto saved = nlohmann::json::parse(test::slurp(dir_ / "state" / "calibration.json"));
   EXPECT_NEAR(saved.at("adc_points")[0].at("adc").get<double>(), 0.0, 15.0);
   EXPECT_NEAR(saved.at("adc_points")[1].at("adc").get<double>(), 1023.0, 15.0);
@@ -216,7 +285,7 @@ TEST_P(Calibrate, ALinkageThatCannotReachTheAngleLimitIsCheckedWhenAnswered) {
   ASSERT_TRUE(wait_for("reach only ±19.9 degrees")) << seen_;
   ASSERT_TRUE(wait_for("angle limit? [y")) << seen_;
   answer("y");
-  EXPECT_EQ(done.get(), "");
+  EXPECT_EQ(done->get(), "");
   const auto saved = nlohmann::json::parse(test::slurp(dir_ / "state" / "calibration.json"));
   EXPECT_NEAR(saved.at("servo").at("deg_per_beam_deg").get<double>(), 4.5, 0.01);
   EXPECT_EQ(saved.at("servo").at("beam_limit_deg"), 19.9);
@@ -230,7 +299,7 @@ TEST_F(CalibrateOnTheFake, ARailThatDoesNotMoveSavesNothing) {
   answer("");
   ASSERT_TRUE(wait_for("2/4")) << seen_;
   answer("");
-  const std::string error = done.get();
+  const std::string error = done->get();
   EXPECT_NE(error.find("the two ends read 512.0 and 512.0"), std::string::npos) << error;
   EXPECT_FALSE(std::filesystem::exists(dir_ / "state" / "calibration.json"));
 }
@@ -240,9 +309,8 @@ TEST_P(Calibrate, InputThatEndsEarlySavesNothing) {
   test::Board& board = *rig;
   auto done = run(options_for(board));
   ASSERT_TRUE(wait_for("1/4")) << seen_;
-  ::close(answers_[1]);
-  answers_[1] = ::open("/dev/null", O_WRONLY);
-  EXPECT_NE(done.get().find("nothing saved"), std::string::npos);
+  end_input();
+  EXPECT_NE(done->get().find("nothing saved"), std::string::npos);
   EXPECT_FALSE(std::filesystem::exists(dir_ / "state" / "calibration.json"));
 }
 
