@@ -147,11 +147,12 @@ set_property(DIRECTORY APPEND PROPERTY TEST_INCLUDE_FILES ${CMAKE_CURRENT_SOURCE
 
 # Under a sanitizer the test sources themselves build at -O0: gtest's macros and nlohmann-json's
 # templates make them the longest to compile (3x longer at -O1), while the time they run is spent
-# in the libraries under test, which keep the preset's -O1.
+# in the libraries under test, which keep the preset's -O1. Not the rt tests: the rings and the
+# seqlock are templates their tests instantiate, and at -O0 under TSan a reader of the large
+# table completed 17 copies in 20 s where the test asks for 300.
 if(QBEAM_SANITIZE)
-  foreach(target qbeam_unit_tests qbeam_allocation_tests qbeam_rt_tests qbeam_daemon_tests
-                 qbeam_rig_tests qbeam_loop_allocation_tests qbeam_cli_tests qbeam_api_unit_tests
-                 qbeam_api_tests)
+  foreach(target qbeam_unit_tests qbeam_allocation_tests qbeam_daemon_tests qbeam_rig_tests
+                 qbeam_loop_allocation_tests qbeam_cli_tests qbeam_api_unit_tests qbeam_api_tests)
     if(TARGET ${target})
       target_compile_options(${target} PRIVATE -O0)
     endif()

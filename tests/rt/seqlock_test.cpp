@@ -229,6 +229,11 @@ TEST(SeqlockArray, ReadersNeverGetATornCopyOfALargeTable) {
     if ((seed >> 60U) == 0) {  // one write in 16: a pause, as a loop between periods
       std::this_thread::sleep_for(std::chrono::microseconds(20));
     }
+    if (generation % 64 == 0) {
+      // A whole period now and then, as the loop publishes at most once a period: under TSan on
+      // a loaded 2-core VM back-to-back writes left the readers 17-198 whole copies in 20 s.
+      std::this_thread::sleep_for(std::chrono::milliseconds(1));
+    }
   }
   stop = true;
   for (auto& t : readers) {
