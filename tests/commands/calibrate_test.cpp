@@ -15,7 +15,6 @@
 #include <fstream>
 #include <future>
 #include <limits>
-#include <memory>
 #include <nlohmann/json.hpp>
 #include <thread>
 
@@ -72,23 +71,23 @@ class CalibrateTest : public test::TempDirTest {
     std::future<std::string> done_;
   };
   /// Runs the command on its own thread over the two pipes.
-  [[nodiscard]] std::unique_ptr<Running> run(const CalibrateOptions& options) {
-    return std::make_unique<Running>(*this, std::async(std::launch::async, [this, options] {
-      __gnu_cxx::stdio_filebuf<char> in_buf(answers_[0], std::ios::in);
-      __gnu_cxx::stdio_filebuf<char> out_buf(prompts_[1], std::ios::out);
-      std::istream in(&in_buf);
-      std::ostream out(&out_buf);
-      std::string error;
-      try {
-        run_calibrate_command(options, in, out);
-      } catch (const UsageError& e) {
-        error = e.what();
-      } catch (const std::exception& e) {
-        error = e.what();
-      }
-      out.flush();
-      return error;  // the filebufs close both pipe ends here
-    }));
+  [[nodiscard]] Running run(const CalibrateOptions& options) {
+    return {*this, std::async(std::launch::async, [this, options] {
+              __gnu_cxx::stdio_filebuf<char> in_buf(answers_[0], std::ios::in);
+              __gnu_cxx::stdio_filebuf<char> out_buf(prompts_[1], std::ios::out);
+              std::istream in(&in_buf);
+              std::ostream out(&out_buf);
+              std::string error;
+              try {
+                run_calibrate_command(options, in, out);
+              } catch (const UsageError& e) {
+                error = e.what();
+              } catch (const std::exception& e) {
+                error = e.what();
+              }
+              out.flush();
+              return error;  // the filebufs close both pipe ends here
+            })};
   }
   /// The command's options for the fake board behind dir_/arduino.
   CalibrateOptions options_for(test::Board& board) const {
@@ -211,7 +210,7 @@ TEST_P(Calibrate, WalksThroughEveryStepAndSavesTheResult) {
   answer("y");
   ASSERT_TRUE(wait_for("tilt?")) << seen_;
   answer("5");
-  EXPECT_EQ(done->get(), "");
+  EXPECT_EQ(done.get(), "");
   wait_for("saved");
   const auto saved = nlohmann::json::parse(test::slurp(dir_ / "state" / "calibration.json"));
   EXPECT_NEAR(saved.at("adc_points")[0].at("adc").get<double>(), 0.0, 15.0);
@@ -259,7 +258,7 @@ TEST_P(Calibrate, ReadsOnlyWhatArrivesAfterEnterAndOnlyAStillBall) {
   answer("y");
   ASSERT_TRUE(wait_for("tilt?")) << seen_;
   answer("");
-  EXPECT_EQ(done->get(), "");
+  EXPECT_EQ(done.get(), "");
   const auto saved = nlohmann::json::parse(test::slurp(dir_ / "state" / "calibration.json"));
   EXPECT_NEAR(saved.at("adc_points")[0].at("adc").get<double>(), 0.0, 15.0);
   EXPECT_NEAR(saved.at("adc_points")[1].at("adc").get<double>(), 1023.0, 15.0);
@@ -285,7 +284,7 @@ TEST_P(Calibrate, ALinkageThatCannotReachTheAngleLimitIsCheckedWhenAnswered) {
   ASSERT_TRUE(wait_for("reach only ±19.9 degrees")) << seen_;
   ASSERT_TRUE(wait_for("angle limit? [y")) << seen_;
   answer("y");
-  EXPECT_EQ(done->get(), "");
+  EXPECT_EQ(done.get(), "");
   const auto saved = nlohmann::json::parse(test::slurp(dir_ / "state" / "calibration.json"));
   EXPECT_NEAR(saved.at("servo").at("deg_per_beam_deg").get<double>(), 4.5, 0.01);
   EXPECT_EQ(saved.at("servo").at("beam_limit_deg"), 19.9);
@@ -299,7 +298,7 @@ TEST_F(CalibrateOnTheFake, ARailThatDoesNotMoveSavesNothing) {
   answer("");
   ASSERT_TRUE(wait_for("2/4")) << seen_;
   answer("");
-  const std::string error = done->get();
+  const std::string error = done.get();
   EXPECT_NE(error.find("the two ends read 512.0 and 512.0"), std::string::npos) << error;
   EXPECT_FALSE(std::filesystem::exists(dir_ / "state" / "calibration.json"));
 }
@@ -310,7 +309,7 @@ TEST_P(Calibrate, InputThatEndsEarlySavesNothing) {
   auto done = run(options_for(board));
   ASSERT_TRUE(wait_for("1/4")) << seen_;
   end_input();
-  EXPECT_NE(done->get().find("nothing saved"), std::string::npos);
+  EXPECT_NE(done.get().find("nothing saved"), std::string::npos);
   EXPECT_FALSE(std::filesystem::exists(dir_ / "state" / "calibration.json"));
 }
 
