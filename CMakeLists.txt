@@ -33,6 +33,23 @@ if(QBEAM_SANITIZE)
   # presets) a sanitized build compiles about twice as fast as at -O2 -g.
   add_compile_options(-fsanitize=${QBEAM_SANITIZE} -fno-omit-frame-pointer -g1)
   add_link_options(-fsanitize=${QBEAM_SANITIZE})
+  # GCC says __SANITIZE_THREAD__, clang __has_feature(thread_sanitizer): the code asks these.
+  if(QBEAM_SANITIZE MATCHES "thread")
+    add_compile_definitions(QBEAM_TSAN=1)
+  endif()
+  if(QBEAM_SANITIZE MATCHES "address")
+    add_compile_definitions(QBEAM_ASAN=1)
+  endif()
+endif()
+
+option(QBEAM_FUZZ "Build the libFuzzer targets in tests/fuzz (clang, with QBEAM_SANITIZE)" OFF)
+if(QBEAM_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+    message(FATAL_ERROR "QBEAM_FUZZ needs clang (libFuzzer): CMAKE_CXX_COMPILER is ${CMAKE_CXX_COMPILER}")
+  endif()
+  # libFuzzer's coverage in every library, so that a fuzzer sees the branches of the parsers it
+  # feeds (they live in the libraries, not in the targets); only the targets link libFuzzer.
+  add_compile_options(-fsanitize=fuzzer-no-link)
 endif()
 
 if(NOT QBEAM_SANITIZE)

@@ -13,3 +13,7 @@ target_include_directories(qbeam_api PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(qbeam_api PUBLIC qbeam::core nlohmann_json::nlohmann_json
                                 PRIVATE PkgConfig::HTTPLIB Threads::Threads)
 qbeam_set_warnings(qbeam_api)
+# The document is one string literal of about 80 KB; clang warns past the 64 KiB a compiler must
+# support (both GCC and clang take it whole).
+set_source_files_properties(${CMAKE_CURRENT_BINARY_DIR}/openapi_document.cpp
+                            PROPERTIES COMPILE_OPTIONS -Wno-overlength-strings)

@@ -86,10 +86,13 @@ target_include_directories(qbeam_test_boards PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_include_directories(qbeam_test_boards SYSTEM PRIVATE ${SIMAVR_INCLUDE_DIR})
 target_compile_definitions(qbeam_test_boards PRIVATE QBEAM_UNO_FIRMWARE="${QBEAM_UNO_FIRMWARE}")
 qbeam_set_warnings(qbeam_test_boards)
-# For people without a rig: the emulated Uno on its own, for qbeamd serve --plant firmata.
-add_executable(qbeam-uno uno/main.cpp)
-target_link_libraries(qbeam-uno PRIVATE qbeam_test_boards CLI11::CLI11)
-qbeam_set_warnings(qbeam-uno)
+# For people without a rig: the emulated Uno on its own, for qbeamd serve --plant firmata. Not in
+# the sanitized builds, which run none of the emulated Uno's tests (CMakePresets.json).
+if(NOT QBEAM_SANITIZE)
+  add_executable(qbeam-uno uno/main.cpp)
+  target_link_libraries(qbeam-uno PRIVATE qbeam_test_boards CLI11::CLI11)
+  qbeam_set_warnings(qbeam-uno)
+endif()
 
 # The rig's serial and Firmata code against a fake Uno on a pseudo-terminal, and calibrate.
 add_executable(qbeam_rig_tests commands/calibrate_test.cpp plant/firmata/calibration_test.cpp
@@ -144,20 +147,23 @@ gtest_discover_tests(qbeam_api_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS api 
 
 # The tests that take minutes under a sanitizer get the label `long` (tests/long_tests.cmake).
 set_property(DIRECTORY APPEND PROPERTY TEST_INCLUDE_FILES ${CMAKE_CURRENT_SOURCE_DIR}/long_tests.cmake)
+# The emulated Uno's tests run alone (tests/emulated_uno_tests.cmake).
+set_property(DIRECTORY APPEND PROPERTY TEST_INCLUDE_FILES
+             ${CMAKE_CURRENT_SOURCE_DIR}/emulated_uno_tests.cmake)
 
-# Under a sanitizer the test sources themselves build at -O0: gtest's macros and nlohmann-json's
-# templates make them the longest to compile (3x longer at -O1), while the time they run is spent
-# in the libraries under test, which keep the preset's -O1. Not the rt tests: the rings and the
-# seqlock are templates their tests instantiate, and at -O0 under TSan a reader of the large
-# table completed 17 copies in 20 s where the test asks for 300.
-if(QBEAM_SANITIZE)
-  foreach(target qbeam_unit_tests qbeam_allocation_tests qbeam_daemon_tests qbeam_rig_tests
-                 qbeam_loop_allocation_tests qbeam_cli_tests qbeam_api_unit_tests qbeam_api_tests)
-    if(TARGET ${target})
-      target_compile_options(${target} PRIVATE -O0)
-    endif()
-  endforeach()
-endif()
+# The test sources themselves build at -O0, in every build: gtest's macros and nlohmann-json's
+# templates make them the longest to compile (json_codec_test.cpp: 33 s at release's -O3, 20 s at
+# -O0; 81 s and 28 s at -O1 and -O0 under ASan), while the time they run is spent in the
+# libraries and the daemon under test, which keep the preset's optimisation. Not the rt tests:
+# the rings and the seqlock are templates their tests instantiate, and at -O0 under TSan a reader
+# of the large table completed 17 copies in 20 s where the test asks for 300. Fortify needs an
+# optimised build, and the tests are not shipped: it is off in them.
+foreach(target qbeam_unit_tests qbeam_allocation_tests qbeam_daemon_tests qbeam_rig_tests
+               qbeam_loop_allocation_tests qbeam_cli_tests qbeam_api_unit_tests qbeam_api_tests)
+  if(TARGET ${target})
+    target_compile_options(${target} PRIVATE -O0 -U_FORTIFY_SOURCE)
+  endif()
+endforeach()
 
 # The service files as shipped (systemd-analyze, cmake --install, cpack).
 # Every command line of README.md and docs/*.md, as written, against the real daemon.
@@ -178,7 +184,7 @@ if(Python3_FOUND)
   add_test(NAME uno.walkthrough
            COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/uno/walkthrough_test.py
                    ${PROJECT_BINARY_DIR} ${PROJECT_SOURCE_DIR})
-  set_tests_properties(uno.walkthrough PROPERTIES LABELS "docs;rig" TIMEOUT 180)
+  set_tests_properties(uno.walkthrough PROPERTIES LABELS "docs;rig" TIMEOUT 180 PROCESSORS 2)
 endif()
 
 find_program(SYSTEMD_ANALYZE systemd-analyze)
@@ -254,18 +260,28 @@ if(CLANG_FORMAT)
   set_tests_properties(lint.clang_format PROPERTIES LABELS lint)
 endif()
 
-# Lint: the checked-in .clang-tidy holds, as errors, for the project's sources.
+# Lint: the checked-in .clang-tidy holds, as errors, for the project's sources. Two tests: the
+# AST checks (lint.clang_tidy, every run) and clang's path-sensitive static analyser
+# (lint.clang_analyzer, label `analyze`, which the release test preset leaves out and the
+# `analyze` test preset runs). The analyser is about 40 % of the whole on two cores (81 s of one
+# core for rest_server.cpp with it, 50 s without, on a VM running 2.4x slow), which CI's time
+# could not afford on top of three builds and their suites.
 find_program(RUN_CLANG_TIDY NAMES run-clang-tidy run-clang-tidy-14)
 if(RUN_CLANG_TIDY)
+  set(qbeam_tidy_sources "${PROJECT_SOURCE_DIR}/(core|api|daemon)/src/")
   add_test(NAME lint.clang_tidy
+           COMMAND ${RUN_CLANG_TIDY} -p ${CMAKE_BINARY_DIR} -quiet -checks=-clang-analyzer-*
+                   ${qbeam_tidy_sources})
+  add_test(NAME lint.clang_analyzer
            COMMAND ${RUN_CLANG_TIDY} -p ${CMAKE_BINARY_DIR} -quiet
-                   "${PROJECT_SOURCE_DIR}/(core|api|daemon)/src/")
-  # A hang guard: 435-600 s on a quiet day; it ran past 900 s beside the other tests on a day
-  # this VM ran about 3x slower.
-  # run-clang-tidy keeps both cores busy: PROCESSORS 2 runs it alone, so that the emulated Uno
-  # beside it does not fall behind real time (its reports then come late and the daemon it
-  # feeds latches no_sample). COST starts it first rather than last.
+                   -checks=-*,clang-analyzer-*,-clang-analyzer-optin.performance.Padding
+                   ${qbeam_tidy_sources})
+  # Hang guards: together 435-600 s on a quiet day, past 1600 s on a day this VM ran slow.
+  # run-clang-tidy keeps both cores busy: PROCESSORS 2 runs each alone, so that the emulated Uno
+  # beside it does not fall behind real time. COST starts lint.clang_tidy first rather than last.
   set_tests_properties(lint.clang_tidy PROPERTIES LABELS lint TIMEOUT 2400 COST 1000 PROCESSORS 2)
+  set_tests_properties(lint.clang_analyzer PROPERTIES LABELS "lint;analyze" TIMEOUT 2400
+                                                      PROCESSORS 2)
 endif()
 
 # Lint: every entry of tests/long_tests.cmake names a test of this build.
@@ -279,7 +295,6 @@ if(QBEAM_BUILD_BENCH)
   add_subdirectory(bench)
 endif()
 
-option(QBEAM_FUZZ "Build the libFuzzer targets in tests/fuzz (clang)" OFF)
 if(QBEAM_FUZZ)
   add_subdirectory(fuzz)
 endif()

@@ -26,7 +26,7 @@ const std::vector<std::string> kRig{
     "plant.servo_rate_limit_deg_s=200",  "sensor.noise_cm=0.1",
 };
 
-#if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
+#if defined(QBEAM_ASAN) || defined(QBEAM_TSAN)
 // The sanitized builds run the same path on a shorter record: the fit alone takes several times
 // longer there, and only the release build's figures are asserted.
 constexpr const char* kDuration = " --duration-s 20";
@@ -74,7 +74,7 @@ TEST_F(IdentifyOnTheRig, TheFitRecoversTheBoardsParametersThroughTheSerialPath) 
   }
   const json doc = json::parse(std::ifstream(saved / "identification.json"));
   const auto rows = rows_by_key(doc);
-#if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
+#if defined(QBEAM_ASAN) || defined(QBEAM_TSAN)
   // The sanitized builds check the serial path's code; the fit's accuracy is asserted on the
   // release build, whose timing is the product's.
   for (const char* key : {"plant.servo_time_constant_s", "plant.viscous_friction_per_s"}) {

@@ -37,7 +37,7 @@ class RigTest : public test::ApiTest {
       // the default 5 s.
       args.insert(args.end(), {"--set", "rig.banner_timeout_s=1"});
     }
-#if defined(__SANITIZE_THREAD__)
+#if defined(QBEAM_TSAN)
     // ThreadSanitizer slows the daemon and the fake board alike; 3 periods without a report
     // (60 ms) happen there without any fault of the link.
     args.insert(args.end(), {"--set", "rig.sample_timeout_periods=25"});
@@ -311,7 +311,7 @@ TEST_P(RigApi, SigtermLevelsTheBeamBeforeTheDaemonExits) {
   // At the paper's period (0.3192 s, longer than the 0.2 s shutdown used to wait): manual -5°,
   // then SIGTERM; the last servo command the board received is level, every run. On the emulated
   // Uno, the servo's last pulses are level.
-#if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
+#if defined(QBEAM_ASAN) || defined(QBEAM_TSAN)
   const int runs = GetParam() == test::BoardKind::fake ? 8 : 2;  // 2-4 times longer per run
 #else
   const int runs = GetParam() == test::BoardKind::fake ? 20 : 4;  // the Uno boots in 2.9 s

@@ -127,7 +127,7 @@ TEST_F(Serve, SigtermLevelsStopsAndExitsZeroWithinASecond) {
   std::this_thread::sleep_for(std::chrono::milliseconds(1500));
   const long rss = resident_kib(pid);
   EXPECT_GT(rss, 0);
-#if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
+#if defined(QBEAM_ASAN) || defined(QBEAM_TSAN)
   // The sanitizers' shadow memory is resident too: the target is the release build's.
   EXPECT_LT(rss, 256 * 1024);
 #else
@@ -438,7 +438,14 @@ TEST_F(Serve, SigkillAtRandomInstantsNeverLeavesATornFile) {
     ++trials;
   }
   std::cout << "[          ] 50 kills; " << trials - 1 << " trial logs survive, all whole\n";
+  // Enough trials ended between kills that the kills landed among writes: more than one a kill in
+  // release; the sanitized daemon starts and learns several times slower (17 logs under clang's
+  // ASan, 2026-12-20), and each kill still lands while Q and the index are rewritten.
+#if defined(QBEAM_ASAN) || defined(QBEAM_TSAN)
+  EXPECT_GT(trials, 10);
+#else
   EXPECT_GT(trials, 50);
+#endif
   for (const auto& entry : fs::directory_iterator(dir_ / "state")) {
     EXPECT_EQ(entry.path().string().find(".tmp."), std::string::npos)
         << "left over: " << entry.path();

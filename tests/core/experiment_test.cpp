@@ -76,7 +76,7 @@ TEST(Experiment, FinePresetNetworkMeetsItsTargetOnMostSeeds) {
   // whole target on all of seeds 1-8 (on seed 5 the refined weights did not
   // score better, so the fitted ones drive) with ITAE 0.91-1.46× the LQR's (median 1.10); the
   // README and tests/bench/fine_network.py have seeds 1-16 and the held-out 17-116.
-#if defined(__SANITIZE_ADDRESS__)
+#if defined(QBEAM_ASAN)
   constexpr int kSeeds = 2;  // the code under ASan; the figures are the release build's
 #else
   constexpr int kSeeds = 8;

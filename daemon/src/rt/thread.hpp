@@ -65,7 +65,7 @@ void set_default_stack_size(std::size_t bytes);
 
 /// What a sanitizer's thread-local state takes from each thread's stack (ThreadSanitizer's is
 /// 786 KiB of static TLS), to be added to every stack size asked for.
-#if defined(__SANITIZE_THREAD__)
+#if defined(QBEAM_TSAN)
 inline constexpr std::size_t kStackTlsReserve = std::size_t{1024} * 1024;
 #else
 inline constexpr std::size_t kStackTlsReserve = 0;

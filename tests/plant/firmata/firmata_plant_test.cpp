@@ -31,6 +31,10 @@ class FirmataPlantTest : public test::TempDirTest {
     p.reconnect_min_s = 0.05;
     p.reconnect_max_s = 0.2;
     p.stuck_s = 0.5;
+    // 200 ms without a report before no_sample (the daemon's default is 3 periods): the fake
+    // board is a thread of this test, and on a loaded machine a gap of 30 ms is no fault of the
+    // link. No test here is about how soon a silent board is noticed, only that it is.
+    p.sample_timeout_periods = 20;
     return p;
   }
   /// One period as the loop runs it.
