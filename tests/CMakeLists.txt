@@ -105,12 +105,18 @@ target_include_directories(qbeam_rig_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 qbeam_set_warnings(qbeam_rig_tests)
 gtest_discover_tests(qbeam_rig_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS rig)
 
-add_executable(qbeam_loop_allocation_tests loop/loop_allocation_test.cpp)
-target_link_libraries(qbeam_loop_allocation_tests PRIVATE qbeam_loop qbeam_firmata GTest::gtest
-                                                          GTest::gtest_main util)
-target_include_directories(qbeam_loop_allocation_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
-qbeam_set_warnings(qbeam_loop_allocation_tests)
-gtest_discover_tests(qbeam_loop_allocation_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS daemon)
+# The loop's allocation counter replaces operator new. clang's ThreadSanitizer links its own
+# operator new statically (libclang_rt.tsan_cxx), so the two clash at link time: the tsan build
+# leaves this binary out (release and asan run it; the loop's threads are TSan's in the daemon
+# and rig tests).
+if(NOT QBEAM_SANITIZE STREQUAL "thread")
+  add_executable(qbeam_loop_allocation_tests loop/loop_allocation_test.cpp)
+  target_link_libraries(qbeam_loop_allocation_tests PRIVATE qbeam_loop qbeam_firmata GTest::gtest
+                                                            GTest::gtest_main util)
+  target_include_directories(qbeam_loop_allocation_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+  qbeam_set_warnings(qbeam_loop_allocation_tests)
+  gtest_discover_tests(qbeam_loop_allocation_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS daemon)
+endif()
 
 # The real qbeamd binary, driven as a user drives it.
 add_executable(qbeam_cli_tests cli/cli_test.cpp cli/serve_test.cpp)

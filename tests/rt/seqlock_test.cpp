@@ -224,16 +224,18 @@ TEST(SeqlockArray, ReadersNeverGetATornCopyOfALargeTable) {
   const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(20);
   while ((generation < 3000 || copies.load() < 300) &&
          std::chrono::steady_clock::now() < deadline) {
+    const auto write_start = std::chrono::steady_clock::now();
     publish(++generation);
+    const auto write_time = std::chrono::steady_clock::now() - write_start;
     seed = seed * 6364136223846793005ULL + 1442695040888963407ULL;
     if ((seed >> 60U) == 0) {  // one write in 16: a pause, as a loop between periods
       std::this_thread::sleep_for(std::chrono::microseconds(20));
     }
-    if (generation % 64 == 0) {
-      // A whole period now and then, as the loop publishes at most once a period: under TSan on
-      // a loaded 2-core VM back-to-back writes left the readers 17-198 whole copies in 20 s.
-      std::this_thread::sleep_for(std::chrono::milliseconds(1));
-    }
+    // The loop publishes at most once a period, and a period is longer than a copy: the writer
+    // rests as long as its write took. Back-to-back writes under clang's TSan (about 10 ms a write
+    // of this table on a loaded 2-core VM) left the readers 37 whole copies in 20 s; readers still
+    // meet writes millions of times (the busy count).
+    std::this_thread::sleep_for(write_time);
   }
   stop = true;
   for (auto& t : readers) {
