@@ -190,7 +190,7 @@ if(Python3_FOUND)
   add_test(NAME uno.walkthrough
            COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/uno/walkthrough_test.py
                    ${PROJECT_BINARY_DIR} ${PROJECT_SOURCE_DIR})
-  set_tests_properties(uno.walkthrough PROPERTIES LABELS "docs;rig" TIMEOUT 180 PROCESSORS 2)
+  set_tests_properties(uno.walkthrough PROPERTIES LABELS "docs;rig;uno" TIMEOUT 180 PROCESSORS 2)
 endif()
 
 find_program(SYSTEMD_ANALYZE systemd-analyze)
