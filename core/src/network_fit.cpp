@@ -14,15 +14,26 @@ struct Problem {
   double decay = 0.0;     ///< weight on |p|²/P
 };
 
-/// Residuals r (samples, then one per parameter for the decay) and optionally their Jacobian.
-double residuals(Mlp& net, const Problem& problem, Eigen::VectorXd& r, Eigen::MatrixXd* jacobian) {
+/// The fit's residuals and their Jacobian. The objective is |r|²/n with r = (the n samples'
+/// errors, then √(decay·n/P)·p): mean squared error + decay·|p|²/P. The decay's P rows of the
+/// Jacobian are that constant on the diagonal, so only the samples' rows are stored, and
+/// Levenberg–Marquardt adds the decay to its damping (fit_levenberg_marquardt).
+struct Residuals {
+  Eigen::VectorXd data;      ///< the n samples' errors
+  Eigen::MatrixXd jacobian;  ///< their rows: n × P
+  double decay_root = 0.0;   ///< the decay rows' diagonal, √(decay·n/P)
+};
+
+/// Evaluates the residuals at the net's parameters `p` (and the samples' Jacobian when
+/// `with_jacobian`); returns the objective.
+double residuals(Mlp& net, const Problem& problem, const Eigen::VectorXd& p, Residuals& out,
+                 bool with_jacobian) {
   const auto n = problem.x_hat.rows();
   const int p_count = net.parameter_count();
-  const Eigen::VectorXd p = net.parameters();
-  const double decay_root = std::sqrt(problem.decay * static_cast<double>(n) / p_count);
-  r.resize(n + p_count);
-  if (jacobian != nullptr) {
-    jacobian->setZero(n + p_count, p_count);
+  out.decay_root = std::sqrt(problem.decay * static_cast<double>(n) / p_count);
+  out.data.resize(n);
+  if (with_jacobian) {
+    out.jacobian.resize(n, p_count);
   }
   std::vector<double> row(static_cast<std::size_t>(problem.x_hat.cols()));
   Eigen::VectorXd grad(p_count);
@@ -30,44 +41,76 @@ double residuals(Mlp& net, const Problem& problem, Eigen::VectorXd& r, Eigen::Ma
     for (Eigen::Index i = 0; i < problem.x_hat.cols(); ++i) {
       row[static_cast<std::size_t>(i)] = problem.x_hat(k, i);
     }
-    const double y = net.gradient(row, grad);
-    r(k) = y - problem.t_hat(k);
-    if (jacobian != nullptr) {
-      jacobian->row(k) = grad.transpose();
+    const double y = with_jacobian ? net.gradient(row, grad) : net.forward_normalised(row);
+    out.data(k) = y - problem.t_hat(k);
+    if (with_jacobian) {
+      out.jacobian.row(k) = grad.transpose();
     }
   }
-  r.tail(p_count) = decay_root * p;
-  if (jacobian != nullptr) {
-    jacobian->bottomRows(p_count).diagonal().setConstant(decay_root);
-  }
   // Objective: mean squared error + decay·|p|²/P  ( = |r|²/n ).
-  return r.squaredNorm() / static_cast<double>(n);
+  return (out.data.squaredNorm() + out.decay_root * out.decay_root * p.squaredNorm()) /
+         static_cast<double>(n);
 }
 
+/// Levenberg–Marquardt's damped step δ: (JᵀJ + μI)δ = −Jᵀr with J = [J_d; d·I], that is
+/// (J_dᵀJ_d + sI)δ = −g with s = d² + μ. With fewer samples than parameters it is solved in the
+/// samples' space (Woodbury): δ = −(g − J_dᵀ(J_dJ_dᵀ + sI)⁻¹J_d g)/s, an n × n Cholesky.
+class DampedSolver {
+ public:
+  DampedSolver(const Eigen::MatrixXd& jacobian, const Eigen::VectorXd& gradient)
+      : jacobian_(jacobian), gradient_(gradient), in_samples_(jacobian.rows() < jacobian.cols()) {
+    if (in_samples_) {
+      gram_.noalias() = jacobian * jacobian.transpose();
+      projected_.noalias() = jacobian * gradient;
+    } else {
+      gram_.noalias() = jacobian.transpose() * jacobian;
+    }
+  }
+
+  /// The step for s = d² + μ (> 0).
+  Eigen::VectorXd step(double s) {
+    damped_ = gram_;
+    damped_.diagonal().array() += s;
+    cholesky_.compute(damped_);
+    if (in_samples_) {
+      return (jacobian_.transpose() * cholesky_.solve(projected_) - gradient_) / s;
+    }
+    return cholesky_.solve(-gradient_);
+  }
+
+ private:
+  const Eigen::MatrixXd& jacobian_;
+  const Eigen::VectorXd& gradient_;
+  bool in_samples_;
+  Eigen::MatrixXd gram_;
+  Eigen::VectorXd projected_;
+  Eigen::MatrixXd damped_;
+  Eigen::LLT<Eigen::MatrixXd> cholesky_;
+};
+
 int fit_levenberg_marquardt(Mlp& net, const Problem& problem, int iterations) {
-  Eigen::VectorXd r;
-  Eigen::VectorXd r_trial;
-  Eigen::MatrixXd jacobian;
-  double loss = residuals(net, problem, r, &jacobian);
+  Residuals current;
+  Residuals trial_residuals;
+  Eigen::VectorXd p = net.parameters();
+  double loss = residuals(net, problem, p, current, true);
   double mu = 1e-3;  // MATLAB trainlm's initial μ
   int done = 0;
   for (; done < iterations; ++done) {
-    const Eigen::MatrixXd jtj = jacobian.transpose() * jacobian;
-    const Eigen::VectorXd jtr = jacobian.transpose() * r;
-    if (jtr.lpNorm<Eigen::Infinity>() < 1e-12 || loss < 1e-14) {
+    const double decay_square = current.decay_root * current.decay_root;
+    const Eigen::VectorXd gradient = current.jacobian.transpose() * current.data + decay_square * p;
+    if (gradient.lpNorm<Eigen::Infinity>() < 1e-12 || loss < 1e-14) {
       break;
     }
-    const Eigen::VectorXd p = net.parameters();
+    DampedSolver solver(current.jacobian, gradient);
     bool improved = false;
     while (mu < 1e10) {
-      Eigen::MatrixXd damped = jtj;
-      damped.diagonal().array() += mu;
-      const Eigen::VectorXd delta = damped.ldlt().solve(-jtr);
-      net.set_parameters(p + delta);
-      const double trial = residuals(net, problem, r_trial, nullptr);
+      const Eigen::VectorXd candidate = p + solver.step(decay_square + mu);
+      net.set_parameters(candidate);
+      const double trial = residuals(net, problem, candidate, trial_residuals, false);
       if (std::isfinite(trial) && trial < loss) {
         mu = std::max(mu * 0.1, 1e-12);
-        loss = residuals(net, problem, r, &jacobian);
+        p = candidate;
+        loss = residuals(net, problem, p, current, true);
         improved = true;
         break;
       }
@@ -88,12 +131,13 @@ int fit_adam(Mlp& net, const Problem& problem, int epochs, double learning_rate)
   const int p_count = net.parameter_count();
   Eigen::VectorXd m = Eigen::VectorXd::Zero(p_count);
   Eigen::VectorXd v = Eigen::VectorXd::Zero(p_count);
-  Eigen::VectorXd r;
-  Eigen::MatrixXd jacobian;
+  Residuals r;
   const auto n = static_cast<double>(problem.x_hat.rows());
   for (int epoch = 1; epoch <= epochs; ++epoch) {
-    residuals(net, problem, r, &jacobian);
-    const Eigen::VectorXd g = 2.0 / n * (jacobian.transpose() * r);
+    const Eigen::VectorXd p = net.parameters();
+    residuals(net, problem, p, r, true);
+    const Eigen::VectorXd g =
+        2.0 / n * (r.jacobian.transpose() * r.data + r.decay_root * r.decay_root * p);
     m = kBeta1 * m + (1.0 - kBeta1) * g;
     v = kBeta2 * v + (1.0 - kBeta2) * g.cwiseProduct(g);
     const double c1 = 1.0 - std::pow(kBeta1, epoch);

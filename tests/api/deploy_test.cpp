@@ -25,13 +25,16 @@ using nlohmann::json;
 using namespace std::chrono_literals;
 
 /// A stickier rig than the default plant: more rolling and breakaway friction, a quicker servo
-/// that is slower at full swing. Seeds 3 and 4 of the paper's protocol learned on it pass its
-/// gate; seeds 1, 2, 5 and 6 do not.
+/// that is slower at full swing. Of seeds 1–10 of the paper's protocol learned on it, 1, 2, 4, 8
+/// and 10 pass its gate (both controllers from all 6 starts); the network of 3, 5, 6, 7 and 9
+/// does not (3 and 5 fail the tabular controller too).
 const std::vector<std::string> kRig{
     "plant.viscous_friction_per_s=5",    "plant.coulomb_friction_cm_s2=14",
     "plant.breakaway_friction_cm_s2=35", "plant.servo_time_constant_s=0.06",
     "plant.servo_rate_limit_deg_s=250",
 };
+constexpr int kPassingSeed = 4;
+constexpr int kFailingSeed = 3;
 
 class Deploy : public test::ApiTest {
  protected:
@@ -64,7 +67,7 @@ class Deploy : public test::ApiTest {
 class DeployOnBoard : public Deploy, public ::testing::WithParamInterface<test::BoardKind> {};
 
 TEST_P(DeployOnBoard, WhatWasLearnedOnTheRigsProfileHoldsTheBallOnTheBoard) {
-  const auto learned = learn_offline(3);
+  const auto learned = learn_offline(kPassingSeed);
   ASSERT_TRUE(std::filesystem::exists(learned / "q.json"));
   ASSERT_TRUE(std::filesystem::exists(learned / "network.json"));
 
@@ -128,7 +131,7 @@ INSTANTIATE_TEST_SUITE_P(Boards, DeployOnBoard,
 
 TEST_F(Deploy, AControllerThatFailsTheRigsGateIsInstalledButDoesNotDrive) {
   start({"--plant-profile", profile_.string()});
-  const auto failing = learn_offline(1);
+  const auto failing = learn_offline(kFailingSeed);
   test::Outcome run = deploy(failing);
   EXPECT_EQ(run.status, 1) << run.out << run.err;
   EXPECT_NE(run.out.find("network FAILED the gate on the daemon's plant model"), std::string::npos)
@@ -142,7 +145,7 @@ TEST_F(Deploy, AControllerThatFailsTheRigsGateIsInstalledButDoesNotDrive) {
 
   // A controller that passes drives; one that fails then takes its place and the fallback
   // holds the ball instead, from the same request.
-  run = deploy(learn_offline(3));
+  run = deploy(learn_offline(kPassingSeed));
   ASSERT_EQ(run.status, 0) << run.out << run.err;
   EXPECT_EQ(get_json("/api/v1/status").at("mode"), "network");
   run = deploy(failing, "--mode none");
@@ -154,7 +157,7 @@ TEST_F(Deploy, AControllerThatFailsTheRigsGateIsInstalledButDoesNotDrive) {
 
 TEST_F(Deploy, ATableOfAnotherPeriodOrNoFilesOrNoDaemonAreNamed) {
   start({"--plant-profile", profile_.string()});
-  test::Outcome run = deploy(learn_offline(3, "--set learn.period_s=0.1"));
+  test::Outcome run = deploy(learn_offline(kPassingSeed, "--set learn.period_s=0.1"));
   EXPECT_EQ(run.status, 1);
   EXPECT_EQ(run.err,
             "qbeamd: error: PUT /api/v1/q: 400 invalid_q: period_s: the table was learned at "
@@ -165,7 +168,7 @@ TEST_F(Deploy, ATableOfAnotherPeriodOrNoFilesOrNoDaemonAreNamed) {
   EXPECT_EQ(run.status, 2);
   EXPECT_NE(run.err.find("holds neither q.json nor network.json"), std::string::npos) << run.err;
 
-  const auto learned = learn_offline(3);
+  const auto learned = learn_offline(kPassingSeed);
   run = test::run_qbeamd(dir_, "deploy " + learned.string() + " --to http://127.0.0.1:1");
   EXPECT_EQ(run.status, 1);
   EXPECT_NE(run.err.find("PUT /api/v1/q: no answer from http://127.0.0.1:1"), std::string::npos)

@@ -95,7 +95,7 @@ def request(base, method, path, body=None):
 def prepare(base, qbeamd, scratch):
     """A learned state, so that every documented line has something to act on: session 1 of
     three short trials (trials s0001-t0001..3), then the Q table and network of the paper's
-    protocol learned offline on seed 1 (docs/HARDWARE.md: they pass the gate), as a bench would
+    protocol learned offline on seed 2 (docs/HARDWARE.md: they pass the gate), as a bench would
     have them after a deployment."""
     request(base, "POST", "/api/v1/trials",
             {"trials": 3, "max_iterations": 60, "settle_iterations": 5, "seed": 2})
@@ -109,7 +109,7 @@ def prepare(base, qbeamd, scratch):
     else:
         raise SystemExit("the preparing session did not complete: " + json.dumps(status))
     learned = scratch / "prepared"
-    subprocess.run([qbeamd, "experiment", "--preset", "paper", "--seed", "1", "--out",
+    subprocess.run([qbeamd, "experiment", "--preset", "paper", "--seed", "2", "--out",
                     str(learned)], check=True, stdout=subprocess.DEVNULL)
     deploy = subprocess.run([qbeamd, "deploy", str(learned), "--to", base, "--mode", "none"],
                             capture_output=True, text=True)
