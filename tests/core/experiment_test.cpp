@@ -73,9 +73,9 @@ TEST(Experiment, FinePresetNetworkMeetsItsTargetOnMostSeeds) {
   // Target: from a 15 cm start to 20 cm, within ±1 cm in under 2 s, overshoot under 5 %, steady-
   // state error under 0.3 cm, judged on the simulated ball (a noise peak of the readings is no
   // overshoot), and an ITAE on the readings within 1.3× the LQR's. The refined network meets the
-  // whole target on all of seeds 1-8 (on seed 5 the refined weights did not
-  // score better, so the fitted ones drive) with ITAE 0.91-1.46× the LQR's (median 1.10); the
-  // README and tests/bench/fine_network.py have seeds 1-16 and the held-out 17-116.
+  // whole target on 7 of seeds 1-8 (seed 4 overshoots by 6.8 %), on the event integrator; the
+  // README and tests/bench/fine_network.py have seeds 1-16 (15 met, ITAE on the readings 1.11×
+  // the LQR's, median) and the held-out 17-116 (89 met).
 #if defined(QBEAM_ASAN)
   constexpr int kSeeds = 2;  // the code under ASan; the figures are the release build's
 #else
@@ -85,7 +85,7 @@ TEST(Experiment, FinePresetNetworkMeetsItsTargetOnMostSeeds) {
   std::vector<double> itae_ratio;
   for (int seed = 1; seed <= kSeeds; ++seed) {
     const ExperimentResult r = run_experiment(preset("fine", seed));
-    EXPECT_EQ(r.refine.generations, 100);  // kept on 7 of the 8 (not on seed 5)
+    EXPECT_EQ(r.refine.generations, 100);
     const auto& network = r.evaluations[1];
     const auto& lqr = r.evaluations[3];
     ASSERT_EQ(network.name, "network");
