@@ -5,6 +5,7 @@
 #include <cmath>
 #include <csignal>
 #include <ctime>
+#include <nlohmann/json.hpp>
 #include <ostream>
 #include <thread>
 

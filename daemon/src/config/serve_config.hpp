@@ -3,7 +3,7 @@
 /// defaults, a preset, the config file and the command line.
 
 #include <cstdint>
-#include <nlohmann/json.hpp>
+#include <nlohmann/json_fwd.hpp>
 #include <optional>
 #include <span>
 #include <string>

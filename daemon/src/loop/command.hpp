@@ -3,7 +3,7 @@
 /// The few that carry an object carry it by pointer (built off the loop, so the loop never
 /// allocates); OwnedCommand is the one type that frees what a command carries, wherever it ends.
 
-#include <Eigen/Dense>
+#include <Eigen/Core>
 #include <cstdint>
 #include <type_traits>
 #include <utility>

@@ -3,6 +3,7 @@
 
 #include <cstdint>
 #include <ctime>
+#include <nlohmann/json.hpp>
 
 #include "common/clock.hpp"
 #include "plant/plant.hpp"

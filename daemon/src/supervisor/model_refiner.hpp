@@ -3,7 +3,7 @@
 /// iteration on the transition model estimated from them, off the loop (it does not fit in a
 /// period).
 
-#include <Eigen/Dense>
+#include <Eigen/Core>
 #include <mutex>
 #include <vector>
 

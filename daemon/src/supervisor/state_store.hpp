@@ -3,7 +3,7 @@
 /// sessions.json), written atomically, and the health of those writes as status.persistence
 /// reports it. Never used by the loop.
 
-#include <Eigen/Dense>
+#include <Eigen/Core>
 #include <cstdint>
 #include <filesystem>
 #include <mutex>

@@ -2,6 +2,7 @@
 // meets the board and reconnects; calibration hand-over; the description and health.
 #include <algorithm>
 #include <cmath>
+#include <nlohmann/json.hpp>
 
 #include "common/clock.hpp"
 #include "common/log.hpp"

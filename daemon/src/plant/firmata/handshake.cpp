@@ -1,6 +1,7 @@
 #include "plant/firmata/handshake.hpp"
 
 #include <array>
+#include <nlohmann/json.hpp>
 #include <span>
 
 #include "common/clock.hpp"
