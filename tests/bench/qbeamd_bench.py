@@ -160,12 +160,13 @@ def aba(args):
 
     def phase_a():
         beside, wrk = None, None
-        if args.load == "wrk":  # the same API load, answered by a daemon whose loop is below
-            beside = Daemon(args.qbeamd, ["--set", "learn.period_s=0.001", "--set",
-                                          "serve.start_mode=pid", "--set", "serve.rt_priority=1"])
-            wrk = with_wrk(beside.port, args.seconds + 2)
-            time.sleep(1)
         try:
+            if args.load == "wrk":  # the same API load, answered by a daemon whose loop is below
+                beside = Daemon(args.qbeamd, ["--set", "learn.period_s=0.001", "--set",
+                                              "serve.start_mode=pid", "--set",
+                                              "serve.rt_priority=1"])
+                wrk = with_wrk(beside.port, args.seconds + 2)  # a missing wrk stops beside too
+                time.sleep(1)
             return cyclictest(args.seconds), (rate(wrk) if wrk else None)
         finally:
             if beside:
@@ -174,11 +175,13 @@ def aba(args):
     def phase_b():
         d = Daemon(args.qbeamd, ["--set", "learn.period_s=0.001", "--set", "serve.start_mode=pid",
                                  "--set", "serve.rt_priority=80"])
-        wrk = with_wrk(d.port, args.seconds) if args.load == "wrk" else None
-        time.sleep(args.seconds)
-        s = d.status()
-        r = rate(wrk) if wrk else None
-        d.stop()
+        try:
+            wrk = with_wrk(d.port, args.seconds) if args.load == "wrk" else None
+            time.sleep(args.seconds)
+            s = d.status()
+            r = rate(wrk) if wrk else None
+        finally:
+            d.stop()
         w = s["loop"]["wakeup_latency_us"]
         late = w["over_range"]
         return (w["p50"], w["p99"], w["p999"], w["max"], w["samples"], s["loop"]["overruns"],
