@@ -301,7 +301,8 @@ TEST_F(Cli, SeedSweepDoesNotDependOnWorkersAndShardsMergeToTheWholeRun) {
 
 TEST_F(Cli, SeedSweepKeyFiguresOnAFixedRange) {
   // Seeds 21-40, held out from the calibration (seeds 1-20): the figures the README's table
-  // comes from, in its JSON form.
+  // comes from, in its JSON form. On the event integrator (the default); on fixed 1 ms RK4
+  // steps the network settled on 13.
   const Outcome run = qbeamd("experiment --seeds 21-40 --json");
   ASSERT_EQ(run.status, 0) << run.err;
   const auto j = nlohmann::json::parse(run.out);
@@ -311,7 +312,7 @@ TEST_F(Cli, SeedSweepKeyFiguresOnAFixedRange) {
   ASSERT_EQ(c.size(), 4U);
   EXPECT_EQ(c[0].at("controller"), "tabular");
   EXPECT_EQ(c[0].at("settled"), 15);
-  EXPECT_EQ(c[1].at("settled"), 13);
+  EXPECT_EQ(c[1].at("settled"), 14);
   EXPECT_EQ(c[2].at("settled"), 20);  // PID
   EXPECT_EQ(c[3].at("settled"), 20);  // LQR
   EXPECT_EQ(c[2].at("end_stop_runs"), 0);
