@@ -8,6 +8,8 @@
 #include <iostream>
 #include <map>
 #include <nlohmann/json.hpp>
+#include <string>
+#include <string_view>
 
 #include "qbeam/core/experiment_config.hpp"
 #include "support/board.hpp"
@@ -50,13 +52,25 @@ TEST_F(IdentifyOnTheRig, TheFitRecoversTheBoardsParametersThroughTheSerialPath) 
   test::BoardOptions options;
   options.ball_start_m = 0.15;
   ASSERT_FALSE(experiment_params().apply(options.config, kRig)) << "the rig's keys";
-  const auto board = test::make_board(test::BoardKind::fake, options);
-  board->link_at(dir_ / "arduino");
   const auto state = dir_ / "state";
-
-  const test::Outcome run =
-      test::run_qbeamd(dir_, "identify --serial " + (dir_ / "arduino").string() + " --state-dir " +
-                                 state.string() + " --seed 5" + kDuration);
+  // The fit assumes even periods, and the command says when its record is not: over 1 % of the
+  // periods started late (this VM stalls for hundreds of ms at times; one CI run's record had
+  // 160 late, the worst 357 ms). As a person at a rig would, a flagged record is taken once more,
+  // on a fresh board; the accuracy below is asserted on the last record, flagged or not.
+  constexpr std::string_view kLate = "over 1 % of the periods started late";
+  decltype(test::make_board(test::BoardKind::fake, options)) board;
+  test::Outcome run;
+  for (int attempt = 1; attempt <= 2; ++attempt) {
+    board = test::make_board(test::BoardKind::fake, options);
+    const auto port = dir_ / ("arduino-" + std::to_string(attempt));
+    board->link_at(port);
+    run = test::run_qbeamd(dir_, "identify --serial " + port.string() + " --state-dir " +
+                                     state.string() + " --seed 5" + kDuration);
+    if (run.status != 0 || run.out.find(kLate) == std::string::npos) {
+      break;
+    }
+    std::cout << "record " << attempt << " flagged late, taken again:\n" << run.out;
+  }
   ASSERT_EQ(run.status, 0) << run.out << run.err;
   EXPECT_NE(
       run.out.find(std::string("recorded ") + kPeriods + " periods from StandardFirmata.ino 2.5"),
