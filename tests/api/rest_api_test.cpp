@@ -888,7 +888,13 @@ TEST_F(Api, SlowLorisClientsAndIdleConnectionsDoNotStarveTheApi) {
             << status.at("loop").at("wakeup_latency_us").at("max") << " us, compute max "
             << status.at("loop").at("compute_time_us").at("max") << " us, missed "
             << status.at("loop").at("missed_periods") << "\n";
-  EXPECT_LT(status.at("loop").at("compute_time_us").at("max").get<double>(), 5000.0);
+  // The loop's own work: almost every period far inside it, and the longest one no longer than
+  // half a period beyond what the machine itself stalled a thread (a CI run's compute max was
+  // 10.1 ms while the watch saw a 28.6 ms stall; PID's work is 10-30 us).
+  const json& compute = status.at("loop").at("compute_time_us");
+  EXPECT_LT(compute.at("p99").get<double>(), 2000.0) << compute.dump();
+  EXPECT_LT(compute.at("max").get<double>(), 5000.0 + machine.worst_ms() * 1000.0)
+      << compute.dump() << "; " << machine.summary();
   test::expect_overruns_at_most(overruns, 0, machine);
 }
 
