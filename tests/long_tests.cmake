@@ -10,6 +10,7 @@ set(qbeam_long_tests
     "unit|Experiment.FinePresetNetworkMeetsItsTargetOnMostSeeds"
     "unit|Experiment.OnTheCalibrationSeedsTheTabularControllerHoldsTheBallAndTrialsEndSettled"
     "unit|Identification.RecoversEveryParameterOfAKnownPlantWithin10Percent"
+    "unit|Identification.FindsATransportDelayAndLeavesTheLagTheServos"
     "unit|NetworkRefine.RaisesTheReturnOnTrialsItDidNotLearnFromAndIsDeterministic"
     "unit|NetworkRefine.RefinedWeightsThatScoreWorseAreNotKept"
     "unit|NetworkRefine.OffLeavesTheFittedWeights"

@@ -14,6 +14,7 @@
 #include <cmath>
 #include <limits>
 #include <stdexcept>
+#include <utility>
 
 namespace qbeam {
 
@@ -74,9 +75,11 @@ IdentRecord record_excitation(const ExcitationParams& params, const BallBeamPara
 namespace {
 
 // The fitted vector, each in a scale of its typical size so that the steps are comparable.
-enum Index : int { kOffset, kLag, kRate, kViscous, kCoulomb, kBreakawayExtra, kCount };
+enum Index : int { kOffset, kLag, kRate, kViscous, kCoulomb, kBreakawayExtra, kDelay, kCount };
 constexpr std::array<double, kCount> kScale{
-    1.0 * kRadPerDeg, 0.01, 50.0 * kRadPerDeg, 1.0, 0.05, 0.05};
+    1.0 * kRadPerDeg, 0.01, 50.0 * kRadPerDeg, 1.0, 0.05, 0.05, 0.01};
+/// The longest transport delay the fit considers.
+constexpr double kMaxDelay_s = 0.2;
 
 using Theta = Eigen::Matrix<double, kCount, 1>;
 /// The finite-difference steps, in scales: a first descent with steps large enough to see past a
@@ -91,9 +94,10 @@ struct Piece {
   double v0_m_s = 0.0;
 };
 
-Theta theta_of(const BallBeamParams& p, double offset_rad) {
+Theta theta_of(const BallBeamParams& p, double offset_rad, double delay_s) {
   Theta t;
   t[kOffset] = offset_rad;
+  t[kDelay] = delay_s;
   t[kLag] = p.servo_time_constant_s;
   t[kRate] = p.servo_rate_limit_rad_s;
   t[kViscous] = p.viscous_friction_per_s;
@@ -109,6 +113,7 @@ Theta feasible(Theta t) {
   t[kViscous] = std::clamp(t[kViscous], 0.0, 100.0);
   t[kCoulomb] = std::clamp(t[kCoulomb], 0.0, 10.0);
   t[kBreakawayExtra] = std::clamp(t[kBreakawayExtra], 0.0, 10.0);
+  t[kDelay] = std::clamp(t[kDelay], 0.0, kMaxDelay_s);
   return t;
 }
 
@@ -135,8 +140,6 @@ class Fit {
     BallBeamModel model(params_of(base_, t));
     model.set_state(
         {0.5 * base_.beam_length_m, 0.0, record_.command_rad.front() + t[kOffset], 0.0});
-    const int steps = model.steps_for(record_.period_s);
-    const double h = record_.period_s / steps;
     angle_.resize(rows());
     rate_.resize(rows());
     rate_bound_ = false;
@@ -144,10 +147,9 @@ class Fit {
     for (std::size_t k = 0; k < rows(); ++k) {
       angle_[k] = model.state().angle_rad;
       rate_[k] = model.state().angle_rate_rad_s;
-      for (int i = 0; i < steps; ++i) {
-        model.step(h, record_.command_rad[k] + t[kOffset]);
-        peak_rate_ = std::max(peak_rate_, std::abs(model.state().angle_rate_rad_s));
-      }
+      advance_row(model, t, k, [&](const BallBeamModel& m) {
+        peak_rate_ = std::max(peak_rate_, std::abs(m.state().angle_rate_rad_s));
+      });
     }
     rate_bound_ = peak_rate_ >= 0.999 * params_of(base_, t).servo_rate_limit_rad_s;
   }
@@ -158,7 +160,7 @@ class Fit {
     model.set_state({x0, v0, angle_[piece.begin], rate_[piece.begin]});
     for (std::size_t k = piece.begin; k < piece.end; ++k) {
       out[k - piece.begin] = model.state().position_m;
-      model.advance(record_.period_s, record_.command_rad[k] + t[kOffset]);
+      advance_row(model, t, k, [](const BallBeamModel&) {});
     }
   }
 
@@ -244,6 +246,38 @@ class Fit {
   [[nodiscard]] double peak_rate() const { return peak_rate_; }
 
  private:
+  /// Row k's period, with the input the plant saw in it: with a transport delay D the commands
+  /// arrive D late, so the period starts on the command of the row D earlier and switches to the
+  /// next one D mod T into it (a delay before the plant and one after it, in the sensor, give the
+  /// same record; the fit takes the sum of both). Fixed RK4 steps of at most step_s, each
+  /// followed by `after_step(model)`.
+  template <class AfterStep>
+  void advance_row(BallBeamModel& model, const Theta& t, std::size_t k,
+                   AfterStep&& after_step) const {
+    const double period = record_.period_s;
+    const double whole = std::floor(t[kDelay] / period);
+    const double into = std::clamp(t[kDelay] - whole * period, 0.0, period);
+    const auto row = static_cast<std::ptrdiff_t>(k) - static_cast<std::ptrdiff_t>(whole);
+    const auto last = static_cast<std::ptrdiff_t>(rows()) - 1;
+    auto input = [&](std::ptrdiff_t r) {
+      return record_.command_rad[static_cast<std::size_t>(std::clamp<std::ptrdiff_t>(r, 0, last))] +
+             t[kOffset];
+    };
+    const std::array<std::pair<double, double>, 2> parts{
+        {{into, input(row - 1)}, {period - into, input(row)}}};
+    for (const auto& [duration, command] : parts) {
+      if (duration <= 1e-12) {
+        continue;
+      }
+      const int steps = model.steps_for(duration);
+      const double h = duration / steps;
+      for (int i = 0; i < steps; ++i) {
+        model.step(h, command);
+        after_step(std::as_const(model));
+      }
+    }
+  }
+
   const IdentRecord& record_;
   BallBeamParams base_;
   std::vector<double> angle_;
@@ -285,11 +319,16 @@ std::vector<Piece> pieces_over(const IdentRecord& record, std::size_t begin, std
 /// re-fitted. `r` holds the residuals at `t` and `pieces`. A parameter that moves nothing is not
 /// `free`.
 Eigen::MatrixXd projected_jacobian(Fit& fit, const Theta& t, std::vector<Piece>& pieces,
-                                   const Eigen::VectorXd& r, double step,
+                                   const Eigen::VectorXd& r, double step, bool fit_delay,
                                    std::array<bool, kCount>& free) {
   Eigen::MatrixXd j(r.size(), kCount);
   Eigen::VectorXd r1;
   for (int i = 0; i < kCount; ++i) {
+    if (i == kDelay && !fit_delay) {  // held where it is
+      j.col(i).setZero();
+      free[static_cast<std::size_t>(i)] = false;
+      continue;
+    }
     const double delta = step * kScale[static_cast<std::size_t>(i)];
     Theta ti = t;
     ti[i] += delta;
@@ -323,8 +362,10 @@ struct Descent {
   int iterations = 0;
 };
 
-/// Levenberg–Marquardt from `t`, in scaled units, once per finite-difference step of kDeltas.
-Descent descend(Fit& fit, const Theta& start, std::vector<Piece> pieces, int max_iterations) {
+/// Levenberg–Marquardt from `t`, in scaled units, once per finite-difference step of kDeltas;
+/// the transport delay stays where `start` has it unless `fit_delay`.
+Descent descend(Fit& fit, const Theta& start, std::vector<Piece> pieces, int max_iterations,
+                bool fit_delay) {
   Descent d{start, std::move(pieces), {}, 0.0, 0};
   d.cost = fit.residuals(d.t, d.pieces, true, d.r);
   std::array<bool, kCount> free{};
@@ -332,7 +373,7 @@ Descent descend(Fit& fit, const Theta& start, std::vector<Piece> pieces, int max
     double lambda = 1e-2;
     for (int iteration = 0; iteration < max_iterations; ++iteration) {
       ++d.iterations;
-      Eigen::MatrixXd js = projected_jacobian(fit, d.t, d.pieces, d.r, fd_step, free);
+      Eigen::MatrixXd js = projected_jacobian(fit, d.t, d.pieces, d.r, fd_step, fit_delay, free);
       for (int i = 0; i < kCount; ++i) {
         js.col(i) *= kScale[static_cast<std::size_t>(i)];
       }
@@ -388,7 +429,7 @@ double rms(const Eigen::VectorXd& r) {
 }
 
 /// The lowest-cost descent from `first` and from the non-smooth parameters moved to where they
-/// bind; its iterations count every descent's.
+/// bind, the transport delay held at `first`'s; its iterations count every descent's.
 Descent best_descent(Fit& fit, const Theta& first, const std::vector<Piece>& pieces,
                      int max_iterations) {
   int total = 0;
@@ -403,7 +444,7 @@ Descent best_descent(Fit& fit, const Theta& first, const std::vector<Piece>& pie
   Descent best;
   best.cost = std::numeric_limits<double>::infinity();
   for (const Theta& start : starts) {
-    Descent d = descend(fit, start, pieces, max_iterations);
+    Descent d = descend(fit, start, pieces, max_iterations, false);
     total += d.iterations;
     if (d.cost < best.cost) {
       best = std::move(d);
@@ -415,7 +456,7 @@ Descent best_descent(Fit& fit, const Theta& first, const std::vector<Piece>& pie
   if (!fit.rate_bound()) {
     Theta probe = best.t;
     probe[kRate] = 0.9 * fit.peak_rate();
-    Descent d = descend(fit, feasible(probe), best.pieces, max_iterations);
+    Descent d = descend(fit, feasible(probe), best.pieces, max_iterations, false);
     total += d.iterations;
     if (d.cost < best.cost) {
       best = std::move(d);
@@ -423,6 +464,44 @@ Descent best_descent(Fit& fit, const Theta& first, const std::vector<Piece>& pie
   }
   best.iterations = total;
   return best;
+}
+
+/// The transport delay, tested: descents with it free, from `best` (the best fit without it)
+/// and from there with one period of delay taken out of the servo's lag (where the lag took the
+/// delay in, the descent from `best` alone can stay in its minimum: one emulated-Uno record did).
+/// Those may also leave a minimum of the other parameters (seed 7 of docs/MODEL.md's table, a
+/// record without a delay, did), so their point with the delay put back at `first`'s, descended
+/// with it held, replaces `best` when lower. The delay is kept (`found`) only when it explains
+/// more than one more parameter would by chance: the drop in the residual's sum of squares over
+/// the noise variance (`statistic`), chi-squared with one degree of freedom, beyond its 0.1 %
+/// point 10.83. The descent returned counts every descent's iterations.
+Descent with_delay_tested(Fit& fit, Descent best, const Theta& first, double period_s,
+                          int max_iterations, double& statistic, bool& found) {
+  Descent delayed = descend(fit, best.t, best.pieces, max_iterations, true);
+  Theta shifted = best.t;
+  shifted[kDelay] += period_s;
+  shifted[kLag] = std::max(shifted[kLag] - period_s, 0.2 * shifted[kLag]);
+  Descent other = descend(fit, feasible(shifted), best.pieces, max_iterations, true);
+  int iterations = best.iterations + delayed.iterations + other.iterations;
+  if (other.cost < delayed.cost) {
+    delayed = std::move(other);
+  }
+  Theta held = delayed.t;
+  held[kDelay] = first[kDelay];
+  Descent undelayed = descend(fit, feasible(held), delayed.pieces, max_iterations, false);
+  iterations += undelayed.iterations;
+  if (undelayed.cost < best.cost) {
+    best = std::move(undelayed);
+  }
+  const double dof = static_cast<double>(delayed.r.size()) - static_cast<double>(kCount) -
+                     2.0 * static_cast<double>(delayed.pieces.size());
+  const double noise2 = delayed.cost / std::max(dof, 1.0);
+  constexpr double kChiSquared1 = 10.83;
+  statistic = noise2 > 0.0 ? std::max((best.cost - delayed.cost) / noise2, 0.0) : 0.0;
+  found = statistic > kChiSquared1;
+  Descent kept = found ? std::move(delayed) : std::move(best);
+  kept.iterations = iterations;
+  return kept;
 }
 
 /// One standard deviation of each parameter from the projected Jacobian's curvature and the
@@ -501,7 +580,8 @@ IdentificationResult identify(const IdentRecord& record, const BallBeamParams& i
 
   Fit fit(record, initial);
   const std::vector<Piece> first_pieces = pieces_over(record, 0, split, rows_per, rows_per);
-  const Theta first = feasible(theta_of(initial, options.initial_offset_rad));
+  const Theta first =
+      feasible(theta_of(initial, options.initial_offset_rad, options.initial_delay_s));
   IdentificationResult result;
   {
     std::vector<Piece> p = first_pieces;
@@ -510,6 +590,9 @@ IdentificationResult identify(const IdentRecord& record, const BallBeamParams& i
     result.initial_rms_m = rms(r0);
   }
   Descent best = best_descent(fit, first, first_pieces, options.max_iterations);
+  bool delay_found = false;
+  best = with_delay_tested(fit, std::move(best), first, record.period_s, options.max_iterations,
+                           result.delay_statistic, delay_found);
   result.iterations = best.iterations;
   Theta t = best.t;
   std::vector<Piece> pieces = std::move(best.pieces);
@@ -520,14 +603,16 @@ IdentificationResult identify(const IdentRecord& record, const BallBeamParams& i
 
   // Uncertainties: the Jacobian at the optimum with each piece's start state projected out.
   // At the coarse step: a parameter moves the residuals if a change of a few per cent does.
-  const Eigen::MatrixXd jp = projected_jacobian(fit, t, pieces, r, kDeltas.front(), free);
-  const double dof = static_cast<double>(r.size()) - static_cast<double>(kCount) -
-                     2.0 * static_cast<double>(pieces.size());
+  const Eigen::MatrixXd jp =
+      projected_jacobian(fit, t, pieces, r, kDeltas.front(), delay_found, free);
+  const double dof = static_cast<double>(r.size()) - static_cast<double>(kCount) +
+                     (delay_found ? 0.0 : 1.0) - 2.0 * static_cast<double>(pieces.size());
   const double s2 = r.squaredNorm() / std::max(dof, 1.0);
   const std::array<double, kCount> sigma = sigmas(jp, free, s2);
 
   result.plant = params_of(initial, t);
   result.level_offset_rad = t[kOffset];
+  result.delay_s = t[kDelay];
   result.noise_m = std::sqrt(s2);
   result.fit_rms_m = rms(r);
   result.validation_start = split;
@@ -545,7 +630,7 @@ IdentificationResult identify(const IdentRecord& record, const BallBeamParams& i
   result.validation_rms_m =
       validate(fit, t, pieces_over(record, split, rows, rows_per, lead), result.simulated_m);
 
-  const Theta start = theta_of(initial, options.initial_offset_rad);
+  const Theta start = theta_of(initial, options.initial_offset_rad, options.initial_delay_s);
   auto add = [&](Index i, std::string key, std::string unit, double per_si) {
     const auto u = static_cast<std::size_t>(i);
     result.parameters.push_back(
@@ -568,6 +653,7 @@ IdentificationResult identify(const IdentRecord& record, const BallBeamParams& i
   result.parameters.push_back(IdentifiedParameter{
       "sensor.noise_cm", "cm", result.noise_m * kCmPerM,
       result.noise_m * kCmPerM / std::sqrt(2.0 * std::max(dof, 1.0)), true, 0.0});
+  add(kDelay, "sensor.delay_s", "s", 1.0);
   // A rate limit the record never reached is not identified: the initial value stays.
   if (!rate_bound) {
     result.plant.servo_rate_limit_rad_s = initial.servo_rate_limit_rad_s;

@@ -70,6 +70,31 @@ TEST(Identification, RecoversEveryParameterOfAKnownPlantWithin10Percent) {
   EXPECT_GT(result.plant.breakaway_friction_m_s2, 2.0 * result.plant.coulomb_friction_m_s2);
   EXPECT_LT(result.validation_rms_m, 2.5 * truth.sensor.noise_m);
   EXPECT_LT(result.fit_rms_m, 0.5 * result.initial_rms_m);
+  // A rig without a transport delay gets none: a delay that lowers the residual no more than a
+  // parameter would by chance is not kept, and stays out of the profile.
+  EXPECT_FALSE(named(result, "sensor.delay_s").excited) << result.delay_statistic;
+  EXPECT_EQ(result.delay_s, 0.0);
+}
+
+// A board's pipeline delays what the record shows: StandardFirmata's servo takes a new pulse
+// width at its next 20 ms frame, and A0 is read every few ms. Without a delay of its own the fit
+// put it into the servo's lag (27 % long on the defaults with 20 ms, as on the emulated Uno);
+// with one, the lag is the servo's. The delay and the lag trade off over the first tens of ms of
+// a step, so the delay is held to a quarter, the lag to 10 %. Seed 13 (the fit was developed on
+// seed 5: delay 17.0 ms, lag 0.0515 s).
+TEST(Identification, FindsATransportDelayAndLeavesTheLagTheServos) {
+  Truth truth;
+  truth.sensor.delay_s = 0.02;
+  const IdentificationResult result = identify_truth(truth, 13);
+  std::printf("delay %.4f s, statistic %.1f\n", result.delay_s, result.delay_statistic);
+  EXPECT_TRUE(named(result, "sensor.delay_s").excited);
+  EXPECT_GT(result.delay_statistic, 100.0);
+  expect_within(result, "sensor.delay_s", 0.02, 0.25);
+  expect_within(result, "plant.servo_time_constant_s", 0.05, 0.1);
+  expect_within(result, "plant.servo_rate_limit_deg_s", 300.0, 0.1);
+  expect_within(result, "plant.viscous_friction_per_s", 4.0, 0.1);
+  expect_within(result, "sensor.noise_cm", 0.1, 0.1);
+  EXPECT_LT(result.validation_rms_m, 2.5 * truth.sensor.noise_m);
 }
 
 TEST(Identification, RefusesARecordItCannotFitNamingWhy) {

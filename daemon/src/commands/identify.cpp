@@ -114,6 +114,7 @@ json result_json(const IdentRecord& record, const IdentificationResult& result,
               {"fit_rms_cm", result.fit_rms_m * kCmPerM},
               {"validation_rms_cm", result.validation_rms_m * kCmPerM},
               {"iterations", result.iterations},
+              {"delay_statistic", result.delay_statistic},
               {"profile", profile_json(result)}};
 }
 
@@ -257,9 +258,13 @@ int run_identify_command(const IdentifyCommandOptions& options, std::ostream& ou
     record = read_record(options.record);
     initial = config.plant;
   }
+  IdentifyOptions fit;
+  if (!truth) {
+    fit.initial_delay_s = config.sensor.delay_s;
+  }
   IdentificationResult result;
   try {
-    result = identify(record, initial);
+    result = identify(record, initial, fit);
   } catch (const std::invalid_argument& e) {
     throw UsageError{std::string(options.record.empty() ? "identify: " : "--record: ") + e.what() +
                      (options.serial.empty() ? "" : " (nothing saved)")};

@@ -3,7 +3,7 @@
 /// keeps the ball near the middle while a pseudo-random sequence of angle steps is added to its
 /// command — and a nonlinear least-squares fit of the plant model's parameters to what it
 /// recorded: the beam's level offset, the servo's lag and rate limit, the viscous, rolling and
-/// breakaway friction, and the sensor's noise.
+/// breakaway friction, the transport delay, and the sensor's noise.
 
 #include <cstdint>
 #include <string>
@@ -69,6 +69,7 @@ struct IdentifyOptions {
   double validation_lead_s = 0.2;     ///< of each validation piece: its start state is fitted
   int max_iterations = 40;            ///< Levenberg–Marquardt
   double initial_offset_rad = 0.0;    ///< where the level offset's fit starts
+  double initial_delay_s = 0.0;       ///< where the transport delay's fit starts
 };
 
 /// One fitted parameter, in the units of its configuration key.
@@ -85,6 +86,12 @@ struct IdentificationResult {
   BallBeamParams plant;           ///< the initial parameters with the fitted ones replaced
   double noise_m = 0.0;           ///< the sensor's noise: the fit's residual
   double level_offset_rad = 0.0;  ///< the beam's angle when level is commanded
+  /// The transport delay from a command in the record to the reading it shows in: the servo's
+  /// pipeline and the sensor's together (a profile holds it as sensor.delay_s).
+  double delay_s = 0.0;
+  /// How much the delay lowered the residual's sum of squares, in units of the noise variance;
+  /// the delay is fitted (excited) when it is over 10.83, else held at where it started.
+  double delay_statistic = 0.0;
   std::vector<IdentifiedParameter> parameters;
   double fit_rms_m = 0.0;         ///< over the fitted rows
   double validation_rms_m = 0.0;  ///< predicted from each validation piece's start state
