@@ -28,7 +28,7 @@ foreach(entry IN LISTS qbeam_long_tests)
   # would set nothing for the others either.
   set_tests_properties("${name}" PROPERTIES LABELS "${label};long" COST 100)
 endforeach()
-# The serial identification records 60 s and may take its record once more when the host stalled
-# through the first (identify_rig_test.cpp): two records and two fits outlast the api tests' 120 s.
+# The serial identification records 60 s and takes its record again when the host stalled through
+# it, up to three (identify_rig_test.cpp): three records and fits outlast the api tests' 120 s.
 set_tests_properties("IdentifyOnTheRig.TheFitRecoversTheBoardsParametersThroughTheSerialPath"
-                     PROPERTIES TIMEOUT 300)
+                     PROPERTIES TIMEOUT 480)

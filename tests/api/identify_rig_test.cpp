@@ -53,14 +53,15 @@ TEST_F(IdentifyOnTheRig, TheFitRecoversTheBoardsParametersThroughTheSerialPath) 
   options.ball_start_m = 0.15;
   ASSERT_FALSE(experiment_params().apply(options.config, kRig)) << "the rig's keys";
   const auto state = dir_ / "state";
-  // The fit assumes even periods, and the command says when its record is not: over 1 % of the
-  // periods started late (this VM stalls for hundreds of ms at times; one CI run's record had
-  // 160 late, the worst 357 ms). As a person at a rig would, a flagged record is taken once more,
-  // on a fresh board; the accuracy below is asserted on the last record, flagged or not.
-  constexpr std::string_view kLate = "over 1 % of the periods started late";
+  // The fit assumes even periods, and the command says when its record is not: a period started
+  // over two periods late, or over 20 % did (this VM stalls for hundreds of ms at times: CI runs'
+  // records had stalls of 357 and 640 ms). As a person at a rig would, a flagged record is taken
+  // again, on a fresh board, up to three records; the accuracy below is asserted on the last,
+  // flagged or not.
+  constexpr std::string_view kLate = "; the fit assumes even periods";
   decltype(test::make_board(test::BoardKind::fake, options)) board;
   test::Outcome run;
-  for (int attempt = 1; attempt <= 2; ++attempt) {
+  for (int attempt = 1; attempt <= 3; ++attempt) {
     board = test::make_board(test::BoardKind::fake, options);
     const auto port = dir_ / ("arduino-" + std::to_string(attempt));
     board->link_at(port);

@@ -196,9 +196,17 @@ void report_rig_record(const RigRecord& rig, std::ostream& out) {
       << (rig.realtime ? "SCHED_FIFO" : "not real-time (no privilege for SCHED_FIFO)") << ", "
       << rig.late_periods << " periods started over a tenth of a period late (worst "
       << fixed(rig.worst_late_s * 1000.0, 2) << " ms)\n";
-  if (rig.late_periods * 100 > static_cast<int>(periods)) {
-    out << "warning: over 1 % of the periods started late; the fit assumes even periods, so "
-           "its lag and friction may be off (run it where the thread gets SCHED_FIFO)\n";
+  // What spoils a fit (records of the fake board in CI and here): a stall of many periods, after
+  // which the rig ran on with the last command and the periods it missed came back to back
+  // (357 and 640 ms: noise 0.46 and 1.06 cm), not many slightly late periods (88, 352 and 353
+  // late with the worst 12.4, 17.2 and 20.5 ms: every parameter within the test's bounds).
+  const double stall_s = 2.0 * rig.record.period_s;
+  if (rig.worst_late_s > stall_s || rig.late_periods * 5 > static_cast<int>(periods)) {
+    out << "warning: "
+        << (rig.worst_late_s > stall_s ? "a period started over two periods late"
+                                       : "over 20 % of the periods started late")
+        << "; the fit assumes even periods, so its lag and friction may be off (take the record "
+           "again; run it where the thread gets SCHED_FIFO)\n";
   }
 }
 
