@@ -466,6 +466,13 @@ Descent best_descent(Fit& fit, const Theta& first, const std::vector<Piece>& pie
   return best;
 }
 
+/// The residuals' degrees of freedom: rows less the fitted parameters (the delay only when it is
+/// fitted) and each piece's start position and velocity.
+double residual_dof(std::size_t rows, std::size_t pieces, bool with_delay) {
+  return static_cast<double>(rows) - static_cast<double>(kCount) + (with_delay ? 0.0 : 1.0) -
+         2.0 * static_cast<double>(pieces);
+}
+
 /// The transport delay, tested: descents with it free, from `best` (the best fit without it)
 /// and from there with one period of delay taken out of the servo's lag (where the lag took the
 /// delay in, the descent from `best` alone can stay in its minimum: one emulated-Uno record did).
@@ -493,8 +500,8 @@ Descent with_delay_tested(Fit& fit, Descent best, const Theta& first, double per
   if (undelayed.cost < best.cost) {
     best = std::move(undelayed);
   }
-  const double dof = static_cast<double>(delayed.r.size()) - static_cast<double>(kCount) -
-                     2.0 * static_cast<double>(delayed.pieces.size());
+  const double dof =
+      residual_dof(static_cast<std::size_t>(delayed.r.size()), delayed.pieces.size(), true);
   const double noise2 = delayed.cost / std::max(dof, 1.0);
   constexpr double kChiSquared1 = 10.83;
   statistic = noise2 > 0.0 ? std::max((best.cost - delayed.cost) / noise2, 0.0) : 0.0;
@@ -605,8 +612,7 @@ IdentificationResult identify(const IdentRecord& record, const BallBeamParams& i
   // At the coarse step: a parameter moves the residuals if a change of a few per cent does.
   const Eigen::MatrixXd jp =
       projected_jacobian(fit, t, pieces, r, kDeltas.front(), delay_found, free);
-  const double dof = static_cast<double>(r.size()) - static_cast<double>(kCount) +
-                     (delay_found ? 0.0 : 1.0) - 2.0 * static_cast<double>(pieces.size());
+  const double dof = residual_dof(static_cast<std::size_t>(r.size()), pieces.size(), delay_found);
   const double s2 = r.squaredNorm() / std::max(dof, 1.0);
   const std::array<double, kCount> sigma = sigmas(jp, free, s2);
 
