@@ -38,13 +38,15 @@ qbeam_daemon_library(qbeam_loop
 qbeam_daemon_library(qbeam_config SOURCES src/config/serve_config.cpp
   DEPENDS qbeam_firmata qbeam_common qbeam::api qbeam::core)
 # Off the loop: state directory, session log, telemetry history, model refiner, sessions,
-# sd_notify, housekeeping.
+# identifications (whose fit and files are the identify command's), sd_notify, housekeeping.
 qbeam_daemon_library(qbeam_supervisor
   SOURCES src/supervisor/housekeeping.cpp src/supervisor/learning_sessions.cpp
           src/supervisor/model_refiner.cpp src/supervisor/sd_notifier.cpp
-          src/supervisor/gate.cpp src/supervisor/session_log.cpp src/supervisor/state_store.cpp
+          src/supervisor/gate.cpp src/supervisor/identifications.cpp
+          src/supervisor/session_log.cpp src/supervisor/state_store.cpp
           src/supervisor/supervisor.cpp src/supervisor/telemetry_history.cpp
-  DEPENDS qbeam_loop qbeam_config qbeam_firmata qbeam_common qbeam::api PkgConfig::SYSTEMD)
+  DEPENDS qbeam_loop qbeam_config qbeam_firmata qbeam_commands qbeam_common qbeam::api
+          PkgConfig::SYSTEMD)
 # The REST API's routes, status and metrics on the supervisor.
 qbeam_daemon_library(qbeam_api_backend
   SOURCES src/api_backend/backend.cpp src/api_backend/metrics.cpp src/api_backend/status.cpp

@@ -16,6 +16,8 @@ set(qbeam_long_tests
     "unit|NetworkRefine.OffLeavesTheFittedWeights"
     "daemon|ControlLoop.FinePresetLearnedOnlineSettlesTheBallWithTabularAndNetwork"
     "api|IdentifyOnTheRig.TheFitRecoversTheBoardsParametersThroughTheSerialPath"
+    "api|IdentificationApi.TheDaemonFitsItsSimulatedPlantAndKeepsTheResultAcrossARestart"
+    "api|IdentificationApi.TheDaemonIdentifiesTheFakeBoardThroughTheSerialPath"
     "cli|Cli.SeedSweepKeyFiguresOnAFixedRange"
     "cli|Cli.IdentifyWritesAProfileThatExperimentSimulatesAndARecordFitsNearlyTheSame")
 # Release has no history on a fresh clone, and ctest then starts tests in the order they were
@@ -30,5 +32,7 @@ foreach(entry IN LISTS qbeam_long_tests)
 endforeach()
 # The serial identification records 60 s and takes its record again when the host stalled through
 # it, up to three (identify_rig_test.cpp): three records and fits outlast the api tests' 120 s.
+# The daemon's identification of the fake board takes its record again the same way.
 set_tests_properties("IdentifyOnTheRig.TheFitRecoversTheBoardsParametersThroughTheSerialPath"
+                     "IdentificationApi.TheDaemonIdentifiesTheFakeBoardThroughTheSerialPath"
                      PROPERTIES TIMEOUT 480)

@@ -76,7 +76,7 @@ struct Route {
 };
 
 // Every route of version 1; the OpenAPI document lists the same (a test holds them equal).
-constexpr std::array<Route, 27> kRoutes{{
+constexpr std::array<Route, 31> kRoutes{{
     {"get", "/api/v1/status", false},
     {"get", "/api/v1/health", false},
     {"get", "/api/v1/config", false},
@@ -96,6 +96,10 @@ constexpr std::array<Route, 27> kRoutes{{
     {"post", "/api/v1/evaluate", true},
     {"get", "/api/v1/calibration", false},
     {"put", "/api/v1/calibration", true},
+    {"get", "/api/v1/identification", false},
+    {"post", "/api/v1/identification", true},
+    {"post", "/api/v1/identification/stop", false},
+    {"get", "/api/v1/identification/profile", false},
     {"put", "/api/v1/mode", true},
     {"post", "/api/v1/estop", false},
     {"post", "/api/v1/fault/reset", false},
@@ -428,6 +432,16 @@ void RestServer::Impl::install_routes() {
       [&](Req, Res res, Body) { ok(res, backend.calibration()); });
   add(route("put", "/api/v1/calibration"),
       [&](Req, Res res, Body body) { ok(res, backend.put_calibration(body)); });
+  add(route("get", "/api/v1/identification"),
+      [&](Req, Res res, Body) { ok(res, backend.identification()); });
+  add(route("post", "/api/v1/identification"),
+      [&](Req, Res res, Body body) { send_json(res, 202, backend.start_identification(body)); });
+  add(route("post", "/api/v1/identification/stop"),
+      [&](Req, Res res, Body) { ok(res, backend.stop_identification()); });
+  add(route("get", "/api/v1/identification/profile"), [&](Req, Res res, Body) {
+    res.set_header("Content-Disposition", "attachment; filename=\"profile.json\"");
+    ok(res, backend.identification_profile());
+  });
   add(route("put", "/api/v1/mode"),
       [&](Req, Res res, Body body) { ok(res, backend.set_mode(body)); });
   add(route("post", "/api/v1/estop"), [&](Req, Res res, Body) { ok(res, backend.estop()); });

@@ -133,7 +133,9 @@ BallBeamParams params_of(BallBeamParams p, const Theta& t) {
 
 class Fit {
  public:
-  Fit(const IdentRecord& record, const BallBeamParams& base) : record_(record), base_(base) {}
+  Fit(const IdentRecord& record, const BallBeamParams& base, const std::function<bool()>& cancelled)
+      : record_(record), base_(base), cancelled_(cancelled) {}
+  [[nodiscard]] bool cancelled() const { return cancelled_ && cancelled_(); }
 
   /// The servo's state at every row under `t`, and whether its rate limit ever held it.
   void run_servo(const Theta& t) {
@@ -280,6 +282,7 @@ class Fit {
 
   const IdentRecord& record_;
   BallBeamParams base_;
+  const std::function<bool()>& cancelled_;
   std::vector<double> angle_;
   std::vector<double> rate_;
   bool rate_bound_ = false;
@@ -372,6 +375,9 @@ Descent descend(Fit& fit, const Theta& start, std::vector<Piece> pieces, int max
   for (const double fd_step : kDeltas) {
     double lambda = 1e-2;
     for (int iteration = 0; iteration < max_iterations; ++iteration) {
+      if (fit.cancelled()) {
+        throw IdentificationCancelled();
+      }
       ++d.iterations;
       Eigen::MatrixXd js = projected_jacobian(fit, d.t, d.pieces, d.r, fd_step, fit_delay, free);
       for (int i = 0; i < kCount; ++i) {
@@ -585,7 +591,7 @@ IdentificationResult identify(const IdentRecord& record, const BallBeamParams& i
     }
   }
 
-  Fit fit(record, initial);
+  Fit fit(record, initial, options.cancelled);
   const std::vector<Piece> first_pieces = pieces_over(record, 0, split, rows_per, rows_per);
   const Theta first =
       feasible(theta_of(initial, options.initial_offset_rad, options.initial_delay_s));

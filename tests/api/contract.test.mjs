@@ -181,6 +181,35 @@ test("a session, its trials, Q, the network and the modes match the document", a
   assertError(untrained.data, "no_policy");
 });
 
+test("an identification, its progress, its result, its stop and its refusals match the document", async () => {
+  const noProfile = await call("GET", "/api/v1/identification/profile");
+  assert.equal(noProfile.status, 404);
+  assertError(noProfile.data, "not_found");
+  const nothing = await call("POST", "/api/v1/identification/stop");
+  assert.equal(nothing.status, 409);
+  assertError(nothing.data, "not_identifying");
+  const started = await call("POST", "/api/v1/identification", { duration_s: 12, seed: 2 });
+  assert.equal(started.status, 202);
+  assert.equal(started.data.state, "recording");
+  const done = await until("the fit", async () => {
+    const r = await call("GET", "/api/v1/identification");
+    return r.data.state === "completed" && r.data;
+  });
+  assert.equal(done.result.periods, 600);
+  const profile = await call("GET", "/api/v1/identification/profile");
+  assert.equal(profile.status, 200);
+  assert.deepEqual(profile.data, done.result.profile);
+  const long = await call("POST", "/api/v1/identification", { duration_s: 3600 });
+  assert.equal(long.status, 202);
+  assert.equal((await call("GET", "/api/v1/status")).data.mode, "identify");
+  const again = await call("POST", "/api/v1/identification", {});
+  assert.equal(again.status, 409);
+  assertError(again.data, "identifying");
+  const stopped = await call("POST", "/api/v1/identification/stop");
+  assert.equal(stopped.status, 200);
+  assert.equal(stopped.data.state, "stopped");
+});
+
 test("the e-stop, its refusal of other modes and the reset match the document", async () => {
   assert.equal((await call("POST", "/api/v1/estop")).status, 200);
   const latched = await call("PUT", "/api/v1/mode", { mode: "idle" });

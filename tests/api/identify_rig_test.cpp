@@ -137,7 +137,7 @@ TEST_F(IdentifyOnTheRig, ABoardThatNeverAnswersEndsWithTheReasonAndNothingSaved)
   const test::Outcome run =
       test::run_qbeamd(dir_, "identify --serial " + (dir_ / "no-such-port").string() +
                                  " --state-dir " + (dir_ / "state").string() +
-                                 " --duration-s 10 --set rig.banner_timeout_s=0 "
+                                 " --duration-s 12 --set rig.banner_timeout_s=0 "
                                  "rig.reconnect_min_s=0.1 rig.reconnect_max_s=0.2");
   EXPECT_EQ(run.status, 1) << run.out << run.err;
   EXPECT_NE(run.err.find("did not come up"), std::string::npos) << run.err;

@@ -4,11 +4,15 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <array>
 #include <atomic>
+#include <cmath>
 #include <cstdio>
 #include <thread>
 
 #include "qbeam/core/experiment.hpp"
+#include "qbeam/core/units.hpp"
 #include "support/test_loop.hpp"
 
 namespace qbeam::daemon {
@@ -247,6 +251,115 @@ TEST(ControlLoop, ModesNeedWhatTheyRunAndSafeIsLatched) {
     l.step();
   }
   EXPECT_EQ(l->status().mode, Mode::kManual);
+}
+
+/// An identification's run as Identifications builds one.
+IdentificationRun* identification_run(const ExperimentConfig& config, double duration_s) {
+  ExcitationParams params;
+  params.duration_s = duration_s;
+  params.period_s = 0.02;
+  return new IdentificationRun(params, config.plant, config.sensor);  // NOLINT: the loop owns it
+}
+
+/// Steps until the loop hands a run back (or a bound); the run, with the telemetry seen.
+std::unique_ptr<IdentificationRun> step_until_handed_back(TestLoop& loop,
+                                                          std::vector<TelemetrySample>& samples,
+                                                          int bound) {
+  std::unique_ptr<IdentificationRun> back;
+  for (int i = 0; i < bound && !back; ++i) {
+    loop.step();
+    while (auto s = loop->pop_telemetry()) {
+      samples.push_back(*s);
+    }
+    loop->free_retired([&](std::unique_ptr<IdentificationRun> run) { back = std::move(run); });
+  }
+  return back;
+}
+
+TEST(ControlLoop, AnIdentificationRecordsEveryPeriodAtItsOwnPeriodThenLevelsTheBeam) {
+  const ExperimentConfig config = preset("paper");  // a period of 0.3192 s
+  auto loop = make_loop(config);
+  TestLoop& l = *loop;
+  ASSERT_NE(l->post(mode(Mode::kLqr)), 0U);
+  l.step();
+  ASSERT_NE(l->post(cmd::StartIdentification{identification_run(config, 10.0)}), 0U);
+  std::vector<TelemetrySample> samples;
+  const auto run = step_until_handed_back(l, samples, 2000);
+  ASSERT_TRUE(run);
+  EXPECT_EQ(run->how_ended(), IdentificationEnd::kCompleted);
+  ASSERT_EQ(run->periods(), 500);
+  EXPECT_EQ(run->rows(), 500U);
+  EXPECT_EQ(l->status().mode, Mode::kIdle);
+  EXPECT_EQ(l->status().identification_rows, 500);
+  // The plant advanced 0.02 s a period while the record ran; the period after its last row
+  // levels the beam and is the last at 0.02 s.
+  std::vector<double> identify_times;
+  for (const auto& s : samples) {
+    if (s.mode == Mode::kIdentify) {
+      identify_times.push_back(s.time_s);
+    }
+  }
+  ASSERT_EQ(identify_times.size(), 500U);
+  for (std::size_t k = 1; k < identify_times.size(); ++k) {
+    ASSERT_NEAR(identify_times[k] - identify_times[k - 1], 0.02, 1e-9) << k;
+  }
+  const IdentRecord record = run->record();
+  EXPECT_EQ(record.position_m.size(), 500U);
+  double largest_rad = 0.0;
+  for (const double u : record.command_rad) {
+    largest_rad = std::max(largest_rad, std::abs(u));
+  }
+  EXPECT_GT(largest_rad, 5.0 * kRadPerDeg);  // the steps are there
+  const auto after = std::find_if(samples.begin(), samples.end(),
+                                  [&](const auto& s) { return s.time_s > identify_times.back(); });
+  ASSERT_NE(after, samples.end());
+  EXPECT_EQ(after->mode, Mode::kIdle);
+  EXPECT_EQ(after->angle_rad, 0.0);
+  EXPECT_NEAR(after->time_s - identify_times.back(), 0.02, 1e-9);
+  l.step();
+  while (auto s = l->pop_telemetry()) {
+    EXPECT_EQ(s->mode, Mode::kIdle);
+    EXPECT_EQ(s->angle_rad, 0.0);
+    EXPECT_NEAR(s->time_s - after->time_s, config.learn.period_s, 1e-9);  // back to its own
+  }
+}
+
+TEST(ControlLoop, AnIdentificationEndsStoppedOnAStopAModeOrAnEstopAndIsRefusedWhileLearning) {
+  const ExperimentConfig config = preset("paper");
+  auto loop = make_loop(config);
+  TestLoop& l = *loop;
+  std::vector<TelemetrySample> samples;
+  ASSERT_NE(l->post(cmd::StartLearning{1}), 0U);
+  ASSERT_NE(l->post(cmd::StartIdentification{identification_run(config, 10.0)}), 0U);
+  auto refused = step_until_handed_back(l, samples, 5);
+  ASSERT_TRUE(refused);
+  EXPECT_EQ(refused->how_ended(), IdentificationEnd::kRefused);
+  EXPECT_EQ(l->status().mode, Mode::kLearn);
+  ASSERT_NE(l->post(cmd::StopLearning{}), 0U);
+  l.step();
+
+  const std::array<std::pair<CommandBody, Fault>, 3> endings{
+      {{cmd::StopIdentification{}, Fault::kNone},
+       {mode(Mode::kPid), Fault::kNone},
+       {cmd::Estop{}, Fault::kEstop}}};
+  for (const auto& [ending, fault] : endings) {
+    ASSERT_NE(l->post(cmd::StartIdentification{identification_run(config, 10.0)}), 0U);
+    for (int i = 0; i < 50; ++i) {
+      l.step();
+    }
+    ASSERT_EQ(l->status().mode, Mode::kIdentify);
+    ASSERT_NE(l->post(cmd::StartLearning{1}), 0U);  // refused while it records
+    ASSERT_NE(l->post(OwnedCommand(Command{ending, 0})), 0U);
+    auto run = step_until_handed_back(l, samples, 5);
+    ASSERT_TRUE(run);
+    EXPECT_EQ(run->how_ended(), IdentificationEnd::kStopped);
+    EXPECT_EQ(run->fault(), fault);
+    EXPECT_EQ(run->rows(), 50U);
+    EXPECT_NE(l->status().mode, Mode::kLearn);
+    if (fault == Fault::kEstop) {
+      EXPECT_EQ(l->status().mode, Mode::kSafe);
+    }
+  }
 }
 
 TEST(ControlLoop, PidAndLqrBalanceTheBallThroughTheLoop) {

@@ -96,6 +96,28 @@ TEST_P(LoopAllocation, NoneInAnyModeOverThousandsOfPeriods) {
   EXPECT_EQ(loop->status().max_iterations, 50);
   EXPECT_EQ(loop->status().mode, Mode::kIdle);
   loop->free_retired();
+  // An identification from start to its end (the period changed twice), and one stopped.
+  for (const int periods : {2000, 100}) {
+    ExcitationParams excitation;
+    excitation.duration_s = 20.0;                                         // 1000 periods of 0.02 s
+    ASSERT_NE(loop->post(cmd::StartIdentification{new IdentificationRun(  // NOLINT: owned
+                  excitation, config.plant, config.sensor)}),
+              0U);
+    loop.step();
+    const Counts counts = count_steps(loop, periods);
+    EXPECT_EQ(counts.allocations, 0) << "identify, " << periods << " periods";
+    EXPECT_EQ(counts.frees, 0) << "identify, " << periods << " periods";
+    if (periods < 1000) {
+      EXPECT_EQ(loop->status().mode, Mode::kIdentify);
+      ASSERT_NE(loop->post(cmd::StopIdentification{}), 0U);
+      const Counts stop = count_steps(loop, 10);
+      EXPECT_EQ(stop.allocations, 0);
+      EXPECT_EQ(stop.frees, 0);
+    }
+    EXPECT_EQ(loop->status().mode, Mode::kIdle);
+    EXPECT_EQ(loop->free_retired(), 1U);  // the run, handed back
+  }
+  loop->free_retired();
   install(loop);  // the reset dropped the tabular policy with Q
   for (const Mode m : {Mode::kIdle, Mode::kTabular, Mode::kNetwork, Mode::kPid, Mode::kLqr,
                        Mode::kManual, Mode::kSafe}) {

@@ -18,7 +18,7 @@ inline api::ApiError api_error(const Refused& refused) {
 /// "idle, learn, …, safe": every mode, for error messages.
 inline std::string mode_list() {
   std::string list;
-  for (const auto name : kModeNames) {
+  for (const auto name : choice_names(Mode{})) {
     list.append(list.empty() ? "" : ", ").append(name);
   }
   return list;

@@ -6,6 +6,7 @@
 #include <array>
 #include <cmath>
 #include <sstream>
+#include <thread>
 
 #include "api_backend/api_errors.hpp"
 #include "common/atomic_file.hpp"
@@ -15,6 +16,7 @@
 #include "common/trial_id.hpp"
 #include "qbeam/api/json_codec.hpp"
 #include "qbeam/core/experiment.hpp"
+#include "qbeam/core/identification.hpp"
 #include "qbeam/core/units.hpp"
 
 namespace qbeam::daemon {
@@ -62,7 +64,7 @@ double number_field(const json& body, const char* key, double lo, double hi) {
       v.get<double>() > hi) {
     throw ApiError(
         400, "invalid_field",
-        std::string(key) + ": expected a number from " + fixed(lo, 1) + " to " + fixed(hi, 1));
+        std::string(key) + ": expected a number from " + shortest(lo) + " to " + shortest(hi));
   }
   return v.get<double>();
 }
@@ -561,6 +563,58 @@ json ApiBackend::evaluate(const json& request) {
               {"controllers", controllers}};
 }
 
+// --- identification ---
+
+json ApiBackend::start_identification(const json& request) {
+  only_keys(request, {"duration_s", "period_s", "amplitude_deg", "seed"});
+  refuse_when_closing();
+  IdentificationRequest r;
+  if (request.contains("duration_s")) {
+    r.duration_s = number_field(request, "duration_s", kShortestRecordS, kLongestRecordS);
+  }
+  if (request.contains("period_s")) {
+    r.period_s = number_field(request, "period_s", 0.005, 0.5);
+  }
+  if (request.contains("amplitude_deg")) {
+    const double limit_deg = loop_.config().plant.angle_limit_rad * kDegPerRad;
+    r.amplitude_rad = number_field(request, "amplitude_deg", 0.5, limit_deg) * kRadPerDeg;
+  }
+  r.seed = static_cast<std::uint64_t>(int_field(request, "seed", 0, 1, INT64_MAX));
+  try {
+    supervisor_.identifications().start(r);
+  } catch (const Refused& refused) {
+    throw api_error(refused);
+  }
+  changed();
+  return identification();
+}
+
+json ApiBackend::identification() { return supervisor_.identifications().describe(); }
+
+json ApiBackend::stop_identification() {
+  try {
+    supervisor_.identifications().stop();
+  } catch (const Refused& refused) {
+    throw api_error(refused);
+  }
+  changed();
+  // The loop has ended it; housekeeping records how within a tick.
+  for (int i = 0;
+       i < 200 && supervisor_.identifications().state() == IdentificationState::kRecording; ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  }
+  return identification();
+}
+
+json ApiBackend::identification_profile() {
+  auto profile = supervisor_.identifications().profile();
+  if (!profile) {
+    throw ApiError(404, "not_found",
+                   "no identification has completed yet: POST /api/v1/identification first");
+  }
+  return *profile;
+}
+
 // --- modes ---
 
 json ApiBackend::set_mode(const json& request) {
@@ -574,6 +628,10 @@ json ApiBackend::set_mode(const json& request) {
     throw ApiError(400, "invalid_field", "mode: '" + name + "' is not one of " + mode_list());
   }
   const auto mode = static_cast<Mode>(it - kModeNames.begin());
+  if (mode == Mode::kIdentify) {
+    throw ApiError(400, "invalid_field",
+                   "mode: identify is entered by POST /api/v1/identification, not PUT /mode");
+  }
   const auto& config = loop_.config();
   if (request.contains("setpoint_cm") && mode != Mode::kPid && mode != Mode::kLqr) {
     throw ApiError(400, "invalid_field",

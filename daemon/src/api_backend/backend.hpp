@@ -48,6 +48,10 @@ class ApiBackend final : public api::Backend {
   nlohmann::json network() override;
   nlohmann::json put_network(const nlohmann::json& document) override;
   nlohmann::json evaluate(const nlohmann::json& request) override;
+  nlohmann::json start_identification(const nlohmann::json& request) override;
+  nlohmann::json identification() override;
+  nlohmann::json stop_identification() override;
+  nlohmann::json identification_profile() override;
   nlohmann::json calibration() override;
   nlohmann::json put_calibration(const nlohmann::json& document) override;
   nlohmann::json set_mode(const nlohmann::json& request) override;

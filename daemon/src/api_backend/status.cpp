@@ -72,6 +72,11 @@ json ApiBackend::status() {
       {"persistence", persistence_json(supervisor_.store().health())},
       {"loop", loop_json(st)},
       {"learning", learning_json(st)},
+      {"identification",
+       {{"state", kIdentificationStateNames[static_cast<std::size_t>(
+                      supervisor_.identifications().state())]},
+        {"recorded_periods", st.identification_rows},
+        {"periods", st.identification_periods}}},
   };
 }
 

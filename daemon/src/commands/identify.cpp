@@ -86,38 +86,6 @@ json profile_json(const IdentificationResult& result) {
   return profile;
 }
 
-/// The document identification.json holds; `truth` is the simulated rig's, when it was one.
-json result_json(const IdentRecord& record, const IdentificationResult& result,
-                 const std::optional<ExperimentConfig>& truth, double truth_offset_deg) {
-  json parameters = json::array();
-  for (const auto& p : result.parameters) {
-    // The noise is not fitted from a start: it is what the fit leaves.
-    const bool started = p.key != "sensor.noise_cm";
-    json row{{"key", p.key},         {"unit", p.unit},
-             {"value", p.value},     {"sigma", p.excited ? json(p.sigma) : json(nullptr)},
-             {"excited", p.excited}, {"initial", started ? json(p.initial) : json(nullptr)},
-             {"truth", nullptr}};
-    if (truth) {
-      if (p.key == "level_offset_deg") {
-        row["truth"] = truth_offset_deg;
-      } else if (const auto* param = experiment_params().find(p.key)) {
-        row["truth"] = experiment_params().get_edge(*truth, *param);
-      }
-    }
-    parameters.push_back(row);
-  }
-  return json{{"periods", record.position_m.size()},
-              {"period_s", record.period_s},
-              {"validation_start", result.validation_start},
-              {"parameters", parameters},
-              {"initial_rms_cm", result.initial_rms_m * kCmPerM},
-              {"fit_rms_cm", result.fit_rms_m * kCmPerM},
-              {"validation_rms_cm", result.validation_rms_m * kCmPerM},
-              {"iterations", result.iterations},
-              {"delay_statistic", result.delay_statistic},
-              {"profile", profile_json(result)}};
-}
-
 void write_csv(const IdentRecord& record, const IdentificationResult& result,
                const std::filesystem::path& path) {
   std::ostringstream csv;
@@ -212,6 +180,60 @@ void report_rig_record(const RigRecord& rig, std::ostream& out) {
 
 }  // namespace
 
+/// The document identification.json holds; `truth` is the simulated rig's, when it was one.
+json identification_json(const IdentRecord& record, const IdentificationResult& result,
+                         const std::optional<ExperimentConfig>& truth, double truth_offset_deg) {
+  json parameters = json::array();
+  for (const auto& p : result.parameters) {
+    // The noise is not fitted from a start: it is what the fit leaves.
+    const bool started = p.key != "sensor.noise_cm";
+    json row{{"key", p.key},         {"unit", p.unit},
+             {"value", p.value},     {"sigma", p.excited ? json(p.sigma) : json(nullptr)},
+             {"excited", p.excited}, {"initial", started ? json(p.initial) : json(nullptr)},
+             {"truth", nullptr}};
+    if (truth) {
+      if (p.key == "level_offset_deg") {
+        row["truth"] = truth_offset_deg;
+      } else if (const auto* param = experiment_params().find(p.key)) {
+        row["truth"] = experiment_params().get_edge(*truth, *param);
+      }
+    }
+    parameters.push_back(row);
+  }
+  return json{{"periods", record.position_m.size()},
+              {"period_s", record.period_s},
+              {"validation_start", result.validation_start},
+              {"parameters", parameters},
+              {"initial_rms_cm", result.initial_rms_m * kCmPerM},
+              {"fit_rms_cm", result.fit_rms_m * kCmPerM},
+              {"validation_rms_cm", result.validation_rms_m * kCmPerM},
+              {"iterations", result.iterations},
+              {"delay_statistic", result.delay_statistic},
+              {"profile", profile_json(result)}};
+}
+
+void write_identification(const std::filesystem::path& dir, const IdentRecord& record,
+                          const IdentificationResult& result, const json& doc) {
+  std::error_code ec;
+  std::filesystem::create_directories(dir, ec);
+  if (ec) {
+    throw UsageError{"cannot create '" + dir.string() + "': " + ec.message()};
+  }
+  write_file_atomically(dir / "profile.json", doc.at("profile").dump(2) + "\n");
+  write_file_atomically(dir / "identification.json", doc.dump(2) + "\n");
+  write_csv(record, result, dir / "identification.csv");
+  write_identification_figure(record, result, dir / "identification.svg");
+}
+
+BallBeamParams declared_fit_start(const BallBeamParams& configured) {
+  BallBeamParams initial;
+  initial.beam_length_m = configured.beam_length_m;
+  initial.gravity_m_s2 = configured.gravity_m_s2;
+  initial.angle_limit_rad = configured.angle_limit_rad;
+  initial.step_s = configured.step_s;
+  return initial;
+}
+
 int run_identify_command(const IdentifyCommandOptions& options, std::ostream& out) {
   if (!options.serial.empty() && !options.record.empty()) {
     throw UsageError{"--serial and --record: the record comes from one of them, not both"};
@@ -223,8 +245,10 @@ int run_identify_command(const IdentifyCommandOptions& options, std::ostream& ou
   const ExperimentConfig config = rig_config
                                       ? rig_config->experiment
                                       : build_config("paper", options.seed, options.assignments);
-  if (!(options.duration_s >= 10.0 && options.duration_s <= 3600.0)) {
-    throw UsageError{"--duration-s: " + shortest(options.duration_s) + " is outside [10, 3600] s"};
+  if (!(options.duration_s >= kShortestRecordS && options.duration_s <= kLongestRecordS)) {
+    throw UsageError{"--duration-s: " + shortest(options.duration_s) + " is outside [" +
+                     shortest(kShortestRecordS) + ", " + shortest(kLongestRecordS) +
+                     "] s (the fit needs eight 1 s pieces and a quarter of the record to validate)"};
   }
   if (!(options.period_s >= 0.005 && options.period_s <= 0.5)) {
     throw UsageError{"--period-s: " + shortest(options.period_s) + " is outside [0.005, 0.5] s"};
@@ -238,11 +262,7 @@ int run_identify_command(const IdentifyCommandOptions& options, std::ostream& ou
   std::string out_dir = options.out_dir;
   // The fit starts from the declared defaults; what it does not fit (length, limits, the
   // integration step) is the configured model's.
-  BallBeamParams initial;
-  initial.beam_length_m = config.plant.beam_length_m;
-  initial.gravity_m_s2 = config.plant.gravity_m_s2;
-  initial.angle_limit_rad = config.plant.angle_limit_rad;
-  initial.step_s = config.plant.step_s;
+  BallBeamParams initial = declared_fit_start(config.plant);
   ExcitationParams excitation;
   excitation.duration_s = options.duration_s;
   excitation.period_s = options.period_s;
@@ -277,18 +297,13 @@ int run_identify_command(const IdentifyCommandOptions& options, std::ostream& ou
     throw UsageError{std::string(options.record.empty() ? "identify: " : "--record: ") + e.what() +
                      (options.serial.empty() ? "" : " (nothing saved)")};
   }
-  const json doc = result_json(record, result, truth, options.level_offset_deg);
+  const json doc = identification_json(record, result, truth, options.level_offset_deg);
   if (!out_dir.empty()) {
-    const std::filesystem::path dir(out_dir);
-    std::error_code ec;
-    std::filesystem::create_directories(dir, ec);
-    if (ec) {
-      throw UsageError{"--out: cannot create '" + out_dir + "': " + ec.message()};
+    try {
+      write_identification(out_dir, record, result, doc);
+    } catch (const UsageError& e) {
+      throw UsageError{std::string("--out: ") + e.what()};
     }
-    write_file_atomically(dir / "profile.json", doc.at("profile").dump(2) + "\n");
-    write_file_atomically(dir / "identification.json", doc.dump(2) + "\n");
-    write_csv(record, result, dir / "identification.csv");
-    write_identification_figure(record, result, dir / "identification.svg");
   }
   if (options.json) {
     out << doc.dump(2) << '\n';

@@ -3,10 +3,15 @@
 /// the simulated plant or read from a CSV, and written as a plant profile.
 
 #include <cstdint>
+#include <filesystem>
 #include <iosfwd>
+#include <nlohmann/json_fwd.hpp>
 #include <optional>
 #include <string>
 #include <vector>
+
+#include "qbeam/core/experiment_config.hpp"
+#include "qbeam/core/identification.hpp"
 
 namespace qbeam::daemon {
 
@@ -27,5 +32,19 @@ struct IdentifyCommandOptions {
 };
 
 int run_identify_command(const IdentifyCommandOptions& options, std::ostream& out);
+
+/// The document identification.json holds (the API's result too): every parameter with its
+/// sigma, start and, when the record came from a simulation, `truth` (its parameters);
+/// the residuals; the profile.
+nlohmann::json identification_json(const IdentRecord& record, const IdentificationResult& result,
+                                   const std::optional<ExperimentConfig>& truth,
+                                   double truth_offset_deg);
+/// profile.json, identification.json, .csv (measured against simulated) and .svg in `dir`,
+/// created if missing, each written atomically. Throws UsageError when `dir` cannot be made.
+void write_identification(const std::filesystem::path& dir, const IdentRecord& record,
+                          const IdentificationResult& result, const nlohmann::json& doc);
+/// Where a fit of a simulated record starts: the declared defaults of the fitted parameters,
+/// the configured ones of the rest (length, gravity, limits, the integration step).
+BallBeamParams declared_fit_start(const BallBeamParams& configured);
 
 }  // namespace qbeam::daemon

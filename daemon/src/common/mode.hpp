@@ -9,10 +9,25 @@
 
 namespace qbeam::daemon {
 
-enum class Mode : std::uint8_t { kIdle, kLearn, kTabular, kNetwork, kPid, kLqr, kManual, kSafe };
-constexpr std::array<std::string_view, 8> kModeNames{"idle", "learn", "tabular", "network",
-                                                     "pid",  "lqr",   "manual",  "safe"};
-constexpr std::span<const std::string_view> choice_names(Mode) { return kModeNames; }
+/// kIdentify is last: it is entered only by an identification (POST /api/v1/identification),
+/// never named by a configuration or PUT /mode.
+enum class Mode : std::uint8_t {
+  kIdle,
+  kLearn,
+  kTabular,
+  kNetwork,
+  kPid,
+  kLqr,
+  kManual,
+  kSafe,
+  kIdentify
+};
+constexpr std::array<std::string_view, 9> kModeNames{"idle", "learn",  "tabular", "network", "pid",
+                                                     "lqr",  "manual", "safe",    "identify"};
+/// The modes a configuration key (serve.start_mode, ...) may name.
+constexpr std::span<const std::string_view> choice_names(Mode) {
+  return std::span<const std::string_view>(kModeNames).first(8);
+}
 constexpr std::string_view mode_name(Mode mode) {
   return kModeNames[static_cast<std::size_t>(mode)];
 }

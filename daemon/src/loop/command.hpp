@@ -13,6 +13,10 @@
 #include "qbeam/core/network_controller.hpp"
 #include "qbeam/core/policy.hpp"
 
+namespace qbeam::daemon {
+class IdentificationRun;
+}  // namespace qbeam::daemon
+
 namespace qbeam::daemon::cmd {
 
 /// Refused (counted) for network/tabular with nothing installed, and out of safe.
@@ -56,6 +60,13 @@ struct ResetQ {};
 struct SetSetpoint {
   double setpoint_m = 0.0;
 };
+/// Runs the excitation at its own period until every period is recorded (mode identify), then
+/// idle; the run comes back on the retired ring saying how it ended (refused: it never started).
+struct StartIdentification {
+  IdentificationRun* run = nullptr;
+};
+/// Ends a running identification (the run comes back stopped); refused otherwise.
+struct StopIdentification {};
 
 }  // namespace qbeam::daemon::cmd
 
@@ -64,7 +75,8 @@ namespace qbeam::daemon {
 using CommandBody =
     std::variant<cmd::SetMode, cmd::SetManualAngle, cmd::StartLearning, cmd::StopLearning,
                  cmd::ContinueTrial, cmd::Estop, cmd::ResetFault, cmd::InstallTabular,
-                 cmd::InstallNetwork, cmd::ReplaceQ, cmd::ResetQ, cmd::SetSetpoint>;
+                 cmd::InstallNetwork, cmd::ReplaceQ, cmd::ResetQ, cmd::SetSetpoint,
+                 cmd::StartIdentification, cmd::StopIdentification>;
 
 /// A request into the loop (or an object retired from it), as the rings carry it.
 struct Command {

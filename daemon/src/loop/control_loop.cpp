@@ -59,6 +59,7 @@ ControlLoop::~ControlLoop() {
   // here, each by the one type that owns such objects.
   const OwnedCommand tabular(cmd::InstallTabular{tabular_});
   const OwnedCommand network(cmd::InstallNetwork{network_});
+  const OwnedCommand identification(cmd::StartIdentification{identification_});
   while (auto r = retired_.consumer().try_pop()) {
     const OwnedCommand retired(*r);
   }
@@ -114,9 +115,20 @@ void ControlLoop::set_mode(Mode mode) {
     ++state_.rejected_commands;
     return;
   }
+  if (mode == Mode::kIdentify) {
+    ++state_.rejected_commands;  // only cmd::StartIdentification enters it
+    return;
+  }
   if (mode == Mode::kLearn) {
+    if (state_.mode == Mode::kIdentify) {
+      ++state_.rejected_commands;
+      return;
+    }
     start_learning(cmd::StartLearning{config_.learn.trials});
     return;
+  }
+  if (state_.mode == Mode::kIdentify) {
+    end_identification(IdentificationEnd::kStopped);
   }
   if (state_.mode == Mode::kLearn) {
     state_.trial = -1;
@@ -131,6 +143,10 @@ void ControlLoop::set_mode(Mode mode) {
 void ControlLoop::enter_safe(Fault fault) {
   if (state_.mode == Mode::kLearn) {
     publish_q();  // what this session learned so far stays
+  }
+  if (state_.mode == Mode::kIdentify) {
+    end_identification(
+        fault == Fault::kEstop ? IdentificationEnd::kStopped : IdentificationEnd::kFaulted, fault);
   }
   state_.trial = -1;
   state_.placement = PlacementState::kNone;
@@ -337,12 +353,66 @@ void ControlLoop::apply(const Command& command) {
             pid_.set_setpoint(c.setpoint_m);
             lqr_.set_setpoint(c.setpoint_m);
           },
+          [this](const cmd::StartIdentification& c) { start_identification(c.run); },
+          [this](const cmd::StopIdentification&) {
+            if (state_.mode == Mode::kIdentify) {
+              end_identification(IdentificationEnd::kStopped);
+            } else {
+              ++state_.rejected_commands;
+            }
+          },
       },
       command.body);
 }
 
+void ControlLoop::start_identification(IdentificationRun* run) {
+  if (run == nullptr) {
+    ++state_.rejected_commands;
+    return;
+  }
+  if (state_.mode == Mode::kSafe || state_.mode == Mode::kLearn || state_.mode == Mode::kIdentify ||
+      !plant_->ready() || run->periods() < 1) {
+    ++state_.rejected_commands;
+    run->end(IdentificationEnd::kRefused, state_.fault);
+    retire(cmd::StartIdentification{run});
+    return;
+  }
+  identification_ = run;
+  ++state_.identifications_started;
+  state_.identification_rows = 0;
+  state_.identification_periods = run->periods();
+  state_.mode = Mode::kIdentify;
+  plant_->set_period(run->params().period_s);
+  set_wall_period(run->params().period_s);
+}
+
+void ControlLoop::end_identification(IdentificationEnd how, Fault fault) {
+  if (identification_ == nullptr) {
+    return;
+  }
+  identification_->end(how, fault);
+  retire(cmd::StartIdentification{identification_});
+  identification_ = nullptr;
+  state_.mode = Mode::kIdle;
+  pid_.reset();
+  lqr_.reset();
+  plant_->set_period(period_s_);
+  set_wall_period(period_s_);
+}
+
+void ControlLoop::set_wall_period(double period_s) {
+  const double wall_period_s = period_s * wall_per_plant_s_;
+  period_ns_ = static_cast<std::int64_t>(std::llround(wall_period_s * 1e9));
+  state_.wall_period_s = period_ns_ > 0 && state_.wall_period_s > 0.0 ? wall_period_s : 0.0;
+  publish_every_ = static_cast<std::uint64_t>(
+      std::clamp(std::llround(kStatusInterval_s / wall_period_s), 1LL, 16LL));
+  latency_every_ =
+      static_cast<std::uint64_t>(std::max(std::llround(kLatencyInterval_s / wall_period_s), 1LL));
+}
+
 void ControlLoop::start_learning(const cmd::StartLearning& c) {
-  if (state_.mode == Mode::kSafe || c.trials < 1 || !plant_->ready()) {
+  if (state_.mode == Mode::kSafe || state_.mode == Mode::kIdentify || c.trials < 1 ||
+      !plant_->ready()) {
     ++state_.rejected_commands;
     return;
   }
@@ -404,7 +474,7 @@ void ControlLoop::step() {
   }
   const Observation obs = estimator_.update(measurement);
   double angle = 0.0;
-  const Mode mode = state_.mode;
+  Mode mode = state_.mode;  // the period's, as its telemetry sample says
   const PlacementState placement_before = state_.placement;
   sample_trial_ = -1;
   sample_iteration_ = 0;
@@ -433,6 +503,17 @@ void ControlLoop::step() {
       break;
     case Mode::kManual:
       angle = state_.manual_angle_rad;
+      break;
+    case Mode::kIdentify:
+      if (identification_->full()) {
+        // The period after the last row: levelled at the record's period, which ends with it.
+        end_identification(IdentificationEnd::kCompleted);
+        mode = state_.mode;
+        applied = true;
+      } else {
+        angle = identification_->step(measurement, wakeup_late_ns_);
+        state_.identification_rows = static_cast<std::int32_t>(identification_->rows());
+      }
       break;
   }
   plant_->write(angle);
@@ -465,20 +546,20 @@ void ControlLoop::step() {
 }
 
 void ControlLoop::run(double wall_period_s) {
-  const auto period_ns = static_cast<std::int64_t>(std::llround(wall_period_s * 1e9));
+  wall_per_plant_s_ = wall_period_s / period_s_;
   state_.wall_period_s = wall_period_s;
-  publish_every_ = static_cast<std::uint64_t>(
-      std::clamp(std::llround(kStatusInterval_s / wall_period_s), 1LL, 16LL));
-  latency_every_ =
-      static_cast<std::uint64_t>(std::max(std::llround(kLatencyInterval_s / wall_period_s), 1LL));
+  set_wall_period(period_s_);
   std::int64_t deadline = monotonic_ns();
   while (!stop_.load(std::memory_order_acquire)) {
+    // An identification changes the grid from the period after the one that started or ended it.
+    const std::int64_t period_ns = period_ns_;
     deadline += period_ns;
     const timespec wake_at = to_timespec(deadline);
     while (clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &wake_at, nullptr) == EINTR) {
     }
     const std::int64_t woke = monotonic_ns();
-    latency_.wakeup.record(woke - deadline);
+    wakeup_late_ns_ = woke - deadline;
+    latency_.wakeup.record(wakeup_late_ns_);
     step();
     const std::int64_t done = monotonic_ns();
     latency_.compute.record(done - woke);

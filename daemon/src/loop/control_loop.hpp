@@ -11,6 +11,7 @@
 
 #include "common/mode.hpp"
 #include "loop/command.hpp"
+#include "loop/identification_run.hpp"
 #include "plant/plant.hpp"
 #include "qbeam/core/experiment_config.hpp"
 #include "qbeam/core/lqr_controller.hpp"
@@ -97,8 +98,11 @@ struct LoopStatus {
   /// port); false while it is still to be sent again.
   bool angle_delivered = true;
   double manual_angle_rad = 0.0;
-  double setpoint_m = 0.0;     ///< of the baselines
-  double wall_period_s = 0.0;  ///< 0 until run()
+  double setpoint_m = 0.0;               ///< of the baselines
+  double wall_period_s = 0.0;            ///< 0 until run(); an identification's own while it runs
+  std::int32_t identification_rows = 0;  ///< recorded so far by the running (or last) one
+  std::int32_t identification_periods = 0;  ///< of the running (or last) identification
+  std::int32_t identifications_started = 0;
 };
 
 /// The loop's timing, as cyclictest reports it. Published on its own, about once a second (and
@@ -138,6 +142,12 @@ class ControlLoop {
  private:
   void apply(const Command& command);
   void start_learning(const cmd::StartLearning& command);
+  void start_identification(IdentificationRun* run);
+  /// Ends the running identification (if any): the run goes back on the retired ring, the period
+  /// back to the configuration's, the mode to idle (unless safe was just latched).
+  void end_identification(IdentificationEnd how, Fault fault = Fault::kNone);
+  /// The wall period of `period_s` of plant time (the sim speed is the configured ratio).
+  void set_wall_period(double period_s);
   void replace_q(const cmd::ReplaceQ& command);
   void set_mode(Mode mode);
   void enter_safe(Fault fault);
@@ -164,10 +174,14 @@ class ControlLoop {
   LqrController lqr_;
   TabularController* tabular_ = nullptr;
   NetworkController* network_ = nullptr;
+  IdentificationRun* identification_ = nullptr;  ///< while mode is identify
 
   LoopStatus state_;  ///< owned by the loop; copied out through status_
   rt::Seqlock<LoopStatus> status_;
   double period_s_;
+  double wall_per_plant_s_ = 1.0;       ///< run()'s wall period over the configured period
+  std::int64_t period_ns_ = 0;          ///< run()'s grid now (an identification changes it)
+  std::int64_t wakeup_late_ns_ = 0;     ///< this period's wake after its deadline (run())
   std::uint64_t publish_every_ = 16;    ///< periods between status snapshots (about 16 ms)
   std::uint64_t latency_every_ = 1000;  ///< periods between latency snapshots (about 1 s)
   std::uint64_t sequence_ = 0;

@@ -18,6 +18,8 @@ OwnedCommand::~OwnedCommand() {
   } else if (const auto* r = std::get_if<cmd::ReplaceQ>(&command_.body)) {
     delete r->q;
     delete r->visits;
+  } else if (const auto* i = std::get_if<cmd::StartIdentification>(&command_.body)) {
+    delete i->run;
   }
   // NOLINTEND(cppcoreguidelines-owning-memory)
 }
@@ -77,10 +79,17 @@ std::optional<LoopStatus> LoopHandle::wait_applied(
   return seen;
 }
 
-std::size_t LoopHandle::free_retired() {
+std::size_t LoopHandle::free_retired(
+    const std::function<void(std::unique_ptr<IdentificationRun>)>& identification_ended) {
   std::size_t freed = 0;
   while (auto retired = retired_.try_pop()) {
-    const OwnedCommand owned(*retired);
+    OwnedCommand owned(*retired);
+    if (const auto* i = std::get_if<cmd::StartIdentification>(&owned.get().body);
+        i != nullptr && identification_ended) {
+      std::unique_ptr<IdentificationRun> run(i->run);
+      (void)owned.release();
+      identification_ended(std::move(run));
+    }
     ++freed;
   }
   return freed;

@@ -6,6 +6,7 @@
 #include <chrono>
 #include <cstdint>
 #include <functional>
+#include <memory>
 #include <mutex>
 #include <optional>
 
@@ -72,8 +73,10 @@ class LoopHandle {
   // --- the rings' far ends: the housekeeping thread alone ---
   [[nodiscard]] std::optional<TelemetrySample> pop_telemetry() { return telemetry_.try_pop(); }
   [[nodiscard]] std::optional<TrialSummary> pop_trial() { return trials_.try_pop(); }
-  /// Frees every object the loop has retired; how many.
-  std::size_t free_retired();
+  /// Frees every object the loop has retired; how many. An identification that ended goes to
+  /// `identification_ended` instead, when given: its record is the point.
+  std::size_t free_retired(
+      const std::function<void(std::unique_ptr<IdentificationRun>)>& identification_ended = {});
 
   // --- fixed at construction ---
   [[nodiscard]] const LearningSpace& space() const { return loop_.space(); }

@@ -76,6 +76,9 @@ class Plant {
   /// has none): a seeded session then meets the same noise each time. @note Must be real-time
   /// safe.
   virtual void reseed(std::uint64_t /*seed*/) {}
+  /// The control period from the next read on (an identification runs at its own); a rig, read
+  /// for its newest report, has nothing to change. @note Must be real-time safe.
+  virtual void set_period(double /*period_s*/) {}
   [[nodiscard]] virtual PlantKind kind() const = 0;
   [[nodiscard]] std::string_view name() const {
     return kPlantKindNames[static_cast<std::size_t>(kind())];

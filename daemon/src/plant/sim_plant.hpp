@@ -42,6 +42,7 @@ class SimPlant final : public Plant {
     return true;
   }
   void reseed(std::uint64_t seed) override { rig_.reseed(seed); }
+  void set_period(double period_s) override { period_s_ = period_s; }
   [[nodiscard]] PlantKind kind() const override { return PlantKind::kSim; }
   [[nodiscard]] nlohmann::json describe() const override {
     return {{"kind", "simulated"}, {"sim_speed", sim_speed_}};

@@ -30,7 +30,8 @@ void Housekeeping::drain() {
 
 void Housekeeping::tick(std::int64_t now, double wall_period_s) {
   drain();
-  loop_.free_retired();
+  loop_.free_retired(
+      [this](std::unique_ptr<IdentificationRun> run) { identifications_.ended(std::move(run)); });
   const LoopStatus status = loop_.status();
   drain();  // a trial that ended just before this snapshot is in the rings now: record it first
   sessions_.follow(status);

@@ -1,6 +1,7 @@
 #pragma once
 /// @file The housekeeping tick, every 10 ms on serve's main thread: drain the loop's rings into
-/// the telemetry history, the trial logs and the model refiner; free what the loop retired;
+/// the telemetry history, the trial logs and the model refiner; free what the loop retired (an
+/// identification it ended goes to Identifications);
 /// follow the learning session; start the mode asked for at start; feed sd_notify; log faults
 /// and progress. It never waits on the loop, and runs nothing long (the session worker does).
 
@@ -9,6 +10,7 @@
 #include <string>
 
 #include "loop/loop_handle.hpp"
+#include "supervisor/identifications.hpp"
 #include "supervisor/learning_sessions.hpp"
 #include "supervisor/model_refiner.hpp"
 #include "supervisor/runtime_config.hpp"
@@ -22,12 +24,13 @@ namespace qbeam::daemon {
 class Housekeeping {
  public:
   Housekeeping(LoopHandle& loop, TelemetryHistory& history, SessionLog& log,
-               LearningSessions& sessions, ModelRefiner& refiner, StateStore& store,
-               RuntimeConfig& config)
+               LearningSessions& sessions, Identifications& identifications, ModelRefiner& refiner,
+               StateStore& store, RuntimeConfig& config)
       : loop_(loop),
         history_(history),
         log_(log),
         sessions_(sessions),
+        identifications_(identifications),
         refiner_(refiner),
         store_(store),
         config_(config) {}
@@ -45,6 +48,7 @@ class Housekeeping {
   TelemetryHistory& history_;
   SessionLog& log_;
   LearningSessions& sessions_;
+  Identifications& identifications_;
   ModelRefiner& refiner_;
   StateStore& store_;
   RuntimeConfig& config_;

@@ -91,6 +91,10 @@ SessionRecord LearningSessions::start(const SessionRequest& request, Wait wait) 
       throw Refused(Refusal::kFaultLatched,
                     "the loop is in safe; POST /api/v1/fault/reset before learning");
     }
+    if (st.mode == Mode::kIdentify) {
+      throw Refused(Refusal::kIdentifying,
+                    "an identification is recording; POST /api/v1/identification/stop first");
+    }
     if (const std::string why = plant_not_ready_reason(loop_); !why.empty()) {
       throw Refused(Refusal::kPlantNotReady, "learning is refused: " + why);
     }

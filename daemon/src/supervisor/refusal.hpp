@@ -21,11 +21,14 @@ enum class Refusal : std::uint8_t {
   kBusy,             ///< the loop's command queue is full
   kRejected,         ///< the loop refused the command
   kLoopStalled,      ///< the loop did not take the command in time
+  kIdentifying,      ///< an identification records or fits
+  kNotIdentifying,   ///< nothing to stop
 };
 /// The API's error codes, in Refusal's order.
-constexpr std::array<std::string_view, 9> kRefusalCodes{
-    "learning",      "not_learning", "fault_latched", "plant_not_ready", "state_unwritable",
-    "shutting_down", "busy",         "rejected",      "loop_stalled"};
+constexpr std::array<std::string_view, 11> kRefusalCodes{
+    "learning",         "not_learning",  "fault_latched",  "plant_not_ready",
+    "state_unwritable", "shutting_down", "busy",           "rejected",
+    "loop_stalled",     "identifying",   "not_identifying"};
 
 class Refused : public Error {
  public:

@@ -18,7 +18,8 @@ Supervisor::Supervisor(LoopHandle& loop, const ServeConfig& config)
       log_(store_, config.serve.trial_logs_keep),
       refiner_(loop.space(), config.experiment.learn),
       sessions_(loop, log_, store_, network_, refiner_, config_, closing_),
-      housekeeping_(loop, history_, log_, sessions_, refiner_, store_, config_) {}
+      identifications_(loop, config_, config.state_dir, closing_),
+      housekeeping_(loop, history_, log_, sessions_, identifications_, refiner_, store_, config_) {}
 
 bool Supervisor::load_saved_state() {
   store_.remove_temporaries();

@@ -15,6 +15,7 @@
 #include "loop/loop_handle.hpp"
 #include "plant/firmata/calibration.hpp"
 #include "supervisor/housekeeping.hpp"
+#include "supervisor/identifications.hpp"
 #include "supervisor/learning_sessions.hpp"
 #include "supervisor/model_refiner.hpp"
 #include "supervisor/network_slot.hpp"
@@ -85,6 +86,7 @@ class Supervisor {
   [[nodiscard]] TelemetryHistory& history() { return history_; }
   [[nodiscard]] NetworkSlot& network() { return network_; }
   [[nodiscard]] LearningSessions& sessions() { return sessions_; }
+  [[nodiscard]] Identifications& identifications() { return identifications_; }
   [[nodiscard]] Housekeeping& housekeeping() { return housekeeping_; }
   [[nodiscard]] CalibrationState& calibration() { return calibration_; }
   [[nodiscard]] ServeFacts& facts() { return facts_; }
@@ -104,6 +106,7 @@ class Supervisor {
   CalibrationState calibration_;
   ServeFacts facts_;
   LearningSessions sessions_;
+  Identifications identifications_;
   Housekeeping housekeeping_;
   /// What load_saved_state() installed, until resume_mode() has tested it.
   struct Loaded {

@@ -90,6 +90,14 @@ class Backend {
   /// Validates, persists and applies a calibration.
   virtual nlohmann::json put_calibration(const nlohmann::json& calibration) = 0;
 
+  /// Identification (docs/MODEL.md, "Identification"): starts an excitation in the loop, whose
+  /// record is fitted once whole; its state, progress and newest result; a stop; the newest
+  /// profile (what --plant-profile reads).
+  virtual nlohmann::json start_identification(const nlohmann::json& request) = 0;
+  virtual nlohmann::json identification() = 0;
+  virtual nlohmann::json stop_identification() = 0;
+  virtual nlohmann::json identification_profile() = 0;
+
   virtual nlohmann::json set_mode(const nlohmann::json& request) = 0;
   virtual nlohmann::json estop() = 0;
   virtual nlohmann::json reset_fault() = 0;

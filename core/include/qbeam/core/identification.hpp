@@ -6,6 +6,8 @@
 /// breakaway friction, the transport delay, and the sensor's noise.
 
 #include <cstdint>
+#include <functional>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
@@ -16,6 +18,12 @@
 #include "qbeam/core/simulated_rig.hpp"
 
 namespace qbeam {
+
+/// The shortest record the fit takes with the default IdentifyOptions: eight pieces of a second
+/// to fit, and a quarter of the record (at least one piece) to validate.
+inline constexpr double kShortestRecordS = 12.0;
+/// The longest the commands and the API record.
+inline constexpr double kLongestRecordS = 3600.0;
 
 struct ExcitationParams {
   double duration_s = 60.0;
@@ -70,6 +78,15 @@ struct IdentifyOptions {
   int max_iterations = 40;            ///< Levenberg–Marquardt
   double initial_offset_rad = 0.0;    ///< where the level offset's fit starts
   double initial_delay_s = 0.0;       ///< where the transport delay's fit starts
+  /// Asked before every iteration: true ends the fit with IdentificationCancelled (a daemon
+  /// shutting down).
+  std::function<bool()> cancelled;
+};
+
+/// What identify() throws when IdentifyOptions::cancelled said so.
+class IdentificationCancelled : public std::runtime_error {
+ public:
+  IdentificationCancelled() : std::runtime_error("the fit was cancelled") {}
 };
 
 /// One fitted parameter, in the units of its configuration key.

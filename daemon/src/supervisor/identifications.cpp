@@ -1,0 +1,235 @@
+#include "supervisor/identifications.hpp"
+
+#include <fstream>
+
+#include "commands/identify.hpp"
+#include "common/clock.hpp"
+#include "common/error.hpp"
+#include "common/log.hpp"
+#include "common/text_format.hpp"
+#include "supervisor/learning_sessions.hpp"
+
+namespace qbeam::daemon {
+
+using nlohmann::json;
+
+Identifications::Identifications(LoopHandle& loop, RuntimeConfig& config,
+                                 std::filesystem::path state_dir, const std::atomic<bool>& closing)
+    : loop_(loop), config_(config), state_dir_(std::move(state_dir)), closing_(closing) {
+  // The newest result survives a restart; one that does not parse is left where it is and
+  // reported, never overwritten by a guess.
+  const std::filesystem::path saved = dir() / "identification.json";
+  std::ifstream in(saved);
+  if (!in) {
+    return;
+  }
+  try {
+    result_ = json::parse(in);
+    if (!result_.is_object() || !result_.contains("profile") || !result_.contains("parameters")) {
+      throw std::runtime_error("it holds no profile and parameters");
+    }
+    state_ = IdentificationState::kCompleted;
+    message_ = "loaded from " + saved.string();
+  } catch (const std::exception& e) {
+    result_ = json();
+    log(kLogWarning, "identification: " + saved.string() + " does not load: " + e.what() +
+                         " (left as it is; the next identification replaces it)");
+  }
+}
+
+Identifications::~Identifications() {
+  if (worker_.joinable()) {
+    worker_.join();
+  }
+}
+
+void Identifications::start(const IdentificationRequest& request) {
+  const std::lock_guard<std::mutex> lock(mutex_);
+  if (state_ == IdentificationState::kRecording || state_ == IdentificationState::kFitting) {
+    throw Refused(Refusal::kIdentifying,
+                  std::string("an identification is ") +
+                      (state_ == IdentificationState::kRecording ? "recording" : "fitting") +
+                      " already; POST /api/v1/identification/stop ends a recording");
+  }
+  const LoopStatus st = loop_.status();
+  if (st.mode == Mode::kLearn) {
+    throw Refused(Refusal::kLearning,
+                  "a learning session is running; POST /api/v1/trials/stop first");
+  }
+  if (st.mode == Mode::kSafe) {
+    throw Refused(Refusal::kFaultLatched,
+                  "the loop is in safe; POST /api/v1/fault/reset before identifying");
+  }
+  if (const std::string why = plant_not_ready_reason(loop_); !why.empty()) {
+    throw Refused(Refusal::kPlantNotReady, "identification is refused: " + why);
+  }
+  if (closing_.load()) {
+    throw Refused(Refusal::kShuttingDown, "the daemon is shutting down; the beam is level");
+  }
+  const ExperimentConfig config = config_.read([](const ServeConfig& c) { return c.experiment; });
+  const std::int32_t started_before = st.identifications_started;
+  ExcitationParams excitation;
+  excitation.duration_s = request.duration_s;
+  excitation.period_s = request.period_s;
+  excitation.amplitude_rad = request.amplitude_rad;
+  excitation.seed = request.seed != 0 ? request.seed : static_cast<std::uint64_t>(config.run.seed);
+  // The excitation's LQR holds the ball on the configured model, as --serial's does.
+  OwnedCommand command(cmd::StartIdentification{
+      new IdentificationRun(excitation, config.plant, config.sensor)});  // NOLINT: owned
+  const std::uint64_t ticket = loop_.post(std::move(command));
+  if (ticket == 0) {
+    throw Refused(Refusal::kBusy, "the control loop's command queue is full; try again");
+  }
+  const auto applied = loop_.wait_applied(ticket);
+  if (!applied) {
+    throw Refused(Refusal::kLoopStalled, "the control loop did not take the request in time");
+  }
+  if (applied->identifications_started == started_before) {
+    // Something changed in between (a session, a fault); the run comes back refused.
+    throw Refused(Refusal::kRejected, "the control loop did not start the identification (mode " +
+                                          std::string(mode_name(applied->mode)) + ")");
+  }
+  if (worker_.joinable()) {
+    worker_.join();  // the last fit ended (its state says so): its thread is done
+  }
+  state_ = IdentificationState::kRecording;
+  request_ = request;
+  request_.seed = excitation.seed;
+  started_at_ = utc_timestamp();
+  ended_at_.clear();
+  message_.clear();
+  log(kLogInfo, "identification: recording " + fixed(request.duration_s, 0) + " s at " +
+                    shortest(request.period_s) + " s");
+}
+
+void Identifications::stop() {
+  if (loop_.status().mode != Mode::kIdentify) {
+    throw Refused(Refusal::kNotIdentifying, "no identification is recording");
+  }
+  const auto applied = loop_.wait_applied(loop_.post(cmd::StopIdentification{}));
+  if (!applied) {
+    throw Refused(Refusal::kLoopStalled, "the control loop did not take the stop in time");
+  }
+}
+
+void Identifications::ended(std::unique_ptr<IdentificationRun> run) {
+  const std::lock_guard<std::mutex> lock(mutex_);
+  const IdentificationEnd how = run->how_ended();
+  if (how == IdentificationEnd::kRefused) {
+    return;  // start() said so to its caller; what was before stays
+  }
+  ended_at_ = utc_timestamp();
+  const std::string recorded = fixed(static_cast<double>(run->rows()) * run->params().period_s, 1) +
+                               " s of " + fixed(run->params().duration_s, 0) + " s recorded";
+  if (how == IdentificationEnd::kStopped || how == IdentificationEnd::kFaulted) {
+    state_ = how == IdentificationEnd::kStopped ? IdentificationState::kStopped
+                                                : IdentificationState::kFaulted;
+    message_ = (how == IdentificationEnd::kStopped
+                    ? std::string(run->fault() == Fault::kEstop ? "e-stopped" : "stopped")
+                    : "the plant faulted (" +
+                          std::string(kFaultNames[static_cast<std::size_t>(run->fault())]) + ")") +
+               " after " + recorded + "; nothing fitted, the last result kept";
+    log(kLogWarning, "identification: " + message_);
+    return;
+  }
+  state_ = IdentificationState::kFitting;
+  fit_started_ns_ = monotonic_ns();
+  if (loop_.plant().kind() != PlantKind::kSim) {
+    // What spoils a fit on a rig (commands/identify.cpp says which records did).
+    const double stall_s = 2.0 * run->params().period_s;
+    if (run->worst_late_s() > stall_s || run->late_periods() * 5 > run->periods()) {
+      message_ =
+          "warning: " +
+          std::string(run->worst_late_s() > stall_s ? "a period started over two periods late"
+                                                    : "over 20 % of the periods started late") +
+          " (worst " + fixed(run->worst_late_s() * 1000.0, 1) +
+          " ms); the fit assumes even periods, so take the record again";
+    }
+  }
+  if (worker_.joinable()) {
+    worker_.join();
+  }
+  worker_ = std::thread([this, r = std::move(run)]() mutable { fit(std::move(r)); });
+}
+
+void Identifications::fit(std::unique_ptr<IdentificationRun> run) {
+  const ExperimentConfig config = config_.read([](const ServeConfig& c) { return c.experiment; });
+  const bool simulated = loop_.plant().kind() == PlantKind::kSim;
+  const IdentRecord record = run->record();
+  run.reset();
+  // As `qbeamd identify`: a simulated record is fitted from the declared defaults and compared
+  // with the simulation's parameters, a rig's from the configured model.
+  IdentifyOptions options;
+  options.cancelled = [this] { return closing_.load(); };
+  options.initial_delay_s = simulated ? 0.0 : config.sensor.delay_s;
+  const BallBeamParams initial = simulated ? declared_fit_start(config.plant) : config.plant;
+  IdentificationState state = IdentificationState::kCompleted;
+  std::string message;
+  json doc;
+  try {
+    const IdentificationResult result = identify(record, initial, options);
+    doc =
+        identification_json(record, result, simulated ? std::optional(config) : std::nullopt, 0.0);
+    write_identification(dir(), record, result, doc);
+  } catch (const IdentificationCancelled&) {
+    state = IdentificationState::kFailed;
+    message = "the daemon shut down during the fit; nothing saved";
+  } catch (const std::exception& e) {
+    state = IdentificationState::kFailed;
+    message = std::string("the fit failed: ") + e.what();
+  }
+  const std::lock_guard<std::mutex> lock(mutex_);
+  state_ = state;
+  ended_at_ = utc_timestamp();
+  if (state == IdentificationState::kCompleted) {
+    result_ = std::move(doc);
+    log(kLogInfo, "identification: fitted in " +
+                      fixed(static_cast<double>(monotonic_ns() - fit_started_ns_) * 1e-9, 1) +
+                      " s, validation residual " +
+                      fixed(result_.at("validation_rms_cm").get<double>(), 3) + " cm; saved in " +
+                      dir().string());
+  } else {
+    message_ = message;
+    log(kLogErr, "identification: " + message);
+  }
+}
+
+IdentificationState Identifications::state() const {
+  const std::lock_guard<std::mutex> lock(mutex_);
+  return state_;
+}
+
+json Identifications::describe() const {
+  const LoopStatus st = loop_.status();
+  const std::lock_guard<std::mutex> lock(mutex_);
+  json out{{"state", kIdentificationStateNames[static_cast<std::size_t>(state_)]},
+           {"message", message_.empty() ? json(nullptr) : json(message_)},
+           {"started_at", started_at_.empty() ? json(nullptr) : json(started_at_)},
+           {"ended_at", ended_at_.empty() ? json(nullptr) : json(ended_at_)}};
+  if (!started_at_.empty()) {
+    out["request"] = {{"duration_s", request_.duration_s},
+                      {"period_s", request_.period_s},
+                      {"amplitude_deg", request_.amplitude_rad * kDegPerRad},
+                      {"seed", request_.seed}};
+  }
+  if (state_ == IdentificationState::kRecording) {
+    const double total = std::max(1, st.identification_periods);
+    out["progress"] = static_cast<double>(st.identification_rows) / total;
+    out["recorded_s"] = static_cast<double>(st.identification_rows) * request_.period_s;
+  } else if (state_ == IdentificationState::kFitting) {
+    out["fitting_s"] = static_cast<double>(monotonic_ns() - fit_started_ns_) * 1e-9;
+  }
+  out["result"] = result_.is_null() ? json(nullptr) : result_;
+  out["saved_in"] = result_.is_null() ? json(nullptr) : json(dir().string());
+  return out;
+}
+
+std::optional<json> Identifications::profile() const {
+  const std::lock_guard<std::mutex> lock(mutex_);
+  if (result_.is_null()) {
+    return std::nullopt;
+  }
+  return result_.at("profile");
+}
+
+}  // namespace qbeam::daemon

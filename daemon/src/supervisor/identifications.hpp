@@ -1,0 +1,91 @@
+#pragma once
+/// @file Identification in the running daemon (POST /api/v1/identification): the excitation
+/// runs in the loop at its own period (mode identify), and when every period is recorded the
+/// fit runs on a worker thread of its own, which writes the state directory's identification/
+/// (profile.json, identification.json, .csv, .svg) as `qbeamd identify --serial` does. The
+/// newest result is reloaded at start.
+
+#include <atomic>
+#include <cstdint>
+#include <filesystem>
+#include <memory>
+#include <mutex>
+#include <nlohmann/json.hpp>
+#include <optional>
+#include <string>
+#include <string_view>
+#include <thread>
+
+#include "loop/identification_run.hpp"
+#include "loop/loop_handle.hpp"
+#include "supervisor/refusal.hpp"
+#include "supervisor/runtime_config.hpp"
+
+namespace qbeam::daemon {
+
+enum class IdentificationState : std::uint8_t {
+  kNone,       ///< none since the state directory was made
+  kRecording,  ///< the loop runs the excitation
+  kFitting,    ///< the worker fits the record
+  kCompleted,  ///< the fit is saved
+  kStopped,    ///< stopped (or e-stopped) before the record was whole: nothing fitted
+  kFaulted,    ///< the plant faulted during the record: nothing fitted
+  kFailed,     ///< the fit could not be made or saved
+};
+inline constexpr std::array<std::string_view, 7> kIdentificationStateNames{
+    "none", "recording", "fitting", "completed", "stopped", "faulted", "failed"};
+
+/// What an identification is asked for; see ExcitationParams.
+struct IdentificationRequest {
+  double duration_s = 60.0;
+  double period_s = 0.02;
+  double amplitude_rad = 10.0 * kRadPerDeg;
+  std::uint64_t seed = 0;  ///< 0: run.seed
+};
+
+class Identifications {
+ public:
+  Identifications(LoopHandle& loop, RuntimeConfig& config, std::filesystem::path state_dir,
+                  const std::atomic<bool>& closing);
+  Identifications(const Identifications&) = delete;
+  Identifications& operator=(const Identifications&) = delete;
+  Identifications(Identifications&&) = delete;
+  Identifications& operator=(Identifications&&) = delete;
+  /// Waits for a fit under way.
+  ~Identifications();
+
+  /// Starts one; returns once the loop runs it. Throws Refused (a session, safe, the plant, one
+  /// under way) naming why. Any thread.
+  void start(const IdentificationRequest& request);
+  /// Stops the recording under way; nothing is fitted. Throws Refused when none records.
+  void stop();
+  /// The newest identification: state, progress, and once completed the result (the document
+  /// identification.json holds) and where it is saved. Any thread.
+  [[nodiscard]] nlohmann::json describe() const;
+  /// The newest completed identification's profile (what --plant-profile reads), if any.
+  [[nodiscard]] std::optional<nlohmann::json> profile() const;
+  [[nodiscard]] IdentificationState state() const;
+  /// The loop handed the run back (housekeeping's thread): a whole record is fitted on the
+  /// worker, anything else recorded as it ended.
+  void ended(std::unique_ptr<IdentificationRun> run);
+
+ private:
+  void fit(std::unique_ptr<IdentificationRun> run);
+  [[nodiscard]] std::filesystem::path dir() const { return state_dir_ / "identification"; }
+
+  LoopHandle& loop_;
+  RuntimeConfig& config_;
+  const std::filesystem::path state_dir_;
+  const std::atomic<bool>& closing_;
+  mutable std::mutex mutex_;  ///< guards what follows; never held by the loop
+  IdentificationState state_ = IdentificationState::kNone;
+  IdentificationRequest request_;
+  std::string started_at_;
+  std::string ended_at_;
+  std::string message_;  ///< why it stopped, faulted or failed; the record's timing warning
+  std::int64_t fit_started_ns_ = 0;
+  nlohmann::json result_;  ///< identification.json, once completed
+  std::thread worker_;
+};
+
+}  // namespace qbeam::daemon

@@ -1,0 +1,248 @@
+// Identification through the running daemon's API (POST /api/v1/identification): the excitation
+// in the loop at its own period, the fit off the loop, the result saved in the state directory
+// and reloaded at start; on the simulated plant, whose parameters are the truth, and on the fake
+// board through the serial path.
+#include <gtest/gtest.h>
+
+#include <chrono>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <map>
+#include <nlohmann/json.hpp>
+#include <string>
+
+// Eigen (behind the fake's plant model) before httplib, whose system headers define macros that
+// break Eigen's.
+#include "support/fake_arduino.hpp"
+// (keep this order)
+#include "support/api_fixture.hpp"
+
+namespace qbeam {
+namespace {
+
+using nlohmann::json;
+using namespace std::chrono_literals;
+
+/// A plant unlike the declared defaults the fit of a simulated record starts from.
+const std::map<std::string, double> kTruth{
+    {"plant.viscous_friction_per_s", 2.0},    {"plant.coulomb_friction_cm_s2", 6.0},
+    {"plant.breakaway_friction_cm_s2", 18.0}, {"plant.servo_time_constant_s", 0.07},
+    {"plant.servo_rate_limit_deg_s", 200.0},  {"sensor.noise_cm", 0.1},
+};
+
+std::vector<std::string> truth_args() {
+  std::vector<std::string> args;
+  for (const auto& [key, value] : kTruth) {
+    args.insert(args.end(), {"--set", key + "=" + std::to_string(value)});
+  }
+  return args;
+}
+
+std::map<std::string, json> rows_by_key(const json& result) {
+  std::map<std::string, json> rows;
+  for (const auto& p : result.at("parameters")) {
+    rows[p.at("key").get<std::string>()] = p;
+  }
+  return rows;
+}
+
+class IdentificationApi : public test::ApiTest {
+ protected:
+  json wait_identification(const char* state, std::chrono::milliseconds timeout) {
+    const auto until = std::chrono::steady_clock::now() + timeout;
+    json last;
+    while (std::chrono::steady_clock::now() < until) {
+      last = get_json("/api/v1/identification");
+      if (last.is_null() || last.at("state") == state) {
+        return last;
+      }
+      std::this_thread::sleep_for(50ms);
+    }
+    ADD_FAILURE() << "the identification did not reach " << state << ": " << last.dump();
+    return last;
+  }
+};
+
+TEST_F(IdentificationApi, TheDaemonFitsItsSimulatedPlantAndKeepsTheResultAcrossARestart) {
+  std::vector<std::string> args{"--sim-speed", "10"};
+  const auto truth = truth_args();
+  args.insert(args.end(), truth.begin(), truth.end());
+  start(args);
+  EXPECT_EQ(get_json("/api/v1/identification").at("state"), "none");
+  auto res = client().Get("/api/v1/identification/profile");
+  ASSERT_TRUE(res);
+  EXPECT_EQ(res->status, 404);
+  EXPECT_EQ(error_code(res), "not_found");
+
+  ASSERT_EQ(send("PUT", "/api/v1/mode", json{{"mode", "lqr"}})->status, 200);
+  res = send("POST", "/api/v1/identification", json{{"seed", 5}});
+  ASSERT_TRUE(res);
+  ASSERT_EQ(res->status, 202) << res->body;
+  EXPECT_EQ(json::parse(res->body).at("state"), "recording");
+  // The loop runs the excitation at its period (0.02 s at sim speed 10), and refuses what
+  // would interrupt it without saying so.
+  const json recording = get_json("/api/v1/status");
+  EXPECT_EQ(recording.at("mode"), "identify");
+  EXPECT_NEAR(recording.at("loop").at("wall_period_s").get<double>(), 0.002, 1e-12);
+  EXPECT_EQ(recording.at("identification").at("periods"), 3000);
+  res = send("POST", "/api/v1/identification", json::object());
+  EXPECT_EQ(res->status, 409);
+  EXPECT_EQ(error_code(res), "identifying");
+  res = send("POST", "/api/v1/trials", json::object());
+  EXPECT_EQ(res->status, 409);
+  EXPECT_EQ(error_code(res), "identifying");
+  res = send("PUT", "/api/v1/mode", json{{"mode", "identify"}});
+  EXPECT_EQ(res->status, 400);
+  EXPECT_NE(res->body.find("POST /api/v1/identification"), std::string::npos) << res->body;
+
+  const json fitting = wait_identification("fitting", 30s);
+  EXPECT_TRUE(fitting.at("fitting_s").is_number()) << fitting.dump();
+  const json status = get_json("/api/v1/status");
+  EXPECT_EQ(status.at("mode"), "idle");
+  EXPECT_NEAR(status.at("loop").at("wall_period_s").get<double>(), 0.03192, 1e-12);
+  const json done = wait_identification("completed", 120s);
+  ASSERT_EQ(done.at("state"), "completed") << done.dump();
+  const json& result = done.at("result");
+  EXPECT_EQ(result.at("periods"), 3000);
+  const auto rows = rows_by_key(result);
+  for (const auto& [key, value] : kTruth) {
+    ASSERT_EQ(rows.count(key), 1U) << key;
+    const json& row = rows.at(key);
+    EXPECT_TRUE(row.at("excited").get<bool>()) << key;
+    EXPECT_NEAR(row.at("truth").get<double>(), value, 1e-9) << key;
+    EXPECT_NEAR(row.at("value").get<double>(), value, 0.1 * value) << key << "\n" << result.dump(1);
+  }
+  EXPECT_NEAR(rows.at("level_offset_deg").at("value").get<double>(), 0.0, 0.1);
+  EXPECT_LT(result.at("validation_rms_cm").get<double>(), 0.3) << result.dump(1);
+  std::cout << "fitted: " << result.at("profile").dump() << ", validation "
+            << result.at("validation_rms_cm") << " cm\n";
+
+  // Saved where `qbeamd identify --serial` saves it, and served as a file to keep.
+  const auto saved = dir_ / "state" / "identification";
+  EXPECT_EQ(done.at("saved_in"), saved.string());
+  for (const char* file :
+       {"profile.json", "identification.json", "identification.csv", "identification.svg"}) {
+    EXPECT_TRUE(std::filesystem::exists(saved / file)) << file;
+  }
+  res = client().Get("/api/v1/identification/profile");
+  ASSERT_TRUE(res);
+  ASSERT_EQ(res->status, 200);
+  EXPECT_NE(res->get_header_value("Content-Disposition").find("profile.json"), std::string::npos);
+  const json profile = json::parse(res->body);
+  EXPECT_EQ(profile, json::parse(std::ifstream(saved / "profile.json")));
+  EXPECT_EQ(profile, result.at("profile"));
+
+  // A restart finds it again.
+  ASSERT_EQ(daemon_.stop(), 0);
+  std::filesystem::remove(dir_ / "stderr");  // the new daemon's port is read from its own log
+  start({"--sim-speed", "10"});
+  const json reloaded = get_json("/api/v1/identification");
+  EXPECT_EQ(reloaded.at("state"), "completed");
+  EXPECT_EQ(reloaded.at("result"), result);
+}
+
+TEST_F(IdentificationApi, ARecordIsValidatedStoppedOrEstoppedWithNothingFittedAndSaysWhy) {
+  start({"--sim-speed", "10"});
+  for (const auto& [body, names] :
+       std::vector<std::pair<json, std::string>>{{json{{"duration_s", 5}}, "duration_s"},
+                                                 {json{{"period_s", "fast"}}, "period_s"},
+                                                 {json{{"period_s", 0.001}}, "period_s"},
+                                                 {json{{"amplitude_deg", 30}}, "amplitude_deg"},
+                                                 {json{{"seed", -1}}, "seed"},
+                                                 {json{{"steps", 3}}, "steps"}}) {
+    const auto res = send("POST", "/api/v1/identification", body);
+    ASSERT_TRUE(res);
+    EXPECT_EQ(res->status, 400) << body.dump();
+    EXPECT_NE(res->body.find(names), std::string::npos) << res->body;
+  }
+  auto res = send("POST", "/api/v1/identification/stop", json());
+  EXPECT_EQ(res->status, 409);
+  EXPECT_EQ(error_code(res), "not_identifying");
+
+  // 600 s of plant time is a minute of the wall clock here: the stop comes long before its end.
+  res = send("POST", "/api/v1/identification", json{{"duration_s", 600}});
+  ASSERT_EQ(res->status, 202) << res->body;
+  std::this_thread::sleep_for(300ms);
+  res = send("POST", "/api/v1/identification/stop", json());
+  ASSERT_EQ(res->status, 200) << res->body;
+  const json stopped = json::parse(res->body);
+  EXPECT_EQ(stopped.at("state"), "stopped") << stopped.dump();
+  EXPECT_NE(stopped.at("message").get<std::string>().find("nothing fitted"), std::string::npos);
+  EXPECT_TRUE(stopped.at("result").is_null());
+  const json after_stop = get_json("/api/v1/status");
+  EXPECT_EQ(after_stop.at("mode"), "idle");
+  EXPECT_NEAR(after_stop.at("loop").at("wall_period_s").get<double>(), 0.03192, 1e-12);
+
+  // A mode ends it as well, and an e-stop latches safe; nothing is saved either way.
+  res = send("POST", "/api/v1/identification", json{{"duration_s", 600}});
+  ASSERT_EQ(res->status, 202) << res->body;
+  ASSERT_EQ(send("PUT", "/api/v1/mode", json{{"mode", "pid"}})->status, 200);
+  EXPECT_EQ(wait_identification("stopped", 5s).at("state"), "stopped");
+  res = send("POST", "/api/v1/identification", json{{"duration_s", 600}});
+  ASSERT_EQ(res->status, 202) << res->body;
+  ASSERT_EQ(send("POST", "/api/v1/estop", json())->status, 200);
+  const json estopped = wait_identification("stopped", 5s);
+  EXPECT_NE(estopped.at("message").get<std::string>().find("e-stopped"), std::string::npos)
+      << estopped.dump();
+  EXPECT_EQ(get_json("/api/v1/status").at("mode"), "safe");
+  res = send("POST", "/api/v1/identification", json::object());
+  EXPECT_EQ(res->status, 409);
+  EXPECT_EQ(error_code(res), "fault_latched");
+  EXPECT_FALSE(std::filesystem::exists(dir_ / "state" / "identification"));
+}
+
+TEST_F(IdentificationApi, TheDaemonIdentifiesTheFakeBoardThroughTheSerialPath) {
+  test::BoardOptions options;
+  options.ball_start_m = 0.15;
+  std::vector<std::string> keys;
+  for (const auto& [key, value] : kTruth) {
+    keys.push_back(key + "=" + std::to_string(value));
+  }
+  ASSERT_FALSE(experiment_params().apply(options.config, keys)) << "the board's keys";
+  const auto board = test::make_board(test::BoardKind::fake, options);
+  board->link_at(dir_ / "arduino");
+  // The daemon at the paper's period, its model the declared defaults: the fit starts there.
+  start({"--plant", "firmata", "--serial", (dir_ / "arduino").string(), "--set",
+         "rig.banner_timeout_s=1", "--set", "rig.sampling_interval_ms=2"});
+  wait_status([](const json& s) { return s.at("plant").at("link") == "up"; }, 10s);
+  // The fit assumes even periods, and the result's message says when the record's were not (this
+  // VM stalls for hundreds of ms at times); as a person would, such a record is taken again, up
+  // to three, and the accuracy is asserted on the last (identify_rig_test.cpp does the same).
+  json done;
+  for (int attempt = 1; attempt <= 3; ++attempt) {
+    auto res = send("POST", "/api/v1/identification", json{{"seed", 5}});
+    ASSERT_TRUE(res);
+    ASSERT_EQ(res->status, 202) << res->body;
+    done = wait_identification("completed", 150s);
+    ASSERT_EQ(done.at("state"), "completed") << done.dump();
+    if (!done.at("message").is_string() ||
+        done.at("message").get<std::string>().find("take the record again") == std::string::npos) {
+      break;
+    }
+    std::cout << "record " << attempt << " flagged late, taken again: " << done.at("message")
+              << "\n";
+  }
+  EXPECT_NEAR(board->servo_deg(), 90.0, 0.5);  // levelled once the record ended
+  const json& result = done.at("result");
+  const auto rows = rows_by_key(result);
+  std::cout << "fitted: " << result.at("profile").dump() << ", validation "
+            << result.at("validation_rms_cm") << " cm; " << done.at("message") << "\n";
+  for (const auto& [key, value] : kTruth) {
+    EXPECT_TRUE(rows.at(key).at("excited").get<bool>()) << key;
+    EXPECT_TRUE(rows.at(key).at("truth").is_null()) << key;  // a rig's truth is not known
+  }
+  // As the command's test holds its record (identify_rig_test.cpp): what the serial path's
+  // timing leaves alone within 10 %, the rest to what tells a rig apart.
+  auto fitted = [&](const std::string& key) { return rows.at(key).at("value").get<double>(); };
+  for (const char* key : {"plant.servo_time_constant_s", "plant.viscous_friction_per_s"}) {
+    EXPECT_NEAR(fitted(key), kTruth.at(key), 0.1 * kTruth.at(key)) << key << "\n" << result.dump(1);
+  }
+  EXPECT_NEAR(fitted("plant.servo_rate_limit_deg_s"), 200.0, 30.0);
+  EXPECT_LT(fitted("sensor.noise_cm"), 0.2);
+  EXPECT_LT(result.at("validation_rms_cm").get<double>(), 0.45);
+}
+
+}  // namespace
+}  // namespace qbeam
