@@ -94,7 +94,8 @@ def request(base, method, path, body=None):
 
 def prepare(base, qbeamd, scratch):
     """A learned state, so that every documented line has something to act on: session 1 of
-    three short trials (trials s0001-t0001..3), then the Q table and network of the paper's
+    three short trials (trials s0001-t0001..3), an identification of 12 s, then the Q table and
+    network of the paper's
     protocol learned offline on seed 2 (docs/HARDWARE.md: they pass the gate), as a bench would
     have them after a deployment."""
     request(base, "POST", "/api/v1/trials",
@@ -108,6 +109,17 @@ def prepare(base, qbeamd, scratch):
         time.sleep(0.1)
     else:
         raise SystemExit("the preparing session did not complete: " + json.dumps(status))
+    # An identification, so that the documented profile download has one to serve.
+    request(base, "POST", "/api/v1/identification", {"duration_s": 12, "seed": 3})
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline:
+        identification = request(base, "GET", "/api/v1/identification")
+        if identification["state"] not in ("recording", "fitting"):
+            break
+        time.sleep(0.1)
+    if identification["state"] != "completed":
+        raise SystemExit("the preparing identification did not complete: " +
+                         json.dumps(identification)[:400])
     learned = scratch / "prepared"
     subprocess.run([qbeamd, "experiment", "--preset", "paper", "--seed", "2", "--out",
                     str(learned)], check=True, stdout=subprocess.DEVNULL)
@@ -191,10 +203,13 @@ class Runner:
             self.failures.append(f"the daemon exited with {code} after SIGTERM")
 
     def end_session(self):
-        """Not a documented line: stops a session an earlier line started, so that the next
-        line that starts one is not refused for it."""
-        if request(self.base, "GET", "/api/v1/status")["mode"] == "learn":
+        """Not a documented line: stops a session or an identification an earlier line started,
+        so that the next line that starts one is not refused for it."""
+        mode = request(self.base, "GET", "/api/v1/status")["mode"]
+        if mode == "learn":
             request(self.base, "POST", "/api/v1/trials/stop", {})
+        elif mode == "identify":
+            request(self.base, "POST", "/api/v1/identification/stop", {})
 
     def fail(self, where, line, why, output=""):
         self.failures.append(f"{where}: {line}\n    {why}\n    {output.strip()[:400]}")
@@ -259,8 +274,8 @@ class Runner:
                         env[assignment.group(1)] = self.address(shlex.split(assignment.group(2))[0])
                         continue
                     if text.startswith("curl "):
-                        if re.search(r"-X ?POST \S*/trials(\s|$)", text):
-                            self.end_session()  # one session at a time; the docs' lines each start one
+                        if re.search(r"-X ?POST \S*/(trials|identification)(\s|$)", text):
+                            self.end_session()  # one at a time; the docs' lines each start one
                         self.run_curl(where, text, env)
                     elif text in NEEDS_HARDWARE:
                         self.skipped += 1

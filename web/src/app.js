@@ -31,6 +31,8 @@ async function call(method, path, body) {
 /// The daemon's messages name API requests (they are written for curl as much as for this
 /// page); on the page they name the control that does the same. Longest first.
 const controls = [
+  [/POST \/api\/v1\/identification\/stop/g, "press Stop under Identification"],
+  [/POST \/api\/v1\/identification/g, "Identify"],
   [/send "stop_learning": true to end it, or POST \/api\/v1\/trials\/stop first/g, "confirm the switch to end it, or press Stop under Learning first"],
   [/POST \/api\/v1\/fault\/reset/g, "press Reset in the safe-mode banner"],
   [/POST \/api\/v1\/trials\/stop/g, "press Stop under Learning"],
@@ -232,6 +234,12 @@ async function pollStatus() {
     last.ended = ended;
     last.state = state;
     await Promise.all([loadTrials(), loadQ(), loadPolicy(), newSession ? loadDefaults() : null]);
+  }
+  // The identification's panel follows its state; while it records or fits, every poll.
+  const ident = s.identification;
+  if (ident.state !== last.ident || ident.state === "recording" || ident.state === "fitting") {
+    last.ident = ident.state;
+    await loadIdentification();
   }
   if (s.controllers.network !== last.network || s.controllers.tabular !== last.tabular) {
     last.network = s.controllers.network;
@@ -485,6 +493,54 @@ $("network-upload").onchange = act(async (event) => {
   $("network-status").dataset.outcome = "installed";
   await loadPolicy();
 });
+
+// --- identification: record, fit, the fitted table, the profile -------------------------------
+
+function identificationText(d) {
+  const r = d.request;
+  switch (d.state) {
+    case "none": return "Not identified yet.";
+    case "recording": return `Recording: ${d.recorded_s.toFixed(1)} s of ${r.duration_s} s at ${r.period_s} s a period (mode identify).`;
+    case "fitting": return `Fitting the model to the record (${d.fitting_s.toFixed(0)} s so far; about 20 s for a minute's record)…`;
+    case "completed": {
+      const res = d.result;
+      return `Fitted ${res.periods} periods: residual ${res.fit_rms_cm.toFixed(3)} cm, ` +
+        `${res.validation_rms_cm.toFixed(3)} cm on the part not fitted. Saved in ${d.saved_in}.` +
+        (d.message && d.message.startsWith("warning") ? ` ${forPeople(d.message)}.` : "");
+    }
+    default: return `Identification ${d.state}: ${forPeople(d.message ?? "")}.`;
+  }
+}
+
+async function loadIdentification() {
+  const d = await call("GET", "identification");
+  const busy = d.state === "recording" || d.state === "fitting";
+  $("ident-state").textContent = identificationText(d);
+  $("ident-state").dataset.state = d.state;
+  $("ident-start").disabled = busy;
+  $("ident-stop").hidden = d.state !== "recording";
+  $("ident-progress").hidden = d.state !== "recording";
+  $("ident-progress").value = d.progress ?? 0;
+  $("ident-profile").hidden = !d.result;
+  if (!d.result) {
+    $("ident-table").innerHTML = "";
+    return;
+  }
+  const simulated = d.result.parameters.some((p) => p.truth !== null);
+  const cell = (v, digits = 4) => (v === null || v === undefined ? "–" : number(v, digits));
+  $("ident-table").innerHTML =
+    `<tr><th>parameter</th><th>fitted</th><th>± 1σ</th><th>from</th>${simulated ? "<th>truth</th>" : ""}</tr>` +
+    d.result.parameters.map((p) => `<tr data-key="${p.key}"><td>${p.key} (${p.unit})</td>` +
+      `<td>${cell(p.value)}</td><td>${p.excited ? cell(p.sigma) : "not excited"}</td><td>${cell(p.initial)}</td>` +
+      `${simulated ? `<td>${cell(p.truth)}</td>` : ""}</tr>`).join("");
+}
+
+$("ident-start").onclick = act(async () => {
+  await call("POST", "identification", { duration_s: Number($("ident-duration").value), period_s: Number($("ident-period").value) });
+  await loadIdentification();
+  await pollStatus();
+});
+$("ident-stop").onclick = act(() => call("POST", "identification/stop").then(loadIdentification));
 
 // --- start ------------------------------------------------------------------------------------
 

@@ -246,9 +246,10 @@ int run_identify_command(const IdentifyCommandOptions& options, std::ostream& ou
                                       ? rig_config->experiment
                                       : build_config("paper", options.seed, options.assignments);
   if (!(options.duration_s >= kShortestRecordS && options.duration_s <= kLongestRecordS)) {
-    throw UsageError{"--duration-s: " + shortest(options.duration_s) + " is outside [" +
-                     shortest(kShortestRecordS) + ", " + shortest(kLongestRecordS) +
-                     "] s (the fit needs eight 1 s pieces and a quarter of the record to validate)"};
+    throw UsageError{
+        "--duration-s: " + shortest(options.duration_s) + " is outside [" +
+        shortest(kShortestRecordS) + ", " + shortest(kLongestRecordS) +
+        "] s (the fit needs eight 1 s pieces and a quarter of the record to validate)"};
   }
   if (!(options.period_s >= 0.005 && options.period_s <= 0.5)) {
     throw UsageError{"--period-s: " + shortest(options.period_s) + " is outside [0.005, 0.5] s"};
