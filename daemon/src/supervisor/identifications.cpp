@@ -44,12 +44,15 @@ Identifications::~Identifications() {
 }
 
 void Identifications::start(const IdentificationRequest& request) {
-  const std::lock_guard<std::mutex> lock(mutex_);
-  if (state_ == IdentificationState::kRecording || state_ == IdentificationState::kFitting) {
-    throw Refused(Refusal::kIdentifying,
-                  std::string("an identification is ") +
-                      (state_ == IdentificationState::kRecording ? "recording" : "fitting") +
-                      " already; POST /api/v1/identification/stop ends a recording");
+  const std::lock_guard<std::mutex> order(starts_);
+  {
+    const std::lock_guard<std::mutex> lock(mutex_);
+    if (state_ == IdentificationState::kRecording || state_ == IdentificationState::kFitting) {
+      throw Refused(Refusal::kIdentifying,
+                    std::string("an identification is ") +
+                        (state_ == IdentificationState::kRecording ? "recording" : "fitting") +
+                        " already; POST /api/v1/identification/stop ends a recording");
+    }
   }
   const LoopStatus st = loop_.status();
   if (st.mode == Mode::kLearn) {
@@ -76,48 +79,72 @@ void Identifications::start(const IdentificationRequest& request) {
   // The excitation's LQR holds the ball on the configured model, as --serial's does.
   OwnedCommand command(cmd::StartIdentification{
       new IdentificationRun(excitation, config.plant, config.sensor)});  // NOLINT: owned
+  {
+    // Recording from before the post, so that however soon the loop hands the run back, ended()
+    // finds it recording; a refusal puts back what was before.
+    const std::lock_guard<std::mutex> lock(mutex_);
+    if (worker_.joinable()) {
+      worker_.join();  // the last fit has ended (its state says so): its thread is done
+    }
+    before_ = Shown{state_, request_, started_at_, ended_at_, message_};
+    state_ = IdentificationState::kRecording;
+    request_ = request;
+    request_.seed = excitation.seed;
+    started_at_ = utc_timestamp();
+    ended_at_.clear();
+    message_.clear();
+  }
   const std::uint64_t ticket = loop_.post(std::move(command));
   if (ticket == 0) {
+    restore_if_recording();
     throw Refused(Refusal::kBusy, "the control loop's command queue is full; try again");
   }
   const auto applied = loop_.wait_applied(ticket);
   if (!applied) {
+    // Still queued: the loop runs it when it comes back, or hands it back refused.
     throw Refused(Refusal::kLoopStalled, "the control loop did not take the request in time");
   }
   if (applied->identifications_started == started_before) {
     // Something changed in between (a session, a fault); the run comes back refused.
+    restore_if_recording();
     throw Refused(Refusal::kRejected, "the control loop did not start the identification (mode " +
                                           std::string(mode_name(applied->mode)) + ")");
   }
-  if (worker_.joinable()) {
-    worker_.join();  // the last fit ended (its state says so): its thread is done
-  }
-  state_ = IdentificationState::kRecording;
-  request_ = request;
-  request_.seed = excitation.seed;
-  started_at_ = utc_timestamp();
-  ended_at_.clear();
-  message_.clear();
   log(kLogInfo, "identification: recording " + fixed(request.duration_s, 0) + " s at " +
                     shortest(request.period_s) + " s");
+}
+
+void Identifications::restore_if_recording() {
+  const std::lock_guard<std::mutex> lock(mutex_);
+  if (state_ == IdentificationState::kRecording) {
+    state_ = before_.state;
+    request_ = before_.request;
+    started_at_ = before_.started_at;
+    ended_at_ = before_.ended_at;
+    message_ = before_.message;
+  }
 }
 
 void Identifications::stop() {
   if (loop_.status().mode != Mode::kIdentify) {
     throw Refused(Refusal::kNotIdentifying, "no identification is recording");
   }
-  const auto applied = loop_.wait_applied(loop_.post(cmd::StopIdentification{}));
-  if (!applied) {
+  const std::uint64_t ticket = loop_.post(cmd::StopIdentification{});
+  if (ticket == 0) {
+    throw Refused(Refusal::kBusy, "the control loop's command queue is full; try again");
+  }
+  if (!loop_.wait_applied(ticket)) {
     throw Refused(Refusal::kLoopStalled, "the control loop did not take the stop in time");
   }
 }
 
 void Identifications::ended(std::unique_ptr<IdentificationRun> run) {
-  const std::lock_guard<std::mutex> lock(mutex_);
   const IdentificationEnd how = run->how_ended();
   if (how == IdentificationEnd::kRefused) {
-    return;  // start() said so to its caller; what was before stays
+    restore_if_recording();  // start() says so to its caller, or said so; what was before stays
+    return;
   }
+  const std::lock_guard<std::mutex> lock(mutex_);
   ended_at_ = utc_timestamp();
   const std::string recorded = fixed(static_cast<double>(run->rows()) * run->params().period_s, 1) +
                                " s of " + fixed(run->params().duration_s, 0) + " s recorded";

@@ -71,13 +71,16 @@ class Identifications {
 
  private:
   void fit(std::unique_ptr<IdentificationRun> run);
+  /// A start the loop refused: what was shown before it.
+  void restore_if_recording();
   [[nodiscard]] std::filesystem::path dir() const { return state_dir_ / "identification"; }
 
   LoopHandle& loop_;
   RuntimeConfig& config_;
   const std::filesystem::path state_dir_;
   const std::atomic<bool>& closing_;
-  mutable std::mutex mutex_;  ///< guards what follows; never held by the loop
+  std::mutex starts_;         ///< orders start(): one is under way at a time
+  mutable std::mutex mutex_;  ///< guards what follows, never while waiting on the loop
   IdentificationState state_ = IdentificationState::kNone;
   IdentificationRequest request_;
   std::string started_at_;
@@ -85,6 +88,14 @@ class Identifications {
   std::string message_;  ///< why it stopped, faulted or failed; the record's timing warning
   std::int64_t fit_started_ns_ = 0;
   nlohmann::json result_;  ///< identification.json, once completed
+  struct Shown {
+    IdentificationState state;
+    IdentificationRequest request;
+    std::string started_at;
+    std::string ended_at;
+    std::string message;
+  };
+  Shown before_{};  ///< what start() replaced, until the loop runs it
   std::thread worker_;
 };
 
