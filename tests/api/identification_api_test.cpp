@@ -191,6 +191,18 @@ TEST_F(IdentificationApi, ARecordIsValidatedStoppedOrEstoppedWithNothingFittedAn
   EXPECT_EQ(res->status, 409);
   EXPECT_EQ(error_code(res), "fault_latched");
   EXPECT_FALSE(std::filesystem::exists(dir_ / "state" / "identification"));
+
+  // A shutdown during the fit cancels it between two iterations: the daemon exits at once and
+  // saves nothing.
+  ASSERT_EQ(send("POST", "/api/v1/fault/reset", json())->status, 200);
+  res = send("POST", "/api/v1/identification", json{{"duration_s", 12}});
+  ASSERT_EQ(res->status, 202) << res->body;
+  ASSERT_EQ(wait_identification("fitting", 10s).at("state"), "fitting");
+  EXPECT_EQ(daemon_.stop(), 0) << daemon_.log();
+  EXPECT_NE(daemon_.log().find("the daemon shut down during the fit; nothing saved"),
+            std::string::npos)
+      << daemon_.log();
+  EXPECT_FALSE(std::filesystem::exists(dir_ / "state" / "identification" / "profile.json"));
 }
 
 TEST_F(IdentificationApi, TheDaemonIdentifiesTheFakeBoardThroughTheSerialPath) {
