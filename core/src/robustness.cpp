@@ -51,7 +51,8 @@ bool meets_robustness_target(const ControllerEvaluation& evaluation, double peri
          !evaluation.reached_end_stop;
 }
 
-std::vector<RobustnessRow> robustness_table(const ExperimentResult& learned) {
+std::vector<RobustnessRow> robustness_table(const ExperimentResult& learned,
+                                            std::vector<RobustnessRun>* runs) {
   const std::array<const char*, 4> names{"tabular", "network", "pid", "lqr"};
   std::array<std::vector<double>, 4> itae;
   std::array<int, 4> settled{};
@@ -67,8 +68,13 @@ std::vector<RobustnessRow> robustness_table(const ExperimentResult& learned) {
     for (std::size_t k = 0; k < controllers.size(); ++k) {
       const ControllerEvaluation e =
           evaluate_controller(config, space, *controllers[k], names[k], config.eval.start_m);
-      settled[k] += meets_robustness_target(e, point.period_s) ? 1 : 0;
+      const bool met = meets_robustness_target(e, point.period_s);
+      settled[k] += met ? 1 : 0;
       itae[k].push_back(e.tight_band.itae_m_s2 * kCmPerM);
+      if (runs != nullptr) {
+        runs->push_back({names[k], point, met, e.tight_band.settled, e.tight_band.settling_time_s,
+                         e.reached_end_stop, e.tight_band.itae_m_s2 * kCmPerM});
+      }
     }
   }
   std::vector<RobustnessRow> rows;

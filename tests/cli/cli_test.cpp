@@ -6,9 +6,11 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <nlohmann/json.hpp>
 #include <sstream>
 #include <string>
+#include <vector>
 
 #include "support/qbeamd_command.hpp"
 #include "support/temp_dir.hpp"
@@ -264,6 +266,41 @@ TEST_F(Cli, TheRobustnessTableCountsTheRigsEachControllerHolds) {
   EXPECT_NE(csv.find("\npid,96,96,"), std::string::npos) << csv;
   EXPECT_NE(csv.find("\nlqr,96,96,"), std::string::npos) << csv;
   EXPECT_EQ(lines(csv), 5);
+  // Each controller's run on each rig: the counts above, rig by rig.
+  const std::string each = slurp(out / "robustness_runs.csv");
+  EXPECT_EQ(each.rfind("controller,viscous_per_s,rolling_cm_s2,servo_time_constant_s,period_s,"
+                       "met,settled,settling_time_s,end_stop,itae_cm_s2\n",
+                       0),
+            0U)
+      << each;
+  EXPECT_EQ(lines(each), 1 + 4 * 96);
+  std::map<std::string, int> met;
+  std::istringstream rows(each);
+  std::string row;
+  std::getline(rows, row);
+  while (std::getline(rows, row)) {
+    const auto name = row.substr(0, row.find(','));
+    std::vector<std::string> cells;
+    std::istringstream fields(row);
+    for (std::string cell; std::getline(fields, cell, ',');) {
+      cells.push_back(cell);
+    }
+    ASSERT_GE(cells.size(), 9U) << row;
+    met[name] += cells[5] == "1" ? 1 : 0;
+    if (cells[5] == "1") {
+      EXPECT_EQ(cells[6], "1") << row;  // met: settled, in time
+      EXPECT_LT(std::stod(cells[7]), std::stod(cells[4]) < 0.1 ? 3.0 : 8.0) << row;
+    }
+  }
+  EXPECT_EQ(met["pid"], 96);
+  EXPECT_EQ(met["lqr"], 96);
+  // The table's tabular and network counts are the runs'.
+  for (const char* name : {"tabular", "network"}) {
+    EXPECT_NE(csv.find(std::string("\n") + name + "," + std::to_string(met[name]) + ",96,"),
+              std::string::npos)
+        << name << " " << met[name] << "\n"
+        << csv;
+  }
 }
 
 TEST_F(Cli, SeedSweepDoesNotDependOnWorkersAndShardsMergeToTheWholeRun) {

@@ -109,9 +109,10 @@ int run_experiment_command(const ExperimentOptions& options, std::ostream& out) 
   }
   std::vector<RobustnessRow> robustness;
   if (options.robustness) {
-    robustness = robustness_table(result);
+    std::vector<RobustnessRun> runs;
+    robustness = robustness_table(result, &runs);
     if (!options.out_dir.empty()) {
-      write_robustness(robustness, options.out_dir);
+      write_robustness(robustness, runs, options.out_dir);
     }
   }
   if (options.json) {

@@ -227,16 +227,29 @@ void print_robustness(const std::vector<RobustnessRow>& rows, std::ostream& out)
   }
 }
 
-void write_robustness(const std::vector<RobustnessRow>& rows, const std::filesystem::path& dir) {
+void write_robustness(const std::vector<RobustnessRow>& rows,
+                      const std::vector<RobustnessRun>& runs, const std::filesystem::path& dir) {
   std::ostringstream csv;
   csv << "controller,settled,points,median_itae_cm_s2\n";
   for (const auto& row : rows) {
     csv << row.controller << ',' << row.settled << ',' << row.points << ','
         << shortest(row.median_itae_cm_s2) << '\n';
   }
+  std::ostringstream each;
+  each << "controller,viscous_per_s,rolling_cm_s2,servo_time_constant_s,period_s,met,settled,"
+          "settling_time_s,end_stop,itae_cm_s2\n";
+  for (const auto& run : runs) {
+    const RobustnessPoint& p = run.point;
+    each << run.controller << ',' << shortest(p.viscous_per_s) << ','
+         << shortest(p.rolling_m_s2 * kCmPerM) << ',' << shortest(p.servo_time_constant_s) << ','
+         << shortest(p.period_s) << ',' << (run.met ? 1 : 0) << ',' << (run.settled ? 1 : 0) << ','
+         << (run.settled ? shortest(run.settling_time_s) : std::string()) << ','
+         << (run.end_stop ? 1 : 0) << ',' << shortest(run.itae_cm_s2) << '\n';
+  }
   std::error_code ec;
   std::filesystem::create_directories(dir, ec);
   write_file_atomically(dir / "robustness.csv", csv.str());
+  write_file_atomically(dir / "robustness_runs.csv", each.str());
 }
 
 void write_outputs(const ExperimentResult& result, const std::filesystem::path& dir) {

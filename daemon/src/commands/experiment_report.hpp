@@ -24,6 +24,8 @@ void write_outputs(const ExperimentResult& result, const std::filesystem::path& 
 /// ITAE.
 void print_robustness(const std::vector<RobustnessRow>& rows, std::ostream& out);
 /// robustness.csv: controller,settled,points,median_itae_cm_s2.
-void write_robustness(const std::vector<RobustnessRow>& rows, const std::filesystem::path& dir);
+/// robustness.csv (a row per controller) and robustness_runs.csv (a row per controller and rig).
+void write_robustness(const std::vector<RobustnessRow>& rows,
+                      const std::vector<RobustnessRun>& runs, const std::filesystem::path& dir);
 
 }  // namespace qbeam::daemon

@@ -39,8 +39,21 @@ struct RobustnessRow {
   double median_itae_cm_s2 = 0.0;  ///< ∫ t·|e| dt over each point's run, median over the points
 };
 
+/// One controller's run on one point: where a count comes from.
+struct RobustnessRun {
+  std::string controller;
+  RobustnessPoint point;
+  bool met = false;              ///< meets_robustness_target
+  bool settled = false;          ///< in the ±1 cm band and held, at any time
+  double settling_time_s = 0.0;  ///< when settled
+  bool end_stop = false;
+  double itae_cm_s2 = 0.0;
+};
+
 /// The learned controllers of `learned` (trained on the nominal plant) and PID and LQR (designed
-/// from each point's model), on every point of the grid.
-std::vector<RobustnessRow> robustness_table(const ExperimentResult& learned);
+/// from each point's model), on every point of the grid; with `runs`, every run of them too
+/// (point by point, the controllers in the table's order).
+std::vector<RobustnessRow> robustness_table(const ExperimentResult& learned,
+                                            std::vector<RobustnessRun>* runs = nullptr);
 
 }  // namespace qbeam
