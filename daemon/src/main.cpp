@@ -153,7 +153,7 @@ CLI::App* add_identify_command(CLI::App& app, qbeam::daemon::IdentifyCommandOpti
   cmd->add_option("--level-offset-deg", identify.level_offset_deg,
                   "The simulated beam's angle when level is commanded")
       ->capture_default_str();
-  cmd->add_option("--duration-s", identify.duration_s, "Length of the excitation")
+  cmd->add_option("--duration-s", identify.duration_s, "Length of the excitation, 12-3600 s")
       ->capture_default_str();
   cmd->add_option("--period-s", identify.period_s, "Control period of the excitation")
       ->capture_default_str();
