@@ -219,12 +219,24 @@ TEST_F(IdentificationApi, TheDaemonIdentifiesTheFakeBoardThroughTheSerialPath) {
   start({"--plant", "firmata", "--serial", (dir_ / "arduino").string(), "--set",
          "rig.banner_timeout_s=1", "--set", "rig.sampling_interval_ms=2"});
   wait_status([](const json& s) { return s.at("plant").at("link") == "up"; }, 10s);
+  // The link is up before the loop has read the board's first report; until then a start is
+  // refused with plant_not_ready, which names the wait, and a client asks again.
+  const auto start_record = [&] {
+    for (int i = 1;; ++i) {
+      auto res = send("POST", "/api/v1/identification", json{{"seed", 5}});
+      if (i == 100 || !res || res->status != 409 || error_code(res) != "plant_not_ready") {
+        return res;
+      }
+      std::this_thread::sleep_for(100ms);
+    }
+  };
+
   // The fit assumes even periods, and the result's message says when the record's were not (this
   // VM stalls for hundreds of ms at times); as a person would, such a record is taken again, up
   // to three, and the accuracy is asserted on the last (identify_rig_test.cpp does the same).
   json done;
   for (int attempt = 1; attempt <= 3; ++attempt) {
-    auto res = send("POST", "/api/v1/identification", json{{"seed", 5}});
+    const auto res = start_record();
     ASSERT_TRUE(res);
     ASSERT_EQ(res->status, 202) << res->body;
     done = wait_identification("completed", 150s);
