@@ -164,15 +164,9 @@ void report_rig_record(const RigRecord& rig, std::ostream& out) {
       << (rig.realtime ? "SCHED_FIFO" : "not real-time (no privilege for SCHED_FIFO)") << ", "
       << rig.late_periods << " periods started over a tenth of a period late (worst "
       << fixed(rig.worst_late_s * 1000.0, 2) << " ms)\n";
-  // What spoils a fit (records of the fake board in CI and here): a stall of many periods, after
-  // which the rig ran on with the last command and the periods it missed came back to back
-  // (357 and 640 ms: noise 0.46 and 1.06 cm), not many slightly late periods (88, 352 and 353
-  // late with the worst 12.4, 17.2 and 20.5 ms: every parameter within the test's bounds).
-  const double stall_s = 2.0 * rig.record.period_s;
-  if (rig.worst_late_s > stall_s || rig.late_periods * 5 > static_cast<int>(periods)) {
-    out << "warning: "
-        << (rig.worst_late_s > stall_s ? "a period started over two periods late"
-                                       : "over 20 % of the periods started late")
+  if (const char* why =
+          uneven_record(rig.late_periods, rig.worst_late_s, periods, rig.record.period_s)) {
+    out << "warning: " << why
         << "; the fit assumes even periods, so its lag and friction may be off (take the record "
            "again; run it where the thread gets SCHED_FIFO)\n";
   }
@@ -223,6 +217,21 @@ void write_identification(const std::filesystem::path& dir, const IdentRecord& r
   write_file_atomically(dir / "identification.json", doc.dump(2) + "\n");
   write_csv(record, result, dir / "identification.csv");
   write_identification_figure(record, result, dir / "identification.svg");
+}
+
+const char* uneven_record(int late_periods, double worst_late_s, std::size_t periods,
+                          double period_s) {
+  // What spoils a fit (records of the fake board in CI and here): a stall of many periods, after
+  // which the rig ran on with the last command and the periods it missed came back to back
+  // (357 and 640 ms: noise 0.46 and 1.06 cm), not many slightly late periods (88, 352 and 353
+  // late with the worst 12.4, 17.2 and 20.5 ms: every parameter within the test's bounds).
+  if (worst_late_s > 2.0 * period_s) {
+    return "a period started over two periods late";
+  }
+  if (static_cast<std::size_t>(late_periods) * 5 > periods) {
+    return "over 20 % of the periods started late";
+  }
+  return nullptr;
 }
 
 BallBeamParams declared_fit_start(const BallBeamParams& configured) {

@@ -43,6 +43,10 @@ nlohmann::json identification_json(const IdentRecord& record, const Identificati
 /// created if missing, each written atomically. Throws UsageError when `dir` cannot be made.
 void write_identification(const std::filesystem::path& dir, const IdentRecord& record,
                           const IdentificationResult& result, const nlohmann::json& doc);
+/// Why a rig's record is not one of even periods, as the fit assumes (a period started over two
+/// periods late, or over 20 % of them late), or nullptr when it is.
+const char* uneven_record(int late_periods, double worst_late_s, std::size_t periods,
+                          double period_s);
 /// Where a fit of a simulated record starts: the declared defaults of the fitted parameters,
 /// the configured ones of the rest (length, gravity, limits, the integration step).
 BallBeamParams declared_fit_start(const BallBeamParams& configured);

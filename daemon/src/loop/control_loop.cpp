@@ -403,7 +403,9 @@ void ControlLoop::end_identification(IdentificationEnd how, Fault fault) {
 void ControlLoop::set_wall_period(double period_s) {
   const double wall_period_s = period_s * wall_per_plant_s_;
   period_ns_ = static_cast<std::int64_t>(std::llround(wall_period_s * 1e9));
-  state_.wall_period_s = period_ns_ > 0 && state_.wall_period_s > 0.0 ? wall_period_s : 0.0;
+  if (state_.wall_period_s > 0.0) {
+    state_.wall_period_s = wall_period_s;  // 0 until run(): step() alone keeps no grid
+  }
   publish_every_ = static_cast<std::uint64_t>(
       std::clamp(std::llround(kStatusInterval_s / wall_period_s), 1LL, 16LL));
   latency_every_ =

@@ -59,16 +59,7 @@ void Identifications::start(const IdentificationRequest& request) {
     throw Refused(Refusal::kLearning,
                   "a learning session is running; POST /api/v1/trials/stop first");
   }
-  if (st.mode == Mode::kSafe) {
-    throw Refused(Refusal::kFaultLatched,
-                  "the loop is in safe; POST /api/v1/fault/reset before identifying");
-  }
-  if (const std::string why = plant_not_ready_reason(loop_); !why.empty()) {
-    throw Refused(Refusal::kPlantNotReady, "identification is refused: " + why);
-  }
-  if (closing_.load()) {
-    throw Refused(Refusal::kShuttingDown, "the daemon is shutting down; the beam is level");
-  }
+  refuse_unless_drivable(loop_, st, closing_, "identification", "identifying");
   const ExperimentConfig config = config_.read([](const ServeConfig& c) { return c.experiment; });
   const std::int32_t started_before = st.identifications_started;
   ExcitationParams excitation;
@@ -162,15 +153,12 @@ void Identifications::ended(std::unique_ptr<IdentificationRun> run) {
   state_ = IdentificationState::kFitting;
   fit_started_ns_ = monotonic_ns();
   if (loop_.plant().kind() != PlantKind::kSim) {
-    // What spoils a fit on a rig (commands/identify.cpp says which records did).
-    const double stall_s = 2.0 * run->params().period_s;
-    if (run->worst_late_s() > stall_s || run->late_periods() * 5 > run->periods()) {
-      message_ =
-          "warning: " +
-          std::string(run->worst_late_s() > stall_s ? "a period started over two periods late"
-                                                    : "over 20 % of the periods started late") +
-          " (worst " + fixed(run->worst_late_s() * 1000.0, 1) +
-          " ms); the fit assumes even periods, so take the record again";
+    if (const char* why =
+            uneven_record(run->late_periods(), run->worst_late_s(),
+                          static_cast<std::size_t>(run->periods()), run->params().period_s)) {
+      message_ = "warning: " + std::string(why) + " (worst " +
+                 fixed(run->worst_late_s() * 1000.0, 1) +
+                 " ms); the fit assumes even periods, so take the record again";
     }
   }
   if (worker_.joinable()) {

@@ -30,6 +30,21 @@ std::string plant_not_ready_reason(const LoopHandle& loop) {
   return "the plant is not ready";
 }
 
+void refuse_unless_drivable(const LoopHandle& loop, const LoopStatus& status,
+                            const std::atomic<bool>& closing, const std::string& what,
+                            const std::string& doing) {
+  if (status.mode == Mode::kSafe) {
+    throw Refused(Refusal::kFaultLatched,
+                  "the loop is in safe; POST /api/v1/fault/reset before " + doing);
+  }
+  if (const std::string why = plant_not_ready_reason(loop); !why.empty()) {
+    throw Refused(Refusal::kPlantNotReady, what + " is refused: " + why);
+  }
+  if (closing.load()) {
+    throw Refused(Refusal::kShuttingDown, "the daemon is shutting down; the beam is level");
+  }
+}
+
 LearningSessions::LearningSessions(LoopHandle& loop, SessionLog& log, StateStore& store,
                                    NetworkSlot& network, ModelRefiner& refiner,
                                    RuntimeConfig& config, const std::atomic<bool>& closing)
@@ -87,20 +102,11 @@ SessionRecord LearningSessions::start(const SessionRequest& request, Wait wait) 
     if (st.mode == Mode::kLearn || (last != nullptr && last->open())) {
       throw Refused(Refusal::kLearning, "a learning session is running; stop it first");
     }
-    if (st.mode == Mode::kSafe) {
-      throw Refused(Refusal::kFaultLatched,
-                    "the loop is in safe; POST /api/v1/fault/reset before learning");
-    }
     if (st.mode == Mode::kIdentify) {
       throw Refused(Refusal::kIdentifying,
                     "an identification is recording; POST /api/v1/identification/stop first");
     }
-    if (const std::string why = plant_not_ready_reason(loop_); !why.empty()) {
-      throw Refused(Refusal::kPlantNotReady, "learning is refused: " + why);
-    }
-    if (closing_.load()) {
-      throw Refused(Refusal::kShuttingDown, "the daemon is shutting down; the beam is level");
-    }
+    refuse_unless_drivable(loop_, st, closing_, "learning", "learning");
     if (const PersistenceHealth health = store_.health(); !health.writable && request.save) {
       throw Refused(Refusal::kStateUnwritable,
                     "the state directory " + store_.dir().string() + " cannot be written (" +

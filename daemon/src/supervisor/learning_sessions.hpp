@@ -44,6 +44,13 @@ std::uint64_t session_seed(std::uint64_t run_seed, std::uint64_t ordinal);
 /// Why the plant cannot be controlled now, as a sentence; empty when it can.
 std::string plant_not_ready_reason(const LoopHandle& loop);
 
+/// What refuses a learning session and an identification alike (`what`: "learning",
+/// "identification"; `doing`: "learning", "identifying"): safe latched, the plant not ready, the
+/// daemon closing. Throws Refused.
+void refuse_unless_drivable(const LoopHandle& loop, const LoopStatus& status,
+                            const std::atomic<bool>& closing, const std::string& what,
+                            const std::string& doing);
+
 class LearningSessions {
  public:
   LearningSessions(LoopHandle& loop, SessionLog& log, StateStore& store, NetworkSlot& network,
