@@ -260,9 +260,14 @@ TEST_F(IdentificationApi, TheDaemonIdentifiesTheFakeBoardThroughTheSerialPath) {
   // As the command's test holds its record (identify_rig_test.cpp): what the serial path's
   // timing leaves alone within 10 %, the rest to what tells a rig apart.
   auto fitted = [&](const std::string& key) { return rows.at(key).at("value").get<double>(); };
-  for (const char* key : {"plant.servo_time_constant_s", "plant.viscous_friction_per_s"}) {
-    EXPECT_NEAR(fitted(key), kTruth.at(key), 0.1 * kTruth.at(key)) << key << "\n" << result.dump(1);
-  }
+  EXPECT_NEAR(fitted("plant.viscous_friction_per_s"), 2.0, 0.2) << result.dump(1);
+  // The servo's lag and the path's transport delay make the same phase lag, and the fit splits
+  // it between them by how late the path delivered the reports (at 0.3192 s with the reads on
+  // the link thread: τ 0.0620 s and a delay of 8.1 ms; before, 0.0667 s and 3.8 ms). Held are
+  // their sum, within 10 % of the board's lag, and a delay within a period.
+  const double delay_s = rows.count("sensor.delay_s") == 1 ? fitted("sensor.delay_s") : 0.0;
+  EXPECT_NEAR(fitted("plant.servo_time_constant_s") + delay_s, 0.07, 0.007) << result.dump(1);
+  EXPECT_LT(delay_s, 0.02) << result.dump(1);
   EXPECT_NEAR(fitted("plant.servo_rate_limit_deg_s"), 200.0, 30.0);
   EXPECT_LT(fitted("sensor.noise_cm"), 0.2);
   EXPECT_LT(result.at("validation_rms_cm").get<double>(), 0.45);

@@ -110,9 +110,14 @@ TEST_F(IdentifyOnTheRig, TheFitRecoversTheBoardsParametersThroughTheSerialPath) 
   // ... and those the serial path's timing leaves alone are within 10 % of the board's (in the
   // runs of docs/MODEL.md, "Identification": lag 0.0676-0.0719 s, viscous 1.93-2.07 1/s).
   auto fitted = [&](const std::string& key) { return rows.at(key).at("value").get<double>(); };
-  for (const char* key : {"plant.servo_time_constant_s", "plant.viscous_friction_per_s"}) {
-    EXPECT_NEAR(fitted(key), truth.at(key), 0.1 * truth.at(key)) << key << "\n" << run.out;
-  }
+  EXPECT_NEAR(fitted("plant.viscous_friction_per_s"), 2.0, 0.2) << run.out;
+  // The servo's lag and the path's transport delay make the same phase lag, and the fit splits
+  // it between them by how late the path delivered the reports (at 0.3192 s with the reads on
+  // the link thread: τ 0.0620 s and a delay of 8.1 ms; before, 0.0667 s and 3.8 ms). Held are
+  // their sum, within 10 % of the board's lag, and a delay within a period.
+  const double delay_s = rows.count("sensor.delay_s") == 1 ? fitted("sensor.delay_s") : 0.0;
+  EXPECT_NEAR(fitted("plant.servo_time_constant_s") + delay_s, 0.07, 0.007) << run.out;
+  EXPECT_LT(delay_s, 0.02) << run.out;
   // The rate limit and the noise vary more from run to run with when the board's thread and the
   // command's ran (there: 177.6-200.1 deg/s, 0.100-0.151 cm), and are held to what tells a rig
   // apart. The rolling and breakaway friction are not held here: through the serial path they

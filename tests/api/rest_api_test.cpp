@@ -893,7 +893,7 @@ TEST_F(Api, SlowLorisClientsAndIdleConnectionsDoNotStarveTheApi) {
   // 10.1 ms while the watch saw a 28.6 ms stall; PID's work is 10-30 us).
   const json& compute = status.at("loop").at("compute_time_us");
   EXPECT_LT(compute.at("p99").get<double>(), 2000.0) << compute.dump();
-  EXPECT_LT(compute.at("max").get<double>(), 5000.0 + machine.worst_ms() * 1000.0)
+  EXPECT_LT(compute.at("max").get<double>(), 5000.0 + machine.worst_lost_ms() * 1000.0)
       << compute.dump() << "; " << machine.summary();
   test::expect_overruns_at_most(overruns, 0, machine);
 }

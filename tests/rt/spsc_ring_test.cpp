@@ -26,6 +26,28 @@ TEST(SpscRing, IsFirstInFirstOutAndCountsDropsWhenFull) {
   EXPECT_FALSE(out.try_pop().has_value());
 }
 
+TEST(SpscRing, TellsTheProducerItsRoomAndEmptiesWhenCleared) {
+  SpscRing<int, 8> ring;  // holds 7
+  auto in = ring.producer();
+  auto out = ring.consumer();
+  EXPECT_EQ(in.room(), 7U);
+  for (int i = 0; i < 5; ++i) {
+    EXPECT_TRUE(in.try_push(i));
+  }
+  EXPECT_EQ(in.room(), 2U);
+  EXPECT_EQ(out.try_pop(), 0);
+  EXPECT_EQ(in.room(), 3U);
+  for (int i = 5; i < 8; ++i) {
+    EXPECT_TRUE(in.try_push(i));  // across the end of the slots
+  }
+  EXPECT_EQ(in.room(), 0U);
+  ring.clear();
+  EXPECT_EQ(in.room(), 7U);
+  EXPECT_FALSE(out.try_pop().has_value());
+  EXPECT_TRUE(in.try_push(42));
+  EXPECT_EQ(out.try_pop(), 42);
+}
+
 struct Item {
   std::uint64_t sequence;
   std::uint64_t check;  // = ~sequence: a torn item would not match

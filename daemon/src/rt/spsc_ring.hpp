@@ -24,6 +24,8 @@ class SpscProducer {
     return ring_->try_push(item);
   }
   [[nodiscard]] std::uint64_t drops() const { return ring_->drops(); }
+  /// How many more items a push would take now (more may free up). @note Real-time safe.
+  [[nodiscard]] std::size_t room() const { return ring_->room(); }
 
  private:
   Ring* ring_;
@@ -61,6 +63,11 @@ class SpscRing {
   /// Pushes that failed because the ring was full (read from any thread).
   [[nodiscard]] std::uint64_t drops() const { return drops_.load(std::memory_order_relaxed); }
   static constexpr std::size_t capacity() { return Capacity - 1; }
+  /// Empties the ring. Only while neither end is in use (between a producer's sessions, say).
+  void clear() {
+    head_.store(0, std::memory_order_relaxed);
+    tail_.store(0, std::memory_order_release);
+  }
 
  private:
   friend Producer;
@@ -77,6 +84,13 @@ class SpscRing {
     slots_[head] = item;
     head_.store(next, std::memory_order_release);
     return true;
+  }
+
+  /// Producer side.
+  [[nodiscard]] std::size_t room() const {
+    const std::size_t head = head_.load(std::memory_order_relaxed);
+    const std::size_t tail = tail_.load(std::memory_order_acquire);
+    return capacity() - ((head - tail) & kMask);
   }
 
   /// Consumer side.

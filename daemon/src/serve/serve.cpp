@@ -5,6 +5,7 @@
 
 #include <pthread.h>
 
+#include <algorithm>
 #include <csignal>
 #include <cstring>
 #include <filesystem>
@@ -214,7 +215,8 @@ int run_serve_command(const ServeOptions& options) {
     log(kLogWarning, "the other threads share the control thread's CPU: " + error);
   }
   if (rig != nullptr) {
-    rig->start();  // the link thread: after mlockall, with a small stack
+    // The link thread: after mlockall, with a small stack; just below the loop's priority.
+    rig->start(std::max(1, config.serve.rt_priority - 1));
   }
   const PmQosRequest pm_qos(config.serve.cpu_dma_latency_us);  // held until the daemon exits
   ServeFacts& facts = supervisor.facts();

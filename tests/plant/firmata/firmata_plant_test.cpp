@@ -6,7 +6,10 @@
 #include <gtest/gtest.h>
 
 #include <chrono>
+#include <cstdint>
+#include <fstream>
 #include <nlohmann/json.hpp>
+#include <string>
 #include <thread>
 
 #include "support/fake_arduino.hpp"
@@ -114,6 +117,39 @@ TEST_F(FirmataPlantTest, HandshakesByBannerReadsTheRailAndWritesTheServoOnlyOnCh
   EXPECT_GT(plant.counters().samples, 5U);
 }
 
+/// read(2)-like calls the calling thread has made so far (/proc/thread-self/io's syscr).
+std::uint64_t reads_by_this_thread() {
+  std::ifstream io("/proc/thread-self/io");
+  std::string key;
+  std::uint64_t value = 0;
+  while (io >> key >> value) {
+    if (key == "syscr:") {
+      return value;
+    }
+  }
+  ADD_FAILURE() << "no syscr in /proc/thread-self/io";
+  return 0;
+}
+
+TEST_F(FirmataPlantTest, TheLoopsSideNeverReadsThePort) {
+  // A read(2) of a tty that has nothing waits for the kernel's worker that hands received bytes
+  // to the line discipline, at normal priority: a CI run's loop met 4 overruns so, on an
+  // emulated Uno. The link thread reads; the loop's read() only takes what it brought.
+  const Rig rig = connect();
+  FirmataPlant& plant = rig.plant;
+  ASSERT_TRUE(ready_soon(plant));
+  const std::uint64_t first = reads_by_this_thread();
+  const std::uint64_t cost = reads_by_this_thread() - first;  // what one look costs
+  const std::uint64_t before = reads_by_this_thread();
+  const std::uint64_t samples_before = plant.counters().samples;
+  for (int i = 0; i < 30; ++i) {
+    period(plant, i % 2 == 0 ? 0.05 : -0.05);
+  }
+  EXPECT_EQ(reads_by_this_thread() - before, cost);
+  EXPECT_GT(plant.counters().samples, samples_before + 10);  // the reports still came
+  EXPECT_EQ(plant.fault(), Fault::kNone);
+}
+
 TEST_F(FirmataPlantTest, QueriesABoardThatDoesNotAnnounceItself) {
   test::FakeArduino::Options options;
   options.banner = false;
@@ -182,7 +218,9 @@ TEST_F(FirmataPlantTest, HangupFaultsAtOnceAndTheLinkComesBackWhenThePortReturns
     period(plant);
     ++periods;
   }
-  EXPECT_LE(periods, 2);
+  // The link thread sees the hang-up as it happens; the loop faults at its next read(), or a
+  // few periods later when the machine is slow to run that thread.
+  EXPECT_LE(periods, 5);
   EXPECT_EQ(plant.fault(), Fault::kHangup);
   EXPECT_FALSE(plant.ready());
   EXPECT_FALSE(plant.reset_fault());  // not while the link is down

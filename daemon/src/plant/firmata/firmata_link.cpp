@@ -1,6 +1,10 @@
 // The link side of FirmataPlant (never the loop's thread): the link thread that opens the port,
 // meets the board and reconnects; calibration hand-over; the description and health.
+#include <pthread.h>
+#include <sched.h>
+
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <nlohmann/json.hpp>
 
@@ -35,8 +39,16 @@ FirmataPlant::~FirmataPlant() {
   }
 }
 
-void FirmataPlant::start() {
-  link_thread_ = std::thread([this] { link_main(); });
+void FirmataPlant::start(int fifo_priority) {
+  link_thread_ = std::thread([this, fifo_priority] {
+    pthread_setname_np(pthread_self(), "qbeam-serial");
+    if (fifo_priority >= 1 && fifo_priority <= 99) {
+      sched_param sp{};
+      sp.sched_priority = fifo_priority;
+      (void)pthread_setschedparam(pthread_self(), SCHED_FIFO, &sp);  // refused: SCHED_OTHER
+    }
+    link_main();
+  });
 }
 
 void FirmataPlant::link_main() {
@@ -44,7 +56,7 @@ void FirmataPlant::link_main() {
   std::unique_lock<std::mutex> lock(mutex_);
   while (!stop_.load()) {
     if (link_.load(std::memory_order_acquire) == kUp) {
-      wake_.wait_for(lock, std::chrono::milliseconds(20));
+      receive(lock);
       continue;
     }
     if (port_) {  // the loop gave it up after a fault
@@ -89,6 +101,8 @@ void FirmataPlant::link_main() {
     sample_timeout_ns_.store(static_cast<std::int64_t>(timeout_s * 1e9), std::memory_order_relaxed);
     analog_max_.store(info.analog_max, std::memory_order_relaxed);
     generation_.fetch_add(1, std::memory_order_relaxed);
+    rx_.clear();  // the loop pops only while the link is up, and it is not
+    rx_end_.store(kRxOpen, std::memory_order_relaxed);
     link_.store(kUp, std::memory_order_release);
     connects_.fetch_add(1, std::memory_order_relaxed);
     log(kLogInfo, "serial: " + board_.firmware + " " + std::to_string(board_.firmware_major) + "." +
@@ -98,6 +112,32 @@ void FirmataPlant::link_main() {
                       std::to_string(std::lround(board_.sampling_interval_s * 1000)) +
                       " ms, servo D" + std::to_string(params_.servo_pin));
   }
+}
+
+void FirmataPlant::receive(std::unique_lock<std::mutex>& lock) {
+  constexpr std::size_t kChunk = 256;
+  auto rx = rx_.producer();
+  if (rx_end_.load(std::memory_order_relaxed) != kRxOpen || rx.room() < kChunk) {
+    // The reads ended (the loop faults and gives the port back), or the loop has not taken what
+    // came (it is stopped or starting): nothing is read until it has.
+    wake_.wait_for(lock, std::chrono::milliseconds(5));
+    return;
+  }
+  SerialPort& port = *port_;  // only this thread replaces it
+  lock.unlock();
+  std::array<std::uint8_t, kChunk> buffer{};
+  IoResult r{IoStatus::kWouldBlock, 0, 0};
+  if (port.wait_readable(0.02)) {
+    r = port.read_some(buffer);
+  }
+  if (r.status == IoStatus::kOk) {
+    for (std::size_t i = 0; i < r.bytes; ++i) {
+      (void)rx.try_push(buffer[i]);  // room was checked: the loop only frees it
+    }
+  } else if (r.status != IoStatus::kWouldBlock) {
+    rx_end_.store(r.status == IoStatus::kHangup ? kRxHangup : kRxError, std::memory_order_release);
+  }
+  lock.lock();
 }
 
 bool FirmataPlant::drain_output(double timeout_s) {

@@ -2,6 +2,7 @@
 #include "plant/firmata/firmata_plant.hpp"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <ctime>
 
@@ -32,44 +33,50 @@ void FirmataPlant::fail(Fault fault, bool link_lost) {
 }
 
 void FirmataPlant::drain(std::int64_t now_ns) {
+  // How the reads ended is loaded before the bytes: every byte pushed before it is then there.
+  const std::uint8_t end = rx_end_.load(std::memory_order_acquire);
+  auto rx = rx_.consumer();
   std::array<std::uint8_t, kReadChunk> buffer{};
-  for (int i = 0; i < kMaxReadsPerPeriod; ++i) {
-    const IoResult r = port_->read_some(buffer);
-    if (r.status == IoStatus::kWouldBlock) {
+  bool emptied = false;
+  for (int i = 0; i < kMaxReadsPerPeriod && !emptied; ++i) {
+    std::size_t n = 0;
+    for (; n < buffer.size(); ++n) {
+      const auto byte = rx.try_pop();
+      if (!byte) {
+        emptied = true;
+        break;
+      }
+      buffer[n] = *byte;
+    }
+    if (n == 0) {
       break;
     }
-    if (r.status != IoStatus::kOk) {
-      ++local_.serial_errors;
-      fail(r.status == IoStatus::kHangup ? Fault::kHangup : Fault::kSerialError, true);
-      return;
-    }
-    local_.bytes_read += r.bytes;
+    local_.bytes_read += n;
     bool reset_seen = false;
-    decoder_.feed(
-        std::span<const std::uint8_t>(buffer.data(), r.bytes), [&](const firmata::Message& m) {
-          if (m.kind == firmata::Message::Kind::kAnalog && m.channel == params_.analog_channel &&
-              m.value > analog_max_.load(std::memory_order_relaxed)) {
-            ++impossible_readings_;  // no converter reading: a message corrupted on the line
-          } else if (m.kind == firmata::Message::Kind::kAnalog &&
-                     m.channel == params_.analog_channel) {
-            local_.adc = m.value;
-            fresh_ = true;
-            ++local_.samples;
-          } else if (m.kind == firmata::Message::Kind::kVersion) {
-            reset_seen = true;  // the banner again: the board rebooted
-          }
-        });
+    decoder_.feed(std::span<const std::uint8_t>(buffer.data(), n), [&](const firmata::Message& m) {
+      if (m.kind == firmata::Message::Kind::kAnalog && m.channel == params_.analog_channel &&
+          m.value > analog_max_.load(std::memory_order_relaxed)) {
+        ++impossible_readings_;  // no converter reading: a message corrupted on the line
+      } else if (m.kind == firmata::Message::Kind::kAnalog && m.channel == params_.analog_channel) {
+        local_.adc = m.value;
+        fresh_ = true;
+        ++local_.samples;
+      } else if (m.kind == firmata::Message::Kind::kVersion) {
+        reset_seen = true;  // the banner again: the board rebooted
+      }
+    });
     if (reset_seen) {
       fail(Fault::kBoardReset, true);
       return;
-    }
-    if (r.bytes < buffer.size()) {
-      break;
     }
   }
   if (fresh_) {
     last_sample_ns_ = now_ns;
     local_.last_sample_ns = now_ns;
+  }
+  if (end != kRxOpen && emptied) {
+    ++local_.serial_errors;
+    fail(end == kRxHangup ? Fault::kHangup : Fault::kSerialError, true);
   }
 }
 

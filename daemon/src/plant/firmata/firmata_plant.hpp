@@ -1,8 +1,12 @@
 #pragma once
-/// @file The rig: an Arduino Uno with stock StandardFirmata over a serial port. The loop reads
-/// and writes the port without blocking; opening it, the handshake and reconnects run on a link
-/// thread of their own. The class is the boundary between the two: its loop side is in
-/// firmata_plant.cpp, its link side in firmata_link.cpp.
+/// @file The rig: an Arduino Uno with stock StandardFirmata over a serial port. Opening it, the
+/// handshake and reconnects run on a link thread of their own, which is also the port's reader
+/// while the link is up: a read(2) of a tty with nothing in it waits for the kernel's worker that
+/// moves received bytes to the line discipline (tty_buffer_flush_work, at normal priority), and
+/// the loop must never wait for that. The link thread hands the bytes over a lock-free ring; the
+/// loop decodes them and writes the servo's commands (write(2) does not wait). The class is the
+/// boundary between the two: its loop side is in firmata_plant.cpp, its link side in
+/// firmata_link.cpp.
 
 #include <atomic>
 #include <condition_variable>
@@ -21,6 +25,7 @@
 #include "plant/plant.hpp"
 #include "qbeam/core/experiment_config.hpp"
 #include "rt/seqlock.hpp"
+#include "rt/spsc_ring.hpp"
 
 namespace qbeam::daemon {
 
@@ -51,7 +56,11 @@ class FirmataPlant final : public Plant {
   FirmataPlant& operator=(FirmataPlant&&) = delete;
 
   /// Starts the link thread: open, handshake, and reconnect with backoff after every failure.
-  void start();
+  /// With `fifo_priority` (1..99) it runs SCHED_FIFO at that priority where the process may
+  /// (pass one below the loop's: the bytes it reads are the loop's samples, and how soon it is
+  /// scheduled after they arrive is how old they are); otherwise, and without the privilege,
+  /// SCHED_OTHER.
+  void start(int fifo_priority = 0);
 
   // --- the loop ---
   Measurement read() override;
@@ -80,6 +89,7 @@ class FirmataPlant final : public Plant {
   static LinkState link_state(std::uint8_t link);
 
   void link_main();
+  void receive(std::unique_lock<std::mutex>& lock);
   void fail(Fault fault, bool link_lost);
   void drain(std::int64_t now_ns);
   void check_sample(std::int64_t now_ns);
@@ -94,7 +104,14 @@ class FirmataPlant final : public Plant {
   std::atomic<std::uint64_t> generation_{0};        ///< +1 per handshake
   std::atomic<std::int64_t> sample_timeout_ns_{0};  ///< set before each kUp
   std::atomic<int> analog_max_{16383};              ///< set before each kUp
-  std::unique_ptr<SerialPort> port_;                ///< the loop uses it only while link_ == kUp
+  std::unique_ptr<SerialPort> port_;                ///< the loop writes it only while link_ == kUp
+  /// Received bytes, link thread → loop; emptied by the link thread while the link is not up
+  /// (the loop pops only while it is). 16 KiB: nearly 3 s of 57600 baud.
+  rt::SpscRing<std::uint8_t, 16384> rx_;
+  enum RxEnd : std::uint8_t { kRxOpen, kRxHangup, kRxError };
+  /// How the reads ended, set after the last byte was pushed: the loop faults once it has
+  /// decoded what came before.
+  std::atomic<std::uint8_t> rx_end_{kRxOpen};
   std::atomic<std::uint64_t> connects_{0};
   std::atomic<bool> stop_{false};
   std::thread link_thread_;

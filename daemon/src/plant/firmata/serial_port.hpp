@@ -49,7 +49,8 @@ class SerialPort {
   /// Why libserialport was not used, when it was not (empty otherwise).
   [[nodiscard]] const std::string& fallback_reason() const { return fallback_reason_; }
 
-  /// Reads what is there, never waits. @note Real-time safe (one read(2)).
+  /// Reads what is there, never for more bytes. Not for the loop: a tty with nothing to read
+  /// first waits for the kernel worker that hands received bytes on (tty_buffer_flush_work).
   IoResult read_some(std::span<std::uint8_t> buffer);
   /// Writes what fits, never waits. @note Real-time safe (one write(2)).
   IoResult write_some(std::span<const std::uint8_t> bytes);
