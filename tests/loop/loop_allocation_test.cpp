@@ -160,10 +160,14 @@ TEST_F(RigLoopAllocation, NoneOnTheSerialPathThroughGarbageAHangupAndAReconnect)
   rig.banner_timeout_s = 1.0;
   rig.reconnect_min_s = 0.05;
   rig.reconnect_max_s = 0.1;
+  // 200 ms without a report before no_sample (the default: 30 ms with reports every 10 ms), as in
+  // firmata_plant_test.cpp: this test counts allocations on the paths it names, and a gap the
+  // loaded machine makes would fault it off the PID path (a CI run ended in safe there).
+  rig.sample_timeout_periods = 40;
   auto plant = std::make_unique<FirmataPlant>((dir_ / "arduino").string(), rig, config,
                                               default_calibration(0.40));
   FirmataPlant& firmata = *plant;
-  firmata.start();
+  firmata.start(79);  // as the daemon starts it: one below the loop's 80, where allowed
   TestLoop loop(config, std::move(plant));
   for (int i = 0; i < 1000 && !loop->status().plant_ready; ++i) {
     count_timed_steps(loop, 1, kPeriod);
@@ -179,7 +183,7 @@ TEST_F(RigLoopAllocation, NoneOnTheSerialPathThroughGarbageAHangupAndAReconnect)
   counts = count_timed_steps(loop, 200, kPeriod);
   EXPECT_EQ(counts.allocations, 0);
   EXPECT_EQ(counts.frees, 0);
-  EXPECT_EQ(loop->status().mode, Mode::kPid);
+  EXPECT_EQ(loop->status().mode, Mode::kPid) << firmata.describe().dump();
   EXPECT_GT(firmata.counters().decode_errors, 0U);
   // The cable pulled and plugged back in: the fault, the safe state, the new link's first reads.
   board.unplug();

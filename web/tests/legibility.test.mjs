@@ -28,10 +28,12 @@ test("the trials chart shows one session at a time, numbered as that session num
   await completed(1);
   await postJson(dash.base, "trials", { trials: 2, max_iterations: 30, seed: 5 });
   await completed(2);
-  // The newest session, trials 1 and 2 (not 4 and 5 of a count across sessions).
-  await until("session 2 on the chart", async () =>
-    (await page.locator("#trials-chart").getAttribute("data-session")) === "2");
-  assert.equal(await page.locator("#trials-chart").getAttribute("data-trials"), "2");
+  // The newest session, trials 1 and 2 (not 4 and 5 of a count across sessions). The page may
+  // have polled while session 2 was still running (a CI run caught it showing session 2 with 0
+  // trials), so both are awaited: the page's next poll shows the completed session.
+  await until("session 2 and its two trials on the chart", async () =>
+    (await page.locator("#trials-chart").getAttribute("data-session")) === "2"
+    && (await page.locator("#trials-chart").getAttribute("data-trials")) === "2");
   assert.deepEqual(await page.locator("#trial-select option").allInnerTexts(),
     ["trial 1 (max_iterations, 30)", "trial 2 (max_iterations, 30)"]);
   assert.equal((await page.locator("#session-select option").allInnerTexts()).length, 2);

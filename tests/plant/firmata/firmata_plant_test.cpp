@@ -78,7 +78,7 @@ class FirmataPlantTest : public test::TempDirTest {
     board_ = std::make_unique<test::FakeArduino>(options);
     board_->link_at(link());
     plant_ = std::make_unique<FirmataPlant>(link().string(), rig, config(), calibration);
-    plant_->start();
+    plant_->start(79);  // as the daemon starts it: one below the loop's 80, where allowed
     return {*board_, *plant_};
   }
 
