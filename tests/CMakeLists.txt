@@ -276,16 +276,19 @@ find_program(RUN_CLANG_TIDY NAMES run-clang-tidy run-clang-tidy-14)
 if(RUN_CLANG_TIDY)
   set(qbeam_tidy_sources "${PROJECT_SOURCE_DIR}/(core|api|daemon)/src/")
   add_test(NAME lint.clang_tidy
-           COMMAND ${RUN_CLANG_TIDY} -p ${CMAKE_BINARY_DIR} -quiet -checks=-clang-analyzer-*
+           COMMAND nice -n 19 ${RUN_CLANG_TIDY} -p ${CMAKE_BINARY_DIR} -quiet -checks=-clang-analyzer-*
                    ${qbeam_tidy_sources})
   add_test(NAME lint.clang_analyzer
-           COMMAND ${RUN_CLANG_TIDY} -p ${CMAKE_BINARY_DIR} -quiet
+           COMMAND nice -n 19 ${RUN_CLANG_TIDY} -p ${CMAKE_BINARY_DIR} -quiet
                    -checks=-*,clang-analyzer-*,-clang-analyzer-optin.performance.Padding
                    ${qbeam_tidy_sources})
   # Hang guards: together 435-600 s on a quiet day, past 1600 s on a day this VM ran slow.
-  # run-clang-tidy keeps both cores busy: PROCESSORS 2 runs each alone, so that the emulated Uno
-  # beside it does not fall behind real time. COST starts lint.clang_tidy first rather than last.
-  set_tests_properties(lint.clang_tidy PROPERTIES LABELS lint TIMEOUT 2400 COST 1000 PROCESSORS 2)
+  # run-clang-tidy keeps both cores busy, at nice 19: the test beside it (its daemons and clients
+  # nice 0, its loops SCHED_FIFO) takes the CPU first and clang-tidy the rest, so that it fills
+  # the time the suite spends waiting instead of running alone (1 120 s of a 4 162 s CI run did).
+  # The emulated Uno's tests still run alone (PROCESSORS 2), after it: COST starts
+  # lint.clang_tidy first rather than last.
+  set_tests_properties(lint.clang_tidy PROPERTIES LABELS lint TIMEOUT 2400 COST 1000)
   set_tests_properties(lint.clang_analyzer PROPERTIES LABELS "lint;analyze" TIMEOUT 2400
                                                       PROCESSORS 2)
 endif()
