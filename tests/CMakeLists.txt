@@ -19,6 +19,7 @@ if(NOT QBEAM_SANITIZE STREQUAL "thread")
     core/network_refine_test.cpp
     core/params_test.cpp
     core/pid_controller_test.cpp
+    core/robustness_test.cpp
     core/q_agent_test.cpp
     core/random_test.cpp
     core/sensor_model_test.cpp

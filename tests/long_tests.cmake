@@ -14,6 +14,7 @@ set(qbeam_long_tests
     "unit|NetworkRefine.RaisesTheReturnOnTrialsItDidNotLearnFromAndIsDeterministic"
     "unit|NetworkRefine.RefinedWeightsThatScoreWorseAreNotKept"
     "unit|NetworkRefine.OffLeavesTheFittedWeights"
+    "unit|Robustness.TheNetworkRefinedOnARigsModelHoldsWhereTheNominalOneMisses"
     "daemon|ControlLoop.FinePresetLearnedOnlineSettlesTheBallWithTabularAndNetwork"
     "api|IdentifyOnTheRig.TheFitRecoversTheBoardsParametersThroughTheSerialPath"
     "api|IdentificationApi.TheDaemonFitsItsSimulatedPlantAndKeepsTheResultAcrossARestart"

@@ -35,13 +35,16 @@ std::vector<Episode> draw_episodes(const LearningParams& learn, Rng& rng, int co
 
 /// Mean return of `net` over `episodes`: the learning reward summed over each trial.
 double mean_return(const ExperimentConfig& config, const LearningSpace& space, const Mlp& net,
-                   const std::vector<Episode>& episodes, int periods) {
+                   const std::vector<Episode>& episodes, int periods, NetworkInputs inputs) {
   const double limit = config.learn.action_limit_rad;
   double total = 0.0;
   for (const Episode& e : episodes) {
     SimulatedRig rig(config.plant, config.sensor, e.noise_seed);
     StateEstimator estimator(config.estimator);
-    NetworkController controller(net, limit);
+    NetworkController controller =
+        inputs == NetworkInputs::kObserver
+            ? NetworkController(net, limit, config.plant, config.sensor, config.learn.period_s)
+            : NetworkController(net, limit);
     rig.place_ball(e.start_m);
     double previous = 0.0;
     const double setpoint = config.learn.setpoint_m;
@@ -69,7 +72,8 @@ int refinement_trials(const NetworkParams& params) {
 }
 
 RefineReport refine_network(const ExperimentConfig& config, const LearningSpace& space, Mlp& net,
-                            std::uint64_t seed, const std::function<bool()>& cancelled) {
+                            std::uint64_t seed, const std::function<bool()>& cancelled,
+                            NetworkInputs inputs) {
   const NetworkParams& p = config.net;
   RefineReport report;
   if (p.refine_generations <= 0) {
@@ -79,7 +83,7 @@ RefineReport refine_network(const ExperimentConfig& config, const LearningSpace&
   const int periods =
       std::max(1, static_cast<int>(std::lround(p.refine_episode_s / config.learn.period_s)));
   const std::vector<Episode> validation = draw_episodes(config.learn, rng, p.refine_validation);
-  report.validation_return_before = mean_return(config, space, net, validation, periods);
+  report.validation_return_before = mean_return(config, space, net, validation, periods, inputs);
 
   Eigen::VectorXd mean = net.parameters();
   const auto n = mean.size();
@@ -104,7 +108,7 @@ RefineReport refine_network(const ExperimentConfig& config, const LearningSpace&
       for (std::size_t sign = 0; sign < 2; ++sign) {
         candidate.set_parameters(mean + (sign == 0 ? 1.0 : -1.0) * p.refine_sigma * eps);
         fitness[2 * static_cast<std::size_t>(k) + sign] =
-            mean_return(config, space, candidate, episodes, periods);
+            mean_return(config, space, candidate, episodes, periods, inputs);
       }
     }
     report.episodes += 2 * pairs * p.refine_starts;
@@ -135,7 +139,8 @@ RefineReport refine_network(const ExperimentConfig& config, const LearningSpace&
     report.generations = g;
   }
   candidate.set_parameters(mean);
-  report.validation_return_after = mean_return(config, space, candidate, validation, periods);
+  report.validation_return_after =
+      mean_return(config, space, candidate, validation, periods, inputs);
   report.episodes += 2 * p.refine_validation;
   report.kept = report.validation_return_after > report.validation_return_before;
   if (report.kept) {

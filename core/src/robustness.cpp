@@ -3,16 +3,26 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <optional>
 #include <utility>
 
 #include "qbeam/core/learning_space.hpp"
 #include "qbeam/core/lqr_controller.hpp"
 #include "qbeam/core/network_controller.hpp"
+#include "qbeam/core/network_refine.hpp"
 #include "qbeam/core/pid_controller.hpp"
 #include "qbeam/core/policy.hpp"
+#include "qbeam/core/random.hpp"
 #include "qbeam/core/units.hpp"
 
 namespace qbeam {
+namespace {
+
+/// The per-rig refinements' random streams, one per grid point from here on (the experiment's
+/// own streams are the small numbers).
+constexpr std::uint64_t kRigRefineStream = 1000;
+
+}  // namespace
 
 std::vector<RobustnessPoint> robustness_grid() {
   std::vector<RobustnessPoint> grid;
@@ -51,20 +61,54 @@ bool meets_robustness_target(const ControllerEvaluation& evaluation, double peri
          !evaluation.reached_end_stop;
 }
 
+NetworkController network_refined_on_rig(const ExperimentResult& learned,
+                                         const RobustnessPoint& point, int index) {
+  ExperimentConfig config = robustness_config(learned.config, point);
+  config.net.refine_overshoot_per_cm = config.net.rig_refine_overshoot_per_cm;
+  const LearningSpace space(config.learn, config.plant.beam_length_m);
+  Mlp net = learned.network;
+  refine_network(config, space, net,
+                 derive_seed(static_cast<std::uint64_t>(learned.config.run.seed),
+                             kRigRefineStream + static_cast<std::uint64_t>(index)),
+                 {}, NetworkInputs::kObserver);
+  return {std::move(net), config.learn.action_limit_rad, config.plant, config.sensor,
+          point.period_s};
+}
+
 std::vector<RobustnessRow> robustness_table(const ExperimentResult& learned,
-                                            std::vector<RobustnessRun>* runs) {
-  const std::array<const char*, 4> names{"tabular", "network", "pid", "lqr"};
-  std::array<std::vector<double>, 4> itae;
-  std::array<int, 4> settled{};
+                                            std::vector<RobustnessRun>* runs,
+                                            const std::function<void(int, int)>& progress) {
+  const bool refine = learned.config.net.refine_generations > 0 && learned.fit.iterations > 0;
+  std::vector<const char*> names{"tabular", "network", "pid_nominal", "lqr_nominal"};
+  if (refine) {
+    names.emplace_back("network_rig");
+  }
+  names.emplace_back("pid");
+  names.emplace_back("lqr");
+  std::vector<std::vector<double>> itae(names.size());
+  std::vector<int> settled(names.size(), 0);
   const auto grid = robustness_grid();
+  int index = 0;
   for (const RobustnessPoint& point : grid) {
     const ExperimentConfig config = robustness_config(learned.config, point);
+    // The nominal plant at this rig's period: what a design that does not know the rig has.
+    ExperimentConfig nominal = config;
+    nominal.plant = learned.config.plant;
     const LearningSpace space(config.learn, config.plant.beam_length_m);
     TabularController tabular(space, learned.policy);
     NetworkController network(learned.network, config.learn.action_limit_rad);
+    PidController pid_nominal = make_pid(nominal);
+    LqrController lqr_nominal = make_lqr(nominal);
+    std::vector<Controller*> controllers{&tabular, &network, &pid_nominal, &lqr_nominal};
+    std::optional<NetworkController> network_rig;
+    if (refine) {
+      network_rig.emplace(network_refined_on_rig(learned, point, index));
+      controllers.push_back(&*network_rig);
+    }
     PidController pid = make_pid(config);
     LqrController lqr = make_lqr(config);
-    const std::array<Controller*, 4> controllers{&tabular, &network, &pid, &lqr};
+    controllers.push_back(&pid);
+    controllers.push_back(&lqr);
     for (std::size_t k = 0; k < controllers.size(); ++k) {
       const ControllerEvaluation e =
           evaluate_controller(config, space, *controllers[k], names[k], config.eval.start_m);
@@ -75,6 +119,10 @@ std::vector<RobustnessRow> robustness_table(const ExperimentResult& learned,
         runs->push_back({names[k], point, met, e.tight_band.settled, e.tight_band.settling_time_s,
                          e.reached_end_stop, e.tight_band.itae_m_s2 * kCmPerM});
       }
+    }
+    ++index;
+    if (progress) {
+      progress(index, static_cast<int>(grid.size()));
     }
   }
   std::vector<RobustnessRow> rows;

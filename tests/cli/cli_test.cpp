@@ -253,7 +253,9 @@ TEST_F(Cli, CompletionAndManualPageListEveryCommand) {
 }
 
 // Learned on the nominal plant, every controller on the 96 rigs of the grid: the model-based
-// baselines meet the target on every one (their design's test is in tests/core).
+// baselines designed from each rig's model meet the target on every one (their design's test is
+// in tests/core); designed from the nominal model they are listed as well. The paper's preset does
+// not refine its network, so it has no network_rig row (tests/core/robustness_test.cpp has it).
 TEST_F(Cli, TheRobustnessTableCountsTheRigsEachControllerHolds) {
   const fs::path out = dir_ / "robust";
   const Outcome run = qbeamd("experiment --robustness --out " + out.string());
@@ -265,7 +267,10 @@ TEST_F(Cli, TheRobustnessTableCountsTheRigsEachControllerHolds) {
   EXPECT_EQ(csv.rfind("controller,settled,points,median_itae_cm_s2\ntabular,", 0), 0U) << csv;
   EXPECT_NE(csv.find("\npid,96,96,"), std::string::npos) << csv;
   EXPECT_NE(csv.find("\nlqr,96,96,"), std::string::npos) << csv;
-  EXPECT_EQ(lines(csv), 5);
+  EXPECT_NE(csv.find("\npid_nominal,"), std::string::npos) << csv;
+  EXPECT_NE(csv.find("\nlqr_nominal,"), std::string::npos) << csv;
+  EXPECT_EQ(csv.find("network_rig"), std::string::npos) << csv;
+  EXPECT_EQ(lines(csv), 7);
   // Each controller's run on each rig: the counts above, rig by rig.
   const std::string each = slurp(out / "robustness_runs.csv");
   EXPECT_EQ(each.rfind("controller,viscous_per_s,rolling_cm_s2,servo_time_constant_s,period_s,"
@@ -273,7 +278,7 @@ TEST_F(Cli, TheRobustnessTableCountsTheRigsEachControllerHolds) {
                        0),
             0U)
       << each;
-  EXPECT_EQ(lines(each), 1 + 4 * 96);
+  EXPECT_EQ(lines(each), 1 + 6 * 96);
   std::map<std::string, int> met;
   std::istringstream rows(each);
   std::string row;
@@ -294,8 +299,8 @@ TEST_F(Cli, TheRobustnessTableCountsTheRigsEachControllerHolds) {
   }
   EXPECT_EQ(met["pid"], 96);
   EXPECT_EQ(met["lqr"], 96);
-  // The table's tabular and network counts are the runs'.
-  for (const char* name : {"tabular", "network"}) {
+  // The table's counts of the others are the runs'.
+  for (const char* name : {"tabular", "network", "pid_nominal", "lqr_nominal"}) {
     EXPECT_NE(csv.find(std::string("\n") + name + "," + std::to_string(met[name]) + ",96,"),
               std::string::npos)
         << name << " " << met[name] << "\n"

@@ -110,7 +110,13 @@ int run_experiment_command(const ExperimentOptions& options, std::ostream& out) 
   std::vector<RobustnessRow> robustness;
   if (options.robustness) {
     std::vector<RobustnessRun> runs;
-    robustness = robustness_table(result, &runs);
+    // Refining the network on each of the 96 rigs takes minutes: say how far it is.
+    const bool slow = result.config.net.refine_generations > 0;
+    robustness = robustness_table(result, &runs, [&](int done, int points) {
+      if (slow && (done % 12 == 0 || done == points)) {
+        std::cerr << "robustness: " << done << " of " << points << " rigs\n";
+      }
+    });
     if (!options.out_dir.empty()) {
       write_robustness(robustness, runs, options.out_dir);
     }

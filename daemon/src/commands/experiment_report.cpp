@@ -217,7 +217,10 @@ void print_robustness(const std::vector<RobustnessRow>& rows, std::ostream& out)
   out << "\nRobustness: learned on this plant, evaluated on " << (rows.empty() ? 0 : rows[0].points)
       << " rigs (c 0.2-10 1/s, rolling friction 0-40 cm/s2, servo lag 0.02-0.1 s, at 0.3192 s "
          "and 0.02 s);\nmet = from the start into +/- 1 cm and held, in under 8 s (3 s at "
-         "0.02 s); PID and LQR designed from each rig's model\n";
+         "0.02 s);\n_nominal: designed from the nominal model at the rig's period; network_rig: "
+         "the "
+         "network refined on the rig's model at its period, on that model's observer;\npid, lqr: "
+         "designed from the rig's model\n";
   out << "  controller        met   median ITAE cm*s^2\n";
   for (const auto& row : rows) {
     out << "  " << row.controller

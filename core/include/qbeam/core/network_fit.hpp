@@ -47,7 +47,9 @@ constexpr std::span<const std::string_view> choice_names(Trainer) { return kTrai
   X(double, refine_overshoot_per_cm, "refine_overshoot_per_cm", "1/cm", 1.0, 30000.0, 0.0, 1e9, \
     "Refinement: a trial's score also loses this much per cm the simulated ball went past the setpoint (its true position: a noise peak is no overshoot).") \
   X(double, refine_step, "refine_step", "", 1.0, 0.01, 1e-8, 10.0, \
-    "Refinement: Adam step size on the weights.")
+    "Refinement: Adam step size on the weights.") \
+  X(double, rig_refine_overshoot_per_cm, "rig_refine_overshoot_per_cm", "1/cm", 1.0, 3000.0, 0.0, 1e9, \
+    "The robustness table's network_rig: the overshoot weight of its refinement on each rig's model (the grid's target counts no overshoot).")
 // clang-format on
 
 struct NetworkParams {

@@ -8,6 +8,7 @@
 #include "qbeam/core/experiment_config.hpp"
 #include "qbeam/core/learning_space.hpp"
 #include "qbeam/core/mlp.hpp"
+#include "qbeam/core/network_controller.hpp"
 
 namespace qbeam {
 
@@ -35,8 +36,11 @@ int refinement_trials(const NetworkParams& params);
 /// cm the simulated ball went past the setpoint; the mean moves along the rank-weighted
 /// perturbations (Adam). The refined weights replace the fitted ones only if their mean return
 /// over a separate set of validation trials is higher. `cancelled`, if given, is asked before
-/// each generation (a daemon shutting down): once it says true the fitted weights stay.
+/// each generation (a daemon shutting down): once it says true the fitted weights stay. The trials
+/// run on config.plant at config.learn.period_s; with NetworkInputs::kObserver the network acts
+/// on that plant's observer (NetworkController's second constructor).
 RefineReport refine_network(const ExperimentConfig& config, const LearningSpace& space, Mlp& net,
-                            std::uint64_t seed, const std::function<bool()>& cancelled = {});
+                            std::uint64_t seed, const std::function<bool()>& cancelled = {},
+                            NetworkInputs inputs = NetworkInputs::kReadings);
 
 }  // namespace qbeam

@@ -3,10 +3,12 @@
 /// the nominal one in viscous and rolling friction and servo lag, at the paper's period and at
 /// 20 ms, and how many of them each controller brings into ±1 cm of the setpoint in time.
 
+#include <functional>
 #include <string>
 #include <vector>
 
 #include "qbeam/core/experiment.hpp"
+#include "qbeam/core/network_controller.hpp"
 
 namespace qbeam {
 
@@ -50,10 +52,24 @@ struct RobustnessRun {
   double itae_cm_s2 = 0.0;
 };
 
-/// The learned controllers of `learned` (trained on the nominal plant) and PID and LQR (designed
-/// from each point's model), on every point of the grid; with `runs`, every run of them too
-/// (point by point, the controllers in the table's order).
+/// `learned`'s network refined again (net.refine_generations generations of refine_network, the
+/// overshoot weighted by net.rig_refine_overshoot_per_cm) by
+/// simulated trials on `point`'s model at its period, acting on that model's observer: the
+/// learned counterpart of a baseline designed from the rig's model, as a rig that was identified
+/// (docs/MODEL.md) would have it. `index` picks the trials' random stream (the table passes the
+/// point's place in the grid).
+NetworkController network_refined_on_rig(const ExperimentResult& learned,
+                                         const RobustnessPoint& point, int index);
+
+/// On every point of the grid, in this order: the learned controllers of `learned` (trained on the
+/// nominal plant) as they are (`tabular`, `network`); PID and LQR designed from the nominal model
+/// at the point's period (`pid_nominal`, `lqr_nominal`); when `learned` refines its network,
+/// that network refined again on the point's model at its period and acting on that model's
+/// observer (`network_rig`, net.refine_generations generations per point); PID and LQR designed
+/// from the point's model (`pid`, `lqr`). With `runs`, every run of them too (point by point, the
+/// controllers in the table's order); `progress(done, points)` after each point.
 std::vector<RobustnessRow> robustness_table(const ExperimentResult& learned,
-                                            std::vector<RobustnessRun>* runs = nullptr);
+                                            std::vector<RobustnessRun>* runs = nullptr,
+                                            const std::function<void(int, int)>& progress = {});
 
 }  // namespace qbeam
