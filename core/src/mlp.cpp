@@ -151,4 +151,25 @@ void Mlp::initialise(Rng& rng) {
   b2_ = 0.0;
 }
 
+Mlp with_extra_input(const Mlp& net, double lo, double hi) {
+  const int inputs = net.inputs();
+  const int hidden = net.hidden();
+  Mlp wide(inputs + 1, hidden);
+  for (int i = 0; i < inputs; ++i) {
+    wide.set_input_range(i, net.input_lo(i), net.input_hi(i));
+  }
+  wide.set_input_range(inputs, lo, hi);
+  wide.set_output_range(net.output_lo(), net.output_hi());
+  // [W1 row-major, b1, w2, b2]: each hidden unit's row gains a 0 at its end.
+  const Eigen::VectorXd narrow = net.parameters();
+  Eigen::VectorXd p = Eigen::VectorXd::Zero(wide.parameter_count());
+  for (int j = 0; j < hidden; ++j) {
+    p.segment(static_cast<Eigen::Index>(j) * (inputs + 1), inputs) =
+        narrow.segment(static_cast<Eigen::Index>(j) * inputs, inputs);
+  }
+  p.tail(2 * hidden + 1) = narrow.tail(2 * hidden + 1);
+  wide.set_parameters(p);
+  return wide;
+}
+
 }  // namespace qbeam

@@ -40,6 +40,30 @@ TEST(Mlp, GradientMatchesFiniteDifferences) {
   }
 }
 
+// The widened network computes what the narrow one did, whatever its new input, keeps every
+// range, and its new input's weights are what a refinement then moves.
+TEST(Mlp, AnExtraInputStartsWithNoWeight) {
+  Mlp net = random_net(2, 5, 11);
+  net.set_input_range(0, 0.0, 0.4);
+  net.set_input_range(1, -0.15, 0.15);
+  net.set_output_range(-0.1, 0.1);
+  const Mlp wide = with_extra_input(net, -0.1, 0.1);
+  ASSERT_EQ(wide.inputs(), 3);
+  ASSERT_EQ(wide.hidden(), 5);
+  EXPECT_EQ(wide.parameter_count(), net.parameter_count() + 5);
+  EXPECT_DOUBLE_EQ(wide.input_lo(2), -0.1);
+  EXPECT_DOUBLE_EQ(wide.input_hi(2), 0.1);
+  EXPECT_DOUBLE_EQ(wide.input_hi(1), 0.15);
+  EXPECT_DOUBLE_EQ(wide.output_lo(), -0.1);
+  for (const double angle : {-0.1, 0.0, 0.07}) {
+    const std::array<double, 2> x{0.31, -0.02};
+    const std::array<double, 3> x3{0.31, -0.02, angle};
+    EXPECT_DOUBLE_EQ(wide.forward(x3), net.forward(x)) << angle;
+  }
+  EXPECT_TRUE(wide.w1().col(2).isZero());
+  EXPECT_EQ(wide.w1().leftCols(2), net.w1());
+}
+
 TEST(Mlp, ParametersRoundTrip) {
   const Mlp net = random_net(2, 4, 1);
   Mlp copy(2, 4);

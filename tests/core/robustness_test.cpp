@@ -46,8 +46,8 @@ ControllerEvaluation run_on(const ExperimentResult& learned, const RobustnessPoi
 // Two rigs where the network learned on the nominal plant misses: at the paper's period a nearly
 // undamped rail (c 0.2 1/s), where it drives the ball to an end stop, and at 20 ms the heaviest
 // rolling friction, where its small angles near the setpoint leave the ball outside ±1 cm for
-// 35 s. Refined on each rig's model at its period, on that model's observer, it meets the target
-// on both (seed 1: in 1.92 and 0.74 s).
+// 35 s. Refined on each rig's model at its period, on that model's observer (with the beam's
+// estimated angle as a third input), it meets the target on both.
 TEST(Robustness, TheNetworkRefinedOnARigsModelHoldsWhereTheNominalOneMisses) {
   const ExperimentResult& learned = fine_seed_1();
   ASSERT_GT(learned.refine.generations, 0);
@@ -58,6 +58,7 @@ TEST(Robustness, TheNetworkRefinedOnARigsModelHoldsWhereTheNominalOneMisses) {
     NetworkController nominal(learned.network, learned.config.learn.action_limit_rad);
     EXPECT_FALSE(meets_robustness_target(run_on(learned, point, nominal), point.period_s));
     NetworkController on_rig = network_refined_on_rig(learned, point, grid_index(point));
+    EXPECT_EQ(on_rig.network().inputs(), 3);  // the observer's beam angle too
     const ControllerEvaluation e = run_on(learned, point, on_rig);
     EXPECT_TRUE(meets_robustness_target(e, point.period_s))
         << "settled " << e.tight_band.settled << " in " << e.tight_band.settling_time_s

@@ -72,4 +72,8 @@ class Mlp {
   double output_scale_ = 1.0;
 };
 
+/// `net` with one more input, last, mapped from [lo, hi], whose weights are all 0: it computes
+/// what `net` did whatever that input is, and a refinement can then learn to use it.
+Mlp with_extra_input(const Mlp& net, double lo, double hi);
+
 }  // namespace qbeam

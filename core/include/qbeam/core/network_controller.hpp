@@ -13,18 +13,21 @@ namespace qbeam {
 /// Where the network's inputs come from.
 enum class NetworkInputs {
   kReadings,  ///< the reading and its filtered finite difference (the paper's, and the daemon's)
-  kObserver,  ///< the model's Kalman estimate of position and velocity (BallObserver, eq. M4)
+  /// the model's Kalman estimate (BallObserver, eq. M4) of position, velocity and, for a
+  /// network of three inputs, the beam's angle
+  kObserver,
 };
 
-/// Feeds (position) or (position, velocity) to the network; the output, clipped to
-/// ±limit_rad, is the commanded beam angle.
+/// Feeds (position), (position, velocity) or, on the observer, (position, velocity, beam angle)
+/// to the network; the output, clipped to ±limit_rad, is the commanded beam angle.
 /// @note update() is real-time safe.
 class NetworkController final : public Controller {
  public:
   NetworkController(Mlp net, double limit_rad) : net_(std::move(net)), limit_rad_(limit_rad) {}
   /// Inputs from the Kalman filter of `plant`'s linear model sampled every `period_s`, the same
   /// observer the model-based baselines act on: at a long period the finite difference of two
-  /// readings is a poor velocity, and the filter also knows the command it is following.
+  /// readings is a poor velocity, and the filter also knows the angle the beam has reached. The
+  /// first constructor's network of three inputs sees a beam angle of 0.
   NetworkController(Mlp net, double limit_rad, const BallBeamParams& plant,
                     const SensorParams& sensor, double period_s)
       : net_(std::move(net)),

@@ -54,7 +54,8 @@ struct RobustnessRun {
 
 /// `learned`'s network refined again (net.refine_generations generations of refine_network, the
 /// overshoot weighted by net.rig_refine_overshoot_per_cm) by
-/// simulated trials on `point`'s model at its period, acting on that model's observer: the
+/// simulated trials on `point`'s model at its period, acting on that model's observer (a network
+/// of two inputs gains the estimated beam angle as a third, with_extra_input): the
 /// learned counterpart of a baseline designed from the rig's model, as a rig that was identified
 /// (docs/MODEL.md) would have it. `index` picks the trials' random stream (the table passes the
 /// point's place in the grid).
