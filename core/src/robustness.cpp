@@ -80,10 +80,14 @@ NetworkController network_refined_on_rig(const ExperimentResult& learned,
           point.period_s};
 }
 
+bool refines_on_each_rig(const ExperimentResult& learned) {
+  return learned.config.net.refine_generations > 0 && learned.fit.iterations > 0;
+}
+
 std::vector<RobustnessRow> robustness_table(const ExperimentResult& learned,
                                             std::vector<RobustnessRun>* runs,
                                             const std::function<void(int, int)>& progress) {
-  const bool refine = learned.config.net.refine_generations > 0 && learned.fit.iterations > 0;
+  const bool refine = refines_on_each_rig(learned);
   std::vector<const char*> names{"tabular", "network", "pid_nominal", "lqr_nominal"};
   if (refine) {
     names.emplace_back("network_rig");

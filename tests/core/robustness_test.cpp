@@ -69,13 +69,18 @@ TEST(Robustness, TheNetworkRefinedOnARigsModelHoldsWhereTheNominalOneMisses) {
 
 // On the observer the network reads the model's estimate, not the observation's velocity, and
 // reset() forgets it: the same readings give the same commands again.
+// Any network of (position, velocity) will do, so no session is learned for it.
 TEST(Robustness, TheObservedNetworkIgnoresTheReadingsVelocityAndResetForgetsTheEstimate) {
-  const ExperimentResult& learned = fine_seed_1();
-  ASSERT_EQ(learned.network.inputs(), 2);
-  const ExperimentConfig& c = learned.config;
-  NetworkController observed(learned.network, c.learn.action_limit_rad, c.plant, c.sensor,
-                             c.learn.period_s);
-  NetworkController readings(learned.network, c.learn.action_limit_rad);
+  ExperimentConfig c;
+  ASSERT_FALSE(apply_preset(c, "fine"));
+  Mlp net(2, 10);
+  net.set_input_range(0, 0.0, c.plant.beam_length_m);
+  net.set_input_range(1, -c.learn.velocity_limit_m_s, c.learn.velocity_limit_m_s);
+  net.set_output_range(-c.learn.action_limit_rad, c.learn.action_limit_rad);
+  Rng rng(5);
+  net.initialise(rng);
+  NetworkController observed(net, c.learn.action_limit_rad, c.plant, c.sensor, c.learn.period_s);
+  NetworkController readings(net, c.learn.action_limit_rad);
   auto drive = [&](Controller& controller, double velocity_m_s) {
     controller.reset();
     std::vector<double> commands;

@@ -111,7 +111,7 @@ int run_experiment_command(const ExperimentOptions& options, std::ostream& out) 
   if (options.robustness) {
     std::vector<RobustnessRun> runs;
     // Refining the network on each of the 96 rigs takes minutes: say how far it is.
-    const bool slow = result.config.net.refine_generations > 0;
+    const bool slow = refines_on_each_rig(result);
     robustness = robustness_table(result, &runs, [&](int done, int points) {
       if (slow && (done % 12 == 0 || done == points)) {
         std::cerr << "robustness: " << done << " of " << points << " rigs\n";

@@ -62,6 +62,10 @@ struct RobustnessRun {
 NetworkController network_refined_on_rig(const ExperimentResult& learned,
                                          const RobustnessPoint& point, int index);
 
+/// Whether robustness_table refines `learned`'s network on every point (a `network_rig` row): only
+/// where the experiment refined it, as the fine preset does.
+bool refines_on_each_rig(const ExperimentResult& learned);
+
 /// On every point of the grid, in this order: the learned controllers of `learned` (trained on the
 /// nominal plant) as they are (`tabular`, `network`); PID and LQR designed from the nominal model
 /// at the point's period (`pid_nominal`, `lqr_nominal`); when `learned` refines its network,
