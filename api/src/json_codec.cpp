@@ -43,6 +43,14 @@ json refine_to_json(const RefineReport& refine) {
               {"kept", refine.kept}};
 }
 
+json network_input_names(int inputs) {
+  // Three inputs are the observer's estimates (net.inputs=observer); one or two, the readings.
+  if (inputs == 3) {
+    return json{"estimated_position_m", "estimated_velocity_m_s", "estimated_beam_angle_rad"};
+  }
+  return inputs > 1 ? json{"position_m", "velocity_m_s"} : json{"position_m"};
+}
+
 json network_to_json(const Mlp& net) {
   json input_ranges = json::array();
   for (int i = 0; i < net.inputs(); ++i) {
@@ -58,12 +66,8 @@ json network_to_json(const Mlp& net) {
   }
   std::vector<double> b1(net.b1().data(), net.b1().data() + net.b1().size());
   std::vector<double> w2(net.w2().data(), net.w2().data() + net.w2().size());
-  json inputs = json::array({"position_m"});
-  if (net.inputs() > 1) {
-    inputs.push_back("velocity_m_s");
-  }
   return json{{"format", "qbeam-mlp-1"},
-              {"inputs", inputs},
+              {"inputs", network_input_names(net.inputs())},
               {"output", "angle_rad"},
               {"hidden_units", net.hidden()},
               {"activation", "tanh"},
@@ -130,10 +134,11 @@ std::optional<Mlp> network_from_json(const json& j, int expected_inputs, std::st
     if (member(j, "output") != "angle_rad") {
       throw Invalid{"output: expected \"angle_rad\""};
     }
-    const json expected_names =
-        expected_inputs > 1 ? json{"position_m", "velocity_m_s"} : json{"position_m"};
+    const json expected_names = network_input_names(expected_inputs);
     if (member(j, "inputs") != expected_names) {
-      throw Invalid{"inputs: expected " + expected_names.dump() + " for this grid"};
+      throw Invalid{"inputs: expected " + expected_names.dump() +
+                    (expected_inputs == 3 ? " (net.inputs=observer)"
+                                          : " for this grid (net.inputs=readings)")};
     }
     const json& hidden_json = member(j, "hidden_units");
     if (!hidden_json.is_number_integer() || hidden_json.get<std::int64_t>() < 1 ||

@@ -100,6 +100,12 @@ PolicyNetwork learn_policy_network(const ExperimentConfig& config, const Learnin
                                    const std::function<bool()>& cancelled) {
   PolicyNetwork learned;
   learned.network = fit_policy_network(config, space, policy, visits, learned.fit);
+  if (config.net.inputs == NetworkInputs::kObserver && learned.network.inputs() == 2) {
+    // The observer also estimates the beam's angle, which the table does not hold: a third
+    // input over the commands' range that starts with no weight, for the refinement to use.
+    learned.network = with_extra_input(learned.network, -config.learn.action_limit_rad,
+                                       config.learn.action_limit_rad);
+  }
   if (learned.fit.iterations > 0) {
     learned.refine =
         refine_network(config, space, learned.network, stream_seed(config, kNetRefine), cancelled);
@@ -217,9 +223,8 @@ ExperimentResult run_experiment(const ExperimentConfig& config) {
     }
   }
 
-  const double limit = config.learn.action_limit_rad;
   TabularController tabular(space, result.policy);
-  NetworkController network(result.network, limit);
+  NetworkController network = make_network_controller(config, result.network);
   PidController pid = make_pid(config);
   LqrController lqr = make_lqr(config);
   result.evaluations.push_back(evaluate_controller(config, space, tabular, "tabular"));

@@ -37,7 +37,7 @@ constexpr std::array<std::string_view, 0> kPaper{};
 // rule, and value iteration on the estimated transition model after every trial (warm-started,
 // to 0.1 % of the largest |Q|). Smaller angles in finer steps (1°) keep the greedy policy from
 // overshooting; the tight band is the ±1 cm of the target this preset is held to.
-constexpr std::array<std::string_view, 25> kFine{"learn.position_levels=41",
+constexpr std::array<std::string_view, 27> kFine{"learn.position_levels=41",
                                                  "learn.velocity_levels=15",
                                                  "learn.velocity_limit_cm_s=15",
                                                  "learn.action_levels=13",
@@ -57,7 +57,9 @@ constexpr std::array<std::string_view, 25> kFine{"learn.position_levels=41",
                                                  "learn.model_tolerance=1e-3",
                                                  "learn.angle_change_penalty_per_deg=2",
                                                  "net.hidden_units=10",
+                                                 "net.inputs=observer",
                                                  "net.refine_generations=100",
+                                                 "net.refine_final_error_per_cm=30000",
                                                  "eval.start_cm=15",
                                                  "eval.iterations=100",
                                                  "eval.settle_window_s=2",
@@ -131,6 +133,10 @@ std::optional<std::string> validate(const ExperimentConfig& config) {
   }
   if (config.eval.start_m > length) {
     return "eval.start_cm: beyond the beam (" + cm(length) + " cm)";
+  }
+  if (config.net.inputs == NetworkInputs::kObserver && config.learn.velocity_levels < 2) {
+    return "net.inputs: observer needs a velocity in the state (learn.velocity_levels > 1): the "
+           "network is fitted to the table's policy over position and velocity";
   }
   if (config.learn.epsilon_end > config.learn.epsilon_start) {
     return "learn.epsilon_end: larger than learn.epsilon_start";

@@ -25,4 +25,19 @@ void NetworkController::reset() {
   }
 }
 
+int network_input_count(const ExperimentConfig& config) {
+  if (config.net.inputs == NetworkInputs::kObserver) {
+    return 3;
+  }
+  return config.learn.velocity_levels > 1 ? 2 : 1;
+}
+
+NetworkController make_network_controller(const ExperimentConfig& config, Mlp net) {
+  if (config.net.inputs == NetworkInputs::kObserver) {
+    return {std::move(net), config.learn.action_limit_rad, config.plant, config.sensor,
+            config.learn.period_s};
+  }
+  return {std::move(net), config.learn.action_limit_rad};
+}
+
 }  // namespace qbeam

@@ -35,32 +35,38 @@ std::vector<Episode> draw_episodes(const LearningParams& learn, Rng& rng, int co
 
 /// Mean return of `net` over `episodes`: the learning reward summed over each trial.
 double mean_return(const ExperimentConfig& config, const LearningSpace& space, const Mlp& net,
-                   const std::vector<Episode>& episodes, int periods, NetworkInputs inputs) {
-  const double limit = config.learn.action_limit_rad;
+                   const std::vector<Episode>& episodes, int periods) {
   double total = 0.0;
   for (const Episode& e : episodes) {
     SimulatedRig rig(config.plant, config.sensor, e.noise_seed);
     StateEstimator estimator(config.estimator);
-    NetworkController controller =
-        inputs == NetworkInputs::kObserver
-            ? NetworkController(net, limit, config.plant, config.sensor, config.learn.period_s)
-            : NetworkController(net, limit);
+    NetworkController controller = make_network_controller(config, net);
     rig.place_ball(e.start_m);
     double previous = 0.0;
     const double setpoint = config.learn.setpoint_m;
     const double direction = setpoint >= e.start_m ? 1.0 : -1.0;
     double beyond_m = 0.0;
+    double late_sum_m = 0.0;
+    const int late_from = periods / 2;
     for (int i = 0; i < periods; ++i) {
       const Observation obs = estimator.update(rig.measure());
       const double angle = controller.update(obs, config.learn.period_s);
       total += space.reward(obs, angle, previous);
       // The overshoot is judged on the simulated ball, not on the readings: a peak of the
       // sensor's noise would hide how far the ball went.
-      beyond_m = std::max(beyond_m, direction * (rig.model().state().position_m - setpoint));
+      const double ball_m = rig.model().state().position_m;
+      beyond_m = std::max(beyond_m, direction * (ball_m - setpoint));
+      if (i >= late_from) {
+        late_sum_m += ball_m - setpoint;
+      }
       previous = angle;
       rig.advance(config.learn.period_s, angle);
     }
     total -= config.net.refine_overshoot_per_cm * beyond_m * kCmPerM;
+    // The steady-state error, on the ball too: a ball held short by the rail's friction costs as
+    // the evaluation counts it, not only by the reward of its last periods.
+    const double late_error_m = late_sum_m / static_cast<double>(periods - late_from);
+    total -= config.net.refine_final_error_per_cm * std::abs(late_error_m) * kCmPerM;
   }
   return total / static_cast<double>(episodes.size());
 }
@@ -72,8 +78,7 @@ int refinement_trials(const NetworkParams& params) {
 }
 
 RefineReport refine_network(const ExperimentConfig& config, const LearningSpace& space, Mlp& net,
-                            std::uint64_t seed, const std::function<bool()>& cancelled,
-                            NetworkInputs inputs) {
+                            std::uint64_t seed, const std::function<bool()>& cancelled) {
   const NetworkParams& p = config.net;
   RefineReport report;
   if (p.refine_generations <= 0) {
@@ -83,7 +88,7 @@ RefineReport refine_network(const ExperimentConfig& config, const LearningSpace&
   const int periods =
       std::max(1, static_cast<int>(std::lround(p.refine_episode_s / config.learn.period_s)));
   const std::vector<Episode> validation = draw_episodes(config.learn, rng, p.refine_validation);
-  report.validation_return_before = mean_return(config, space, net, validation, periods, inputs);
+  report.validation_return_before = mean_return(config, space, net, validation, periods);
 
   Eigen::VectorXd mean = net.parameters();
   const auto n = mean.size();
@@ -108,7 +113,7 @@ RefineReport refine_network(const ExperimentConfig& config, const LearningSpace&
       for (std::size_t sign = 0; sign < 2; ++sign) {
         candidate.set_parameters(mean + (sign == 0 ? 1.0 : -1.0) * p.refine_sigma * eps);
         fitness[2 * static_cast<std::size_t>(k) + sign] =
-            mean_return(config, space, candidate, episodes, periods, inputs);
+            mean_return(config, space, candidate, episodes, periods);
       }
     }
     report.episodes += 2 * pairs * p.refine_starts;
@@ -139,8 +144,7 @@ RefineReport refine_network(const ExperimentConfig& config, const LearningSpace&
     report.generations = g;
   }
   candidate.set_parameters(mean);
-  report.validation_return_after =
-      mean_return(config, space, candidate, validation, periods, inputs);
+  report.validation_return_after = mean_return(config, space, candidate, validation, periods);
   report.episodes += 2 * p.refine_validation;
   report.kept = report.validation_return_after > report.validation_return_before;
   if (report.kept) {

@@ -61,10 +61,18 @@ bool meets_robustness_target(const ControllerEvaluation& evaluation, double peri
          !evaluation.reached_end_stop;
 }
 
+NetworkController nominal_network_on_rig(const ExperimentResult& learned,
+                                         const RobustnessPoint& point) {
+  ExperimentConfig nominal = robustness_config(learned.config, point);
+  nominal.plant = learned.config.plant;
+  return make_network_controller(nominal, learned.network);
+}
+
 NetworkController network_refined_on_rig(const ExperimentResult& learned,
                                          const RobustnessPoint& point, int index) {
   ExperimentConfig config = robustness_config(learned.config, point);
   config.net.refine_overshoot_per_cm = config.net.rig_refine_overshoot_per_cm;
+  config.net.inputs = NetworkInputs::kObserver;
   const LearningSpace space(config.learn, config.plant.beam_length_m);
   // The observer also estimates the beam's angle, which the table learned without: a third input,
   // over the commands' range, that starts with no weight.
@@ -74,10 +82,8 @@ NetworkController network_refined_on_rig(const ExperimentResult& learned,
                 : learned.network;
   refine_network(config, space, net,
                  derive_seed(static_cast<std::uint64_t>(learned.config.run.seed),
-                             kRigRefineStream + static_cast<std::uint64_t>(index)),
-                 {}, NetworkInputs::kObserver);
-  return {std::move(net), config.learn.action_limit_rad, config.plant, config.sensor,
-          point.period_s};
+                             kRigRefineStream + static_cast<std::uint64_t>(index)));
+  return make_network_controller(config, std::move(net));
 }
 
 bool refines_on_each_rig(const ExperimentResult& learned) {
@@ -105,7 +111,7 @@ std::vector<RobustnessRow> robustness_table(const ExperimentResult& learned,
     nominal.plant = learned.config.plant;
     const LearningSpace space(config.learn, config.plant.beam_length_m);
     TabularController tabular(space, learned.policy);
-    NetworkController network(learned.network, config.learn.action_limit_rad);
+    NetworkController network = nominal_network_on_rig(learned, point);
     PidController pid_nominal = make_pid(nominal);
     LqrController lqr_nominal = make_lqr(nominal);
     std::vector<Controller*> controllers{&tabular, &network, &pid_nominal, &lqr_nominal};

@@ -19,7 +19,7 @@ std::vector<SweepRun> runs_of_seed(const ExperimentConfig& base, std::int64_t se
   const ExperimentResult result = run_experiment(config);
   const LearningSpace space(config.learn, config.plant.beam_length_m);
   TabularController tabular(space, result.policy);
-  NetworkController network(result.network, config.learn.action_limit_rad);
+  NetworkController network = make_network_controller(config, result.network);
   PidController pid = make_pid(config);
   LqrController lqr = make_lqr(config);
   const std::array<std::pair<const char*, Controller*>, 4> controllers{

@@ -64,7 +64,7 @@ Mlp sample_net(int inputs) {
 }
 
 TEST(NetworkJson, RoundTrips) {
-  for (int inputs : {1, 2}) {
+  for (int inputs : {1, 2, 3}) {
     const Mlp net = sample_net(inputs);
     std::string error;
     // Through text, as a file or an upload would carry it.
@@ -72,11 +72,23 @@ TEST(NetworkJson, RoundTrips) {
         nlohmann::json::parse(api::network_to_json(net).dump()), inputs, error);
     ASSERT_TRUE(back.has_value()) << error;
     EXPECT_EQ(back->parameters(), net.parameters());
-    const std::array<double, 2> x{0.13, -0.02};
+    const std::array<double, 3> x{0.13, -0.02, 0.01};
     const auto in = std::span<const double>(x.data(), static_cast<std::size_t>(inputs));
     // Ranges are stored as [lo, hi], so the normalisation is recomputed: equal to rounding.
     EXPECT_NEAR(back->forward(in), net.forward(in), 1e-12);
   }
+}
+
+TEST(NetworkJson, TheInputsNamesSayWhereTheyComeFrom) {
+  EXPECT_EQ(api::network_to_json(sample_net(2))["inputs"],
+            (nlohmann::json{"position_m", "velocity_m_s"}));
+  EXPECT_EQ(api::network_to_json(sample_net(3))["inputs"],
+            (nlohmann::json{"estimated_position_m", "estimated_velocity_m_s",
+                            "estimated_beam_angle_rad"}));
+  // Three inputs on the readings would mean an input the loop does not have.
+  std::string error;
+  EXPECT_FALSE(api::network_from_json(api::network_to_json(sample_net(3)), 2, error));
+  EXPECT_EQ(error.rfind("inputs: expected", 0), 0U) << error;
 }
 
 TEST(NetworkJson, EveryDefectIsNamed) {
@@ -102,7 +114,12 @@ TEST(NetworkJson, EveryDefectIsNamed) {
   EXPECT_EQ(error_of([](auto& j) { j["activation"] = "relu"; }),
             "activation: only \"tanh\" is supported");
   EXPECT_EQ(error_of([](auto&) {}, 2),
-            "inputs: expected [\"position_m\",\"velocity_m_s\"] for this grid");
+            "inputs: expected [\"position_m\",\"velocity_m_s\"] for this grid "
+            "(net.inputs=readings)");
+  // A network on the readings where the daemon's read the observer: refused, by its names.
+  EXPECT_EQ(error_of([](auto&) {}, 3),
+            "inputs: expected [\"estimated_position_m\",\"estimated_velocity_m_s\","
+            "\"estimated_beam_angle_rad\"] (net.inputs=observer)");
   EXPECT_EQ(error_of([](auto& j) { j = nlohmann::json::array(); }),
             "the network must be a JSON object");
 }

@@ -318,6 +318,49 @@ TEST_F(Api, NetworkDownloadUploadDownloadIsByteIdentical) {
   EXPECT_EQ(test::slurp(dir_ / "state" / "network.json"), first->body + "\n");
 }
 
+TEST_F(Api, TheFinePresetsNetworkReadsTheObserverAndTakesOnlyNetworksThatDo) {
+  // net.inputs=observer (the fine preset's): the fitted network gets the beam's estimated angle
+  // as a third input, says so in its input names, drives the loop, and round-trips; a network on
+  // the readings is refused by name.
+  start({"--sim-speed", "400", "--preset", "fine", "--set", "net.refine_generations=1"});
+  ASSERT_EQ(send("POST", "/api/v1/trials", json{{"trials", 2}, {"max_iterations", 100}})->status,
+            202);
+  wait_status([](const json& s) { return s.at("controllers").at("network").get<bool>(); }, 60s);
+  auto first = client().Get("/api/v1/network");
+  ASSERT_EQ(first->status, 200);
+  const json net = json::parse(first->body);
+  EXPECT_EQ(net.at("inputs"),
+            (json{"estimated_position_m", "estimated_velocity_m_s", "estimated_beam_angle_rad"}));
+  EXPECT_EQ(net.at("input_ranges").size(), 3U);
+  EXPECT_EQ(net.at("w1").at(0).size(), 3U);
+  auto put = client().Put("/api/v1/network", first->body, "application/json");
+  ASSERT_EQ(put->status, 200) << put->body;
+  EXPECT_EQ(json::parse(put->body).at("inputs"), 3);
+  EXPECT_EQ(client().Get("/api/v1/network")->body, first->body);
+  ASSERT_EQ(
+      send("PUT", "/api/v1/mode", json{{"mode", "network"}, {"accept_failed_gate", true}})->status,
+      200);
+  // The loop drives it, on the observer, period after period.
+  const int periods = get_json("/api/v1/status").at("loop").at("periods").get<int>();
+  const json status = wait_status(
+      [&](const json& s) { return s.at("loop").at("periods").get<int>() > periods + 20; }, 10s);
+  EXPECT_EQ(status.at("mode"), "network");
+  EXPECT_FALSE(status.at("fault").at("latched").get<bool>());
+  json readings = net;
+  readings["inputs"] = {"position_m", "velocity_m_s"};
+  readings["input_ranges"].erase(2);
+  for (auto& row : readings["w1"]) {
+    row.erase(2);
+  }
+  auto res = send("PUT", "/api/v1/network", readings);
+  EXPECT_EQ(res->status, 400);
+  EXPECT_EQ(error_code(res), "invalid_network");
+  EXPECT_NE(json::parse(res->body).at("error").at("message").get<std::string>().find(
+                "net.inputs=observer"),
+            std::string::npos)
+      << res->body;
+}
+
 TEST_F(Api, WithRefinementSetTheNetworkIsRefinedAtSessionEndAndByTrain) {
   // net.refine_generations: the session's end and POST /network/train refine the fitted network
   // in simulated trials on the daemon's plant model (3 generations of 16 pairs × 2 × 4 trials,

@@ -52,11 +52,14 @@ TEST(Allocation, ControllersAndThePlantAllocateNothingPerPeriod) {
   net.set_input_range(1, -0.15, 0.15);
   net.set_output_range(-0.1, 0.1);
   NetworkController network(net, 0.1);
+  // The fine preset's network reads the observer (net.inputs=observer), with a third input.
+  NetworkController observed = make_network_controller(config, with_extra_input(net, -0.1, 0.1));
   PidController pid(config.pid, config.plant, config.sensor, 0.01, 0.2, 0.35);
   LqrController lqr(config.lqr, config.plant, config.sensor, 0.01, 0.2, 0.35);
   ConstantController manual(0.01);
   EXPECT_EQ(allocations_of(tabular, config), 0);
   EXPECT_EQ(allocations_of(network, config), 0);
+  EXPECT_EQ(allocations_of(observed, config), 0);
   EXPECT_EQ(allocations_of(pid, config), 0);
   EXPECT_EQ(allocations_of(lqr, config), 0);
   EXPECT_EQ(allocations_of(manual, config), 0);

@@ -72,6 +72,35 @@ TEST(NetworkRefine, RefinedWeightsThatScoreWorseAreNotKept) {
   EXPECT_EQ(f.network.parameters(), before);
 }
 
+TEST(NetworkRefine, ABallHeldShortCostsTheFinalErrorWeightPerCm) {
+  // A network that always commands a level beam leaves a ball placed at 15 cm where it is: 5 cm
+  // short of the setpoint over the whole trial, with no overshoot. The final-error term takes
+  // exactly its weight per cm of that from each validation trial's score.
+  ExperimentConfig config;
+  ASSERT_FALSE(apply_preset(config, "fine"));
+  config.net.inputs = NetworkInputs::kReadings;
+  config.learn.start_min_m = 0.15;
+  config.learn.start_max_m = 0.15;
+  config.net.refine_generations = 1;
+  config.net.refine_pairs = 1;
+  config.net.refine_starts = 1;
+  config.net.refine_validation = 2;
+  const LearningSpace space(config.learn, config.plant.beam_length_m);
+  Mlp level(2, 2);
+  level.set_parameters(Eigen::VectorXd::Zero(level.parameter_count()));
+  level.set_input_range(0, 0.0, 0.4);
+  level.set_input_range(1, -0.15, 0.15);
+  level.set_output_range(-0.1, 0.1);
+  const auto before = [&](double per_cm) {
+    ExperimentConfig c = config;
+    c.net.refine_final_error_per_cm = per_cm;
+    Mlp net = level;
+    return refine_network(c, space, net, 7).validation_return_before;
+  };
+  EXPECT_NEAR(before(0.0) - before(1000.0), 1000.0 * 5.0, 1e-6);
+  EXPECT_LT(before(0.0), 0.0);  // the reward of eq. (7) already counts the error each period
+}
+
 TEST(NetworkRefine, ACancelledRefinementStopsAtOnceAndKeepsTheFittedWeights) {
   Fitted f = fitted_fine_network();
   f.config.net.refine_generations = 1000;

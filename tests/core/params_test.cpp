@@ -100,6 +100,10 @@ TEST(Validate, ChecksBetweenKeys) {
   c.learn.start_min_m = 0.3;
   c.learn.start_max_m = 0.2;
   EXPECT_EQ(*validate(c), "learn.start_min_cm: larger than learn.start_max_cm");
+  // The paper's state has no velocity, and the observer's network is fitted over two.
+  c = ExperimentConfig{};
+  c.net.inputs = NetworkInputs::kObserver;
+  EXPECT_EQ(validate(c)->substr(0, 47), "net.inputs: observer needs a velocity in the st");
 }
 
 }  // namespace

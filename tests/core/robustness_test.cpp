@@ -43,19 +43,19 @@ ControllerEvaluation run_on(const ExperimentResult& learned, const RobustnessPoi
   return evaluate_controller(config, space, controller, "network", config.eval.start_m);
 }
 
-// Two rigs where the network learned on the nominal plant misses: at the paper's period a nearly
-// undamped rail (c 0.2 1/s), where it drives the ball to an end stop, and at 20 ms the heaviest
-// rolling friction, where its small angles near the setpoint leave the ball outside ±1 cm for
-// 35 s. Refined on each rig's model at its period, on that model's observer (with the beam's
-// estimated angle as a third input), it meets the target on both.
+// Two rigs where the network learned on the nominal plant misses, though it reads the nominal
+// model's observer: at the paper's period a nearly undamped rail (c 0.2 1/s, rolling friction
+// 10 cm/s²), where it never settles in 38 s, and at 20 ms the heaviest rolling friction with the
+// slowest servo, where it takes 35 s into ±1 cm. Refined on each rig's model at its period, on
+// that model's observer, it meets the target on both (3.5 s of 8 and 1.5 s of 3).
 TEST(Robustness, TheNetworkRefinedOnARigsModelHoldsWhereTheNominalOneMisses) {
   const ExperimentResult& learned = fine_seed_1();
   ASSERT_GT(learned.refine.generations, 0);
   for (const RobustnessPoint point :
-       {RobustnessPoint{0.2, 0.25, 0.05, 0.3192}, RobustnessPoint{2.0, 0.40, 0.05, 0.02}}) {
+       {RobustnessPoint{0.2, 0.10, 0.05, 0.3192}, RobustnessPoint{10.0, 0.40, 0.1, 0.02}}) {
     SCOPED_TRACE("c " + std::to_string(point.viscous_per_s) + " period " +
                  std::to_string(point.period_s));
-    NetworkController nominal(learned.network, learned.config.learn.action_limit_rad);
+    NetworkController nominal = nominal_network_on_rig(learned, point);
     EXPECT_FALSE(meets_robustness_target(run_on(learned, point, nominal), point.period_s));
     NetworkController on_rig = network_refined_on_rig(learned, point, grid_index(point));
     EXPECT_EQ(on_rig.network().inputs(), 3);  // the observer's beam angle too

@@ -10,7 +10,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   const std::string text(reinterpret_cast<const char*>(data), size);  // NOLINT
   try {
     const nlohmann::json j = qbeam::api::parse_json_body(text, 32);
-    for (int inputs : {1, 2}) {
+    for (int inputs : {1, 2, 3}) {
       std::string error;
       if (auto net = qbeam::api::network_from_json(j, inputs, error)) {
         // What loads must round-trip and run.
@@ -19,7 +19,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
         if (!again) {
           __builtin_trap();
         }
-        const double x[2] = {0.1, 0.0};  // NOLINT(cppcoreguidelines-avoid-c-arrays)
+        const double x[3] = {0.1, 0.0, 0.0};  // NOLINT(cppcoreguidelines-avoid-c-arrays)
         (void)net->forward(std::span<const double>(x, static_cast<std::size_t>(inputs)));
       } else if (error.empty()) {
         __builtin_trap();  // a refusal must say why

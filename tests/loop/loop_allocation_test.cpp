@@ -56,6 +56,8 @@ TEST_P(LoopAllocation, NoneInAnyModeOverThousandsOfPeriods) {
     config.plant.integrator = Integrator::kEvents;
   }
   config.net.refine_generations = 0;  // off the loop, and uncounted: seconds of simulation here
+  // The fine preset's network mode runs the observer beside the network (net.inputs=observer).
+  EXPECT_EQ(config.net.inputs == NetworkInputs::kObserver, param.starts_with("fine"));
   TestLoop loop(config, 7);
   // Learning: a whole session of trials, trial ends and Q publication included.
   ASSERT_NE(loop->post(cmd::StartLearning{5}), 0U);

@@ -498,7 +498,7 @@ json ApiBackend::network() {
 
 json ApiBackend::put_network(const json& document) {
   std::string error;
-  const auto net = api::network_from_json(document, loop_.space().grid().dims(), error);
+  const auto net = api::network_from_json(document, network_input_count(loop_.config()), error);
   if (!net) {
     throw ApiError(400, "invalid_network", error);
   }
@@ -533,7 +533,7 @@ json ApiBackend::evaluate(const json& request) {
     runs.push_back(evaluate_controller(config, space, tabular, "tabular"));
   }
   if (net) {
-    NetworkController network(*net, config.learn.action_limit_rad);
+    NetworkController network = make_network_controller(config, *net);
     runs.push_back(evaluate_controller(config, space, network, "network"));
   }
   PidController pid = make_pid(config);

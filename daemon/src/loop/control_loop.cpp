@@ -136,6 +136,9 @@ void ControlLoop::set_mode(Mode mode) {
   }
   pid_.reset();
   lqr_.reset();
+  if (network_ != nullptr) {
+    network_->reset();  // a network on the observer starts its estimate again
+  }
   lqr_.set_setpoint(state_.setpoint_m);  // a placement may have moved it
   state_.mode = mode;
 }

@@ -138,7 +138,7 @@ void install_tabular(LoopHandle& loop, TabularPolicy policy) {
 
 void install_network(LoopHandle& loop, const Mlp& network) {
   loop.post(cmd::InstallNetwork{new NetworkController(  // NOLINT: owned by the command
-      network, loop.config().learn.action_limit_rad)});
+      make_network_controller(loop.config(), network))});
 }
 
 PolicyNetwork install_learned(LoopHandle& loop, const Eigen::MatrixXd& q,

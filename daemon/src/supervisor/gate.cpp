@@ -77,7 +77,7 @@ GateTest gate_tabular(const ExperimentConfig& config, const TabularPolicy& polic
 
 GateTest gate_network(const ExperimentConfig& config, const Mlp& network, std::string source) {
   const LearningSpace space(config.learn, config.plant.beam_length_m);
-  NetworkController net(network, config.learn.action_limit_rad);
+  NetworkController net = make_network_controller(config, network);
   return test_controller(config, space, net, "network", std::move(source));
 }
 

@@ -151,7 +151,7 @@ std::optional<std::pair<Eigen::MatrixXd, Eigen::MatrixXi>> StateStore::load_q(
   return std::make_pair(std::move(q), std::move(visits));
 }
 
-std::optional<Mlp> StateStore::load_network(const LearningSpace& space) const {
+std::optional<Mlp> StateStore::load_network(int inputs) const {
   const fs::path file = dir_ / "network.json";
   if (!fs::exists(file)) {
     return std::nullopt;
@@ -159,7 +159,7 @@ std::optional<Mlp> StateStore::load_network(const LearningSpace& space) const {
   std::string error;
   try {
     std::ifstream in(file);
-    if (auto network = api::network_from_json(json::parse(in), space.grid().dims(), error)) {
+    if (auto network = api::network_from_json(json::parse(in), inputs, error)) {
       log(kLogInfo, "loaded the network from " + file.string());
       return network;
     }

@@ -63,8 +63,8 @@ class StateStore {
   /// q.json, when there is one that loads; one that does not is moved aside (logged).
   [[nodiscard]] std::optional<std::pair<Eigen::MatrixXd, Eigen::MatrixXi>> load_q(
       const LearningSpace& space) const;
-  /// network.json, the same way; with its document as saved.
-  [[nodiscard]] std::optional<Mlp> load_network(const LearningSpace& space) const;
+  /// network.json, the same way, if it has `inputs` inputs (network_input_count).
+  [[nodiscard]] std::optional<Mlp> load_network(int inputs) const;
 
   /// Moves a file that does not load out of the way, so it is never overwritten silently.
   static void move_aside(const std::filesystem::path& path, const std::string& why);

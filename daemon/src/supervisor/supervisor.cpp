@@ -30,7 +30,7 @@ bool Supervisor::load_saved_state() {
   }
   auto& [q, visits] = *saved;
   loop_.load_state(q, visits);
-  if (auto network = store_.load_network(loop_.space())) {
+  if (auto network = store_.load_network(network_input_count(loop_.config()))) {
     install_tabular(loop_, extract_policy(loop_.space(), q, visits));
     install_network(loop_, *network);
     network_.set(*network, api::network_to_json(*network).dump());

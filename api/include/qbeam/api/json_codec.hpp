@@ -43,6 +43,10 @@ nlohmann::json config_to_json(const ExperimentConfig& config);
 nlohmann::json metrics_to_json(const StepMetrics& metrics);
 /// The network with its normalisation (schema in docs/EXPERIMENT.md).
 nlohmann::json network_to_json(const Mlp& net);
+/// The names of a network's inputs, which say where they come from: ["position_m"] or
+/// ["position_m", "velocity_m_s"] on the readings; ["estimated_position_m",
+/// "estimated_velocity_m_s", "estimated_beam_angle_rad"] on the observer (three inputs).
+nlohmann::json network_input_names(int inputs);
 /// {generations, trials, validation_return_before, validation_return_after, kept}: what refining
 /// a fitted network in simulated trials did (all 0 and false when it did not run).
 nlohmann::json refine_to_json(const RefineReport& refine);

@@ -6,17 +6,11 @@
 
 #include "qbeam/core/ball_observer.hpp"
 #include "qbeam/core/controller.hpp"
+#include "qbeam/core/experiment_config.hpp"
 #include "qbeam/core/mlp.hpp"
+#include "qbeam/core/network_fit.hpp"
 
 namespace qbeam {
-
-/// Where the network's inputs come from.
-enum class NetworkInputs {
-  kReadings,  ///< the reading and its filtered finite difference (the paper's, and the daemon's)
-  /// the model's Kalman estimate (BallObserver, eq. M4) of position, velocity and, for a
-  /// network of three inputs, the beam's angle
-  kObserver,
-};
 
 /// Feeds (position), (position, velocity) or, on the observer, (position, velocity, beam angle)
 /// to the network; the output, clipped to ±limit_rad, is the commanded beam angle.
@@ -42,5 +36,13 @@ class NetworkController final : public Controller {
   double limit_rad_;
   std::optional<BallObserver> observer_;
 };
+
+/// The inputs a network of `config` has: its state's dimensions on the readings, three on the
+/// observer.
+int network_input_count(const ExperimentConfig& config);
+
+/// The controller `config` drives `net` with: on config.net.inputs, with the observer of
+/// config.plant sampled every config.learn.period_s.
+NetworkController make_network_controller(const ExperimentConfig& config, Mlp net);
 
 }  // namespace qbeam

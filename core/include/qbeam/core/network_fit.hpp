@@ -18,10 +18,24 @@ enum class Trainer {
 constexpr std::array<std::string_view, 2> kTrainerNames{"lm", "adam"};
 constexpr std::span<const std::string_view> choice_names(Trainer) { return kTrainerNames; }
 
+/// Where the network's inputs come from.
+enum class NetworkInputs {
+  kReadings,  ///< the reading and its filtered finite difference (the paper's)
+  /// the model's Kalman estimate (BallObserver, eq. M4) of position, velocity and the beam's
+  /// angle: a network of three inputs
+  kObserver,
+};
+constexpr std::array<std::string_view, 2> kNetworkInputsNames{"readings", "observer"};
+constexpr std::span<const std::string_view> choice_names(NetworkInputs) {
+  return kNetworkInputsNames;
+}
+
 // clang-format off
 #define QBEAM_NETWORK_PARAMS(X) \
   X(int, hidden_units, "hidden_units", "", 1.0, 10.0, 1.0, 256.0, \
     "tanh units in the hidden layer.") \
+  X(NetworkInputs, inputs, "inputs", "", 1.0, 0.0, 0.0, 1.0, \
+    "What the network reads: readings (the position reading and its finite-difference velocity, the paper's) or observer (the plant model's Kalman estimate of position, velocity and beam angle; needs learn.velocity_levels > 1).") \
   X(Trainer, trainer, "trainer", "", 1.0, 0.0, 0.0, 1.0, \
     "Fitting method: lm (Levenberg–Marquardt) or adam.") \
   X(int, iterations, "iterations", "", 1.0, 300.0, 1.0, 1e6, \
@@ -46,6 +60,8 @@ constexpr std::span<const std::string_view> choice_names(Trainer) { return kTrai
     "Refinement: standard deviation of the perturbation of each (normalised) weight.") \
   X(double, refine_overshoot_per_cm, "refine_overshoot_per_cm", "1/cm", 1.0, 30000.0, 0.0, 1e9, \
     "Refinement: a trial's score also loses this much per cm the simulated ball went past the setpoint (its true position: a noise peak is no overshoot).") \
+  X(double, refine_final_error_per_cm, "refine_final_error_per_cm", "1/cm", 1.0, 0.0, 0.0, 1e9, \
+    "Refinement: a trial's score also loses this much per cm between the setpoint and the simulated ball's mean position over the trial's second half (a ball held short by friction).") \
   X(double, refine_step, "refine_step", "", 1.0, 0.01, 1e-8, 10.0, \
     "Refinement: Adam step size on the weights.") \
   X(double, rig_refine_overshoot_per_cm, "rig_refine_overshoot_per_cm", "1/cm", 1.0, 3000.0, 0.0, 1e9, \

@@ -37,10 +37,10 @@ int refinement_trials(const NetworkParams& params);
 /// perturbations (Adam). The refined weights replace the fitted ones only if their mean return
 /// over a separate set of validation trials is higher. `cancelled`, if given, is asked before
 /// each generation (a daemon shutting down): once it says true the fitted weights stay. The trials
-/// run on config.plant at config.learn.period_s; with NetworkInputs::kObserver the network acts
-/// on that plant's observer (NetworkController's second constructor).
+/// run on config.plant at config.learn.period_s, the network driven as make_network_controller
+/// drives it (on config.net.inputs). A trial also loses net.refine_final_error_per_cm for each cm
+/// of the ball's mean error over its second half.
 RefineReport refine_network(const ExperimentConfig& config, const LearningSpace& space, Mlp& net,
-                            std::uint64_t seed, const std::function<bool()>& cancelled = {},
-                            NetworkInputs inputs = NetworkInputs::kReadings);
+                            std::uint64_t seed, const std::function<bool()>& cancelled = {});
 
 }  // namespace qbeam

@@ -52,6 +52,11 @@ struct RobustnessRun {
   double itae_cm_s2 = 0.0;
 };
 
+/// `learned`'s network as learned, driven on `point`'s rig as it knows it: on its inputs
+/// (net.inputs), the observer of the nominal model at the rig's period. The table's `network` row.
+NetworkController nominal_network_on_rig(const ExperimentResult& learned,
+                                         const RobustnessPoint& point);
+
 /// `learned`'s network refined again (net.refine_generations generations of refine_network, the
 /// overshoot weighted by net.rig_refine_overshoot_per_cm) by
 /// simulated trials on `point`'s model at its period, acting on that model's observer (a network
