@@ -74,7 +74,7 @@ RigRecord record_excitation_on_rig(const ServeConfig& config, const ExcitationPa
   out << "connecting to " << config.serial << " (the board resets; a few seconds)...\n"
       << std::flush;
   FirmataPlant rig(config.serial, config.rig, config.experiment, calibration);
-  rig.start(std::max(1, config.serve.rt_priority - 1));  // just below the recording thread
+  rig.start(link_priority(config.serve));
 
   Excitation excitation(params, config.experiment.plant, config.experiment.sensor);
   const int periods = excitation.periods();

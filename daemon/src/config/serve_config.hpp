@@ -2,6 +2,7 @@
 /// @file What `qbeamd serve` runs with: the serve.* keys, and the configuration built from the
 /// defaults, a preset, the config file and the command line.
 
+#include <algorithm>
 #include <cstdint>
 #include <nlohmann/json_fwd.hpp>
 #include <optional>
@@ -63,6 +64,10 @@ namespace qbeam::daemon {
 struct ServeParams {
   QBEAM_SERVE_PARAMS(QBEAM_PARAM_MEMBER)
 };
+
+/// The serial link thread's SCHED_FIFO priority: just below the control (or recording) thread's,
+/// so a report is read as soon as the loop is not running, and never instead of it.
+inline int link_priority(const ServeParams& serve) { return std::max(1, serve.rt_priority - 1); }
 
 /// Everything `serve` runs with.
 struct ServeConfig {

@@ -216,7 +216,7 @@ int run_serve_command(const ServeOptions& options) {
   }
   if (rig != nullptr) {
     // The link thread: after mlockall, with a small stack; just below the loop's priority.
-    rig->start(std::max(1, config.serve.rt_priority - 1));
+    rig->start(link_priority(config.serve));
   }
   const PmQosRequest pm_qos(config.serve.cpu_dma_latency_us);  // held until the daemon exits
   ServeFacts& facts = supervisor.facts();
