@@ -11,13 +11,12 @@ Prints one line per seed and the counts; exits 1 if any seed's loop did not hold
   tests/bench/daemon_fine_network.py [--qbeamd build/release/daemon/qbeamd] [--seeds 1-10]
                                      [--speed 400]
 """
-import argparse
 import subprocess
 import sys
 import tempfile
 import time
 
-from gate_seeds import call, free_port, until, _up
+from gate_seeds import _up, call, free_port, seed_arguments, until
 
 
 def meets(run):
@@ -65,13 +64,7 @@ def one_seed(qbeamd, seed, speed):
 
 
 def main():
-    parser = argparse.ArgumentParser()
-    parser.add_argument("--qbeamd", default="build/release/daemon/qbeamd")
-    parser.add_argument("--seeds", default="1-10")
-    parser.add_argument("--speed", type=float, default=400)
-    args = parser.parse_args()
-    lo, _, hi = args.seeds.partition("-")
-    seeds = range(int(lo), int(hi or lo) + 1)
+    args, seeds = seed_arguments("1-10", 400)
     met_count = held_count = 0
     for seed in seeds:
         inputs, run, held, (lo_cm, hi_cm) = one_seed(args.qbeamd, seed, args.speed)

@@ -82,14 +82,19 @@ def _completed(base):
     return None
 
 
-def main():
+def seed_arguments(seeds, speed):
+    """The session benches' command line: --qbeamd, --seeds A-B, --speed; (args, seed range)."""
     parser = argparse.ArgumentParser()
     parser.add_argument("--qbeamd", default="build/release/daemon/qbeamd")
-    parser.add_argument("--seeds", default="1-20")
-    parser.add_argument("--speed", type=float, default=200)
+    parser.add_argument("--seeds", default=seeds)
+    parser.add_argument("--speed", type=float, default=speed)
     args = parser.parse_args()
     lo, _, hi = args.seeds.partition("-")
-    seeds = range(int(lo), int(hi or lo) + 1)
+    return args, range(int(lo), int(hi or lo) + 1)
+
+
+def main():
+    args, seeds = seed_arguments("1-20", 200)
     held_count = 0
     by = {}
     for seed in seeds:
