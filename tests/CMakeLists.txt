@@ -42,7 +42,8 @@ endif()
 # the daemon's common pieces.
 find_package(Threads REQUIRED)
 add_executable(qbeam_rt_tests rt/spsc_ring_test.cpp rt/seqlock_test.cpp rt/latency_histogram_test.cpp
-                              rt/thread_test.cpp common/trial_id_test.cpp common/atomic_file_test.cpp)
+                              rt/thread_test.cpp rt/stall_watch_test.cpp common/trial_id_test.cpp
+                              common/atomic_file_test.cpp)
 target_link_libraries(qbeam_rt_tests PRIVATE qbeam_rt qbeam_common GTest::gtest GTest::gtest_main
                                              Threads::Threads)
 target_include_directories(qbeam_rt_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})

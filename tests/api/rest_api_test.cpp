@@ -981,7 +981,9 @@ TEST_F(Api, TheLoopKeepsItsPeriodWhileTheApiIsHammered) {
   std::cout << "[          ] " << answered.load() << " requests answered in 5 s, " << failed.load()
             << " failed; loop periods " << before.at("loop").at("periods") << " -> "
             << after.at("loop").at("periods") << ", wake-up p99 "
-            << after.at("loop").at("wakeup_latency_us").at("p99") << " us\n";
+            << after.at("loop").at("wakeup_latency_us").at("p99") << " us, max "
+            << after.at("loop").at("wakeup_latency_us").at("max") << " us; compute max "
+            << after.at("loop").at("compute_time_us").at("max") << " us\n";
   EXPECT_GT(answered.load(), 100);
   EXPECT_EQ(failed.load(), 0);
   test::expect_overruns_at_most(after.at("loop").at("overruns").get<long>(), 0, machine);

@@ -27,6 +27,38 @@
 
 namespace qbeam::test {
 
+/// The time a CPU lost over the last `window_ns`, from the spans between missed deadlines and
+/// late wake-ups. A span that began before the window counts for the part inside it, so one
+/// wake-up later than the whole window fills it (a span must not be dropped for where it began).
+class LostTimeWindow {
+ public:
+  explicit LostTimeWindow(std::int64_t window_ns) : window_ns_(window_ns) {}
+
+  /// The CPU lost [since, until); spans arrive in order and do not overlap.
+  void add(std::int64_t since, std::int64_t until) {
+    if (until > since) {
+      spans_.emplace_back(since, until);
+    }
+  }
+  /// The lost time within (now - window, now].
+  [[nodiscard]] std::int64_t lost_ns(std::int64_t now) {
+    const std::int64_t from = now - window_ns_;
+    while (!spans_.empty() && spans_.front().second <= from) {
+      spans_.pop_front();
+    }
+    std::int64_t lost = 0;
+    for (const auto& [since, until] : spans_) {
+      lost += std::min(until, now) - std::max(since, from);
+    }
+    return lost;
+  }
+  void clear() { spans_.clear(); }
+
+ private:
+  std::int64_t window_ns_;
+  std::deque<std::pair<std::int64_t, std::int64_t>> spans_;  // [since, until)
+};
+
 class StallWatch {
  public:
   /// Counts the times a CPU lost more than `stall_s` (pass about the loop's period) within one
@@ -56,8 +88,8 @@ class StallWatch {
   [[nodiscard]] long stalls() const { return stalls_.load(); }
   /// The latest wake-up, ms.
   [[nodiscard]] double worst_ms() const { return static_cast<double>(worst_ns_.load()) / 1e6; }
-  /// The most time one CPU lost within one window, ms: a bound on what the machine took from a
-  /// period's work.
+  /// The most time one CPU lost within one window, or at once (a wake-up later than the window),
+  /// ms: a bound on what the machine took from a period's work.
   [[nodiscard]] double worst_lost_ms() const {
     return static_cast<double>(worst_lost_ns_.load()) / 1e6;
   }
@@ -87,8 +119,7 @@ class StallWatch {
     pthread_setschedparam(pthread_self(), SCHED_FIFO, &sp);  // stays SCHED_OTHER without privilege
     std::int64_t deadline = now_ns();
     std::int64_t lost_until = deadline;  // the time lost so far is counted up to here
-    std::deque<std::pair<std::int64_t, std::int64_t>> lost;  // (since, ns) within the window
-    std::int64_t lost_in_window = 0;
+    LostTimeWindow lost(window_ns_);
     while (!stop_.load()) {
       deadline += kPeriod_ns;
       const timespec at{static_cast<time_t>(deadline / 1'000'000'000),
@@ -102,19 +133,14 @@ class StallWatch {
       // already counted (the deadlines a stall passed all wake at once after it).
       const std::int64_t since = std::max(deadline, lost_until);
       if (woke > since) {
-        lost.emplace_back(since, woke - since);
-        lost_in_window += woke - since;
+        lost.add(since, woke);
         lost_until = woke;
       }
-      while (!lost.empty() && lost.front().first < woke - window_ns_) {
-        lost_in_window -= lost.front().second;
-        lost.pop_front();
-      }
-      raise(worst_lost_ns_, lost_in_window);
+      const std::int64_t lost_in_window = lost.lost_ns(woke);
+      raise(worst_lost_ns_, std::max(lost_in_window, late));
       if (lost_in_window > stall_ns_ - 2 * kPeriod_ns) {
         ++stalls_;
         lost.clear();
-        lost_in_window = 0;
       }
       if (late > stall_ns_) {
         deadline = woke;  // as the loop does: no burst of catch-up wake-ups
