@@ -33,14 +33,15 @@ std::vector<Episode> draw_episodes(const LearningParams& learn, Rng& rng, int co
   return episodes;
 }
 
-/// Mean return of `net` over `episodes`: the learning reward summed over each trial.
-double mean_return(const ExperimentConfig& config, const LearningSpace& space, const Mlp& net,
-                   const std::vector<Episode>& episodes, int periods) {
+/// Mean return of `controller` over `episodes`: the learning reward summed over each trial.
+double mean_return(const ExperimentConfig& config, const LearningSpace& space,
+                   NetworkController& controller, const std::vector<Episode>& episodes,
+                   int periods) {
   double total = 0.0;
   for (const Episode& e : episodes) {
     SimulatedRig rig(config.plant, config.sensor, e.noise_seed);
     StateEstimator estimator(config.estimator);
-    NetworkController controller = make_network_controller(config, net);
+    controller.reset();
     rig.place_ball(e.start_m);
     double previous = 0.0;
     const double setpoint = config.learn.setpoint_m;
@@ -88,7 +89,9 @@ RefineReport refine_network(const ExperimentConfig& config, const LearningSpace&
   const int periods =
       std::max(1, static_cast<int>(std::lround(p.refine_episode_s / config.learn.period_s)));
   const std::vector<Episode> validation = draw_episodes(config.learn, rng, p.refine_validation);
-  report.validation_return_before = mean_return(config, space, net, validation, periods);
+  // One controller for every candidate: the weights change, the observer's gain does not.
+  NetworkController controller = make_network_controller(config, net);
+  report.validation_return_before = mean_return(config, space, controller, validation, periods);
 
   Eigen::VectorXd mean = net.parameters();
   const auto n = mean.size();
@@ -98,7 +101,6 @@ RefineReport refine_network(const ExperimentConfig& config, const LearningSpace&
   std::vector<Eigen::VectorXd> noise(static_cast<std::size_t>(pairs), Eigen::VectorXd(n));
   std::vector<double> fitness(static_cast<std::size_t>(2 * pairs));
   std::vector<int> order(fitness.size());
-  Mlp candidate = net;
   for (int g = 1; g <= p.refine_generations; ++g) {
     if (cancelled && cancelled()) {
       report.cancelled = true;
@@ -111,9 +113,9 @@ RefineReport refine_network(const ExperimentConfig& config, const LearningSpace&
         eps(i) = rng.normal();
       }
       for (std::size_t sign = 0; sign < 2; ++sign) {
-        candidate.set_parameters(mean + (sign == 0 ? 1.0 : -1.0) * p.refine_sigma * eps);
+        controller.set_parameters(mean + (sign == 0 ? 1.0 : -1.0) * p.refine_sigma * eps);
         fitness[2 * static_cast<std::size_t>(k) + sign] =
-            mean_return(config, space, candidate, episodes, periods);
+            mean_return(config, space, controller, episodes, periods);
       }
     }
     report.episodes += 2 * pairs * p.refine_starts;
@@ -143,8 +145,8 @@ RefineReport refine_network(const ExperimentConfig& config, const LearningSpace&
     mean.array() += p.refine_step * (m / c1).array() / ((v / c2).array().sqrt() + 1e-8);
     report.generations = g;
   }
-  candidate.set_parameters(mean);
-  report.validation_return_after = mean_return(config, space, candidate, validation, periods);
+  controller.set_parameters(mean);
+  report.validation_return_after = mean_return(config, space, controller, validation, periods);
   report.episodes += 2 * p.refine_validation;
   report.kept = report.validation_return_after > report.validation_return_before;
   if (report.kept) {

@@ -30,6 +30,9 @@ class NetworkController final : public Controller {
   double update(const Observation& observation, double dt_s) override;
   void reset() override;
   [[nodiscard]] const Mlp& network() const { return net_; }
+  /// The same network with other weights (Mlp::set_parameters), on the same observer: what a
+  /// search over weights evaluates without solving the filter's Riccati equation again.
+  void set_parameters(const Eigen::VectorXd& parameters) { net_.set_parameters(parameters); }
 
  private:
   Mlp net_;
