@@ -99,13 +99,8 @@ PolicyNetwork learn_policy_network(const ExperimentConfig& config, const Learnin
                                    const TabularPolicy& policy, const Eigen::MatrixXi& visits,
                                    const std::function<bool()>& cancelled) {
   PolicyNetwork learned;
-  learned.network = fit_policy_network(config, space, policy, visits, learned.fit);
-  if (config.net.inputs == NetworkInputs::kObserver && learned.network.inputs() == 2) {
-    // The observer also estimates the beam's angle, which the table does not hold: a third
-    // input over the commands' range that starts with no weight, for the refinement to use.
-    learned.network = with_extra_input(learned.network, -config.learn.action_limit_rad,
-                                       config.learn.action_limit_rad);
-  }
+  learned.network = with_controller_inputs(
+      config, fit_policy_network(config, space, policy, visits, learned.fit));
   if (learned.fit.iterations > 0) {
     learned.refine =
         refine_network(config, space, learned.network, stream_seed(config, kNetRefine), cancelled);

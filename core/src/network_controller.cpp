@@ -32,6 +32,13 @@ int network_input_count(const ExperimentConfig& config) {
   return config.learn.velocity_levels > 1 ? 2 : 1;
 }
 
+Mlp with_controller_inputs(const ExperimentConfig& config, Mlp net) {
+  if (config.net.inputs == NetworkInputs::kObserver && net.inputs() == 2) {
+    return with_extra_input(net, -config.learn.action_limit_rad, config.learn.action_limit_rad);
+  }
+  return net;
+}
+
 NetworkController make_network_controller(const ExperimentConfig& config, Mlp net) {
   if (config.net.inputs == NetworkInputs::kObserver) {
     return {std::move(net), config.learn.action_limit_rad, config.plant, config.sensor,

@@ -74,12 +74,7 @@ NetworkController network_refined_on_rig(const ExperimentResult& learned,
   config.net.refine_overshoot_per_cm = config.net.rig_refine_overshoot_per_cm;
   config.net.inputs = NetworkInputs::kObserver;
   const LearningSpace space(config.learn, config.plant.beam_length_m);
-  // The observer also estimates the beam's angle, which the table learned without: a third input,
-  // over the commands' range, that starts with no weight.
-  Mlp net = learned.network.inputs() == 2
-                ? with_extra_input(learned.network, -config.learn.action_limit_rad,
-                                   config.learn.action_limit_rad)
-                : learned.network;
+  Mlp net = with_controller_inputs(config, learned.network);
   refine_network(config, space, net,
                  derive_seed(static_cast<std::uint64_t>(learned.config.run.seed),
                              kRigRefineStream + static_cast<std::uint64_t>(index)));

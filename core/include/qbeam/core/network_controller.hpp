@@ -44,6 +44,12 @@ class NetworkController final : public Controller {
 /// observer.
 int network_input_count(const ExperimentConfig& config);
 
+/// `net`, fitted over the table's state, with the inputs make_network_controller(config, ...)
+/// feeds it: on the observer a network of (position, velocity) gains the estimated beam angle,
+/// which the table does not hold, as a third input over the commands' range that starts with no
+/// weight (with_extra_input), for a refinement to use. Otherwise `net` as it is.
+Mlp with_controller_inputs(const ExperimentConfig& config, Mlp net);
+
 /// The controller `config` drives `net` with: on config.net.inputs, with the observer of
 /// config.plant sampled every config.learn.period_s.
 NetworkController make_network_controller(const ExperimentConfig& config, Mlp net);
