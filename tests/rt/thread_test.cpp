@@ -37,6 +37,18 @@ TEST(FifoThread, RunsItsBodyOnceOnANamedThreadAndSaysWhichPolicyItGot) {
   EXPECT_NE(body_thread, std::this_thread::get_id());
 }
 
+TEST(FifoThread, PriorityZeroIsSchedOtherAsAskedWithNoWarning) {
+  int policy = -1;
+  FifoThread thread({"qbeam-other", "test", 0, -1, std::size_t{1024} * 1024}, [&] {
+    sched_param sp{};
+    pthread_getschedparam(pthread_self(), &policy, &sp);
+  });
+  thread.join();
+  EXPECT_EQ(policy, SCHED_OTHER);
+  EXPECT_FALSE(thread.realtime());
+  EXPECT_EQ(thread.warning(), "");
+}
+
 TEST(FifoThread, ALongNameIsCutToTheKernelsLimit) {
   std::array<char, 16> name{};
   FifoThread thread({"a-name-longer-than-fifteen", "test", 10, -1, std::size_t{1024} * 1024},

@@ -39,9 +39,12 @@ FifoThread::FifoThread(const FifoThreadOptions& options, std::function<void()> b
     CPU_SET(static_cast<std::size_t>(options.cpu), &set);
     pthread_attr_setaffinity_np(&attr, sizeof set, &set);
   }
-  int rc = pthread_create(&thread_, &attr, &FifoThread::main, this);
+  int rc = options.priority == 0 ? EPERM : pthread_create(&thread_, &attr, &FifoThread::main, this);
   if (rc == 0) {
     realtime_ = true;
+  } else if (options.priority == 0) {
+    pthread_attr_setinheritsched(&attr, PTHREAD_INHERIT_SCHED);
+    rc = pthread_create(&thread_, &attr, &FifoThread::main, this);
   } else {
     warning_ = std::string("no SCHED_FIFO for the ") + options.role + " thread (" +
                std::strerror(rc) + "); running it on SCHED_OTHER";

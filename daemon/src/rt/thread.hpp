@@ -16,13 +16,13 @@ inline constexpr std::size_t kPrefaultBytes = std::size_t{256} * 1024;
 struct FifoThreadOptions {
   std::string name;  ///< at most 15 characters (the kernel's limit), shown by ps and top
   std::string role = "real-time";  ///< what log lines call it: "the <role> thread"
-  int priority = 80;               ///< SCHED_FIFO 1..99
+  int priority = 80;               ///< SCHED_FIFO 1..99; 0: SCHED_OTHER, as asked (no warning)
   int cpu = -1;                    ///< pinned to this CPU; -1 = any
   std::size_t stack_bytes = std::size_t{1024} * 1024;  ///< at least 2 × kPrefaultBytes
 };
 
 /// A started thread: SCHED_FIFO, or SCHED_OTHER (with `warning` saying why) without the
-/// privilege for it.
+/// privilege for it or (priority 0) when not asked for it; its stack prefaulted either way.
 class FifoThread {
  public:
   /// Starts `body` on a new thread. Throws std::runtime_error when no thread can be made.

@@ -4,13 +4,16 @@
 #include "plant/firmata/firmata_plant.hpp"
 
 #include <gtest/gtest.h>
+#include <sched.h>
 
 #include <chrono>
 #include <cstdint>
+#include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <string>
 #include <thread>
+#include <utility>
 
 #include "support/fake_arduino.hpp"
 #include "support/temp_dir.hpp"
@@ -129,6 +132,41 @@ std::uint64_t reads_by_this_thread() {
   }
   ADD_FAILURE() << "no syscr in /proc/thread-self/io";
   return 0;
+}
+
+/// The scheduling policy and priority of this process's thread named `name`; -1 if none.
+std::pair<int, int> policy_of_thread(const std::string& name) {
+  for (const auto& task : std::filesystem::directory_iterator("/proc/self/task")) {
+    std::ifstream comm(task.path() / "comm");
+    std::string line;
+    if (std::getline(comm, line) && line == name) {
+      const auto tid = static_cast<pid_t>(std::stol(task.path().filename().string()));
+      sched_param sp{};
+      sched_getparam(tid, &sp);
+      return {sched_getscheduler(tid), sp.sched_priority};
+    }
+  }
+  return {-1, -1};
+}
+
+TEST_F(FirmataPlantTest, TheLinkThreadRunsAtThePriorityAskedWhereAllowed) {
+  // The daemon asks for one below the loop's; without the privilege it is SCHED_OTHER.
+  const Rig rig = connect();
+  ASSERT_TRUE(ready_soon(rig.plant));
+  sched_param probe{};
+  probe.sched_priority = 1;
+  const bool allowed = sched_setscheduler(0, SCHED_FIFO, &probe) == 0;
+  if (allowed) {
+    probe.sched_priority = 0;
+    sched_setscheduler(0, SCHED_OTHER, &probe);
+  }
+  const auto [policy, priority] = policy_of_thread("qbeam-serial");
+  if (allowed) {
+    EXPECT_EQ(policy, SCHED_FIFO);
+    EXPECT_EQ(priority, 79);
+  } else {
+    EXPECT_EQ(policy, SCHED_OTHER);
+  }
 }
 
 TEST_F(FirmataPlantTest, TheLoopsSideNeverReadsThePort) {

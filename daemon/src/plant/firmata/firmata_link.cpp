@@ -1,7 +1,5 @@
 // The link side of FirmataPlant (never the loop's thread): the link thread that opens the port,
 // meets the board and reconnects; calibration hand-over; the description and health.
-#include <pthread.h>
-#include <sched.h>
 
 #include <algorithm>
 #include <array>
@@ -34,21 +32,18 @@ FirmataPlant::FirmataPlant(std::string path, const RigParams& params,
 FirmataPlant::~FirmataPlant() {
   stop_.store(true);
   wake_.notify_all();
-  if (link_thread_.joinable()) {
-    link_thread_.join();
-  }
+  link_thread_.reset();  // joins
 }
 
 void FirmataPlant::start(int fifo_priority) {
-  link_thread_ = std::thread([this, fifo_priority] {
-    pthread_setname_np(pthread_self(), "qbeam-serial");
-    if (fifo_priority >= 1 && fifo_priority <= 99) {
-      sched_param sp{};
-      sp.sched_priority = fifo_priority;
-      (void)pthread_setschedparam(pthread_self(), SCHED_FIFO, &sp);  // refused: SCHED_OTHER
-    }
-    link_main();
-  });
+  rt::FifoThreadOptions options;
+  options.name = "qbeam-serial";
+  options.role = "serial link";
+  options.priority = fifo_priority >= 1 && fifo_priority <= 99 ? fifo_priority : 0;
+  link_thread_.emplace(options, [this] { link_main(); });
+  if (!link_thread_->warning().empty()) {
+    log(kLogWarning, "serial: " + link_thread_->warning());
+  }
 }
 
 void FirmataPlant::link_main() {

@@ -14,8 +14,8 @@
 #include <functional>
 #include <memory>
 #include <mutex>
+#include <optional>
 #include <string>
-#include <thread>
 
 #include "plant/firmata/calibration.hpp"
 #include "plant/firmata/firmata.hpp"
@@ -26,6 +26,7 @@
 #include "qbeam/core/experiment_config.hpp"
 #include "rt/seqlock.hpp"
 #include "rt/spsc_ring.hpp"
+#include "rt/thread.hpp"
 
 namespace qbeam::daemon {
 
@@ -58,8 +59,8 @@ class FirmataPlant final : public Plant {
   /// Starts the link thread: open, handshake, and reconnect with backoff after every failure.
   /// With `fifo_priority` (1..99) it runs SCHED_FIFO at that priority where the process may
   /// (pass one below the loop's: the bytes it reads are the loop's samples, and how soon it is
-  /// scheduled after they arrive is how old they are); otherwise, and without the privilege,
-  /// SCHED_OTHER.
+  /// scheduled after they arrive is how old they are); otherwise, and without the privilege
+  /// (logged), SCHED_OTHER. Its stack is prefaulted, as the loop's is (rt::FifoThread).
   void start(int fifo_priority = 0);
 
   // --- the loop ---
@@ -114,7 +115,7 @@ class FirmataPlant final : public Plant {
   std::atomic<std::uint8_t> rx_end_{kRxOpen};
   std::atomic<std::uint64_t> connects_{0};
   std::atomic<bool> stop_{false};
-  std::thread link_thread_;
+  std::optional<rt::FifoThread> link_thread_;
   std::condition_variable wake_;
 
   // Any thread (never the loop).
