@@ -1,6 +1,8 @@
 #include "qbeam/core/network_fit.hpp"
 
 #include <Eigen/Cholesky>
+#include <algorithm>
+#include <array>
 #include <cmath>
 #include <stdexcept>
 #include <vector>
@@ -190,6 +192,45 @@ FitReport fit_network(Mlp& net, const Eigen::MatrixXd& inputs, const Eigen::Vect
   }
   report.rmse = std::sqrt(squared / static_cast<double>(inputs.rows()));
   return report;
+}
+
+Mlp refit_network(const Mlp& net, double limit_rad, const NetworkParams& params,
+                  double weight_decay, std::uint64_t seed, FitReport* report) {
+  constexpr std::array<int, 3> kPoints{21, 15, 5};
+  const int inputs = net.inputs();
+  std::vector<int> points(static_cast<std::size_t>(inputs));
+  Eigen::Index rows = 1;
+  for (int i = 0; i < inputs; ++i) {
+    points[static_cast<std::size_t>(i)] = kPoints[static_cast<std::size_t>(std::min(i, 2))];
+    rows *= points[static_cast<std::size_t>(i)];
+  }
+  Eigen::MatrixXd x(rows, inputs);
+  Eigen::VectorXd y(rows);
+  std::vector<double> at(static_cast<std::size_t>(inputs));
+  for (Eigen::Index row = 0; row < rows; ++row) {
+    Eigen::Index rest = row;  // the row's grid point, the last input fastest
+    for (int i = inputs - 1; i >= 0; --i) {
+      const int n = points[static_cast<std::size_t>(i)];
+      const auto k = static_cast<double>(rest % n);
+      rest /= n;
+      at[static_cast<std::size_t>(i)] =
+          net.input_lo(i) + (net.input_hi(i) - net.input_lo(i)) * k / (n - 1);
+      x(row, i) = at[static_cast<std::size_t>(i)];
+    }
+    y(row) = std::clamp(net.forward(at), -limit_rad, limit_rad);
+  }
+  Mlp refit(inputs, net.hidden());
+  for (int i = 0; i < inputs; ++i) {
+    refit.set_input_range(i, net.input_lo(i), net.input_hi(i));
+  }
+  refit.set_output_range(net.output_lo(), net.output_hi());
+  NetworkParams fit = params;
+  fit.weight_decay = weight_decay;
+  const FitReport fitted = fit_network(refit, x, y, fit, seed);
+  if (report != nullptr) {
+    *report = fitted;
+  }
+  return refit;
 }
 
 }  // namespace qbeam

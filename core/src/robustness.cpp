@@ -9,6 +9,7 @@
 #include "qbeam/core/learning_space.hpp"
 #include "qbeam/core/lqr_controller.hpp"
 #include "qbeam/core/network_controller.hpp"
+#include "qbeam/core/network_fit.hpp"
 #include "qbeam/core/network_refine.hpp"
 #include "qbeam/core/pid_controller.hpp"
 #include "qbeam/core/policy.hpp"
@@ -21,6 +22,8 @@ namespace {
 /// The per-rig refinements' random streams, one per grid point from here on (the experiment's
 /// own streams are the small numbers).
 constexpr std::uint64_t kRigRefineStream = 1000;
+/// The per-rig refits' (their fresh starts), likewise.
+constexpr std::uint64_t kRigRefitStream = 2000;
 
 }  // namespace
 
@@ -75,9 +78,14 @@ NetworkController network_refined_on_rig(const ExperimentResult& learned,
   config.net.inputs = NetworkInputs::kObserver;
   const LearningSpace space(config.learn, config.plant.beam_length_m);
   Mlp net = with_controller_inputs(config, learned.network);
-  refine_network(config, space, net,
-                 derive_seed(static_cast<std::uint64_t>(learned.config.run.seed),
-                             kRigRefineStream + static_cast<std::uint64_t>(index)));
+  const auto seed = static_cast<std::uint64_t>(learned.config.run.seed);
+  const auto stream = static_cast<std::uint64_t>(index);
+  if (config.net.rig_refine_refit_decay > 0.0) {
+    net = refit_network(net, config.learn.action_limit_rad, config.net,
+                        config.net.rig_refine_refit_decay,
+                        derive_seed(seed, kRigRefitStream + stream));
+  }
+  refine_network(config, space, net, derive_seed(seed, kRigRefineStream + stream));
   return make_network_controller(config, std::move(net));
 }
 

@@ -65,7 +65,9 @@ constexpr std::span<const std::string_view> choice_names(NetworkInputs) {
   X(double, refine_step, "refine_step", "", 1.0, 0.01, 1e-8, 10.0, \
     "Refinement: Adam step size on the weights.") \
   X(double, rig_refine_overshoot_per_cm, "rig_refine_overshoot_per_cm", "1/cm", 1.0, 3000.0, 0.0, 1e9, \
-    "The robustness table's network_rig: the overshoot weight of its refinement on each rig's model (the grid's target counts no overshoot).")
+    "The robustness table's network_rig: the overshoot weight of its refinement on each rig's model (the grid's target counts no overshoot).") \
+  X(double, rig_refine_refit_decay, "rig_refine_refit_decay", "", 1.0, 0.1, 0.0, 10.0, \
+    "The robustness table's network_rig: before its refinement on each rig's model the network is fitted again from a fresh start, with this weight decay, to its own output over its input ranges (refit_network: the same policy with its hidden units out of saturation, which the refinement can move); 0 = refine the network as learned.")
 // clang-format on
 
 struct NetworkParams {
@@ -83,5 +85,15 @@ struct FitReport {
 /// weight_decay·|p|²/P.
 FitReport fit_network(Mlp& net, const Eigen::MatrixXd& inputs, const Eigen::VectorXd& targets,
                       const NetworkParams& params, std::uint64_t seed);
+
+/// A network of `net`'s shape and ranges, fitted (fit_network with `params` but `weight_decay`)
+/// from a fresh seeded start to `net`'s output clipped to ±limit_rad on a grid over its input
+/// ranges: 21 points on the first input, 15 on the second, 5 on each further one. A network
+/// fitted to a step-shaped policy has steep hidden units, saturated over most of its inputs,
+/// where a small change of weights changes nothing; the refit computes about the same policy
+/// with the weight decay holding its weights small. `report`, if given, gets the fit's error
+/// against `net`'s clipped output.
+Mlp refit_network(const Mlp& net, double limit_rad, const NetworkParams& params,
+                  double weight_decay, std::uint64_t seed, FitReport* report = nullptr);
 
 }  // namespace qbeam

@@ -57,8 +57,9 @@ struct RobustnessRun {
 NetworkController nominal_network_on_rig(const ExperimentResult& learned,
                                          const RobustnessPoint& point);
 
-/// `learned`'s network refined again (net.refine_generations generations of refine_network, the
-/// overshoot weighted by net.rig_refine_overshoot_per_cm) by
+/// `learned`'s network, fitted again to its own output with net.rig_refine_refit_decay
+/// (refit_network; not when 0), then refined again (net.refine_generations generations of
+/// refine_network, the overshoot weighted by net.rig_refine_overshoot_per_cm) by
 /// simulated trials on `point`'s model at its period, acting on that model's observer (a network
 /// of two inputs gains the estimated beam angle as a third, with_extra_input): the
 /// learned counterpart of a baseline designed from the rig's model, as a rig that was identified
