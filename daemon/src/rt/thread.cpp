@@ -39,15 +39,16 @@ FifoThread::FifoThread(const FifoThreadOptions& options, std::function<void()> b
     CPU_SET(static_cast<std::size_t>(options.cpu), &set);
     pthread_attr_setaffinity_np(&attr, sizeof set, &set);
   }
-  int rc = options.priority == 0 ? EPERM : pthread_create(&thread_, &attr, &FifoThread::main, this);
-  if (rc == 0) {
-    realtime_ = true;
-  } else if (options.priority == 0) {
-    pthread_attr_setinheritsched(&attr, PTHREAD_INHERIT_SCHED);
+  int rc = 0;
+  if (options.priority > 0) {
     rc = pthread_create(&thread_, &attr, &FifoThread::main, this);
-  } else {
-    warning_ = std::string("no SCHED_FIFO for the ") + options.role + " thread (" +
-               std::strerror(rc) + "); running it on SCHED_OTHER";
+    realtime_ = rc == 0;
+    if (!realtime_) {
+      warning_ = std::string("no SCHED_FIFO for the ") + options.role + " thread (" +
+                 std::strerror(rc) + "); running it on SCHED_OTHER";
+    }
+  }
+  if (!realtime_) {  // SCHED_OTHER: asked for (priority 0) or all that is allowed
     pthread_attr_setinheritsched(&attr, PTHREAD_INHERIT_SCHED);
     rc = pthread_create(&thread_, &attr, &FifoThread::main, this);
   }
