@@ -37,10 +37,15 @@ class RigTest : public test::ApiTest {
       // the default 5 s.
       args.insert(args.end(), {"--set", "rig.banner_timeout_s=1"});
     }
+    // No test here is about how soon a silent board is noticed (FirmataPlantTest is, and the
+    // pulled cable is a hangup, not a timeout). The daemon's default, 3 periods (60 ms), is a gap
+    // a loaded machine makes without any fault of the link: CI latched no_sample once in the
+    // middle of a trial while the loop woke up to 28 ms late. ThreadSanitizer slows the daemon
+    // and the board alike, so it waits longer still.
 #if defined(QBEAM_TSAN)
-    // ThreadSanitizer slows the daemon and the fake board alike; 3 periods without a report
-    // (60 ms) happen there without any fault of the link.
     args.insert(args.end(), {"--set", "rig.sample_timeout_periods=25"});
+#else
+    args.insert(args.end(), {"--set", "rig.sample_timeout_periods=10"});
 #endif
     args.insert(args.end(), extra.begin(), extra.end());
     start(args);
