@@ -110,6 +110,17 @@ void ApiBackend::refuse_while_learning(const char* what) const {
                        " is refused while a learning session runs; "
                        "POST /api/v1/trials/stop first");
   }
+  refuse_while_finishing(what);
+}
+
+void ApiBackend::refuse_while_finishing(const char* what) const {
+  if (supervisor_.sessions().finishing()) {
+    throw ApiError(409, "finishing",
+                   std::string(what) +
+                       " is refused while the learning session that just ended installs what it "
+                       "learned (policy, network, gate), which would replace it; try again once "
+                       "status.learning.session.state is completed");
+  }
 }
 
 void ApiBackend::refuse_unless_plant_ready(const std::string& what) const {
@@ -465,6 +476,7 @@ json ApiBackend::policy() {
 }
 
 json ApiBackend::train_network() {
+  refuse_while_finishing("training the network");
   auto [q, visits, version] = q_snapshot();
   if (!(visits.array() > 0).any()) {
     throw ApiError(409, "nothing_learned", "Q has no visited state to fit a network to");
@@ -497,6 +509,7 @@ json ApiBackend::network() {
 }
 
 json ApiBackend::put_network(const json& document) {
+  refuse_while_finishing("replacing the network");
   std::string error;
   const auto net = api::network_from_json(document, network_input_count(loop_.config()), error);
   if (!net) {
@@ -706,7 +719,10 @@ json ApiBackend::set_mode(const json& request) {
     post(cmd::SetManualAngle{deg / kDegPerRad});
     out["angle_deg"] = deg;
   }
-  const auto applied = loop_.wait_applied(post(cmd::SetMode{mode}));
+  // Through the sessions: a session's end, which may still be choosing its controller, never
+  // overrides what was asked here.
+  const auto applied = loop_.wait_applied(
+      supervisor_.sessions().post_asked_mode(mode, [&] { return post(cmd::SetMode{mode}); }));
   if (!applied || applied->mode != mode) {
     throw ApiError(409, "rejected", "the control loop did not switch to " + name);
   }

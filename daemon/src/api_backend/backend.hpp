@@ -67,7 +67,12 @@ class ApiBackend final : public api::Backend {
   void refuse_when_closing() const;
   /// Posts a command (after shutdown only an e-stop); its ticket. 503 when the queue is full.
   std::uint64_t post(OwnedCommand command);
+  /// 409 learning while a session runs, and 409 finishing while one that ended installs its
+  /// results (refuse_while_finishing).
   void refuse_while_learning(const char* what) const;
+  /// 409 finishing while a completed session's end is worked out: what it installs would replace
+  /// an upload made meanwhile.
+  void refuse_while_finishing(const char* what) const;
   /// 409 plant_not_ready naming why, when the plant cannot be controlled.
   void refuse_unless_plant_ready(const std::string& what) const;
   struct QSnapshot {

@@ -119,11 +119,13 @@ json gate_json(const std::optional<GateVerdict>& gate) {
   for (const auto& t : gate->tests) {
     tests.push_back(gate_test_json(t));
   }
-  return json{{"session", gate->session},
-              {"wanted", mode_name(gate->wanted)},
-              {"chosen", mode_name(gate->chosen)},
-              {"held_by_fallback", gate->held_by_fallback()},
-              {"tests", tests}};
+  return json{
+      {"session", gate->session},
+      {"wanted", mode_name(gate->wanted)},
+      {"chosen", mode_name(gate->chosen)},
+      {"held_by_fallback", gate->held_by_fallback()},
+      {"overridden_by", gate->overridden_by.empty() ? json(nullptr) : json(gate->overridden_by)},
+      {"tests", tests}};
 }
 
 }  // namespace

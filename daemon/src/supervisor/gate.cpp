@@ -98,6 +98,13 @@ void GateRecord::forget(std::string_view controller) {
   }
 }
 
+void GateRecord::overridden(std::string asked) {
+  const std::lock_guard lock(mutex_);
+  if (verdict_) {
+    verdict_->overridden_by = std::move(asked);
+  }
+}
+
 void GateRecord::replace(GateTest test) {
   const std::lock_guard lock(mutex_);
   if (!verdict_) {

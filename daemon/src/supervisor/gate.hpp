@@ -35,7 +35,10 @@ struct GateVerdict {
   int session = 0;              ///< the learning session it tested; 0 when none did (uploads)
   std::vector<GateTest> tests;  ///< tabular, network
   Mode wanted = Mode::kIdle;    ///< serve.after_learning
-  Mode chosen = Mode::kIdle;    ///< what the loop was switched to
+  Mode chosen = Mode::kIdle;    ///< what the loop was switched to, unless overridden
+  /// A mode asked for (PUT /mode) after the session was started, which the verdict does not
+  /// override: what a person or script asked last holds. Empty when `chosen` was applied.
+  std::string overridden_by;
   [[nodiscard]] const GateTest* test_of(Mode mode) const;
   /// The wanted mode failed and the fallback holds the ball instead.
   [[nodiscard]] bool held_by_fallback() const { return chosen != wanted; }
@@ -57,6 +60,8 @@ class GateRecord {
   void set(GateVerdict verdict);
   /// A controller was replaced (PUT /q, PUT /network, training): its test no longer applies.
   void forget(std::string_view controller);
+  /// The newest verdict's mode was not applied: `asked` was asked for since.
+  void overridden(std::string asked);
   /// A controller was replaced and tested again: `test` takes the place of its old one.
   void replace(GateTest test);
   [[nodiscard]] std::optional<GateVerdict> get() const;

@@ -1,6 +1,7 @@
 #include "supervisor/learning_sessions.hpp"
 
 #include <algorithm>
+#include <optional>
 
 #include "common/clock.hpp"
 #include "common/log.hpp"
@@ -261,15 +262,51 @@ void LearningSessions::finish(LoopStatus status) {
   // The after-learning mode is queued before the session reads "completed" (under the log's
   // lock): a client that saw "completed" and then sets a mode queues its command behind this
   // one, never ahead of it.
+  // A mode asked for since the session was started (its command's ticket is newer) holds: the
+  // verdict is kept for status, and not applied.
   const Mode after = gated_mode(q, visits, fitted);
+  std::optional<Mode> asked;
   log_.update_last([&](SessionRecord* s) {
-    loop_.post(cmd::SetMode{after});
+    {
+      const std::lock_guard<std::mutex> order(asked_);
+      if (asked_ticket_ > pending_ticket_) {
+        asked = asked_mode_;
+      } else {
+        loop_.post(cmd::SetMode{after});
+      }
+    }
     if (s == nullptr || s->state != SessionState::kRunning) {
       return false;
     }
     s->state = SessionState::kCompleted;
     return true;
   });
+  if (asked) {
+    gate_.overridden(std::string(mode_name(*asked)));
+    log(kLogInfo, "learning session's end: " + std::string(mode_name(after)) +
+                      " not switched to, since mode " + std::string(mode_name(*asked)) +
+                      " was asked for after the session started");
+  }
+}
+
+std::uint64_t LearningSessions::post_asked_mode(Mode mode,
+                                                const std::function<std::uint64_t()>& post) {
+  const std::lock_guard<std::mutex> order(asked_);
+  const std::uint64_t ticket = post();
+  if (ticket != 0) {
+    asked_ticket_ = ticket;
+    asked_mode_ = mode;
+  }
+  return ticket;
+}
+
+bool LearningSessions::finishing() const {
+  const auto last = log_.last();
+  if (!last || last->state != SessionState::kRunning) {
+    return false;
+  }
+  const LoopStatus st = loop_.status();
+  return st.mode != Mode::kLearn && st.sessions_completed > last->completed_before;
 }
 
 Mode LearningSessions::gated_mode(const Eigen::MatrixXd& q, const Eigen::MatrixXi& visits,

@@ -6,6 +6,7 @@
 
 #include <atomic>
 #include <cstdint>
+#include <functional>
 #include <mutex>
 #include <string>
 #include <thread>
@@ -69,6 +70,13 @@ class LearningSessions {
   /// serve.after_learning if its controller passes the gate (or the gate is off), else
   /// serve.gate_fallback; the verdict is kept for status and logged.
   Mode gated_mode(const Eigen::MatrixXd& q, const Eigen::MatrixXi& visits, const Mlp& fitted);
+  /// A mode asked for from outside (PUT /mode): `post` posts its command and returns the ticket.
+  /// A session's end never overrides a mode asked for after the session was started: what a
+  /// person or script asked last holds (the gate's verdict says it was overridden).
+  std::uint64_t post_asked_mode(Mode mode, const std::function<std::uint64_t()>& post);
+  /// The loop completed a session whose end (model refinement, policy, network fit and
+  /// refinement, gate) is still being worked out: what it installs would replace an upload.
+  [[nodiscard]] bool finishing() const;
   /// Starts a session. kUntilRunning (the API) returns once the loop runs it; kNo (housekeeping)
   /// returns it pending, and follow() records whether the loop ran it. Throws Refused.
   SessionRecord start(const SessionRequest& request, Wait wait);
@@ -100,7 +108,10 @@ class LearningSessions {
   RuntimeConfig& config_;
   const std::atomic<bool>& closing_;
   std::mutex starts_;                 ///< orders start(): one session is opened at a time
-  std::uint64_t pending_ticket_ = 0;  ///< the pending session's command; under the log's lock
+  std::uint64_t pending_ticket_ = 0;  ///< the newest session's command; under the log's lock
+  std::mutex asked_;                  ///< orders post_asked_mode() against a session's end
+  std::uint64_t asked_ticket_ = 0;    ///< the newest asked mode's command; under asked_
+  Mode asked_mode_ = Mode::kIdle;     ///< under asked_
   int completed_seen_ = 0;            ///< housekeeping's
   std::thread worker_;                ///< finishes a completed session; housekeeping's
   GateRecord gate_;
