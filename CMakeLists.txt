@@ -14,6 +14,20 @@ option(QBEAM_BUILD_TESTS "Build the test suite" ON)
 option(QBEAM_BUILD_BENCH "Build the benchmarks in tests/bench" ON)
 set(QBEAM_SANITIZE "" CACHE STRING "Sanitizers: empty, 'address,undefined' or 'thread'")
 
+# ccache, when installed (.ci/install-deps installs it): its cache lives outside the tree
+# (~/.cache/ccache), and CCACHE_BASEDIR makes the compile commands of a clone in another folder
+# the same as this one's, so a fresh clone of the same sources hits. hash_dir off: the sanitized
+# builds' -g1 would otherwise key every object on the build directory's absolute path. No compile
+# holds an absolute path of its own (the tests find the build tree at run time,
+# tests/support/build_paths.hpp), so every object can hit.
+option(QBEAM_CCACHE "Compile through ccache when it is installed" ON)
+find_program(QBEAM_CCACHE_PROGRAM ccache)
+if(QBEAM_CCACHE AND QBEAM_CCACHE_PROGRAM AND NOT CMAKE_CXX_COMPILER_LAUNCHER)
+  set(CMAKE_CXX_COMPILER_LAUNCHER
+      ${CMAKE_COMMAND} -E env CCACHE_BASEDIR=${PROJECT_SOURCE_DIR} CCACHE_NOHASHDIR=1
+      CCACHE_MAXSIZE=8G ${QBEAM_CCACHE_PROGRAM})
+endif()
+
 list(APPEND CMAKE_MODULE_PATH ${CMAKE_CURRENT_SOURCE_DIR}/cmake)
 include(QbeamWarnings)
 include(GNUInstallDirs)

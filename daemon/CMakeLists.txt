@@ -67,8 +67,7 @@ qbeam_daemon_library(qbeam_serve
   DEPENDS qbeam_api_backend qbeam_supervisor qbeam_loop qbeam_config qbeam_rt qbeam::api)
 target_compile_definitions(qbeam_serve PRIVATE
   QBEAM_VERSION="${PROJECT_VERSION}"
-  QBEAM_INSTALLED_WEB_DIR="${CMAKE_INSTALL_FULL_DATADIR}/qbeam/web"
-  QBEAM_BUILD_WEB_DIR="${PROJECT_BINARY_DIR}/web/dist")
+  QBEAM_INSTALLED_WEB_DIR="${CMAKE_INSTALL_FULL_DATADIR}/qbeam/web")
 
 add_executable(qbeamd src/main.cpp src/cli_reference.cpp)
 target_link_libraries(qbeamd PRIVATE qbeam_serve qbeam_commands CLI11::CLI11)

@@ -21,7 +21,6 @@ qbeam_set_warnings(api_throughput)
 add_executable(estop_latency estop_latency.cpp)
 target_link_libraries(estop_latency PRIVATE qbeam::core GTest::gtest Threads::Threads util)
 target_include_directories(estop_latency PRIVATE ${PROJECT_SOURCE_DIR}/tests)
-target_compile_definitions(estop_latency PRIVATE QBEAMD_PATH="$<TARGET_FILE:qbeamd>")
 add_dependencies(estop_latency qbeamd)
 qbeam_set_warnings(estop_latency)
 

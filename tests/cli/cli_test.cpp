@@ -431,7 +431,7 @@ TEST_F(Cli, SimulateRefusesBadInputWithOneLine) {
 TEST_F(Cli, DocsParameterTableIsWhatTheBinaryDeclares) {
   const Outcome run = qbeamd("params --markdown");
   ASSERT_EQ(run.status, 0);
-  const std::string doc = slurp(fs::path(QBEAM_SOURCE_DIR) / "docs" / "PARAMETERS.md");
+  const std::string doc = slurp(fs::path(qbeam::test::source_dir()) / "docs" / "PARAMETERS.md");
   EXPECT_NE(doc.find(run.out), std::string::npos)
       << "docs/PARAMETERS.md is stale: regenerate with 'qbeamd params --markdown'";
 }

@@ -14,6 +14,7 @@
 #include <thread>
 #include <vector>
 
+#include "support/build_paths.hpp"
 #include "support/temp_dir.hpp"
 
 namespace qbeam::test {
@@ -23,6 +24,7 @@ namespace qbeam::test {
 inline pid_t spawn_qbeamd(const std::vector<std::string>& args,
                           const std::filesystem::path& log_file,
                           const std::vector<std::string>& env = {}) {
+  const std::string& qbeamd = qbeamd_path();  // before the fork: the child only execs
   const pid_t pid = fork();
   if (pid == 0) {
     const std::string err = log_file.string();
@@ -33,12 +35,12 @@ inline pid_t spawn_qbeamd(const std::vector<std::string>& args,
     for (const auto& e : env) {
       putenv(const_cast<char*>(e.c_str()));  // NOLINT: the child's own copy
     }
-    std::vector<char*> argv{const_cast<char*>(QBEAMD_PATH)};  // NOLINT
+    std::vector<char*> argv{const_cast<char*>(qbeamd.c_str())};  // NOLINT
     for (const auto& a : args) {
       argv.push_back(const_cast<char*>(a.c_str()));  // NOLINT
     }
     argv.push_back(nullptr);
-    execv(QBEAMD_PATH, argv.data());
+    execv(qbeamd.c_str(), argv.data());
     _exit(127);
   }
   return pid;

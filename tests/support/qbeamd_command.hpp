@@ -7,6 +7,7 @@
 #include <filesystem>
 #include <string>
 
+#include "support/build_paths.hpp"
 #include "support/temp_dir.hpp"
 
 namespace qbeam::test {
@@ -21,8 +22,8 @@ struct Outcome {
 inline Outcome run_qbeamd(const std::filesystem::path& dir, const std::string& args) {
   const std::filesystem::path out = dir / "stdout";
   const std::filesystem::path err = dir / "stderr";
-  const std::string command = std::string(QBEAMD_PATH) + " " + args + " >" + out.string() + " 2>" +
-                              err.string() + " </dev/null";
+  const std::string command =
+      qbeamd_path() + " " + args + " >" + out.string() + " 2>" + err.string() + " </dev/null";
   const int raw = std::system(command.c_str());  // NOLINT(cert-env33-c): the binary under test
   Outcome run;
   run.status = WIFEXITED(raw) ? WEXITSTATUS(raw) : -1;

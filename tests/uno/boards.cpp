@@ -1,6 +1,7 @@
 #include <memory>
 
 #include "support/board.hpp"
+#include "support/build_paths.hpp"
 #include "support/fake_arduino.hpp"
 #include "uno/emulated_uno.hpp"
 
@@ -15,7 +16,8 @@ std::unique_ptr<Board> make_board(BoardKind kind, const BoardOptions& options) {
     return std::make_unique<FakeArduino>(fake, options.config);
   }
   EmulatedUno::Options uno;
-  uno.firmware_hex = QBEAM_UNO_FIRMWARE;
+  uno.firmware_hex =
+      std::filesystem::path(source_dir()) / "tests/uno/firmware/StandardFirmata-2.4-uno.hex";
   uno.reset_on_open = options.resets_on_open;
   uno.ball_start_m = options.ball_start_m;
   return std::make_unique<EmulatedUno>(uno, options.config);

@@ -38,14 +38,18 @@ constexpr std::size_t kServerThreadStack = std::size_t{512} * 1024;
 constexpr std::size_t kLoopThreadStack = std::size_t{1024} * 1024;
 
 /// Where the dashboard's files are: the configured directory, else the installed one, else the
-/// source tree's build output; empty when there is none.
+/// build tree's (web/dist beside the build's daemon/qbeamd, found from the running binary so that
+/// no build path is compiled in); empty when there is none.
 std::string resolve_web_dir(const std::string& configured) {
   if (!configured.empty()) {
     return configured;
   }
-  for (const char* candidate : {QBEAM_INSTALLED_WEB_DIR, QBEAM_BUILD_WEB_DIR}) {
-    if (fs::is_regular_file(fs::path(candidate) / "index.html")) {
-      return candidate;
+  std::error_code ec;
+  const fs::path exe = fs::read_symlink("/proc/self/exe", ec);
+  const fs::path built = exe.is_absolute() ? exe.parent_path().parent_path() / "web" / "dist" : "";
+  for (const fs::path& candidate : {fs::path(QBEAM_INSTALLED_WEB_DIR), built}) {
+    if (!candidate.empty() && fs::is_regular_file(candidate / "index.html", ec)) {
+      return candidate.string();
     }
   }
   return {};
