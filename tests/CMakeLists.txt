@@ -86,7 +86,6 @@ add_library(qbeam_test_boards STATIC uno/emulated_uno.cpp uno/boards.cpp)
 target_link_libraries(qbeam_test_boards PUBLIC qbeam::core ${SIMAVR_LIBRARY} Threads::Threads util)
 target_include_directories(qbeam_test_boards PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_include_directories(qbeam_test_boards SYSTEM PRIVATE ${SIMAVR_INCLUDE_DIR})
-target_compile_definitions(qbeam_test_boards PRIVATE QBEAM_UNO_FIRMWARE="${QBEAM_UNO_FIRMWARE}")
 qbeam_set_warnings(qbeam_test_boards)
 # For people without a rig: the emulated Uno on its own, for qbeamd serve --plant firmata. Not in
 # the sanitized builds, which run none of the emulated Uno's tests (CMakePresets.json).
@@ -123,9 +122,8 @@ endif()
 # The real qbeamd binary, driven as a user drives it.
 add_executable(qbeam_cli_tests cli/cli_test.cpp cli/serve_test.cpp)
 target_link_libraries(qbeam_cli_tests PRIVATE nlohmann_json::nlohmann_json GTest::gtest GTest::gtest_main)
-target_compile_definitions(qbeam_cli_tests PRIVATE
-  QBEAMD_PATH="$<TARGET_FILE:qbeamd>" QBEAM_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
-  QBEAM_VERSION="${PROJECT_VERSION}")
+# No absolute path is compiled in (tests/support/build_paths.hpp finds qbeamd and the sources).
+target_compile_definitions(qbeam_cli_tests PRIVATE QBEAM_VERSION="${PROJECT_VERSION}")
 add_dependencies(qbeam_cli_tests qbeamd)
 target_include_directories(qbeam_cli_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 qbeam_set_warnings(qbeam_cli_tests)
@@ -145,9 +143,7 @@ add_executable(qbeam_api_tests api/rest_api_test.cpp api/rig_api_test.cpp api/sa
                                api/identify_rig_test.cpp api/identification_api_test.cpp)
 target_link_libraries(qbeam_api_tests PRIVATE qbeam::core qbeam_test_boards PkgConfig::HTTPLIB nlohmann_json::nlohmann_json
                                               GTest::gtest GTest::gtest_main Threads::Threads util)
-target_compile_definitions(qbeam_api_tests PRIVATE QBEAMD_PATH="$<TARGET_FILE:qbeamd>"
-                                                   QBEAM_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
-                                                   QBEAM_VERSION="${PROJECT_VERSION}")
+target_compile_definitions(qbeam_api_tests PRIVATE QBEAM_VERSION="${PROJECT_VERSION}")
 add_dependencies(qbeam_api_tests qbeamd)
 target_include_directories(qbeam_api_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 qbeam_set_warnings(qbeam_api_tests)
@@ -155,6 +151,16 @@ gtest_discover_tests(qbeam_api_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS api 
 
 # The tests that take minutes under a sanitizer get the label `long` (tests/long_tests.cmake).
 set_property(DIRECTORY APPEND PROPERTY TEST_INCLUDE_FILES ${CMAKE_CURRENT_SOURCE_DIR}/long_tests.cmake)
+# The tests that judge wall-clock time (tests/timing_tests.cmake, docs/DEVELOPING.md): timing.reset
+# clears their records before the first, timing.retry runs the inconclusive ones again, alone,
+# after the rest of the suite, and prints what each saw of the machine. Both are added by the
+# include file, which runs after the tests are discovered (it needs their names); this file tells
+# it where python and the build are.
+find_package(Python3 COMPONENTS Interpreter REQUIRED)
+file(GENERATE OUTPUT ${CMAKE_CURRENT_BINARY_DIR}/timing_paths.cmake
+     CONTENT "set(QBEAM_PYTHON [==[${Python3_EXECUTABLE}]==])\nset(QBEAM_CMAKE [==[${CMAKE_COMMAND}]==])\nset(QBEAM_BUILD_DIR [==[${CMAKE_BINARY_DIR}]==])\n")
+set_property(DIRECTORY APPEND PROPERTY TEST_INCLUDE_FILES ${CMAKE_CURRENT_BINARY_DIR}/timing_paths.cmake
+                                                          ${CMAKE_CURRENT_SOURCE_DIR}/timing_tests.cmake)
 # The emulated Uno's tests run alone (tests/emulated_uno_tests.cmake).
 set_property(DIRECTORY APPEND PROPERTY TEST_INCLUDE_FILES
              ${CMAKE_CURRENT_SOURCE_DIR}/emulated_uno_tests.cmake)
@@ -274,16 +280,19 @@ endif()
 # `analyze` test preset runs). The analyser is about 40 % of the whole on two cores (81 s of one
 # core for rest_server.cpp with it, 50 s without, on a VM running 2.4x slow), which CI's time
 # could not afford on top of three builds and their suites.
-find_program(RUN_CLANG_TIDY NAMES run-clang-tidy run-clang-tidy-14)
-if(RUN_CLANG_TIDY)
-  set(qbeam_tidy_sources "${PROJECT_SOURCE_DIR}/(core|api|daemon)/src/")
-  add_test(NAME lint.clang_tidy
-           COMMAND nice -n 19 ${RUN_CLANG_TIDY} -p ${CMAKE_BINARY_DIR} -quiet -checks=-clang-analyzer-*
-                   ${qbeam_tidy_sources})
+# Both go through tests/lint/clang_tidy_cached.py: a file whose compile sees the same text as at
+# an earlier clean analysis (its preprocessed source, arguments, .clang-tidy, clang-tidy's
+# version) is not analysed again; the cache is outside the tree, so a fresh clone hits too.
+find_program(CLANG_TIDY NAMES clang-tidy clang-tidy-14)
+if(CLANG_TIDY AND Python3_EXECUTABLE)
+  set(qbeam_tidy_sources "^${PROJECT_SOURCE_DIR}/(core|api|daemon)/src/")
+  set(qbeam_tidy ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/lint/clang_tidy_cached.py
+                 --clang-tidy=${CLANG_TIDY} ${CMAKE_BINARY_DIR} ${PROJECT_SOURCE_DIR}
+                 ${qbeam_tidy_sources})
+  add_test(NAME lint.clang_tidy COMMAND nice -n 19 ${qbeam_tidy} --checks=-clang-analyzer-*)
   add_test(NAME lint.clang_analyzer
-           COMMAND nice -n 19 ${RUN_CLANG_TIDY} -p ${CMAKE_BINARY_DIR} -quiet
-                   -checks=-*,clang-analyzer-*,-clang-analyzer-optin.performance.Padding
-                   ${qbeam_tidy_sources})
+           COMMAND nice -n 19 ${qbeam_tidy}
+                   --checks=-*,clang-analyzer-*,-clang-analyzer-optin.performance.Padding)
   # Hang guards: together 435-600 s on a quiet day, past 1600 s on a day this VM ran slow.
   # run-clang-tidy keeps both cores busy, at nice 19: the test beside it (its daemons and clients
   # nice 0, its loops SCHED_FIFO) takes the CPU first and clang-tidy the rest, so that it fills
@@ -295,11 +304,18 @@ if(RUN_CLANG_TIDY)
                                                       PROCESSORS 2)
 endif()
 
+# Lint: every entry of tests/timing_tests.cmake names a test of this build that needs `timing`.
+add_test(NAME lint.timing_tests
+         COMMAND ${CMAKE_COMMAND} -DBINARY_DIR=${CMAKE_BINARY_DIR}
+                 -DLIST=${CMAKE_CURRENT_SOURCE_DIR}/timing_tests.cmake -DKIND=timing
+                 -P ${PROJECT_SOURCE_DIR}/cmake/CheckTestList.cmake)
+set_tests_properties(lint.timing_tests PROPERTIES LABELS lint)
+
 # Lint: every entry of tests/long_tests.cmake names a test of this build.
 add_test(NAME lint.long_tests
          COMMAND ${CMAKE_COMMAND} -DBINARY_DIR=${CMAKE_BINARY_DIR}
-                 -DLIST=${CMAKE_CURRENT_SOURCE_DIR}/long_tests.cmake
-                 -P ${PROJECT_SOURCE_DIR}/cmake/CheckLongTests.cmake)
+                 -DLIST=${CMAKE_CURRENT_SOURCE_DIR}/long_tests.cmake -DKIND=long
+                 -P ${PROJECT_SOURCE_DIR}/cmake/CheckTestList.cmake)
 set_tests_properties(lint.long_tests PROPERTIES LABELS lint)
 
 if(QBEAM_BUILD_BENCH)

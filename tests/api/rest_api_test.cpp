@@ -24,8 +24,8 @@
 
 #include "support/api_fixture.hpp"
 #include "support/daemon_process.hpp"
-#include "support/stall_watch.hpp"
 #include "support/temp_dir.hpp"
+#include "support/timing_judge.hpp"
 
 namespace qbeam {
 namespace {
@@ -325,7 +325,14 @@ TEST_F(Api, TheFinePresetsNetworkReadsTheObserverAndTakesOnlyNetworksThatDo) {
   start({"--sim-speed", "400", "--preset", "fine", "--set", "net.refine_generations=1"});
   ASSERT_EQ(send("POST", "/api/v1/trials", json{{"trials", 2}, {"max_iterations", 100}})->status,
             202);
-  wait_status([](const json& s) { return s.at("controllers").at("network").get<bool>(); }, 60s);
+  // The session's end done: an upload while it still installs what it learned is refused
+  // (AModeAskedWhileASessionEndsHoldsAndUploadsWait).
+  wait_status(
+      [](const json& s) {
+        return s.at("controllers").at("network").get<bool>() &&
+               s.at("learning").at("session").at("state") == "completed";
+      },
+      60s);
   auto first = client().Get("/api/v1/network");
   ASSERT_EQ(first->status, 200);
   const json net = json::parse(first->body);
@@ -359,6 +366,36 @@ TEST_F(Api, TheFinePresetsNetworkReadsTheObserverAndTakesOnlyNetworksThatDo) {
                 "net.inputs=observer"),
             std::string::npos)
       << res->body;
+}
+
+TEST_F(Api, AModeAskedWhileASessionEndsHoldsAndUploadsWait) {
+  // A session's end refines the network (here 300 generations: seconds) and then runs the gate.
+  // A mode asked for meanwhile is what holds, and the verdict says it was overridden; an upload or
+  // a training meanwhile is refused by name, since the session's end would replace it.
+  start({"--sim-speed", "400", "--set", "net.refine_generations=300"});
+  ASSERT_EQ(send("POST", "/api/v1/trials", json{{"trials", 2}, {"max_iterations", 100}})->status,
+            202);
+  wait_status([](const json& s) { return s.at("learning").at("sessions_completed") == 1; }, 30s);
+  const auto train = send("POST", "/api/v1/network/train", nullptr);
+  const auto asked = send("PUT", "/api/v1/mode", json{{"mode", "pid"}});
+  ASSERT_EQ(asked->status, 200) << asked->body;
+  const json during = get_json("/api/v1/status");
+  const bool still_finishing = during.at("learning").at("session").at("state") == "running";
+  const json done = wait_status(
+      [](const json& s) { return s.at("learning").at("session").at("state") == "completed"; },
+      120s);
+  EXPECT_EQ(done.at("mode"), "pid");
+  const json& gate = done.at("learning").at("gate");
+  EXPECT_EQ(gate.at("session"), 1);
+  // The refinement outlasts the two requests on every build (release: about 5 s; they take ms).
+  ASSERT_TRUE(still_finishing) << "the session's end was over before the requests: " << during;
+  EXPECT_EQ(train->status, 409) << train->body;
+  EXPECT_EQ(error_code(train), "finishing");
+  EXPECT_EQ(gate.at("overridden_by"), "pid") << gate;
+  EXPECT_NE(daemon_.log().find("not switched to, since mode pid was asked for"), std::string::npos)
+      << daemon_.log();
+  // Once it is done, a mode is taken as before.
+  EXPECT_EQ(send("PUT", "/api/v1/mode", json{{"mode", "lqr"}})->status, 200);
 }
 
 TEST_F(Api, WithRefinementSetTheNetworkIsRefinedAtSessionEndAndByTrain) {
@@ -863,7 +900,7 @@ int open_connection(int port) { return test::connect_loopback(port); }
 
 TEST_F(Api, SlowLorisClientsAndIdleConnectionsDoNotStarveTheApi) {
   start({"--set", "learn.period_s=0.01", "--set", "serve.start_mode=pid"});
-  const test::StallWatch machine(0.009);
+  test::TimingJudge timing(0.009);
   const int overruns_before = wait_status([](const json& s) { return s.at("mode") == "pid"; }, 5s)
                                   .at("loop")
                                   .at("overruns")
@@ -911,7 +948,8 @@ TEST_F(Api, SlowLorisClientsAndIdleConnectionsDoNotStarveTheApi) {
     EXPECT_EQ(res->status, 200);
     std::this_thread::sleep_for(100ms);
   }
-  EXPECT_LT(worst_s, 1.0);
+  timing.expect(worst_s < 1.0, "every status answered within 1 s (worst " +
+                                   std::to_string(worst_s * 1000.0) + " ms)");
   stop = true;
   trickle.thread.join();
   for (const int fd : slow) {
@@ -935,14 +973,17 @@ TEST_F(Api, SlowLorisClientsAndIdleConnectionsDoNotStarveTheApi) {
   // half a period beyond what the machine itself stalled a thread (a CI run's compute max was
   // 10.1 ms while the watch saw a 28.6 ms stall; PID's work is 10-30 us).
   const json& compute = status.at("loop").at("compute_time_us");
-  EXPECT_LT(compute.at("p99").get<double>(), 2000.0) << compute.dump();
-  EXPECT_LT(compute.at("max").get<double>(), 5000.0 + machine.worst_lost_ms() * 1000.0)
-      << compute.dump() << "; " << machine.summary();
-  test::expect_overruns_at_most(overruns, 0, machine);
+  timing.expect(compute.at("p99").get<double>() < 2000.0,
+                "compute p99 under 2 ms: " + compute.dump());
+  timing.expect(
+      compute.at("max").get<double>() < 5000.0 + timing.machine().worst_lost_ms() * 1000.0,
+      "compute max under 5 ms + what the machine lost: " + compute.dump());
+  timing.expect_overruns_at_most(overruns, 0);
+  QBEAM_TIMING_VERDICT(timing);
 }
 
 TEST_F(Api, TheLoopKeepsItsPeriodWhileTheApiIsHammered) {
-  const test::StallWatch machine(0.009);
+  test::TimingJudge timing(0.009);
   start({"--set", "learn.period_s=0.01"});
   ASSERT_EQ(send("POST", "/api/v1/trials", json{{"trials", 1000}})->status, 202);
   const json before = get_json("/api/v1/status");
@@ -986,12 +1027,13 @@ TEST_F(Api, TheLoopKeepsItsPeriodWhileTheApiIsHammered) {
             << after.at("loop").at("compute_time_us").at("max") << " us\n";
   EXPECT_GT(answered.load(), 100);
   EXPECT_EQ(failed.load(), 0);
-  test::expect_overruns_at_most(after.at("loop").at("overruns").get<long>(), 0, machine);
+  timing.expect_overruns_at_most(after.at("loop").at("overruns").get<long>(), 0);
   EXPECT_EQ(after.at("loop").at("telemetry_drops"), 0);
   EXPECT_TRUE(after.at("learning").at("active").get<bool>());
   for (std::size_t i = 1; i < reader.ids.size(); ++i) {
     ASSERT_EQ(reader.ids[i], reader.ids[i - 1] + 1);
   }
+  QBEAM_TIMING_VERDICT(timing);
 }
 
 TEST_F(Api, TheRootServesAPageAndTheOpenApiDocument) {
@@ -1048,7 +1090,7 @@ TEST_F(Api, TheRemoteExperimentExampleCollectsSessionsAsCsv) {
   start({"--sim-speed", "400"});
   const std::string out = (dir_ / "sessions.csv").string();
   const std::string command =
-      std::string("python3 ") + QBEAM_SOURCE_DIR +
+      "python3 " + test::source_dir() +
       "/examples/remote_experiment.py --url http://127.0.0.1:" + std::to_string(port_) +
       " --seeds 3,4 --trials 2 --max-iterations 100 --poll-s 0.1 --out " + out + " > " +
       (dir_ / "example.log").string() + " 2>&1";
@@ -1064,7 +1106,7 @@ TEST_F(Api, TheRemoteExperimentExampleCollectsSessionsAsCsv) {
   EXPECT_EQ(seeds, (std::vector<std::string>{"3", "3", "4", "4"}));
   EXPECT_NE(test::slurp(dir_ / "example.log").find("seed 4:"), std::string::npos);
   // An unreachable daemon is a clear one-line error and exit 1.
-  const std::string bad = std::string("python3 ") + QBEAM_SOURCE_DIR +
+  const std::string bad = "python3 " + test::source_dir() +
                           "/examples/remote_experiment.py --url http://127.0.0.1:1 --out " + out +
                           " 2> " + (dir_ / "bad.log").string();
   EXPECT_NE(std::system(bad.c_str()), 0);
@@ -1074,7 +1116,7 @@ TEST_F(Api, TheRemoteExperimentExampleCollectsSessionsAsCsv) {
   // In safe it changes nothing: Q keeps its visits, the CSV its sessions.
   ASSERT_EQ(send("POST", "/api/v1/estop", nullptr)->status, 200);
   const std::string in_safe =
-      std::string("python3 ") + QBEAM_SOURCE_DIR +
+      "python3 " + test::source_dir() +
       "/examples/remote_experiment.py --url http://127.0.0.1:" + std::to_string(port_) +
       " --seeds 5 --out " + out + " 2> " + (dir_ / "safe.log").string();
   EXPECT_NE(std::system(in_safe.c_str()), 0);

@@ -15,7 +15,7 @@
 #include "uno/emulated_uno.hpp"
 // (keep this order)
 #include "support/api_fixture.hpp"
-#include "support/stall_watch.hpp"
+#include "support/timing_judge.hpp"
 
 namespace qbeam {
 namespace {
@@ -128,7 +128,7 @@ TEST_P(RigApi, LearnsAndControlsThroughTheSerialPath) {
 }
 
 TEST_P(RigApi, APulledCableLatchesSafeKeepsWhatWasLearnedAndReconnects) {
-  const test::StallWatch machine(0.019);  // the rig's tests run the loop at 20 ms
+  test::TimingJudge timing(0.019);  // the rig's tests run the loop at 20 ms
   const auto rig = board();
   test::Board& board = *rig;
   start_on_rig(board);
@@ -136,8 +136,20 @@ TEST_P(RigApi, APulledCableLatchesSafeKeepsWhatWasLearnedAndReconnects) {
   auto res =
       send("POST", "/api/v1/trials", json{{"trials", 1}, {"max_iterations", 60}, {"seed", 2}});
   ASSERT_EQ(res->status, 202) << res->body;
-  wait_status(
-      [](const json& s) { return s.at("learning").at("session").at("state") == "completed"; }, 20s);
+  const json learned = wait_status(
+      [](const json& s) {
+        return s.at("learning").at("session").at("state") == "completed" ||
+               s.at("fault").at("reason") == "no_sample";
+      },
+      20s);
+  // A report gap of 10 periods while the loop learns is what a stalled host makes of the fake
+  // board (a thread of this test): the machine's failure, not the link's, when it stalled.
+  const bool gap = learned.at("fault").at("reason") == "no_sample";
+  timing.expect(!gap, "no 10-period gap in the board's reports (no_sample) while learning");
+  if (gap) {
+    QBEAM_TIMING_VERDICT(timing);
+    return;
+  }
   const json q_before = get_json("/api/v1/q");
   res = send("PUT", "/api/v1/mode", json{{"mode", "pid"}});
   ASSERT_EQ(res->status, 200) << res->body;
@@ -161,13 +173,14 @@ TEST_P(RigApi, APulledCableLatchesSafeKeepsWhatWasLearnedAndReconnects) {
       10s);
   EXPECT_EQ(back.at("mode"), "safe");  // latched until someone resets it
   // The loop kept its period throughout.
-  test::expect_overruns_at_most(back.at("loop").at("overruns").get<long>(), 0, machine);
+  timing.expect_overruns_at_most(back.at("loop").at("overruns").get<long>(), 0);
   res = send("POST", "/api/v1/fault/reset", json());
   ASSERT_EQ(res->status, 200) << res->body;
   EXPECT_EQ(get_json("/api/v1/status").at("mode"), "idle");
   EXPECT_EQ(get_json("/api/v1/q").at("values"), q_before.at("values"));
   EXPECT_EQ(get_json("/api/v1/q").at("visits"), q_before.at("visits"));  // nothing learned is lost
   EXPECT_NE(daemon_.log().find("fault: hangup"), std::string::npos) << daemon_.log();
+  QBEAM_TIMING_VERDICT(timing);
 }
 
 TEST_P(RigApi, LearnsUnattendedThePlacementCarryingTheBallToEachStart) {

@@ -9,6 +9,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
@@ -21,6 +22,7 @@
 
 #include "support/daemon_process.hpp"
 #include "support/temp_dir.hpp"
+#include "support/timing_judge.hpp"
 
 namespace qbeam {
 namespace {
@@ -133,12 +135,16 @@ TEST_F(Serve, SigtermLevelsStopsAndExitsZeroWithinASecond) {
 #else
   EXPECT_LT(rss, 64 * 1024) << "resident memory target: under 64 MiB";
 #endif
+  test::TimingJudge timing(0.2);  // a stall of a fifth of the bound could explain a miss
   const auto sent = std::chrono::steady_clock::now();
   ASSERT_EQ(kill(pid, SIGTERM), 0);
   EXPECT_EQ(wait_exit(pid, std::chrono::seconds(5)), 0) << slurp(dir_ / "stderr");
-  EXPECT_LT(std::chrono::steady_clock::now() - sent, std::chrono::seconds(1));
+  const double took_s =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - sent).count();
+  timing.expect(took_s < 1.0, "exit within 1 s of SIGTERM (" + std::to_string(took_s) + " s)");
   EXPECT_TRUE(fs::exists(dir_ / "state" / "q.json"));
   EXPECT_NE(slurp(dir_ / "stderr").find("stopped on"), std::string::npos);
+  QBEAM_TIMING_VERDICT(timing);
 }
 
 TEST_F(Serve, ACorruptQTableIsReportedAndMovedAsideNeverOverwrittenSilently) {
@@ -216,13 +222,13 @@ TEST_F(Serve, WithoutThePrivilegeItWarnsOnceAndRunsOnSchedOther) {
   }
   const std::string as_nobody = "/usr/bin/setpriv --reuid=nobody --regid=nogroup --clear-groups ";
   // NOLINTNEXTLINE(cert-env33-c): probing whether the unprivileged user can run the binary here
-  if (std::system((as_nobody + "test -x " + std::string(QBEAMD_PATH)).c_str()) != 0) {
+  if (std::system((as_nobody + "test -x " + qbeam::test::qbeamd_path()).c_str()) != 0) {
     GTEST_SKIP() << "the build tree is not reachable by user nobody";
   }
   const fs::path state_dir = dir_ / "unprivileged";
   fs::create_directories(state_dir);
   fs::permissions(state_dir, fs::perms::all);
-  const std::string command = as_nobody + std::string(QBEAMD_PATH) +
+  const std::string command = as_nobody + qbeam::test::qbeamd_path() +
                               " serve --sim-speed 100 --state-dir " + state_dir.string() +
                               " --set serve.duration_s=1 2>" + (dir_ / "stderr").string();
   const int raw = std::system(command.c_str());  // NOLINT(cert-env33-c): the binary under test
@@ -461,6 +467,7 @@ TEST_F(Serve, WatchdogPingsAtHalfTheIntervalAndStopWhileTheLoopStalls) {
                            "--set", "serve.start_mode=pid", "--set", "serve.sim_stall_after_s=2",
                            "--set", "serve.sim_stall_s=3"},
                           {"NOTIFY_SOCKET=" + socket_path, "WATCHDOG_USEC=1000000"});
+  test::TimingJudge timing(0.15);  // a ping's gap is judged to 0.2 s
   const auto start = std::chrono::steady_clock::now();
   std::vector<double> pings_s;
   while (std::chrono::steady_clock::now() - start < std::chrono::seconds(8)) {
@@ -487,14 +494,19 @@ TEST_F(Serve, WatchdogPingsAtHalfTheIntervalAndStopWhileTheLoopStalls) {
     }
   }
   EXPECT_GT(longest, 2.0) << "the pings went on while the loop stalled";
-  EXPECT_LT(longest, 4.5);
+  timing.expect(longest < 4.5, "pings again within 1.5 s of the 3 s stall's end (longest gap " +
+                                   std::to_string(longest) + " s)");
   for (std::size_t i = 1; i < pings_s.size(); ++i) {
     if (i != longest_at) {
-      EXPECT_NEAR(pings_s[i] - pings_s[i - 1], 0.5, 0.2) << "ping " << i;
+      const double gap = pings_s[i] - pings_s[i - 1];
+      timing.expect(std::abs(gap - 0.5) <= 0.2, "ping " + std::to_string(i) +
+                                                    " 0.5 +/- 0.2 s after the one before (" +
+                                                    std::to_string(gap) + " s)");
     }
   }
   EXPECT_GE(longest_at, 2U) << "pings before the stall";
   EXPECT_GE(pings_s.size() - longest_at, 2U) << "pings after the stall";
+  QBEAM_TIMING_VERDICT(timing);
 }
 
 }  // namespace

@@ -3,6 +3,10 @@
 #include <gtest/gtest.h>
 
 #include <cstdint>
+#include <fstream>
+#include <string>
+
+#include "support/timing_judge.hpp"
 
 namespace qbeam::test {
 namespace {
@@ -35,6 +39,30 @@ TEST(LostTimeWindow, ASpanCountsOnlyForThePartInsideTheWindow) {
   lost.add(16 * kMs, 17 * kMs);
   lost.clear();
   EXPECT_EQ(lost.lost_ns(17 * kMs), 0);
+}
+
+TEST(TimingJudge, AMissedBoundFailsUnlessTheMachineStalledAndInconclusiveTwiceFails) {
+  using V = TimingJudge::Verdict;
+  EXPECT_EQ(TimingJudge::verdict(false, 0, false), V::kPass);
+  EXPECT_EQ(TimingJudge::verdict(false, 3, false), V::kPass);  // a stall excuses nothing held
+  EXPECT_EQ(TimingJudge::verdict(true, 0, false), V::kFail);   // the test's own failure
+  EXPECT_EQ(TimingJudge::verdict(true, 0, true), V::kFail);
+  EXPECT_EQ(TimingJudge::verdict(true, 1, false), V::kInconclusive);
+  EXPECT_EQ(TimingJudge::verdict(true, 1, true), V::kInconclusiveTwice);
+}
+
+TEST(TimingJudge, BoundsThatHeldPassAndEveryJudgeSaysWhatItSawOfTheMachine) {
+  {
+    TimingJudge timing(0.01);
+    timing.expect(true, "a bound that held");
+    EXPECT_FALSE(timing.judge());
+  }
+  const auto seen = TimingJudge::timing_dir() / "seen" /
+                    "TimingJudge.BoundsThatHeldPassAndEveryJudgeSaysWhatItSawOfTheMachine";
+  std::ifstream in(seen);
+  std::string line;
+  std::getline(in, line);
+  EXPECT_NE(line.find("woke at worst"), std::string::npos) << line;
 }
 
 }  // namespace

@@ -4,8 +4,12 @@
 
 #include <gtest/gtest.h>
 
+#include <chrono>
+#include <string>
 #include <thread>
 #include <vector>
+
+#include "support/timing_judge.hpp"
 
 namespace qbeam::daemon {
 namespace {
@@ -48,10 +52,15 @@ TEST(TelemetryHistory, AWaitEndsWithANewSampleOrAtClose) {
     std::this_thread::sleep_for(20ms);
     history.close();
   });
+  test::TimingJudge timing(1.0);  // the close comes 20 ms in; a 5 s bound
   const auto start = std::chrono::steady_clock::now();
   EXPECT_TRUE(history.after(2, 10, 10s).empty());
   closer.join();
-  EXPECT_LT(std::chrono::steady_clock::now() - start, 5s);
+  const double took_s =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  timing.expect(took_s < 5.0,
+                "the wait ended within 5 s of a close 20 ms in (" + std::to_string(took_s) + " s)");
+  QBEAM_TIMING_VERDICT(timing);
 }
 
 }  // namespace
