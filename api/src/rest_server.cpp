@@ -248,7 +248,11 @@ struct RestServer::Impl {
       res.set_header("Connection", "close");
       return httplib::Server::HandlerResponse::Handled;
     }
-    if (!options.token.empty()) {
+    // A stop only makes the rig safer: POST /estop is taken from anyone who may reach the API,
+    // with the token, a wrong one or none. Every other write (the fault's reset included) needs
+    // it.
+    const bool estop = req.method == "POST" && req.path == "/api/v1/estop";
+    if (!options.token.empty() && !estop) {
       const std::string auth = req.get_header_value("Authorization");
       constexpr std::string_view kBearer = "Bearer ";
       if (auth.empty()) {

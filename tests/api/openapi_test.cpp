@@ -34,11 +34,12 @@ TEST(OpenApi, DocumentsEveryRouteAndNothingElse) {
   EXPECT_EQ(documented, served);
 }
 
-TEST(OpenApi, MutatingOperationsDeclareTheBearerTokenAndItsErrors) {
+TEST(OpenApi, MutatingOperationsButTheEstopDeclareTheBearerTokenAndItsErrors) {
   const json doc = json::parse(RestServer::openapi());
   for (const auto& [path, item] : doc.at("paths").items()) {
     for (const auto& [method, operation] : item.items()) {
-      const bool mutating = method != "get";
+      // The e-stop is taken without the token (a stop only makes the rig safer).
+      const bool mutating = method != "get" && path != "/api/v1/estop";
       EXPECT_EQ(!operation.at("security").empty(), mutating) << method << " " << path;
       if (mutating) {
         for (const char* code : {"401", "403", "413"}) {

@@ -611,20 +611,36 @@ TEST_F(Api, ErrorClassesHaveJsonBodies) {
   EXPECT_EQ(client().Get("/api/v1/status")->status, 200);
 }
 
-TEST_F(Api, ATokenGuardsEveryMutatingRequest) {
+TEST_F(Api, ATokenGuardsEveryWriteButTheEmergencyStop) {
   start({}, {"QBEAM_API_TOKEN=s3cret-token"});
   EXPECT_NE(daemon_.log().find("mutating requests need the token"), std::string::npos);
   EXPECT_EQ(client().Get("/api/v1/status")->status, 200);  // reads are open
-  auto res = send("POST", "/api/v1/estop", nullptr);
+  EXPECT_EQ(get_json("/api/v1/status").at("writes_need_token"), true);
+  auto res = send("PUT", "/api/v1/mode", json{{"mode", "pid"}});
   EXPECT_EQ(res->status, 401);
   EXPECT_EQ(res->get_header_value("WWW-Authenticate"), "Bearer");
   EXPECT_EQ(error_code(res), "unauthorized");
-  res = send("POST", "/api/v1/estop", nullptr, {{"Authorization", "Bearer wrong"}});
+  res = send("PUT", "/api/v1/mode", json{{"mode", "pid"}}, {{"Authorization", "Bearer wrong"}});
   EXPECT_EQ(res->status, 403);
   EXPECT_EQ(get_json("/api/v1/status").at("mode"), "idle");
-  res = send("POST", "/api/v1/estop", nullptr, {{"Authorization", "Bearer s3cret-token"}});
-  EXPECT_EQ(res->status, 200);
+  // A stop only makes the rig safer: taken with no token, and with a wrong one.
+  res = send("POST", "/api/v1/estop", nullptr);
+  EXPECT_EQ(res->status, 200) << res->body;
   EXPECT_EQ(get_json("/api/v1/status").at("mode"), "safe");
+  EXPECT_EQ(send("POST", "/api/v1/estop", nullptr, {{"Authorization", "Bearer wrong"}})->status,
+            200);
+  // Its reset is a write like any other.
+  res = send("POST", "/api/v1/fault/reset", nullptr);
+  EXPECT_EQ(res->status, 401);
+  EXPECT_EQ(get_json("/api/v1/status").at("mode"), "safe");
+  res = send("POST", "/api/v1/fault/reset", nullptr, {{"Authorization", "Bearer s3cret-token"}});
+  EXPECT_EQ(res->status, 200) << res->body;
+  EXPECT_EQ(get_json("/api/v1/status").at("mode"), "idle");
+}
+
+TEST_F(Api, WithoutATokenTheStatusSaysWritesNeedNone) {
+  start();
+  EXPECT_EQ(get_json("/api/v1/status").at("writes_need_token"), false);
 }
 
 TEST_F(Api, ANonLoopbackAddressWithoutATokenIsRefusedAtStart) {

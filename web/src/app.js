@@ -19,7 +19,12 @@ async function call(method, path, body) {
   const text = await res.text();
   let data = null;
   try { data = text ? JSON.parse(text) : null; } catch { data = null; }
-  if (res.status === 401 || res.status === 403) $("auth").hidden = false;
+  if (res.status === 401 || res.status === 403) {
+    $("auth-text").textContent = res.status === 401
+      ? "This change needs the daemon's token (every change but the emergency stop does):"
+      : "The daemon refused that token; enter its token:";
+    $("auth").hidden = false;
+  }
   if (!res.ok) {
     const error = new Error(forPeople(data?.error?.message ?? `${method} ${path}: HTTP ${res.status}`));
     error.code = data?.error?.code;
@@ -47,15 +52,23 @@ function forPeople(message) {
   return controls.reduce((text, [pattern, words]) => text.replace(pattern, words), message);
 }
 
-/// The error banner: until the next action that succeeds, or 8 s; a sticky one (an e-stop that
-/// did not get through) stays until an action succeeds.
-function showError(error, sticky = false) {
+/// The error banner: until the next action that succeeds, or 8 s. An e-stop that did not reach
+/// the daemon has a banner of its own (estopFailed), which nothing else clears.
+function showError(error) {
   const el = $("error");
   el.textContent = error.message;
   el.hidden = false;
-  el.dataset.sticky = sticky ? "yes" : "";
   clearTimeout(showError.timer);
-  if (!sticky) showError.timer = setTimeout(() => { el.hidden = true; }, 8000);
+  showError.timer = setTimeout(() => { el.hidden = true; }, 8000);
+}
+/// The e-stop did not reach the daemon: said loudly until an e-stop gets through or the person
+/// presses Reset and it is taken; no other action clears it.
+function estopFailed(message) {
+  $("estop-failed").textContent = message;
+  $("estop-failed").hidden = false;
+}
+function estopReached() {
+  $("estop-failed").hidden = true;
 }
 function clearError() {
   clearTimeout(showError.timer);
@@ -78,7 +91,7 @@ const poll = (fn) => async (...args) => {
   } catch (e) {
     $("mode").textContent = "no contact";
     $("mode").dataset.mode = "unknown";
-    if ($("error").dataset.sticky !== "yes") showError(new Error(`No contact with the daemon: ${e.message}`));
+    showError(new Error(`No contact with the daemon: ${e.message}`));
   }
 };
 
@@ -189,6 +202,8 @@ async function pollStatus() {
   $("mode").dataset.mode = s.mode;
   if (!modePicked && document.activeElement !== $("mode-select")) $("mode-select").value = s.mode;
   showGate(s.learning.gate);
+  // A daemon with a token says so: the field is there before the first change is refused.
+  if (s.writes_need_token && !token) $("auth").hidden = false;
   $("fault").hidden = !s.fault.latched;
   $("fault-text").textContent = s.fault.latched ? `Safe mode latched (${s.fault.reason}): the beam is level.` : "";
   const p = s.persistence;
@@ -399,16 +414,23 @@ $("estop").onclick = async () => {
   try {
     await call("POST", "estop");
   } catch (e) {
-    showError(new Error(`EMERGENCY STOP DID NOT REACH THE DAEMON (${e.message}): the beam may still move. Cut the rig's power if it must not.`), true);
+    estopFailed(`EMERGENCY STOP DID NOT REACH THE DAEMON (${e.message}): the beam may still move. Cut the rig's power if it must not.`);
     return;
   }
+  estopReached();
   clearError();
   await poll(pollStatus)();
 };
-$("fault-reset").onclick = act(() => call("POST", "fault/reset").then(pollStatus));
+$("fault-reset").onclick = act(() => call("POST", "fault/reset").then(() => { estopReached(); return pollStatus(); }));
+/// An empty token keeps the field open; a token is tried on the next change, and a refusal opens
+/// the field again (call()).
 $("token-save").onclick = () => {
   token = $("token").value.trim();
   localStorage.setItem("qbeam-token", token);
+  if (!token) {
+    $("auth-text").textContent = "Enter the daemon's token (every change but the emergency stop needs it):";
+    return;
+  }
   $("auth").hidden = true;
 };
 $("mode-select").onchange = () => { modePicked = true; };

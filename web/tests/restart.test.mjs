@@ -51,16 +51,23 @@ test("a daemon restarted under the page streams again, from its own first sample
   // With the daemon gone the badge says so, and an e-stop that cannot get through says so loudly.
   await until("no contact", async () => (await page.locator("#mode").getAttribute("data-mode")) === "unknown");
   await page.click("#estop");
-  await until("the alarm", async () => /EMERGENCY STOP DID NOT REACH THE DAEMON/.test(await page.locator("#error").innerText()));
+  const alarm = page.locator("#estop-failed");
+  await until("the alarm", async () => /EMERGENCY STOP DID NOT REACH THE DAEMON/.test(await alarm.innerText()));
   await page.waitForTimeout(1500);
-  assert.match(await page.locator("#error").innerText(), /DID NOT REACH/, "the polls do not hide it");
+  assert.match(await alarm.innerText(), /DID NOT REACH/, "the polls do not hide it");
   const before = await samples();
   current = await startDaemon(args(), port);
   await until("the restart noticed", async () => /daemon restarted/.test(await page.locator("#connection").innerText()));
   await until("new samples", async () => (await samples()) > before + 20);
-  // The next action that succeeds clears it.
+  // Another action that succeeds does not clear it (web/README.md): only an e-stop that gets
+  // through, or a reset the person pressed.
+  await page.selectOption("#mode-select", "idle");
+  await page.click("#mode-apply");
+  await until("idle applied", async () => (await page.locator("#mode").getAttribute("data-mode")) === "idle");
+  await page.waitForTimeout(500);
+  assert.ok(await alarm.isVisible(), "an Apply that succeeded cleared the e-stop's alarm");
   await page.click("#estop");
-  await until("the alarm cleared", async () => page.locator("#error").isHidden());
+  await until("the alarm cleared", async () => alarm.isHidden());
   await page.click("#fault-reset");
   await until("idle", async () => (await page.locator("#mode").getAttribute("data-mode")) === "idle");
   await page.screenshot({ path: join(output, "dashboard-after-restart.png") });

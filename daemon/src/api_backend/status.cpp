@@ -51,6 +51,9 @@ json ApiBackend::status() {
   return json{
       {"version", QBEAM_VERSION},
       {"uptime_s", seconds_since(supervisor_.started_ns())},
+      // Whether writes need 'Authorization: Bearer <token>' (all but POST /estop do then).
+      {"writes_need_token",
+       supervisor_.config().read([](const ServeConfig& c) { return !c.token.empty(); })},
       {"mode", mode_name(st.mode)},
       // The active controller's: the baselines' in pid and lqr, the learned one otherwise (what
       // the telemetry's setpoint_cm says).
@@ -76,7 +79,8 @@ json ApiBackend::status() {
        {{"state", kIdentificationStateNames[static_cast<std::size_t>(
                       supervisor_.identifications().state())]},
         {"recorded_periods", st.identification_rows},
-        {"periods", st.identification_periods}}},
+        {"periods", st.identification_periods},
+        {"resumed_mode", supervisor_.identifications().resumed_mode()}}},
   };
 }
 
