@@ -172,14 +172,27 @@ TEST_F(IdentificationApi, ARecordIsValidatedStoppedOrEstoppedWithNothingFittedAn
   EXPECT_NE(stopped.at("message").get<std::string>().find("nothing fitted"), std::string::npos);
   EXPECT_TRUE(stopped.at("result").is_null());
   const json after_stop = get_json("/api/v1/status");
-  EXPECT_EQ(after_stop.at("mode"), "idle");
+  EXPECT_EQ(after_stop.at("mode"), "idle");  // what it had before the record
+  EXPECT_EQ(after_stop.at("identification").at("resumed_mode"), "idle");
   EXPECT_NEAR(after_stop.at("loop").at("wall_period_s").get<double>(), 0.03192, 1e-12);
+
+  // From LQR holding the ball, a stopped record gives the ball back to the LQR.
+  ASSERT_EQ(send("PUT", "/api/v1/mode", json{{"mode", "lqr"}})->status, 200);
+  res = send("POST", "/api/v1/identification", json{{"duration_s", 600}});
+  ASSERT_EQ(res->status, 202) << res->body;
+  std::this_thread::sleep_for(300ms);
+  res = send("POST", "/api/v1/identification/stop", json());
+  ASSERT_EQ(res->status, 200) << res->body;
+  EXPECT_EQ(json::parse(res->body).at("resumed_mode"), "lqr") << res->body;
+  EXPECT_EQ(get_json("/api/v1/status").at("mode"), "lqr");
+  EXPECT_NE(daemon_.log().find("identification ended: the loop is back in lqr"), std::string::npos)
+      << daemon_.log();
 
   // A mode ends it as well, and an e-stop latches safe; nothing is saved either way.
   res = send("POST", "/api/v1/identification", json{{"duration_s", 600}});
   ASSERT_EQ(res->status, 202) << res->body;
   ASSERT_EQ(send("PUT", "/api/v1/mode", json{{"mode", "pid"}})->status, 200);
-  EXPECT_EQ(wait_identification("stopped", 5s).at("state"), "stopped");
+  EXPECT_EQ(wait_identification("stopped", 5s).at("resumed_mode"), nullptr);
   res = send("POST", "/api/v1/identification", json{{"duration_s", 600}});
   ASSERT_EQ(res->status, 202) << res->body;
   ASSERT_EQ(send("POST", "/api/v1/estop", json())->status, 200);

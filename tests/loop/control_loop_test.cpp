@@ -9,7 +9,9 @@
 #include <atomic>
 #include <cmath>
 #include <cstdio>
+#include <optional>
 #include <thread>
+#include <variant>
 
 #include "qbeam/core/experiment.hpp"
 #include "qbeam/core/units.hpp"
@@ -276,7 +278,7 @@ std::unique_ptr<IdentificationRun> step_until_handed_back(TestLoop& loop,
   return back;
 }
 
-TEST(ControlLoop, AnIdentificationRecordsEveryPeriodAtItsOwnPeriodThenLevelsTheBeam) {
+TEST(ControlLoop, AnIdentificationRecordsEveryPeriodAtItsOwnPeriodThenGoesBackToItsMode) {
   const ExperimentConfig config = preset("paper");  // a period of 0.3192 s
   auto loop = make_loop(config);
   TestLoop& l = *loop;
@@ -289,7 +291,9 @@ TEST(ControlLoop, AnIdentificationRecordsEveryPeriodAtItsOwnPeriodThenLevelsTheB
   EXPECT_EQ(run->how_ended(), IdentificationEnd::kCompleted);
   ASSERT_EQ(run->periods(), 500);
   EXPECT_EQ(run->rows(), 500U);
-  EXPECT_EQ(l->status().mode, Mode::kIdle);
+  // The LQR that held the ball before holds it again.
+  EXPECT_EQ(run->resumed(), std::optional<Mode>(Mode::kLqr));
+  EXPECT_EQ(l->status().mode, Mode::kLqr);
   EXPECT_EQ(l->status().identification_rows, 500);
   // The plant advanced 0.02 s a period while the record ran; the period after its last row
   // levels the beam and is the last at 0.02 s.
@@ -313,15 +317,50 @@ TEST(ControlLoop, AnIdentificationRecordsEveryPeriodAtItsOwnPeriodThenLevelsTheB
   const auto after = std::find_if(samples.begin(), samples.end(),
                                   [&](const auto& s) { return s.time_s > identify_times.back(); });
   ASSERT_NE(after, samples.end());
-  EXPECT_EQ(after->mode, Mode::kIdle);
-  EXPECT_EQ(after->angle_rad, 0.0);
+  EXPECT_EQ(after->mode, Mode::kLqr);
+  EXPECT_EQ(after->angle_rad, 0.0);  // the period that ends the record levels the beam
   EXPECT_NEAR(after->time_s - identify_times.back(), 0.02, 1e-9);
   l.step();
   while (auto s = l->pop_telemetry()) {
-    EXPECT_EQ(s->mode, Mode::kIdle);
-    EXPECT_EQ(s->angle_rad, 0.0);
+    EXPECT_EQ(s->mode, Mode::kLqr);
     EXPECT_NEAR(s->time_s - after->time_s, config.learn.period_s, 1e-9);  // back to its own
   }
+}
+
+TEST(ControlLoop, AStoppedIdentificationGoesBackToItsModeOrToLqrWhenThatControllerIsGone) {
+  const ExperimentConfig config = preset("paper");
+  auto loop = make_loop(config);
+  TestLoop& l = *loop;
+  install_controllers(l);
+  std::vector<TelemetrySample> samples;
+  for (const Mode before : {Mode::kPid, Mode::kNetwork, Mode::kManual, Mode::kIdle}) {
+    ASSERT_NE(l->post(mode(before)), 0U);
+    l.step();
+    ASSERT_EQ(l->status().mode, before);
+    ASSERT_NE(l->post(cmd::StartIdentification{identification_run(config, 10.0)}), 0U);
+    for (int i = 0; i < 20; ++i) {
+      l.step();
+    }
+    ASSERT_NE(l->post(cmd::StopIdentification{}), 0U);
+    auto run = step_until_handed_back(l, samples, 5);
+    ASSERT_TRUE(run);
+    EXPECT_EQ(run->how_ended(), IdentificationEnd::kStopped);
+    EXPECT_EQ(run->resumed(), std::optional<Mode>(before)) << mode_name(before);
+    EXPECT_EQ(l->status().mode, before) << mode_name(before);
+  }
+  // Tabular, whose policy goes with Q while the record runs: the LQR takes the ball instead.
+  ASSERT_NE(l->post(mode(Mode::kTabular)), 0U);
+  l.step();
+  ASSERT_EQ(l->status().mode, Mode::kTabular);
+  ASSERT_NE(l->post(cmd::StartIdentification{identification_run(config, 10.0)}), 0U);
+  l.step();
+  ASSERT_NE(l->post(cmd::ResetQ{}), 0U);
+  l.step();
+  ASSERT_NE(l->post(cmd::StopIdentification{}), 0U);
+  auto run = step_until_handed_back(l, samples, 5);
+  ASSERT_TRUE(run);
+  EXPECT_EQ(run->resumed(), std::optional<Mode>(Mode::kLqr));
+  EXPECT_EQ(l->status().mode, Mode::kLqr);
 }
 
 TEST(ControlLoop, AnIdentificationEndsStoppedOnAStopAModeOrAnEstopAndIsRefusedWhileLearning) {
@@ -355,6 +394,8 @@ TEST(ControlLoop, AnIdentificationEndsStoppedOnAStopAModeOrAnEstopAndIsRefusedWh
     EXPECT_EQ(run->how_ended(), IdentificationEnd::kStopped);
     EXPECT_EQ(run->fault(), fault);
     EXPECT_EQ(run->rows(), 50U);
+    // Only a stop gives the ball back; a mode or an e-stop chose what follows.
+    EXPECT_EQ(run->resumed().has_value(), std::holds_alternative<cmd::StopIdentification>(ending));
     EXPECT_NE(l->status().mode, Mode::kLearn);
     if (fault == Fault::kEstop) {
       EXPECT_EQ(l->status().mode, Mode::kSafe);

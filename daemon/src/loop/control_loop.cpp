@@ -128,7 +128,7 @@ void ControlLoop::set_mode(Mode mode) {
     return;
   }
   if (state_.mode == Mode::kIdentify) {
-    end_identification(IdentificationEnd::kStopped);
+    end_identification(IdentificationEnd::kStopped, Fault::kNone, false);  // `mode` follows
   }
   if (state_.mode == Mode::kLearn) {
     state_.trial = -1;
@@ -149,7 +149,8 @@ void ControlLoop::enter_safe(Fault fault) {
   }
   if (state_.mode == Mode::kIdentify) {
     end_identification(
-        fault == Fault::kEstop ? IdentificationEnd::kStopped : IdentificationEnd::kFaulted, fault);
+        fault == Fault::kEstop ? IdentificationEnd::kStopped : IdentificationEnd::kFaulted, fault,
+        false);
   }
   state_.trial = -1;
   state_.placement = PlacementState::kNone;
@@ -381,6 +382,7 @@ void ControlLoop::start_identification(IdentificationRun* run) {
     return;
   }
   identification_ = run;
+  before_identification_ = state_.mode;
   ++state_.identifications_started;
   state_.identification_rows = 0;
   state_.identification_periods = run->periods();
@@ -389,16 +391,32 @@ void ControlLoop::start_identification(IdentificationRun* run) {
   set_wall_period(run->params().period_s);
 }
 
-void ControlLoop::end_identification(IdentificationEnd how, Fault fault) {
+void ControlLoop::end_identification(IdentificationEnd how, Fault fault, bool resume) {
   if (identification_ == nullptr) {
     return;
   }
-  identification_->end(how, fault);
+  // A stopped or whole record gives the ball back to what held it before: that mode while its
+  // controller is still installed, else the LQR, which is always there.
+  Mode next = Mode::kIdle;
+  if (resume) {
+    next = before_identification_;
+    if ((next == Mode::kTabular && tabular_ == nullptr) ||
+        (next == Mode::kNetwork && network_ == nullptr)) {
+      next = Mode::kLqr;
+    }
+    if (!plant_->ready()) {
+      next = Mode::kIdle;
+    }
+  }
+  identification_->end(how, fault, resume ? std::optional<Mode>(next) : std::nullopt);
   retire(cmd::StartIdentification{identification_});
   identification_ = nullptr;
-  state_.mode = Mode::kIdle;
+  state_.mode = next;
   pid_.reset();
   lqr_.reset();
+  if (network_ != nullptr) {
+    network_->reset();
+  }
   plant_->set_period(period_s_);
   set_wall_period(period_s_);
 }

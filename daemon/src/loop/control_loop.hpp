@@ -145,7 +145,9 @@ class ControlLoop {
   void start_identification(IdentificationRun* run);
   /// Ends the running identification (if any): the run goes back on the retired ring, the period
   /// back to the configuration's, the mode to idle (unless safe was just latched).
-  void end_identification(IdentificationEnd how, Fault fault = Fault::kNone);
+  /// `resume`: back to the mode before the record (a stop, a whole record); false when a mode or
+  /// safe follows at once.
+  void end_identification(IdentificationEnd how, Fault fault = Fault::kNone, bool resume = true);
   /// The wall period of `period_s` of plant time (the sim speed is the configured ratio).
   void set_wall_period(double period_s);
   void replace_q(const cmd::ReplaceQ& command);
@@ -175,6 +177,7 @@ class ControlLoop {
   TabularController* tabular_ = nullptr;
   NetworkController* network_ = nullptr;
   IdentificationRun* identification_ = nullptr;  ///< while mode is identify
+  Mode before_identification_ = Mode::kIdle;     ///< what a stopped or whole record returns to
 
   LoopStatus state_;  ///< owned by the loop; copied out through status_
   rt::Seqlock<LoopStatus> status_;

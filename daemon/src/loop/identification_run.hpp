@@ -8,9 +8,11 @@
 #include <array>
 #include <cstddef>
 #include <cstdint>
+#include <optional>
 #include <string_view>
 #include <vector>
 
+#include "common/mode.hpp"
 #include "plant/plant.hpp"
 #include "qbeam/core/identification.hpp"
 
@@ -49,9 +51,12 @@ class IdentificationRun {
     return command_rad;
   }
   [[nodiscard]] bool full() const { return rows_ >= position_m_.size(); }
-  void end(IdentificationEnd how, Fault fault) {
+  /// `resumed`: the mode the loop went back to; none when a mode, an e-stop or a fault ended it
+  /// (that mode, or safe, follows).
+  void end(IdentificationEnd how, Fault fault, std::optional<Mode> resumed = std::nullopt) {
     end_ = how;
     fault_ = fault;
+    resumed_ = resumed;
   }
 
   // --- any thread, once the loop handed it back ---
@@ -60,6 +65,8 @@ class IdentificationRun {
   [[nodiscard]] std::size_t rows() const { return rows_; }
   [[nodiscard]] IdentificationEnd how_ended() const { return end_; }
   [[nodiscard]] Fault fault() const { return fault_; }
+  /// The mode the loop went back to after a stop or a completed record.
+  [[nodiscard]] std::optional<Mode> resumed() const { return resumed_; }
   /// Periods that started over a tenth of a period late, and the latest start (the rig's loop).
   [[nodiscard]] int late_periods() const { return late_periods_; }
   [[nodiscard]] double worst_late_s() const { return worst_late_s_; }
@@ -84,6 +91,7 @@ class IdentificationRun {
   double worst_late_s_ = 0.0;
   IdentificationEnd end_ = IdentificationEnd::kRunning;
   Fault fault_ = Fault::kNone;
+  std::optional<Mode> resumed_;
 };
 
 }  // namespace qbeam::daemon

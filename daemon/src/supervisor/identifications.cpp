@@ -137,6 +137,10 @@ void Identifications::ended(std::unique_ptr<IdentificationRun> run) {
   }
   const std::lock_guard<std::mutex> lock(mutex_);
   ended_at_ = utc_timestamp();
+  resumed_mode_ = run->resumed() ? std::string(mode_name(*run->resumed())) : std::string();
+  if (!resumed_mode_.empty()) {
+    log(kLogInfo, "identification ended: the loop is back in " + resumed_mode_);
+  }
   const std::string recorded = fixed(static_cast<double>(run->rows()) * run->params().period_s, 1) +
                                " s of " + fixed(run->params().duration_s, 0) + " s recorded";
   if (how == IdentificationEnd::kStopped || how == IdentificationEnd::kFaulted) {
@@ -214,13 +218,19 @@ IdentificationState Identifications::state() const {
   return state_;
 }
 
+json Identifications::resumed_mode() const {
+  const std::lock_guard<std::mutex> lock(mutex_);
+  return resumed_mode_.empty() ? json(nullptr) : json(resumed_mode_);
+}
+
 json Identifications::describe() const {
   const LoopStatus st = loop_.status();
   const std::lock_guard<std::mutex> lock(mutex_);
   json out{{"state", kIdentificationStateNames[static_cast<std::size_t>(state_)]},
            {"message", message_.empty() ? json(nullptr) : json(message_)},
            {"started_at", started_at_.empty() ? json(nullptr) : json(started_at_)},
-           {"ended_at", ended_at_.empty() ? json(nullptr) : json(ended_at_)}};
+           {"ended_at", ended_at_.empty() ? json(nullptr) : json(ended_at_)},
+           {"resumed_mode", resumed_mode_.empty() ? json(nullptr) : json(resumed_mode_)}};
   if (!started_at_.empty()) {
     out["request"] = {{"duration_s", request_.duration_s},
                       {"period_s", request_.period_s},

@@ -57,6 +57,9 @@ class Identifications {
   /// Starts one; returns once the loop runs it. Throws Refused (a session, safe, the plant, one
   /// under way) naming why. Any thread.
   void start(const IdentificationRequest& request);
+  /// The mode the loop went back to when the newest record ended; null before any, or when a
+  /// mode, an e-stop or a fault ended it. Any thread.
+  [[nodiscard]] nlohmann::json resumed_mode() const;
   /// Stops the recording under way; nothing is fitted. Throws Refused when none records.
   void stop();
   /// The newest identification: state, progress, and once completed the result (the document
@@ -85,6 +88,9 @@ class Identifications {
   IdentificationRequest request_;
   std::string started_at_;
   std::string ended_at_;
+  /// The mode the loop went back to when the newest record ended (a stop or a whole record; not
+  /// a mode asked for, an e-stop or a fault, which chose their own); empty before any.
+  std::string resumed_mode_;
   std::string message_;  ///< why it stopped, faulted or failed; the record's timing warning
   std::int64_t fit_started_ns_ = 0;
   nlohmann::json result_;  ///< identification.json, once completed
