@@ -43,6 +43,34 @@ json refine_to_json(const RefineReport& refine) {
               {"kept", refine.kept}};
 }
 
+json gate_result_to_json(const GateResult& g) {
+  json failed = json::array();
+  for (const double s : g.failed_starts_m) {
+    failed.push_back(s * kCmPerM);
+  }
+  return json{{"passed", g.passed},
+              {"starts", g.starts},
+              {"settled", g.settled},
+              {"end_stops", g.end_stops},
+              {"failed_starts_cm", failed}};
+}
+
+/// learn.until and how it went; the gate's tests only with learn.until=gate (the paper's
+/// protocol has none).
+json rounds_to_json(const ExperimentResult& result) {
+  const LearningRounds& r = result.rounds;
+  const bool gate = result.config.learn.until == LearnUntil::kGate;
+  return json{{"until", kLearnUntilNames[static_cast<std::size_t>(result.config.learn.until)]},
+              {"rounds", r.rounds},
+              {"restarts", r.restarts},
+              {"trials", r.trials},
+              {"trials_of_q", r.trials_of_q},
+              {"passed_by", r.passed_by.empty() ? json(nullptr) : json(r.passed_by)},
+              {"gate", gate ? json{{"tabular", gate_result_to_json(r.tabular)},
+                                   {"network", gate_result_to_json(r.network)}}
+                            : json(nullptr)}};
+}
+
 json network_input_names(int inputs) {
   // Three inputs are the observer's estimates (net.inputs=observer); one or two, the readings.
   if (inputs == 3) {
@@ -390,6 +418,7 @@ json experiment_to_json(const ExperimentResult& result) {
       {"config", config_to_json(result.config)},
       {"trials", trials},
       {"settled_trials", result.settled_trials},
+      {"rounds", rounds_to_json(result)},
       {"q", q_table},
       {"policy", {{"action", policy_action}, {"angle_deg", policy_angle}}},
       {"network",

@@ -1,11 +1,13 @@
 #include "qbeam/core/experiment.hpp"
 
 #include <array>
+#include <optional>
 
 #include "qbeam/core/network_controller.hpp"
 #include "qbeam/core/network_refine.hpp"
 #include "qbeam/core/random.hpp"
 #include "qbeam/core/simulated_rig.hpp"
+#include "qbeam/core/sweep.hpp"
 
 namespace qbeam {
 namespace {
@@ -17,48 +19,65 @@ std::uint64_t stream_seed(const ExperimentConfig& config, Stream stream) {
   return derive_seed(static_cast<std::uint64_t>(config.run.seed), stream);
 }
 
-std::vector<TrialRecord> run_trials(const ExperimentConfig& config, const LearningSpace& space,
-                                    QAgent& agent, int& model_sweeps) {
-  const auto& learn = config.learn;
-  SimulatedRig rig(config.plant, config.sensor, stream_seed(config, kLearnNoise));
-  StateEstimator estimator(config.estimator);
-  TrialLearner learner(space, agent, learn);
-  Rng starts(stream_seed(config, kStarts));
-  std::vector<TrialRecord> trials;
-  trials.reserve(static_cast<std::size_t>(learn.trials));
-  for (int k = 0; k < learn.trials; ++k) {
-    TrialRecord record;
-    record.index = k;
-    // Table 2, step 4.i: leave the ball randomly on the beam.
-    record.start_m = starts.uniform(learn.start_min_m, learn.start_max_m);
-    rig.place_ball(record.start_m);
-    estimator.reset();
-    learner.begin_trial(k);
-    record.epsilon = learner.epsilon();
-    const double t0 = rig.time_s();
-    while (true) {
-      const Observation obs = estimator.update(rig.measure());
-      const double angle = learner.step(obs);
-      record.trajectory.push_back(TrajectoryPoint{obs.time_s - t0, obs.position_m, obs.velocity_m_s,
-                                                  angle, space.state_of(obs)});
-      if (learner.ended() != TrialEnd::kRunning) {
-        break;
+/// The learning trials of one Q: the rig, the estimator, the learner and the starts' stream
+/// carry on from one round of trials to the next, as from one trial to the next.
+class TrialRunner {
+ public:
+  TrialRunner(const ExperimentConfig& config, const LearningSpace& space, QAgent& agent)
+      : config_(config),
+        space_(space),
+        agent_(agent),
+        rig_(config.plant, config.sensor, stream_seed(config, kLearnNoise)),
+        estimator_(config.estimator),
+        learner_(space, agent, config.learn),
+        starts_(stream_seed(config, kStarts)) {}
+
+  /// `count` more trials, numbered on from the last; appended to `trials`.
+  void run(int count, std::vector<TrialRecord>& trials, int& model_sweeps) {
+    const auto& learn = config_.learn;
+    for (int n = 0; n < count; ++n, ++next_) {
+      TrialRecord record;
+      record.index = next_;
+      // Table 2, step 4.i: leave the ball randomly on the beam.
+      record.start_m = starts_.uniform(learn.start_min_m, learn.start_max_m);
+      rig_.place_ball(record.start_m);
+      estimator_.reset();
+      learner_.begin_trial(next_);
+      record.epsilon = learner_.epsilon();
+      const double t0 = rig_.time_s();
+      while (true) {
+        const Observation obs = estimator_.update(rig_.measure());
+        const double angle = learner_.step(obs);
+        record.trajectory.push_back(TrajectoryPoint{obs.time_s - t0, obs.position_m,
+                                                    obs.velocity_m_s, angle, space_.state_of(obs)});
+        if (learner_.ended() != TrialEnd::kRunning) {
+          break;
+        }
+        rig_.advance(learn.period_s, angle);
       }
-      rig.advance(learn.period_s, angle);
+      record.iterations = learner_.iterations();
+      record.ended = learner_.ended();
+      record.trial_return = learner_.trial_return();
+      trials.push_back(std::move(record));
+      if (learn.model == ModelUse::kSeed) {
+        model_sweeps += agent_.model_value_iteration(learn.model_sweeps, learn.model_tolerance);
+      }
     }
-    record.iterations = learner.iterations();
-    record.ended = learner.ended();
-    record.trial_return = learner.trial_return();
-    trials.push_back(std::move(record));
-    if (learn.model == ModelUse::kSeed) {
-      model_sweeps += agent.model_value_iteration(learn.model_sweeps, learn.model_tolerance);
+    if (learn.model == ModelUse::kRefine) {
+      model_sweeps += agent_.model_value_iteration(learn.model_sweeps, learn.model_tolerance);
     }
   }
-  if (learn.model == ModelUse::kRefine) {
-    model_sweeps += agent.model_value_iteration(learn.model_sweeps, learn.model_tolerance);
-  }
-  return trials;
-}
+
+ private:
+  const ExperimentConfig& config_;
+  const LearningSpace& space_;
+  QAgent& agent_;
+  SimulatedRig rig_;
+  StateEstimator estimator_;
+  TrialLearner learner_;
+  Rng starts_;
+  int next_ = 0;
+};
 
 }  // namespace
 
@@ -184,6 +203,30 @@ ControllerEvaluation evaluate_controller(const ExperimentConfig& config, const L
   return evaluation;
 }
 
+GateResult gate_test(const ExperimentConfig& config, const LearningSpace& space,
+                     Controller& controller, const std::string& name) {
+  GateResult g;
+  for (const double start : sweep_starts_m(config)) {
+    const ControllerEvaluation e = evaluate_controller(config, space, controller, name, start);
+    ++g.starts;
+    g.settled += e.goal_band.settled ? 1 : 0;
+    g.end_stops += e.reached_end_stop ? 1 : 0;
+    if (!e.goal_band.settled || e.reached_end_stop) {
+      g.failed_starts_m.push_back(start);
+    }
+  }
+  g.passed = g.failed_starts_m.empty();
+  return g;
+}
+
+std::int64_t restart_seed(const ExperimentConfig& config, int restart) {
+  // 53 bits at most, as run.seed's bound (a JSON number a browser reads exactly).
+  constexpr std::uint64_t kLargestExact = (std::uint64_t{1} << 53) - 1;
+  return static_cast<std::int64_t>(1 + derive_seed(static_cast<std::uint64_t>(config.run.seed),
+                                                   7000 + static_cast<std::uint64_t>(restart)) %
+                                           kLargestExact);
+}
+
 ExperimentResult run_experiment(const ExperimentConfig& config) {
   ExperimentResult result;
   result.config = config;
@@ -195,15 +238,53 @@ ExperimentResult run_experiment(const ExperimentConfig& config) {
     result.state_edges_m.push_back(space.grid().dim(0).edge(i));
   }
 
-  QAgent agent(space.states(), space.actions(), config.learn, stream_seed(config, kAgent));
-  result.trials = run_trials(config, space, agent, result.model_sweeps);
+  // learn.until=trials: one round of learn.trials trials (Table 2, "Until Trials exhaust").
+  // learn.until=gate: rounds of them, Q carried over as between trials, until a learned
+  // controller passes the gate ("After enough trials, the Q matrix is obtained", section 5); every
+  // learn.restart_rounds rounds a fresh Q with a seed derived from run.seed. The gate judges on
+  // `config`'s evaluation stream, the same for every round.
+  const bool until_gate = config.learn.until == LearnUntil::kGate;
+  ExperimentConfig learning = config;
+  std::optional<QAgent> agent;
+  std::optional<TrialRunner> runner;
+  PolicyNetwork learned;
+  LearningRounds& rounds = result.rounds;
+  for (int round = 1;; ++round) {
+    if (round == 1 || (round - 1) % config.learn.restart_rounds == 0) {
+      if (round > 1) {
+        ++rounds.restarts;
+        learning.run.seed = restart_seed(config, rounds.restarts);
+        result.trials.clear();  // the trials of the Q that is dropped
+        result.model_sweeps = 0;
+        rounds.trials_of_q = 0;
+      }
+      runner.reset();
+      agent.emplace(space.states(), space.actions(), learning.learn, stream_seed(learning, kAgent));
+      runner.emplace(learning, space, *agent);
+    }
+    runner->run(config.learn.trials, result.trials, result.model_sweeps);
+    rounds.rounds = round;
+    rounds.trials += config.learn.trials;
+    rounds.trials_of_q += config.learn.trials;
+    result.policy = extract_policy(space, *agent);  // eq. (9)
+    learned = learn_policy_network(learning, space, result.policy, agent->visits());
+    if (!until_gate) {
+      break;  // the paper's protocol, unchanged: no gate in it
+    }
+    TabularController tabular(space, result.policy);
+    NetworkController network = make_network_controller(config, learned.network);
+    rounds.tabular = gate_test(config, space, tabular, "tabular");
+    rounds.network = gate_test(config, space, network, "network");
+    rounds.passed_by = rounds.tabular.passed ? "tabular" : rounds.network.passed ? "network" : "";
+    if (!rounds.passed_by.empty() || round >= config.learn.max_rounds) {
+      break;
+    }
+  }
   for (const auto& trial : result.trials) {
     result.settled_trials += trial.ended == TrialEnd::kSettled ? 1 : 0;
   }
-  result.q = agent.q();
-  result.visits = agent.visits();
-  result.policy = extract_policy(space, agent);  // eq. (9)
-  PolicyNetwork learned = learn_policy_network(config, space, result.policy, result.visits);
+  result.q = agent->q();
+  result.visits = agent->visits();
   result.network = std::move(learned.network);
   result.fit = learned.fit;
   result.refine = learned.refine;

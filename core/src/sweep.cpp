@@ -28,9 +28,21 @@ std::vector<SweepRun> runs_of_seed(const ExperimentConfig& base, std::int64_t se
   for (const auto& [name, controller] : controllers) {
     for (const double start : starts) {
       ControllerEvaluation e = evaluate_controller(config, space, *controller, name, start);
-      rows.push_back(SweepRun{seed, result.settled_trials, static_cast<int>(result.trials.size()),
-                              name, start, e.reached_end_stop, e.goal_band, e.tight_band,
-                              e.ball_band});
+      SweepRun row;
+      row.seed = seed;
+      row.settled_trials = result.settled_trials;
+      row.trials = static_cast<int>(result.trials.size());
+      row.rounds = result.rounds.rounds;
+      row.restarts = result.rounds.restarts;
+      row.rounds_trials = result.rounds.trials;
+      row.passed_by = result.rounds.passed_by;
+      row.controller = name;
+      row.start_m = start;
+      row.reached_end_stop = e.reached_end_stop;
+      row.goal_band = e.goal_band;
+      row.tight_band = e.tight_band;
+      row.ball_band = e.ball_band;
+      rows.push_back(std::move(row));
     }
   }
   return rows;
@@ -90,12 +102,23 @@ SweepSummary summarize_sweep(const std::vector<SweepRun>& runs, double reference
     return std::abs(r.start_m - reference_start_m) <= kSameStartM;
   };
   std::vector<double> settled_trials;
+  std::vector<double> rounds;
+  std::vector<double> rounds_trials;
+  std::vector<double> trials_of_q;
   for (const auto& r : runs) {
     if (r.controller == "tabular" && is_reference(r)) {
       settled_trials.push_back(r.settled_trials);
       summary.trials_per_seed = r.trials;
+      rounds.push_back(r.rounds);
+      rounds_trials.push_back(r.rounds_trials);
+      trials_of_q.push_back(r.trials);
+      summary.gate_passed += r.passed_by.empty() ? 0 : 1;
+      summary.restarts += r.restarts;
     }
   }
+  summary.rounds = spread_of(rounds);
+  summary.rounds_trials = spread_of(rounds_trials);
+  summary.trials_of_q = spread_of(trials_of_q);
   summary.seeds = static_cast<int>(settled_trials.size());
   summary.settled_trials = spread_of(settled_trials);
 

@@ -7,6 +7,7 @@
 #include <vector>
 
 #include "qbeam/api/json_codec.hpp"
+#include "qbeam/core/network_controller.hpp"
 
 namespace qbeam {
 namespace {
@@ -24,6 +25,72 @@ TEST(Experiment, SameSeedGivesIdenticalResults) {
   const auto c = api::experiment_to_json(run_experiment(preset("paper", 5))).dump();
   EXPECT_EQ(a, b);
   EXPECT_NE(a, c);
+}
+
+TEST(Experiment, UntilTrialsIsThePapersSingleSessionWithNoGate) {
+  const ExperimentResult r = run_experiment(preset("paper", 4));
+  EXPECT_EQ(r.rounds.rounds, 1);
+  EXPECT_EQ(r.rounds.restarts, 0);
+  EXPECT_EQ(r.rounds.trials, 20);
+  EXPECT_EQ(r.trials.size(), 20U);
+  EXPECT_EQ(r.rounds.tabular.starts, 0);  // no gate in the paper's protocol
+}
+
+TEST(Experiment, UntilGateLearnsRoundsUntilALearnedControllerPassesAndItsFirstRoundIsThePapers) {
+  // Seeds whose 20 paper trials fail the gate: learning goes on, Q carried over, until the
+  // tabular or the network controller settles and holds from every start. The first round is
+  // exactly the paper's session of the same seed.
+  int went_on = 0;
+  for (int seed = 1; seed <= 12; ++seed) {
+    ExperimentConfig config = preset("paper", seed);
+    const ExperimentResult paper = run_experiment(config);
+    config.learn.until = LearnUntil::kGate;
+    const ExperimentResult r = run_experiment(config);
+    const LearningSpace space(config.learn, config.plant.beam_length_m);
+    TabularController tabular(space, r.policy);
+    NetworkController network = make_network_controller(config, r.network);
+    const GateResult t = gate_test(config, space, tabular, "tabular");
+    const GateResult n = gate_test(config, space, network, "network");
+    EXPECT_EQ(t.passed, r.rounds.tabular.passed) << seed;  // what it reports is what it installs
+    EXPECT_EQ(n.passed, r.rounds.network.passed) << seed;
+    EXPECT_EQ(r.rounds.passed_by.empty(), !t.passed && !n.passed) << seed;
+    EXPECT_EQ(r.rounds.trials, 20 * r.rounds.rounds) << seed;
+    EXPECT_LE(r.rounds.rounds, config.learn.max_rounds);
+    EXPECT_EQ(r.rounds.restarts, (r.rounds.rounds - 1) / config.learn.restart_rounds) << seed;
+    EXPECT_EQ(static_cast<int>(r.trials.size()), r.rounds.trials_of_q) << seed;
+    if (r.rounds.rounds == 1) {
+      EXPECT_EQ(r.q, paper.q) << seed;
+    } else {
+      ++went_on;
+      for (std::size_t k = 0; k < 20 && r.rounds.restarts == 0; ++k) {
+        EXPECT_EQ(r.trials[k].start_m, paper.trials[k].start_m) << seed;
+        EXPECT_EQ(r.trials[k].iterations, paper.trials[k].iterations) << seed;
+      }
+    }
+  }
+  EXPECT_GT(went_on, 0);  // some of these seeds need more than the paper's 20 trials
+}
+
+TEST(Experiment, UntilGateStopsAtMaxRoundsAndStartsAFreshQEveryRestartRounds) {
+  // A rig the paper's scheme cannot hold (light friction, LightFrictionRigDefeatsThePapersScheme):
+  // the cap ends it, with a fresh Q at rounds 3 and 5, and says nothing passed.
+  ExperimentConfig config = preset("light-friction", 3);
+  config.learn.until = LearnUntil::kGate;
+  config.learn.max_rounds = 5;
+  config.learn.restart_rounds = 2;
+  const ExperimentResult r = run_experiment(config);
+  ASSERT_EQ(r.rounds.passed_by, "") << "passed after " << r.rounds.rounds << " rounds";
+  EXPECT_EQ(r.rounds.rounds, 5);
+  EXPECT_EQ(r.rounds.restarts, 2);
+  EXPECT_EQ(r.rounds.trials, 100);
+  EXPECT_EQ(r.rounds.trials_of_q, 20);  // the last fresh Q learned one round
+  EXPECT_EQ(r.trials.size(), 20U);
+  EXPECT_FALSE(r.rounds.tabular.passed);
+  EXPECT_FALSE(r.rounds.network.passed);
+  // A restart's Q learns from its own seed: the same config gives the same rounds.
+  EXPECT_EQ(api::experiment_to_json(run_experiment(config)).dump(),
+            api::experiment_to_json(r).dump());
+  EXPECT_NE(restart_seed(config, 1), restart_seed(config, 2));
 }
 
 TEST(Experiment, OnTheCalibrationSeedsTheTabularControllerHoldsTheBallAndTrialsEndSettled) {

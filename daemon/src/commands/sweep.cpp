@@ -27,7 +27,8 @@ using nlohmann::json;
 constexpr std::string_view kExperimentPrefix = "# qbeam sweep: preset=";
 constexpr std::string_view kHeader =
     "seed,settled_trials,trials,controller,start_cm,reached_end_stop,band,settled,ends_in_band,"
-    "iterations,settling_time_s,settled_position_cm,overshoot_pct,oscillation_pp_cm,itae";
+    "iterations,settling_time_s,settled_position_cm,overshoot_pct,oscillation_pp_cm,itae,"
+    "rounds,restarts,rounds_trials,passed_by";
 
 std::optional<std::int64_t> parse_int(std::string_view text) {
   std::int64_t value = 0;
@@ -110,7 +111,8 @@ void append_metrics_row(std::ostringstream& out, const SweepRun& r, const char* 
       << (m.settled ? 1 : 0) << ',' << (m.ends_in_band ? 1 : 0) << ',' << m.settle_index << ','
       << shortest(m.settling_time_s) << ',' << shortest(m.settled_position_m * kCmPerM) << ','
       << shortest(m.overshoot_pct) << ',' << shortest(m.oscillation_pp_m * kCmPerM) << ','
-      << shortest(m.itae_m_s2 * kCmPerM) << '\n';
+      << shortest(m.itae_m_s2 * kCmPerM) << ',' << r.rounds << ',' << r.restarts << ','
+      << r.rounds_trials << ',' << r.passed_by << '\n';
 }
 
 std::string spread_text(const Spread& s, double scale, int decimals, const char* unit) {
@@ -160,6 +162,11 @@ json summary_json(const SweepSummary& s, const std::string& title) {
       {"setpoint_cm", s.setpoint_m * kCmPerM},
       {"learning_trials_settled", spread_json(s.settled_trials, 1.0)},
       {"trials_per_seed", s.trials_per_seed},
+      {"until_gate", s.until_gate ? json{{"passed", s.gate_passed},
+                                         {"rounds", spread_json(s.rounds, 1.0)},
+                                         {"trials", spread_json(s.rounds_trials, 1.0)},
+                                         {"restarts", s.restarts}}
+                                  : json(nullptr)},
       {"controllers", controllers},
       {"network_vs_tabular",
        {{"closer_to_setpoint", s.network_closer},
@@ -304,8 +311,8 @@ std::vector<SweepRun> runs_from_csv(const std::string& text, const std::string& 
   while (std::getline(in, line)) {
     ++line_number;
     const auto f = split(line, ',');
-    if (f.size() != 15) {
-      throw bad("expected 15 fields, got " + std::to_string(f.size()));
+    if (f.size() != 19 && f.size() != 15) {  // 15: files written before learn.until
+      throw bad("expected 19 fields, got " + std::to_string(f.size()));
     }
     const auto seed = parse_int(f[0]);
     const auto settled_trials = parse_int(f[1]);
@@ -328,9 +335,28 @@ std::vector<SweepRun> runs_from_csv(const std::string& text, const std::string& 
     m.itae_m_s2 = *numbers[5] / kCmPerM;
     const double start_m = *numbers[0] / kCmPerM;
     if (f[6] == "goal") {
-      runs.push_back(SweepRun{*seed, static_cast<int>(*settled_trials), static_cast<int>(*trials),
-                              std::string(f[3]), start_m, f[5] == "1", m, StepMetrics{},
-                              StepMetrics{}});
+      SweepRun run;
+      run.seed = *seed;
+      run.settled_trials = static_cast<int>(*settled_trials);
+      run.trials = static_cast<int>(*trials);
+      run.rounds_trials = run.trials;
+      run.controller = std::string(f[3]);
+      run.start_m = start_m;
+      run.reached_end_stop = f[5] == "1";
+      run.goal_band = m;
+      if (f.size() == 19) {
+        const auto rounds = parse_int(f[15]);
+        const auto restarts = parse_int(f[16]);
+        const auto rounds_trials = parse_int(f[17]);
+        if (!rounds || !restarts || !rounds_trials) {
+          throw bad("a number field is not a number");
+        }
+        run.rounds = static_cast<int>(*rounds);
+        run.restarts = static_cast<int>(*restarts);
+        run.rounds_trials = static_cast<int>(*rounds_trials);
+        run.passed_by = std::string(f[18]);
+      }
+      runs.push_back(std::move(run));
     } else if (f[6] == "tight" || f[6] == "ball") {
       if (runs.empty() || runs.back().seed != *seed || runs.back().controller != f[3] ||
           std::abs(runs.back().start_m - start_m) > 1e-9) {
@@ -374,9 +400,24 @@ void print_sweep_table(const SweepSummary& s, const ExperimentConfig& config,
          "least "
       << config.learn.settle_iterations << " periods; values are median [min, max]\n\n";
   const bool paper = s.trials_per_seed == 20 && std::abs(config.learn.period_s - 0.3192) < 1e-9;
-  out << "Learning trials that ended settled: " << spread_text(s.settled_trials, 1.0, 1, "")
-      << " of " << s.trials_per_seed << " per seed" << (paper ? "   (paper: 14 of 20)" : "")
-      << "\n\n";
+  if (s.until_gate) {
+    // Each seed's final Q learned from 1 to restart_rounds rounds of trials.
+    out << "Learning trials that ended settled: " << spread_text(s.settled_trials, 1.0, 1, "")
+        << " of the final Q's " << spread_text(s.trials_of_q, 1.0, 0, "") << " per seed\n";
+  } else {
+    out << "Learning trials that ended settled: " << spread_text(s.settled_trials, 1.0, 1, "")
+        << " of " << s.trials_per_seed << " per seed" << (paper ? "   (paper: 14 of 20)" : "")
+        << "\n";
+  }
+  if (s.until_gate) {
+    out << "Until the gate passes (learn.until=gate: rounds of " << config.learn.trials
+        << " trials, a fresh Q every " << config.learn.restart_rounds << " rounds, at most "
+        << config.learn.max_rounds << "): a learned controller passed on " << s.gate_passed
+        << " of " << s.seeds << " seeds; rounds " << spread_text(s.rounds, 1.0, 0, "")
+        << ", trials " << spread_text(s.rounds_trials, 1.0, 0, "") << ", fresh Q tables "
+        << s.restarts << " in all\n";
+  }
+  out << "\n";
 
   out << "From " << fixed(s.reference_start_m * kCmPerM, 1) << " cm to " << fixed(sp_cm, 1)
       << " cm, " << config.eval.iterations << " iterations of " << config.learn.period_s << " s\n";
@@ -498,8 +539,8 @@ int run_sweep_command(const SweepCommandOptions& options, std::ostream& out, std
     }
     return 0;
   }
-  const SweepSummary summary =
-      summarize_sweep(runs, config.eval.start_m, config.learn.setpoint_m, band);
+  SweepSummary summary = summarize_sweep(runs, config.eval.start_m, config.learn.setpoint_m, band);
+  summary.until_gate = config.learn.until == LearnUntil::kGate;
   if (!options.out_dir.empty()) {
     const std::filesystem::path dir(options.out_dir);
     write_file_atomically(dir / "summary.csv", summary_csv(summary));

@@ -49,14 +49,38 @@ struct ControllerEvaluation {
   std::vector<TrajectoryPoint> response;  ///< the paper's Fig. 9
 };
 
+/// The gate a learned controller must pass before it drives (the daemon's serve.gate, and
+/// learn.until=gate): settled and held in the goal state from every start of sweep_starts_m(),
+/// never at an end stop.
+struct GateResult {
+  bool passed = false;
+  int starts = 0;
+  int settled = 0;
+  int end_stops = 0;  ///< runs in which the ball reached an end stop
+  std::vector<double> failed_starts_m;
+};
+
+/// How learning went: one round of learn.trials trials with learn.until=trials; with gate, rounds
+/// until a learned controller passed, a fresh Q every learn.restart_rounds rounds.
+struct LearningRounds {
+  int rounds = 0;         ///< rounds run, restarts included
+  int restarts = 0;       ///< fresh Q tables after the first
+  int trials = 0;         ///< trials over every round
+  int trials_of_q = 0;    ///< trials that learned the final Q (since the last restart)
+  std::string passed_by;  ///< "tabular" or "network" (tabular first); empty when neither passed
+  GateResult tabular;     ///< the last round's gate
+  GateResult network;
+};
+
 struct ExperimentResult {
   ExperimentConfig config;
   std::vector<double> action_angles_rad;
   std::vector<double> state_edges_m;  ///< position edges
   double goal_lo_m = 0.0;             ///< the goal state's position band
   double goal_hi_m = 0.0;
-  std::vector<TrialRecord> trials;
+  std::vector<TrialRecord> trials;  ///< every round's, in order (indices number on within a Q)
   int settled_trials = 0;
+  LearningRounds rounds;
   Eigen::MatrixXd q;  ///< rows = states (the paper's Fig. 6)
   Eigen::MatrixXi visits;
   int model_sweeps = 0;
@@ -103,6 +127,14 @@ ControllerEvaluation evaluate_controller(const ExperimentConfig& config, const L
 /// The same from `start_m`.
 ControllerEvaluation evaluate_controller(const ExperimentConfig& config, const LearningSpace& space,
                                          Controller& controller, std::string name, double start_m);
+
+/// The gate's test of one learned controller (`name`: tabular or network), on config's plant.
+GateResult gate_test(const ExperimentConfig& config, const LearningSpace& space,
+                     Controller& controller, const std::string& name);
+
+/// The run.seed the `restart`-th fresh Q of learn.until=gate learns with (1, 2, …): derived from
+/// config.run.seed, so a seed reproduces every restart.
+std::int64_t restart_seed(const ExperimentConfig& config, int restart);
 
 /// The starts every controller is tested from ("multiple tests", as the paper did): 2, 5, 10,
 /// 30, 35 and 38 cm on a 40 cm beam, scaled to others.

@@ -31,6 +31,16 @@ enum class ModelUse {
   kRefine,  ///< value iteration once, after the last trial
 };
 
+/// When learning ends (the paper, section 5: "After enough trials, the Q matrix is obtained and
+/// the learning is stopped"; Table 2: "Until Trials exhaust").
+enum class LearnUntil {
+  kTrials,  ///< after learn.trials trials (the paper's single session)
+  /// rounds of learn.trials trials until a learned controller passes the gate (settled and held
+  /// from every standard start, never at an end stop), with a fresh Q every
+  /// learn.restart_rounds rounds, at most learn.max_rounds rounds
+  kGate,
+};
+
 /// How the ball gets to each trial's random start (Table 2, step 4.i: "locating the ball randomly
 /// on the beam").
 enum class Placement {
@@ -44,11 +54,13 @@ constexpr std::array<std::string_view, 3> kSelectionNames{"greedy", "epsilon_gre
 constexpr std::array<std::string_view, 2> kTieBreakNames{"first", "random"};
 constexpr std::array<std::string_view, 3> kModelUseNames{"off", "seed", "refine"};
 constexpr std::array<std::string_view, 3> kPlacementNames{"auto", "baseline", "manual"};
+constexpr std::array<std::string_view, 2> kLearnUntilNames{"trials", "gate"};
 constexpr std::span<const std::string_view> choice_names(UpdateRule) { return kUpdateRuleNames; }
 constexpr std::span<const std::string_view> choice_names(Selection) { return kSelectionNames; }
 constexpr std::span<const std::string_view> choice_names(TieBreak) { return kTieBreakNames; }
 constexpr std::span<const std::string_view> choice_names(ModelUse) { return kModelUseNames; }
 constexpr std::span<const std::string_view> choice_names(Placement) { return kPlacementNames; }
+constexpr std::span<const std::string_view> choice_names(LearnUntil) { return kLearnUntilNames; }
 
 inline constexpr double kPerCmToPerM = 1.0 / kMPerCm;
 inline constexpr double kPerDegToPerRad = 1.0 / kRadPerDeg;
@@ -97,6 +109,12 @@ inline constexpr double kPerDegToPerRad = 1.0 / kRadPerDeg;
     "Extra reward term −this·|θ − θ_previous| (0 in the paper).") \
   X(int, trials, "trials", "", 1.0, 20.0, 1.0, 1e6, \
     "Learning trials; Q is carried over from one to the next (paper: 20).") \
+  X(LearnUntil, until, "until", "", 1.0, 0.0, 0.0, 1.0, \
+    "When learning ends: trials = after learn.trials trials (the paper); gate = rounds of learn.trials trials until a learned controller passes the gate, Q carried over, a fresh Q every restart_rounds rounds (qbeamd experiment; a daemon's session is one round).") \
+  X(int, max_rounds, "max_rounds", "", 1.0, 12.0, 1.0, 10000.0, \
+    "learn.until=gate: rounds of learn.trials trials at most, restarts included; then the fallback holds the ball.") \
+  X(int, restart_rounds, "restart_rounds", "", 1.0, 4.0, 1.0, 10000.0, \
+    "learn.until=gate: rounds with one Q before learning starts again from a fresh Q with a new derived seed (Q stops improving past about 80 trials).") \
   X(int, max_iterations, "max_iterations", "", 1.0, 1000.0, 1.0, 1e7, \
     "Iterations after which a trial ends (paper: 1000).") \
   X(int, settle_iterations, "settle_iterations", "", 1.0, 10.0, 1.0, 1e6, \

@@ -25,6 +25,12 @@ struct SweepRun {
   std::int64_t seed = 0;
   int settled_trials = 0;  ///< learning trials of this seed that ended settled
   int trials = 0;
+  /// learn.until=gate: rounds run, fresh Q tables, trials over every round, and which learned
+  /// controller passed the gate at the end ("" when none did).
+  int rounds = 1;
+  int restarts = 0;
+  int rounds_trials = 0;
+  std::string passed_by;
   std::string controller;  ///< tabular, network, pid, lqr
   double start_m = 0.0;
   bool reached_end_stop = false;
@@ -73,6 +79,14 @@ struct SweepSummary {
   int seeds = 0;
   Spread settled_trials;  ///< per seed
   int trials_per_seed = 0;
+  /// learn.until=gate: seeds whose learning ended with a learned controller passing the gate,
+  /// the rounds and trials that took (of every seed), and the fresh Q tables over all seeds.
+  bool until_gate = false;
+  int gate_passed = 0;
+  Spread rounds;
+  Spread rounds_trials;
+  Spread trials_of_q;  ///< trials that learned each seed's final Q
+  int restarts = 0;
   std::vector<ControllerSummary> controllers;
   /// Network against tabular from the reference start, seed by seed (the paper's claims).
   int network_closer = 0;       ///< |settled position − setpoint| smaller
