@@ -1,8 +1,8 @@
 #include "supervisor/gate.hpp"
 
 #include "common/text_format.hpp"
+#include "qbeam/core/experiment.hpp"
 #include "qbeam/core/network_controller.hpp"
-#include "qbeam/core/sweep.hpp"
 #include "qbeam/core/units.hpp"
 
 namespace qbeam::daemon {
@@ -49,20 +49,15 @@ namespace {
 
 GateTest test_controller(const ExperimentConfig& config, const LearningSpace& space,
                          Controller& controller, const char* name, std::string source) {
+  const GateResult g = gate_test(config, space, controller, name);  // the rule is core's
   GateTest t;
   t.controller = name;
   t.source = std::move(source);
-  for (const double start : sweep_starts_m(config)) {
-    const ControllerEvaluation e = evaluate_controller(config, space, controller, name, start);
-    ++t.starts;
-    const bool ok = e.goal_band.settled && !e.reached_end_stop;
-    t.settled += e.goal_band.settled ? 1 : 0;
-    t.end_stops += e.reached_end_stop ? 1 : 0;
-    if (!ok) {
-      t.failed_starts_m.push_back(start);
-    }
-  }
-  t.passed = t.failed_starts_m.empty();
+  t.passed = g.passed;
+  t.starts = g.starts;
+  t.settled = g.settled;
+  t.end_stops = g.end_stops;
+  t.failed_starts_m = g.failed_starts_m;
   return t;
 }
 
