@@ -100,7 +100,8 @@ TEST_F(IdentificationApi, TheDaemonFitsItsSimulatedPlantAndKeepsTheResultAcrossA
   const json fitting = wait_identification("fitting", 30s);
   EXPECT_TRUE(fitting.at("fitting_s").is_number()) << fitting.dump();
   const json status = get_json("/api/v1/status");
-  EXPECT_EQ(status.at("mode"), "idle");
+  EXPECT_EQ(status.at("mode"), "lqr");  // the whole record gives the ball back to the LQR
+  EXPECT_EQ(status.at("identification").at("resumed_mode"), "lqr");
   EXPECT_NEAR(status.at("loop").at("wall_period_s").get<double>(), 0.03192, 1e-12);
   const json done = wait_identification("completed", 120s);
   ASSERT_EQ(done.at("state"), "completed") << done.dump();

@@ -398,6 +398,76 @@ TEST_F(Api, AModeAskedWhileASessionEndsHoldsAndUploadsWait) {
   EXPECT_EQ(send("PUT", "/api/v1/mode", json{{"mode", "lqr"}})->status, 200);
 }
 
+TEST_F(Api, LearningUntilTheGatePassesGoesOnInRoundsUntilALearnedControllerDrives) {
+  // The README's quick start, session seed 1: after the paper's 20 trials both learned
+  // controllers fail the gate (tabular from 3 of 6 starts, the network from 1). With
+  // learn.until=gate the daemon learns on, Q carried over, and the network drives after round 3.
+  start({"--sim-speed", "400", "--set", "learn.until=gate"});
+  ASSERT_EQ(send("POST", "/api/v1/trials", json{{"seed", 1}})->status, 202);
+  const json done = wait_status(
+      [](const json& s) {
+        const json& session = s.at("learning").at("session");
+        return !session.is_null() && session.at("state") == "completed" &&
+               !session.at("outcome").get<std::string>().starts_with("round ");
+      },
+      110s);
+  const json& session = done.at("learning").at("session");
+  EXPECT_EQ(session.at("id"), 3) << session;
+  EXPECT_EQ(session.at("round"), 3);
+  EXPECT_EQ(session.at("rounds_trials"), 40);
+  EXPECT_EQ(session.at("restarts"), 0);
+  EXPECT_EQ(session.at("outcome"),
+            "network drives after 3 rounds (60 trials): it passed the gate from every start");
+  EXPECT_EQ(done.at("mode"), "network");
+  EXPECT_EQ(done.at("learning").at("gate").at("chosen"), "network");
+  const json sessions = get_json("/api/v1/trials").at("sessions");
+  ASSERT_EQ(sessions.size(), 3U);
+  for (int i = 0; i < 2; ++i) {
+    const auto outcome = sessions[static_cast<std::size_t>(i)].at("outcome").get<std::string>();
+    EXPECT_NE(outcome.find("neither learned controller passed the gate"), std::string::npos)
+        << outcome;
+    EXPECT_NE(outcome.find("learning goes on in round " + std::to_string(i + 2)), std::string::npos)
+        << outcome;
+  }
+}
+
+TEST_F(Api, LearningUntilTheGatePassesStartsAFreshQAndAtTheCapHandsOverToTheFallback) {
+  // Two short trials a round learn too little to pass: round 2 starts from a fresh Q
+  // (learn.restart_rounds=1), and after learn.max_rounds=2 the fallback holds the ball, with the
+  // reason and what to try.
+  start({"--sim-speed", "400", "--set", "learn.until=gate", "--set", "learn.max_rounds=2", "--set",
+         "learn.restart_rounds=1"});
+  ASSERT_EQ(send("POST", "/api/v1/trials", json{{"trials", 2}, {"max_iterations", 100}})->status,
+            202);
+  const json done = wait_status(
+      [](const json& s) {
+        const json& session = s.at("learning").at("session");
+        return !session.is_null() && session.at("id") == 2 && session.at("state") == "completed";
+      },
+      60s);
+  const json& session = done.at("learning").at("session");
+  EXPECT_EQ(session.at("round"), 2);
+  EXPECT_EQ(session.at("restarts"), 1);
+  const std::string outcome = session.at("outcome").get<std::string>();
+  EXPECT_NE(outcome.find("the cap was reached and lqr holds the ball"), std::string::npos)
+      << outcome;
+  EXPECT_NE(outcome.find("the fine preset"), std::string::npos) << outcome;
+  EXPECT_EQ(done.at("mode"), "lqr");
+  const json first = get_json("/api/v1/trials").at("sessions").at(0);
+  EXPECT_NE(first.at("outcome").get<std::string>().find("round 2 from a fresh Q"),
+            std::string::npos)
+      << first;
+  // The fresh Q learned round 2 alone: its visits are those of two trials.
+  const json q = get_json("/api/v1/q");
+  long visits = 0;
+  for (const auto& row : q.at("visits")) {
+    for (const auto& v : row) {
+      visits += v.get<long>();
+    }
+  }
+  EXPECT_LE(visits, 2 * 100) << "Q kept round 1's visits";
+}
+
 TEST_F(Api, WithRefinementSetTheNetworkIsRefinedAtSessionEndAndByTrain) {
   // net.refine_generations: the session's end and POST /network/train refine the fitted network
   // in simulated trials on the daemon's plant model (3 generations of 16 pairs × 2 × 4 trials,

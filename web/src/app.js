@@ -227,9 +227,13 @@ async function pollStatus() {
   ].join("");
   const g = s.learning;
   const session = g.session;
+  // A later round of learning until the gate passes (learn.until=gate) says which; a completed
+  // session says what came of it, so "trials settled" never stands alone beside a failed gate.
+  const round = session && session.round > 1
+    ? `, round ${session.round} after ${session.rounds_trials} trials${session.restarts ? `, ${session.restarts} fresh Q` : ""}` : "";
   $("progress").textContent = g.active
-    ? `Session ${session.id} (seed ${session.seed}): trial ${g.trial} of ${g.trials}, iteration ${g.iteration} of ${g.max_iterations}; ${g.settled_trials} settled so far.`
-    : session ? `Session ${session.id} (seed ${session.seed}) ${session.state}: ${session.settled_trials} of ${session.ended_trials} trials settled.` : "No session yet.";
+    ? `Session ${session.id} (seed ${session.seed}${round}): trial ${g.trial} of ${g.trials}, iteration ${g.iteration} of ${g.max_iterations}; ${g.settled_trials} settled so far.`
+    : session ? `Session ${session.id} (seed ${session.seed}${round}) ${session.state}: ${session.settled_trials} of ${session.ended_trials} trials settled during learning.${session.outcome ? ` ${session.outcome[0].toUpperCase()}${session.outcome.slice(1)}.` : ""}` : "No session yet.";
   // Before each trial the ball goes to its start (learn.placement): the baseline carries it, or
   // the page asks the person and Continue starts the trial.
   const placement = g.active ? g.placement : null;

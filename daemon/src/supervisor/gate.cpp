@@ -93,6 +93,13 @@ void GateRecord::forget(std::string_view controller) {
   }
 }
 
+void GateRecord::chose(Mode mode) {
+  const std::lock_guard lock(mutex_);
+  if (verdict_) {
+    verdict_->chosen = mode;
+  }
+}
+
 void GateRecord::overridden(std::string asked) {
   const std::lock_guard lock(mutex_);
   if (verdict_) {

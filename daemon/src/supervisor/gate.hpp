@@ -41,7 +41,9 @@ struct GateVerdict {
   std::string overridden_by;
   [[nodiscard]] const GateTest* test_of(Mode mode) const;
   /// The wanted mode failed and the fallback holds the ball instead.
-  [[nodiscard]] bool held_by_fallback() const { return chosen != wanted; }
+  [[nodiscard]] bool held_by_fallback() const {
+    return chosen != wanted && chosen != Mode::kTabular && chosen != Mode::kNetwork;
+  }
   /// One line for the log.
   [[nodiscard]] std::string summary() const;
 };
@@ -60,6 +62,8 @@ class GateRecord {
   void set(GateVerdict verdict);
   /// A controller was replaced (PUT /q, PUT /network, training): its test no longer applies.
   void forget(std::string_view controller);
+  /// learn.until=gate: the other learned controller passed, and `mode` is switched to.
+  void chose(Mode mode);
   /// The newest verdict's mode was not applied: `asked` was asked for since.
   void overridden(std::string asked);
   /// A controller was replaced and tested again: `test` takes the place of its old one.

@@ -98,6 +98,9 @@ SessionRecord LearningSessions::start(const SessionRequest& request, Wait wait) 
       request.settle_iterations > 0 ? request.settle_iterations : learn.settle_iterations;
   const auto run_seed = config_.read([](const ServeConfig& c) { return c.experiment.run.seed; });
   record.started_at = utc_timestamp();
+  record.round = request.round;
+  record.restarts = request.restarts;
+  record.rounds_trials = request.rounds_trials;
   record = log_.open(record, [&](const SessionRecord* last, SessionRecord& next) {
     const LoopStatus st = loop_.status();
     if (st.mode == Mode::kLearn || (last != nullptr && last->open())) {
@@ -121,6 +124,9 @@ SessionRecord LearningSessions::start(const SessionRequest& request, Wait wait) 
     next.seed = request.seed != 0
                     ? request.seed
                     : session_seed(static_cast<std::uint64_t>(run_seed), next.ordinal);
+    if (request.fresh_q && loop_.post(cmd::ResetQ{}) == 0) {
+      throw Refused(Refusal::kBusy, "the control loop's command queue is full; try again");
+    }
     pending_ticket_ = loop_.post(
         cmd::StartLearning{next.trials, next.seed, next.max_iterations, next.settle_iterations});
     if (pending_ticket_ == 0) {
@@ -263,15 +269,19 @@ void LearningSessions::finish(LoopStatus status) {
   // lock): a client that saw "completed" and then sets a mode queues its command behind this
   // one, never ahead of it.
   // A mode asked for since the session was started (its command's ticket is newer) holds: the
-  // verdict is kept for status, and not applied.
-  const Mode after = gated_mode(q, visits, fitted);
+  // verdict is kept for status, and not applied, and no further round is learned.
+  Mode after = gated_mode(q, visits, fitted);
+  const auto last = log_.last();
+  const SessionRecord current = last ? *last : SessionRecord{};
+  const EndOfRound end = end_of_round(current, after);
+  after = end.mode;
   std::optional<Mode> asked;
   log_.update_last([&](SessionRecord* s) {
     {
       const std::lock_guard<std::mutex> order(asked_);
       if (asked_ticket_ > pending_ticket_) {
         asked = asked_mode_;
-      } else {
+      } else if (!end.next_round) {
         loop_.post(cmd::SetMode{after});
       }
     }
@@ -279,13 +289,111 @@ void LearningSessions::finish(LoopStatus status) {
       return false;
     }
     s->state = SessionState::kCompleted;
+    s->outcome = asked ? "mode " + std::string(mode_name(*asked)) +
+                             " was asked for during the session and holds; " + end.outcome
+                       : end.outcome;
     return true;
   });
+  if (!end.outcome.empty()) {
+    log(kLogInfo, "learning session " + std::to_string(current.id) + ": " + end.outcome);
+  }
   if (asked) {
     gate_.overridden(std::string(mode_name(*asked)));
     log(kLogInfo, "learning session's end: " + std::string(mode_name(after)) +
                       " not switched to, since mode " + std::string(mode_name(*asked)) +
                       " was asked for after the session started");
+    return;
+  }
+  if (end.next_round) {
+    start_next_round(current, end.fallback);
+  }
+}
+
+LearningSessions::EndOfRound LearningSessions::end_of_round(const SessionRecord& current,
+                                                            Mode gated) {
+  EndOfRound end;
+  end.mode = gated;
+  const auto [learn, after_learning, fallback, gate_on] = config_.read([](const ServeConfig& c) {
+    return std::tuple{c.experiment.learn, c.serve.after_learning, c.serve.gate_fallback,
+                      c.serve.gate};
+  });
+  end.fallback = fallback;
+  const auto verdict = gate_.get();
+  if (!gate_on || !verdict || verdict->session != current.id ||
+      (after_learning != Mode::kTabular && after_learning != Mode::kNetwork)) {
+    return end;  // no gate at this end: what serve.after_learning says, as before
+  }
+  const int trials = current.rounds_trials + current.trials;
+  const std::string so_far = std::to_string(current.round) + " round" +
+                             (current.round == 1 ? "" : "s") + " (" + std::to_string(trials) +
+                             " trials)";
+  const GateTest* wanted = verdict->test_of(after_learning);
+  const Mode other_mode = after_learning == Mode::kTabular ? Mode::kNetwork : Mode::kTabular;
+  const GateTest* other = verdict->test_of(other_mode);
+  const auto failed = [](const GateTest* t) {
+    return t == nullptr
+               ? std::string("no test")
+               : t->controller + " settled from " + std::to_string(t->settled) + " of " +
+                     std::to_string(t->starts) + " starts" +
+                     (t->end_stops > 0 ? ", at an end stop from " + std::to_string(t->end_stops)
+                                       : std::string());
+  };
+  if (wanted != nullptr && wanted->passed) {
+    end.outcome = std::string(mode_name(after_learning)) + " drives after " + so_far +
+                  ": it passed the gate from every start";
+    return end;
+  }
+  if (learn.until != LearnUntil::kGate) {
+    end.outcome =
+        "trials settle during learning, and the gate tests from six starts: " + failed(wanted) +
+        ", so " + std::string(mode_name(gated)) +
+        " holds the ball (learn.until=gate learns on until a learned controller passes)";
+    return end;
+  }
+  if (other != nullptr && other->passed) {
+    end.mode = other_mode;
+    gate_.chose(other_mode);
+    end.outcome = std::string(mode_name(other_mode)) + " drives after " + so_far + ": " +
+                  failed(wanted) + ", the " + std::string(mode_name(other_mode)) +
+                  " controller passed the gate";
+    return end;
+  }
+  if (current.round < learn.max_rounds && !closing_.load()) {
+    end.next_round = true;
+    const bool fresh = current.round % learn.restart_rounds == 0;
+    end.outcome = "round " + std::to_string(current.round) + " of at most " +
+                  std::to_string(learn.max_rounds) +
+                  ": neither learned controller passed the gate (" + failed(wanted) + "; " +
+                  failed(other) + "); learning goes on in round " +
+                  std::to_string(current.round + 1) + (fresh ? " from a fresh Q" : "");
+    return end;
+  }
+  end.outcome = "neither learned controller passed the gate in " + so_far +
+                " (learn.max_rounds = " + std::to_string(learn.max_rounds) + "; " + failed(wanted) +
+                "; " + failed(other) + "): the cap was reached and " +
+                std::string(mode_name(gated)) +
+                " holds the ball; try more rounds (learn.max_rounds), the fine preset (--preset "
+                "fine) or an identification of the rig's model (POST /api/v1/identification)";
+  return end;
+}
+
+void LearningSessions::start_next_round(const SessionRecord& current, Mode fallback) {
+  const auto learn = config_.read([](const ServeConfig& c) { return c.experiment.learn; });
+  SessionRequest next;
+  next.trials = current.trials;
+  next.max_iterations = current.max_iterations;
+  next.settle_iterations = current.settle_iterations;
+  next.round = current.round + 1;
+  next.fresh_q = current.round % learn.restart_rounds == 0;
+  next.restarts = current.restarts + (next.fresh_q ? 1 : 0);
+  next.rounds_trials = current.rounds_trials + current.trials;
+  try {
+    start(next, Wait::kNo);
+  } catch (const Refused& refused) {
+    loop_.post(cmd::SetMode{fallback});
+    log(kLogWarning, "learning: round " + std::to_string(next.round) + " could not start (" +
+                         refused.what() + "); " + std::string(mode_name(fallback)) +
+                         " holds the ball");
   }
 }
 

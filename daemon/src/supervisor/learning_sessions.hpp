@@ -31,6 +31,12 @@ struct SessionRequest {
   /// false: learn even though the state directory cannot be written (what it learns is lost at
   /// exit).
   bool save = true;
+  /// learn.until=gate: the round this session is (1: the first), the fresh Q tables before it,
+  /// and the trials of the rounds before it; `fresh_q` empties Q first.
+  int round = 1;
+  int restarts = 0;
+  int rounds_trials = 0;
+  bool fresh_q = false;
 };
 
 /// "network fitted (RMSE … deg)", and the refinement's validation returns when it ran: the log's
@@ -99,6 +105,18 @@ class LearningSessions {
   /// applied its command without starting it.
   void promote(const LoopStatus& status);
   void finish(LoopStatus status);
+  /// What a completed session's gate means for what follows: the mode, another round (with
+  /// learn.until=gate), and the sentence that says so.
+  struct EndOfRound {
+    Mode mode = Mode::kIdle;
+    Mode fallback = Mode::kIdle;
+    bool next_round = false;
+    std::string outcome;
+  };
+  EndOfRound end_of_round(const SessionRecord& current, Mode gated);
+  /// learn.until=gate: the next round of `current`'s learning, pending for housekeeping to follow
+  /// (a fresh Q every learn.restart_rounds rounds); refused, the fallback holds the ball.
+  void start_next_round(const SessionRecord& current, Mode fallback);
 
   LoopHandle& loop_;
   SessionLog& log_;

@@ -50,7 +50,11 @@ json session_json(const SessionRecord& s) {
               {"settle_iterations", s.settle_iterations},
               {"started_at", s.started_at},
               {"ended_trials", s.ended_trials},
-              {"settled_trials", s.settled_trials}};
+              {"settled_trials", s.settled_trials},
+              {"round", s.round},
+              {"restarts", s.restarts},
+              {"rounds_trials", s.rounds_trials},
+              {"outcome", s.outcome.empty() ? json(nullptr) : json(s.outcome)}};
 }
 
 json trial_json(const TrialRecord& t) {
@@ -114,6 +118,13 @@ void SessionLog::load() {
         r.started_at = s.at("started_at").get<std::string>();
         r.ended_trials = s.at("ended_trials").get<int>();
         r.settled_trials = s.at("settled_trials").get<int>();
+        // Written since learn.until: absent from older files.
+        r.round = s.value("round", 1);
+        r.restarts = s.value("restarts", 0);
+        r.rounds_trials = s.value("rounds_trials", 0);
+        if (const auto o = s.find("outcome"); o != s.end() && o->is_string()) {
+          r.outcome = o->get<std::string>();
+        }
         sessions_.push_back(r);
       }
     } catch (const std::exception& e) {

@@ -36,6 +36,14 @@ struct SessionRecord {
   int settled_trials = 0;
   std::uint64_t ordinal = 0;  ///< the loop's sessions_started once it runs
   int completed_before = 0;   ///< the loop's sessions_completed when it was posted
+  /// learn.until=gate: which round of learning until the gate passes this session is, the fresh
+  /// Q tables before it and the trials of the rounds before it (1, 0, 0 with learn.until=trials).
+  int round = 1;
+  int restarts = 0;
+  int rounds_trials = 0;
+  /// Once it completed: one sentence of what came of it ("the network drives after 2 rounds
+  /// (40 trials)", "… learning goes on in round 3", "… the cap was reached: lqr holds the ball").
+  std::string outcome;
 
   /// Pending or running: a new session must wait.
   [[nodiscard]] bool open() const {

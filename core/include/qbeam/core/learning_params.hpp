@@ -110,7 +110,7 @@ inline constexpr double kPerDegToPerRad = 1.0 / kRadPerDeg;
   X(int, trials, "trials", "", 1.0, 20.0, 1.0, 1e6, \
     "Learning trials; Q is carried over from one to the next (paper: 20).") \
   X(LearnUntil, until, "until", "", 1.0, 0.0, 0.0, 1.0, \
-    "When learning ends: trials = after learn.trials trials (the paper); gate = rounds of learn.trials trials until a learned controller passes the gate, Q carried over, a fresh Q every restart_rounds rounds (qbeamd experiment; a daemon's session is one round).") \
+    "When learning ends: trials = after learn.trials trials (the paper); gate = rounds of learn.trials trials until a learned controller passes the gate, Q carried over, a fresh Q every restart_rounds rounds (in qbeamd serve each round is a learning session of its own).") \
   X(int, max_rounds, "max_rounds", "", 1.0, 12.0, 1.0, 10000.0, \
     "learn.until=gate: rounds of learn.trials trials at most, restarts included; then the fallback holds the ball.") \
   X(int, restart_rounds, "restart_rounds", "", 1.0, 4.0, 1.0, 10000.0, \
