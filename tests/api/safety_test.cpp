@@ -91,12 +91,15 @@ TEST_F(Safety, CommandsWithoutABodyAreAnsweredAtOnce) {
   EXPECT_EQ(get_json("/api/v1/status").at("mode"), "idle");  // reset without a body, too
 }
 
-TEST_F(Safety, ATokenStillGuardsACommandWithoutABody) {
+TEST_F(Safety, ATokenStillGuardsAResetWithoutABodyButNotTheEstop) {
   start({}, {"QBEAM_API_TOKEN=s3cret"});
   Clock::duration took{};
-  const auto [status, body] = bodyless("POST", "/api/v1/estop", took);
+  const auto [estop_status, estop_body] = bodyless("POST", "/api/v1/estop", took);
+  EXPECT_EQ(estop_status, 200) << estop_body.dump();  // a stop only makes the rig safer
+  EXPECT_EQ(get_json("/api/v1/status").at("mode"), "safe");
+  const auto [status, body] = bodyless("POST", "/api/v1/fault/reset", took);
   EXPECT_EQ(status, 401) << body.dump();
-  EXPECT_EQ(get_json("/api/v1/status").at("mode"), "idle");
+  EXPECT_EQ(get_json("/api/v1/status").at("mode"), "safe");
 }
 
 TEST_F(Safety, AModeAnswersOnlyOnceItsValuesHold) {

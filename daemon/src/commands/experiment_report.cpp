@@ -93,6 +93,30 @@ void print_metrics_row(std::ostream& out, const std::string& name, const StepMet
       << pad(fixed(m.iae_m_s * kCmPerM, 1), 10) << "\n";
 }
 
+/// learn.until=gate: the rounds it took and the last gate, with the sentence that reconciles
+/// "trials settled" with a failed gate.
+void print_rounds(const ExperimentResult& result, std::ostream& out) {
+  if (result.config.learn.until != LearnUntil::kGate) {
+    return;
+  }
+  const LearningRounds& r = result.rounds;
+  const auto gate_text = [](const char* name, const GateResult& g) {
+    return std::string(name) + (g.passed ? " passed" : " FAILED") + " (settled from " +
+           std::to_string(g.settled) + " of " + std::to_string(g.starts) + " starts" +
+           (g.end_stops > 0 ? ", at an end stop from " + std::to_string(g.end_stops) : "") + ")";
+  };
+  out << "  until the gate passes (learn.until=gate): " << r.rounds << " round"
+      << (r.rounds == 1 ? "" : "s") << " of " << result.config.learn.trials << " trials, "
+      << r.trials << " trials in all, " << r.restarts << " fresh Q"
+      << (r.restarts == 1 ? "" : " tables") << "; "
+      << (r.passed_by.empty() ? "no learned controller passed within learn.max_rounds = " +
+                                    std::to_string(result.config.learn.max_rounds)
+                              : r.passed_by + " passed")
+      << "\n  last gate: " << gate_text("tabular", r.tabular) << "; "
+      << gate_text("network", r.network)
+      << "\n  (trials settle during learning; the gate tests from six starts)\n";
+}
+
 }  // namespace
 
 void print_report(const ExperimentResult& result, std::string_view preset, std::ostream& out) {
@@ -124,24 +148,7 @@ void print_report(const ExperimentResult& result, std::string_view preset, std::
         << "\n";
   }
   out << "  settled: " << result.settled_trials << " of " << result.trials.size() << "\n";
-  if (result.config.learn.until == LearnUntil::kGate) {
-    const LearningRounds& r = result.rounds;
-    const auto gate_text = [](const char* name, const GateResult& g) {
-      return std::string(name) + (g.passed ? " passed" : " FAILED") + " (settled from " +
-             std::to_string(g.settled) + " of " + std::to_string(g.starts) + " starts" +
-             (g.end_stops > 0 ? ", at an end stop from " + std::to_string(g.end_stops) : "") + ")";
-    };
-    out << "  until the gate passes (learn.until=gate): " << r.rounds << " round"
-        << (r.rounds == 1 ? "" : "s") << " of " << result.config.learn.trials << " trials, "
-        << r.trials << " trials in all, " << r.restarts << " fresh Q"
-        << (r.restarts == 1 ? "" : " tables") << "; "
-        << (r.passed_by.empty() ? "no learned controller passed within learn.max_rounds = " +
-                                      std::to_string(result.config.learn.max_rounds)
-                                : r.passed_by + " passed")
-        << "\n  last gate: " << gate_text("tabular", r.tabular) << "; "
-        << gate_text("network", r.network)
-        << "\n  (trials settle during learning; the gate tests from six starts)\n";
-  }
+  print_rounds(result, out);
   out << "\n";
 
   const auto states = result.q.rows();
