@@ -307,7 +307,13 @@ TEST_F(Api, NetworkDownloadUploadDownloadIsByteIdentical) {
   start({"--sim-speed", "400"});
   ASSERT_EQ(send("POST", "/api/v1/trials", json{{"trials", 2}, {"max_iterations", 100}})->status,
             202);
-  wait_status([](const json& s) { return s.at("controllers").at("network").get<bool>(); }, 30s);
+  // The session's end done (an upload or a training while it is worked out is refused).
+  wait_status(
+      [](const json& s) {
+        return s.at("controllers").at("network").get<bool>() &&
+               s.at("learning").at("session").at("state") == "completed";
+      },
+      30s);
   auto first = client().Get("/api/v1/network");
   ASSERT_EQ(first->status, 200);
   auto put = client().Put("/api/v1/network", first->body, "application/json");
@@ -475,7 +481,13 @@ TEST_F(Api, WithRefinementSetTheNetworkIsRefinedAtSessionEndAndByTrain) {
   start({"--sim-speed", "400", "--set", "net.refine_generations=3"});
   ASSERT_EQ(send("POST", "/api/v1/trials", json{{"trials", 2}, {"max_iterations", 100}})->status,
             202);
-  wait_status([](const json& s) { return s.at("controllers").at("network").get<bool>(); }, 30s);
+  // The session's end done (an upload or a training while it is worked out is refused).
+  wait_status(
+      [](const json& s) {
+        return s.at("controllers").at("network").get<bool>() &&
+               s.at("learning").at("session").at("state") == "completed";
+      },
+      30s);
   auto res = send("POST", "/api/v1/network/train", nullptr);
   ASSERT_EQ(res->status, 200) << res->body;
   const json body = json::parse(res->body);
