@@ -220,11 +220,8 @@ GateResult gate_test(const ExperimentConfig& config, const LearningSpace& space,
 }
 
 std::int64_t restart_seed(const ExperimentConfig& config, int restart) {
-  // 53 bits at most, as run.seed's bound (a JSON number a browser reads exactly).
-  constexpr std::uint64_t kLargestExact = (std::uint64_t{1} << 53) - 1;
-  return static_cast<std::int64_t>(1 + derive_seed(static_cast<std::uint64_t>(config.run.seed),
-                                                   7000 + static_cast<std::uint64_t>(restart)) %
-                                           kLargestExact);
+  return static_cast<std::int64_t>(derive_run_seed(static_cast<std::uint64_t>(config.run.seed),
+                                                   7000 + static_cast<std::uint64_t>(restart)));
 }
 
 ExperimentResult run_experiment(const ExperimentConfig& config) {

@@ -73,4 +73,9 @@ std::uint64_t derive_seed(std::uint64_t seed, std::uint64_t stream) {
   return splitmix64(x);
 }
 
+std::uint64_t derive_run_seed(std::uint64_t seed, std::uint64_t stream) {
+  constexpr std::uint64_t kLargestExact = (std::uint64_t{1} << 53) - 1;
+  return 1 + derive_seed(seed, stream) % kLargestExact;
+}
+
 }  // namespace qbeam

@@ -75,9 +75,7 @@ std::uint64_t session_seed(std::uint64_t run_seed, std::uint64_t ordinal) {
   if (ordinal <= 1) {
     return std::max<std::uint64_t>(run_seed, 1);
   }
-  // 53 bits at most: the seed is a JSON number a browser reads exactly.
-  constexpr std::uint64_t kLargestExact = (std::uint64_t{1} << 53) - 1;
-  return 1 + derive_seed(run_seed, 1000 + ordinal) % kLargestExact;
+  return derive_run_seed(run_seed, 1000 + ordinal);
 }
 
 LearningSessions::~LearningSessions() {

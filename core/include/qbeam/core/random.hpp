@@ -33,4 +33,8 @@ class Rng {
 /// experiment seed, so adding a consumer does not shift the others' sequences.
 std::uint64_t derive_seed(std::uint64_t seed, std::uint64_t stream);
 
+/// derive_seed, as a run.seed: from 1 to 2^53 − 1, a JSON number a browser reads exactly (a
+/// daemon's later sessions, learn.until=gate's fresh Q tables).
+std::uint64_t derive_run_seed(std::uint64_t seed, std::uint64_t stream);
+
 }  // namespace qbeam
