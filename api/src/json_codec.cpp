@@ -65,6 +65,7 @@ json rounds_to_json(const ExperimentResult& result) {
               {"restarts", r.restarts},
               {"trials", r.trials},
               {"trials_of_q", r.trials_of_q},
+              {"plant_s", r.plant_s},
               {"passed_by", r.passed_by.empty() ? json(nullptr) : json(r.passed_by)},
               {"gate", gate ? json{{"tabular", gate_result_to_json(r.tabular)},
                                    {"network", gate_result_to_json(r.network)}}

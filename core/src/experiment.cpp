@@ -32,6 +32,11 @@ class TrialRunner {
         learner_(space, agent, config.learn),
         starts_(stream_seed(config, kStarts)) {}
 
+  /// Trials from now on end after this many iterations (learn.later_max_iterations).
+  void limit_iterations(int max_iterations) {
+    learner_.set_limits(max_iterations, learner_.settle_iterations());
+  }
+
   /// `count` more trials, numbered on from the last; appended to `trials`.
   void run(int count, std::vector<TrialRecord>& trials, int& model_sweeps) {
     const auto& learn = config_.learn;
@@ -250,6 +255,9 @@ ExperimentResult run_experiment(const ExperimentConfig& config) {
     if (round == 1 || (round - 1) % config.learn.restart_rounds == 0) {
       if (round > 1) {
         ++rounds.restarts;
+        for (const auto& trial : result.trials) {
+          rounds.plant_s += trial.iterations * config.learn.period_s;
+        }
         learning.run.seed = restart_seed(config, rounds.restarts);
         result.trials.clear();  // the trials of the Q that is dropped
         result.model_sweeps = 0;
@@ -258,6 +266,9 @@ ExperimentResult run_experiment(const ExperimentConfig& config) {
       runner.reset();
       agent.emplace(space.states(), space.actions(), learning.learn, stream_seed(learning, kAgent));
       runner.emplace(learning, space, *agent);
+    }
+    if (round > 1) {
+      runner->limit_iterations(later_max_iterations(config.learn, config.learn.max_iterations));
     }
     runner->run(config.learn.trials, result.trials, result.model_sweeps);
     rounds.rounds = round;
@@ -279,6 +290,7 @@ ExperimentResult run_experiment(const ExperimentConfig& config) {
   }
   for (const auto& trial : result.trials) {
     result.settled_trials += trial.ended == TrialEnd::kSettled ? 1 : 0;
+    rounds.plant_s += trial.iterations * config.learn.period_s;
   }
   result.q = agent->q();
   result.visits = agent->visits();

@@ -35,6 +35,7 @@ std::vector<SweepRun> runs_of_seed(const ExperimentConfig& base, std::int64_t se
       row.rounds = result.rounds.rounds;
       row.restarts = result.rounds.restarts;
       row.rounds_trials = result.rounds.trials;
+      row.learning_plant_s = result.rounds.plant_s;
       row.passed_by = result.rounds.passed_by;
       row.controller = name;
       row.start_m = start;
@@ -105,6 +106,7 @@ SweepSummary summarize_sweep(const std::vector<SweepRun>& runs, double reference
   std::vector<double> rounds;
   std::vector<double> rounds_trials;
   std::vector<double> trials_of_q;
+  std::vector<double> learning_plant_s;
   for (const auto& r : runs) {
     if (r.controller == "tabular" && is_reference(r)) {
       settled_trials.push_back(r.settled_trials);
@@ -112,6 +114,7 @@ SweepSummary summarize_sweep(const std::vector<SweepRun>& runs, double reference
       rounds.push_back(r.rounds);
       rounds_trials.push_back(r.rounds_trials);
       trials_of_q.push_back(r.trials);
+      learning_plant_s.push_back(r.learning_plant_s);
       summary.gate_passed += r.passed_by.empty() ? 0 : 1;
       summary.restarts += r.restarts;
     }
@@ -119,6 +122,7 @@ SweepSummary summarize_sweep(const std::vector<SweepRun>& runs, double reference
   summary.rounds = spread_of(rounds);
   summary.rounds_trials = spread_of(rounds_trials);
   summary.trials_of_q = spread_of(trials_of_q);
+  summary.learning_plant_s = spread_of(learning_plant_s);
   summary.seeds = static_cast<int>(settled_trials.size());
   summary.settled_trials = spread_of(settled_trials);
 

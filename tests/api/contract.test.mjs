@@ -48,7 +48,7 @@ function startAndWait(command, args, ready, what) {
 before(async () => {
   dir = mkdtempSync(join(tmpdir(), "qbeam-contract-"));
   daemon = startAndWait(qbeamd, ["serve", "--http", "127.0.0.1:0", "--state-dir", join(dir, "state"),
-    "--sim-speed", "400", "--set", "serve.start_mode=idle", "--set", "learn.trials=2",
+    "--sim-speed", "400", "--set", "serve.start_mode=idle", "--set", "learn.until=trials", "--set", "learn.trials=2",
     "--set", "learn.max_iterations=60"], /API and dashboard on (http:\/\/127\.0\.0\.1:\d+)\//, "qbeamd");
   direct = (await daemon.started)[1];
   const port = await freePort();

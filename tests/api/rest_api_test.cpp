@@ -435,6 +435,65 @@ TEST_F(Api, LearningUntilTheGatePassesGoesOnInRoundsUntilALearnedControllerDrive
     EXPECT_NE(outcome.find("learning goes on in round " + std::to_string(i + 2)), std::string::npos)
         << outcome;
   }
+  // Round 1 is the paper's session (trials up to 1000 iterations); the rounds after it refine
+  // that Q with trials of learn.later_max_iterations (200) at most.
+  EXPECT_EQ(sessions[0].at("max_iterations"), 1000);
+  EXPECT_EQ(sessions[1].at("max_iterations"), 200);
+  EXPECT_EQ(sessions[2].at("max_iterations"), 200);
+  const json trials = get_json("/api/v1/trials?offset=20&limit=100").at("trials");
+  ASSERT_EQ(trials.size(), 40U);
+  for (const auto& trial : trials) {
+    EXPECT_LE(trial.at("iterations").get<int>(), 200) << trial;
+  }
+}
+
+TEST_F(Api, ADaemonKilledInTheMiddleOfARoundKeepsWhatItLearnedAndReportsTheRoundStopped) {
+  // Seed 1 fails the gate after round 1, so round 2 learns on; SIGKILL while it runs. The
+  // restarted daemon has every update of every trial on record (Q is saved at each trial's end,
+  // before the trial's record), and says round 2 was stopped, not that it completed.
+  start({"--sim-speed", "400", "--set", "learn.until=gate"});
+  ASSERT_EQ(send("POST", "/api/v1/trials", json{{"seed", 1}})->status, 202);
+  wait_status(
+      [](const json& s) {
+        const json& session = s.at("learning").at("session");
+        return !session.is_null() && session.at("id") == 2 &&
+               session.at("ended_trials").get<int>() >= 3;
+      },
+      60s);
+  daemon_.kill_hard();
+  std::filesystem::remove(dir_ / "stderr");  // the next daemon's port line, not this one's
+  start();
+  const json listing = get_json("/api/v1/trials?offset=0&limit=1000");
+  const json& sessions = listing.at("sessions");
+  ASSERT_EQ(sessions.size(), 2U) << sessions;
+  EXPECT_EQ(sessions[0].at("state"), "completed");
+  EXPECT_NE(sessions[0].at("outcome").get<std::string>().find("learning goes on in round 2"),
+            std::string::npos)
+      << sessions[0];
+  EXPECT_EQ(sessions[1].at("state"), "stopped") << sessions[1];
+  EXPECT_EQ(sessions[1].at("round"), 2);
+  EXPECT_EQ(sessions[1].at("rounds_trials"), 20);
+  const int ended = sessions[1].at("ended_trials").get<int>();
+  EXPECT_GE(ended, 3);
+  ASSERT_EQ(listing.at("total"), 20 + ended);
+  long iterations = 0;
+  int max_iterations = 0;
+  for (const auto& trial : listing.at("trials")) {
+    iterations += trial.at("iterations").get<long>();
+    max_iterations = std::max(max_iterations, trial.at("iterations").get<int>());
+  }
+  long visits = 0;
+  const json q = get_json("/api/v1/q");
+  for (const auto& row : q.at("visits")) {
+    for (const auto& v : row) {
+      visits += v.get<long>();
+    }
+  }
+  // One update per iteration; at most one trial's more when the kill fell between its Q and its
+  // record.
+  EXPECT_GE(visits, iterations);
+  EXPECT_LE(visits, iterations + 200);
+  EXPECT_EQ(get_json("/api/v1/status").at("mode"), "idle");  // serve.start_mode=idle: no round 3
 }
 
 TEST_F(Api, LearningUntilTheGatePassesStartsAFreshQAndAtTheCapHandsOverToTheFallback) {

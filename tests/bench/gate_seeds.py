@@ -2,7 +2,7 @@
 """The quick start's promise, measured on the real daemon: for each session seed, a fresh qbeamd
 on the simulated plant learns the paper's 20 trials (with --until gate: rounds of them until a
 learned controller passes, learn.until=gate), its gate picks the network or the fallback, and
-the ball is then held in the goal state by whichever drives. Prints one line per seed and the
+the ball is then held in the goal state by whichever drives (the last 60 s of plant time). Prints one line per seed and the
 count, with the rounds, trials and plant time learning took; exits 1 if any seed ends with the
 ball not held.
   tests/bench/gate_seeds.py [--qbeamd build/release/daemon/qbeamd] [--seeds 1-20] [--speed 200]
@@ -16,6 +16,9 @@ import sys
 import tempfile
 import time
 import urllib.request
+
+
+HELD_S = 60.0  # plant time the ball must stay in the goal state at the end
 
 
 def free_port():
@@ -71,11 +74,12 @@ def one_seed(qbeamd, seed, speed, learn_until="trials"):
             learning = {"rounds": session.get("round", 1),
                         "trials": session.get("rounds_trials", 0) + session["trials"],
                         "plant_s": plant_s, "wall_s": learning_wall_s}
-            # 60 s of plant time in the chosen mode, then the last 10 s of telemetry.
-            time.sleep(60.0 / speed)
+            # 130 s of plant time in the chosen mode (the ball is where learning left it: the
+            # gate allows a controller 120 periods, 38 s, to settle), then the last 60 s.
+            time.sleep(130.0 / speed)
             newest = call(base, "GET", "/telemetry?limit=1")["newest"]
-            samples = call(base, "GET", f"/telemetry?since={max(newest - 40, 0)}&limit=40")["samples"]
-            tail = [s for s in samples if s["t_s"] >= samples[-1]["t_s"] - 10.0]
+            samples = call(base, "GET", f"/telemetry?since={max(newest - 250, 0)}&limit=250")["samples"]
+            tail = [s for s in samples if s["t_s"] >= samples[-1]["t_s"] - HELD_S]
             held = bool(tail) and all(16.0 <= s["position_cm"] < 24.0 for s in tail) and \
                 all(s["mode"] == gate["chosen"] for s in tail)
             return (gate, held, min(s["position_cm"] for s in tail),
@@ -136,7 +140,7 @@ def main():
                           f"{t['settled']}/{t['starts']}" for t in gate["tests"])
         print(f"seed {seed:3d}: {tests}; {gate['chosen']} drives after {learning['rounds']} "
               f"round(s), {learning['trials']} trials, {learning['plant_s']:.0f} s of plant time "
-              f"({learning['wall_s']:.1f} s at sim speed {args.speed:g}); last 10 s in "
+              f"({learning['wall_s']:.1f} s at sim speed {args.speed:g}); last {HELD_S:g} s in "
               f"[{lo_cm:.1f}, {hi_cm:.1f}] cm: {'held' if held else 'NOT HELD'}", flush=True)
 
     def spread(values):

@@ -34,11 +34,14 @@ using test::slurp;
 class Serve : public test::TempDirTest {
  protected:
   /// Starts qbeamd with `args`; stderr goes to dir_/stderr. Tests run in parallel: no fixed
-  /// port unless a test asks for one.
+  /// port unless a test asks for one. A session is one round of its trials (learn.until=trials)
+  /// unless the test's own --set says otherwise.
   pid_t spawn(std::vector<std::string> args, const std::vector<std::string>& env = {}) {
-    if (!args.empty() && args[0] == "serve" &&
-        std::find(args.begin(), args.end(), "--http") == args.end()) {
-      args.insert(args.end(), {"--http", "off"});
+    if (!args.empty() && args[0] == "serve") {
+      args.insert(args.begin() + 1, {"--set", "learn.until=trials"});
+      if (std::find(args.begin(), args.end(), "--http") == args.end()) {
+        args.insert(args.end(), {"--http", "off"});
+      }
     }
     return test::spawn_qbeamd(args, dir_ / "stderr", env);
   }

@@ -39,6 +39,21 @@ TEST(ServeConfig, TheCommandLineWinsOverTheFileAndTheFileOverThePreset) {
   EXPECT_EQ(config.plant, PlantKind::kSim);
 }
 
+TEST(ServeConfig, TheDaemonLearnsUntilTheGatePassesUnlessToldToStopAfterTheTrials) {
+  for (const char* preset : {"paper", "fine"}) {
+    ServeOptions options;
+    options.preset = preset;
+    EXPECT_EQ(build_serve_config(json::object(), options).experiment.learn.until, LearnUntil::kGate)
+        << preset;
+  }
+  EXPECT_EQ(ExperimentConfig{}.learn.until, LearnUntil::kTrials);  // qbeamd experiment's default
+  ServeOptions paper;
+  paper.assignments = {"learn.until=trials"};
+  EXPECT_EQ(build_serve_config(json::object(), paper).experiment.learn.until, LearnUntil::kTrials);
+  EXPECT_EQ(build_serve_config(json{{"learn.until", "trials"}}, {}).experiment.learn.until,
+            LearnUntil::kTrials);
+}
+
 TEST(ServeConfig, ThePlantIsAKindAndTheRigNeedsItsPort) {
   ServeOptions options;
   options.plant = "firmata";

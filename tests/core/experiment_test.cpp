@@ -58,6 +58,19 @@ TEST(Experiment, UntilGateLearnsRoundsUntilALearnedControllerPassesAndItsFirstRo
     EXPECT_LE(r.rounds.rounds, config.learn.max_rounds);
     EXPECT_EQ(r.rounds.restarts, (r.rounds.rounds - 1) / config.learn.restart_rounds) << seed;
     EXPECT_EQ(static_cast<int>(r.trials.size()), r.rounds.trials_of_q) << seed;
+    double plant_s = 0.0;
+    for (std::size_t k = 0; k < r.trials.size(); ++k) {
+      plant_s += r.trials[k].iterations * config.learn.period_s;
+      // The rounds after the first end a trial after learn.later_max_iterations (200).
+      if (k >= 20 || r.rounds.restarts > 0) {
+        EXPECT_LE(r.trials[k].iterations, config.learn.later_max_iterations) << seed << " " << k;
+      }
+    }
+    if (r.rounds.restarts == 0) {  // every trial learned this Q: the plant time is theirs
+      EXPECT_NEAR(r.rounds.plant_s, plant_s, 1e-6) << seed;
+    } else {
+      EXPECT_GT(r.rounds.plant_s, plant_s) << seed;
+    }
     if (r.rounds.rounds == 1) {
       EXPECT_EQ(r.q, paper.q) << seed;
     } else {

@@ -168,7 +168,8 @@ class Runner:
         with open(self.scratch / "prepare.log", "w") as log:
             daemon = subprocess.Popen(
                 [self.args.qbeamd, "serve", "--sim-speed", "100", "--set",
-                 "serve.start_mode=idle", "--http", f"127.0.0.1:{port}", "--state-dir",
+                 "serve.start_mode=idle", "--set", "learn.until=trials", "--http",
+                 f"127.0.0.1:{port}", "--state-dir",
                  str(self.scratch / "state")], stdin=subprocess.DEVNULL, stdout=log,
                 stderr=subprocess.STDOUT)
             try:

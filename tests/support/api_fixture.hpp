@@ -25,7 +25,9 @@ namespace qbeam::test {
 
 class ApiTest : public TempDirTest {
  protected:
-  /// Starts the daemon idle (no learning at start) with `args` on top.
+  /// Starts the daemon idle (no learning at start), each session one round of its trials
+  /// (learn.until=trials, so a test's short session ends with the gate's verdict on it), with
+  /// `args` on top.
   void start(std::vector<std::string> args = {}, const std::vector<std::string>& env = {}) {
     // A request the daemon answers before reading its whole body ends in a closed socket.
     std::signal(SIGPIPE, SIG_IGN);
@@ -35,7 +37,9 @@ class ApiTest : public TempDirTest {
                                  "--state-dir",
                                  (dir_ / "state").string(),
                                  "--set",
-                                 "serve.start_mode=idle"};
+                                 "serve.start_mode=idle",
+                                 "--set",
+                                 "learn.until=trials"};
     all.insert(all.end(), args.begin(), args.end());
     daemon_.start(all, dir_ / "stderr", env);
     const auto port = daemon_.wait_for_port();

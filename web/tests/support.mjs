@@ -32,7 +32,9 @@ export async function freePort() {
 /// `qbeamd serve` with the dashboard; resolves once its API answers, with the child and its base
 /// URL. `port` 0: any free one.
 export async function startDaemon(args, port = 0) {
-  const daemon = spawn(qbeamd, ["serve", "--http", `127.0.0.1:${port}`, "--web-dir", webDir, ...args],
+  // One round of a session's trials (learn.until=trials) unless a test's own --set says otherwise.
+  const daemon = spawn(qbeamd, ["serve", "--http", `127.0.0.1:${port}`, "--web-dir", webDir,
+    "--set", "learn.until=trials", ...args],
     { stdio: ["ignore", "ignore", "pipe"] });
   let log = "";
   const base = await new Promise((resolve, reject) => {

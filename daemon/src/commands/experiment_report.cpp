@@ -108,7 +108,7 @@ void print_rounds(const ExperimentResult& result, std::ostream& out) {
   out << "  until the gate passes (learn.until=gate): " << r.rounds << " round"
       << (r.rounds == 1 ? "" : "s") << " of " << result.config.learn.trials << " trials, "
       << r.trials << " trials in all, " << r.restarts << " fresh Q"
-      << (r.restarts == 1 ? "" : " tables") << "; "
+      << (r.restarts == 1 ? "" : " tables") << ", " << fixed(r.plant_s, 0) << " s of plant time; "
       << (r.passed_by.empty() ? "no learned controller passed within learn.max_rounds = " +
                                     std::to_string(result.config.learn.max_rounds)
                               : r.passed_by + " passed")

@@ -28,7 +28,7 @@ constexpr std::string_view kExperimentPrefix = "# qbeam sweep: preset=";
 constexpr std::string_view kHeader =
     "seed,settled_trials,trials,controller,start_cm,reached_end_stop,band,settled,ends_in_band,"
     "iterations,settling_time_s,settled_position_cm,overshoot_pct,oscillation_pp_cm,itae,"
-    "rounds,restarts,rounds_trials,passed_by";
+    "rounds,restarts,rounds_trials,passed_by,learning_plant_s";
 
 std::optional<std::int64_t> parse_int(std::string_view text) {
   std::int64_t value = 0;
@@ -112,7 +112,7 @@ void append_metrics_row(std::ostringstream& out, const SweepRun& r, const char* 
       << shortest(m.settling_time_s) << ',' << shortest(m.settled_position_m * kCmPerM) << ','
       << shortest(m.overshoot_pct) << ',' << shortest(m.oscillation_pp_m * kCmPerM) << ','
       << shortest(m.itae_m_s2 * kCmPerM) << ',' << r.rounds << ',' << r.restarts << ','
-      << r.rounds_trials << ',' << r.passed_by << '\n';
+      << r.rounds_trials << ',' << r.passed_by << ',' << shortest(r.learning_plant_s) << '\n';
 }
 
 std::string spread_text(const Spread& s, double scale, int decimals, const char* unit) {
@@ -165,7 +165,8 @@ json summary_json(const SweepSummary& s, const std::string& title) {
       {"until_gate", s.until_gate ? json{{"passed", s.gate_passed},
                                          {"rounds", spread_json(s.rounds, 1.0)},
                                          {"trials", spread_json(s.rounds_trials, 1.0)},
-                                         {"restarts", s.restarts}}
+                                         {"restarts", s.restarts},
+                                         {"learning_plant_s", spread_json(s.learning_plant_s, 1.0)}}
                                   : json(nullptr)},
       {"controllers", controllers},
       {"network_vs_tabular",
@@ -311,8 +312,9 @@ std::vector<SweepRun> runs_from_csv(const std::string& text, const std::string& 
   while (std::getline(in, line)) {
     ++line_number;
     const auto f = split(line, ',');
-    if (f.size() != 19 && f.size() != 15) {  // 15: files written before learn.until
-      throw bad("expected 19 fields, got " + std::to_string(f.size()));
+    // 15: files written before learn.until, 19: before learning_plant_s.
+    if (f.size() != 20 && f.size() != 19 && f.size() != 15) {
+      throw bad("expected 20 fields, got " + std::to_string(f.size()));
     }
     const auto seed = parse_int(f[0]);
     const auto settled_trials = parse_int(f[1]);
@@ -344,7 +346,7 @@ std::vector<SweepRun> runs_from_csv(const std::string& text, const std::string& 
       run.start_m = start_m;
       run.reached_end_stop = f[5] == "1";
       run.goal_band = m;
-      if (f.size() == 19) {
+      if (f.size() >= 19) {
         const auto rounds = parse_int(f[15]);
         const auto restarts = parse_int(f[16]);
         const auto rounds_trials = parse_int(f[17]);
@@ -355,6 +357,13 @@ std::vector<SweepRun> runs_from_csv(const std::string& text, const std::string& 
         run.restarts = static_cast<int>(*restarts);
         run.rounds_trials = static_cast<int>(*rounds_trials);
         run.passed_by = std::string(f[18]);
+      }
+      if (f.size() == 20) {
+        const auto plant_s = parse_double(f[19]);
+        if (!plant_s) {
+          throw bad("learning_plant_s is not a number");
+        }
+        run.learning_plant_s = *plant_s;
       }
       runs.push_back(std::move(run));
     } else if (f[6] == "tight" || f[6] == "ball") {
@@ -415,7 +424,8 @@ void print_sweep_table(const SweepSummary& s, const ExperimentConfig& config,
         << config.learn.max_rounds << "): a learned controller passed on " << s.gate_passed
         << " of " << s.seeds << " seeds; rounds " << spread_text(s.rounds, 1.0, 0, "")
         << ", trials " << spread_text(s.rounds_trials, 1.0, 0, "") << ", fresh Q tables "
-        << s.restarts << " in all\n";
+        << s.restarts << " in all; plant time learning "
+        << spread_text(s.learning_plant_s, 1.0, 0, " s") << "\n";
   }
   out << "\n";
 

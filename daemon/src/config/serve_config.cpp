@@ -298,6 +298,9 @@ ServeConfig build_serve_config(const json& file, const ServeOptions& options) {
     throw UsageError{"preset: " + *error};
   }
   config.preset = preset;
+  // The daemon's job is a learned controller that holds the ball: it learns in rounds until one
+  // passes the gate. `qbeamd experiment` keeps the paper's single session (learn.until=trials).
+  config.experiment.learn.until = LearnUntil::kGate;
   for (const auto& [key, value] : file.items()) {
     if (key == "preset") {
       continue;

@@ -32,6 +32,10 @@ struct StartLearning {
   std::uint64_t seed = 0;  ///< 0 keeps the learner's streams; otherwise they restart from it
   int max_iterations = 0;
   int settle_iterations = 0;
+  /// The trials this Q learned in before the session (learn.until=gate's later rounds): the
+  /// exploration schedule (temperature, ε) goes on from there, as between the paper's trials,
+  /// instead of starting hot again.
+  int schedule_from = 0;
 };
 struct StopLearning {};
 /// While learning: the ball is where a person was asked to put it (manual placement), or a paused

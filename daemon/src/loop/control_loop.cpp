@@ -192,7 +192,7 @@ void ControlLoop::start_trial(double position_m) {
   continue_requested_ = false;
   trial_start_m_ = position_m;
   estimator_.reset();
-  learner_.begin_trial(state_.trial);
+  learner_.begin_trial(schedule_from_ + state_.trial);
   state_.iteration = 0;
 }
 
@@ -451,6 +451,7 @@ void ControlLoop::start_learning(const cmd::StartLearning& c) {
   state_.settle_iterations = learner_.settle_iterations();
   ++state_.sessions_started;
   session_trials_ = c.trials;
+  schedule_from_ = std::max(c.schedule_from, 0);
   state_.trials = c.trials;
   state_.trial = 0;
   state_.settled_trials = 0;

@@ -189,6 +189,7 @@ class ControlLoop {
   std::uint64_t latency_every_ = 1000;  ///< periods between latency snapshots (about 1 s)
   std::uint64_t sequence_ = 0;
   std::int32_t session_trials_ = 0;
+  std::int32_t schedule_from_ = 0;  ///< cmd::StartLearning::schedule_from of this session
   std::int32_t sample_trial_ = -1;  ///< trial and iteration the period's telemetry belongs to
   std::int32_t sample_iteration_ = 0;
   double trial_start_m_ = 0.0;

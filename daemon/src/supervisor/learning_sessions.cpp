@@ -125,8 +125,8 @@ SessionRecord LearningSessions::start(const SessionRequest& request, Wait wait) 
     if (request.fresh_q && loop_.post(cmd::ResetQ{}) == 0) {
       throw Refused(Refusal::kBusy, "the control loop's command queue is full; try again");
     }
-    pending_ticket_ = loop_.post(
-        cmd::StartLearning{next.trials, next.seed, next.max_iterations, next.settle_iterations});
+    pending_ticket_ = loop_.post(cmd::StartLearning{next.trials, next.seed, next.max_iterations,
+                                                    next.settle_iterations, request.schedule_from});
     if (pending_ticket_ == 0) {
       throw Refused(Refusal::kBusy, "the control loop's command queue is full; try again");
     }
@@ -379,12 +379,15 @@ void LearningSessions::start_next_round(const SessionRecord& current, Mode fallb
   const auto learn = config_.read([](const ServeConfig& c) { return c.experiment.learn; });
   SessionRequest next;
   next.trials = current.trials;
-  next.max_iterations = current.max_iterations;
+  next.max_iterations = later_max_iterations(learn, current.max_iterations);
   next.settle_iterations = current.settle_iterations;
   next.round = current.round + 1;
   next.fresh_q = current.round % learn.restart_rounds == 0;
   next.restarts = current.restarts + (next.fresh_q ? 1 : 0);
   next.rounds_trials = current.rounds_trials + current.trials;
+  // Every round of one Q has the same trials, so this Q learned in (round − 1) mod
+  // restart_rounds rounds before this one: as offline (core's experiment), exploration cools on.
+  next.schedule_from = ((next.round - 1) % learn.restart_rounds) * current.trials;
   try {
     start(next, Wait::kNo);
   } catch (const Refused& refused) {

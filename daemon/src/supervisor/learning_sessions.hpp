@@ -37,6 +37,9 @@ struct SessionRequest {
   int restarts = 0;
   int rounds_trials = 0;
   bool fresh_q = false;
+  /// The trials the current Q learned in before this round: exploration goes on from there
+  /// (cmd::StartLearning::schedule_from); 0 for a session a person starts, and after a fresh Q.
+  int schedule_from = 0;
 };
 
 /// "network fitted (RMSE … deg)", and the refinement's validation returns when it ran: the log's

@@ -63,10 +63,13 @@ struct GateResult {
 /// How learning went: one round of learn.trials trials with learn.until=trials; with gate, rounds
 /// until a learned controller passed, a fresh Q every learn.restart_rounds rounds.
 struct LearningRounds {
-  int rounds = 0;         ///< rounds run, restarts included
-  int restarts = 0;       ///< fresh Q tables after the first
-  int trials = 0;         ///< trials over every round
-  int trials_of_q = 0;    ///< trials that learned the final Q (since the last restart)
+  int rounds = 0;       ///< rounds run, restarts included
+  int restarts = 0;     ///< fresh Q tables after the first
+  int trials = 0;       ///< trials over every round
+  int trials_of_q = 0;  ///< trials that learned the final Q (since the last restart)
+  /// Plant time spent in learning trials over every round, dropped Q tables included (their
+  /// iterations × learn.period_s): how long a rig, or the simulation at real time, learns.
+  double plant_s = 0.0;
   std::string passed_by;  ///< "tabular" or "network" (tabular first); empty when neither passed
   GateResult tabular;     ///< the last round's gate
   GateResult network;

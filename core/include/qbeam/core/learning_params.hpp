@@ -2,6 +2,7 @@
 /// @file The learning setup: discretisation, reward, update rule, exploration and the trial
 /// protocol of the paper's Table 2.
 
+#include <algorithm>
 #include <array>
 #include <span>
 #include <string_view>
@@ -110,13 +111,15 @@ inline constexpr double kPerDegToPerRad = 1.0 / kRadPerDeg;
   X(int, trials, "trials", "", 1.0, 20.0, 1.0, 1e6, \
     "Learning trials; Q is carried over from one to the next (paper: 20).") \
   X(LearnUntil, until, "until", "", 1.0, 0.0, 0.0, 1.0, \
-    "When learning ends: trials = after learn.trials trials (the paper); gate = rounds of learn.trials trials until a learned controller passes the gate, Q carried over, a fresh Q every restart_rounds rounds (in qbeamd serve each round is a learning session of its own).") \
+    "When learning ends: trials = after learn.trials trials (the paper); gate = rounds of learn.trials trials until a learned controller passes the gate, Q carried over, a fresh Q every restart_rounds rounds (in qbeamd serve each round is a learning session of its own). qbeamd serve defaults to gate, qbeamd experiment to trials.") \
   X(int, max_rounds, "max_rounds", "", 1.0, 12.0, 1.0, 10000.0, \
     "learn.until=gate: rounds of learn.trials trials at most, restarts included; then the fallback holds the ball.") \
   X(int, restart_rounds, "restart_rounds", "", 1.0, 4.0, 1.0, 10000.0, \
     "learn.until=gate: rounds with one Q before learning starts again from a fresh Q with a new derived seed (Q stops improving past about 80 trials).") \
   X(int, max_iterations, "max_iterations", "", 1.0, 1000.0, 1.0, 1e7, \
     "Iterations after which a trial ends (paper: 1000).") \
+  X(int, later_max_iterations, "later_max_iterations", "", 1.0, 200.0, 0.0, 1e7, \
+    "learn.until=gate: the rounds after the first end a trial after this many iterations when it is fewer than max_iterations (0: max_iterations). A trial that does not settle in 200 periods rarely teaches more than its first 200; it was the bulk of the plant time of the seeds that took longest.") \
   X(int, settle_iterations, "settle_iterations", "", 1.0, 10.0, 1.0, 1e6, \
     "A trial also ends once the ball has stayed in the goal state for this many periods; a controller is settled when it holds its band as long.") \
   X(double, period_s, "period_s", "s", 1.0, 0.3192, 0.0005, 10.0, \
@@ -148,5 +151,12 @@ inline constexpr double kPerDegToPerRad = 1.0 / kRadPerDeg;
 struct LearningParams {
   QBEAM_LEARNING_PARAMS(QBEAM_PARAM_MEMBER)
 };
+
+/// learn.until=gate: the iterations after which a trial of a round after the first ends, when
+/// the first round's end after `first_round_max` (learn.later_max_iterations, never more).
+inline int later_max_iterations(const LearningParams& learn, int first_round_max) {
+  return learn.later_max_iterations > 0 ? std::min(learn.later_max_iterations, first_round_max)
+                                        : first_round_max;
+}
 
 }  // namespace qbeam

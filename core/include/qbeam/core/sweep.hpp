@@ -30,6 +30,7 @@ struct SweepRun {
   int rounds = 1;
   int restarts = 0;
   int rounds_trials = 0;
+  double learning_plant_s = 0.0;  ///< LearningRounds::plant_s
   std::string passed_by;
   std::string controller;  ///< tabular, network, pid, lqr
   double start_m = 0.0;
@@ -85,7 +86,8 @@ struct SweepSummary {
   int gate_passed = 0;
   Spread rounds;
   Spread rounds_trials;
-  Spread trials_of_q;  ///< trials that learned each seed's final Q
+  Spread trials_of_q;       ///< trials that learned each seed's final Q
+  Spread learning_plant_s;  ///< plant time learning took, every round's
   int restarts = 0;
   std::vector<ControllerSummary> controllers;
   /// Network against tabular from the reference start, seed by seed (the paper's claims).
