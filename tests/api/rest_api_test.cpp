@@ -435,6 +435,12 @@ TEST_F(Api, LearningUntilTheGatePassesGoesOnInRoundsUntilALearnedControllerDrive
     EXPECT_NE(outcome.find("learning goes on in round " + std::to_string(i + 2)), std::string::npos)
         << outcome;
   }
+  // The gate's log line of a round that fails says that learning goes on, not that the fallback
+  // holds the ball.
+  const std::string log = daemon_.log();
+  EXPECT_NE(log.find("; learning goes on in round 2\n"), std::string::npos) << log;
+  EXPECT_NE(log.find("; learning goes on in round 3\n"), std::string::npos) << log;
+  EXPECT_EQ(log.find("holds the ball"), std::string::npos) << log;
   // Round 1 is the paper's session (trials up to 1000 iterations); the rounds after it refine
   // that Q with trials of learn.later_max_iterations (200) at most.
   EXPECT_EQ(sessions[0].at("max_iterations"), 1000);

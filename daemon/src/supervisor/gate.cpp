@@ -34,10 +34,13 @@ std::string GateTest::summary() const {
   return line + ")";
 }
 
-std::string GateVerdict::summary() const {
+std::string GateVerdict::summary(const std::string& instead) const {
   std::string line = "gate:";
   for (const auto& t : tests) {
     line += " " + t.summary() + ";";
+  }
+  if (!instead.empty()) {
+    return line + " " + instead;
   }
   line += held_by_fallback() ? " " + std::string(mode_name(wanted)) + " is not switched to; " +
                                    std::string(mode_name(chosen)) + " holds the ball"

@@ -44,8 +44,9 @@ struct GateVerdict {
   [[nodiscard]] bool held_by_fallback() const {
     return chosen != wanted && chosen != Mode::kTabular && chosen != Mode::kNetwork;
   }
-  /// One line for the log.
-  [[nodiscard]] std::string summary() const;
+  /// One line for the log: the tests, then what comes of them (which mode is switched to), or
+  /// `instead` when something else does (learn.until=gate: learning goes on in another round).
+  [[nodiscard]] std::string summary(const std::string& instead = "") const;
 };
 
 /// Tests `policy` and `network` on config's plant model from sweep_starts_m(config).

@@ -268,11 +268,19 @@ void LearningSessions::finish(LoopStatus status) {
   // one, never ahead of it.
   // A mode asked for since the session was started (its command's ticket is newer) holds: the
   // verdict is kept for status, and not applied, and no further round is learned.
-  Mode after = gated_mode(q, visits, fitted);
+  Mode after = gated_mode(q, visits, fitted, false);
   const auto last = log_.last();
   const SessionRecord current = last ? *last : SessionRecord{};
   const EndOfRound end = end_of_round(current, after);
   after = end.mode;
+  // The verdict's line says what comes of it: the mode switched to (the other learned controller
+  // when only it passed), the fallback, or another round of learning.
+  if (const auto verdict = gate_.get(); verdict && verdict->session == current.id) {
+    log(verdict->held_by_fallback() && !end.next_round ? kLogWarning : kLogInfo,
+        verdict->summary(end.next_round
+                             ? "learning goes on in round " + std::to_string(current.round + 1)
+                             : std::string()));
+  }
   std::optional<Mode> asked;
   log_.update_last([&](SessionRecord* s) {
     {
@@ -419,7 +427,7 @@ bool LearningSessions::finishing() const {
 }
 
 Mode LearningSessions::gated_mode(const Eigen::MatrixXd& q, const Eigen::MatrixXi& visits,
-                                  const Mlp& fitted) {
+                                  const Mlp& fitted, bool log_verdict) {
   const auto [after, gate, fallback] = config_.read([](const ServeConfig& c) {
     return std::tuple{c.serve.after_learning, c.serve.gate, c.serve.gate_fallback};
   });
@@ -434,7 +442,9 @@ Mode LearningSessions::gated_mode(const Eigen::MatrixXd& q, const Eigen::MatrixX
   verdict.wanted = after;
   const GateTest* test = verdict.test_of(after);
   verdict.chosen = test != nullptr && test->passed ? after : fallback;
-  log(verdict.held_by_fallback() ? kLogWarning : kLogInfo, verdict.summary());
+  if (log_verdict) {
+    log(verdict.held_by_fallback() ? kLogWarning : kLogInfo, verdict.summary());
+  }
   gate_.set(verdict);
   return verdict.chosen;
 }

@@ -77,8 +77,10 @@ class LearningSessions {
   void forget_gate(std::string_view controller) { gate_.forget(controller); }
   void record_gate(GateTest test) { gate_.replace(std::move(test)); }
   /// serve.after_learning if its controller passes the gate (or the gate is off), else
-  /// serve.gate_fallback; the verdict is kept for status and logged.
-  Mode gated_mode(const Eigen::MatrixXd& q, const Eigen::MatrixXi& visits, const Mlp& fitted);
+  /// serve.gate_fallback; the verdict is kept for status and, with `log_verdict`, logged (a
+  /// session's end logs it once it knows what comes of it).
+  Mode gated_mode(const Eigen::MatrixXd& q, const Eigen::MatrixXi& visits, const Mlp& fitted,
+                  bool log_verdict = true);
   /// A mode asked for from outside (PUT /mode): `post` posts its command and returns the ticket.
   /// A session's end never overrides a mode asked for after the session was started: what a
   /// person or script asked last holds (the gate's verdict says it was overridden).
