@@ -1,10 +1,14 @@
 #!/usr/bin/env python3
 """Remote experiment automation against a running qbeamd, with nothing but the standard library.
 
-Runs one learning session per seed (each from a fresh Q unless --keep-q), waits for each with a
-progress line, and writes every trial of every session to one CSV. It checks first that the
-daemon can learn (not in safe, no session running, the plant ready) and changes nothing when it
-cannot; the CSV is rewritten whole after each session, so a failure keeps the sessions done:
+Learns once per seed and waits for it with a progress line: one learning session, or, when the
+daemon learns until the gate passes (learn.until=gate, its default), the rounds that follow it as
+sessions of their own, until a learned controller passes or the cap. Every trial of every session
+goes to one CSV, with the round and which controller the gate chose at the end of the seed's
+learning. Q carries over from one seed to the next; --fresh-q empties it (DELETE /api/v1/q, which
+discards what the daemon has learned) before each seed. It checks first that the daemon can learn
+(not in safe, no session running, the plant ready) and changes nothing when it cannot; the CSV is
+rewritten whole after each seed, so a failure keeps the seeds done:
 
     examples/remote_experiment.py --url http://127.0.0.1:8080 --seeds 1,2,3 --trials 20 \
         --out sessions.csv
@@ -69,40 +73,60 @@ def write_csv(path, rows):
     tmp = f"{path}.tmp.{os.getpid()}"
     with open(tmp, "w", newline="") as f:
         out = csv.writer(f, lineterminator="\n")
-        out.writerow(["seed", "session", "trial", "iterations", "ended", "return", "start_cm"])
+        out.writerow(["seed", "session", "round", "trial", "iterations", "ended", "return",
+                      "start_cm", "gate_chosen"])
         out.writerows(rows)
     os.replace(tmp, path)
 
 
-def run_session(client, seed, args):
-    if not args.keep_q:
+def goes_on(session):
+    """learn.until=gate: a completed round whose controllers failed; the next round follows."""
+    return session.get("state") == "completed" and (session.get("outcome") or "").startswith("round ")
+
+
+def run_seed(client, seed, args):
+    """The seed's first session and the rounds after it: (the last session, its gate verdict,
+    {session id: round}, the trials of those sessions)."""
+    if args.fresh_q:
         client.call("DELETE", "/api/v1/q")
     request = {"trials": args.trials, "seed": seed}
     if args.max_iterations:
         request["max_iterations"] = args.max_iterations
-    session = client.call("POST", "/api/v1/trials", request)
-    sid = session["id"]
+    sid = client.call("POST", "/api/v1/trials", request)["id"]
     while True:
         status = client.call("GET", "/api/v1/status")
         learning = status["learning"]
-        current = learning["session"] or {}
-        if current.get("id") == sid and current.get("state") not in ("pending", "running"):
-            print(f"\rseed {seed}: session {sid} {current['state']}, "
-                  f"{current['settled_trials']} of {current['trials']} trials settled" + " " * 20)
-            break
+        sessions = client.call("GET", "/api/v1/trials?offset=0&limit=1")["sessions"]
+        # This seed's sessions: its first, then each next round (the session after it, one round on).
+        chain = [next(x for x in sessions if x["id"] == sid)]
+        for x in sessions:
+            if x["id"] == chain[-1]["id"] + 1 and x.get("round", 1) == chain[-1].get("round", 1) + 1:
+                chain.append(x)
+        current = chain[-1]
+        if current["state"] not in ("pending", "running") and not goes_on(current):
+            gate = learning.get("gate") or {}
+            # The gate's verdict, once the end's mode is applied (a moment after "completed").
+            if not gate or gate.get("session") != current["id"] or status["mode"] == gate["chosen"]:
+                print(f"\rseed {seed}: session {current['id']} {current['state']}, "
+                      f"{current['settled_trials']} of {current['trials']} trials settled"
+                      + (f"; {current['outcome']}" if current.get("outcome") else "") + " " * 8)
+                break
         if learning["active"]:
-            print(f"\rseed {seed}: trial {learning['trial']} of {learning['trials']}, "
+            round_text = f"round {current.get('round', 1)}, " if current.get("round", 1) > 1 else ""
+            print(f"\rseed {seed}: {round_text}trial {learning['trial']} of {learning['trials']}, "
                   f"iteration {learning['iteration']}", end="", flush=True)
         time.sleep(args.poll_s)
+    rounds = {x["id"]: x.get("round", 1) for x in chain}
     rows = []
     offset = 0
     while True:
         page = client.call("GET", f"/api/v1/trials?offset={offset}&limit=1000")
-        rows += [t for t in page["trials"] if t["session"] == sid]
+        rows += [t for t in page["trials"] if t["session"] in rounds]
         offset += len(page["trials"])
         if offset >= page["total"] or not page["trials"]:
             break
-    return current, rows
+    gate = learning.get("gate") if (learning.get("gate") or {}).get("session") == current["id"] else None
+    return current, gate, rounds, rows
 
 
 def main():
@@ -111,7 +135,9 @@ def main():
     parser.add_argument("--seeds", default="1,2,3", help="comma-separated, one session each")
     parser.add_argument("--trials", type=int, default=20)
     parser.add_argument("--max-iterations", type=int, default=0, help="0: the daemon's setting")
-    parser.add_argument("--keep-q", action="store_true", help="carry Q over between sessions")
+    parser.add_argument("--fresh-q", action="store_true",
+                        help="empty Q before each seed (DELETE /api/v1/q: what the daemon learned "
+                             "is discarded); without it Q carries over")
     parser.add_argument("--out", default="sessions.csv")
     parser.add_argument("--poll-s", type=float, default=0.5)
     parser.add_argument("--token", default=os.environ.get("QBEAM_API_TOKEN", ""))
@@ -126,20 +152,22 @@ def main():
     try:
         check_preconditions(client)
         for seed in seeds:
-            session, trials = run_session(client, seed, args)
-            rows += [[seed, t["session"], t["trial"], t["iterations"], t["ended"], t["return"],
-                      t["start_cm"]] for t in trials]
+            session, gate, rounds, trials = run_seed(client, seed, args)
+            chosen = gate["chosen"] if gate else ""
+            rows += [[seed, t["session"], rounds[t["session"]], t["trial"], t["iterations"],
+                      t["ended"], t["return"], t["start_cm"], chosen] for t in trials]
             write_csv(args.out, rows)
-            summary.append((seed, session["settled_trials"], session["trials"]))
+            summary.append((seed, len(rounds), len(trials), chosen))
     except ApiError as e:
         print(f"\nremote_experiment: {e}", file=sys.stderr)
         if summary:
-            print(f"remote_experiment: {args.out} keeps the {len(summary)} sessions done "
-                  f"(seeds {', '.join(str(s) for s, _, _ in summary)})", file=sys.stderr)
+            print(f"remote_experiment: {args.out} keeps the {len(summary)} seeds done "
+                  f"(seeds {', '.join(str(s[0]) for s in summary)})", file=sys.stderr)
         return 1
     print(f"wrote {args.out}")
-    for seed, settled, trials in summary:
-        print(f"  seed {seed}: {settled}/{trials} settled")
+    for seed, round_count, trial_count, chosen in summary:
+        print(f"  seed {seed}: {round_count} round(s), {trial_count} trials; "
+              f"{chosen or 'no gate'} drives")
     return 0
 
 

@@ -678,6 +678,11 @@ TEST_F(Api, ModesSetpointsAndTheLatchedEmergencyStop) {
   EXPECT_EQ(error_code(res), "fault_latched");
   EXPECT_EQ(send("POST", "/api/v1/trials", json::object())->status, 409);
   ASSERT_EQ(send("POST", "/api/v1/fault/reset", nullptr)->status, 200);
+  // Safe asked for as a mode latches the same way, and says that it was asked for as a mode, not
+  // pressed as the emergency stop.
+  ASSERT_EQ(send("PUT", "/api/v1/mode", json{{"mode", "safe"}})->status, 200);
+  EXPECT_EQ(get_json("/api/v1/status").at("fault").at("reason"), "mode_safe");
+  ASSERT_EQ(send("POST", "/api/v1/fault/reset", nullptr)->status, 200);
   EXPECT_EQ(get_json("/api/v1/status").at("mode"), "idle");
 }
 
@@ -1261,10 +1266,15 @@ TEST_F(Api, TheRemoteExperimentExampleCollectsSessionsAsCsv) {
   std::istringstream csv(test::slurp(out));
   std::string line;
   std::getline(csv, line);
-  EXPECT_EQ(line, "seed,session,trial,iterations,ended,return,start_cm");
+  EXPECT_EQ(line, "seed,session,round,trial,iterations,ended,return,start_cm,gate_chosen");
   std::vector<std::string> seeds;
   while (std::getline(csv, line)) {
     seeds.push_back(line.substr(0, line.find(',')));
+    // Which controller the gate chose at the end of the seed's learning: two trials of 100
+    // iterations pass it rarely, so the fallback or a learned one, never nothing.
+    const std::string chosen = line.substr(line.rfind(',') + 1);
+    EXPECT_TRUE(chosen == "lqr" || chosen == "network" || chosen == "tabular") << line;
+    EXPECT_EQ(line.substr(line.find(',', line.find(',') + 1) + 1, 2), "1,") << line;  // round 1
   }
   EXPECT_EQ(seeds, (std::vector<std::string>{"3", "3", "4", "4"}));
   EXPECT_NE(test::slurp(dir_ / "example.log").find("seed 4:"), std::string::npos);
@@ -1294,6 +1304,23 @@ TEST_F(Api, TheRemoteExperimentExampleCollectsSessionsAsCsv) {
     }
   }
   EXPECT_GT(visits, 0) << "Q was not deleted";
+  // --fresh-q empties Q before the seed: what it holds after is one trial's.
+  ASSERT_EQ(send("POST", "/api/v1/fault/reset", nullptr)->status, 200);
+  const std::string fresh =
+      "python3 " + test::source_dir() +
+      "/examples/remote_experiment.py --url http://127.0.0.1:" + std::to_string(port_) +
+      " --seeds 6 --trials 1 --max-iterations 50 --poll-s 0.1 --fresh-q --out " + out + " > " +
+      (dir_ / "fresh.log").string() + " 2>&1";
+  ASSERT_EQ(std::system(fresh.c_str()), 0) << test::slurp(dir_ / "fresh.log");
+  const json after = get_json("/api/v1/q");
+  int fresh_visits = 0;
+  for (const auto& row : after.at("visits")) {
+    for (const auto& v : row) {
+      fresh_visits += v.get<int>();
+    }
+  }
+  EXPECT_LE(fresh_visits, 50);
+  EXPECT_GT(fresh_visits, 0);
 }
 
 }  // namespace

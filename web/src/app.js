@@ -47,6 +47,17 @@ const controls = [
   [/POST \/api\/v1\/network\/train/g, "Fit network to policy"],
   [/train or PUT \/api\/v1\/network first/g, "fit or upload a network first"],
   [/PUT \/api\/v1\/network/g, "Upload network"],
+  [/send "accept_failed_gate": true to drive with it anyway/g, "confirm to drive with it anyway"],
+  [/this request needs 'Authorization: Bearer <token>'/g, "this change needs the daemon's token (the field under the header)"],
+  // A refused field is named by the control that holds it, in that control's unit.
+  [/^angle_deg:/, "Angle, deg (manual):"],
+  [/^setpoint_cm:/, "Setpoint, cm:"],
+  [/^duration_s:/, "Record, s:"],
+  [/^period_s:/, "Period, s:"],
+  [/^start_cm:/, "Start, cm:"],
+  [/^max_iterations:/, "Max iterations:"],
+  [/^trials:/, "Trials:"],
+  [/^seed:/, "Seed:"],
 ];
 function forPeople(message) {
   return controls.reduce((text, [pattern, words]) => text.replace(pattern, words), message);
@@ -73,6 +84,21 @@ function estopReached() {
 function clearError() {
   clearTimeout(showError.timer);
   $("error").hidden = true;
+}
+
+/// A number field's value, or an error that names the field by its label and says what it takes,
+/// in the field's own unit: an empty field is never sent as 0. `optional`: empty gives null.
+function field(id, label, min, max, { unit = "", whole = false, optional = false } = {}) {
+  const text = $(id).value.trim();
+  if (text === "" && optional) return null;
+  const value = Number(text);
+  const kind = whole ? "a whole number" : "a number";
+  if (text === "" || !Number.isFinite(value) || value < min || value > max || (whole && !Number.isInteger(value))) {
+    const show = (v) => String(v).replace("-", "−");
+    const span = `${kind} from ${show(min)} to ${show(max)}${unit}`;
+    throw new Error(`${label}: ${text === "" ? "empty; enter" : `"${text}" is not`} ${span}${optional ? ", or leave it empty" : ""}.`);
+  }
+  return value;
 }
 
 /// A person's action: its failure is shown, its success clears an earlier failure.
@@ -183,6 +209,18 @@ let modePicked = false;
 const typed = new Set();
 let beamLengthCm = 40;
 
+/// What latched safe (status.fault.reason), in a person's words.
+const latchedBy = {
+  estop: "the emergency stop",
+  mode_safe: "safe, picked as the mode",
+  no_sample: "the rig: no sensor report for too long",
+  serial_error: "the rig: a serial read or write failed",
+  hangup: "the rig: its USB link went away",
+  out_of_range: "the rig: the reading is off the calibrated beam",
+  stuck_sensor: "the rig: the reading did not move while the beam tilted",
+  board_reset: "the rig: the board rebooted",
+};
+
 function healthRow(name, value) { return `<tr><td>${name}</td><td>${value}</td></tr>`; }
 
 /// The gate's verdict at the newest session's end: which controller drives, and why.
@@ -196,8 +234,68 @@ function showGate(gate) {
     (gate.held_by_fallback ? `${gate.wanted} was not switched to; ${gate.chosen} holds the ball.` : `${gate.chosen} drives.`);
 }
 
+// The time a session's trials take on this page's clock: when the page first saw the session and
+// how many trials had ended then. About as good as the trials so far are like the rest.
+const pace = { session: null, since: 0, ended: 0 };
+function timeLeft(session, trials) {
+  const now = performance.now() / 1000;
+  if (pace.session !== session.id) Object.assign(pace, { session: session.id, since: now, ended: session.ended_trials });
+  const done = session.ended_trials - pace.ended;
+  if (done < 1) return "";
+  const left = ((now - pace.since) / done) * Math.max(0, trials - session.ended_trials);
+  return left < 90 ? `, about ${Math.max(1, Math.round(left))} s left` : `, about ${Math.round(left / 60)} min left`;
+}
+const capital = (text) => text[0].toUpperCase() + text.slice(1);
+
+/// One line under the header: what the rig does now (with time left), or what came of the last
+/// session and what a person can do next.
+function showNow(s) {
+  const g = s.learning;
+  const session = g.session;
+  const gate = g.gate;
+  let state = "";
+  let text;
+  let drive = null;
+  if (s.fault.latched) {
+    state = "safe";
+    text = `Safe: latched by ${latchedBy[s.fault.reason] ?? s.fault.reason}; the beam is level. Press Reset in the banner below when the rig is safe.`;
+  } else if (s.identification.state === "recording" || s.identification.state === "fitting") {
+    text = s.identification.state === "recording" ? "Identifying: recording the plant's response to random steps (the Identification panel shows how far)." : "Identifying: fitting the model to the record.";
+  } else if (g.active && session) {
+    const round = session.round > 1 ? `round ${session.round}, ` : "";
+    text = `Learning: ${round}trial ${g.trial} of ${g.trials}${timeLeft(session, g.trials)}; ${g.settled_trials} settled so far.`;
+    if (session.round > 1) text += " Earlier rounds' controllers failed the six-start test, so learning goes on.";
+  } else if (session && session.state === "completed" && session.outcome) {
+    const fellBack = gate && gate.session === session.id && gate.held_by_fallback && !gate.overridden_by;
+    state = fellBack ? "fallback" : "done";
+    text = `Done: ${capital(session.outcome)}.`;
+    const failed = fellBack ? gate.tests.find((t) => t.controller === gate.wanted && !t.passed) : null;
+    if (failed && s.controllers[gate.wanted]) drive = gate.wanted;
+  } else {
+    text = `${capital(s.mode)}: ${modeWords[s.mode] ?? ""}`;
+  }
+  $("now").dataset.state = state;
+  $("now-text").textContent = text;
+  $("now-learn").hidden = g.active || s.fault.latched;
+  $("now-learn").textContent = session ? "Learn again" : "Start learning";
+  $("now-drive").hidden = !drive;
+  $("now-drive").dataset.mode = drive ?? "";
+  $("now-drive").textContent = drive ? `Drive the ${drive} anyway` : "";
+}
+const modeWords = {
+  idle: "the beam is held level; start learning, or pick a controller under Control.",
+  tabular: "the learned table drives the beam.",
+  network: "the learned network drives the beam.",
+  pid: "the PID baseline holds the ball at the setpoint.",
+  lqr: "the LQR baseline holds the ball at the setpoint.",
+  manual: "the beam is held at the angle under Control.",
+  learn: "learning.",
+  identify: "identifying the plant.",
+};
+
 async function pollStatus() {
   const s = await call("GET", "status");
+  showNow(s);
   $("mode").textContent = s.mode;
   $("mode").dataset.mode = s.mode;
   if (!modePicked && document.activeElement !== $("mode-select")) $("mode-select").value = s.mode;
@@ -205,7 +303,7 @@ async function pollStatus() {
   // A daemon with a token says so: the field is there before the first change is refused.
   if (s.writes_need_token && !token) $("auth").hidden = false;
   $("fault").hidden = !s.fault.latched;
-  $("fault-text").textContent = s.fault.latched ? `Safe mode latched (${s.fault.reason}): the beam is level.` : "";
+  $("fault-text").textContent = s.fault.latched ? `Safe mode latched by ${latchedBy[s.fault.reason] ?? s.fault.reason}: the beam is level.` : "";
   const p = s.persistence;
   $("persistence").hidden = p.ok;
   $("persistence-text").textContent = p.ok ? "" : !p.writable
@@ -285,6 +383,7 @@ const trajectoryPlot = chart($("trajectory"), [
 // One session at a time: its trials numbered as the session numbers them. The newest session
 // until the person picks another.
 let sessionPicked = false;
+let trialPicked = false;
 $("session-select").onchange = () => { sessionPicked = true; act(loadTrials)(); };
 
 async function loadTrials() {
@@ -302,11 +401,14 @@ async function loadTrials() {
   trialsPlot.setData([x, settled, capped, trials.map((t) => t.return)]);
   $("trials-chart").dataset.session = shown === null ? "" : String(shown);
   $("trials-chart").dataset.trials = String(trials.length);
+  // The newest trial until the person picks one (then that one while it is listed).
   const select = $("trial-select");
   const chosen = select.value;
   select.innerHTML = trials.map((t) => `<option value="${t.id}">trial ${t.trial} (${t.ended}, ${t.iterations})</option>`).join("");
   if (trials.length) {
-    select.value = trials.some((t) => t.id === chosen) ? chosen : trials[trials.length - 1].id;
+    const keep = trialPicked && trials.some((t) => t.id === chosen);
+    if (!keep) trialPicked = false;
+    select.value = keep ? chosen : trials[trials.length - 1].id;
     await loadTrajectory();
   }
 }
@@ -315,6 +417,7 @@ async function loadTrajectory() {
   const id = $("trial-select").value;
   if (!id) return;
   const t = await call("GET", `trials/${id}`);
+  $("trajectory").dataset.trial = id;
   const t0 = t.trajectory.t_s[0] ?? 0;
   trajectoryPlot.setData([t.trajectory.t_s.map((v) => v - t0), t.trajectory.position_cm, t.trajectory.angle_deg]);
 }
@@ -381,12 +484,30 @@ let stepsPlot = null;
 async function evaluate() {
   $("evaluate").disabled = true;
   try {
-    const e = await call("POST", "evaluate", { start_cm: Number($("eval-start").value) });
+    const e = await call("POST", "evaluate", { start_cm: field("eval-start", "Start, cm", 0, beamLengthCm, { unit: " cm" }) });
     const names = e.controllers.map((c) => c.name);
     if (stepsPlot) stepsPlot.destroy();
-    stepsPlot = chart($("steps-chart"), names.map((n) => ({ label: n, stroke: colors[n], width: 2 })),
+    // The setpoint and the goal state's band beside the responses: "settled" means inside the band.
+    const guides = [
+      { label: "setpoint, cm", stroke: "#2e7d32", dash: [6, 4] },
+      { label: "goal state", stroke: "#9aa5b1", dash: [2, 3] },
+      { label: "", stroke: "#9aa5b1", dash: [2, 3] },
+    ];
+    stepsPlot = chart($("steps-chart"), [...names.map((n) => ({ label: n, stroke: colors[n], width: 2 })), ...guides],
       [{ label: "t, s" }, { label: "cm" }], 240, { scales: { x: { time: false } } });
-    stepsPlot.setData([e.controllers[0].response.t_s, ...e.controllers.map((c) => c.response.position_cm)]);
+    const t = e.controllers[0].response.t_s;
+    const flat = (v) => t.map(() => v);
+    stepsPlot.setData([t, ...e.controllers.map((c) => c.response.position_cm),
+      flat(e.setpoint_cm), flat(e.goal_band_cm[0]), flat(e.goal_band_cm[1])]);
+    $("steps-chart").dataset.setpoint = String(e.setpoint_cm);
+    // Controllers whose responses coincide draw one line: say so, or one seems missing.
+    const same = [];
+    e.controllers.forEach((c, i) => e.controllers.slice(i + 1).forEach((d) => {
+      const a = c.response.position_cm;
+      const b = d.response.position_cm;
+      if (a.length === b.length && a.every((v, k) => Math.abs(v - b[k]) < 1e-6)) same.push(`${c.name} and ${d.name}`);
+    }));
+    $("steps-note").textContent = same.length ? `${same.join("; ")} give the same response: their lines lie on top of each other.` : "";
     const fmt = (v, d = 2) => (v === null || v === undefined ? "—" : Number(v).toFixed(d));
     const row = (label, f, band = "goal_band") =>
       `<tr><td>${label}</td>${e.controllers.map((c) => `<td>${f(c[band])}</td>`).join("")}</tr>`;
@@ -464,7 +585,7 @@ $("mode-apply").onclick = act(async () => {
     }
     body.setpoint_cm = cm;
   }
-  if (mode === "manual") body.angle_deg = Number($("angle").value);
+  if (mode === "manual") body.angle_deg = field("angle", "Angle, deg (manual)", -20, 20, { unit: "°" });
   try {
     await call("PUT", "mode", body);
   } catch (e) {
@@ -476,15 +597,27 @@ $("mode-apply").onclick = act(async () => {
   await pollStatus();
 });
 async function startSession() {
-  const body = { trials: Number($("trials").value), max_iterations: Number($("max-iterations").value) };
-  if ($("seed").value) body.seed = Number($("seed").value);
+  const body = {
+    trials: field("trials", "Trials", 1, 1000000, { whole: true }),
+    max_iterations: field("max-iterations", "Max iterations", 1, 10000000, { whole: true }),
+  };
+  const seed = field("seed", "Seed", 1, Number.MAX_SAFE_INTEGER, { whole: true, optional: true });
+  if (seed !== null) body.seed = seed;
   await call("POST", "trials", body);
   await pollStatus();
 }
 $("learn-start").onclick = act(startSession);
+$("now-learn").onclick = act(startSession);
+// The gate failed the controller the daemon would have driven: the person may drive it anyway.
+$("now-drive").onclick = act(async () => {
+  const mode = $("now-drive").dataset.mode;
+  if (!window.confirm(`The ${mode} controller failed the six-start test on the plant model: the ball may run to an end. Drive with it anyway?`)) return;
+  await call("PUT", "mode", { mode, accept_failed_gate: true });
+  await pollStatus();
+});
 $("learn-stop").onclick = act(() => call("POST", "trials/stop").then(pollStatus));
 $("learn-continue").onclick = act(() => call("POST", "trials/continue").then(pollStatus));
-$("trial-select").onchange = act(loadTrajectory);
+$("trial-select").onchange = act(() => { trialPicked = true; return loadTrajectory(); });
 $("q-refresh").onclick = act(loadQ);
 $("evaluate").onclick = act(evaluate);
 // What the daemon's gate said of a controller just put in (the answer's `gate`; null: gate off).
@@ -562,7 +695,10 @@ async function loadIdentification() {
 }
 
 $("ident-start").onclick = act(async () => {
-  await call("POST", "identification", { duration_s: Number($("ident-duration").value), period_s: Number($("ident-period").value) });
+  await call("POST", "identification", {
+    duration_s: field("ident-duration", "Record, s", 12, 3600, { unit: " s" }),
+    period_s: field("ident-period", "Period, s", 0.005, 0.5, { unit: " s" }),
+  });
   await loadIdentification();
   await pollStatus();
 });

@@ -655,7 +655,7 @@ json ApiBackend::set_mode(const json& request) {
     throw ApiError(400, "invalid_field", "angle_deg: only for manual");
   }
   if (mode == Mode::kSafe) {
-    return estop();
+    return estop(Fault::kModeSafe);
   }
   if (mode == Mode::kLearn) {
     return json{{"mode", "learn"}, {"session", start_session(SessionRequest{})}};
@@ -730,8 +730,8 @@ json ApiBackend::set_mode(const json& request) {
   return out;
 }
 
-json ApiBackend::estop() {
-  const auto st = loop_.wait_applied(post(cmd::Estop{}));
+json ApiBackend::estop(Fault reason) {
+  const auto st = loop_.wait_applied(post(cmd::Estop{reason}));
   if (!st) {
     // Queued all the same: the loop levels the beam when it next runs.
     throw ApiError(503, "loop_stalled", "the control loop did not take the e-stop in time");

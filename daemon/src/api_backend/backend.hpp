@@ -55,7 +55,9 @@ class ApiBackend final : public api::Backend {
   nlohmann::json calibration() override;
   nlohmann::json put_calibration(const nlohmann::json& document) override;
   nlohmann::json set_mode(const nlohmann::json& request) override;
-  nlohmann::json estop() override;
+  nlohmann::json estop() override { return estop(Fault::kEstop); }
+  /// Latches safe with `reason`: the e-stop's, or kModeSafe for PUT /mode safe.
+  nlohmann::json estop(Fault reason);
   nlohmann::json reset_fault() override;
   std::vector<api::TelemetryEvent> telemetry(std::optional<std::uint64_t> after, std::size_t limit,
                                              std::chrono::milliseconds wait) override;

@@ -10,6 +10,7 @@
 #include <variant>
 
 #include "common/mode.hpp"
+#include "plant/plant.hpp"
 #include "qbeam/core/network_controller.hpp"
 #include "qbeam/core/policy.hpp"
 
@@ -42,7 +43,9 @@ struct StopLearning {};
 /// placement is to be tried again. Refused otherwise.
 struct ContinueTrial {};
 /// Latch safe: the beam levelled in this period.
-struct Estop {};
+struct Estop {
+  Fault reason = Fault::kEstop;  ///< kModeSafe when safe was asked for as a mode
+};
 /// safe → idle, when the plant's fault has cleared.
 struct ResetFault {};
 /// The loop takes the controller; the one it replaces comes back on the retired ring.

@@ -148,9 +148,10 @@ void ControlLoop::enter_safe(Fault fault) {
     publish_q();  // what this session learned so far stays
   }
   if (state_.mode == Mode::kIdentify) {
-    end_identification(
-        fault == Fault::kEstop ? IdentificationEnd::kStopped : IdentificationEnd::kFaulted, fault,
-        false);
+    end_identification(fault == Fault::kEstop || fault == Fault::kModeSafe
+                           ? IdentificationEnd::kStopped
+                           : IdentificationEnd::kFaulted,
+                       fault, false);
   }
   state_.trial = -1;
   state_.placement = PlacementState::kNone;
@@ -310,7 +311,7 @@ void ControlLoop::apply(const Command& command) {
               ++state_.rejected_commands;
             }
           },
-          [this](const cmd::Estop&) { enter_safe(Fault::kEstop); },
+          [this](const cmd::Estop& c) { enter_safe(c.reason); },
           [this](const cmd::ResetFault&) {
             if (state_.mode != Mode::kSafe) {
               return;

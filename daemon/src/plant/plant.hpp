@@ -25,10 +25,11 @@ enum class Fault : std::uint8_t {
   kOutOfRange,   ///< the reading is off the calibrated beam
   kStuckSensor,  ///< the reading did not move while the beam tilted both ways
   kBoardReset,   ///< the board announced itself again: it rebooted and lost its setup
+  kModeSafe,     ///< safe asked for as a mode (PUT /mode), not by the emergency stop
 };
-constexpr std::array<std::string_view, 8> kFaultNames{"none",         "estop",      "no_sample",
-                                                      "serial_error", "hangup",     "out_of_range",
-                                                      "stuck_sensor", "board_reset"};
+constexpr std::array<std::string_view, 9> kFaultNames{"none",         "estop",       "no_sample",
+                                                      "serial_error", "hangup",      "out_of_range",
+                                                      "stuck_sensor", "board_reset", "mode_safe"};
 
 /// The state of a plant's link to the hardware (always up on the simulation).
 enum class LinkState : std::uint8_t { kUp, kConnecting, kDown };
