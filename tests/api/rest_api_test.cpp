@@ -148,12 +148,7 @@ TEST_F(Api, ALearningSessionDrivenEntirelyThroughTheApi) {
   EXPECT_EQ(csv->body.rfind("iteration,t_s,position_cm,velocity_cm_s,angle_deg\n", 0), 0U);
 
   const json q = get_json("/api/v1/q");
-  long visits = 0;
-  for (const auto& row : q.at("visits")) {
-    for (const auto& v : row) {
-      visits += v.get<long>();
-    }
-  }
+  const long visits = test::total_visits(q);
   EXPECT_EQ(visits, iterations);  // one Q update per iteration
   EXPECT_EQ(q.at("state_edges_cm"), json({0.0, 8.0, 16.0, 24.0, 32.0, 40.0}));
   EXPECT_EQ(q.at("action_angles_deg").size(), 10U);
@@ -178,14 +173,7 @@ TEST_F(Api, StopEndsTheSessionAndKeepsWhatWasLearned) {
   EXPECT_EQ(json::parse(res->body).at("state"), "stopped");
   EXPECT_EQ(get_json("/api/v1/status").at("mode"), "idle");
   EXPECT_EQ(send("POST", "/api/v1/trials/stop", nullptr)->status, 409);
-  const json q = get_json("/api/v1/q");
-  bool any = false;
-  for (const auto& row : q.at("visits")) {
-    for (const auto& v : row) {
-      any = any || v.get<int>() > 0;
-    }
-  }
-  EXPECT_TRUE(any);
+  EXPECT_GT(test::total_visits(get_json("/api/v1/q")), 0);
   res = send("DELETE", "/api/v1/q", nullptr);
   ASSERT_EQ(res->status, 200) << res->body;
   const json cleared =
@@ -488,13 +476,7 @@ TEST_F(Api, ADaemonKilledInTheMiddleOfARoundKeepsWhatItLearnedAndReportsTheRound
     iterations += trial.at("iterations").get<long>();
     max_iterations = std::max(max_iterations, trial.at("iterations").get<int>());
   }
-  long visits = 0;
-  const json q = get_json("/api/v1/q");
-  for (const auto& row : q.at("visits")) {
-    for (const auto& v : row) {
-      visits += v.get<long>();
-    }
-  }
+  const long visits = test::total_visits(get_json("/api/v1/q"));
   // One update per iteration; at most one trial's more when the kill fell between its Q and its
   // record.
   EXPECT_GE(visits, iterations);
@@ -529,13 +511,7 @@ TEST_F(Api, LearningUntilTheGatePassesStartsAFreshQAndAtTheCapHandsOverToTheFall
             std::string::npos)
       << first;
   // The fresh Q learned round 2 alone: its visits are those of two trials.
-  const json q = get_json("/api/v1/q");
-  long visits = 0;
-  for (const auto& row : q.at("visits")) {
-    for (const auto& v : row) {
-      visits += v.get<long>();
-    }
-  }
+  const long visits = test::total_visits(get_json("/api/v1/q"));
   EXPECT_LE(visits, 2 * 100) << "Q kept round 1's visits";
 }
 
@@ -1296,13 +1272,7 @@ TEST_F(Api, TheRemoteExperimentExampleCollectsSessionsAsCsv) {
   EXPECT_NE(test::slurp(dir_ / "safe.log").find("in safe (estop)"), std::string::npos)
       << test::slurp(dir_ / "safe.log");
   EXPECT_EQ(test::slurp(out), kept);
-  int visits = 0;
-  const json q = get_json("/api/v1/q");  // held: a range-for over a temporary's member dangles
-  for (const auto& row : q.at("visits")) {
-    for (const auto& v : row) {
-      visits += v.get<int>();
-    }
-  }
+  const long visits = test::total_visits(get_json("/api/v1/q"));
   EXPECT_GT(visits, 0) << "Q was not deleted";
   // --fresh-q empties Q before the seed: what it holds after is one trial's.
   ASSERT_EQ(send("POST", "/api/v1/fault/reset", nullptr)->status, 200);
@@ -1312,13 +1282,7 @@ TEST_F(Api, TheRemoteExperimentExampleCollectsSessionsAsCsv) {
       " --seeds 6 --trials 1 --max-iterations 50 --poll-s 0.1 --fresh-q --out " + out + " > " +
       (dir_ / "fresh.log").string() + " 2>&1";
   ASSERT_EQ(std::system(fresh.c_str()), 0) << test::slurp(dir_ / "fresh.log");
-  const json after = get_json("/api/v1/q");
-  int fresh_visits = 0;
-  for (const auto& row : after.at("visits")) {
-    for (const auto& v : row) {
-      fresh_visits += v.get<int>();
-    }
-  }
+  const long fresh_visits = test::total_visits(get_json("/api/v1/q"));
   EXPECT_LE(fresh_visits, 50);
   EXPECT_GT(fresh_visits, 0);
 }

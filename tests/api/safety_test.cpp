@@ -43,17 +43,6 @@ class Safety : public test::ApiTest {
         send("POST", "/api/v1/trials", json{{"trials", 1}, {"max_iterations", 20}, {"seed", 3}});
     ASSERT_EQ(res->status, 202) << res->body;
   }
-
-  /// Visits summed over the Q table: one per update (eq. 8).
-  static long total_visits(const json& q) {
-    long sum = 0;
-    for (const auto& row : q.at("visits")) {
-      for (const auto& v : row) {
-        sum += v.get<long>();
-      }
-    }
-    return sum;
-  }
 };
 
 TEST_F(Safety, CommandsWithoutABodyAreAnsweredAtOnce) {
@@ -138,7 +127,7 @@ TEST_F(Safety, AStoppedOrFaultedSessionIsOnDiskBeforeTheAnswer) {
     std::filesystem::remove(dir_ / "stderr");  // the next daemon's port line, not this one's
     start();
     const json restored = get_json("/api/v1/q");
-    EXPECT_EQ(total_visits(restored), total_visits(q)) << how;
+    EXPECT_EQ(test::total_visits(restored), test::total_visits(q)) << how;
     EXPECT_EQ(restored.at("values"), q.at("values")) << how;
     const json after = get_json("/api/v1/trials").at("sessions");
     ASSERT_EQ(after.size(), sessions.size()) << how;

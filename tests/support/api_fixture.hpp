@@ -23,6 +23,17 @@
 
 namespace qbeam::test {
 
+/// Every visit count of a Q document (GET /api/v1/q): one per learning update.
+inline long total_visits(const nlohmann::json& q) {
+  long sum = 0;
+  for (const auto& row : q.at("visits")) {
+    for (const auto& v : row) {
+      sum += v.get<long>();
+    }
+  }
+  return sum;
+}
+
 class ApiTest : public TempDirTest {
  protected:
   /// Starts the daemon idle (no learning at start), each session one round of its trials
