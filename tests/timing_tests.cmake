@@ -6,6 +6,7 @@
 # docs/DEVELOPING.md lists them with their bounds. lint.timing_tests fails when an entry names no
 # test of the build, so the list cannot rot silently.
 set(qbeam_timing_tests
+    "Api.AModeAskedWhileASessionEndsHoldsAndUploadsWait"
     "Api.SlowLorisClientsAndIdleConnectionsDoNotStarveTheApi"
     "Api.TheLoopKeepsItsPeriodWhileTheApiIsHammered"
     "Boards/RigApi.APulledCableLatchesSafeKeepsWhatWasLearnedAndReconnects/Fake"

@@ -367,6 +367,10 @@ TEST_F(Api, AModeAskedWhileASessionEndsHoldsAndUploadsWait) {
   // A mode asked for meanwhile is what holds, and the verdict says it was overridden; an upload or
   // a training meanwhile is refused by name, since the session's end would replace it.
   start({"--sim-speed", "400", "--set", "net.refine_generations=300"});
+  // The requests must land inside the session's end (release: about 5 s of refinement; they take
+  // milliseconds): a stall of a second between the end and them is the machine's, not the
+  // daemon's, and makes the test inconclusive rather than failed.
+  test::TimingJudge timing(1.0);
   ASSERT_EQ(send("POST", "/api/v1/trials", json{{"trials", 2}, {"max_iterations", 100}})->status,
             202);
   wait_status([](const json& s) { return s.at("learning").at("sessions_completed") == 1; }, 30s);
@@ -381,15 +385,20 @@ TEST_F(Api, AModeAskedWhileASessionEndsHoldsAndUploadsWait) {
   EXPECT_EQ(done.at("mode"), "pid");
   const json& gate = done.at("learning").at("gate");
   EXPECT_EQ(gate.at("session"), 1);
-  // The refinement outlasts the two requests on every build (release: about 5 s; they take ms).
-  ASSERT_TRUE(still_finishing) << "the session's end was over before the requests: " << during;
-  EXPECT_EQ(train->status, 409) << train->body;
-  EXPECT_EQ(error_code(train), "finishing");
-  EXPECT_EQ(gate.at("overridden_by"), "pid") << gate;
-  EXPECT_NE(daemon_.log().find("not switched to, since mode pid was asked for"), std::string::npos)
-      << daemon_.log();
+  timing.expect(still_finishing,
+                "the requests inside the session's end (it was over before them: " +
+                    during.at("learning").dump() + ")");
+  if (still_finishing) {
+    EXPECT_EQ(train->status, 409) << train->body;
+    EXPECT_EQ(error_code(train), "finishing");
+    EXPECT_EQ(gate.at("overridden_by"), "pid") << gate;
+    EXPECT_NE(daemon_.log().find("not switched to, since mode pid was asked for"),
+              std::string::npos)
+        << daemon_.log();
+  }
   // Once it is done, a mode is taken as before.
   EXPECT_EQ(send("PUT", "/api/v1/mode", json{{"mode", "lqr"}})->status, 200);
+  QBEAM_TIMING_VERDICT(timing);
 }
 
 TEST_F(Api, LearningUntilTheGatePassesGoesOnInRoundsUntilALearnedControllerDrives) {

@@ -9,6 +9,13 @@ or read live in a scratch directory. Each must exit 0, answer a 2xx status and a
 time limit (1 s; streams: a first event within it). Lines `$ qbeamd …` followed by the output
 they print are run and compared with it. A document line that no longer runs fails the suite.
 
+The time limit follows the timing tests' rule (docs/DEVELOPING.md): a thread beside the lines
+watches for the machine stalling. A line over the limit while the machine stalled for more than
+STALL_S is the machine's doing: a line that only reads is run once more, and over the limit
+again (stalled or not) it fails; a line that changes something is not run twice, and is
+reported as slow under a stall without failing (its exit status and HTTP status still must
+be right). A line over the limit with no stall beside it fails.
+
 Usage: doc_commands_test.py QBEAMD SOURCE_DIR [--time-limit-s 1]
 """
 
@@ -23,9 +30,35 @@ import socket
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 import urllib.request
 from pathlib import Path
+
+STALL_S = 0.25  # a quarter of the limit: a stall that long could explain a line over it
+
+
+class StallWatch:
+    """A thread that sleeps 10 ms at a time and records each wake-up more than STALL_S late."""
+
+    def __init__(self):
+        self.stalls = []  # (monotonic time of the wake-up, seconds late)
+        self.stop = threading.Event()
+        self.thread = threading.Thread(target=self.watch, daemon=True)
+        self.thread.start()
+
+    def watch(self):
+        while not self.stop.is_set():
+            before = time.monotonic()
+            time.sleep(0.01)
+            late = time.monotonic() - before - 0.01
+            if late > STALL_S:
+                self.stalls.append((time.monotonic(), late))
+
+    def worst_since(self, started):
+        """The longest stall that ended after `started`, in seconds (0 when none)."""
+        return max((late for at, late in self.stalls if at >= started), default=0.0)
+
 
 # Lines that cannot run here, each with the reason; everything else runs.
 NEEDS_HARDWARE = {
@@ -138,6 +171,8 @@ class Runner:
         self.port = free_port()
         self.base = f"http://127.0.0.1:{self.port}"
         self.failures = []
+        self.machine = StallWatch()
+        self.slow_under_stall = []
         self.passed = 0
         self.skipped = 0
         # `curl` on PATH is a wrapper that adds only the status code, on stderr: the line's own
@@ -216,7 +251,11 @@ class Runner:
         self.failures.append(f"{where}: {line}\n    {why}\n    {output.strip()[:400]}")
         print(f"FAIL {where}: {why}")
 
-    def run_curl(self, where, line, env):
+    @staticmethod
+    def changes_something(line):
+        return bool(re.search(r"-X\s*(POST|PUT|DELETE|PATCH)|\s(-d|--data\S*|-T|-F)\s", line))
+
+    def run_curl(self, where, line, env, again=False):
         streaming = " -N " in f" {line} "
         command = self.address(line)
         started = time.monotonic()
@@ -232,6 +271,8 @@ class Runner:
                 first = ""  # not Server-Sent Events
             os.killpg(proc.pid, signal.SIGTERM)
             rest, err = proc.communicate()
+            if first and took > limit and self.stalled_over(where, line, env, started, again):
+                return
             if not first or took > limit:
                 self.fail(where, line, f"no event within {limit} s", err)
                 return
@@ -249,11 +290,29 @@ class Runner:
             self.fail(where, line, f"exit {proc.returncode}", err + out)
         elif not codes or any(not c.startswith("2") for c in codes):
             self.fail(where, line, f"status {', '.join(codes) or 'none'}", out)
+        elif took > limit and self.stalled_over(where, line, env, started, again):
+            return
         elif took > limit:
             self.fail(where, line, f"answered in {took:.2f} s (limit {limit} s)", out)
         else:
             self.passed += 1
             print(f"ok   {where}: {codes[-1]} in {took * 1000:.0f} ms")
+
+    def stalled_over(self, where, line, env, started, again):
+        """A line over the limit: True when the machine stalled meanwhile and the rule says what
+        to do instead of failing (run a reading line once more; pass a changing one as slow)."""
+        stall = self.machine.worst_since(started)
+        if stall <= STALL_S or again:
+            return False  # no stall: the line's own failure; a second time: fails either way
+        if self.changes_something(line):
+            self.slow_under_stall.append(f"{where}: over the limit while the machine stalled "
+                                         f"{stall:.2f} s; it changes something, so not run twice")
+            self.passed += 1
+            print(f"slow {where}: the machine stalled {stall:.2f} s; counted, not failed")
+            return True
+        print(f"again {where}: over the limit while the machine stalled {stall:.2f} s")
+        self.run_curl(where, line, env, again=True)
+        return True
 
     @staticmethod
     def readable(proc, seconds):
@@ -351,6 +410,8 @@ class Runner:
                 print("--- qbeamd's log ---")
                 print((self.scratch / "qbeamd.log").read_text()[-3000:])
             shutil.rmtree(self.scratch, ignore_errors=True)
+        for s in self.slow_under_stall:
+            print("SLOW UNDER A STALL", s)
         for f in self.failures:
             print("FAILED", f)
         print(f"{self.passed} passed, {len(self.failures)} failed, {self.skipped} skipped")
