@@ -224,14 +224,18 @@ const latchedBy = {
 function healthRow(name, value) { return `<tr><td>${name}</td><td>${value}</td></tr>`; }
 
 /// The gate's verdict at the newest session's end: which controller drives, and why.
-function showGate(gate) {
+function showGate(gate, learning) {
   const el = $("gate");
   el.hidden = !gate;
   if (!gate) return;
   const tests = gate.tests.map((t) => `${t.controller} ${t.passed ? "passed" : "failed"} (settled from ${t.settled} of ${t.starts} starts${t.end_stops ? `, end stop from ${t.end_stops}` : ""})`);
-  el.dataset.verdict = gate.held_by_fallback ? "fallback" : "passed";
+  // learn.until=gate: the session after the one tested is its next round, and nothing drives yet.
+  const session = learning.session;
+  const goesOn = learning.active && session && session.round > 1 && gate.session === session.id - 1;
+  el.dataset.verdict = goesOn ? "goes_on" : gate.held_by_fallback ? "fallback" : "passed";
   el.textContent = `Gate, session ${gate.session}: ${tests.join("; ")}. ` +
-    (gate.held_by_fallback ? `${gate.wanted} was not switched to; ${gate.chosen} holds the ball.` : `${gate.chosen} drives.`);
+    (goesOn ? `Neither drives: learning goes on in round ${session.round}.`
+      : gate.held_by_fallback ? `${gate.wanted} was not switched to; ${gate.chosen} holds the ball.` : `${gate.chosen} drives.`);
 }
 
 // The time a session's trials take on this page's clock: when the page first saw the session and
@@ -299,7 +303,7 @@ async function pollStatus() {
   $("mode").textContent = s.mode;
   $("mode").dataset.mode = s.mode;
   if (!modePicked && document.activeElement !== $("mode-select")) $("mode-select").value = s.mode;
-  showGate(s.learning.gate);
+  showGate(s.learning.gate, s.learning);
   // A daemon with a token says so: the field is there before the first change is refused.
   if (s.writes_need_token && !token) $("auth").hidden = false;
   $("fault").hidden = !s.fault.latched;
