@@ -462,7 +462,7 @@ TEST_F(Api, ADaemonKilledInTheMiddleOfARoundKeepsWhatItLearnedAndReportsTheRound
         return !session.is_null() && session.at("id") == 2 &&
                session.at("ended_trials").get<int>() >= 3;
       },
-      60s);
+      120s);  // a hang guard: 4 s in release
   daemon_.kill_hard();
   std::filesystem::remove(dir_ / "stderr");  // the next daemon's port line, not this one's
   start();
