@@ -20,6 +20,8 @@ install(FILES ${PROJECT_SOURCE_DIR}/README.md ${PROJECT_SOURCE_DIR}/LICENSE
         DESTINATION ${CMAKE_INSTALL_DOCDIR})
 install(FILES ${PROJECT_SOURCE_DIR}/api/openapi.json DESTINATION ${CMAKE_INSTALL_DOCDIR}/api)
 install(FILES ${PROJECT_SOURCE_DIR}/web/README.md DESTINATION ${CMAKE_INSTALL_DOCDIR}/web)
+install(DIRECTORY ${PROJECT_SOURCE_DIR}/web/screenshots/ DESTINATION ${CMAKE_INSTALL_DOCDIR}/web/screenshots
+        FILES_MATCHING PATTERN "*.png")
 install(DIRECTORY ${PROJECT_SOURCE_DIR}/examples/ DESTINATION ${CMAKE_INSTALL_DOCDIR}/examples
         PATTERN "__pycache__" EXCLUDE)
 # The dashboard's files, once built (into the build tree's web/dist).

@@ -146,6 +146,9 @@ TEST_F(Cli, OutDrawsThePapersFiguresAndTakesAStyle) {
       "    style = root.find(ns + 'style').text\n"
       "    print(name.rsplit('/', 1)[1], len(cells), 'stroke: black' in style, *[l + '=' + n for "
       "l, n in lines])\n"
+      "    title = [t.text for t in root.iter(ns + 'text') if t.get('class') == 'title']\n"
+      "    greedy = sum(1 for c in cells if c.get('data-greedy'))\n"
+      "    print('  ' + title[0] + ' | greedy cells ' + str(greedy))\n"
       "\" " +
       (out / "fig5_trials.svg").string() + " " + (out / "fig6_q.svg").string() + " " +
       (out / "fig7_policy.svg").string() + " " + (out / "fig8_network.svg").string() + " " +
@@ -154,15 +157,40 @@ TEST_F(Cli, OutDrawsThePapersFiguresAndTakesAStyle) {
   std::istringstream listing(slurp(counts));
   std::string line;
   std::vector<std::string> figures;
+  std::vector<std::string> titles;
   while (std::getline(listing, line)) {
-    figures.push_back(line);
+    (line.starts_with("  ") ? titles : figures).push_back(line);
   }
   ASSERT_EQ(figures.size(), 5U) << slurp(counts);
-  // Fig. 5: four of the 20 trials, each with its iterations + 1 samples.
+  ASSERT_EQ(titles.size(), 5U) << slurp(counts);
+  // Every figure names what made it; Fig. 6 outlines the greedy action of each of the 5 states.
+  for (const auto& title : titles) {
+    EXPECT_NE(title.find(" (preset paper, seed 1) | "), std::string::npos) << title;
+  }
+  EXPECT_NE(titles[0].find("trials 1, 10, 15 (the paper's) and the last"), std::string::npos);
+  EXPECT_NE(titles[1].find("| greedy cells 5"), std::string::npos) << titles[1];
+  // Fig. 6's colour scale ends at the data's extremes, as its labels say.
+  const std::string fig6_svg = slurp(out / "fig6_q.svg");
+  const auto q_result = nlohmann::json::parse(slurp(out / "result.json"));
+  double q_lo = 1e300;
+  double q_hi = -1e300;
+  for (std::size_t s = 0; s < q_result.at("q").at("values").size(); ++s) {
+    for (std::size_t a = 0; a < q_result.at("q").at("values").at(s).size(); ++a) {
+      if (q_result.at("q").at("visits").at(s).at(a).get<int>() > 0) {
+        q_lo = std::min(q_lo, q_result.at("q").at("values").at(s).at(a).get<double>());
+        q_hi = std::max(q_hi, q_result.at("q").at("values").at(s).at(a).get<double>());
+      }
+    }
+  }
+  EXPECT_NE(fig6_svg.find(">Q " + std::to_string(std::lround(q_lo)) + "<"), std::string::npos)
+      << q_lo;
+  EXPECT_NE(fig6_svg.find(">Q " + std::to_string(std::lround(q_hi)) + "<"), std::string::npos)
+      << q_hi;
+  // Fig. 5: trials 1, 10, 15 and 20, each with its iterations + 1 samples.
   const auto result = nlohmann::json::parse(slurp(out / "result.json"));
   const auto& trials = result.at("trials");
   std::string fig5 = "fig5_trials.svg 0 True";
-  for (const std::size_t i : {std::size_t{0}, std::size_t{6}, std::size_t{13}, std::size_t{19}}) {
+  for (const std::size_t i : {std::size_t{0}, std::size_t{9}, std::size_t{14}, std::size_t{19}}) {
     fig5 += " trial " + std::to_string(i + 1) + " (" + trials.at(i).at("ended").get<std::string>() +
             ")=" + std::to_string(trials.at(i).at("iterations").get<int>() + 1);
   }

@@ -105,7 +105,7 @@ int run_experiment_command(const ExperimentOptions& options, std::ostream& out) 
   const ExperimentResult result = run_experiment(config);
   if (!options.out_dir.empty()) {
     write_outputs(result, options.out_dir);
-    write_figures(result, options.out_dir, extra_css);
+    write_figures(result, options.preset, options.out_dir, extra_css);
   }
   std::vector<RobustnessRow> robustness;
   if (options.robustness) {

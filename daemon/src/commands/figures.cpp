@@ -31,19 +31,6 @@ struct Range {
   double hi;
 };
 
-/// The range of `values`, widened a little (or to ±1 around a constant).
-Range range_of(const std::vector<double>& values) {
-  if (values.empty()) {
-    return {0.0, 1.0};
-  }
-  const auto [lo, hi] = std::minmax_element(values.begin(), values.end());
-  if (*hi - *lo < 1e-12) {
-    return {*lo - 1.0, *hi + 1.0};
-  }
-  const double margin = 0.04 * (*hi - *lo);
-  return {*lo - margin, *hi + margin};
-}
-
 /// Round tick positions: steps of 1, 2 or 5 × 10^k, about six of them.
 std::vector<double> ticks(Range r) {
   const double raw = (r.hi - r.lo) / 6.0;
@@ -108,6 +95,29 @@ std::string ramp(double share) {
   return out.str();
 }
 
+/// A signed share in [−1, 1] as a colour of a diverging ramp (blue → white → red), for a signed
+/// quantity such as a beam angle: level is white, the two tilts read apart.
+std::string diverging(double signed_share) {
+  const double x = std::clamp(signed_share, -1.0, 1.0);
+  static constexpr std::array<double, 3> kBlue{33, 102, 172};
+  static constexpr std::array<double, 3> kWhite{247, 247, 247};
+  static constexpr std::array<double, 3> kRed{178, 24, 43};
+  const auto& end = x < 0.0 ? kBlue : kRed;
+  const double f = std::abs(x);
+  std::ostringstream out;
+  out << "rgb(";
+  for (std::size_t c = 0; c < 3; ++c) {
+    out << (c > 0 ? "," : "") << std::lround(kWhite[c] + f * (end[c] - kWhite[c]));
+  }
+  out << ")";
+  return out.str();
+}
+
+/// " (preset paper, seed 7)": every figure names what made it.
+std::string made_by(const ExperimentResult& result, const std::string& preset) {
+  return " (preset " + preset + ", seed " + std::to_string(result.config.run.seed) + ")";
+}
+
 /// One chart: a plot area with axes, ticks and grid, lines, bands and cells, and a legend.
 class Chart {
  public:
@@ -157,8 +167,12 @@ class Chart {
           << "'" << (fill.empty() ? "" : " fill='" + fill + "'") << "><title>" << escape(tooltip)
           << "</title></rect>\n";
   }
-  /// The colour scale of a heat map, low to high, in the legend's place.
-  void scale(const std::string& low, const std::string& high) { scale_ = {low, high}; }
+  /// The colour scale of a heat map, low to high, in the legend's place; `signed_scale`: the
+  /// diverging palette (a signed quantity), else the sequential one.
+  void scale(const std::string& low, const std::string& high, bool signed_scale = false) {
+    scale_ = {low, high};
+    signed_scale_ = signed_scale;
+  }
 
   [[nodiscard]] std::string finish(const std::string& css) const {
     std::ostringstream svg;
@@ -208,7 +222,8 @@ class Chart {
     if (scale_) {
       for (int i = 0; i < 5; ++i) {
         svg << "<rect class='legend-swatch' x='" << px(x) << "' y='" << px(y + 14.0 * i)
-            << "' width='14' height='14' fill='" << ramp(1.0 - i / 4.0) << "'/>\n";
+            << "' width='14' height='14' fill='"
+            << (signed_scale_ ? diverging(1.0 - i / 2.0) : ramp(1.0 - i / 4.0)) << "'/>\n";
       }
       svg << "<text class='legend' x='" << px(x + 20) << "' y='" << px(y + 11) << "'>"
           << escape(scale_->second) << "</text>\n"
@@ -233,14 +248,18 @@ class Chart {
   std::ostringstream body_;
   std::vector<std::pair<std::string, std::string>> legend_;
   std::optional<std::pair<std::string, std::string>> scale_;
+  bool signed_scale_ = false;
 };
 
 /// Fig. 5: the ball in four trials (the first, two between, the last).
-std::string fig5(const ExperimentResult& result, const std::string& css) {
+std::string fig5(const ExperimentResult& result, const std::string& preset,
+                 const std::string& css) {
+  // The paper's Fig. 5 shows trials 1, 10 and 15; the last trial is added, what learning ended
+  // with. Fewer trials: those of them that exist.
   const auto n = result.trials.size();
   std::vector<std::size_t> chosen;
-  for (const std::size_t i : {std::size_t{0}, n / 3, (2 * n) / 3, n - 1}) {
-    if (n > 0 && (chosen.empty() || chosen.back() != i)) {
+  for (const std::size_t i : {std::size_t{0}, std::size_t{9}, std::size_t{14}, n - 1}) {
+    if (n > 0 && i < n && (chosen.empty() || chosen.back() < i)) {
       chosen.push_back(i);
     }
   }
@@ -249,15 +268,20 @@ std::string fig5(const ExperimentResult& result, const std::string& css) {
     longest = std::max(longest, result.trials[i].trajectory.size());
   }
   const double length_cm = result.config.plant.beam_length_m * kCmPerM;
-  Chart chart("Fig. 5: the ball during learning trials", "iteration", "ball position, cm",
-              {0.0, static_cast<double>(longest - 1)}, {0.0, length_cm});
+  const double period_s = result.config.learn.period_s;
+  Chart chart("Fig. 5: trials 1, 10, 15 (the paper's) and the last" +
+                  made_by(result, preset),
+              "time in the trial, s (one iteration = " + fixed(period_s, 4) + " s)",
+              "ball position, cm", {0.0, static_cast<double>(longest - 1) * period_s},
+              {0.0, length_cm});
   chart.band(result.goal_lo_m * kCmPerM, result.goal_hi_m * kCmPerM, "goal state");
   for (std::size_t k = 0; k < chosen.size(); ++k) {
     const TrialRecord& trial = result.trials[chosen[k]];
     Points points;
     points.reserve(trial.trajectory.size());
     for (std::size_t i = 0; i < trial.trajectory.size(); ++i) {
-      points.push_back({static_cast<double>(i), trial.trajectory[i].position_m * kCmPerM});
+      points.push_back(
+          {static_cast<double>(i) * period_s, trial.trajectory[i].position_m * kCmPerM});
     }
     chart.line(points, "s" + std::to_string(k),
                "trial " + std::to_string(trial.index + 1) + " (" +
@@ -279,7 +303,8 @@ double max_visited_q(const ExperimentResult& result, Eigen::Index s) {
 
 /// Fig. 6: Q per (state, action) on the paper's position-only states; max Q per (position,
 /// velocity) when the state has velocity. Unvisited cells are grey, not a value.
-std::string fig6(const ExperimentResult& result, const std::string& css) {
+std::string fig6(const ExperimentResult& result, const std::string& preset,
+                 const std::string& css) {
   const auto& angles = result.action_angles_rad;
   const double length_cm = result.config.plant.beam_length_m * kCmPerM;
   const int v_levels = result.config.learn.velocity_levels;
@@ -291,13 +316,19 @@ std::string fig6(const ExperimentResult& result, const std::string& css) {
       }
     }
   }
-  const Range values = range_of(seen);
+  // The colour scale's ends are the data's extremes, as its labels say.
+  Range values{0.0, 1.0};
+  if (!seen.empty()) {
+    const auto [lo, hi] = std::minmax_element(seen.begin(), seen.end());
+    values = {*lo, *hi > *lo ? *hi : *lo + 1.0};
+  }
   const auto share = [&](double q) { return (q - values.lo) / (values.hi - values.lo); };
   if (v_levels > 1) {
     const double v_cm = result.config.learn.velocity_limit_m_s * kCmPerM;
     const Grid1D velocity = velocity_grid(result.config.learn);
-    Chart chart("Fig. 6: max Q over the actions, per position and velocity", "ball velocity, cm/s",
-                "ball position, cm", {-v_cm, v_cm}, {0.0, length_cm});
+    Chart chart(
+        "Fig. 6: max Q over the actions, per position and velocity" + made_by(result, preset),
+        "ball velocity, cm/s", "ball position, cm", {-v_cm, v_cm}, {0.0, length_cm});
     for (Eigen::Index s = 0; s < result.q.rows(); ++s) {
       const auto p = static_cast<std::size_t>(s / v_levels);
       const int v = static_cast<int>(s % v_levels);
@@ -315,7 +346,9 @@ std::string fig6(const ExperimentResult& result, const std::string& css) {
   const double step_deg =
       angles.size() > 1 ? (angles[1] - angles[0]) * kDegPerRad : 1.0;  // uniform actions
   Chart chart(
-      "Fig. 6: the Q function learned", "beam angle (action), deg", "ball position, cm",
+      "Fig. 6: Q; outlined: the greedy action (eq. 9)" +
+          made_by(result, preset),
+      "beam angle (action), deg", "ball position, cm",
       {angles.front() * kDegPerRad - 0.5 * step_deg, angles.back() * kDegPerRad + 0.5 * step_deg},
       {0.0, length_cm});
   for (Eigen::Index s = 0; s < result.q.rows(); ++s) {
@@ -323,10 +356,13 @@ std::string fig6(const ExperimentResult& result, const std::string& css) {
     for (Eigen::Index a = 0; a < result.q.cols(); ++a) {
       const double deg = angles[static_cast<std::size_t>(a)] * kDegPerRad;
       const bool visited = result.visits(s, a) > 0;
+      const bool greedy = p < result.policy.action.size() && result.policy.action[p] == a;
       chart.cell({deg - 0.5 * step_deg, deg + 0.5 * step_deg, result.state_edges_m[p] * kCmPerM,
                   result.state_edges_m[p + 1] * kCmPerM},
                  visited ? ramp(share(result.q(s, a))) : "",
-                 "data-state='" + std::to_string(s) + "' data-action='" + std::to_string(a) + "'",
+                 "data-state='" + std::to_string(s) + "' data-action='" + std::to_string(a) +
+                     "' data-visits='" + std::to_string(result.visits(s, a)) + "'" +
+                     (greedy ? " data-greedy='1' style='stroke:#000;stroke-width:2.5'" : ""),
                  visited ? "Q " + fixed(result.q(s, a), 0) + " (" +
                                std::to_string(result.visits(s, a)) + " visits)"
                          : "never tried");
@@ -362,15 +398,17 @@ double action_limit_deg(const ExperimentResult& result) {
   return limit;
 }
 
-std::string fig7(const ExperimentResult& result, const std::string& css) {
+std::string fig7(const ExperimentResult& result, const std::string& preset,
+                 const std::string& css) {
   const double length_cm = result.config.plant.beam_length_m * kCmPerM;
   const double limit_deg = action_limit_deg(result);
   const int v_levels = result.config.learn.velocity_levels;
   if (v_levels > 1) {
     const double v_cm = result.config.learn.velocity_limit_m_s * kCmPerM;
     const Grid1D velocity = velocity_grid(result.config.learn);
-    Chart chart("Fig. 7: the policy extracted, eq. (9): beam angle per state",
-                "ball velocity, cm/s", "ball position, cm", {-v_cm, v_cm}, {0.0, length_cm});
+    Chart chart(
+        "Fig. 7: the policy extracted, eq. (9): beam angle per state" + made_by(result, preset),
+        "ball velocity, cm/s", "ball position, cm", {-v_cm, v_cm}, {0.0, length_cm});
     for (std::size_t s = 0; s < result.policy.action.size(); ++s) {
       const auto p = s / static_cast<std::size_t>(v_levels);
       const int v = static_cast<int>(s % static_cast<std::size_t>(v_levels));
@@ -378,26 +416,29 @@ std::string fig7(const ExperimentResult& result, const std::string& css) {
       const double deg = result.policy.angle_rad[s] * kDegPerRad;
       chart.cell({velocity.edge(v) * kCmPerM, velocity.edge(v + 1) * kCmPerM,
                   result.state_edges_m[p] * kCmPerM, result.state_edges_m[p + 1] * kCmPerM},
-                 visited ? ramp(0.5 + 0.5 * deg / limit_deg) : "",
+                 visited ? diverging(deg / limit_deg) : "",
                  "data-state='" + std::to_string(s) + "'",
                  visited ? fixed(deg, 1) + " deg" : "never visited (level)");
     }
-    chart.scale(fixed(-limit_deg, 0) + " deg", fixed(limit_deg, 0) + " deg");
+    chart.scale(fixed(-limit_deg, 0) + " deg", fixed(limit_deg, 0) + " deg", true);
     return chart.finish(css);
   }
-  Chart chart("Fig. 7: the policy extracted, eq. (9)", "ball position, cm", "beam angle, deg",
-              {0.0, length_cm}, {-limit_deg * 1.05, limit_deg * 1.05});
+  Chart chart("Fig. 7: the policy extracted, eq. (9)" + made_by(result, preset),
+              "ball position, cm", "beam angle, deg", {0.0, length_cm},
+              {-limit_deg * 1.05, limit_deg * 1.05});
   chart.hline(0.0, "level", "level beam");
   chart.line(policy_steps(result), "tabular", "tabular policy");
   return chart.finish(css);
 }
 
-std::string fig8(const ExperimentResult& result, const std::string& css) {
+std::string fig8(const ExperimentResult& result, const std::string& preset,
+                 const std::string& css) {
   const double length_cm = result.config.plant.beam_length_m * kCmPerM;
   const double limit_deg = action_limit_deg(result);
-  Chart chart(result.config.learn.velocity_levels > 1
-                  ? "Fig. 8: the network's policy at zero velocity"
-                  : "Fig. 8: the policy approximated by the network",
+  Chart chart(std::string(result.config.learn.velocity_levels > 1
+                              ? "Fig. 8: the network's policy at zero velocity"
+                              : "Fig. 8: the policy approximated by the network") +
+                  made_by(result, preset),
               "ball position, cm", "beam angle, deg", {0.0, length_cm},
               {-limit_deg * 1.05, limit_deg * 1.05});
   chart.hline(0.0, "level", "level beam");
@@ -411,7 +452,8 @@ std::string fig8(const ExperimentResult& result, const std::string& css) {
   return chart.finish(css);
 }
 
-std::string fig9(const ExperimentResult& result, const std::string& css) {
+std::string fig9(const ExperimentResult& result, const std::string& preset,
+                 const std::string& css) {
   const double length_cm = result.config.plant.beam_length_m * kCmPerM;
   double end_s = result.config.learn.period_s;
   for (const auto& e : result.evaluations) {
@@ -419,9 +461,9 @@ std::string fig9(const ExperimentResult& result, const std::string& css) {
       end_s = std::max(end_s, p.time_s);
     }
   }
-  Chart chart(
-      "Fig. 9: step responses from " + fixed(result.config.eval.start_m * kCmPerM, 1) + " cm",
-      "t, s", "ball position, cm", {0.0, end_s}, {0.0, length_cm});
+  Chart chart("Fig. 9: step responses from " + fixed(result.config.eval.start_m * kCmPerM, 1) +
+                  " cm" + made_by(result, preset),
+              "t, s", "ball position, cm", {0.0, end_s}, {0.0, length_cm});
   chart.band(result.goal_lo_m * kCmPerM, result.goal_hi_m * kCmPerM, "goal state");
   chart.hline(result.config.learn.setpoint_m * kCmPerM, "setpoint", "setpoint");
   for (const auto& e : result.evaluations) {
@@ -487,14 +529,14 @@ void write_identification_figure(const IdentRecord& record, const Identification
   write_file_atomically(path, chart.finish(default_figure_style()));
 }
 
-void write_figures(const ExperimentResult& result, const std::filesystem::path& dir,
-                   const std::string& extra_css) {
+void write_figures(const ExperimentResult& result, const std::string& preset,
+                   const std::filesystem::path& dir, const std::string& extra_css) {
   const std::string css = default_figure_style() + extra_css;
-  write_file_atomically(dir / "fig5_trials.svg", fig5(result, css));
-  write_file_atomically(dir / "fig6_q.svg", fig6(result, css));
-  write_file_atomically(dir / "fig7_policy.svg", fig7(result, css));
-  write_file_atomically(dir / "fig8_network.svg", fig8(result, css));
-  write_file_atomically(dir / "fig9_response.svg", fig9(result, css));
+  write_file_atomically(dir / "fig5_trials.svg", fig5(result, preset, css));
+  write_file_atomically(dir / "fig6_q.svg", fig6(result, preset, css));
+  write_file_atomically(dir / "fig7_policy.svg", fig7(result, preset, css));
+  write_file_atomically(dir / "fig8_network.svg", fig8(result, preset, css));
+  write_file_atomically(dir / "fig9_response.svg", fig9(result, preset, css));
 }
 
 }  // namespace qbeam::daemon

@@ -18,9 +18,10 @@ namespace qbeam::daemon {
 /// max Q per position and velocity), fig7_policy.svg (the greedy angle per state), fig8_network.svg
 /// (the network's curve over the tabular policy) and fig9_response.svg (every controller's step
 /// response) into `dir`, each atomically. `extra_css` is appended to the default stylesheet, so
-/// its rules win. Throws std::runtime_error naming the file on failure.
-void write_figures(const ExperimentResult& result, const std::filesystem::path& dir,
-                   const std::string& extra_css);
+/// its rules win. Every figure's title names `preset` and the seed. Throws std::runtime_error
+/// naming the file on failure.
+void write_figures(const ExperimentResult& result, const std::string& preset,
+                   const std::filesystem::path& dir, const std::string& extra_css);
 
 /// The identification's record against the fitted model, fitted and validation rows apart, as
 /// one SVG at `path` (atomically).
