@@ -354,7 +354,8 @@ async function pollStatus() {
     last.session = session && session.id;
     last.ended = ended;
     last.state = state;
-    await Promise.all([loadTrials(), loadQ(), loadPolicy(), newSession ? loadDefaults() : null]);
+    await loadQ();  // first: the actions' range that the policy's chart and maps use
+    await Promise.all([loadTrials(), loadPolicy(), newSession ? loadDefaults() : null]);
   }
   // The identification's panel follows its state; while it records or fits, every poll.
   const ident = s.identification;
@@ -438,6 +439,7 @@ const range = (lo, hi, digits) => `${number(lo, digits)} to ${number(hi, digits)
 
 async function loadQ() {
   const q = await call("GET", "q");
+  actionLimitDeg = Math.max(...q.action_angles_deg.map(Math.abs));
   const edges = q.state_edges_cm;
   const levels = q.position_levels;
   const vEdges = q.velocity_edges_cm_s;
@@ -454,7 +456,7 @@ async function loadQ() {
       const share = hi > lo ? (value - lo) / (hi - lo) : 0.5;
       const visits = q.visits[s][a];
       const color = visits > 0 ? `hsl(${Math.round(share * 120)}, 70%, ${90 - share * 30}%)` : "#f0f0f0";
-      return `<td data-state="${s}" data-action="${a}" data-value="${value}" style="background:${color}" title="${visits} visits">${value.toFixed(0)}</td>`;
+      return `<td data-state="${s}" data-action="${a}" data-value="${value}" style="background:${color}" title="${visits} visits">${visits > 0 ? value.toFixed(0) : "–"}</td>`;
     }).join("");
     return `<tr><th data-position="${p}" data-velocity="${v}">${name}</th>${cells}</tr>`;
   });
@@ -464,13 +466,60 @@ async function loadQ() {
 
 // --- policy and network curve ----------------------------------------------------------------
 
+// The largest beam angle an action takes (GET /q): the policy chart's range (±20° in the paper
+// preset, ±6° in the fine one).
+let actionLimitDeg = 20;
 const policyPlot = chart($("policy-chart"), [
   { label: "tabular policy, deg", stroke: "#8e44ad", width: 2, paths: uPlot.paths.stepped({ align: 1 }) },
   { label: "network, deg", stroke: "#1f6feb", width: 2 },
-], [{ label: "position, cm" }, { label: "deg" }], 240, { scales: { x: { time: false }, y: { range: [-21, 21] } } });
+], [{ label: "position, cm" }, { label: "deg" }], 240,
+{ scales: { x: { time: false }, y: { range: () => [-1.05 * actionLimitDeg, 1.05 * actionLimitDeg] } } });
+
+/// A signed share in [−1, 1] on a diverging scale: blue, white at 0, red (as Fig. 7's).
+function diverging(x) {
+  const f = Math.min(1, Math.abs(x));
+  const end = x < 0 ? [33, 102, 172] : [178, 24, 43];
+  const c = [247, 247, 247].map((w, i) => Math.round(w + f * (end[i] - w)));
+  return `rgb(${c.join(",")})`;
+}
+/// The position × velocity maps (presets with velocity in the state): the greedy angle and the
+/// visits, one cell per state, position up and velocity across.
+function drawMaps(states) {
+  const pBins = [...new Set(states.map((s) => s.position_cm[0]))].sort((a, b) => a - b);
+  const vBins = [...new Set(states.map((s) => s.velocity_cm_s[0]))].sort((a, b) => a - b);
+  const limit = actionLimitDeg;  // the actions' range, as the command line's Fig. 7
+  const most = Math.max(1, ...states.map((s) => s.visits));
+  const cw = 16;
+  const ch = 8;
+  const draw = (id, colour) => {
+    const canvas = $(id);
+    canvas.width = vBins.length * cw;
+    canvas.height = pBins.length * ch;
+    const g = canvas.getContext("2d");
+    for (const s of states) {
+      const col = vBins.indexOf(s.velocity_cm_s[0]);
+      const row = pBins.length - 1 - pBins.indexOf(s.position_cm[0]);
+      g.fillStyle = colour(s);
+      g.fillRect(col * cw, row * ch, cw, ch);
+    }
+    canvas.dataset.cells = String(states.length);
+    canvas.dataset.visited = String(states.filter((s) => s.visits > 0).length);
+  };
+  draw("map-angle", (s) => (s.visits > 0 && s.angle_deg !== null ? diverging(s.angle_deg / limit) : "#e6e6e6"));
+  draw("map-visits", (s) => (s.visits > 0 ? `hsl(210, 70%, ${Math.round(92 - 62 * Math.log1p(s.visits) / Math.log1p(most))}%)` : "#e6e6e6"));
+  const deg = (v) => `${number(v, 1)}°`;
+  $("map-angle-legend").innerHTML = `<span class="swatch" style="background:${diverging(-1)}"></span> ${deg(-limit)} · <span class="swatch" style="background:${diverging(0)}"></span> level · <span class="swatch" style="background:${diverging(1)}"></span> ${deg(limit)}`;
+  $("map-visits-legend").innerHTML = `<span class="swatch" style="background:hsl(210,70%,92%)"></span> 1 · <span class="swatch" style="background:hsl(210,70%,30%)"></span> ${most} (log scale)`;
+}
 
 async function loadPolicy() {
   const p = await call("GET", "policy");
+  const withVelocity = p.states.some((s) => s.velocity_cm_s);
+  $("q-maps").hidden = !withVelocity;
+  if (withVelocity) drawMaps(p.states);
+  $("policy-note").textContent = withVelocity
+    ? "The tabular policy at rest: the states through 0 cm/s of the position × velocity map (the Q panel has the whole map); the network's curve at zero velocity too."
+    : "";
   const x = p.network ? p.network.position_cm : Array.from({ length: 81 }, (_, i) => i * 0.5);
   // The tabular policy at rest: the state holding each position (and zero velocity).
   const atRest = p.states.filter((s) => !s.velocity_cm_s || (s.velocity_cm_s[0] <= 0 && s.velocity_cm_s[1] > 0));

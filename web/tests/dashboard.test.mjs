@@ -151,7 +151,8 @@ test("the heat map shows the Q values the API returns", async () => {
     for (let a = 0; a < q.actions; a += 1) {
       const cell = page.locator(`#heatmap td[data-state='${s}'][data-action='${a}']`);
       assert.equal(Number(await cell.getAttribute("data-value")), q.values[s][a]);
-      assert.equal(await cell.innerText(), q.values[s][a].toFixed(0));
+      // A pair never tried shows no value: its 0 is where Q starts, not something learned.
+      assert.equal(await cell.innerText(), q.visits[s][a] > 0 ? q.values[s][a].toFixed(0) : "–");
     }
   }
   await shoot("q");

@@ -107,6 +107,18 @@ test("the fine preset's heat map labels each row with its position and velocity 
     assert.ok(!heads.some((h) => /-0\.0|−0\.0/.test(h)), heads.join());
     const labels = await fine.page.locator("#heatmap th[data-position]").allInnerTexts();
     assert.ok(labels.every((l) => /^\d+\.\d to \d+\.\d cm, −?\d+ to −?\d+ cm\/s$/.test(l)), labels.slice(0, 3).join());
+    // The position × velocity maps, as the command line draws them: one cell per state, the
+    // visited ones those the API counts, each with its legend; the policy chart says it is the
+    // slice at rest, on the preset's ±6° axis.
+    const policy = await (await fine.api("policy")).json();
+    const visited = String(policy.states.filter((s) => s.visits > 0).length);
+    await until("the maps", async () => (await fine.page.locator("#map-angle").getAttribute("data-cells")) === "615");
+    assert.equal(await fine.page.locator("#map-angle").getAttribute("data-visited"), visited);
+    assert.equal(await fine.page.locator("#map-visits").getAttribute("data-cells"), "615");
+    assert.match(await fine.page.locator("#map-angle-legend").innerText(), /−6\.0° · +level · +6\.0°/);
+    assert.match(await fine.page.locator("#map-visits-legend").innerText(), /\(log scale\)/);
+    assert.match(await fine.page.locator("#policy-note").innerText(), /^The tabular policy at rest: the states through 0 cm\/s/);
+    await fine.page.locator("#panel-q").screenshot({ path: join(output, "dashboard-fine-q.png") });
   } finally {
     await fine.close();
   }

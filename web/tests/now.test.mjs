@@ -134,6 +134,8 @@ test("safe picked as the mode says so; the emergency stop says it was the emerge
   await until("the e-stop's latch", async () => /emergency stop/.test(await page.locator("#fault-text").innerText()));
   assert.equal(await page.locator("#fault-text").innerText(), "Safe mode latched by the emergency stop: the beam is level.");
   await page.click("#fault-reset");
+  // The page's reset is taken before the next test looks (it would reset a latch of its own).
+  await until("the reset taken", async () => !(await status()).fault.latched);
 });
 
 test("the step response shows the setpoint and the goal band; the heat map has its legend", async () => {
