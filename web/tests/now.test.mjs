@@ -48,6 +48,8 @@ test("the line under the header says what happens now, how long it takes, and wh
   }
   await page.setViewportSize({ width: 1280, height: 900 });
   await postJson(dash.base, "trials/stop", {});
+  // From a fresh Q, so that what the stopped session happened to learn does not decide the gate.
+  assert.equal((await dash.api("q", { method: "DELETE" })).status, 200);
 
   // Done: two short trials fail the gate. The line gives the outcome in one sentence, reconciled
   // with the trials that settled, and the two things a person may do next.
