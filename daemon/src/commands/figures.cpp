@@ -269,8 +269,7 @@ std::string fig5(const ExperimentResult& result, const std::string& preset,
   }
   const double length_cm = result.config.plant.beam_length_m * kCmPerM;
   const double period_s = result.config.learn.period_s;
-  Chart chart("Fig. 5: trials 1, 10, 15 (the paper's) and the last" +
-                  made_by(result, preset),
+  Chart chart("Fig. 5: trials 1, 10, 15 (the paper's) and the last" + made_by(result, preset),
               "time in the trial, s (one iteration = " + fixed(period_s, 4) + " s)",
               "ball position, cm", {0.0, static_cast<double>(longest - 1) * period_s},
               {0.0, length_cm});
@@ -346,8 +345,7 @@ std::string fig6(const ExperimentResult& result, const std::string& preset,
   const double step_deg =
       angles.size() > 1 ? (angles[1] - angles[0]) * kDegPerRad : 1.0;  // uniform actions
   Chart chart(
-      "Fig. 6: Q; outlined: the greedy action (eq. 9)" +
-          made_by(result, preset),
+      "Fig. 6: Q; outlined: the greedy action (eq. 9)" + made_by(result, preset),
       "beam angle (action), deg", "ball position, cm",
       {angles.front() * kDegPerRad - 0.5 * step_deg, angles.back() * kDegPerRad + 0.5 * step_deg},
       {0.0, length_cm});
