@@ -4,6 +4,8 @@
 
 #include <gtest/gtest.h>
 
+#include <fstream>
+
 #include "support/temp_dir.hpp"
 
 namespace qbeam::daemon {
@@ -55,6 +57,30 @@ TEST_F(SessionLogTest, TrialsAreRecordedAndCarryOnAcrossARestart) {
                                          SessionRecord&) { throw std::runtime_error("refused"); }),
                std::runtime_error);
   EXPECT_EQ(again.sessions().size(), 2U);  // a refused session is not appended
+}
+
+TEST_F(SessionLogTest, ATrialOnRecordCountsThoughACrashCameBeforeItsSessionsCounts) {
+  // record_trial writes the trial's log and the index, then sessions.json. A crash between the
+  // two leaves trials/sessions.json one trial behind: here the file from before trial 2 is put
+  // back.
+  StateStore store(dir_, 0.0);
+  std::string before;
+  {
+    SessionLog log(store, 0);
+    log.load();
+    (void)log.open(running(3), [](const SessionRecord*, SessionRecord&) {});
+    log.record_trial(TrialSummary{0, 12, TrialEnd::kSettled, -5.0, 0.1}, 3);
+    before = test::slurp(dir_ / "trials" / "sessions.json");
+    log.record_trial(TrialSummary{1, 40, TrialEnd::kMaxIterations, -9.0, 0.3}, 3);
+    EXPECT_NE(test::slurp(dir_ / "trials" / "sessions.json"), before);
+  }
+  std::ofstream(dir_ / "trials" / "sessions.json", std::ios::trunc) << before;
+  SessionLog again(store, 0);
+  again.load();
+  ASSERT_EQ(again.trials(0, 10).second, 2U);
+  EXPECT_EQ(again.last()->ended_trials, 2);
+  EXPECT_EQ(again.last()->settled_trials, 1);
+  EXPECT_EQ(again.last()->state, SessionState::kStopped);
 }
 
 TEST_F(SessionLogTest, ACorruptSessionsFileIsMovedAside) {

@@ -322,7 +322,9 @@ async function pollStatus() {
     healthRow("period", `${l.period_s} s`),
     healthRow("wake-up latency p99 / max", `${l.wakeup_latency_us.p99} / ${l.wakeup_latency_us.max.toFixed(0)} µs`),
     healthRow("compute p99", `${l.compute_time_us.p99} µs`),
-    healthRow("overruns", l.overruns),
+    // An overrun: a period that ended after the next one was due. Its count alone says little
+    // without the periods it is of; a few per session on a shared desktop are harmless.
+    healthRow("overruns", `${l.overruns} of ${l.periods} periods (${number(l.periods ? (100 * l.overruns) / l.periods : 0, 2)} %) ended late`),
     healthRow("telemetry drops", l.telemetry_drops),
     healthRow("controllers", `${s.controllers.tabular ? "tabular " : ""}${s.controllers.network ? "network" : ""}` || "none"),
     healthRow("version", s.version),

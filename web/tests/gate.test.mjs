@@ -29,6 +29,8 @@ test("a controller that failed the gate is named and drives only when the person
   await page.click("#mode-apply");
   await until("the question", async () => asked.length === 1);
   assert.match(asked[0], /failed the gate/);
+  assert.doesNotMatch(asked[0], /accept_failed_gate/);  // the page's words: "confirm to drive…"
+  assert.match(asked[0], /confirm to drive with it anyway/);
   await until("the refusal shown", async () => /failed the gate/.test(await page.locator("#error").innerText()));
   assert.equal(await page.locator("#mode").getAttribute("data-mode"), "lqr");
 

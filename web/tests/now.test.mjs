@@ -142,6 +142,9 @@ test("safe picked as the mode says so; the emergency stop says it was the emerge
 
 test("the step response shows the setpoint and the goal band; the heat map has its legend", async () => {
   await idle();
+  // The loop's overruns with the periods they are of.
+  const overruns = await page.locator("#health tr", { hasText: "overruns" }).locator("td").nth(1).innerText();
+  assert.match(overruns, /^\d+ of \d+ periods \(\d+\.\d\d %\) ended late$/);
   await page.click("#evaluate");
   await until("the chart", async () => (await page.locator("#steps-chart").getAttribute("data-setpoint")) === "20");
   const legend = await page.locator("#steps-chart .u-legend").innerText();

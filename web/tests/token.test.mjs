@@ -48,6 +48,9 @@ test("the token field is shown from the start, and the e-stop needs no token", a
 test("a reset needs the token; an empty or wrong one keeps the field open until the right one works", async () => {
   await page.click("#fault-reset");
   await until("the refusal", async () => /token/.test(await page.locator("#error").innerText()));
+  // In the page's words, not the HTTP header's.
+  assert.doesNotMatch(await page.locator("#error").innerText(), /Authorization|Bearer/);
+  assert.match(await page.locator("#error").innerText(), /this change needs the daemon's token/);
   assert.equal(await mode(), "safe");
   // Empty: the field stays, and says what to do.
   await page.fill("#token", "");

@@ -141,6 +141,20 @@ void SessionLog::load() {
       sessions_.push_back(r);
     }
   }
+  // A crash after a trial's index line and before its session's counts (record_trial's order):
+  // the trials on record count. Fewer listed than counted is the logs' pause, and stays.
+  for (auto& s : sessions_) {
+    int listed = 0;
+    int settled = 0;
+    for (const auto& t : trials_) {
+      if (t.session == s.id) {
+        ++listed;
+        settled += t.ended == "settled" ? 1 : 0;
+      }
+    }
+    s.ended_trials = std::max(s.ended_trials, listed);
+    s.settled_trials = std::max(s.settled_trials, settled);
+  }
 }
 
 void SessionLog::add_samples(std::span<const TelemetrySample> samples) {
@@ -193,20 +207,23 @@ void SessionLog::record_trial(const TrialSummary& trial, int loop_trials) {
               ',' + std::to_string(record.iterations) + ',' + ended + ',' +
               fixed(record.trial_return, 1) + ',' + fixed(record.start_cm, 2) + '\n';
     index = index_;
-    write_sessions_locked();
   }
-  // The logs give way to Q and the network: below the reserve they pause.
-  if (!store_.room_for_logs()) {
-    return;
+  // The trial's log and the index first, then the session's counts: a crash between them leaves
+  // a trial listed that its session does not count yet, which load() reconciles, never a count
+  // that no trial on record backs. The logs give way to Q and the network: below the reserve
+  // they pause, and only the counts are written.
+  if (store_.room_for_logs()) {
+    const fs::path dir = store_.dir() / "trials";
+    std::error_code ec;
+    fs::create_directories(dir, ec);
+    if (store_.save(dir / (id + ".csv"), rows, "trial_logs")) {
+      (void)store_.save(dir / "index.csv", index, "trial_logs");
+      on_disk_.push_back(id + ".csv");
+      prune_logs();
+    }
   }
-  const fs::path dir = store_.dir() / "trials";
-  std::error_code ec;
-  fs::create_directories(dir, ec);
-  if (store_.save(dir / (id + ".csv"), rows, "trial_logs")) {
-    (void)store_.save(dir / "index.csv", index, "trial_logs");
-    on_disk_.push_back(id + ".csv");
-    prune_logs();
-  }
+  const std::lock_guard<std::mutex> lock(mutex_);
+  write_sessions_locked();
 }
 
 void SessionLog::prune_logs() {
