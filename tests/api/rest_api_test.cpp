@@ -477,7 +477,9 @@ TEST_F(Api, ADaemonKilledInTheMiddleOfARoundKeepsWhatItLearnedAndReportsTheRound
   EXPECT_EQ(sessions[1].at("round"), 2);
   EXPECT_EQ(sessions[1].at("rounds_trials"), 20);
   const int ended = sessions[1].at("ended_trials").get<int>();
-  EXPECT_GE(ended, 3);
+  // The status counted 3; the newest of them may have been killed before its record reached the
+  // disk (its updates are in Q, below).
+  EXPECT_GE(ended, 2);
   ASSERT_EQ(listing.at("total"), 20 + ended);
   long iterations = 0;
   int max_iterations = 0;
