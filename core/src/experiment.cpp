@@ -37,9 +37,11 @@ class TrialRunner {
     learner_.set_limits(max_iterations, learner_.settle_iterations());
   }
 
-  /// `count` more trials, numbered on from the last; appended to `trials`.
-  void run(int count, std::vector<TrialRecord>& trials, int& model_sweeps) {
+  /// `count` more trials, numbered on from the last; appended to `trials`. Returns the plant time
+  /// they took (their iterations × learn.period_s).
+  double run(int count, std::vector<TrialRecord>& trials, int& model_sweeps) {
     const auto& learn = config_.learn;
+    double plant_s = 0.0;
     for (int n = 0; n < count; ++n, ++next_) {
       TrialRecord record;
       record.index = next_;
@@ -63,6 +65,7 @@ class TrialRunner {
       record.iterations = learner_.iterations();
       record.ended = learner_.ended();
       record.trial_return = learner_.trial_return();
+      plant_s += record.iterations * learn.period_s;
       trials.push_back(std::move(record));
       if (learn.model == ModelUse::kSeed) {
         model_sweeps += agent_.model_value_iteration(learn.model_sweeps, learn.model_tolerance);
@@ -71,6 +74,7 @@ class TrialRunner {
     if (learn.model == ModelUse::kRefine) {
       model_sweeps += agent_.model_value_iteration(learn.model_sweeps, learn.model_tolerance);
     }
+    return plant_s;
   }
 
  private:
@@ -255,9 +259,6 @@ ExperimentResult run_experiment(const ExperimentConfig& config) {
     if (round == 1 || (round - 1) % config.learn.restart_rounds == 0) {
       if (round > 1) {
         ++rounds.restarts;
-        for (const auto& trial : result.trials) {
-          rounds.plant_s += trial.iterations * config.learn.period_s;
-        }
         learning.run.seed = restart_seed(config, rounds.restarts);
         result.trials.clear();  // the trials of the Q that is dropped
         result.model_sweeps = 0;
@@ -270,7 +271,7 @@ ExperimentResult run_experiment(const ExperimentConfig& config) {
     if (round > 1) {
       runner->limit_iterations(later_max_iterations(config.learn, config.learn.max_iterations));
     }
-    runner->run(config.learn.trials, result.trials, result.model_sweeps);
+    rounds.plant_s += runner->run(config.learn.trials, result.trials, result.model_sweeps);
     rounds.rounds = round;
     rounds.trials += config.learn.trials;
     rounds.trials_of_q += config.learn.trials;
@@ -290,7 +291,6 @@ ExperimentResult run_experiment(const ExperimentConfig& config) {
   }
   for (const auto& trial : result.trials) {
     result.settled_trials += trial.ended == TrialEnd::kSettled ? 1 : 0;
-    rounds.plant_s += trial.iterations * config.learn.period_s;
   }
   result.q = agent->q();
   result.visits = agent->visits();

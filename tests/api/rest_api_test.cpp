@@ -1244,12 +1244,18 @@ TEST_F(Api, EvaluateGivesEachControllersStepResponseAndMetrics) {
 TEST_F(Api, TheRemoteExperimentExampleCollectsSessionsAsCsv) {
   start({"--sim-speed", "400"});
   const std::string out = (dir_ / "sessions.csv").string();
-  const std::string command =
-      "python3 " + test::source_dir() +
-      "/examples/remote_experiment.py --url http://127.0.0.1:" + std::to_string(port_) +
-      " --seeds 3,4 --trials 2 --max-iterations 100 --poll-s 0.1 --out " + out + " > " +
-      (dir_ / "example.log").string() + " 2>&1";
-  ASSERT_EQ(std::system(command.c_str()), 0) << test::slurp(dir_ / "example.log");
+  const std::string here = "http://127.0.0.1:" + std::to_string(port_);
+  // The example against `url` with `args`, writing `out`; what it prints goes to dir_/`log`.
+  const auto example = [&](const std::string& url, const std::string& args,
+                           const std::string& log) {
+    const std::string command = "python3 " + test::source_dir() +
+                                "/examples/remote_experiment.py --url " + url + " " + args +
+                                " --out " + out + " > " + (dir_ / log).string() + " 2>&1";
+    return std::system(command.c_str());  // NOLINT(cert-env33-c): the example under test
+  };
+  ASSERT_EQ(
+      example(here, "--seeds 3,4 --trials 2 --max-iterations 100 --poll-s 0.1", "example.log"), 0)
+      << test::slurp(dir_ / "example.log");
   std::istringstream csv(test::slurp(out));
   std::string line;
   std::getline(csv, line);
@@ -1266,20 +1272,13 @@ TEST_F(Api, TheRemoteExperimentExampleCollectsSessionsAsCsv) {
   EXPECT_EQ(seeds, (std::vector<std::string>{"3", "3", "4", "4"}));
   EXPECT_NE(test::slurp(dir_ / "example.log").find("seed 4:"), std::string::npos);
   // An unreachable daemon is a clear one-line error and exit 1.
-  const std::string bad = "python3 " + test::source_dir() +
-                          "/examples/remote_experiment.py --url http://127.0.0.1:1 --out " + out +
-                          " 2> " + (dir_ / "bad.log").string();
-  EXPECT_NE(std::system(bad.c_str()), 0);
+  EXPECT_NE(example("http://127.0.0.1:1", "", "bad.log"), 0);
   EXPECT_NE(test::slurp(dir_ / "bad.log").find("cannot reach"), std::string::npos);
   const std::string kept = test::slurp(out);
   EXPECT_NE(kept.find("\n4,"), std::string::npos) << "a failed run left the earlier CSV as it was";
   // In safe it changes nothing: Q keeps its visits, the CSV its sessions.
   ASSERT_EQ(send("POST", "/api/v1/estop", nullptr)->status, 200);
-  const std::string in_safe =
-      "python3 " + test::source_dir() +
-      "/examples/remote_experiment.py --url http://127.0.0.1:" + std::to_string(port_) +
-      " --seeds 5 --out " + out + " 2> " + (dir_ / "safe.log").string();
-  EXPECT_NE(std::system(in_safe.c_str()), 0);
+  EXPECT_NE(example(here, "--seeds 5", "safe.log"), 0);
   EXPECT_NE(test::slurp(dir_ / "safe.log").find("in safe (estop)"), std::string::npos)
       << test::slurp(dir_ / "safe.log");
   EXPECT_EQ(test::slurp(out), kept);
@@ -1287,12 +1286,10 @@ TEST_F(Api, TheRemoteExperimentExampleCollectsSessionsAsCsv) {
   EXPECT_GT(visits, 0) << "Q was not deleted";
   // --fresh-q empties Q before the seed: what it holds after is one trial's.
   ASSERT_EQ(send("POST", "/api/v1/fault/reset", nullptr)->status, 200);
-  const std::string fresh =
-      "python3 " + test::source_dir() +
-      "/examples/remote_experiment.py --url http://127.0.0.1:" + std::to_string(port_) +
-      " --seeds 6 --trials 1 --max-iterations 50 --poll-s 0.1 --fresh-q --out " + out + " > " +
-      (dir_ / "fresh.log").string() + " 2>&1";
-  ASSERT_EQ(std::system(fresh.c_str()), 0) << test::slurp(dir_ / "fresh.log");
+  ASSERT_EQ(
+      example(here, "--seeds 6 --trials 1 --max-iterations 50 --poll-s 0.1 --fresh-q", "fresh.log"),
+      0)
+      << test::slurp(dir_ / "fresh.log");
   const long fresh_visits = test::total_visits(get_json("/api/v1/q"));
   EXPECT_LE(fresh_visits, 50);
   EXPECT_GT(fresh_visits, 0);

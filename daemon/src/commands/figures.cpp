@@ -78,6 +78,17 @@ std::string escape(const std::string& text) {
 
 std::string px(double value) { return fixed(value, 1); }
 
+/// The colour `f` of the way from `from` to `to` (RGB, 0-255), as "rgb(r,g,b)".
+std::string mix(const std::array<double, 3>& from, const std::array<double, 3>& to, double f) {
+  std::ostringstream out;
+  out << "rgb(";
+  for (std::size_t c = 0; c < 3; ++c) {
+    out << (c > 0 ? "," : "") << std::lround(from[c] + f * (to[c] - from[c]));
+  }
+  out << ")";
+  return out.str();
+}
+
 /// A share in [0, 1] as a colour of a sequential ramp (dark blue → green → yellow, after
 /// viridis), so low and high Q read apart in print and for most colour-blind readers.
 std::string ramp(double share) {
@@ -85,14 +96,7 @@ std::string ramp(double share) {
       {{68, 1, 84}, {59, 82, 139}, {33, 145, 140}, {94, 201, 98}, {253, 231, 37}}};
   const double x = std::clamp(share, 0.0, 1.0) * (kStops.size() - 1);
   const auto i = std::min<std::size_t>(static_cast<std::size_t>(x), kStops.size() - 2);
-  const double f = x - static_cast<double>(i);
-  std::ostringstream out;
-  out << "rgb(";
-  for (std::size_t c = 0; c < 3; ++c) {
-    out << (c > 0 ? "," : "") << std::lround(kStops[i][c] + f * (kStops[i + 1][c] - kStops[i][c]));
-  }
-  out << ")";
-  return out.str();
+  return mix(kStops[i], kStops[i + 1], x - static_cast<double>(i));
 }
 
 /// A signed share in [−1, 1] as a colour of a diverging ramp (blue → white → red), for a signed
@@ -102,15 +106,7 @@ std::string diverging(double signed_share) {
   static constexpr std::array<double, 3> kBlue{33, 102, 172};
   static constexpr std::array<double, 3> kWhite{247, 247, 247};
   static constexpr std::array<double, 3> kRed{178, 24, 43};
-  const auto& end = x < 0.0 ? kBlue : kRed;
-  const double f = std::abs(x);
-  std::ostringstream out;
-  out << "rgb(";
-  for (std::size_t c = 0; c < 3; ++c) {
-    out << (c > 0 ? "," : "") << std::lround(kWhite[c] + f * (end[c] - kWhite[c]));
-  }
-  out << ")";
-  return out.str();
+  return mix(kWhite, x < 0.0 ? kBlue : kRed, std::abs(x));
 }
 
 /// " (preset paper, seed 7)": every figure names what made it.
