@@ -285,7 +285,7 @@ endif()
 # version) is not analysed again; the cache is outside the tree, so a fresh clone hits too.
 find_program(CLANG_TIDY NAMES clang-tidy clang-tidy-14)
 if(CLANG_TIDY AND Python3_EXECUTABLE)
-  set(qbeam_tidy_sources "^${PROJECT_SOURCE_DIR}/(core|api|daemon)/src/")
+  set(qbeam_tidy_sources "^${PROJECT_SOURCE_DIR}/(core/[a-z_]+|api|daemon)/src/")
   set(qbeam_tidy ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/lint/clang_tidy_cached.py
                  --clang-tidy=${CLANG_TIDY} ${CMAKE_BINARY_DIR} ${PROJECT_SOURCE_DIR}
                  ${qbeam_tidy_sources})
@@ -302,6 +302,16 @@ if(CLANG_TIDY AND Python3_EXECUTABLE)
   set_tests_properties(lint.clang_tidy PROPERTIES LABELS lint TIMEOUT 2400 COST 1000)
   set_tests_properties(lint.clang_analyzer PROPERTIES LABELS "lint;analyze" TIMEOUT 2400
                                                       PROCESSORS 2)
+endif()
+
+# Lint: no include crosses a layer upward (core's concepts, api, daemon's folders), and the check
+# fails on one that does.
+if(Python3_EXECUTABLE)
+  add_test(NAME lint.layers COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/lint/layers.py
+                                    ${PROJECT_SOURCE_DIR})
+  add_test(NAME lint.layers_self_test
+           COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/lint/layers.py --self-test)
+  set_tests_properties(lint.layers lint.layers_self_test PROPERTIES LABELS lint)
 endif()
 
 # Lint: every entry of tests/timing_tests.cmake names a test of this build that needs `timing`.

@@ -7,7 +7,7 @@
 #include <sstream>
 
 #include "commands/experiment_report.hpp"
-#include "commands/figures.hpp"
+#include "report/figures.hpp"
 #include "common/atomic_file.hpp"
 #include "common/text_format.hpp"
 #include "config/serve_config.hpp"

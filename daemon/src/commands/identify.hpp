@@ -12,6 +12,7 @@
 
 #include "qbeam/core/experiment_config.hpp"
 #include "qbeam/core/identification.hpp"
+#include "report/identification_files.hpp"
 
 namespace qbeam::daemon {
 
@@ -32,23 +33,5 @@ struct IdentifyCommandOptions {
 };
 
 int run_identify_command(const IdentifyCommandOptions& options, std::ostream& out);
-
-/// The document identification.json holds (the API's result too): every parameter with its
-/// sigma, start and, when the record came from a simulation, `truth` (its parameters);
-/// the residuals; the profile.
-nlohmann::json identification_json(const IdentRecord& record, const IdentificationResult& result,
-                                   const std::optional<ExperimentConfig>& truth,
-                                   double truth_offset_deg);
-/// profile.json, identification.json, .csv (measured against simulated) and .svg in `dir`,
-/// created if missing, each written atomically. Throws UsageError when `dir` cannot be made.
-void write_identification(const std::filesystem::path& dir, const IdentRecord& record,
-                          const IdentificationResult& result, const nlohmann::json& doc);
-/// Why a rig's record is not one of even periods, as the fit assumes (a period started over two
-/// periods late, or over 20 % of them late), or nullptr when it is.
-const char* uneven_record(int late_periods, double worst_late_s, std::size_t periods,
-                          double period_s);
-/// Where a fit of a simulated record starts: the declared defaults of the fitted parameters,
-/// the configured ones of the rest (length, gravity, limits, the integration step).
-BallBeamParams declared_fit_start(const BallBeamParams& configured);
 
 }  // namespace qbeam::daemon

@@ -2,7 +2,7 @@
 
 #include <fstream>
 
-#include "commands/identify.hpp"
+#include "report/identification_files.hpp"
 #include "common/clock.hpp"
 #include "common/error.hpp"
 #include "common/log.hpp"

@@ -1,4 +1,4 @@
-#include "commands/figures.hpp"
+#include "report/figures.hpp"
 
 #include <algorithm>
 #include <array>
