@@ -2,11 +2,11 @@
 
 #include <fstream>
 
-#include "report/identification_files.hpp"
 #include "common/clock.hpp"
 #include "common/error.hpp"
 #include "common/log.hpp"
 #include "common/text_format.hpp"
+#include "report/identification_files.hpp"
 #include "supervisor/learning_sessions.hpp"
 
 namespace qbeam::daemon {
