@@ -7,7 +7,6 @@
 #include <sstream>
 
 #include "commands/experiment_report.hpp"
-#include "report/figures.hpp"
 #include "common/atomic_file.hpp"
 #include "common/text_format.hpp"
 #include "config/serve_config.hpp"
@@ -16,6 +15,7 @@
 #include "qbeam/core/robustness.hpp"
 #include "qbeam/core/simulated_rig.hpp"
 #include "qbeam/core/units.hpp"
+#include "report/figures.hpp"
 
 namespace qbeam::daemon {
 namespace {
