@@ -16,6 +16,11 @@ function(qbeam_set_warnings target)
       endif()
     endif()
   endif()
+  if(CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+    # The thread contracts of qbeam/core/thread_safety.hpp, checked: a guarded member touched
+    # without its mutex, or a loop-thread function called from another thread, does not compile.
+    target_compile_options(${target} PRIVATE -Wthread-safety -Werror=thread-safety)
+  endif()
   if(QBEAM_WERROR)
     target_compile_options(${target} PRIVATE -Werror)
   endif()

@@ -314,6 +314,29 @@ if(Python3_EXECUTABLE)
   set_tests_properties(lint.layers lint.layers_self_test PROPERTIES LABELS lint)
 endif()
 
+# The thread contracts bite: in the clang builds (-Wthread-safety as an error), each case of
+# tests/thread_safety/ but the control case must fail to compile with clang's own words for it.
+# The cases are targets outside `all`, built by the test; one build at a time in the tree.
+if(CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+  set(qbeam_thread_safety_cases
+      right_thread ""
+      wrong_thread_step "calling function 'step' requires holding role 'loop_thread'"
+      wrong_thread_plant "calling function 'read' requires holding role 'loop_thread'"
+      unguarded_member "writing variable 'count' requires holding mutex 'counter.mutex' exclusively")
+  while(qbeam_thread_safety_cases)
+    list(POP_FRONT qbeam_thread_safety_cases case expected)
+    add_library(thread_safety_${case} OBJECT EXCLUDE_FROM_ALL thread_safety/${case}.cpp)
+    target_link_libraries(thread_safety_${case} PRIVATE qbeam_loop)
+    qbeam_set_warnings(thread_safety_${case})
+    add_test(NAME thread_safety.${case}
+             COMMAND ${CMAKE_COMMAND} --build ${CMAKE_BINARY_DIR} --target thread_safety_${case})
+    set_tests_properties(thread_safety.${case} PROPERTIES LABELS contracts RESOURCE_LOCK build_tree)
+    if(expected)
+      set_tests_properties(thread_safety.${case} PROPERTIES PASS_REGULAR_EXPRESSION "${expected}")
+    endif()
+  endwhile()
+endif()
+
 # Lint: every entry of tests/timing_tests.cmake names a test of this build that needs `timing`.
 add_test(NAME lint.timing_tests
          COMMAND ${CMAKE_COMMAND} -DBINARY_DIR=${CMAKE_BINARY_DIR}

@@ -12,8 +12,9 @@
 #include <cstddef>
 #include <deque>
 #include <functional>
-#include <mutex>
 #include <thread>
+
+#include "qbeam/core/thread_safety.hpp"
 
 namespace qbeam::api {
 
@@ -22,7 +23,7 @@ class ConnectionPool final : public httplib::TaskQueue {
   ConnectionPool(std::size_t min_threads, std::size_t max_threads,
                  std::chrono::milliseconds idle = std::chrono::seconds(30))
       : min_(min_threads), max_(std::max(min_threads, max_threads)), idle_timeout_(idle) {
-    const std::lock_guard<std::mutex> lock(mutex_);
+    const MutexLock lock(mutex_);
     for (std::size_t i = 0; i < min_; ++i) {
       spawn_locked();
     }
@@ -34,7 +35,7 @@ class ConnectionPool final : public httplib::TaskQueue {
   ~ConnectionPool() override { shutdown(); }
 
   void enqueue(std::function<void()> fn) override {
-    const std::lock_guard<std::mutex> lock(mutex_);
+    const MutexLock lock(mutex_);
     jobs_.push_back(std::move(fn));
     if (idle_ < jobs_.size() && threads_ < max_) {
       spawn_locked();
@@ -44,29 +45,30 @@ class ConnectionPool final : public httplib::TaskQueue {
 
   /// Runs what is queued, then ends every thread.
   void shutdown() override {
-    std::unique_lock<std::mutex> lock(mutex_);
+    MutexLock lock(mutex_);
     stopping_ = true;
     work_.notify_all();
-    done_.wait(lock, [this] { return threads_ == 0; });
+    done_.wait(lock.native(), [this]() QBEAM_REQUIRES(mutex_) { return threads_ == 0; });
   }
 
   [[nodiscard]] std::size_t threads() {
-    const std::lock_guard<std::mutex> lock(mutex_);
+    const MutexLock lock(mutex_);
     return threads_;
   }
 
  private:
-  void spawn_locked() {
+  void spawn_locked() QBEAM_REQUIRES(mutex_) {
     ++threads_;
     std::thread([this] { work(); }).detach();  // counted; shutdown() waits for the count
   }
 
   void work() {
-    std::unique_lock<std::mutex> lock(mutex_);
+    MutexLock lock(mutex_);
     while (true) {
       ++idle_;
       const bool woken =
-          work_.wait_for(lock, idle_timeout_, [this] { return stopping_ || !jobs_.empty(); });
+          work_.wait_for(lock.native(), idle_timeout_,
+                         [this]() QBEAM_REQUIRES(mutex_) { return stopping_ || !jobs_.empty(); });
       --idle_;
       if (jobs_.empty()) {
         if (stopping_ || (!woken && threads_ > min_)) {
@@ -87,13 +89,13 @@ class ConnectionPool final : public httplib::TaskQueue {
   const std::size_t min_;
   const std::size_t max_;
   const std::chrono::milliseconds idle_timeout_;
-  std::mutex mutex_;
+  Mutex mutex_;
   std::condition_variable work_;
   std::condition_variable done_;
-  std::deque<std::function<void()>> jobs_;
-  std::size_t threads_ = 0;
-  std::size_t idle_ = 0;
-  bool stopping_ = false;
+  std::deque<std::function<void()>> jobs_ QBEAM_GUARDED_BY(mutex_);
+  std::size_t threads_ QBEAM_GUARDED_BY(mutex_) = 0;
+  std::size_t idle_ QBEAM_GUARDED_BY(mutex_) = 0;
+  bool stopping_ QBEAM_GUARDED_BY(mutex_) = false;
 };
 
 }  // namespace qbeam::api

@@ -18,8 +18,11 @@ class TestLoop {
   explicit TestLoop(const ExperimentConfig& config, std::uint64_t plant_seed = derive_seed(1, 3))
       : TestLoop(config, std::make_unique<daemon::SimPlant>(config, plant_seed)) {}
 
-  // The loop's thread.
-  void step() { loop_.step(); }
+  // The loop's thread: the test plays it for each period it steps.
+  void step() {
+    const OnThread as_loop(rt::loop_thread);
+    loop_.step();
+  }
   void run(double wall_period_s) { loop_.run(wall_period_s); }
 
   // Every other thread: the handle.

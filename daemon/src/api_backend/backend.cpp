@@ -144,7 +144,7 @@ json ApiBackend::put_calibration(const json& document) {
   } catch (const std::invalid_argument& e) {
     throw ApiError(400, "invalid_calibration", e.what());
   }
-  const std::lock_guard<std::mutex> lock(calibration_writers_);
+  const MutexLock lock(calibration_writers_);
   try {
     write_file_atomically(supervisor_.store().dir() / "calibration.json",
                           calibration_to_json(calibration).dump(2) + "\n");

@@ -5,10 +5,10 @@
 /// published status.
 
 #include <functional>
-#include <mutex>
 
 #include "api_backend/body_cache.hpp"
 #include "qbeam/api/backend.hpp"
+#include "qbeam/core/thread_safety.hpp"
 #include "supervisor/supervisor.hpp"
 
 namespace qbeam::daemon {
@@ -98,7 +98,7 @@ class ApiBackend final : public api::Backend {
 
   Supervisor& supervisor_;
   LoopHandle& loop_;
-  std::mutex calibration_writers_;  ///< orders PUT /calibration: file, state and plant agree
+  Mutex calibration_writers_;  ///< orders PUT /calibration: file, state and plant agree
   /// Keyed on the loop's status and latency versions; besides those the status shows the
   /// supervisor's (session, gate, saving, plant link), at most this old, or rendered again after
   /// any request that changes something.

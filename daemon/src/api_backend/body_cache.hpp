@@ -5,9 +5,10 @@
 
 #include <cstdint>
 #include <memory>
-#include <mutex>
 #include <string>
 #include <utility>
+
+#include "qbeam/core/thread_safety.hpp"
 
 namespace qbeam::daemon {
 
@@ -26,7 +27,7 @@ class BodyCache {
   /// more render. Server threads only (one renders while the others wait for it).
   template <class Render>
   Body get(const Key& key, std::int64_t now_ns, Render&& render) {
-    const std::lock_guard lock(mutex_);
+    const MutexLock lock(mutex_);
     if (!body_ || key != key_ || (max_age_ns_ > 0 && now_ns - built_ns_ >= max_age_ns_)) {
       body_ = std::make_shared<const std::string>(std::forward<Render>(render)());
       key_ = key;
@@ -37,16 +38,16 @@ class BodyCache {
 
   /// The next get() renders again (after a request that may have changed what the body shows).
   void invalidate() {
-    const std::lock_guard lock(mutex_);
+    const MutexLock lock(mutex_);
     body_.reset();
   }
 
  private:
   const std::int64_t max_age_ns_;
-  std::mutex mutex_;
-  Body body_;
-  Key key_{};
-  std::int64_t built_ns_ = 0;
+  Mutex mutex_;
+  Body body_ QBEAM_GUARDED_BY(mutex_);
+  Key key_ QBEAM_GUARDED_BY(mutex_){};
+  std::int64_t built_ns_ QBEAM_GUARDED_BY(mutex_) = 0;
 };
 
 }  // namespace qbeam::daemon

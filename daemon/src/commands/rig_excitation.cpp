@@ -94,6 +94,7 @@ RigRecord record_excitation_on_rig(const ServeConfig& config, const ExcitationPa
   std::atomic<bool> done{false};
   rt::FifoThread thread(
       {"qbeam-identify", "excitation", config.serve.rt_priority, config.serve.cpu}, [&] {
+        const OnThread on_loop(rt::loop_thread);  // this thread alone drives the rig
         std::int64_t next_ns = monotonic_ns();
         auto next_period = [&] {
           const timespec at = to_timespec(next_ns);

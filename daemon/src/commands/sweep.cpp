@@ -6,7 +6,6 @@
 #include <atomic>
 #include <charconv>
 #include <filesystem>
-#include <mutex>
 #include <nlohmann/json.hpp>
 #include <ostream>
 #include <set>
@@ -17,6 +16,7 @@
 #include "common/atomic_file.hpp"
 #include "common/error.hpp"
 #include "common/text_format.hpp"
+#include "qbeam/core/thread_safety.hpp"
 #include "qbeam/core/units.hpp"
 
 namespace qbeam::daemon {
@@ -208,13 +208,13 @@ std::vector<SweepRun> run_seeds(const ExperimentConfig& config,
                                 std::ostream& err) {
   std::vector<std::vector<SweepRun>> per_seed(seeds.size());
   std::atomic<std::size_t> next{0};
-  std::mutex progress_mutex;
+  Mutex progress_mutex;
   std::size_t done = 0;
   const bool tty = isatty(STDERR_FILENO) == 1;
   const auto work = [&] {
     for (std::size_t i = next++; i < seeds.size(); i = next++) {
       per_seed[i] = sweep_seed(config, seeds[i]);
-      const std::lock_guard lock(progress_mutex);
+      const MutexLock lock(progress_mutex);
       ++done;
       // Every seed on a terminal, every tenth of the way otherwise (a log stays short).
       if (progress && (tty || done * 10 / seeds.size() != (done - 1) * 10 / seeds.size())) {

@@ -69,6 +69,8 @@ ControlLoop::~ControlLoop() {
 }
 
 void ControlLoop::load_state(const Eigen::MatrixXd& q, const Eigen::MatrixXi& visits) {
+  // Before the loop's thread starts, the thread that loads its state is the only one with it.
+  const OnThread before_start(rt::loop_thread);
   agent_.load(q, visits);
   publish_q();
 }
@@ -286,13 +288,14 @@ double ControlLoop::update_learning(const Observation& obs) {
 void ControlLoop::apply(const Command& command) {
   std::visit(
       Overloaded{
-          [this](const cmd::SetMode& c) { set_mode(c.mode); },
-          [this](const cmd::SetManualAngle& c) {
+          [this](const cmd::SetMode& c) QBEAM_REQUIRES(rt::loop_thread) { set_mode(c.mode); },
+          [this](const cmd::SetManualAngle& c) QBEAM_REQUIRES(rt::loop_thread) {
             state_.manual_angle_rad = std::clamp(c.angle_rad, -config_.plant.angle_limit_rad,
                                                  config_.plant.angle_limit_rad);
           },
-          [this](const cmd::StartLearning& c) { start_learning(c); },
-          [this](const cmd::StopLearning&) {
+          [this](const cmd::StartLearning& c)
+              QBEAM_REQUIRES(rt::loop_thread) { start_learning(c); },
+          [this](const cmd::StopLearning&) QBEAM_REQUIRES(rt::loop_thread) {
             if (state_.mode == Mode::kLearn) {
               state_.trial = -1;
               state_.placement = PlacementState::kNone;
@@ -301,7 +304,7 @@ void ControlLoop::apply(const Command& command) {
               publish_q();
             }
           },
-          [this](const cmd::ContinueTrial&) {
+          [this](const cmd::ContinueTrial&) QBEAM_REQUIRES(rt::loop_thread) {
             if (state_.mode == Mode::kLearn && state_.placement == PlacementState::kWaiting) {
               continue_requested_ = true;  // the trial starts from the next observation
             } else if (state_.mode == Mode::kLearn && state_.placement == PlacementState::kPaused) {
@@ -311,8 +314,8 @@ void ControlLoop::apply(const Command& command) {
               ++state_.rejected_commands;
             }
           },
-          [this](const cmd::Estop& c) { enter_safe(c.reason); },
-          [this](const cmd::ResetFault&) {
+          [this](const cmd::Estop& c) QBEAM_REQUIRES(rt::loop_thread) { enter_safe(c.reason); },
+          [this](const cmd::ResetFault&) QBEAM_REQUIRES(rt::loop_thread) {
             if (state_.mode != Mode::kSafe) {
               return;
             }
@@ -323,20 +326,20 @@ void ControlLoop::apply(const Command& command) {
             state_.mode = Mode::kIdle;
             state_.fault = Fault::kNone;
           },
-          [this](const cmd::InstallTabular& c) {
+          [this](const cmd::InstallTabular& c) QBEAM_REQUIRES(rt::loop_thread) {
             if (tabular_ != nullptr) {
               retire(cmd::InstallTabular{tabular_});
             }
             tabular_ = c.controller;
           },
-          [this](const cmd::InstallNetwork& c) {
+          [this](const cmd::InstallNetwork& c) QBEAM_REQUIRES(rt::loop_thread) {
             if (network_ != nullptr) {
               retire(cmd::InstallNetwork{network_});
             }
             network_ = c.controller;
           },
-          [this](const cmd::ReplaceQ& c) { replace_q(c); },
-          [this](const cmd::ResetQ&) {
+          [this](const cmd::ReplaceQ& c) QBEAM_REQUIRES(rt::loop_thread) { replace_q(c); },
+          [this](const cmd::ResetQ&) QBEAM_REQUIRES(rt::loop_thread) {
             if (state_.mode == Mode::kLearn) {
               ++state_.rejected_commands;
               return;
@@ -353,13 +356,14 @@ void ControlLoop::apply(const Command& command) {
               state_.mode = Mode::kIdle;
             }
           },
-          [this](const cmd::SetSetpoint& c) {
+          [this](const cmd::SetSetpoint& c) QBEAM_REQUIRES(rt::loop_thread) {
             state_.setpoint_m = c.setpoint_m;
             pid_.set_setpoint(c.setpoint_m);
             lqr_.set_setpoint(c.setpoint_m);
           },
-          [this](const cmd::StartIdentification& c) { start_identification(c.run); },
-          [this](const cmd::StopIdentification&) {
+          [this](const cmd::StartIdentification& c)
+              QBEAM_REQUIRES(rt::loop_thread) { start_identification(c.run); },
+          [this](const cmd::StopIdentification&) QBEAM_REQUIRES(rt::loop_thread) {
             if (state_.mode == Mode::kIdentify) {
               end_identification(IdentificationEnd::kStopped);
             } else {
@@ -571,6 +575,7 @@ void ControlLoop::step() {
 }
 
 void ControlLoop::run(double wall_period_s) {
+  const OnThread on_loop(rt::loop_thread);
   wall_per_plant_s_ = wall_period_s / period_s_;
   state_.wall_period_s = wall_period_s;
   set_wall_period(period_s_);

@@ -20,6 +20,7 @@
 #include "qbeam/core/policy.hpp"
 #include "qbeam/core/trial_learner.hpp"
 #include "rt/latency_histogram.hpp"
+#include "rt/loop_thread.hpp"
 #include "rt/seqlock.hpp"
 #include "rt/spsc_ring.hpp"
 
@@ -129,41 +130,43 @@ class ControlLoop {
   void load_state(const Eigen::MatrixXd& q, const Eigen::MatrixXi& visits);
 
   // --- the loop's thread ---
-  /// One period's work. @note Real-time safe.
-  void step();
+  /// One period's work, on the loop's thread (rt::loop_thread). @note Real-time safe.
+  void step() QBEAM_REQUIRES(rt::loop_thread);
   /// Runs step() on a fixed grid of `wall_period_s` (clock_nanosleep, absolute deadlines) until
   /// LoopHandle::request_stop(); after an overrun the missed periods are skipped, not made up.
-  void run(double wall_period_s);
+  /// The calling thread takes rt::loop_thread for the run.
+  void run(double wall_period_s) QBEAM_EXCLUDES(rt::loop_thread);
 
   // --- fixed at construction: any thread ---
   [[nodiscard]] const LearningSpace& space() const { return space_; }
   [[nodiscard]] const ExperimentConfig& config() const { return config_; }
 
  private:
-  void apply(const Command& command);
-  void start_learning(const cmd::StartLearning& command);
-  void start_identification(IdentificationRun* run);
+  void apply(const Command& command) QBEAM_REQUIRES(rt::loop_thread);
+  void start_learning(const cmd::StartLearning& command) QBEAM_REQUIRES(rt::loop_thread);
+  void start_identification(IdentificationRun* run) QBEAM_REQUIRES(rt::loop_thread);
   /// Ends the running identification (if any): the run goes back on the retired ring, the period
   /// back to the configuration's, the mode to idle (unless safe was just latched).
   /// `resume`: back to the mode before the record (a stop, a whole record); false when a mode or
   /// safe follows at once.
-  void end_identification(IdentificationEnd how, Fault fault = Fault::kNone, bool resume = true);
+  void end_identification(IdentificationEnd how, Fault fault = Fault::kNone, bool resume = true)
+      QBEAM_REQUIRES(rt::loop_thread);
   /// The wall period of `period_s` of plant time (the sim speed is the configured ratio).
-  void set_wall_period(double period_s);
-  void replace_q(const cmd::ReplaceQ& command);
-  void set_mode(Mode mode);
-  void enter_safe(Fault fault);
-  double update_learning(const Observation& obs);
-  void begin_trial();
+  void set_wall_period(double period_s) QBEAM_REQUIRES(rt::loop_thread);
+  void replace_q(const cmd::ReplaceQ& command) QBEAM_REQUIRES(rt::loop_thread);
+  void set_mode(Mode mode) QBEAM_REQUIRES(rt::loop_thread);
+  void enter_safe(Fault fault) QBEAM_REQUIRES(rt::loop_thread);
+  double update_learning(const Observation& obs) QBEAM_REQUIRES(rt::loop_thread);
+  void begin_trial() QBEAM_REQUIRES(rt::loop_thread);
   /// Starts the trial whose placement is done, from where the ball is.
-  void start_trial(double position_m);
+  void start_trial(double position_m) QBEAM_REQUIRES(rt::loop_thread);
   /// One period of placement (learn.placement): the angle to write.
-  double update_placement(const Observation& obs);
-  void start_placement_attempt();
-  void publish_q();
-  void publish_status();
+  double update_placement(const Observation& obs) QBEAM_REQUIRES(rt::loop_thread);
+  void start_placement_attempt() QBEAM_REQUIRES(rt::loop_thread);
+  void publish_q() QBEAM_REQUIRES(rt::loop_thread);
+  void publish_status() QBEAM_REQUIRES(rt::loop_thread);
   /// Hands an object the loop no longer uses back to housekeeping, which frees it.
-  void retire(const CommandBody& carrier);
+  void retire(const CommandBody& carrier) QBEAM_REQUIRES(rt::loop_thread);
 
   ExperimentConfig config_;
   std::unique_ptr<Plant> plant_;

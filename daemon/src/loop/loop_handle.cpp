@@ -38,7 +38,7 @@ LoopHandle::LoopHandle(ControlLoop& loop)
 LoopHandle::~LoopHandle() { loop_.attached_.store(false); }
 
 std::uint64_t LoopHandle::post(OwnedCommand command) {
-  const std::lock_guard<std::mutex> lock(producers_);
+  const MutexLock lock(producers_);
   Command queued = command.get();
   queued.ticket = next_ticket_;
   if (!commands_.try_push(queued)) {

@@ -7,7 +7,6 @@
 #include <cstdint>
 #include <functional>
 #include <memory>
-#include <mutex>
 #include <optional>
 
 #include "loop/command.hpp"
@@ -15,6 +14,7 @@
 #include "qbeam/core/experiment.hpp"
 #include "qbeam/core/mlp.hpp"
 #include "qbeam/core/network_fit.hpp"
+#include "qbeam/core/thread_safety.hpp"
 
 namespace qbeam::daemon {
 
@@ -89,8 +89,8 @@ class LoopHandle {
                 Eigen::MatrixXi& visits) const;
 
   ControlLoop& loop_;
-  std::mutex producers_;  ///< orders post() callers; never taken by the loop
-  std::uint64_t next_ticket_ = 1;
+  Mutex producers_;  ///< orders post() callers; never taken by the loop
+  std::uint64_t next_ticket_ QBEAM_GUARDED_BY(producers_) = 1;
   ControlLoop::CommandRing::Producer commands_;
   ControlLoop::TelemetryRing::Consumer telemetry_;
   ControlLoop::TrialRing::Consumer trials_;

@@ -10,6 +10,7 @@
 #include <string_view>
 
 #include "qbeam/core/simulated_rig.hpp"
+#include "rt/loop_thread.hpp"
 
 namespace qbeam::daemon {
 
@@ -64,39 +65,39 @@ class Plant {
   virtual ~Plant() = default;
 
   /// The newest measurement. @note Must be real-time safe.
-  virtual Measurement read() = 0;
+  virtual Measurement read() QBEAM_REQUIRES(rt::loop_thread) = 0;
   /// Commands the beam angle, rad. @note Must be real-time safe.
-  virtual void write(double angle_rad) = 0;
+  virtual void write(double angle_rad) QBEAM_REQUIRES(rt::loop_thread) = 0;
   /// Whether the newest write() reached the plant whole (a rig: its servo message went out to the
   /// port, or the servo already held that command). @note Must be real-time safe.
-  [[nodiscard]] virtual bool delivered() const { return true; }
+  [[nodiscard]] virtual bool delivered() const QBEAM_REQUIRES(rt::loop_thread) { return true; }
   /// Places the ball for a trial start where the plant can (the simulation); false on a rig,
   /// where a trial starts wherever the ball is. @note Must be real-time safe.
-  virtual bool place_ball(double /*position_m*/) { return false; }
+  virtual bool place_ball(double /*position_m*/) QBEAM_REQUIRES(rt::loop_thread) { return false; }
   /// Restarts the plant's own random streams from `seed` (the simulation's sensor noise; a rig
   /// has none): a seeded session then meets the same noise each time. @note Must be real-time
   /// safe.
-  virtual void reseed(std::uint64_t /*seed*/) {}
+  virtual void reseed(std::uint64_t /*seed*/) QBEAM_REQUIRES(rt::loop_thread) {}
   /// The control period from the next read on (an identification runs at its own); a rig, read
   /// for its newest report, has nothing to change. @note Must be real-time safe.
-  virtual void set_period(double /*period_s*/) {}
+  virtual void set_period(double /*period_s*/) QBEAM_REQUIRES(rt::loop_thread) {}
   [[nodiscard]] virtual PlantKind kind() const = 0;
   [[nodiscard]] std::string_view name() const {
     return kPlantKindNames[static_cast<std::size_t>(kind())];
   }
   /// The first fault since the last reset_fault(); the loop latches `safe` on it.
   /// @note Must be real-time safe.
-  [[nodiscard]] virtual Fault fault() const { return Fault::kNone; }
+  [[nodiscard]] virtual Fault fault() const QBEAM_REQUIRES(rt::loop_thread) { return Fault::kNone; }
   /// Whether the plant can be controlled now (a rig: linked and reporting).
   /// @note Must be real-time safe.
-  [[nodiscard]] virtual bool ready() const { return true; }
+  [[nodiscard]] virtual bool ready() const QBEAM_REQUIRES(rt::loop_thread) { return true; }
   /// Clears the latched fault; false while its cause persists. @note Must be real-time safe.
-  virtual bool reset_fault() { return true; }
+  virtual bool reset_fault() QBEAM_REQUIRES(rt::loop_thread) { return true; }
 
   /// status.plant of the API. Any thread but the loop's.
-  [[nodiscard]] virtual nlohmann::json describe() const = 0;
+  [[nodiscard]] virtual nlohmann::json describe() const QBEAM_EXCLUDES(rt::loop_thread) = 0;
   /// The link, the newest report and the counters. Any thread but the loop's.
-  [[nodiscard]] virtual PlantHealth health() const { return {}; }
+  [[nodiscard]] virtual PlantHealth health() const QBEAM_EXCLUDES(rt::loop_thread) { return {}; }
   /// A new calibration (the rig's; the simulation has none). Any thread.
   virtual void set_calibration(const Calibration& /*calibration*/) {}
 };

@@ -26,7 +26,7 @@ class SimPlant final : public Plant {
     stall_for_s_ = for_s;
   }
 
-  Measurement read() override {
+  Measurement read() QBEAM_REQUIRES(rt::loop_thread) override {
     if (stall_after_s_ > 0.0) {
       stall_if_due();
     }
@@ -36,15 +36,19 @@ class SimPlant final : public Plant {
     started_ = true;
     return rig_.measure();
   }
-  void write(double angle_rad) override { command_rad_ = angle_rad; }
-  bool place_ball(double position_m) override {
+  void write(double angle_rad) QBEAM_REQUIRES(rt::loop_thread) override {
+    command_rad_ = angle_rad;
+  }
+  bool place_ball(double position_m) QBEAM_REQUIRES(rt::loop_thread) override {
     rig_.place_ball(position_m);
     return true;
   }
-  void reseed(std::uint64_t seed) override { rig_.reseed(seed); }
-  void set_period(double period_s) override { period_s_ = period_s; }
+  void reseed(std::uint64_t seed) QBEAM_REQUIRES(rt::loop_thread) override { rig_.reseed(seed); }
+  void set_period(double period_s) QBEAM_REQUIRES(rt::loop_thread) override {
+    period_s_ = period_s;
+  }
   [[nodiscard]] PlantKind kind() const override { return PlantKind::kSim; }
-  [[nodiscard]] nlohmann::json describe() const override {
+  [[nodiscard]] nlohmann::json describe() const QBEAM_EXCLUDES(rt::loop_thread) override {
     return {{"kind", "simulated"}, {"sim_speed", sim_speed_}};
   }
   void set_sim_speed(double speed) { sim_speed_ = speed; }

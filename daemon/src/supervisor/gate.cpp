@@ -85,33 +85,33 @@ std::vector<GateTest> run_gate(const ExperimentConfig& config, const TabularPoli
 }
 
 void GateRecord::set(GateVerdict verdict) {
-  const std::lock_guard lock(mutex_);
+  const MutexLock lock(mutex_);
   verdict_ = std::move(verdict);
 }
 
 void GateRecord::forget(std::string_view controller) {
-  const std::lock_guard lock(mutex_);
+  const MutexLock lock(mutex_);
   if (verdict_) {
     std::erase_if(verdict_->tests, [&](const GateTest& t) { return t.controller == controller; });
   }
 }
 
 void GateRecord::chose(Mode mode) {
-  const std::lock_guard lock(mutex_);
+  const MutexLock lock(mutex_);
   if (verdict_) {
     verdict_->chosen = mode;
   }
 }
 
 void GateRecord::overridden(std::string asked) {
-  const std::lock_guard lock(mutex_);
+  const MutexLock lock(mutex_);
   if (verdict_) {
     verdict_->overridden_by = std::move(asked);
   }
 }
 
 void GateRecord::replace(GateTest test) {
-  const std::lock_guard lock(mutex_);
+  const MutexLock lock(mutex_);
   if (!verdict_) {
     verdict_ = GateVerdict{};  // no session tested anything: the wanted and chosen modes stay idle
   }
@@ -121,7 +121,7 @@ void GateRecord::replace(GateTest test) {
 }
 
 std::optional<GateVerdict> GateRecord::get() const {
-  const std::lock_guard lock(mutex_);
+  const MutexLock lock(mutex_);
   return verdict_;
 }
 

@@ -3,7 +3,6 @@
 /// tabular and network controllers are tested on the plant model from the standard starts, and
 /// the daemon switches to one only if it passed.
 
-#include <mutex>
 #include <optional>
 #include <string>
 #include <vector>
@@ -12,6 +11,7 @@
 #include "qbeam/core/experiment_config.hpp"
 #include "qbeam/core/mlp.hpp"
 #include "qbeam/core/policy.hpp"
+#include "qbeam/core/thread_safety.hpp"
 
 namespace qbeam::daemon {
 
@@ -72,8 +72,8 @@ class GateRecord {
   [[nodiscard]] std::optional<GateVerdict> get() const;
 
  private:
-  mutable std::mutex mutex_;
-  std::optional<GateVerdict> verdict_;
+  mutable Mutex mutex_;
+  std::optional<GateVerdict> verdict_ QBEAM_GUARDED_BY(mutex_);
 };
 
 }  // namespace qbeam::daemon

@@ -44,9 +44,9 @@ Identifications::~Identifications() {
 }
 
 void Identifications::start(const IdentificationRequest& request) {
-  const std::lock_guard<std::mutex> order(starts_);
+  const MutexLock order(starts_);
   {
-    const std::lock_guard<std::mutex> lock(mutex_);
+    const MutexLock lock(mutex_);
     if (state_ == IdentificationState::kRecording || state_ == IdentificationState::kFitting) {
       throw Refused(Refusal::kIdentifying,
                     std::string("an identification is ") +
@@ -73,7 +73,7 @@ void Identifications::start(const IdentificationRequest& request) {
   {
     // Recording from before the post, so that however soon the loop hands the run back, ended()
     // finds it recording; a refusal puts back what was before.
-    const std::lock_guard<std::mutex> lock(mutex_);
+    const MutexLock lock(mutex_);
     if (worker_.joinable()) {
       worker_.join();  // the last fit has ended (its state says so): its thread is done
     }
@@ -106,7 +106,7 @@ void Identifications::start(const IdentificationRequest& request) {
 }
 
 void Identifications::restore_if_recording() {
-  const std::lock_guard<std::mutex> lock(mutex_);
+  const MutexLock lock(mutex_);
   if (state_ == IdentificationState::kRecording) {
     state_ = before_.state;
     request_ = before_.request;
@@ -135,7 +135,7 @@ void Identifications::ended(std::unique_ptr<IdentificationRun> run) {
     restore_if_recording();  // start() says so to its caller, or said so; what was before stays
     return;
   }
-  const std::lock_guard<std::mutex> lock(mutex_);
+  const MutexLock lock(mutex_);
   ended_at_ = utc_timestamp();
   resumed_mode_ = run->resumed() ? std::string(mode_name(*run->resumed())) : std::string();
   if (!resumed_mode_.empty()) {
@@ -197,7 +197,7 @@ void Identifications::fit(std::unique_ptr<IdentificationRun> run) {
     state = IdentificationState::kFailed;
     message = std::string("the fit failed: ") + e.what();
   }
-  const std::lock_guard<std::mutex> lock(mutex_);
+  const MutexLock lock(mutex_);
   state_ = state;
   ended_at_ = utc_timestamp();
   if (state == IdentificationState::kCompleted) {
@@ -214,18 +214,18 @@ void Identifications::fit(std::unique_ptr<IdentificationRun> run) {
 }
 
 IdentificationState Identifications::state() const {
-  const std::lock_guard<std::mutex> lock(mutex_);
+  const MutexLock lock(mutex_);
   return state_;
 }
 
 json Identifications::resumed_mode() const {
-  const std::lock_guard<std::mutex> lock(mutex_);
+  const MutexLock lock(mutex_);
   return resumed_mode_.empty() ? json(nullptr) : json(resumed_mode_);
 }
 
 json Identifications::describe() const {
   const LoopStatus st = loop_.status();
-  const std::lock_guard<std::mutex> lock(mutex_);
+  const MutexLock lock(mutex_);
   json out{{"state", kIdentificationStateNames[static_cast<std::size_t>(state_)]},
            {"message", message_.empty() ? json(nullptr) : json(message_)},
            {"started_at", started_at_.empty() ? json(nullptr) : json(started_at_)},
@@ -250,7 +250,7 @@ json Identifications::describe() const {
 }
 
 std::optional<json> Identifications::profile() const {
-  const std::lock_guard<std::mutex> lock(mutex_);
+  const MutexLock lock(mutex_);
   if (result_.is_null()) {
     return std::nullopt;
   }

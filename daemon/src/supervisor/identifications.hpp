@@ -9,7 +9,6 @@
 #include <cstdint>
 #include <filesystem>
 #include <memory>
-#include <mutex>
 #include <nlohmann/json.hpp>
 #include <optional>
 #include <string>
@@ -18,6 +17,7 @@
 
 #include "loop/identification_run.hpp"
 #include "loop/loop_handle.hpp"
+#include "qbeam/core/thread_safety.hpp"
 #include "supervisor/refusal.hpp"
 #include "supervisor/runtime_config.hpp"
 
@@ -82,18 +82,19 @@ class Identifications {
   RuntimeConfig& config_;
   const std::filesystem::path state_dir_;
   const std::atomic<bool>& closing_;
-  std::mutex starts_;         ///< orders start(): one is under way at a time
-  mutable std::mutex mutex_;  ///< guards what follows, never while waiting on the loop
-  IdentificationState state_ = IdentificationState::kNone;
-  IdentificationRequest request_;
-  std::string started_at_;
-  std::string ended_at_;
+  Mutex starts_;         ///< orders start(): one is under way at a time
+  mutable Mutex mutex_;  ///< guards what follows, never while waiting on the loop
+  IdentificationState state_ QBEAM_GUARDED_BY(mutex_) = IdentificationState::kNone;
+  IdentificationRequest request_ QBEAM_GUARDED_BY(mutex_);
+  std::string started_at_ QBEAM_GUARDED_BY(mutex_);
+  std::string ended_at_ QBEAM_GUARDED_BY(mutex_);
   /// The mode the loop went back to when the newest record ended (a stop or a whole record; not
   /// a mode asked for, an e-stop or a fault, which chose their own); empty before any.
-  std::string resumed_mode_;
-  std::string message_;  ///< why it stopped, faulted or failed; the record's timing warning
-  std::int64_t fit_started_ns_ = 0;
-  nlohmann::json result_;  ///< identification.json, once completed
+  std::string resumed_mode_ QBEAM_GUARDED_BY(mutex_);
+  std::string message_
+      QBEAM_GUARDED_BY(mutex_);  ///< why it stopped, faulted or failed; the record's timing warning
+  std::int64_t fit_started_ns_ QBEAM_GUARDED_BY(mutex_) = 0;
+  nlohmann::json result_ QBEAM_GUARDED_BY(mutex_);  ///< identification.json, once completed
   struct Shown {
     IdentificationState state;
     IdentificationRequest request;
@@ -101,7 +102,7 @@ class Identifications {
     std::string ended_at;
     std::string message;
   };
-  Shown before_{};  ///< what start() replaced, until the loop runs it
+  Shown before_ QBEAM_GUARDED_BY(mutex_){};  ///< what start() replaced, until the loop runs it
   std::thread worker_;
 };
 

@@ -85,7 +85,7 @@ LearningSessions::~LearningSessions() {
 }
 
 SessionRecord LearningSessions::start(const SessionRequest& request, Wait wait) {
-  const std::lock_guard<std::mutex> order(starts_);
+  const MutexLock order(starts_);
   const auto learn = config_.read([](const ServeConfig& c) { return c.experiment.learn; });
   SessionRecord record;
   record.state = SessionState::kPending;
@@ -284,7 +284,7 @@ void LearningSessions::finish(LoopStatus status) {
   std::optional<Mode> asked;
   log_.update_last([&](SessionRecord* s) {
     {
-      const std::lock_guard<std::mutex> order(asked_);
+      const MutexLock order(asked_);
       if (asked_ticket_ > pending_ticket_) {
         asked = asked_mode_;
       } else if (!end.next_round) {
@@ -408,7 +408,7 @@ void LearningSessions::start_next_round(const SessionRecord& current, Mode fallb
 
 std::uint64_t LearningSessions::post_asked_mode(Mode mode,
                                                 const std::function<std::uint64_t()>& post) {
-  const std::lock_guard<std::mutex> order(asked_);
+  const MutexLock order(asked_);
   const std::uint64_t ticket = post();
   if (ticket != 0) {
     asked_ticket_ = ticket;

@@ -7,11 +7,11 @@
 #include <atomic>
 #include <cstdint>
 #include <functional>
-#include <mutex>
 #include <string>
 #include <thread>
 
 #include "loop/loop_handle.hpp"
+#include "qbeam/core/thread_safety.hpp"
 #include "supervisor/gate.hpp"
 #include "supervisor/model_refiner.hpp"
 #include "supervisor/network_slot.hpp"
@@ -130,13 +130,14 @@ class LearningSessions {
   ModelRefiner& refiner_;
   RuntimeConfig& config_;
   const std::atomic<bool>& closing_;
-  std::mutex starts_;                 ///< orders start(): one session is opened at a time
+  Mutex starts_;                      ///< orders start(): one session is opened at a time
   std::uint64_t pending_ticket_ = 0;  ///< the newest session's command; under the log's lock
-  std::mutex asked_;                  ///< orders post_asked_mode() against a session's end
-  std::uint64_t asked_ticket_ = 0;    ///< the newest asked mode's command; under asked_
-  Mode asked_mode_ = Mode::kIdle;     ///< under asked_
-  int completed_seen_ = 0;            ///< housekeeping's
-  std::thread worker_;                ///< finishes a completed session; housekeeping's
+  Mutex asked_;                       ///< orders post_asked_mode() against a session's end
+  std::uint64_t asked_ticket_ QBEAM_GUARDED_BY(asked_) =
+      0;  ///< the newest asked mode's command; under asked_
+  Mode asked_mode_ QBEAM_GUARDED_BY(asked_) = Mode::kIdle;  ///< under asked_
+  int completed_seen_ = 0;                                  ///< housekeeping's
+  std::thread worker_;  ///< finishes a completed session; housekeeping's
   GateRecord gate_;
 };
 

@@ -18,7 +18,7 @@ void ModelRefiner::record(const TelemetrySample& sample) {
     if (action >= 0) {
       // The same reward the learner paid: eq. (7) plus the penalties on the angle taken.
       const double reward = space_.reward(before, previous_.angle_rad, angle_before_previous_);
-      const std::lock_guard<std::mutex> lock(mutex_);
+      const MutexLock lock(mutex_);
       transitions_.push_back(
           Transition{space_.state_of(before), action, reward, space_.state_of(after)});
     }
@@ -32,7 +32,7 @@ void ModelRefiner::record(const TelemetrySample& sample) {
 int ModelRefiner::refine(Eigen::MatrixXd& q, Eigen::MatrixXi& visits) {
   QAgent model(space_.states(), space_.actions(), learn_, 1);
   {
-    const std::lock_guard<std::mutex> lock(mutex_);
+    const MutexLock lock(mutex_);
     for (const auto& t : transitions_) {
       model.update(t.state, t.action, t.reward, t.next_state);
     }
@@ -45,7 +45,7 @@ int ModelRefiner::refine(Eigen::MatrixXd& q, Eigen::MatrixXi& visits) {
 }
 
 std::size_t ModelRefiner::samples() const {
-  const std::lock_guard<std::mutex> lock(mutex_);
+  const MutexLock lock(mutex_);
   return transitions_.size();
 }
 

@@ -4,12 +4,12 @@
 /// period).
 
 #include <Eigen/Core>
-#include <mutex>
 #include <vector>
 
 #include "loop/control_loop.hpp"
 #include "qbeam/core/learning_params.hpp"
 #include "qbeam/core/learning_space.hpp"
+#include "qbeam/core/thread_safety.hpp"
 
 namespace qbeam::daemon {
 
@@ -36,8 +36,8 @@ class ModelRefiner {
 
   const LearningSpace& space_;
   const LearningParams learn_;  ///< model.* keys are fixed while running
-  mutable std::mutex mutex_;    ///< guards transitions_
-  std::vector<Transition> transitions_;
+  mutable Mutex mutex_;         ///< guards transitions_
+  std::vector<Transition> transitions_ QBEAM_GUARDED_BY(mutex_);
   // the housekeeping thread's own
   TelemetrySample previous_;
   bool have_previous_ = false;

@@ -70,7 +70,7 @@ json trial_json(const TrialRecord& t) {
 void SessionLog::load() {
   const fs::path dir = store_.dir() / "trials";
   const fs::path index = dir / "index.csv";
-  const std::lock_guard<std::mutex> lock(mutex_);
+  const MutexLock lock(mutex_);
   if (fs::exists(index)) {
     std::istringstream in(read_text_file(index));
     std::string line;
@@ -158,7 +158,7 @@ void SessionLog::load() {
 }
 
 void SessionLog::add_samples(std::span<const TelemetrySample> samples) {
-  const std::lock_guard<std::mutex> lock(mutex_);
+  const MutexLock lock(mutex_);
   for (const auto& sample : samples) {
     if (sample.mode != Mode::kLearn || sample.trial < 0) {
       continue;
@@ -182,7 +182,7 @@ void SessionLog::record_trial(const TrialSummary& trial, int loop_trials) {
   std::string index;
   std::string id;
   {
-    const std::lock_guard<std::mutex> lock(mutex_);
+    const MutexLock lock(mutex_);
     if (sessions_.empty() || sessions_.back().state != SessionState::kRunning) {
       // A session the API did not start (should not happen): give it a record all the same.
       SessionRecord r;
@@ -222,7 +222,7 @@ void SessionLog::record_trial(const TrialSummary& trial, int loop_trials) {
       prune_logs();
     }
   }
-  const std::lock_guard<std::mutex> lock(mutex_);
+  const MutexLock lock(mutex_);
   write_sessions_locked();
 }
 
@@ -278,7 +278,7 @@ void SessionLog::write_sessions_locked() {
 }
 
 bool SessionLog::update_last(const std::function<bool(SessionRecord*)>& change) {
-  const std::lock_guard<std::mutex> lock(mutex_);
+  const MutexLock lock(mutex_);
   const bool changed = change(sessions_.empty() ? nullptr : &sessions_.back());
   if (changed) {
     write_sessions_locked();
@@ -289,7 +289,7 @@ bool SessionLog::update_last(const std::function<bool(SessionRecord*)>& change) 
 SessionRecord SessionLog::open(
     SessionRecord record,
     const std::function<void(const SessionRecord* last, SessionRecord& next)>& check) {
-  const std::lock_guard<std::mutex> lock(mutex_);
+  const MutexLock lock(mutex_);
   check(sessions_.empty() ? nullptr : &sessions_.back(), record);
   record.id = sessions_.empty() ? 1 : sessions_.back().id + 1;
   rows_.clear();
@@ -298,7 +298,7 @@ SessionRecord SessionLog::open(
 }
 
 std::optional<SessionRecord> SessionLog::last() const {
-  const std::lock_guard<std::mutex> lock(mutex_);
+  const MutexLock lock(mutex_);
   if (sessions_.empty()) {
     return std::nullopt;
   }
@@ -306,13 +306,13 @@ std::optional<SessionRecord> SessionLog::last() const {
 }
 
 std::vector<SessionRecord> SessionLog::sessions() const {
-  const std::lock_guard<std::mutex> lock(mutex_);
+  const MutexLock lock(mutex_);
   return sessions_;
 }
 
 std::pair<std::vector<TrialRecord>, std::size_t> SessionLog::trials(std::size_t offset,
                                                                     std::size_t limit) const {
-  const std::lock_guard<std::mutex> lock(mutex_);
+  const MutexLock lock(mutex_);
   std::vector<TrialRecord> page;
   for (std::size_t i = offset; i < trials_.size() && i < offset + limit; ++i) {
     page.push_back(trials_[i]);
@@ -321,7 +321,7 @@ std::pair<std::vector<TrialRecord>, std::size_t> SessionLog::trials(std::size_t 
 }
 
 std::optional<TrialRecord> SessionLog::find_trial(const std::string& id) const {
-  const std::lock_guard<std::mutex> lock(mutex_);
+  const MutexLock lock(mutex_);
   for (const auto& t : trials_) {
     if (t.id == id) {
       return t;
@@ -332,7 +332,7 @@ std::optional<TrialRecord> SessionLog::find_trial(const std::string& id) const {
 
 std::optional<std::pair<SessionRecord, std::vector<TrialRecord>>> SessionLog::last_with_trials()
     const {
-  const std::lock_guard<std::mutex> lock(mutex_);
+  const MutexLock lock(mutex_);
   if (sessions_.empty()) {
     return std::nullopt;
   }
@@ -347,7 +347,7 @@ std::optional<std::pair<SessionRecord, std::vector<TrialRecord>>> SessionLog::la
 
 std::optional<std::string> SessionLog::csv(const std::string& id, int running_trial) const {
   {
-    const std::lock_guard<std::mutex> lock(mutex_);
+    const MutexLock lock(mutex_);
     if (!sessions_.empty() && running_trial >= 0 &&
         id == trial_id(sessions_.back().id, running_trial + 1)) {
       auto it = rows_.find(running_trial);

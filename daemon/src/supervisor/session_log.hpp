@@ -6,7 +6,6 @@
 #include <deque>
 #include <functional>
 #include <map>
-#include <mutex>
 #include <nlohmann/json_fwd.hpp>
 #include <optional>
 #include <span>
@@ -15,6 +14,7 @@
 #include <vector>
 
 #include "loop/control_loop.hpp"
+#include "qbeam/core/thread_safety.hpp"
 #include "supervisor/state_store.hpp"
 
 namespace qbeam::daemon {
@@ -106,17 +106,18 @@ class SessionLog {
   [[nodiscard]] std::optional<std::string> csv(const std::string& id, int running_trial) const;
 
  private:
-  void write_sessions_locked();
+  void write_sessions_locked() QBEAM_REQUIRES(mutex_);
   /// Deletes the oldest trial CSVs beyond keep_files_ (the housekeeping thread).
   void prune_logs();
 
   StateStore& store_;
-  mutable std::mutex mutex_;
-  std::vector<SessionRecord> sessions_;
-  std::vector<TrialRecord> trials_;
-  std::map<std::int32_t, std::string> rows_;  ///< samples of trials not yet ended
-  std::string index_;
-  int keep_files_ = 0;
+  mutable Mutex mutex_;
+  std::vector<SessionRecord> sessions_ QBEAM_GUARDED_BY(mutex_);
+  std::vector<TrialRecord> trials_ QBEAM_GUARDED_BY(mutex_);
+  std::map<std::int32_t, std::string> rows_
+      QBEAM_GUARDED_BY(mutex_);  ///< samples of trials not yet ended
+  std::string index_ QBEAM_GUARDED_BY(mutex_);
+  const int keep_files_ = 0;         ///< fixed at construction
   std::deque<std::string> on_disk_;  ///< trial CSV names, oldest first; the housekeeping thread's
   bool listed_ = false;              ///< on_disk_ read from the directory
   bool pruned_said_ = false;

@@ -56,7 +56,7 @@ bool StateStore::save(const fs::path& path, const std::string& text, const char*
 }
 
 void StateStore::save_q(const Eigen::MatrixXd& q, const Eigen::MatrixXi& visits) {
-  const std::lock_guard<std::mutex> lock(q_writers_);
+  const MutexLock lock(q_writers_);
   write_q(q, visits);
 }
 
@@ -77,7 +77,7 @@ bool StateStore::room_for_logs() {
   const double free_bytes =
       static_cast<double>(fs_stat.f_bavail) * static_cast<double>(fs_stat.f_frsize);
   const bool room = free_bytes >= reserve_bytes_;
-  const std::lock_guard<std::mutex> lock(mutex_);
+  const MutexLock lock(mutex_);
   if (!room && !health_.logs_paused) {
     const std::string why = "trial logs paused: " + fixed(free_bytes / 1024.0, 0) +
                             " KiB free on the state directory, below the reserve of " +
@@ -92,7 +92,7 @@ bool StateStore::room_for_logs() {
 }
 
 void StateStore::note_save(const char* what, const std::string& error) {
-  const std::lock_guard<std::mutex> lock(mutex_);
+  const MutexLock lock(mutex_);
   note_save_locked(what, error);
 }
 
@@ -117,14 +117,14 @@ void StateStore::mark_unsaved_locked(const char* what, const std::string& why) {
 }
 
 void StateStore::set_unwritable(const std::string& error) {
-  const std::lock_guard<std::mutex> lock(mutex_);
+  const MutexLock lock(mutex_);
   health_.writable = false;
   health_.last_error = error;
   health_.failing_since = utc_timestamp();
 }
 
 PersistenceHealth StateStore::health() const {
-  const std::lock_guard<std::mutex> lock(mutex_);
+  const MutexLock lock(mutex_);
   return health_;
 }
 

@@ -6,13 +6,13 @@
 #include <Eigen/Core>
 #include <cstdint>
 #include <filesystem>
-#include <mutex>
 #include <optional>
 #include <set>
 #include <string>
 
 #include "qbeam/core/learning_space.hpp"
 #include "qbeam/core/mlp.hpp"
+#include "qbeam/core/thread_safety.hpp"
 
 namespace qbeam::daemon {
 
@@ -45,7 +45,7 @@ class StateStore {
   /// newest table.
   template <class Snapshot>
   void save_q_from(const Snapshot& snapshot) {
-    const std::lock_guard<std::mutex> lock(q_writers_);
+    const MutexLock lock(q_writers_);
     Eigen::MatrixXd q;
     Eigen::MatrixXi visits;
     snapshot(q, visits);
@@ -71,14 +71,14 @@ class StateStore {
 
  private:
   void write_q(const Eigen::MatrixXd& q, const Eigen::MatrixXi& visits);
-  void note_save_locked(const char* what, const std::string& error);
-  void mark_unsaved_locked(const char* what, const std::string& why);
+  void note_save_locked(const char* what, const std::string& error) QBEAM_REQUIRES(mutex_);
+  void mark_unsaved_locked(const char* what, const std::string& why) QBEAM_REQUIRES(mutex_);
 
   const std::filesystem::path dir_;
   const double reserve_bytes_;
-  std::mutex q_writers_;      ///< orders writers of q.json
-  mutable std::mutex mutex_;  ///< guards health_
-  PersistenceHealth health_;
+  Mutex q_writers_;      ///< orders writers of q.json
+  mutable Mutex mutex_;  ///< guards health_
+  PersistenceHealth health_ QBEAM_GUARDED_BY(mutex_);
 };
 
 }  // namespace qbeam::daemon

@@ -7,13 +7,13 @@
 
 #include <atomic>
 #include <cstdint>
-#include <mutex>
 #include <optional>
 #include <string>
 
 #include "config/serve_config.hpp"
 #include "loop/loop_handle.hpp"
 #include "plant/firmata/calibration.hpp"
+#include "qbeam/core/thread_safety.hpp"
 #include "supervisor/housekeeping.hpp"
 #include "supervisor/identifications.hpp"
 #include "supervisor/learning_sessions.hpp"
@@ -40,19 +40,19 @@ struct ServeFacts {
 class CalibrationState {
  public:
   void set(const Calibration& calibration, bool saved) {
-    const std::lock_guard<std::mutex> lock(mutex_);
+    const MutexLock lock(mutex_);
     calibration_ = calibration;
     saved_ = saved;
   }
   [[nodiscard]] std::pair<Calibration, bool> get() const {
-    const std::lock_guard<std::mutex> lock(mutex_);
+    const MutexLock lock(mutex_);
     return {calibration_, saved_};
   }
 
  private:
-  mutable std::mutex mutex_;
-  Calibration calibration_;
-  bool saved_ = false;
+  mutable Mutex mutex_;
+  Calibration calibration_ QBEAM_GUARDED_BY(mutex_);
+  bool saved_ QBEAM_GUARDED_BY(mutex_) = false;
 };
 
 class Supervisor {

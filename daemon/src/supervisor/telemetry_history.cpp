@@ -9,7 +9,7 @@ void TelemetryHistory::append(std::span<const TelemetrySample> samples, std::siz
     return;
   }
   {
-    const std::lock_guard<std::mutex> lock(mutex_);
+    const MutexLock lock(mutex_);
     for (const auto& sample : samples) {
       samples_.push_back(sample);
       newest_ = sample.sequence;
@@ -24,9 +24,11 @@ void TelemetryHistory::append(std::span<const TelemetrySample> samples, std::siz
 std::vector<TelemetrySample> TelemetryHistory::after(std::optional<std::uint64_t> after,
                                                      std::size_t limit,
                                                      std::chrono::milliseconds wait) {
-  std::unique_lock<std::mutex> lock(mutex_);
+  MutexLock lock(mutex_);
   if (after && wait.count() > 0) {
-    cv_.wait_for(lock, wait, [&] { return closed_ || (!samples_.empty() && newest_ > *after); });
+    cv_.wait_for(lock.native(), wait, [&]() QBEAM_REQUIRES(mutex_) {
+      return closed_ || (!samples_.empty() && newest_ > *after);
+    });
   }
   auto first = samples_.begin();
   if (after) {
@@ -44,13 +46,13 @@ std::vector<TelemetrySample> TelemetryHistory::after(std::optional<std::uint64_t
 }
 
 std::uint64_t TelemetryHistory::newest_sequence() const {
-  const std::lock_guard<std::mutex> lock(mutex_);
+  const MutexLock lock(mutex_);
   return newest_;
 }
 
 void TelemetryHistory::close() {
   {
-    const std::lock_guard<std::mutex> lock(mutex_);
+    const MutexLock lock(mutex_);
     closed_ = true;
   }
   cv_.notify_all();

@@ -6,12 +6,12 @@
 #include <condition_variable>
 #include <cstdint>
 #include <deque>
-#include <mutex>
 #include <optional>
 #include <span>
 #include <vector>
 
 #include "loop/control_loop.hpp"
+#include "qbeam/core/thread_safety.hpp"
 
 namespace qbeam::daemon {
 
@@ -29,11 +29,11 @@ class TelemetryHistory {
   void close();
 
  private:
-  mutable std::mutex mutex_;
+  mutable Mutex mutex_;
   std::condition_variable cv_;
-  std::deque<TelemetrySample> samples_;
-  std::uint64_t newest_ = 0;
-  bool closed_ = false;
+  std::deque<TelemetrySample> samples_ QBEAM_GUARDED_BY(mutex_);
+  std::uint64_t newest_ QBEAM_GUARDED_BY(mutex_) = 0;
+  bool closed_ QBEAM_GUARDED_BY(mutex_) = false;
 };
 
 }  // namespace qbeam::daemon

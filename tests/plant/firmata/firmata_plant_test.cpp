@@ -44,8 +44,14 @@ class FirmataPlantTest : public test::TempDirTest {
     p.sample_timeout_periods = 20;
     return p;
   }
+  /// The API's status.plant. The test is the loop's thread and the API's by turns, never both at
+  /// once, which the analysis cannot see.
+  static nlohmann::json status_of(const FirmataPlant& plant) QBEAM_NO_THREAD_SAFETY_ANALYSIS {
+    return plant.describe();
+  }
   /// One period as the loop runs it.
-  static Measurement period(FirmataPlant& plant, double angle_rad = 0.0) {
+  static Measurement period(FirmataPlant& plant, double angle_rad = 0.0)
+      QBEAM_REQUIRES(rt::loop_thread) {
     const Measurement m = plant.read();
     plant.write(angle_rad);
     std::this_thread::sleep_for(std::chrono::duration<double>(kPeriod_s));
@@ -54,7 +60,7 @@ class FirmataPlantTest : public test::TempDirTest {
   /// Runs periods until `done` (true) or `timeout` (false).
   template <class Done>
   static bool run_until(FirmataPlant& plant, Done done, std::chrono::milliseconds timeout,
-                        double angle_rad = 0.0) {
+                        double angle_rad = 0.0) QBEAM_REQUIRES(rt::loop_thread) {
     const auto deadline = std::chrono::steady_clock::now() + timeout;
     while (std::chrono::steady_clock::now() < deadline) {
       period(plant, angle_rad);
@@ -64,9 +70,9 @@ class FirmataPlantTest : public test::TempDirTest {
     }
     return false;
   }
-  static bool ready_soon(FirmataPlant& plant) {
+  static bool ready_soon(FirmataPlant& plant) QBEAM_REQUIRES(rt::loop_thread) {
     return run_until(
-        plant, [&] { return plant.ready(); }, 5s);
+        plant, [&]() QBEAM_REQUIRES(rt::loop_thread) { return plant.ready(); }, 5s);
   }
   [[nodiscard]] std::filesystem::path link() const { return dir_ / "arduino"; }
 
@@ -90,11 +96,12 @@ class FirmataPlantTest : public test::TempDirTest {
 };
 
 TEST_F(FirmataPlantTest, HandshakesByBannerReadsTheRailAndWritesTheServoOnlyOnChange) {
+  const OnThread as_loop(rt::loop_thread);  // the test plays the loop's thread
   const Rig rig = connect();
   test::FakeArduino& board = rig.board;
   FirmataPlant& plant = rig.plant;
-  ASSERT_TRUE(ready_soon(plant)) << plant.describe().dump();
-  const auto status = plant.describe();
+  ASSERT_TRUE(ready_soon(plant)) << status_of(plant).dump();
+  const auto status = status_of(plant);
   EXPECT_EQ(status.at("backend"), "termios");  // libserialport 0.1.1 refuses ptys
   EXPECT_TRUE(status.contains("backend_reason"));
   EXPECT_EQ(status.at("board").at("firmware"), "StandardFirmata.ino");
@@ -150,6 +157,7 @@ std::pair<int, int> policy_of_thread(const std::string& name) {
 }
 
 TEST_F(FirmataPlantTest, TheLinkThreadRunsAtThePriorityAskedWhereAllowed) {
+  const OnThread as_loop(rt::loop_thread);  // the test plays the loop's thread
   // The daemon asks for one below the loop's; without the privilege it is SCHED_OTHER.
   const Rig rig = connect();
   ASSERT_TRUE(ready_soon(rig.plant));
@@ -170,6 +178,7 @@ TEST_F(FirmataPlantTest, TheLinkThreadRunsAtThePriorityAskedWhereAllowed) {
 }
 
 TEST_F(FirmataPlantTest, TheLoopsSideNeverReadsThePort) {
+  const OnThread as_loop(rt::loop_thread);  // the test plays the loop's thread
   // A read(2) of a tty that has nothing waits for the kernel's worker that hands received bytes
   // to the line discipline, at normal priority: a CI run's loop met 4 overruns so, on an
   // emulated Uno. The link thread reads; the loop's read() only takes what it brought.
@@ -189,17 +198,19 @@ TEST_F(FirmataPlantTest, TheLoopsSideNeverReadsThePort) {
 }
 
 TEST_F(FirmataPlantTest, QueriesABoardThatDoesNotAnnounceItself) {
+  const OnThread as_loop(rt::loop_thread);  // the test plays the loop's thread
   test::FakeArduino::Options options;
   options.banner = false;
   const Rig rig = connect(options);
   test::FakeArduino& board = rig.board;
   FirmataPlant& plant = rig.plant;
-  ASSERT_TRUE(ready_soon(plant)) << plant.describe().dump();
-  EXPECT_EQ(plant.describe().at("board").at("announced"), false);
+  ASSERT_TRUE(ready_soon(plant)) << status_of(plant).dump();
+  EXPECT_EQ(status_of(plant).at("board").at("announced"), false);
   EXPECT_GE(board.version_queries(), 1);
 }
 
 TEST_F(FirmataPlantTest, ASilentBoardNeverComesUpAndSaysWhy) {
+  const OnThread as_loop(rt::loop_thread);  // the test plays the loop's thread
   test::FakeArduino::Options options;
   options.banner = false;
   options.answer_queries = false;
@@ -208,8 +219,8 @@ TEST_F(FirmataPlantTest, ASilentBoardNeverComesUpAndSaysWhy) {
   p.reply_timeout_s = 0.2;
   FirmataPlant& plant = connect(options, default_calibration(0.40), p).plant;
   EXPECT_FALSE(run_until(
-      plant, [&] { return plant.ready(); }, 1500ms));
-  const auto status = plant.describe();
+      plant, [&]() QBEAM_REQUIRES(rt::loop_thread) { return plant.ready(); }, 1500ms));
+  const auto status = status_of(plant);
   EXPECT_EQ(status.at("link"), "connecting");
   EXPECT_NE(status.at("last_error").get<std::string>().find("no Firmata version report"),
             std::string::npos)
@@ -223,6 +234,7 @@ TEST_F(FirmataPlantTest, ASilentBoardNeverComesUpAndSaysWhy) {
 }
 
 TEST_F(FirmataPlantTest, GarbageCostsOnlyTheBrokenMessages) {
+  const OnThread as_loop(rt::loop_thread);  // the test plays the loop's thread
   const Rig rig = connect();
   test::FakeArduino& board = rig.board;
   FirmataPlant& plant = rig.plant;
@@ -246,6 +258,7 @@ TEST_F(FirmataPlantTest, GarbageCostsOnlyTheBrokenMessages) {
 }
 
 TEST_F(FirmataPlantTest, HangupFaultsAtOnceAndTheLinkComesBackWhenThePortReturns) {
+  const OnThread as_loop(rt::loop_thread);  // the test plays the loop's thread
   const Rig rig = connect();
   test::FakeArduino& board = rig.board;
   FirmataPlant& plant = rig.plant;
@@ -267,7 +280,7 @@ TEST_F(FirmataPlantTest, HangupFaultsAtOnceAndTheLinkComesBackWhenThePortReturns
   board.link_at(link());
   ASSERT_TRUE(run_until(
       plant, [&] { return plant.link_up(); }, 5s))
-      << plant.describe().dump();
+      << status_of(plant).dump();
   EXPECT_EQ(plant.connects(), 2U);
   EXPECT_EQ(plant.fault(), Fault::kHangup);  // latched until reset
   EXPECT_TRUE(plant.reset_fault());
@@ -275,13 +288,14 @@ TEST_F(FirmataPlantTest, HangupFaultsAtOnceAndTheLinkComesBackWhenThePortReturns
 }
 
 TEST_F(FirmataPlantTest, ReportsThatStopFaultAsNoSampleAndReconnect) {
+  const OnThread as_loop(rt::loop_thread);  // the test plays the loop's thread
   const Rig rig = connect();
   test::FakeArduino& board = rig.board;
   FirmataPlant& plant = rig.plant;
   ASSERT_TRUE(ready_soon(plant));
   board.pause_reports(true);
   ASSERT_TRUE(run_until(
-      plant, [&] { return plant.fault() != Fault::kNone; }, 1s));
+      plant, [&]() QBEAM_REQUIRES(rt::loop_thread) { return plant.fault() != Fault::kNone; }, 1s));
   EXPECT_EQ(plant.fault(), Fault::kNoSample);
   board.pause_reports(false);
   ASSERT_TRUE(run_until(
@@ -290,6 +304,7 @@ TEST_F(FirmataPlantTest, ReportsThatStopFaultAsNoSampleAndReconnect) {
 }
 
 TEST_F(FirmataPlantTest, AStuckSensorFaultsOnlyOnceTheBeamTiltedBothWays) {
+  const OnThread as_loop(rt::loop_thread);  // the test plays the loop's thread
   const Rig rig = connect();
   test::FakeArduino& board = rig.board;
   FirmataPlant& plant = rig.plant;
@@ -297,12 +312,14 @@ TEST_F(FirmataPlantTest, AStuckSensorFaultsOnlyOnceTheBeamTiltedBothWays) {
   board.stick_at(400);
   // Level beam: a ball at rest reads the same; that is no fault.
   EXPECT_FALSE(run_until(
-      plant, [&] { return plant.fault() != Fault::kNone; }, 800ms, 0.0));
+      plant, [&]() QBEAM_REQUIRES(rt::loop_thread) { return plant.fault() != Fault::kNone; }, 800ms,
+      0.0));
   // Tilted one way, then the other: a real ball would have rolled.
   run_until(
       plant, [] { return false; }, 300ms, 0.1);
   EXPECT_TRUE(run_until(
-      plant, [&] { return plant.fault() != Fault::kNone; }, 1s, -0.1));
+      plant, [&]() QBEAM_REQUIRES(rt::loop_thread) { return plant.fault() != Fault::kNone; }, 1s,
+      -0.1));
   EXPECT_EQ(plant.fault(), Fault::kStuckSensor);
   EXPECT_TRUE(plant.link_up());  // the link is fine; the beam is levelled by the loop
   board.stick_at(-1);
@@ -310,6 +327,7 @@ TEST_F(FirmataPlantTest, AStuckSensorFaultsOnlyOnceTheBeamTiltedBothWays) {
 }
 
 TEST_F(FirmataPlantTest, ReadingsOffTheCalibratedBeamFault) {
+  const OnThread as_loop(rt::loop_thread);  // the test plays the loop's thread
   Calibration c = default_calibration(0.40);
   c.points[0] = {200.0, 0.0};
   c.points[1] = {900.0, 0.40};
@@ -320,11 +338,12 @@ TEST_F(FirmataPlantTest, ReadingsOffTheCalibratedBeamFault) {
   EXPECT_EQ(plant.fault(), Fault::kNone);  // the ball at 10 cm reads 256 → 3.2 cm
   board.stick_at(20);                      // a broken wire reads near 0 → −10.3 cm
   ASSERT_TRUE(run_until(
-      plant, [&] { return plant.fault() != Fault::kNone; }, 1s));
+      plant, [&]() QBEAM_REQUIRES(rt::loop_thread) { return plant.fault() != Fault::kNone; }, 1s));
   EXPECT_EQ(plant.fault(), Fault::kOutOfRange);
 }
 
 TEST_F(FirmataPlantTest, ANewCalibrationAppliesToTheNextReadAndMovesTheLevel) {
+  const OnThread as_loop(rt::loop_thread);  // the test plays the loop's thread
   const Rig rig = connect();
   test::FakeArduino& board = rig.board;
   FirmataPlant& plant = rig.plant;
@@ -340,13 +359,14 @@ TEST_F(FirmataPlantTest, ANewCalibrationAppliesToTheNextReadAndMovesTheLevel) {
 }
 
 TEST_F(FirmataPlantTest, ABoardThatRebootsIsReconnected) {
+  const OnThread as_loop(rt::loop_thread);  // the test plays the loop's thread
   const Rig rig = connect();
   test::FakeArduino& board = rig.board;
   FirmataPlant& plant = rig.plant;
   ASSERT_TRUE(ready_soon(plant));
   board.inject({0xF9, 2, 5});  // the banner again, mid-run: a brownout reset
   ASSERT_TRUE(run_until(
-      plant, [&] { return plant.fault() != Fault::kNone; }, 1s));
+      plant, [&]() QBEAM_REQUIRES(rt::loop_thread) { return plant.fault() != Fault::kNone; }, 1s));
   EXPECT_EQ(plant.fault(), Fault::kBoardReset);
   ASSERT_TRUE(run_until(
       plant, [&] { return plant.connects() == 2 && plant.link_up(); }, 5s));

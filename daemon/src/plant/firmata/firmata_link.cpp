@@ -48,7 +48,7 @@ void FirmataPlant::start(int fifo_priority) {
 
 void FirmataPlant::link_main() {
   double backoff_s = params_.reconnect_min_s;
-  std::unique_lock<std::mutex> lock(mutex_);
+  MutexLock lock(mutex_);
   while (!stop_.load()) {
     if (link_.load(std::memory_order_acquire) == kUp) {
       receive(lock);
@@ -80,7 +80,7 @@ void FirmataPlant::link_main() {
         log(kLogWarning, "serial: " + error + "; retrying in " + fixed(backoff_s, 2) + " s");
       }
       last_error_ = error;
-      wake_.wait_for(lock, std::chrono::duration<double>(backoff_s),
+      wake_.wait_for(lock.native(), std::chrono::duration<double>(backoff_s),
                      [this] { return stop_.load(); });
       backoff_s = std::min(2.0 * backoff_s, params_.reconnect_max_s);
       continue;
@@ -109,17 +109,17 @@ void FirmataPlant::link_main() {
   }
 }
 
-void FirmataPlant::receive(std::unique_lock<std::mutex>& lock) {
+void FirmataPlant::receive(MutexLock& lock) {
   constexpr std::size_t kChunk = 256;
   auto rx = rx_.producer();
   if (rx_end_.load(std::memory_order_relaxed) != kRxOpen || rx.room() < kChunk) {
     // The reads ended (the loop faults and gives the port back), or the loop has not taken what
     // came (it is stopped or starting): nothing is read until it has.
-    wake_.wait_for(lock, std::chrono::milliseconds(5));
+    wake_.wait_for(lock.native(), std::chrono::milliseconds(5));
     return;
   }
   SerialPort& port = *port_;  // only this thread replaces it
-  lock.unlock();
+  mutex_.unlock();            // the port is read without the lock; `lock` still owns it after
   std::array<std::uint8_t, kChunk> buffer{};
   IoResult r{IoStatus::kWouldBlock, 0, 0};
   if (port.wait_readable(0.02)) {
@@ -132,20 +132,20 @@ void FirmataPlant::receive(std::unique_lock<std::mutex>& lock) {
   } else if (r.status != IoStatus::kWouldBlock) {
     rx_end_.store(r.status == IoStatus::kHangup ? kRxHangup : kRxError, std::memory_order_release);
   }
-  lock.lock();
+  mutex_.lock();
 }
 
 bool FirmataPlant::drain_output(double timeout_s) {
-  const std::lock_guard<std::mutex> lock(mutex_);
+  const MutexLock lock(mutex_);
   return link_.load(std::memory_order_acquire) == kUp && port_ && port_->drain(timeout_s);
 }
 
 void FirmataPlant::set_calibration(const Calibration& calibration) {
   {
-    const std::lock_guard<std::mutex> lock(calibration_writers_);
+    const MutexLock lock(calibration_writers_);
     calibration_in_.write(calibration);
   }
-  const std::lock_guard<std::mutex> lock(mutex_);
+  const MutexLock lock(mutex_);
   calibration_for_link_ = calibration;  // the next handshake's servo range and level
 }
 
@@ -164,7 +164,7 @@ PlantHealth FirmataPlant::health() const {
   h.decode_errors = c.decode_errors;
   h.connects = connects_.load(std::memory_order_relaxed);
   if (h.link != LinkState::kUp) {
-    const std::lock_guard<std::mutex> lock(mutex_);
+    const MutexLock lock(mutex_);
     h.last_error = last_error_;
   }
   return h;
@@ -173,7 +173,7 @@ PlantHealth FirmataPlant::health() const {
 nlohmann::json FirmataPlant::describe() const {
   const RigCounters c = counters();
   const std::uint8_t link = link_.load(std::memory_order_acquire);
-  const std::lock_guard<std::mutex> lock(mutex_);
+  const MutexLock lock(mutex_);
   nlohmann::json out{
       {"kind", "firmata"},
       {"serial", path_},

@@ -13,7 +13,6 @@
 #include <cstdint>
 #include <functional>
 #include <memory>
-#include <mutex>
 #include <optional>
 #include <string>
 
@@ -24,6 +23,7 @@
 #include "plant/firmata/serial_port.hpp"
 #include "plant/plant.hpp"
 #include "qbeam/core/experiment_config.hpp"
+#include "qbeam/core/thread_safety.hpp"
 #include "rt/seqlock.hpp"
 #include "rt/spsc_ring.hpp"
 #include "rt/thread.hpp"
@@ -64,17 +64,19 @@ class FirmataPlant final : public Plant {
   void start(int fifo_priority = 0);
 
   // --- the loop ---
-  Measurement read() override;
-  void write(double angle_rad) override;
-  [[nodiscard]] bool delivered() const override { return delivered_; }
-  [[nodiscard]] Fault fault() const override { return fault_; }
-  [[nodiscard]] bool ready() const override;
-  bool reset_fault() override;
+  Measurement read() QBEAM_REQUIRES(rt::loop_thread) override;
+  void write(double angle_rad) QBEAM_REQUIRES(rt::loop_thread) override;
+  [[nodiscard]] bool delivered() const QBEAM_REQUIRES(rt::loop_thread) override {
+    return delivered_;
+  }
+  [[nodiscard]] Fault fault() const QBEAM_REQUIRES(rt::loop_thread) override { return fault_; }
+  [[nodiscard]] bool ready() const QBEAM_REQUIRES(rt::loop_thread) override;
+  bool reset_fault() QBEAM_REQUIRES(rt::loop_thread) override;
   [[nodiscard]] PlantKind kind() const override { return PlantKind::kFirmata; }
 
   // --- any thread ---
-  [[nodiscard]] nlohmann::json describe() const override;
-  [[nodiscard]] PlantHealth health() const override;
+  [[nodiscard]] nlohmann::json describe() const QBEAM_EXCLUDES(rt::loop_thread) override;
+  [[nodiscard]] PlantHealth health() const QBEAM_EXCLUDES(rt::loop_thread) override;
   void set_calibration(const Calibration& calibration) override;
   /// Not from the loop's thread: it may wait for a write in progress to end.
   [[nodiscard]] RigCounters counters() const { return counters_.read(); }
@@ -90,7 +92,7 @@ class FirmataPlant final : public Plant {
   static LinkState link_state(std::uint8_t link);
 
   void link_main();
-  void receive(std::unique_lock<std::mutex>& lock);
+  void receive(MutexLock& lock) QBEAM_REQUIRES(mutex_);
   void fail(Fault fault, bool link_lost);
   void drain(std::int64_t now_ns);
   void check_sample(std::int64_t now_ns);
@@ -119,17 +121,17 @@ class FirmataPlant final : public Plant {
   std::condition_variable wake_;
 
   // Any thread (never the loop).
-  mutable std::mutex mutex_;
-  std::mutex calibration_writers_;
-  BoardInfo board_;
-  std::string backend_;
-  std::string fallback_reason_;
-  std::string last_error_;
-  std::uint64_t failed_attempts_ = 0;
+  mutable Mutex mutex_;
+  Mutex calibration_writers_;
+  BoardInfo board_ QBEAM_GUARDED_BY(mutex_);
+  std::string backend_ QBEAM_GUARDED_BY(mutex_);
+  std::string fallback_reason_ QBEAM_GUARDED_BY(mutex_);
+  std::string last_error_ QBEAM_GUARDED_BY(mutex_);
+  std::uint64_t failed_attempts_ QBEAM_GUARDED_BY(mutex_) = 0;
 
   // Calibration: written under calibration_writers_, read by the loop when the version moves.
   rt::Seqlock<Calibration> calibration_in_;
-  Calibration calibration_for_link_;  ///< under mutex_
+  Calibration calibration_for_link_ QBEAM_GUARDED_BY(mutex_);  ///< under mutex_
 
   // The loop's own.
   firmata::Decoder decoder_;
