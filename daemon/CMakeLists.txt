@@ -29,7 +29,8 @@ function(qbeam_daemon_library name)
 endfunction()
 
 # Real-time building blocks: rings with one end per thread, seqlocks, histograms, the FIFO thread.
-qbeam_daemon_library(qbeam_rt FOLDER rt SOURCES src/rt/thread.cpp DEPENDS Threads::Threads)
+qbeam_daemon_library(qbeam_rt FOLDER rt SOURCES src/rt/thread.cpp
+  DEPENDS qbeam::core_base Threads::Threads)
 # Clock, units' text, log lines, atomic files, trial ids, errors, the mode names.
 qbeam_daemon_library(qbeam_common FOLDER common
   SOURCES src/common/atomic_file.cpp src/common/clock.cpp src/common/log.cpp

@@ -26,7 +26,7 @@ LAYERS = {
     "core/identification": ["core/control"],
     "core/experiment": ["core/learning", "core/network"],
     "api": ["core/experiment", "core/identification"],
-    "daemon/rt": [],
+    "daemon/rt": ["core/base"],
     "daemon/common": ["core/experiment", "core/identification"],
     "daemon/plant": ["daemon/rt", "daemon/common"],
     "daemon/plant/firmata": ["daemon/plant"],
