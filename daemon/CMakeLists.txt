@@ -51,7 +51,7 @@ qbeam_daemon_library(qbeam_firmata FOLDER plant/firmata
   DEPENDS qbeam_plant qbeam_rt qbeam_common PkgConfig::SERIALPORT Threads::Threads)
 # The control loop (its thread alone) and its handle (every other thread's side of it).
 qbeam_daemon_library(qbeam_loop FOLDER loop
-  SOURCES src/loop/control_loop.cpp src/loop/loop_handle.cpp
+  SOURCES src/loop/control_loop.cpp src/loop/loop_handle.cpp src/loop/placement.cpp
   DEPENDS qbeam_plant qbeam_rt qbeam_common qbeam::core)
 # What serve runs with: the serve.* keys and the configuration's sources.
 qbeam_daemon_library(qbeam_config FOLDER config SOURCES src/config/serve_config.cpp
@@ -73,7 +73,8 @@ qbeam_daemon_library(qbeam_supervisor FOLDER supervisor
           PkgConfig::SYSTEMD)
 # The REST API's routes, status and metrics on the supervisor.
 qbeam_daemon_library(qbeam_api_backend FOLDER api_backend
-  SOURCES src/api_backend/backend.cpp src/api_backend/metrics.cpp src/api_backend/status.cpp
+  SOURCES src/api_backend/backend.cpp src/api_backend/metrics.cpp src/api_backend/requests.cpp
+          src/api_backend/status.cpp
   DEPENDS qbeam_supervisor qbeam::api)
 target_compile_definitions(qbeam_api_backend PRIVATE QBEAM_VERSION="${PROJECT_VERSION}")
 # The offline subcommands: experiment, simulate, params, ports, calibrate, identify; and deploy,

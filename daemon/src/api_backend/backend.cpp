@@ -9,6 +9,7 @@
 #include <thread>
 
 #include "api_backend/api_errors.hpp"
+#include "api_backend/requests.hpp"
 #include "common/atomic_file.hpp"
 #include "common/clock.hpp"
 #include "common/log.hpp"
@@ -24,50 +25,6 @@ namespace {
 
 using api::ApiError;
 using nlohmann::json;
-
-/// The request object must hold only `allowed` keys.
-void only_keys(const json& body, std::initializer_list<std::string_view> allowed) {
-  if (!body.is_object()) {
-    throw ApiError(400, "invalid_body", "the body must be a JSON object");
-  }
-  for (const auto& [key, value] : body.items()) {
-    if (std::find(allowed.begin(), allowed.end(), key) == allowed.end()) {
-      std::string list;
-      for (auto a : allowed) {
-        list.append(list.empty() ? "" : ", ").append(a);
-      }
-      std::string message = key;
-      message.append(": not a field of this request (fields: ").append(list).append(")");
-      throw ApiError(400, "unknown_field", message);
-    }
-  }
-}
-
-/// A whole number field in [lo, hi], or `fallback` when absent.
-std::int64_t int_field(const json& body, const char* key, std::int64_t fallback, std::int64_t lo,
-                       std::int64_t hi) {
-  if (!body.contains(key)) {
-    return fallback;
-  }
-  const json& v = body.at(key);
-  if (!v.is_number_integer() || v.get<std::int64_t>() < lo || v.get<std::int64_t>() > hi) {
-    throw ApiError(400, "invalid_field",
-                   std::string(key) + ": expected a whole number from " + std::to_string(lo) +
-                       " to " + std::to_string(hi));
-  }
-  return v.get<std::int64_t>();
-}
-
-double number_field(const json& body, const char* key, double lo, double hi) {
-  const json& v = body.at(key);
-  if (!v.is_number() || !std::isfinite(v.get<double>()) || v.get<double>() < lo ||
-      v.get<double>() > hi) {
-    throw ApiError(
-        400, "invalid_field",
-        std::string(key) + ": expected a number from " + shortest(lo) + " to " + shortest(hi));
-  }
-  return v.get<double>();
-}
 
 }  // namespace
 
@@ -205,23 +162,6 @@ json ApiBackend::patch_config(const json& changes) {
 }
 
 // --- learning sessions ---
-
-SessionRequest parse_session_request(const json& request) {
-  only_keys(request, {"trials", "max_iterations", "settle_iterations", "seed", "save"});
-  SessionRequest r;
-  r.trials = static_cast<int>(int_field(request, "trials", 0, 1, 1'000'000));
-  r.max_iterations = static_cast<int>(int_field(request, "max_iterations", 0, 1, 10'000'000));
-  r.settle_iterations = static_cast<int>(int_field(request, "settle_iterations", 0, 1, 1'000'000));
-  r.seed = static_cast<std::uint64_t>(int_field(request, "seed", 0, 1, INT64_MAX));
-  if (request.contains("save")) {
-    if (!request.at("save").is_boolean()) {
-      throw ApiError(400, "invalid_field",
-                     "save: expected true or false (false: learn although nothing can be saved)");
-    }
-    r.save = request.at("save").get<bool>();
-  }
-  return r;
-}
 
 json ApiBackend::start_trials(const json& request) {
   return start_session(parse_session_request(request));
@@ -630,47 +570,21 @@ json ApiBackend::identification_profile() {
 
 // --- modes ---
 
-json ApiBackend::set_mode(const json& request) {
-  only_keys(request, {"mode", "setpoint_cm", "angle_deg", "stop_learning", "accept_failed_gate"});
-  if (!request.contains("mode") || !request.at("mode").is_string()) {
-    throw ApiError(400, "invalid_field", "mode: required, one of " + mode_list());
-  }
-  const std::string name = request.at("mode").get<std::string>();
-  const auto* const it = std::find(kModeNames.begin(), kModeNames.end(), name);
-  if (it == kModeNames.end()) {
-    throw ApiError(400, "invalid_field", "mode: '" + name + "' is not one of " + mode_list());
-  }
-  const auto mode = static_cast<Mode>(it - kModeNames.begin());
-  if (mode == Mode::kIdentify) {
-    throw ApiError(400, "invalid_field",
-                   "mode: identify is entered by POST /api/v1/identification, not PUT /mode");
-  }
-  const auto& config = loop_.config();
-  if (request.contains("setpoint_cm") && mode != Mode::kPid && mode != Mode::kLqr) {
-    throw ApiError(400, "invalid_field",
-                   "setpoint_cm: only for pid and lqr; the learned controllers hold the setpoint "
-                   "they learned (learn.setpoint_cm)");
-  }
-  if (request.contains("angle_deg") && mode != Mode::kManual) {
-    throw ApiError(400, "invalid_field", "angle_deg: only for manual");
-  }
+json ApiBackend::set_mode(const json& body) {
+  const ModeRequest request = parse_mode_request(body, loop_.config().plant);
+  const Mode mode = request.mode;
+  const std::string name(mode_name(mode));
   if (mode == Mode::kSafe) {
     return estop(Fault::kModeSafe);
   }
   if (mode == Mode::kLearn) {
     return json{{"mode", "learn"}, {"session", start_session(SessionRequest{})}};
   }
-  const bool stop_learning =
-      request.contains("stop_learning") && request.at("stop_learning") == true;
-  if (request.contains("stop_learning") && !request.at("stop_learning").is_boolean()) {
-    throw ApiError(400, "invalid_field",
-                   "stop_learning: expected true or false (true: end the running session)");
-  }
   const LoopStatus st = loop_.status();
   if (st.mode == Mode::kSafe) {
     throw ApiError(409, "fault_latched", "the loop is in safe; POST /api/v1/fault/reset first");
   }
-  if (st.mode == Mode::kLearn && !stop_learning) {
+  if (st.mode == Mode::kLearn && !request.stop_learning) {
     // A mode ends the session it interrupts: only when the request says so (an e-stop always
     // may; see above).
     throw ApiError(409, "learning",
@@ -679,7 +593,7 @@ json ApiBackend::set_mode(const json& request) {
                        "); send \"stop_learning\": true to end it, or POST /api/v1/trials/stop "
                        "first");
   }
-  if (mode != Mode::kIdle && mode != Mode::kSafe) {
+  if (mode != Mode::kIdle) {
     refuse_unless_plant_ready("mode " + name);
   }
   if (mode == Mode::kTabular && !st.has_tabular) {
@@ -688,14 +602,9 @@ json ApiBackend::set_mode(const json& request) {
   if (mode == Mode::kNetwork && !st.has_network) {
     throw ApiError(409, "no_network", "no network yet: learn, train or PUT /api/v1/network first");
   }
-  if (request.contains("accept_failed_gate") && !request.at("accept_failed_gate").is_boolean()) {
-    throw ApiError(400, "invalid_field",
-                   "accept_failed_gate: expected true or false (true: drive with a controller "
-                   "that failed the gate)");
-  }
   if (const auto gate = supervisor_.sessions().gate()) {
     const GateTest* test = gate->test_of(mode);
-    if (test != nullptr && !test->passed && !request.value("accept_failed_gate", false)) {
+    if (test != nullptr && !test->passed && !request.accept_failed_gate) {
       throw ApiError(409, "gate_failed",
                      "the " + name + " controller (from " + test->source +
                          ") failed the gate (settled from " + std::to_string(test->settled) +
@@ -707,17 +616,13 @@ json ApiBackend::set_mode(const json& request) {
   json out{{"mode", name}};
   // Values before the mode, so that the mode's first period already uses them; the answer waits
   // until the loop has applied all of them (its ticket), not only until the mode reads right.
-  if (request.contains("setpoint_cm")) {
-    const double cm =
-        number_field(request, "setpoint_cm", 0.0, config.plant.beam_length_m * kCmPerM);
-    post(cmd::SetSetpoint{cm / kCmPerM});
-    out["setpoint_cm"] = cm;
+  if (request.setpoint_cm) {
+    post(cmd::SetSetpoint{*request.setpoint_cm / kCmPerM});
+    out["setpoint_cm"] = *request.setpoint_cm;
   }
-  if (request.contains("angle_deg")) {
-    const double limit_deg = config.plant.angle_limit_rad * kDegPerRad;
-    const double deg = number_field(request, "angle_deg", -limit_deg, limit_deg);
-    post(cmd::SetManualAngle{deg / kDegPerRad});
-    out["angle_deg"] = deg;
+  if (request.angle_deg) {
+    post(cmd::SetManualAngle{*request.angle_deg / kDegPerRad});
+    out["angle_deg"] = *request.angle_deg;
   }
   // Through the sessions: a session's end, which may still be choosing its controller, never
   // overrides what was asked here.

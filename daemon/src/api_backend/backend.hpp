@@ -7,14 +7,12 @@
 #include <functional>
 
 #include "api_backend/body_cache.hpp"
+#include "api_backend/requests.hpp"
 #include "qbeam/api/backend.hpp"
 #include "qbeam/core/thread_safety.hpp"
 #include "supervisor/supervisor.hpp"
 
 namespace qbeam::daemon {
-
-/// The body of POST /api/v1/trials; throws api::ApiError 400 naming the field.
-SessionRequest parse_session_request(const nlohmann::json& request);
 
 /// The longest a GET /status body is served after it was rendered: what the loop publishes is
 /// keyed, the rest (the session log, the gate, the saving) at most this stale.

@@ -1,0 +1,130 @@
+#include "api_backend/requests.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <nlohmann/json.hpp>
+#include <string>
+
+#include "api_backend/api_errors.hpp"
+#include "common/text_format.hpp"
+#include "qbeam/api/backend.hpp"
+#include "qbeam/core/units.hpp"
+
+namespace qbeam::daemon {
+
+using api::ApiError;
+using nlohmann::json;
+
+void only_keys(const json& body, std::initializer_list<std::string_view> allowed) {
+  if (!body.is_object()) {
+    throw ApiError(400, "invalid_body", "the body must be a JSON object");
+  }
+  for (const auto& [key, value] : body.items()) {
+    if (std::find(allowed.begin(), allowed.end(), key) == allowed.end()) {
+      std::string list;
+      for (auto a : allowed) {
+        list.append(list.empty() ? "" : ", ").append(a);
+      }
+      std::string message = key;
+      message.append(": not a field of this request (fields: ").append(list).append(")");
+      throw ApiError(400, "unknown_field", message);
+    }
+  }
+}
+
+std::int64_t int_field(const json& body, const char* key, std::int64_t fallback, std::int64_t lo,
+                       std::int64_t hi) {
+  if (!body.contains(key)) {
+    return fallback;
+  }
+  const json& v = body.at(key);
+  if (!v.is_number_integer() || v.get<std::int64_t>() < lo || v.get<std::int64_t>() > hi) {
+    throw ApiError(400, "invalid_field",
+                   std::string(key) + ": expected a whole number from " + std::to_string(lo) +
+                       " to " + std::to_string(hi));
+  }
+  return v.get<std::int64_t>();
+}
+
+double number_field(const json& body, const char* key, double lo, double hi) {
+  const json& v = body.at(key);
+  if (!v.is_number() || !std::isfinite(v.get<double>()) || v.get<double>() < lo ||
+      v.get<double>() > hi) {
+    throw ApiError(
+        400, "invalid_field",
+        std::string(key) + ": expected a number from " + shortest(lo) + " to " + shortest(hi));
+  }
+  return v.get<double>();
+}
+
+namespace {
+
+/// A true/false field, false when absent; `meaning` says what true does.
+bool bool_field(const json& body, const char* key, const char* meaning) {
+  if (!body.contains(key)) {
+    return false;
+  }
+  if (!body.at(key).is_boolean()) {
+    throw ApiError(400, "invalid_field",
+                   std::string(key) + ": expected true or false (true: " + meaning + ")");
+  }
+  return body.at(key).get<bool>();
+}
+
+}  // namespace
+
+SessionRequest parse_session_request(const json& request) {
+  only_keys(request, {"trials", "max_iterations", "settle_iterations", "seed", "save"});
+  SessionRequest r;
+  r.trials = static_cast<int>(int_field(request, "trials", 0, 1, 1'000'000));
+  r.max_iterations = static_cast<int>(int_field(request, "max_iterations", 0, 1, 10'000'000));
+  r.settle_iterations = static_cast<int>(int_field(request, "settle_iterations", 0, 1, 1'000'000));
+  r.seed = static_cast<std::uint64_t>(int_field(request, "seed", 0, 1, INT64_MAX));
+  if (request.contains("save")) {
+    if (!request.at("save").is_boolean()) {
+      throw ApiError(400, "invalid_field",
+                     "save: expected true or false (false: learn although nothing can be saved)");
+    }
+    r.save = request.at("save").get<bool>();
+  }
+  return r;
+}
+
+ModeRequest parse_mode_request(const json& request, const BallBeamParams& plant) {
+  only_keys(request, {"mode", "setpoint_cm", "angle_deg", "stop_learning", "accept_failed_gate"});
+  if (!request.contains("mode") || !request.at("mode").is_string()) {
+    throw ApiError(400, "invalid_field", "mode: required, one of " + mode_list());
+  }
+  const std::string name = request.at("mode").get<std::string>();
+  const auto* const it = std::find(kModeNames.begin(), kModeNames.end(), name);
+  if (it == kModeNames.end()) {
+    throw ApiError(400, "invalid_field", "mode: '" + name + "' is not one of " + mode_list());
+  }
+  ModeRequest r;
+  r.mode = static_cast<Mode>(it - kModeNames.begin());
+  if (r.mode == Mode::kIdentify) {
+    throw ApiError(400, "invalid_field",
+                   "mode: identify is entered by POST /api/v1/identification, not PUT /mode");
+  }
+  if (request.contains("setpoint_cm")) {
+    if (r.mode != Mode::kPid && r.mode != Mode::kLqr) {
+      throw ApiError(400, "invalid_field",
+                     "setpoint_cm: only for pid and lqr; the learned controllers hold the "
+                     "setpoint they learned (learn.setpoint_cm)");
+    }
+    r.setpoint_cm = number_field(request, "setpoint_cm", 0.0, plant.beam_length_m * kCmPerM);
+  }
+  if (request.contains("angle_deg")) {
+    if (r.mode != Mode::kManual) {
+      throw ApiError(400, "invalid_field", "angle_deg: only for manual");
+    }
+    const double limit_deg = plant.angle_limit_rad * kDegPerRad;
+    r.angle_deg = number_field(request, "angle_deg", -limit_deg, limit_deg);
+  }
+  r.stop_learning = bool_field(request, "stop_learning", "end the running session");
+  r.accept_failed_gate =
+      bool_field(request, "accept_failed_gate", "drive with a controller that failed the gate");
+  return r;
+}
+
+}  // namespace qbeam::daemon
