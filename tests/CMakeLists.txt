@@ -53,10 +53,12 @@ gtest_discover_tests(qbeam_rt_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS rt)
 # The loop and its handle on the simulated plant, in-process; the supervisor's parts; the API
 # backend with the loop on its own thread.
 add_executable(qbeam_daemon_tests loop/control_loop_test.cpp loop/loop_handle_test.cpp
+                                  loop/placement_test.cpp
                                   supervisor/supervisor_test.cpp supervisor/session_log_test.cpp
                                   supervisor/telemetry_history_test.cpp
                                   supervisor/state_store_test.cpp supervisor/model_refiner_test.cpp
-                                  config/serve_config_test.cpp api_backend/body_cache_test.cpp)
+                                  config/serve_config_test.cpp api_backend/body_cache_test.cpp
+                                  api_backend/requests_test.cpp)
 target_link_libraries(qbeam_daemon_tests PRIVATE qbeam_api_backend GTest::gtest GTest::gtest_main
                                                  Threads::Threads)
 target_include_directories(qbeam_daemon_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})

@@ -206,6 +206,35 @@ TEST_F(RigLoopAllocation, NoneOnTheSerialPathThroughGarbageAHangupAndAReconnect)
   EXPECT_EQ(loop->status().mode, Mode::kIdle);
 }
 
+TEST(PlacementAllocation, NoneThroughPlacingRetryingPausingAndWaiting) {
+  const OnThread as_loop(rt::loop_thread);
+  ExperimentConfig config;
+  config.learn.placement_timeout_s = 1.0;
+  config.learn.placement_attempts = 2;
+  LqrController lqr = make_lqr(config);
+  BallPlacement placement(config.learn, config.sensor.noise_m, config.learn.period_s, lqr);
+  std::uint64_t period = 0;
+  int placed = 0;
+  const test::CountAllocations counter;
+  for (int round = 0; round < 50; ++round) {
+    placement.begin(0.10, round % 2 == 1, period);
+    for (int k = 0; k < 20; ++k) {  // attempts time out at 0.3192 s periods, then pause
+      placed += placement.update(Observation{0.0, 0.30, 0.0}, period++).placed ? 1 : 0;
+    }
+    (void)placement.continue_requested(period);
+    for (int k = 0; k < 10; ++k) {  // at rest at the start: placed, and the trial would start
+      if (placement.update(Observation{0.0, 0.10, 0.0}, period++).placed) {
+        ++placed;
+        break;
+      }
+    }
+    placement.end();
+  }
+  EXPECT_EQ(test::CountAllocations::allocations(), 0);
+  EXPECT_EQ(test::CountAllocations::frees(), 0);
+  EXPECT_EQ(placed, 50);  // every round ended placed: the counted paths were all run
+}
+
 TEST(LoopAllocationCounter, SeesAnAllocation) {
   const test::CountAllocations counter;
   static int* volatile sink = nullptr;

@@ -45,6 +45,7 @@ ControlLoop::ControlLoop(const ExperimentConfig& config, std::unique_ptr<Plant> 
       starts_(derive_seed(static_cast<std::uint64_t>(config.run.seed), 1)),
       pid_(make_pid(config)),
       lqr_(make_lqr(config)),
+      placement_(config_.learn, config_.sensor.noise_m, config_.learn.period_s, lqr_),
       period_s_(config.learn.period_s),
       q_out_(2 * static_cast<std::size_t>(space_.states() * space_.actions())) {
   state_.setpoint_m = config.learn.setpoint_m;
@@ -134,7 +135,7 @@ void ControlLoop::set_mode(Mode mode) {
   }
   if (state_.mode == Mode::kLearn) {
     state_.trial = -1;
-    state_.placement = PlacementState::kNone;
+    placement_.end();
   }
   pid_.reset();
   lqr_.reset();
@@ -156,7 +157,7 @@ void ControlLoop::enter_safe(Fault fault) {
                        fault, false);
   }
   state_.trial = -1;
-  state_.placement = PlacementState::kNone;
+  placement_.end();
   state_.mode = Mode::kSafe;
   state_.fault = fault;
 }
@@ -165,34 +166,17 @@ void ControlLoop::begin_trial() {
   // Table 2, step 4.i: "each trial starts with locating the ball randomly on the beam". The
   // simulation places it; on a rig the baseline carries it there, or a person does.
   const double x0 = starts_.uniform(config_.learn.start_min_m, config_.learn.start_max_m);
-  state_.placement_target_m = x0;
-  state_.placement_attempt = 0;
-  continue_requested_ = false;
   const Placement how = config_.learn.placement;
   if (how == Placement::kAuto && plant_->place_ball(x0)) {
+    placement_.begin(x0, false, state_.periods);  // shown as the start, never steered
     start_trial(x0);
-  } else if (how == Placement::kManual) {
-    state_.placement = PlacementState::kWaiting;
-    placement_since_ = state_.periods;
-    state_.placement_elapsed_s = 0.0;
   } else {
-    start_placement_attempt();
+    placement_.begin(x0, how == Placement::kManual, state_.periods);
   }
 }
 
-void ControlLoop::start_placement_attempt() {
-  ++state_.placement_attempt;
-  state_.placement = PlacementState::kPlacing;
-  placement_since_ = state_.periods;
-  placement_rest_ = 0;
-  state_.placement_elapsed_s = 0.0;
-  lqr_.reset();
-  lqr_.set_setpoint(state_.placement_target_m);
-}
-
 void ControlLoop::start_trial(double position_m) {
-  state_.placement = PlacementState::kNone;
-  continue_requested_ = false;
+  placement_.end();
   trial_start_m_ = position_m;
   estimator_.reset();
   learner_.begin_trial(schedule_from_ + state_.trial);
@@ -200,61 +184,19 @@ void ControlLoop::start_trial(double position_m) {
 }
 
 double ControlLoop::update_placement(const Observation& obs) {
-  // Placement periods are not learning periods: no Q update, no trial iteration.
-  state_.placement_elapsed_s = static_cast<double>(state_.periods - placement_since_) * period_s_;
-  switch (state_.placement) {
-    case PlacementState::kWaiting:
-      if (continue_requested_) {
-        start_trial(obs.position_m);  // the person's ball, where it is
-      }
-      return 0.0;  // level, for the person's hand
-    case PlacementState::kPaused:
-      lqr_.set_setpoint(state_.placement_target_m);  // a baseline's setpoint may have been set
-      return lqr_.update(obs, period_s_);            // held near the start until someone continues
-    case PlacementState::kNone:
-      return 0.0;
-    case PlacementState::kPlacing:
-      break;
+  const BallPlacement::Step step = placement_.update(obs, state_.periods);
+  if (step.placed) {
+    start_trial(obs.position_m);  // the ball where it is: at rest at the start, or the person's
   }
-  const LearningParams& p = config_.learn;
-  lqr_.set_setpoint(state_.placement_target_m);
-  const double angle = lqr_.update(obs, period_s_);
-  // At rest: every reading of the last learn.placement_rest_s within the tolerance of the start,
-  // and their spread no more than the rest speed covers in that time plus the sensor's noise
-  // (4σ). Neither a differenced reading (mostly noise at a short period) nor a model's velocity
-  // (which friction holding the ball on a tilted beam biases) tells rest reliably.
-  const double x = obs.position_m;
-  if (std::abs(x - state_.placement_target_m) > p.placement_tolerance_m) {
-    placement_rest_ = 0;
-  } else {
-    if (placement_rest_ == 0) {
-      rest_min_m_ = x;
-      rest_max_m_ = x;
-    }
-    rest_min_m_ = std::min(rest_min_m_, x);
-    rest_max_m_ = std::max(rest_max_m_, x);
-    ++placement_rest_;
-    const double allowed_m =
-        p.placement_rest_speed_m_s * p.placement_rest_s + 4.0 * config_.sensor.noise_m;
-    if (rest_max_m_ - rest_min_m_ > allowed_m) {
-      placement_rest_ = 0;  // still moving: the next reading starts the window again
-    }
-  }
-  const auto rest_periods =
-      static_cast<std::uint64_t>(std::max(1LL, std::llround(p.placement_rest_s / period_s_)));
-  if (placement_rest_ >= rest_periods) {
-    start_trial(obs.position_m);  // the beam is levelled now; the learner acts from the next period
-    return 0.0;
-  }
-  if (state_.placement_elapsed_s > p.placement_timeout_s) {
-    if (state_.placement_attempt < p.placement_attempts) {
-      start_placement_attempt();
-    } else {
-      state_.placement = PlacementState::kPaused;
-      placement_since_ = state_.periods;
-    }
-  }
-  return angle;
+  return step.angle_rad;
+}
+
+void ControlLoop::show_placement() {
+  const PlacementStatus& p = placement_.status();
+  state_.placement = p.state;
+  state_.placement_attempt = p.attempt;
+  state_.placement_target_m = p.target_m;
+  state_.placement_elapsed_s = p.elapsed_s;
 }
 
 double ControlLoop::update_learning(const Observation& obs) {
@@ -298,20 +240,15 @@ void ControlLoop::apply(const Command& command) {
           [this](const cmd::StopLearning&) QBEAM_REQUIRES(rt::loop_thread) {
             if (state_.mode == Mode::kLearn) {
               state_.trial = -1;
-              state_.placement = PlacementState::kNone;
+              placement_.end();
               state_.mode = Mode::kIdle;
               lqr_.set_setpoint(state_.setpoint_m);
               publish_q();
             }
           },
           [this](const cmd::ContinueTrial&) QBEAM_REQUIRES(rt::loop_thread) {
-            if (state_.mode == Mode::kLearn && state_.placement == PlacementState::kWaiting) {
-              continue_requested_ = true;  // the trial starts from the next observation
-            } else if (state_.mode == Mode::kLearn && state_.placement == PlacementState::kPaused) {
-              state_.placement_attempt = 0;
-              start_placement_attempt();
-            } else {
-              ++state_.rejected_commands;
+            if (state_.mode != Mode::kLearn || !placement_.continue_requested(state_.periods)) {
+              ++state_.rejected_commands;  // no placement waits for a person or is paused
             }
           },
           [this](const cmd::Estop& c) QBEAM_REQUIRES(rt::loop_thread) { enter_safe(c.reason); },
@@ -460,7 +397,7 @@ void ControlLoop::start_learning(const cmd::StartLearning& c) {
   state_.trials = c.trials;
   state_.trial = 0;
   state_.settled_trials = 0;
-  state_.placement = PlacementState::kNone;
+  placement_.end();
   state_.mode = Mode::kLearn;
   trial_pending_ = true;  // begun after this period's write (step())
 }
@@ -504,7 +441,7 @@ void ControlLoop::step() {
   const Observation obs = estimator_.update(measurement);
   double angle = 0.0;
   Mode mode = state_.mode;  // the period's, as its telemetry sample says
-  const PlacementState placement_before = state_.placement;
+  const PlacementState placement_before = placement_.state();
   sample_trial_ = -1;
   sample_iteration_ = 0;
   switch (state_.mode) {
@@ -514,9 +451,9 @@ void ControlLoop::step() {
     case Mode::kLearn:
       // A session that started this period begins its first trial after this period's write:
       // the ball is placed then, and the next read observes it.
-      angle = trial_pending_                              ? 0.0
-              : state_.placement != PlacementState::kNone ? update_placement(obs)
-                                                          : update_learning(obs);
+      angle = trial_pending_                                ? 0.0
+              : placement_.state() != PlacementState::kNone ? update_placement(obs)
+                                                            : update_learning(obs);
       break;
     case Mode::kTabular:
       angle = tabular_->update(obs, period_s_);
@@ -556,6 +493,7 @@ void ControlLoop::step() {
   state_.position_m = obs.position_m;
   state_.angle_rad = angle;
   const bool delivered = plant_->delivered();
+  show_placement();
   applied = applied || delivered != state_.angle_delivered ||
             state_.placement != placement_before;  // readers see each placement step
   state_.angle_delivered = delivered;

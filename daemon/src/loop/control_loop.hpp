@@ -12,6 +12,7 @@
 #include "common/mode.hpp"
 #include "loop/command.hpp"
 #include "loop/identification_run.hpp"
+#include "loop/placement.hpp"
 #include "plant/plant.hpp"
 #include "qbeam/core/experiment_config.hpp"
 #include "qbeam/core/lqr_controller.hpp"
@@ -53,16 +54,6 @@ struct TrialSummary {
 inline constexpr std::size_t kWakeupBuckets = 10000;
 /// A period's work, 1 µs buckets up to 1 ms.
 inline constexpr std::size_t kComputeBuckets = 1000;
-
-/// Where the ball's placement before a trial stands (learn.placement).
-enum class PlacementState : std::uint8_t {
-  kNone,     ///< no placement under way (a trial runs, or the plant placed the ball itself)
-  kPlacing,  ///< the baseline carries the ball to the start and waits for it to rest
-  kWaiting,  ///< a person is asked to put the ball at the start and continue
-  kPaused,   ///< every attempt timed out: the baseline holds the ball; continue tries again
-};
-inline constexpr std::array<std::string_view, 4> kPlacementStateNames{
-    "none", "placing", "waiting_for_person", "paused"};
 
 /// What other threads may read about the loop, republished every few periods.
 struct LoopStatus {
@@ -160,9 +151,10 @@ class ControlLoop {
   void begin_trial() QBEAM_REQUIRES(rt::loop_thread);
   /// Starts the trial whose placement is done, from where the ball is.
   void start_trial(double position_m) QBEAM_REQUIRES(rt::loop_thread);
-  /// One period of placement (learn.placement): the angle to write.
+  /// One period of placement (learn.placement, placement.hpp): the angle to write.
   double update_placement(const Observation& obs) QBEAM_REQUIRES(rt::loop_thread);
-  void start_placement_attempt() QBEAM_REQUIRES(rt::loop_thread);
+  /// The status's copy of the placement's.
+  void show_placement() QBEAM_REQUIRES(rt::loop_thread);
   void publish_q() QBEAM_REQUIRES(rt::loop_thread);
   void publish_status() QBEAM_REQUIRES(rt::loop_thread);
   /// Hands an object the loop no longer uses back to housekeeping, which frees it.
@@ -177,6 +169,7 @@ class ControlLoop {
   Rng starts_;
   PidController pid_;
   LqrController lqr_;
+  BallPlacement placement_;  ///< steers with lqr_
   TabularController* tabular_ = nullptr;
   NetworkController* network_ = nullptr;
   IdentificationRun* identification_ = nullptr;  ///< while mode is identify
@@ -196,11 +189,6 @@ class ControlLoop {
   std::int32_t sample_trial_ = -1;  ///< trial and iteration the period's telemetry belongs to
   std::int32_t sample_iteration_ = 0;
   double trial_start_m_ = 0.0;
-  std::uint64_t placement_since_ = 0;  ///< the period the current attempt (or wait) began
-  std::uint64_t placement_rest_ = 0;   ///< periods in a row at the start and at rest
-  double rest_min_m_ = 0.0;            ///< the readings' spread over the rest window
-  double rest_max_m_ = 0.0;
-  bool continue_requested_ = false;  ///< the person's ball is in place (manual placement)
   TrialSummary pending_summary_;
   bool have_pending_summary_ = false;
   bool trial_pending_ = false;  ///< a session started this period: its first trial begins after it
