@@ -10,29 +10,21 @@ ball not held.
 """
 import argparse
 import json
-import socket
 import subprocess
 import sys
 import tempfile
 import time
-import urllib.request
+from pathlib import Path
 
-
-HELD_S = 60.0  # plant time the ball must stay in the goal state at the end
-
-
-def free_port():
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "support"))
+from qbeam_http import call as _call, free_port  # noqa: E402
 
 
 def call(base, method, path, body=None):
-    data = None if body is None else json.dumps(body).encode()
-    req = urllib.request.Request(base + path, data=data, method=method,
-                                 headers={"Content-Type": "application/json"} if data else {})
-    with urllib.request.urlopen(req, timeout=10) as res:
-        return json.loads(res.read() or b"null")
+    return _call(base, method, path, body, timeout=10)
+
+
+HELD_S = 60.0  # plant time the ball must stay in the goal state at the end
 
 
 def until(what, predicate, timeout_s):

@@ -26,7 +26,6 @@ import re
 import shlex
 import shutil
 import signal
-import socket
 import subprocess
 import sys
 import tempfile
@@ -34,6 +33,14 @@ import threading
 import time
 import urllib.request
 from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "support"))
+from qbeam_http import call as _call, free_port  # noqa: E402
+
+
+def request(base, method, path, body=None):
+    return _call(base, method, path, body, timeout=30)
+
 
 STALL_S = 0.25  # a quarter of the limit: a stall that long could explain a line over it
 
@@ -100,12 +107,6 @@ def balanced(text):
         return False
 
 
-def free_port():
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 def wait_ready(base, seconds=20):
     deadline = time.monotonic() + seconds
     while time.monotonic() < deadline:
@@ -115,14 +116,6 @@ def wait_ready(base, seconds=20):
         except OSError:
             time.sleep(0.1)
     raise SystemExit(f"the daemon did not answer on {base} within {seconds} s")
-
-
-def request(base, method, path, body=None):
-    data = None if body is None else json.dumps(body).encode()
-    req = urllib.request.Request(base + path, data=data, method=method,
-                                 headers={"Content-Type": "application/json"})
-    with urllib.request.urlopen(req, timeout=30) as r:
-        return json.load(r)
 
 
 def prepare(base, qbeamd, scratch):

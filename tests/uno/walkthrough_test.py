@@ -15,13 +15,18 @@ import json
 import os
 import re
 import signal
-import socket
 import subprocess
 import sys
 import tempfile
 import time
-import urllib.request
 from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "support"))
+from qbeam_http import call as _call, free_port  # noqa: E402
+
+
+def call(base, method, path, body=None):
+    return _call(base, method, path, body, timeout=5)
 
 
 def section_lines(doc):
@@ -29,20 +34,6 @@ def section_lines(doc):
     start = text.index("## Without a rig")
     block = re.search(r"```sh\n(.*?)```", text[start:], re.S).group(1)
     return [line for line in block.splitlines() if line.strip()]
-
-
-def free_port():
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def call(base, method, path, body=None):
-    data = None if body is None else json.dumps(body).encode()
-    req = urllib.request.Request(base + path, data=data, method=method,
-                                 headers={"Content-Type": "application/json"})
-    with urllib.request.urlopen(req, timeout=5) as r:
-        return json.loads(r.read())
 
 
 def wait(what, seconds, check):
