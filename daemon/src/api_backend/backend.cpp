@@ -570,8 +570,8 @@ json ApiBackend::identification_profile() {
 
 // --- modes ---
 
-json ApiBackend::set_mode(const json& body) {
-  const ModeRequest request = parse_mode_request(body, loop_.config().plant);
+json ApiBackend::set_mode(const json& request_body) {
+  const ModeRequest request = parse_mode_request(request_body, loop_.config().plant);
   const Mode mode = request.mode;
   const std::string name(mode_name(mode));
   if (mode == Mode::kSafe) {

@@ -52,7 +52,7 @@ class ApiBackend final : public api::Backend {
   nlohmann::json identification_profile() override;
   nlohmann::json calibration() override;
   nlohmann::json put_calibration(const nlohmann::json& document) override;
-  nlohmann::json set_mode(const nlohmann::json& request) override;
+  nlohmann::json set_mode(const nlohmann::json& request_body) override;
   nlohmann::json estop() override { return estop(Fault::kEstop); }
   /// Latches safe with `reason`: the e-stop's, or kModeSafe for PUT /mode safe.
   nlohmann::json estop(Fault reason);
