@@ -96,6 +96,19 @@ TEST_F(PlacementTest, APersonsPlacementWaitsLevelUntilContinued) {
   EXPECT_TRUE(at(0.05).placed);  // where the person put it
 }
 
+TEST_F(PlacementTest, ABallThePlantPlacedLeavesTheBaselineAlone) {
+  const OnThread as_loop(rt::loop_thread);
+  lqr_.set_setpoint(0.20);
+  const double before = lqr_.update(Observation{0.0, 0.15, 0.0}, 0.02);
+  lqr_.reset();
+  placement_.placed_by_plant(0.07);
+  EXPECT_EQ(placement_.state(), PlacementState::kNone);
+  EXPECT_DOUBLE_EQ(placement_.status().target_m, 0.07);
+  EXPECT_EQ(placement_.status().attempt, 0);
+  // The baseline's setpoint is still 20 cm: the same observation gives the same angle.
+  EXPECT_DOUBLE_EQ(lqr_.update(Observation{0.0, 0.15, 0.0}, 0.02), before);
+}
+
 TEST_F(PlacementTest, ContinueIsRefusedWithNothingToContinue) {
   const OnThread as_loop(rt::loop_thread);
   EXPECT_FALSE(placement_.continue_requested(period_));

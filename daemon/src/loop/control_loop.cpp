@@ -168,7 +168,7 @@ void ControlLoop::begin_trial() {
   const double x0 = starts_.uniform(config_.learn.start_min_m, config_.learn.start_max_m);
   const Placement how = config_.learn.placement;
   if (how == Placement::kAuto && plant_->place_ball(x0)) {
-    placement_.begin(x0, false, state_.periods);  // shown as the start, never steered
+    placement_.placed_by_plant(x0);
     start_trial(x0);
   } else {
     placement_.begin(x0, how == Placement::kManual, state_.periods);

@@ -45,6 +45,12 @@ class BallPlacement {
   /// A trial's start at `target_m`, placed by a person (waiting) or by the baseline (attempt 1).
   /// `period` is the loop's period count now.
   void begin(double target_m, bool by_person, std::uint64_t period) QBEAM_REQUIRES(rt::loop_thread);
+  /// The plant placed the ball at `target_m` itself (the simulation): nothing to steer.
+  void placed_by_plant(double target_m) QBEAM_REQUIRES(rt::loop_thread) {
+    status_ = PlacementStatus{};
+    status_.target_m = target_m;
+    continue_requested_ = false;
+  }
   /// POST /trials/continue: a waiting placement starts its trial from the next observation; a
   /// paused one tries again from attempt 1. False when there is nothing to continue.
   bool continue_requested(std::uint64_t period) QBEAM_REQUIRES(rt::loop_thread);
