@@ -119,19 +119,24 @@ void FirmataPlant::receive(MutexLock& lock) {
     return;
   }
   SerialPort& port = *port_;  // only this thread replaces it
-  mutex_.unlock();            // the port is read without the lock; `lock` still owns it after
-  std::array<std::uint8_t, kChunk> buffer{};
-  IoResult r{IoStatus::kWouldBlock, 0, 0};
-  if (port.wait_readable(0.02)) {
-    r = port.read_some(buffer);
-  }
-  if (r.status == IoStatus::kOk) {
-    for (std::size_t i = 0; i < r.bytes; ++i) {
-      (void)rx.try_push(buffer[i]);  // room was checked: the loop only frees it
+  // The port is read without the lock, which `lock` owns again before it returns; noexcept, so
+  // that nothing leaves this scope with the mutex given back.
+  mutex_.unlock();
+  [&]() noexcept {
+    std::array<std::uint8_t, kChunk> buffer{};
+    IoResult r{IoStatus::kWouldBlock, 0, 0};
+    if (port.wait_readable(0.02)) {
+      r = port.read_some(buffer);
     }
-  } else if (r.status != IoStatus::kWouldBlock) {
-    rx_end_.store(r.status == IoStatus::kHangup ? kRxHangup : kRxError, std::memory_order_release);
-  }
+    if (r.status == IoStatus::kOk) {
+      for (std::size_t i = 0; i < r.bytes; ++i) {
+        (void)rx.try_push(buffer[i]);  // room was checked: the loop only frees it
+      }
+    } else if (r.status != IoStatus::kWouldBlock) {
+      rx_end_.store(r.status == IoStatus::kHangup ? kRxHangup : kRxError,
+                    std::memory_order_release);
+    }
+  }();
   mutex_.lock();
 }
 
