@@ -58,7 +58,8 @@ add_executable(qbeam_daemon_tests loop/control_loop_test.cpp loop/loop_handle_te
                                   supervisor/telemetry_history_test.cpp
                                   supervisor/state_store_test.cpp supervisor/model_refiner_test.cpp
                                   config/serve_config_test.cpp api_backend/body_cache_test.cpp
-                                  api_backend/requests_test.cpp api_backend/mode_names_test.cpp)
+                                  api_backend/requests_test.cpp api_backend/mode_names_test.cpp
+                                  report/identification_files_test.cpp)
 target_link_libraries(qbeam_daemon_tests PRIVATE qbeam_api_backend GTest::gtest GTest::gtest_main
                                                  Threads::Threads)
 target_include_directories(qbeam_daemon_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})

@@ -155,6 +155,38 @@ TEST_F(Deploy, AControllerThatFailsTheRigsGateIsInstalledButDoesNotDrive) {
   EXPECT_NE(daemon_.log().find("gate: network (PUT /network) FAILED"), std::string::npos);
 }
 
+// A rig whose calibration lowered its angle limit (servo.beam_limit_deg 19.9): a table learned on
+// the profile that says so is on the daemon's grid; one learned on the default ±20° is refused
+// with the limit and where it comes from.
+TEST_F(Deploy, ATableLearnedOnTheRigsAngleLimitIsOnItsGridAndAnotherIsToldWhy) {
+  auto profile = nlohmann::json::parse(std::ifstream(profile_));
+  profile["plant.angle_limit_deg"] = 19.9;  // as qbeamd identify writes it for such a rig
+  const auto limited = dir_ / "limited.json";
+  std::ofstream(limited) << profile.dump(2) << "\n";
+  start({"--plant-profile", limited.string()});
+  const auto offline = dir_ / "limited-offline";
+  const test::Outcome learned = test::run_qbeamd(
+      dir_, "experiment --preset paper --seed " + std::to_string(kPassingSeed) +
+                " --plant-profile " + limited.string() + " --out " + offline.string());
+  ASSERT_EQ(learned.status, 0) << learned.err;
+  const auto q = nlohmann::json::parse(std::ifstream(offline / "q.json"));
+  EXPECT_DOUBLE_EQ(q.at("action_angles_deg").front().get<double>(), -19.9);
+  EXPECT_DOUBLE_EQ(q.at("action_angles_deg").back().get<double>(), 19.9);
+  test::Outcome run = deploy(offline, "--mode none");
+  EXPECT_EQ(run.err.find("invalid_q"), std::string::npos) << run.err;
+
+  run = deploy(learn_offline(kPassingSeed), "--mode none");  // the profile without the limit
+  EXPECT_EQ(run.status, 1);
+  EXPECT_NE(run.err.find("400 invalid_q: action_angles_deg[0]: -20.0; this daemon's is -19.9"),
+            std::string::npos)
+      << run.err;
+  EXPECT_NE(run.err.find("its angle limit, ±19.9 deg (plant.angle_limit_deg, or the rig's "
+                         "calibration.json servo.beam_limit_deg if smaller): learn on the rig's "
+                         "profile"),
+            std::string::npos)
+      << run.err;
+}
+
 TEST_F(Deploy, ATableOfAnotherPeriodOrNoFilesOrNoDaemonAreNamed) {
   start({"--plant-profile", profile_.string()});
   test::Outcome run = deploy(learn_offline(kPassingSeed, "--set learn.period_s=0.1"));

@@ -1,5 +1,6 @@
 #include "qbeam/core/experiment_config.hpp"
 
+#include <algorithm>
 #include <array>
 #include <vector>
 
@@ -111,6 +112,11 @@ std::optional<std::string> apply_preset(ExperimentConfig& config, std::string_vi
     }
   }
   return std::nullopt;
+}
+
+void fit_actions_to_plant(ExperimentConfig& config) {
+  config.learn.action_limit_rad =
+      std::min(config.learn.action_limit_rad, config.plant.angle_limit_rad);
 }
 
 std::optional<std::string> validate(const ExperimentConfig& config) {

@@ -314,6 +314,15 @@ json ApiBackend::put_q(const json& table) {
     throw ApiError(400, "invalid_q", *error);
   }
   if (auto error = api::q_grid_mismatch(table, loop_.space(), loop_.config().learn)) {
+    if (error->starts_with("action_angles_deg")) {
+      // The usual cause on a rig: a calibration that lowered the angle limit.
+      const std::string limit = shortest(loop_.config().plant.angle_limit_rad * kDegPerRad);
+      *error += "; this daemon's actions span its angle limit, ±" + limit +
+                " deg (plant.angle_limit_deg, or the rig's calibration.json servo.beam_limit_deg "
+                "if smaller): learn on the rig's profile (qbeamd identify writes the limit into "
+                "it) or with --set plant.angle_limit_deg=" +
+                limit;
+    }
     throw ApiError(400, "invalid_q", *error);
   }
   const Eigen::MatrixXd q_copy = *q;

@@ -80,6 +80,7 @@ ExperimentConfig build_config(const std::string& preset, std::optional<std::int6
   if (auto error = experiment_params().apply(config, assignments)) {
     throw UsageError{"--set " + *error};
   }
+  fit_actions_to_plant(config);
   if (auto error = validate(config)) {
     throw UsageError{*error};
   }

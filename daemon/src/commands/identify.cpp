@@ -171,6 +171,7 @@ int run_identify_command(const IdentifyCommandOptions& options, std::ostream& ou
   }
   IdentRecord record;
   std::optional<ExperimentConfig> truth;
+  std::optional<double> rig_angle_limit_rad;  // a rig's record: its angle limit, for the profile
   std::string out_dir = options.out_dir;
   // The fit starts from the declared defaults; what it does not fit (length, limits, the
   // integration step) is the configured model's.
@@ -185,6 +186,7 @@ int run_identify_command(const IdentifyCommandOptions& options, std::ostream& ou
         *rig_config, excitation, rig_config->rig.banner_timeout_s + 10.0, progress);
     report_rig_record(on_rig, progress);
     record = on_rig.record;
+    rig_angle_limit_rad = on_rig.angle_limit_rad;
     initial = config.plant;
     if (out_dir.empty()) {
       out_dir = (std::filesystem::path(rig_config->state_dir) / "identification").string();
@@ -209,7 +211,8 @@ int run_identify_command(const IdentifyCommandOptions& options, std::ostream& ou
     throw UsageError{std::string(options.record.empty() ? "identify: " : "--record: ") + e.what() +
                      (options.serial.empty() ? "" : " (nothing saved)")};
   }
-  const json doc = identification_json(record, result, truth, options.level_offset_deg);
+  const json doc =
+      identification_json(record, result, truth, options.level_offset_deg, rig_angle_limit_rad);
   if (!out_dir.empty()) {
     try {
       write_identification(out_dir, record, result, doc);

@@ -71,6 +71,8 @@ RigRecord record_excitation_on_rig(const ServeConfig& config, const ExcitationPa
   const SignalWatch signals;
   RigRecord result;
   const Calibration calibration = rig_calibration(config, result.saved_calibration, out);
+  result.angle_limit_rad =
+      effective_angle_limit_rad(calibration, config.experiment.plant.angle_limit_rad);
   out << "connecting to " << config.serial << " (the board resets; a few seconds)...\n"
       << std::flush;
   FirmataPlant rig(config.serial, config.rig, config.experiment, calibration);

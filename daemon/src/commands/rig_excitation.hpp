@@ -21,6 +21,7 @@ struct RigRecord {
   int late_periods = 0;            ///< started more than a tenth of a period late
   double worst_late_s = 0.0;
   bool saved_calibration = false;  ///< calibration.json was found in the state directory
+  double angle_limit_rad = 0.0;    ///< the rig's: configured, or its calibration's if smaller
 };
 
 /// Connects to `config.serial` (within `connect_timeout_s`), runs `params` on the rig and levels

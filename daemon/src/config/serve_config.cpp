@@ -347,6 +347,7 @@ ServeConfig build_serve_config(const json& file, const ServeOptions& options) {
     const char* env = std::getenv("STATE_DIRECTORY");
     config.state_dir = env != nullptr ? std::string(env) : std::string("state");
   }
+  fit_actions_to_plant(config.experiment);
   if (auto error = validate(config.experiment)) {
     throw UsageError{*error};
   }

@@ -17,12 +17,18 @@ namespace {
 using nlohmann::json;
 
 /// The fitted keys as a plant profile: what --plant-profile and a serve config file read.
-json profile_json(const IdentificationResult& result) {
+/// With a rig's record, also the rig's angle limit (its calibration's, when that is smaller than
+/// the configured one): an experiment on the profile then learns the rig's action grid, which the
+/// rig's daemon's PUT /q demands.
+json profile_json(const IdentificationResult& result, std::optional<double> rig_angle_limit_rad) {
   json profile = json::object();
   for (const auto& p : result.parameters) {
     if (p.excited && p.key.find('.') != std::string::npos) {
       profile[p.key] = std::round(p.value * 1e6) / 1e6;
     }
+  }
+  if (rig_angle_limit_rad) {
+    profile["plant.angle_limit_deg"] = std::round(*rig_angle_limit_rad * kDegPerRad * 1e6) / 1e6;
   }
   return profile;
 }
@@ -46,7 +52,8 @@ void write_csv(const IdentRecord& record, const IdentificationResult& result,
 
 /// The document identification.json holds; `truth` is the simulated rig's, when it was one.
 json identification_json(const IdentRecord& record, const IdentificationResult& result,
-                         const std::optional<ExperimentConfig>& truth, double truth_offset_deg) {
+                         const std::optional<ExperimentConfig>& truth, double truth_offset_deg,
+                         std::optional<double> rig_angle_limit_rad) {
   json parameters = json::array();
   for (const auto& p : result.parameters) {
     // The noise is not fitted from a start: it is what the fit leaves.
@@ -73,7 +80,7 @@ json identification_json(const IdentRecord& record, const IdentificationResult& 
               {"validation_rms_cm", result.validation_rms_m * kCmPerM},
               {"iterations", result.iterations},
               {"delay_statistic", result.delay_statistic},
-              {"profile", profile_json(result)}};
+              {"profile", profile_json(result, rig_angle_limit_rad)}};
 }
 
 void write_identification(const std::filesystem::path& dir, const IdentRecord& record,

@@ -15,10 +15,12 @@ namespace qbeam::daemon {
 
 /// The document identification.json holds (the API's result too): every parameter with its
 /// sigma, start and, when the record came from a simulation, `truth` (its parameters);
-/// the residuals; the profile.
+/// the residuals; the profile. `rig_angle_limit_rad`: a rig's record, whose profile then holds
+/// the rig's angle limit too (plant.angle_limit_deg).
 nlohmann::json identification_json(const IdentRecord& record, const IdentificationResult& result,
                                    const std::optional<ExperimentConfig>& truth,
-                                   double truth_offset_deg);
+                                   double truth_offset_deg,
+                                   std::optional<double> rig_angle_limit_rad = std::nullopt);
 /// profile.json, identification.json, .csv (measured against simulated) and .svg in `dir`,
 /// created if missing, each written atomically. Throws UsageError when `dir` cannot be made.
 void write_identification(const std::filesystem::path& dir, const IdentRecord& record,

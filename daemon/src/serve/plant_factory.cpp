@@ -41,7 +41,7 @@ MadePlant make_plant(ServeConfig& config, const fs::path& state_dir) {
                            "is that, not plant.angle_limit_deg " +
                            fixed(experiment.plant.angle_limit_rad / kRadPerDeg, 1));
       experiment.plant.angle_limit_rad = limit_rad;
-      experiment.learn.action_limit_rad = std::min(experiment.learn.action_limit_rad, limit_rad);
+      fit_actions_to_plant(experiment);
     }
     if (!saved) {
       log(kLogWarning, "no calibration.json in " + state_dir.string() +

@@ -187,8 +187,10 @@ void Identifications::fit(std::unique_ptr<IdentificationRun> run) {
   json doc;
   try {
     const IdentificationResult result = identify(record, initial, options);
-    doc =
-        identification_json(record, result, simulated ? std::optional(config) : std::nullopt, 0.0);
+    // A rig's profile holds its angle limit: the loop's, which its calibration may have lowered.
+    doc = identification_json(
+        record, result, simulated ? std::optional(config) : std::nullopt, 0.0,
+        simulated ? std::nullopt : std::optional(loop_.config().plant.angle_limit_rad));
     write_identification(dir(), record, result, doc);
   } catch (const IdentificationCancelled&) {
     state = IdentificationState::kFailed;

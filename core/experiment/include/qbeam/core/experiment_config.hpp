@@ -69,5 +69,10 @@ std::optional<std::string> apply_preset(ExperimentConfig& config, std::string_vi
 
 /// Checks between keys (setpoint on the beam, start range ordered, model size bounded).
 std::optional<std::string> validate(const ExperimentConfig& config);
+/// The learned actions never beyond what the plant can tilt: learn.action_limit_deg at most
+/// plant.angle_limit_deg. Every configuration is built through it before validate(), offline and
+/// in the daemon alike, so that a table learned on a plant's limit is on the grid of a daemon
+/// with that limit (a rig's calibration may lower it: servo.beam_limit_deg).
+void fit_actions_to_plant(ExperimentConfig& config);
 
 }  // namespace qbeam
