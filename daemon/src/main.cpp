@@ -12,6 +12,7 @@
 #include "commands/sweep.hpp"
 #include "common/log.hpp"
 #include "config/serve_config.hpp"
+#include "plant/plant.hpp"
 #include "qbeam/core/experiment_config.hpp"
 #include "serve/serve.hpp"
 
@@ -90,9 +91,10 @@ int run_reference_command(const CLI::App& app, const ReferenceCommands& referenc
   for (const auto& p : qbeam::presets()) {
     presets.emplace_back(p.name);
   }
-  const qbeam::daemon::OptionChoices choices{{"--preset", presets},
-                                             {"--plant", {"sim", "firmata"}},
-                                             {"--band", {"goal", "tight", "wide-tabular", "ball"}}};
+  const qbeam::daemon::OptionChoices choices{
+      {"--preset", presets},
+      {"--plant", {qbeam::daemon::kPlantKindNames.begin(), qbeam::daemon::kPlantKindNames.end()}},
+      {"--band", {"goal", "tight", "wide-tabular", "ball"}}};
   qbeam::daemon::print_bash_completion(app, choices, std::cout);
   return 0;
 }

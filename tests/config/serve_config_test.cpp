@@ -61,7 +61,7 @@ TEST(ServeConfig, ThePlantIsAKindAndTheRigNeedsItsPort) {
   EXPECT_EQ(build_serve_config(json::object(), options).plant, PlantKind::kFirmata);
   options.serial.reset();
   EXPECT_NE(refusal(json::object(), options).find("--serial"), std::string::npos);
-  EXPECT_EQ(refusal(json{{"plant", "arduino"}}), "plant: 'arduino' is not sim or firmata");
+  EXPECT_EQ(refusal(json{{"plant", "arduino"}}), "plant: 'arduino' is not one of sim, firmata");
 }
 
 TEST(ServeConfig, EveryBadInputIsNamed) {
