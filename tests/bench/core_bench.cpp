@@ -1,5 +1,6 @@
-// Speed of what the control loop and the offline runner call. Targets (README): the whole
-// 20-trial paper protocol in under 50 ms on one core; a 1-10-1 network forward under 100 ns.
+// Speed of what the control loop and the offline runner call. Targets (docs/BENCH.md, "Targets at a
+// glance"): the whole 20-trial paper protocol in under 50 ms on one core; a 1-10-1 network forward
+// under 100 ns.
 #include <benchmark/benchmark.h>
 
 #include <array>

@@ -370,7 +370,7 @@ TEST_F(Cli, SeedSweepDoesNotDependOnWorkersAndShardsMergeToTheWholeRun) {
 }
 
 TEST_F(Cli, SeedSweepKeyFiguresOnAFixedRange) {
-  // Seeds 21-40, held out from the calibration (seeds 1-20): the figures the README's table
+  // Seeds 21-40, held out from the calibration (seeds 1-20): the figures docs/EXPERIMENT.md's table
   // comes from, in its JSON form. On the event integrator (the default); on fixed 1 ms RK4
   // steps the network settled on 13.
   const Outcome run = qbeamd("experiment --seeds 21-40 --json");

@@ -154,8 +154,8 @@ TEST(Experiment, FinePresetNetworkMeetsItsTargetOnMostSeeds) {
   // state error under 0.3 cm, judged on the simulated ball (a noise peak of the readings is no
   // overshoot), and an ITAE on the readings within 1.3× the LQR's. The refined network, on the
   // observer (net.inputs=observer), meets the whole target on 7 of seeds 1-8 (seed 1 overshoots
-  // by 5.03 %); the README and tests/bench/fine_network.py have seeds 1-16 (15 met, ITAE on the
-  // readings 1.09× the LQR's, median) and the held-out 17-116 (99 met).
+  // by 5.03 %); docs/EXPERIMENT.md and tests/bench/fine_network.py have seeds 1-16 (15 met, ITAE on
+  // the readings 1.09× the LQR's, median) and the held-out 17-116 (99 met).
 #if defined(QBEAM_ASAN)
   constexpr int kSeeds = 2;  // the code under ASan; the figures are the release build's
 #else
