@@ -6,7 +6,8 @@ include(GoogleTest)
 # have no threads: under TSan their tests would run ten times slower and check nothing, so the
 # tsan preset does not build them (release and asan do).
 if(NOT QBEAM_SANITIZE STREQUAL "thread")
-  # One test file per unit, same stem as the unit; one binary so the suite links once.
+  # One test file per unit with logic of its own, same stem as the unit (docs/ARCHITECTURE.md
+  # names the units tested through their users); one binary so the suite links once.
   add_executable(qbeam_unit_tests
     core/ball_beam_events_test.cpp
     core/ball_beam_model_test.cpp
