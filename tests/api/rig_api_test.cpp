@@ -480,7 +480,7 @@ TEST_F(RigOptions, BadRigOptionsAreRefusedAtStart) {
   test::DaemonProcess e;
   e.start({"serve", "--plant", "arduino", "--http", "off"}, dir_ / "b.log");
   EXPECT_EQ(e.wait_exit(10s), 2);
-  EXPECT_NE(e.log().find("not sim or firmata"), std::string::npos) << e.log();
+  EXPECT_NE(e.log().find("is not one of sim, firmata"), std::string::npos) << e.log();
   test::DaemonProcess f;
   f.start({"serve", "--plant", "firmata", "--serial", "/dev/null", "--sim-speed", "10", "--http",
            "off"},
