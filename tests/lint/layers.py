@@ -69,7 +69,7 @@ def layer_of_file(root, path):
     raise ValueError(f"{path}: no layer")
 
 
-def layer_of_include(root, include, core_headers):
+def layer_of_include(include, core_headers):
     parts = include.split("/")
     if parts[:2] == ["qbeam", "core"]:
         return core_headers.get(parts[2])
@@ -105,7 +105,7 @@ def check(root):
             match = INCLUDE.match(line)
             if not match:
                 continue
-            target = layer_of_include(root, match.group(1), core_headers)
+            target = layer_of_include(match.group(1), core_headers)
             if target is None:
                 continue
             if target not in LAYERS:

@@ -11,14 +11,18 @@ namespace {
 
 class PlacementTest : public ::testing::Test {
  protected:
-  PlacementTest() {
-    config_.learn.period_s = 0.02;
-    config_.learn.placement_rest_s = 0.2;     // 10 periods at rest
-    config_.learn.placement_timeout_s = 1.0;  // 50 periods an attempt
-    config_.learn.placement_attempts = 2;
-    config_.learn.placement_tolerance_m = 0.01;  // 1 cm
-    config_.learn.placement_rest_speed_m_s = 0.01;
-    config_.sensor.noise_m = 0.001;
+  /// A 20 ms loop, so that the windows below are whole periods; built before the members that
+  /// read it (the LQR is designed for this period).
+  static ExperimentConfig placement_config() {
+    ExperimentConfig c;
+    c.learn.period_s = 0.02;
+    c.learn.placement_rest_s = 0.2;     // 10 periods at rest
+    c.learn.placement_timeout_s = 1.0;  // 50 periods an attempt
+    c.learn.placement_attempts = 2;
+    c.learn.placement_tolerance_m = 0.01;  // 1 cm
+    c.learn.placement_rest_speed_m_s = 0.01;
+    c.sensor.noise_m = 0.001;
+    return c;
   }
   /// One period at `x_m`; the loop's period count goes on. The test plays the loop's thread.
   BallPlacement::Step at(double x_m) QBEAM_REQUIRES(rt::loop_thread) {
@@ -26,7 +30,7 @@ class PlacementTest : public ::testing::Test {
     return placement_.update(obs, period_++);
   }
 
-  ExperimentConfig config_;
+  ExperimentConfig config_ = placement_config();
   LqrController lqr_ = make_lqr(config_);
   BallPlacement placement_{config_.learn, config_.sensor.noise_m, 0.02, lqr_};
   std::uint64_t period_ = 100;

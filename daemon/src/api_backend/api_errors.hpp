@@ -2,6 +2,7 @@
 /// @file The supervisor's refusals as the API answers them.
 
 #include "common/mode.hpp"
+#include "common/text_format.hpp"
 #include "qbeam/api/backend.hpp"
 #include "supervisor/refusal.hpp"
 
@@ -16,12 +17,6 @@ inline api::ApiError api_error(const Refused& refused) {
 }
 
 /// "idle, learn, …, safe": every mode, for error messages.
-inline std::string mode_list() {
-  std::string list;
-  for (const auto name : choice_names(Mode{})) {
-    list.append(list.empty() ? "" : ", ").append(name);
-  }
-  return list;
-}
+inline std::string mode_list() { return comma_list(choice_names(Mode{})); }
 
 }  // namespace qbeam::daemon

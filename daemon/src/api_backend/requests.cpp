@@ -21,13 +21,8 @@ void only_keys(const json& body, std::initializer_list<std::string_view> allowed
   }
   for (const auto& [key, value] : body.items()) {
     if (std::find(allowed.begin(), allowed.end(), key) == allowed.end()) {
-      std::string list;
-      for (auto a : allowed) {
-        list.append(list.empty() ? "" : ", ").append(a);
-      }
-      std::string message = key;
-      message.append(": not a field of this request (fields: ").append(list).append(")");
-      throw ApiError(400, "unknown_field", message);
+      throw ApiError(400, "unknown_field",
+                     key + ": not a field of this request (fields: " + comma_list(allowed) + ")");
     }
   }
 }
@@ -59,14 +54,15 @@ double number_field(const json& body, const char* key, double lo, double hi) {
 
 namespace {
 
-/// A true/false field, false when absent; `meaning` says what true does.
-bool bool_field(const json& body, const char* key, const char* meaning) {
+/// A true/false field, `fallback` when absent; `hint` says what the value other than the
+/// fallback does.
+bool bool_field(const json& body, const char* key, bool fallback, const char* hint) {
   if (!body.contains(key)) {
-    return false;
+    return fallback;
   }
   if (!body.at(key).is_boolean()) {
     throw ApiError(400, "invalid_field",
-                   std::string(key) + ": expected true or false (true: " + meaning + ")");
+                   std::string(key) + ": expected true or false (" + hint + ")");
   }
   return body.at(key).get<bool>();
 }
@@ -80,13 +76,7 @@ SessionRequest parse_session_request(const json& request) {
   r.max_iterations = static_cast<int>(int_field(request, "max_iterations", 0, 1, 10'000'000));
   r.settle_iterations = static_cast<int>(int_field(request, "settle_iterations", 0, 1, 1'000'000));
   r.seed = static_cast<std::uint64_t>(int_field(request, "seed", 0, 1, INT64_MAX));
-  if (request.contains("save")) {
-    if (!request.at("save").is_boolean()) {
-      throw ApiError(400, "invalid_field",
-                     "save: expected true or false (false: learn although nothing can be saved)");
-    }
-    r.save = request.at("save").get<bool>();
-  }
+  r.save = bool_field(request, "save", true, "false: learn although nothing can be saved");
   return r;
 }
 
@@ -121,9 +111,9 @@ ModeRequest parse_mode_request(const json& request, const BallBeamParams& plant)
     const double limit_deg = plant.angle_limit_rad * kDegPerRad;
     r.angle_deg = number_field(request, "angle_deg", -limit_deg, limit_deg);
   }
-  r.stop_learning = bool_field(request, "stop_learning", "end the running session");
-  r.accept_failed_gate =
-      bool_field(request, "accept_failed_gate", "drive with a controller that failed the gate");
+  r.stop_learning = bool_field(request, "stop_learning", false, "true: end the running session");
+  r.accept_failed_gate = bool_field(request, "accept_failed_gate", false,
+                                    "true: drive with a controller that failed the gate");
   return r;
 }
 

@@ -12,6 +12,16 @@
 
 namespace qbeam::daemon {
 
+/// "a, b, c": names for an error message that lists what is allowed.
+template <class Names>
+std::string comma_list(const Names& names) {
+  std::string list;
+  for (const auto& name : names) {
+    list.append(list.empty() ? "" : ", ").append(name);
+  }
+  return list;
+}
+
 /// `decimals` digits after the point: 0.3192 → "0.3192" at 4. A value that rounds to zero prints
 /// without a sign ("0.0", not "-0.0" for -8e-16).
 inline std::string fixed(double value, int decimals) {

@@ -355,11 +355,7 @@ ServeConfig build_serve_config(const json& file, const ServeOptions& options) {
   config.serial = options.serial.value_or(config.serial);
   const auto* const kind = std::find(kPlantKindNames.begin(), kPlantKindNames.end(), plant);
   if (kind == kPlantKindNames.end()) {
-    std::string known;
-    for (const auto name : kPlantKindNames) {
-      known.append(known.empty() ? "" : ", ").append(name);
-    }
-    throw UsageError{"plant: '" + plant + "' is not one of " + known};
+    throw UsageError{"plant: '" + plant + "' is not one of " + comma_list(kPlantKindNames)};
   }
   config.plant = static_cast<PlantKind>(kind - kPlantKindNames.begin());
   if (config.plant == PlantKind::kFirmata && config.serial.empty()) {
