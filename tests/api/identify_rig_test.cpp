@@ -50,7 +50,10 @@ using IdentifyOnTheRig = test::TempDirTest;
 
 TEST_F(IdentifyOnTheRig, TheFitRecoversTheBoardsParametersThroughTheSerialPath) {
   test::BoardOptions options;
-  options.ball_start_m = 0.15;
+  // Where calibration leaves it: at the 40 cm end stop. The LQR brings it to rest at the middle
+  // before the record starts; a record begun at the stop took its contact for friction (viscous
+  // 4.10 1/s against 1.5 on the emulated Uno, a level "0.93 deg off").
+  options.ball_start_m = 0.4;
   ASSERT_FALSE(experiment_params().apply(options.config, kRig)) << "the rig's keys";
   const auto state = dir_ / "state";
   // The fit assumes even periods, and the command says when its record is not: a period started
@@ -78,6 +81,7 @@ TEST_F(IdentifyOnTheRig, TheFitRecoversTheBoardsParametersThroughTheSerialPath) 
       std::string::npos)
       << run.out;
   EXPECT_NE(run.out.find("reports every 2 ms"), std::string::npos) << run.out;
+  EXPECT_NE(run.out.find("the ball rested at the middle after "), std::string::npos) << run.out;
   // The beam is levelled at the end.
   EXPECT_NEAR(board->servo_deg(), 90.0, 0.5);
 

@@ -32,6 +32,21 @@ int Excitation::periods() const {
   return static_cast<int>(std::lround(params_.duration_s / params_.period_s));
 }
 
+double Excitation::centre(const Measurement& measurement) {
+  const Observation obs = estimator_.update(measurement);
+  const bool near = std::abs(measurement.position_m - middle_m_) <= params_.centre_tolerance_m;
+  rested_periods_ = near ? rested_periods_ + 1 : 0;
+  return std::clamp(lqr_.update(obs, params_.period_s), -limit_rad_, limit_rad_);
+}
+
+bool Excitation::centred() const {
+  return static_cast<double>(rested_periods_) * params_.period_s >= params_.centre_rest_s;
+}
+
+int Excitation::centre_timeout_periods() const {
+  return static_cast<int>(std::ceil(params_.centre_timeout_s / params_.period_s));
+}
+
 double Excitation::command(const Measurement& measurement) {
   const Observation obs = estimator_.update(measurement);
   const double base = lqr_.update(obs, params_.period_s);

@@ -106,9 +106,26 @@ void print_report(const json& doc, const std::string& out_dir, std::ostream& out
   }
 }
 
-/// The rig's configuration as serve would build it from the same --config, --state-dir and
-/// --set; reports every 2 ms unless they say otherwise (StandardFirmata 2.4 never goes below
-/// 10 ms), so that a reading is at most that old when the period starts.
+/// How the rig's periods kept time: a record whose periods started late is a record of another
+/// period than the fit assumes.
+void report_rig_record(const RigRecord& rig, std::ostream& out) {
+  const auto periods = rig.record.position_m.size();
+  out << "the ball rested at the middle after " << fixed(rig.centring_s, 1) << " s; recorded "
+      << periods << " periods from " << rig.board << ", reports every "
+      << shortest(rig.sampling_interval_s * 1000.0) << " ms; "
+      << (rig.realtime ? "SCHED_FIFO" : "not real-time (no privilege for SCHED_FIFO)") << ", "
+      << rig.late_periods << " periods started over a tenth of a period late (worst "
+      << fixed(rig.worst_late_s * 1000.0, 2) << " ms)\n";
+  if (const char* why =
+          uneven_record(rig.late_periods, rig.worst_late_s, periods, rig.record.period_s)) {
+    out << "warning: " << why
+        << "; the fit assumes even periods, so its lag and friction may be off (take the record "
+           "again; run it where the thread gets SCHED_FIFO)\n";
+  }
+}
+
+}  // namespace
+
 ServeConfig serve_config_for_rig(const IdentifyCommandOptions& options) {
   ServeOptions serve;
   serve.config_file = options.config_file;
@@ -126,24 +143,24 @@ ServeConfig serve_config_for_rig(const IdentifyCommandOptions& options) {
   return config;
 }
 
-/// How the rig's periods kept time: a record whose periods started late is a record of another
-/// period than the fit assumes.
-void report_rig_record(const RigRecord& rig, std::ostream& out) {
-  const auto periods = rig.record.position_m.size();
-  out << "recorded " << periods << " periods from " << rig.board << ", reports every "
-      << shortest(rig.sampling_interval_s * 1000.0) << " ms; "
-      << (rig.realtime ? "SCHED_FIFO" : "not real-time (no privilege for SCHED_FIFO)") << ", "
-      << rig.late_periods << " periods started over a tenth of a period late (worst "
-      << fixed(rig.worst_late_s * 1000.0, 2) << " ms)\n";
-  if (const char* why =
-          uneven_record(rig.late_periods, rig.worst_late_s, periods, rig.record.period_s)) {
-    out << "warning: " << why
-        << "; the fit assumes even periods, so its lag and friction may be off (take the record "
-           "again; run it where the thread gets SCHED_FIFO)\n";
+RigIdentification identify_rig(const ServeConfig& rig_config, const ExcitationParams& excitation,
+                               std::ostream& progress) {
+  RigIdentification out;
+  out.rig = record_excitation_on_rig(rig_config, excitation, rig_config.rig.banner_timeout_s + 10.0,
+                                     progress);
+  report_rig_record(out.rig, progress);
+  IdentifyOptions fit;
+  fit.initial_delay_s = rig_config.experiment.sensor.delay_s;
+  try {
+    out.result = identify(out.rig.record, rig_config.experiment.plant, fit);
+  } catch (const std::invalid_argument& e) {
+    throw UsageError{std::string("identify: ") + e.what() + " (nothing saved)"};
   }
+  out.doc =
+      identification_json(out.rig.record, out.result, std::nullopt, 0.0, out.rig.angle_limit_rad);
+  out.poor = poor_fit(out.doc, out.rig.end_stop_readings);
+  return out;
 }
-
-}  // namespace
 
 int run_identify_command(const IdentifyCommandOptions& options, std::ostream& out) {
   if (!options.serial.empty() && !options.record.empty()) {
@@ -169,29 +186,48 @@ int run_identify_command(const IdentifyCommandOptions& options, std::ostream& ou
     throw UsageError{"--level-offset-deg: " + shortest(options.level_offset_deg) +
                      " is beyond +/-5 deg"};
   }
-  IdentRecord record;
-  std::optional<ExperimentConfig> truth;
-  std::optional<double> rig_angle_limit_rad;  // a rig's record: its angle limit, for the profile
   std::string out_dir = options.out_dir;
-  // The fit starts from the declared defaults; what it does not fit (length, limits, the
-  // integration step) is the configured model's.
-  BallBeamParams initial = declared_fit_start(config.plant);
+  // The files in out_dir (when there is one), then the report or the document.
+  const auto save_and_report = [&](const IdentRecord& record, const IdentificationResult& result,
+                                   const json& doc) {
+    if (!out_dir.empty()) {
+      try {
+        write_identification(out_dir, record, result, doc);
+      } catch (const UsageError& e) {
+        throw UsageError{std::string("--out: ") + e.what()};
+      }
+    }
+    if (options.json) {
+      out << doc.dump(2) << '\n';
+    } else {
+      print_report(doc, out_dir, out);
+    }
+  };
   ExcitationParams excitation;
   excitation.duration_s = options.duration_s;
   excitation.period_s = options.period_s;
   excitation.seed = static_cast<std::uint64_t>(config.run.seed);
   if (rig_config) {
-    std::ostream& progress = options.json ? std::cerr : out;
-    const RigRecord on_rig = record_excitation_on_rig(
-        *rig_config, excitation, rig_config->rig.banner_timeout_s + 10.0, progress);
-    report_rig_record(on_rig, progress);
-    record = on_rig.record;
-    rig_angle_limit_rad = on_rig.angle_limit_rad;
-    initial = config.plant;
     if (out_dir.empty()) {
       out_dir = (std::filesystem::path(rig_config->state_dir) / "identification").string();
     }
-  } else if (options.record.empty()) {
+    std::ostream& progress = options.json ? std::cerr : out;
+    const RigIdentification rig = identify_rig(*rig_config, excitation, progress);
+    if (!rig.poor.empty()) {
+      // A poor record never becomes a profile: the person sees the table and why.
+      print_report(rig.doc, "", progress);
+      throw SerialError{"identify: not saved: " + rig.poor +
+                        "; take the record again with the ball on the beam and free to roll"};
+    }
+    save_and_report(rig.rig.record, rig.result, rig.doc);
+    return 0;
+  }
+  // The fit starts from the declared defaults; what it does not fit (length, limits, the
+  // integration step) is the configured model's.
+  BallBeamParams initial = declared_fit_start(config.plant);
+  IdentRecord record;
+  std::optional<ExperimentConfig> truth;
+  if (options.record.empty()) {
     record = record_excitation(excitation, config.plant, config.sensor,
                                options.level_offset_deg * kRadPerDeg,
                                static_cast<std::uint64_t>(config.run.seed));
@@ -208,23 +244,10 @@ int run_identify_command(const IdentifyCommandOptions& options, std::ostream& ou
   try {
     result = identify(record, initial, fit);
   } catch (const std::invalid_argument& e) {
-    throw UsageError{std::string(options.record.empty() ? "identify: " : "--record: ") + e.what() +
-                     (options.serial.empty() ? "" : " (nothing saved)")};
+    throw UsageError{std::string(options.record.empty() ? "identify: " : "--record: ") + e.what()};
   }
-  const json doc =
-      identification_json(record, result, truth, options.level_offset_deg, rig_angle_limit_rad);
-  if (!out_dir.empty()) {
-    try {
-      write_identification(out_dir, record, result, doc);
-    } catch (const UsageError& e) {
-      throw UsageError{std::string("--out: ") + e.what()};
-    }
-  }
-  if (options.json) {
-    out << doc.dump(2) << '\n';
-  } else {
-    print_report(doc, out_dir, out);
-  }
+  save_and_report(record, result,
+                  identification_json(record, result, truth, options.level_offset_deg));
   return 0;
 }
 

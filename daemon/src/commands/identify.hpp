@@ -5,11 +5,13 @@
 #include <cstdint>
 #include <filesystem>
 #include <iosfwd>
-#include <nlohmann/json_fwd.hpp>
+#include <nlohmann/json.hpp>
 #include <optional>
 #include <string>
 #include <vector>
 
+#include "commands/rig_excitation.hpp"
+#include "config/serve_config.hpp"
 #include "qbeam/core/experiment_config.hpp"
 #include "qbeam/core/identification.hpp"
 #include "report/identification_files.hpp"
@@ -31,6 +33,25 @@ struct IdentifyCommandOptions {
                         ///< default the state directory's identification/)
   bool json = false;
 };
+
+/// The rig's configuration as serve would build it from the same --config, --state-dir and
+/// --set; reports every 2 ms unless they say otherwise (StandardFirmata 2.4 never goes below
+/// 10 ms), so that a reading is at most that old when the period starts.
+ServeConfig serve_config_for_rig(const IdentifyCommandOptions& options);
+
+/// A rig's identification: what it recorded, the fit, identification.json's document, and why
+/// the fit must not become a profile (empty when it may).
+struct RigIdentification {
+  RigRecord rig;
+  IdentificationResult result;
+  nlohmann::json doc;
+  std::string poor;
+};
+
+/// Brings the ball to rest mid-beam, records `excitation` on the rig of `rig_config` (progress
+/// on `progress`) and fits the model, starting from the configured one. Saves nothing.
+RigIdentification identify_rig(const ServeConfig& rig_config, const ExcitationParams& excitation,
+                               std::ostream& progress);
 
 int run_identify_command(const IdentifyCommandOptions& options, std::ostream& out);
 

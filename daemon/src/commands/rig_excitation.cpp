@@ -91,6 +91,7 @@ RigRecord record_excitation_on_rig(const ServeConfig& config, const ExcitationPa
   const auto connect_periods = static_cast<int>(std::ceil(connect_timeout_s / params.period_s));
   Fault fault = Fault::kNone;
   bool came_up = false;
+  bool centred = false;
   std::atomic<bool> up{false};
   std::atomic<bool> stop{false};
   std::atomic<bool> done{false};
@@ -111,7 +112,23 @@ RigRecord record_excitation_on_rig(const ServeConfig& config, const ExcitationPa
           came_up = rig.ready();
         }
         up = came_up;
-        for (int k = 0; came_up && k < periods && !stop; ++k) {
+        // The ball to rest at the middle first: not recorded, not counted as late.
+        int centring = 0;
+        for (; came_up && !stop && !excitation.centred() &&
+               centring < excitation.centre_timeout_periods();
+             ++centring) {
+          next_period();
+          const Measurement m = rig.read();
+          if (rig.fault() != Fault::kNone) {
+            fault = rig.fault();
+            break;
+          }
+          rig.write(excitation.centre(m));
+        }
+        result.centring_s = static_cast<double>(centring) * params.period_s;
+        centred = excitation.centred();
+        const double length_m = config.experiment.plant.beam_length_m;
+        for (int k = 0; came_up && centred && fault == Fault::kNone && k < periods && !stop; ++k) {
           const std::int64_t late_ns = next_period();
           if (late_ns * 10 > period_ns) {
             ++result.late_periods;
@@ -124,6 +141,9 @@ RigRecord record_excitation_on_rig(const ServeConfig& config, const ExcitationPa
           }
           const double command_rad = excitation.command(m);
           rig.write(command_rad);
+          if (m.position_m < kEndStopMarginM || m.position_m > length_m - kEndStopMarginM) {
+            ++result.end_stop_readings;
+          }
           record.position_m.push_back(m.position_m);
           record.command_rad.push_back(command_rad);
         }
@@ -146,7 +166,8 @@ RigRecord record_excitation_on_rig(const ServeConfig& config, const ExcitationPa
                           ? described.at("backend").get<std::string>()
                           : std::string("the serial port"));
       result.sampling_interval_s = board.value("sampling_interval_ms", 0.0) / 1000.0;
-      out << "excitation: " << fixed(params.duration_s, 0) << " s at " << shortest(params.period_s)
+      out << "excitation: the LQR brings the ball to rest at the middle, then "
+          << fixed(params.duration_s, 0) << " s at " << shortest(params.period_s)
           << " s; the ball stays within " << fixed(params.excursion_m * kCmPerM, 0)
           << " cm of the middle (Ctrl-C levels the beam and stops)\n"
           << std::flush;
@@ -169,6 +190,13 @@ RigRecord record_excitation_on_rig(const ServeConfig& config, const ExcitationPa
                       fixed(static_cast<double>(record.position_m.size()) * params.period_s, 1) +
                       " s: " + std::string(kFaultNames[static_cast<std::size_t>(fault)]) +
                       " (level commanded; nothing saved)"};
+  }
+  if (!centred && !stop) {
+    throw SerialError{"identify: the LQR did not bring the ball to rest within " +
+                      fixed(params.centre_tolerance_m * kCmPerM, 0) + " cm of the middle in " +
+                      fixed(params.centre_timeout_s, 0) +
+                      " s (level commanded; nothing recorded): is the ball on the beam, and the "
+                      "calibration's sign right?"};
   }
   if (stop) {
     throw UsageError{"identify: stopped after " +

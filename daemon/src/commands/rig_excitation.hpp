@@ -9,6 +9,7 @@
 
 #include "config/serve_config.hpp"
 #include "qbeam/core/identification.hpp"
+#include "report/identification_files.hpp"
 
 namespace qbeam::daemon {
 
@@ -22,11 +23,17 @@ struct RigRecord {
   double worst_late_s = 0.0;
   bool saved_calibration = false;  ///< calibration.json was found in the state directory
   double angle_limit_rad = 0.0;    ///< the rig's: configured, or its calibration's if smaller
+  double centring_s = 0.0;         ///< how long the LQR took to bring the ball to rest mid-beam
+  /// The readings of the record that lay within kEndStopMarginM of an end: the ball touched a
+  /// stop, whose contact the model does not have.
+  int end_stop_readings = 0;
 };
 
-/// Connects to `config.serial` (within `connect_timeout_s`), runs `params` on the rig and levels
-/// the beam. SIGINT or SIGTERM ends it early, levelled. Throws SerialError when the rig does not
-/// come up or faults (named), UsageError for a calibration that does not load or a signal.
+/// Connects to `config.serial` (within `connect_timeout_s`), brings the ball to rest at the
+/// middle (ExcitationParams::centre_*), runs `params` on the rig and levels the beam. SIGINT or
+/// SIGTERM ends it early, levelled. Throws SerialError when the rig does not come up, faults
+/// (named) or does not bring the ball to rest at the middle, UsageError for a calibration that does
+/// not load or a signal.
 RigRecord record_excitation_on_rig(const ServeConfig& config, const ExcitationParams& params,
                                    double connect_timeout_s, std::ostream& out);
 

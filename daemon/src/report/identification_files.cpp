@@ -111,6 +111,19 @@ const char* uneven_record(int late_periods, double worst_late_s, std::size_t per
   return nullptr;
 }
 
+std::string poor_fit(const nlohmann::json& doc, int end_stop_readings) {
+  if (end_stop_readings > 0) {
+    return std::to_string(end_stop_readings) + " readings of the record lay within " +
+           fixed(kEndStopMarginM * kCmPerM, 0) + " cm of an end stop";
+  }
+  const double validation_cm = doc.at("validation_rms_cm").get<double>();
+  if (!(validation_cm <= kWorstValidationRmsCm)) {
+    return "the fitted model predicts the record's last quarter within " + fixed(validation_cm, 2) +
+           " cm rms, over " + fixed(kWorstValidationRmsCm, 1) + " cm";
+  }
+  return {};
+}
+
 BallBeamParams declared_fit_start(const BallBeamParams& configured) {
   BallBeamParams initial;
   initial.beam_length_m = configured.beam_length_m;

@@ -34,6 +34,13 @@ struct ExcitationParams {
   /// Farther than this from the middle the steps pause and the LQR alone brings the ball back.
   double excursion_m = 0.12;
   std::uint64_t seed = 1;
+  /// Before the record, on a rig: the LQR alone brings the ball to the middle, and the record
+  /// starts once every reading of the last centre_rest_s lay within centre_tolerance_m of it. A
+  /// ball left at an end stop (where calibration leaves it) would otherwise start the record
+  /// there, and the fit would take the stop's contact for friction.
+  double centre_tolerance_m = 0.01;
+  double centre_rest_s = 1.0;
+  double centre_timeout_s = 30.0;
 };
 
 /// What an excitation recorded, one row per period: the reading at the start of period k and the
@@ -53,6 +60,12 @@ class Excitation {
   /// The angle to command for the period whose reading is `measurement`.
   double command(const Measurement& measurement);
   [[nodiscard]] int periods() const;
+  /// Before the record: the LQR's angle alone, towards the middle; centred() once the ball has
+  /// rested there (ExcitationParams::centre_*).
+  double centre(const Measurement& measurement);
+  [[nodiscard]] bool centred() const;
+  /// The periods centre() may take before the rig is given up on.
+  [[nodiscard]] int centre_timeout_periods() const;
 
  private:
   ExcitationParams params_;
@@ -63,6 +76,7 @@ class Excitation {
   double limit_rad_;
   double step_rad_ = 0.0;
   double step_left_s_ = 0.0;
+  int rested_periods_ = 0;  ///< centre(): consecutive readings within the tolerance
 };
 
 /// Records an excitation on the simulated rig `truth`; `level_offset_rad` is added to every
