@@ -83,7 +83,7 @@ qbeam_daemon_library(qbeam_commands FOLDER commands
   SOURCES src/commands/calibrate.cpp src/commands/experiment.cpp
           src/commands/experiment_report.cpp src/commands/params.cpp src/commands/ports.cpp
           src/commands/sweep.cpp src/commands/identify.cpp src/commands/rig_excitation.cpp
-          src/commands/deploy.cpp
+          src/commands/deploy.cpp src/commands/api_client.cpp src/commands/commission.cpp
   DEPENDS qbeam_config qbeam_firmata qbeam_report qbeam_common qbeam::api qbeam::core
           PkgConfig::HTTPLIB)
 # `qbeamd serve`: the wiring, the plant factory, PM QoS, shutdown.

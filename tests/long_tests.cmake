@@ -17,6 +17,7 @@ set(qbeam_long_tests
     "unit|Robustness.TheNetworkRefinedOnARigsModelHoldsWhereTheNominalOneMisses"
     "daemon|ControlLoop.FinePresetLearnedOnlineSettlesTheBallWithTabularAndNetwork"
     "api|IdentifyOnTheRig.TheFitRecoversTheBoardsParametersThroughTheSerialPath"
+    "api|Boards/CommissionOnBoard.ARigUnlikeTheDefaultEndsHoldingTheBallAndItsDaemonUsesWhatWasLearned/Fake"
     "api|IdentificationApi.TheDaemonFitsItsSimulatedPlantAndKeepsTheResultAcrossARestart"
     "api|IdentificationApi.TheDaemonIdentifiesTheFakeBoardThroughTheSerialPath"
     "cli|Cli.SeedSweepKeyFiguresOnAFixedRange"
@@ -37,3 +38,9 @@ endforeach()
 set_tests_properties("IdentifyOnTheRig.TheFitRecoversTheBoardsParametersThroughTheSerialPath"
                      "IdentificationApi.TheDaemonIdentifiesTheFakeBoardThroughTheSerialPath"
                      PROPERTIES TIMEOUT 480)
+# Commissioning records up to three identifications, learns (the fine preset about 25 s) and
+# verifies on the board for over a minute.
+set_tests_properties(
+  "Boards/CommissionOnBoard.ARigUnlikeTheDefaultEndsHoldingTheBallAndItsDaemonUsesWhatWasLearned/Fake"
+  "Boards/CommissionOnBoard.ARigUnlikeTheDefaultEndsHoldingTheBallAndItsDaemonUsesWhatWasLearned/Uno"
+  PROPERTIES TIMEOUT 900)

@@ -4,6 +4,7 @@
 
 #include "cli_reference.hpp"
 #include "commands/calibrate.hpp"
+#include "commands/commission.hpp"
 #include "commands/deploy.hpp"
 #include "commands/experiment.hpp"
 #include "commands/identify.hpp"
@@ -178,6 +179,40 @@ CLI::App* add_identify_command(CLI::App& app, qbeam::daemon::IdentifyCommandOpti
   return cmd;
 }
 
+/// `commission`: from a calibrated rig to a learned controller holding its ball.
+CLI::App* add_commission_command(CLI::App& app, qbeam::daemon::CommissionOptions& commission) {
+  auto* cmd = app.add_subcommand(
+      "commission",
+      "On a calibrated rig, with nobody touching it: identify it, learn on its profile until a "
+      "controller passes the gate, deploy, and verify that it holds the ball");
+  cmd->add_option("--serial", commission.serial,
+                  "The rig's port (an Arduino with StandardFirmata), e.g. /dev/qbeam-arduino")
+      ->required();
+  cmd->add_option("--config", commission.config_file,
+                  "The daemon's config file (rig.* keys, state_dir, api_token_file)");
+  cmd->add_option("--state-dir", commission.state_dir,
+                  "Where calibration.json is and the commissioned rig goes (default "
+                  "$STATE_DIRECTORY, else ./state)");
+  cmd->add_option("--seed", commission.seed, "Seed of the excitation and the learning");
+  cmd->add_option("--duration-s", commission.duration_s,
+                  "Length of each identification record, 12-3600 s")
+      ->capture_default_str();
+  cmd->add_option("--attempts", commission.attempts,
+                  "Identification records at most, when one fits poorly")
+      ->capture_default_str();
+  cmd->add_option("--preset", commission.preset,
+                  "Learn with this preset only (default: paper, then fine if paper's controllers "
+                  "fail the gate on the rig's profile)");
+  cmd->add_option("--hold-s", commission.hold_s,
+                  "The verification's last part: the ball held in the goal state this long")
+      ->capture_default_str();
+  cmd->add_option("--set", commission.assignments,
+                  "Override a parameter of the rig's daemon, key=value (rig.*, serve.* and "
+                  "experiment keys; see 'qbeamd params')")
+      ->take_all();
+  return cmd;
+}
+
 /// `serve`: the daemon.
 CLI::App* add_serve_command(CLI::App& app, qbeam::daemon::ServeOptions& serve) {
   auto* serve_cmd = app.add_subcommand(
@@ -247,6 +282,8 @@ int run(int argc, char** argv) {
 
   qbeam::daemon::DeployOptions deploy;
   auto* deploy_cmd = add_deploy_command(app, deploy);
+  qbeam::daemon::CommissionOptions commission;
+  auto* commission_cmd = add_commission_command(app, commission);
 
   RigCommands rig;
   add_rig_commands(app, rig);
@@ -302,6 +339,9 @@ int run(int argc, char** argv) {
     }
     if (serve_cmd->parsed()) {
       return qbeam::daemon::run_serve_command(serve);
+    }
+    if (commission_cmd->parsed()) {
+      return qbeam::daemon::run_commission_command(commission, std::cout);
     }
     if (deploy_cmd->parsed()) {
       return qbeam::daemon::run_deploy_command(deploy, std::cout);

@@ -9,6 +9,7 @@
 #include <nlohmann/json.hpp>
 
 #include "common/error.hpp"
+#include "support/temp_dir.hpp"
 
 namespace qbeam::daemon {
 namespace {
@@ -125,6 +126,53 @@ TEST(ServeConfig, APlantProfileSitsBetweenTheFileAndTheCommandLine) {
             "--plant-profile: " + file.string() +
                 ": 'serve.rt_priority' is not a plant.* or sensor.* key (see 'qbeamd params')");
   std::filesystem::remove(file);
+}
+
+using CommissionedRig = test::TempDirTest;
+
+TEST_F(CommissionedRig, TheRigsDaemonRunsItsPresetSeedAndProfileUnlessToldOtherwise) {
+  std::filesystem::create_directories(dir_ / "commissioning");
+  std::ofstream(dir_ / "commissioning" / "serve.json")
+      << R"({"preset": "fine", "seed": 17, "mode": "network",
+             "profile": {"plant.viscous_friction_per_s": 2.5, "sensor.noise_cm": 0.2}})";
+  ServeOptions rig;
+  rig.plant = "firmata";
+  rig.serial = "/dev/qbeam-arduino";
+  rig.state_dir = dir_.string();
+  const ServeConfig commissioned = build_serve_config(json::object(), rig);
+  EXPECT_EQ(commissioned.preset, "fine");
+  EXPECT_EQ(commissioned.experiment.run.seed, 17);
+  EXPECT_DOUBLE_EQ(commissioned.experiment.plant.viscous_friction_per_s, 2.5);
+  EXPECT_DOUBLE_EQ(commissioned.experiment.sensor.noise_m, 0.002);
+  EXPECT_EQ(commissioned.commissioned, (dir_ / "commissioning" / "serve.json").string());
+
+  // A preset, a profile or a key given says otherwise; the simulated plant is not the rig.
+  ServeOptions told = rig;
+  told.preset = "paper";
+  told.assignments = {"plant.viscous_friction_per_s=3"};
+  const ServeConfig overridden = build_serve_config(json::object(), told);
+  EXPECT_EQ(overridden.preset, "paper");
+  EXPECT_DOUBLE_EQ(overridden.experiment.plant.viscous_friction_per_s, 3.0);
+  EXPECT_DOUBLE_EQ(overridden.experiment.sensor.noise_m, 0.002);  // still the rig's
+  EXPECT_EQ(build_serve_config(json{{"preset", "paper"}}, rig).preset, "paper");
+  ServeOptions sim;
+  sim.state_dir = dir_.string();
+  const ServeConfig simulated = build_serve_config(json::object(), sim);
+  EXPECT_EQ(simulated.preset, "paper");
+  EXPECT_TRUE(simulated.commissioned.empty());
+
+  // A file that does not read stops the rig's daemon, naming it.
+  std::ofstream(dir_ / "commissioning" / "serve.json") << R"({"preset": "fine"})";
+  EXPECT_NE(refusal(json::object(), rig)
+                .find("commissioned rig: " + (dir_ / "commissioning" / "serve.json").string() +
+                      R"(: expected {"preset": NAME, "profile")"),
+            std::string::npos)
+      << refusal(json::object(), rig);
+  std::ofstream(dir_ / "commissioning" / "serve.json")
+      << R"({"preset": "fine", "profile": {"serve.rt_priority": 70}})";
+  EXPECT_NE(refusal(json::object(), rig).find("'serve.rt_priority' is not a plant.* or sensor.*"),
+            std::string::npos)
+      << refusal(json::object(), rig);
 }
 
 TEST(ServeConfig, AnApiBeyondLoopbackWithoutATokenIsAUsageError) {

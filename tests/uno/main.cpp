@@ -7,7 +7,9 @@
 #include <csignal>
 #include <cstdio>
 #include <filesystem>
+#include <string>
 #include <thread>
+#include <vector>
 
 #include "uno/emulated_uno.hpp"
 
@@ -24,6 +26,7 @@ int main(int argc, char** argv) {
   std::filesystem::path link;
   double ball_cm = 10.0;
   bool no_reset = false;
+  std::vector<std::string> plant;
   app.add_option("--firmware", options.firmware_hex, "The firmware, Intel HEX for the ATmega328P")
       ->required()
       ->check(CLI::ExistingFile);
@@ -37,14 +40,30 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(0.0, 40.0));
   app.add_flag("--no-reset-on-open", no_reset,
                "A board whose auto-reset is cut: opening the port does not restart the sketch");
+  app.add_option("--set", plant,
+                 "The plant behind the board, key=value of plant.* and sensor.* keys (qbeamd "
+                 "params): a rig unlike the default")
+      ->take_all();
   CLI11_PARSE(app, argc, argv);
+  qbeam::ExperimentConfig config;
+  for (const auto& assignment : plant) {
+    if (assignment.rfind("plant.", 0) != 0 && assignment.rfind("sensor.", 0) != 0) {
+      std::fprintf(stderr, "qbeam-uno: --set %s: only plant.* and sensor.* keys\n",
+                   assignment.c_str());
+      return 2;
+    }
+  }
+  if (auto error = qbeam::experiment_params().apply(config, plant)) {
+    std::fprintf(stderr, "qbeam-uno: --set %s\n", error->c_str());
+    return 2;
+  }
   options.reset_on_open = !no_reset;
   options.ball_start_m = ball_cm / 100.0;
 
   std::signal(SIGINT, on_signal);
   std::signal(SIGTERM, on_signal);
   try {
-    qbeam::test::EmulatedUno uno(options);
+    qbeam::test::EmulatedUno uno(options, config);
     if (!link.empty()) {
       uno.link_at(link);
     }

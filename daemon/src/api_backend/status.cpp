@@ -65,6 +65,7 @@ json ApiBackend::status() {
       {"manual_angle_deg", st.manual_angle_rad * kDegPerRad},
       {"position_cm", st.position_m * kCmPerM},
       {"angle_deg", st.angle_rad * kDegPerRad},
+      {"plant_ready", st.plant_ready},
       {"plant", loop_.plant().describe()},
       {"fault",
        {{"latched", st.mode == Mode::kSafe},

@@ -1,28 +1,20 @@
 #include "commands/deploy.hpp"
 
-#include <chrono>
 #include <filesystem>
 #include <nlohmann/json.hpp>
 #include <optional>
 #include <ostream>
 
+#include "commands/api_client.hpp"
 #include "common/atomic_file.hpp"
 #include "common/error.hpp"
 #include "common/text_format.hpp"
 #include "config/serve_config.hpp"
-// httplib last: its system headers define macros other headers trip on.
-#include <httplib.h>
 
 namespace qbeam::daemon {
 namespace {
 
 using nlohmann::json;
-
-/// The daemon answered with an error: its status, code and sentence; exit status 1.
-class Refused : public Error {
- public:
-  explicit Refused(const std::string& message) : Error(message, 1) {}
-};
 
 /// The document in `path` as text, checked to be JSON; nothing when the file is absent.
 std::optional<std::string> read_document(const std::filesystem::path& path) {
@@ -41,52 +33,6 @@ std::optional<std::string> read_document(const std::filesystem::path& path) {
   }
   return text;
 }
-
-class ApiClient {
- public:
-  ApiClient(const DeployOptions& options, std::string token)
-      : url_(options.to_url), client_(options.to_url), token_(std::move(token)) {
-    if (!client_.is_valid()) {
-      throw UsageError{"--to: '" + url_ + "' is not an http:// URL (e.g. http://127.0.0.1:8080)"};
-    }
-    const auto timeout = std::chrono::duration<double>(options.timeout_s);
-    client_.set_connection_timeout(std::chrono::seconds(5));
-    client_.set_read_timeout(std::chrono::duration_cast<std::chrono::microseconds>(timeout));
-    client_.set_write_timeout(std::chrono::duration_cast<std::chrono::microseconds>(timeout));
-  }
-
-  /// PUTs `body` to /api/v1/`route`; the answer, or Refused naming the route and the reason.
-  json put(const std::string& route, const std::string& body) {
-    httplib::Headers headers;
-    if (!token_.empty()) {
-      headers.emplace("Authorization", "Bearer " + token_);
-    }
-    const std::string path = "/api/v1/" + route;
-    const auto res = client_.Put(path, headers, body, "application/json");
-    if (!res) {
-      throw Refused{"PUT " + path + ": no answer from " + url_ + " (" +
-                    httplib::to_string(res.error()) + "); is qbeamd serve running there?"};
-    }
-    json answer = json::parse(res->body, nullptr, false);
-    if (res->status / 100 != 2) {
-      std::string why = res->body;
-      if (answer.is_object() && answer.contains("error") && answer.at("error").is_object()) {
-        const json& e = answer.at("error");
-        why = e.value("code", "") + ": " + e.value("message", "");
-      }
-      throw Refused{"PUT " + path + ": " + std::to_string(res->status) + " " + why};
-    }
-    if (answer.is_discarded()) {
-      throw Refused{"PUT " + path + ": the answer is not JSON"};
-    }
-    return answer;
-  }
-
- private:
-  std::string url_;
-  httplib::Client client_;
-  std::string token_;
-};
 
 /// "passed (settled from 6 of 6 starts)", from an upload's `gate` member.
 std::string gate_line(const json& gate) {
@@ -135,7 +81,7 @@ int run_deploy_command(const DeployOptions& options, std::ostream& out) {
     throw UsageError{"--mode " + options.mode + ": " + dir.string() + " has no " +
                      (options.mode == "tabular" ? "q.json" : "network.json")};
   }
-  ApiClient api(options, api_token(options.token_file));
+  ApiClient api(options.to_url, options.timeout_s, api_token(options.token_file));
   // The controller the mode would drive with failed the daemon's gate.
   const auto failed = [&](const json& answer, const char* controller) {
     return options.mode == controller && answer.contains("gate") && answer.at("gate").is_object() &&

@@ -216,6 +216,10 @@ std::vector<std::string> plant_profile_assignments(const std::string& path) {
   } catch (const json::parse_error& e) {
     throw UsageError{where + " is not JSON: " + e.what()};
   }
+  return plant_profile_assignments(profile, where);
+}
+
+std::vector<std::string> plant_profile_assignments(const json& profile, const std::string& where) {
   if (!profile.is_object()) {
     throw UsageError{where + " must hold a JSON object of plant.* and sensor.* keys"};
   }
@@ -281,6 +285,51 @@ ServeConfig build_serve_config(const ServeOptions& options) {
   return build_serve_config(file, options);
 }
 
+std::filesystem::path commissioned_file(const std::string& state_dir) {
+  return std::filesystem::path(state_dir) / "commissioning" / "serve.json";
+}
+
+std::optional<Commissioned> load_commissioned(const std::string& state_dir) {
+  const std::filesystem::path path = commissioned_file(state_dir);
+  std::error_code ec;
+  if (!std::filesystem::exists(path, ec)) {
+    return std::nullopt;
+  }
+  const std::string where = "commissioned rig: " + path.string();
+  std::ifstream in(path);
+  json doc;
+  try {
+    doc = json::parse(in);
+  } catch (const json::parse_error& e) {
+    throw UsageError{where + " is not JSON: " + e.what() + " (qbeamd commission writes it)"};
+  }
+  if (!doc.is_object() || !doc.contains("preset") || !doc.at("preset").is_string() ||
+      !doc.contains("profile")) {
+    throw UsageError{where + ": expected {\"preset\": NAME, \"profile\": {plant.* keys}}"};
+  }
+  Commissioned out;
+  out.file = path.string();
+  out.preset = doc.at("preset").get<std::string>();
+  out.profile = plant_profile_assignments(doc.at("profile"), where + ": profile");
+  if (doc.contains("seed")) {
+    if (!doc.at("seed").is_number_integer()) {
+      throw UsageError{where + ": seed: expected an integer"};
+    }
+    out.seed = doc.at("seed").get<std::int64_t>();
+  }
+  return out;
+}
+
+namespace {
+
+/// A string member of the config file, or `fallback`.
+std::string file_string(const json& file, const char* key, const std::string& fallback) {
+  const auto found = file.find(key);
+  return found != file.end() && found->is_string() ? found->get<std::string>() : fallback;
+}
+
+}  // namespace
+
 ServeConfig build_serve_config(const json& file, const ServeOptions& options) {
   if (!file.is_object()) {
     throw UsageError{"config: must be a JSON object"};
@@ -291,9 +340,19 @@ ServeConfig build_serve_config(const json& file, const ServeOptions& options) {
   ServeConfig config;
   std::string token_file;
   std::string plant = "sim";
+  // A rig that `qbeamd commission` commissioned: its preset and profile, unless the options or
+  // the file name others (the state directory and the plant as they will be, below).
+  const char* env_state = std::getenv("STATE_DIRECTORY");
+  const std::string state_dir = options.state_dir.value_or(
+      file_string(file, "state_dir", env_state != nullptr ? std::string(env_state) : "state"));
+  const std::optional<Commissioned> commissioned =
+      options.plant.value_or(file_string(file, "plant", "sim")) == "firmata"
+          ? load_commissioned(state_dir.empty() ? std::string("state") : state_dir)
+          : std::nullopt;
   const auto named = file.find("preset");
-  std::string preset =
-      options.preset.value_or(named != file.end() ? named->get<std::string>() : "paper");
+  std::string preset = options.preset.value_or(
+      named != file.end() ? named->get<std::string>()
+                          : (commissioned ? commissioned->preset : std::string("paper")));
   if (auto error = apply_preset(config.experiment, preset)) {
     throw UsageError{"preset: " + *error};
   }
@@ -333,6 +392,14 @@ ServeConfig build_serve_config(const json& file, const ServeOptions& options) {
     for (const auto& assignment : plant_profile_assignments(*options.plant_profile)) {
       set_from_text(config, assignment);
     }
+  } else if (commissioned) {
+    for (const auto& assignment : commissioned->profile) {
+      set_from_text(config, assignment);
+    }
+    if (commissioned->seed) {
+      set_from_text(config, "seed=" + std::to_string(*commissioned->seed));
+    }
+    config.commissioned = commissioned->file;
   }
   for (const auto& assignment : options.assignments) {
     set_from_text(config, assignment);

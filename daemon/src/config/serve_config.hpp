@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cstdint>
+#include <filesystem>
 #include <nlohmann/json_fwd.hpp>
 #include <optional>
 #include <span>
@@ -76,8 +77,10 @@ struct ServeConfig {
   ExperimentConfig experiment;
   ServeParams serve;
   RigParams rig;
-  PlantKind plant = PlantKind::kSim;    ///< sim, or firmata (the rig on `serial`)
-  std::string serial;                   ///< the rig's port, e.g. /dev/ttyACM0 or /dev/qbeam-arduino
+  PlantKind plant = PlantKind::kSim;  ///< sim, or firmata (the rig on `serial`)
+  std::string serial;                 ///< the rig's port, e.g. /dev/ttyACM0 or /dev/qbeam-arduino
+  std::string
+      commissioned;  ///< the commissioned rig's file whose preset and profile apply, or empty
   std::string http = "127.0.0.1:8080";  ///< ADDRESS:PORT of the API and dashboard, or "off"
   std::string token;                    ///< bearer token for mutating requests; empty = none
   std::string web_dir;  ///< the dashboard's files; empty = the installed or built ones
@@ -130,8 +133,30 @@ std::string api_token(const std::string& token_file);
 /// is wrong (not JSON, another key, not a number); the values' bounds are checked where applied.
 std::vector<std::string> plant_profile_assignments(const std::string& path);
 
+/// The same from a parsed profile; `where` names it in the errors.
+std::vector<std::string> plant_profile_assignments(const nlohmann::json& profile,
+                                                   const std::string& where);
+
+/// What `qbeamd commission` leaves in the state directory for the rig's daemon: the preset it
+/// learned with, its seed and the rig's identified profile.
+struct Commissioned {
+  std::string file;
+  std::string preset;
+  std::vector<std::string> profile;  ///< key=value
+  /// The learning's run.seed: the gate's evaluation stream, so that the daemon's gate judges as
+  /// the commissioning's did.
+  std::optional<std::int64_t> seed;
+};
+/// <state_dir>/commissioning/serve.json.
+std::filesystem::path commissioned_file(const std::string& state_dir);
+/// The commissioned rig of `state_dir`, nothing when it has none; UsageError naming the file when
+/// it does not read.
+std::optional<Commissioned> load_commissioned(const std::string& state_dir);
+
 /// The config file (JSON object of "preset", "state_dir" and declared keys), then the plant
-/// profile, then the command line over it. Throws UsageError naming the first bad key or value.
+/// profile, then the command line over it. On the rig (plant firmata) with a commissioned state
+/// directory, its preset (unless --preset or the file's "preset") and its profile (unless
+/// --plant-profile) are used. Throws UsageError naming the first bad key or value.
 ServeConfig build_serve_config(const ServeOptions& options);
 /// The same from an already parsed config file (`options.config_file` is not read).
 ServeConfig build_serve_config(const nlohmann::json& file, const ServeOptions& options);

@@ -86,6 +86,10 @@ void log_serving(const ServeConfig& config, bool rig, bool realtime, int api_por
                : " on the simulated plant: period " + fixed(period_s, 4) + " s at sim speed " +
                      fixed(config.serve.sim_speed, 1)) +
           (realtime ? ", SCHED_FIFO" : ", SCHED_OTHER") + "; state in " + config.state_dir);
+  if (!config.commissioned.empty()) {
+    log(kLogInfo, "the commissioned rig's preset and plant model (" + config.commissioned +
+                      "): the gate, the fallback and placement use it");
+  }
   if (api_port >= 0) {
     const auto [host, port] = *parse_listen_address(config.http);
     const bool v6 = host.find(':') != std::string::npos;

@@ -1,0 +1,655 @@
+#include "commands/commission.hpp"
+
+#include <fcntl.h>
+#include <sys/prctl.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <cerrno>
+#include <chrono>
+#include <cmath>
+#include <condition_variable>
+#include <csignal>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <functional>
+#include <nlohmann/json.hpp>
+#include <ostream>
+#include <sstream>
+#include <thread>
+
+#include "commands/api_client.hpp"
+#include "commands/deploy.hpp"
+#include "commands/experiment_report.hpp"
+#include "commands/identify.hpp"
+#include "common/atomic_file.hpp"
+#include "common/error.hpp"
+#include "common/text_format.hpp"
+#include "config/serve_config.hpp"
+#include "qbeam/api/json_codec.hpp"
+#include "qbeam/core/experiment.hpp"
+#include "qbeam/core/thread_safety.hpp"
+#include "qbeam/core/units.hpp"
+
+namespace qbeam::daemon {
+namespace {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+using SteadyClock = std::chrono::steady_clock;
+
+constexpr const char* kStepNames[] = {"", "identify", "learn", "deploy", "verify"};
+
+/// A step failed: what the person reads. The beam is level by then (identification levels it,
+/// the rig's daemon levels it when it stops).
+Error step_failed(int step, const std::string& why) {
+  return Error{"commission: step " + std::to_string(step) + " (" + kStepNames[step] +
+                   ") failed: " + why +
+                   "; the beam is level and the earlier commissioning, if "
+                   "any, is unchanged",
+               1};
+}
+
+double seconds_since(SteadyClock::time_point start) {
+  return std::chrono::duration<double>(SteadyClock::now() - start).count();
+}
+
+/// `qbeamd serve` on the rig, this binary run again: started idle on a port of its own choosing,
+/// its log kept (and shown when a step fails). SIGTERM when it goes out of scope, which levels
+/// the beam; the kernel sends it too if this process dies first.
+class RigDaemon {
+ public:
+  RigDaemon(const std::vector<std::string>& args, double timeout_s) {
+    int pipe_fds[2];
+    if (pipe2(pipe_fds, O_CLOEXEC) != 0) {
+      throw Error{std::string("commission: pipe: ") + std::strerror(errno), 1};
+    }
+    std::vector<char*> argv;
+    std::vector<std::string> owned = args;
+    owned.insert(owned.begin(), "/proc/self/exe");
+    for (auto& arg : owned) {
+      argv.push_back(arg.data());
+    }
+    argv.push_back(nullptr);
+    const pid_t parent = getpid();
+    pid_ = fork();
+    if (pid_ < 0) {
+      throw Error{std::string("commission: fork: ") + std::strerror(errno), 1};
+    }
+    if (pid_ == 0) {
+      // The child: only async-signal-safe calls until exec.
+      (void)prctl(PR_SET_PDEATHSIG, SIGTERM);
+      if (getppid() != parent) {
+        _exit(1);
+      }
+      sigset_t none;
+      sigemptyset(&none);
+      sigprocmask(SIG_SETMASK, &none, nullptr);
+      dup2(pipe_fds[1], STDERR_FILENO);
+      execv(argv[0], argv.data());
+      _exit(127);
+    }
+    ::close(pipe_fds[1]);
+    log_fd_ = pipe_fds[0];
+    reader_ = std::thread([this] { read_log(); });
+    bool listening = false;
+    {
+      MutexLock lock(mutex_);
+      const auto deadline = SteadyClock::now() + std::chrono::duration<double>(timeout_s);
+      while (port_ < 0 && !ended_ && SteadyClock::now() < deadline) {
+        changed_.wait_until(lock.native(), deadline);
+      }
+      listening = port_ >= 0;
+    }
+    if (!listening) {
+      // No destructor runs for a constructor that throws: the daemon is stopped here.
+      (void)stop();
+      throw Error{
+          "the rig's daemon did not start its API in " + fixed(timeout_s, 0) + " s:\n" + log(), 1};
+    }
+  }
+  RigDaemon(const RigDaemon&) = delete;
+  RigDaemon& operator=(const RigDaemon&) = delete;
+  RigDaemon(RigDaemon&&) = delete;
+  RigDaemon& operator=(RigDaemon&&) = delete;
+  ~RigDaemon() { (void)stop(); }
+
+  [[nodiscard]] std::string url() const {
+    const MutexLock lock(mutex_);
+    return "http://127.0.0.1:" + std::to_string(port_);
+  }
+
+  /// SIGTERM (the daemon levels the beam and saves what it holds), then its exit status; -1 when
+  /// it had to be killed.
+  int stop() {
+    if (pid_ <= 0) {
+      return status_;
+    }
+    (void)kill(pid_, SIGTERM);
+    int status = 0;
+    const auto deadline = SteadyClock::now() + std::chrono::seconds(20);
+    pid_t waited = 0;
+    while ((waited = waitpid(pid_, &status, WNOHANG)) == 0 && SteadyClock::now() < deadline) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+    if (waited == 0) {
+      (void)kill(pid_, SIGKILL);
+      (void)waitpid(pid_, &status, 0);
+      status_ = -1;
+    } else {
+      status_ = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+    }
+    pid_ = 0;
+    if (reader_.joinable()) {
+      reader_.join();
+    }
+    ::close(log_fd_);
+    return status_;
+  }
+
+  [[nodiscard]] std::string log() const {
+    const MutexLock lock(mutex_);
+    return log_locked();
+  }
+
+ private:
+  [[nodiscard]] std::string log_locked() const QBEAM_REQUIRES(mutex_) {
+    std::string text;
+    for (const auto& line : lines_) {
+      text += "  | " + line + "\n";
+    }
+    return text;
+  }
+
+  void read_log() {
+    std::string pending;
+    char buffer[4096];
+    for (;;) {
+      const ssize_t n = ::read(log_fd_, buffer, sizeof buffer);
+      if (n < 0 && errno == EINTR) {
+        continue;
+      }
+      if (n <= 0) {
+        break;
+      }
+      pending.append(buffer, static_cast<std::size_t>(n));
+      std::size_t end = 0;
+      while ((end = pending.find('\n')) != std::string::npos) {
+        take_line(pending.substr(0, end));
+        pending.erase(0, end + 1);
+      }
+    }
+    const MutexLock lock(mutex_);
+    ended_ = true;
+    changed_.notify_all();
+  }
+
+  void take_line(const std::string& line) {
+    const MutexLock lock(mutex_);
+    constexpr std::string_view kApi = "API and dashboard on http://127.0.0.1:";
+    if (const auto at = line.find(kApi); at != std::string::npos && port_ < 0) {
+      port_ = std::atoi(line.c_str() + at + kApi.size());
+    }
+    lines_.push_back(line);
+    if (lines_.size() > 40) {
+      lines_.erase(lines_.begin());
+    }
+    changed_.notify_all();
+  }
+
+  pid_t pid_ = 0;
+  int status_ = -1;
+  int log_fd_ = -1;
+  std::thread reader_;
+  mutable Mutex mutex_;
+  std::condition_variable changed_;
+  int port_ QBEAM_GUARDED_BY(mutex_) = -1;
+  bool ended_ QBEAM_GUARDED_BY(mutex_) = false;
+  std::vector<std::string> lines_ QBEAM_GUARDED_BY(mutex_);
+};
+
+/// One telemetry sample, as the verification judges it.
+struct Reading {
+  double t_s = 0.0;
+  double position_cm = 0.0;
+  std::string mode;
+};
+
+/// Every period's reading from the daemon's telemetry, from when it was made on.
+class Readings {
+ public:
+  explicit Readings(ApiClient& api) : api_(api) {
+    since_ = api_.get("telemetry?limit=1").at("newest").get<std::uint64_t>();
+  }
+  /// Polls until `done(readings so far)` or `timeout_s`; the readings since the call.
+  std::vector<Reading> until(double timeout_s,
+                             const std::function<bool(const std::vector<Reading>&)>& done) {
+    std::vector<Reading> seen;
+    const auto start = SteadyClock::now();
+    while (seconds_since(start) < timeout_s) {
+      const json page = api_.get("telemetry?since=" + std::to_string(since_) + "&limit=10000");
+      for (const auto& sample : page.at("samples")) {
+        since_ = sample.at("seq").get<std::uint64_t>();
+        seen.push_back({sample.at("t_s").get<double>(), sample.at("position_cm").get<double>(),
+                        sample.at("mode").get<std::string>()});
+      }
+      if (done(seen)) {
+        return seen;
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    }
+    return seen;
+  }
+
+ private:
+  ApiClient& api_;
+  std::uint64_t since_ = 0;
+};
+
+/// The time from `from_t_s` to the first reading that begins a run of readings inside
+/// [lo, hi] lasting `hold_s`, or nothing when there is none in `readings`.
+std::optional<double> settled_at(const std::vector<Reading>& readings, double from_t_s, double lo,
+                                 double hi, double hold_s) {
+  std::optional<double> entered;
+  for (const auto& r : readings) {
+    if (r.t_s < from_t_s) {
+      continue;
+    }
+    const bool inside = r.position_cm >= lo && r.position_cm <= hi;
+    if (!inside) {
+      entered.reset();
+    } else if (!entered) {
+      entered = r.t_s;
+    }
+    if (entered && r.t_s - *entered >= hold_s) {
+      return *entered - from_t_s;
+    }
+  }
+  return std::nullopt;
+}
+
+/// The verification's knock: the LQR carries the ball to `target_cm` and lets it rest; then
+/// `mode` (the learned controller) takes it, and the time until it is in the goal state for
+/// `settle_s`.
+struct Knock {
+  double target_cm = 0.0;
+  double placed_cm = 0.0;
+  double placing_s = 0.0;
+  double settle_s = 0.0;
+};
+
+struct Verification {
+  std::string mode;
+  double goal_lo_cm = 0.0;
+  double goal_hi_cm = 0.0;
+  double settle_s = 3.0;  ///< inside the goal state this long counts as settled
+  double rest_s = 1.0;    ///< the placement's rest
+  double period_s = 0.02;
+};
+
+Knock knock(ApiClient& api, const Verification& v, double target_cm) {
+  Knock k;
+  k.target_cm = target_cm;
+  Readings readings(api);
+  api.put("mode", json{{"mode", "lqr"}, {"setpoint_cm", target_cm}}.dump());
+  const double rest_s = std::max(v.rest_s, 3.0 * v.period_s);
+  const auto start = SteadyClock::now();
+  const auto placed = readings.until(30.0, [&](const std::vector<Reading>& seen) {
+    if (seen.empty() || seen.back().t_s - seen.front().t_s < rest_s) {
+      return false;
+    }
+    for (auto it = seen.rbegin(); it != seen.rend() && seen.back().t_s - it->t_s <= rest_s; ++it) {
+      if (std::abs(it->position_cm - target_cm) > 1.5) {
+        return false;
+      }
+    }
+    return true;
+  });
+  k.placing_s = seconds_since(start);
+  k.placed_cm = placed.empty() ? std::nan("") : placed.back().position_cm;
+  if (placed.empty() || std::abs(k.placed_cm - target_cm) > 1.5) {
+    throw step_failed(4, "the LQR did not bring the ball to rest at " + fixed(target_cm, 0) +
+                             " cm in 30 s (the last reading: " + fixed(k.placed_cm, 1) + " cm)");
+  }
+  api.put("mode", json{{"mode", v.mode}}.dump());
+  std::optional<double> released;
+  std::optional<double> settle;
+  const auto after = readings.until(60.0, [&](const std::vector<Reading>& seen) {
+    for (const auto& r : seen) {
+      if (!released && r.mode == v.mode) {
+        released = r.t_s;
+      }
+    }
+    if (released) {
+      settle = settled_at(seen, *released, v.goal_lo_cm, v.goal_hi_cm, v.settle_s);
+    }
+    return settle.has_value();
+  });
+  if (!settle) {
+    throw step_failed(
+        4, v.mode + " did not bring the ball from " + fixed(k.placed_cm, 1) +
+               " cm into the goal state (" + fixed(v.goal_lo_cm, 0) + "-" + fixed(v.goal_hi_cm, 0) +
+               " cm) for " + fixed(v.settle_s, 0) + " s within 60 s (the last reading: " +
+               (after.empty() ? std::string("none") : fixed(after.back().position_cm, 1) + " cm") +
+               ")");
+  }
+  k.settle_s = *settle;
+  return k;
+}
+
+/// The hold: `hold_s` of the learned controller; the share of readings inside the goal state.
+double hold(ApiClient& api, const Verification& v, double hold_s) {
+  Readings readings(api);
+  const auto seen = readings.until(hold_s, [&](const std::vector<Reading>& r) {
+    return !r.empty() && r.back().t_s - r.front().t_s >= hold_s;
+  });
+  int inside = 0;
+  for (const auto& r : seen) {
+    if (r.mode != v.mode) {
+      throw step_failed(4, "the daemon left " + v.mode + " for " + r.mode +
+                               " while it held the ball (a fault or the gate's fallback)");
+    }
+    inside += r.position_cm >= v.goal_lo_cm && r.position_cm <= v.goal_hi_cm ? 1 : 0;
+  }
+  if (seen.empty()) {
+    throw step_failed(4, "no telemetry from the rig's daemon while it held the ball");
+  }
+  return static_cast<double>(inside) / static_cast<double>(seen.size());
+}
+
+/// The learning on the profile: the serve configuration the rig's daemon will run (preset,
+/// profile, the options' keys), learned until a controller passes the gate on it.
+struct Learned {
+  std::string preset;
+  ExperimentResult result;
+  double wall_s = 0.0;
+};
+
+ServeOptions rig_serve_options(const CommissionOptions& options, const std::string& state_dir) {
+  ServeOptions serve;
+  serve.config_file = options.config_file;
+  serve.state_dir = state_dir;
+  serve.plant = "firmata";
+  serve.serial = options.serial;
+  serve.http = "off";
+  serve.assignments = options.assignments;
+  return serve;
+}
+
+std::optional<Learned> learn_on_profile(const CommissionOptions& options,
+                                        const std::string& state_dir, const fs::path& profile,
+                                        std::ostream& out) {
+  const std::vector<std::string> presets = options.preset.empty()
+                                               ? std::vector<std::string>{"paper", "fine"}
+                                               : std::vector<std::string>{options.preset};
+  for (const auto& preset : presets) {
+    ServeOptions serve = rig_serve_options(options, state_dir);
+    serve.preset = preset;
+    serve.plant_profile = profile.string();
+    ExperimentConfig config = build_serve_config(serve).experiment;
+    if (options.seed) {
+      config.run.seed = *options.seed;
+    }
+    const auto start = SteadyClock::now();
+    Learned learned{preset, run_experiment(config), 0.0};
+    learned.wall_s = seconds_since(start);
+    const LearningRounds& rounds = learned.result.rounds;
+    const GateResult& gate = rounds.passed_by == "tabular" ? rounds.tabular : rounds.network;
+    out << "  preset " << preset << " (period " << shortest(config.learn.period_s) << " s): "
+        << (rounds.passed_by.empty() ? "no learned controller passed"
+                                     : rounds.passed_by + " passed")
+        << " the gate on the profile (settled from " << gate.settled << " of " << gate.starts
+        << " starts) after " << rounds.rounds << " rounds, " << rounds.trials << " trials ("
+        << fixed(rounds.plant_s, 0) << " s of the rig's time), in " << fixed(learned.wall_s, 2)
+        << " s\n"
+        << std::flush;
+    if (!rounds.passed_by.empty()) {
+      return learned;
+    }
+  }
+  return std::nullopt;
+}
+
+/// Copies `from` over `to` atomically, when it exists.
+void copy_if_present(const fs::path& from, const fs::path& to) {
+  std::error_code ec;
+  if (fs::exists(from, ec)) {
+    write_file_atomically(to, read_text_file(from));
+  }
+}
+
+}  // namespace
+
+int run_commission_command(const CommissionOptions& options, std::ostream& out) {
+  if (options.serial.empty()) {
+    throw UsageError{"--serial: the rig's port is needed (e.g. /dev/qbeam-arduino)"};
+  }
+  if (!(options.duration_s >= kShortestRecordS && options.duration_s <= kLongestRecordS)) {
+    throw UsageError{"--duration-s: " + shortest(options.duration_s) + " is outside [" +
+                     shortest(kShortestRecordS) + ", " + shortest(kLongestRecordS) + "] s"};
+  }
+  if (!(options.attempts >= 1 && options.attempts <= 10)) {
+    throw UsageError{"--attempts: " + std::to_string(options.attempts) + " is outside [1, 10]"};
+  }
+  if (!(options.hold_s >= 5.0 && options.hold_s <= 3600.0)) {
+    throw UsageError{"--hold-s: " + shortest(options.hold_s) + " is outside [5, 3600] s"};
+  }
+  if (!options.preset.empty() && find_preset(options.preset) == nullptr) {
+    throw UsageError{"--preset: '" + options.preset + "' is not a preset (qbeamd params)"};
+  }
+  std::signal(SIGPIPE, SIG_IGN);  // a daemon that hangs up mid-answer is an error, not an end
+  const auto start = SteadyClock::now();
+  IdentifyCommandOptions identify;
+  identify.serial = options.serial;
+  identify.config_file = options.config_file;
+  identify.state_dir = options.state_dir;
+  identify.assignments = options.assignments;
+  identify.seed = options.seed;
+  const ServeConfig rig = serve_config_for_rig(identify);
+  const fs::path state = rig.state_dir;
+  const fs::path dir = state / "commissioning";
+  out << "commission: the rig on " << options.serial << ", state in " << state.string()
+      << "; nobody needs to touch it from here\n";
+
+  // 1. Identify, until a record fits.
+  out << "step 1 of 4, identify: the ball to rest mid-beam, then " << fixed(options.duration_s, 0)
+      << " s of excitation at 20 ms\n"
+      << std::flush;
+  RigIdentification id;
+  for (int attempt = 1; attempt <= options.attempts; ++attempt) {
+    ExcitationParams excitation;
+    excitation.duration_s = options.duration_s;
+    excitation.seed = static_cast<std::uint64_t>(rig.experiment.run.seed) +
+                      static_cast<std::uint64_t>(attempt - 1);
+    try {
+      id = identify_rig(rig, excitation, out);
+    } catch (const Error& e) {
+      throw step_failed(1, e.what());
+    }
+    if (const char* uneven = uneven_record(id.rig.late_periods, id.rig.worst_late_s,
+                                           id.rig.record.position_m.size(), id.rig.record.period_s);
+        uneven != nullptr && id.poor.empty()) {
+      id.poor = std::string("its periods were uneven (") + uneven + ")";
+    }
+    if (id.poor.empty()) {
+      break;
+    }
+    out << "  record " << attempt << " of " << options.attempts << " refused: " << id.poor
+        << (attempt < options.attempts ? "; taking it again\n" : "\n") << std::flush;
+  }
+  if (!id.poor.empty()) {
+    throw step_failed(1, "no record of " + std::to_string(options.attempts) +
+                             " fitted well (the last: " + id.poor + ")");
+  }
+  const fs::path identified = state / "identification";
+  write_identification(identified, id.rig.record, id.result, id.doc);
+  const fs::path profile = identified / "profile.json";
+  out << "  fitted: residual " << fixed(id.doc.at("validation_rms_cm").get<double>(), 3)
+      << " cm on the held-out quarter;";
+  for (const auto& p : id.doc.at("parameters")) {
+    if (p.at("excited").get<bool>()) {
+      out << " " << p.at("key").get<std::string>() << " " << fixed(p.at("value").get<double>(), 3);
+    }
+  }
+  out << "\n  profile: " << profile.string() << "\n" << std::flush;
+
+  // 2. Learn offline on the profile, as the rig's daemon will run.
+  out << "step 2 of 4, learn in simulation on the profile until a controller passes the gate\n"
+      << std::flush;
+  const std::optional<Learned> learned = learn_on_profile(options, state.string(), profile, out);
+  if (!learned) {
+    throw step_failed(2,
+                      "no preset learned a controller that passes the gate on the rig's "
+                      "profile (kept in " +
+                          profile.string() + ")");
+  }
+  const std::string mode = learned->result.rounds.passed_by;
+  const fs::path verify_dir = dir / "verify";
+  std::error_code ec;
+  fs::remove_all(verify_dir, ec);
+  fs::create_directories(verify_dir, ec);
+  write_outputs(learned->result, dir / "learned");
+  copy_if_present(state / "calibration.json", verify_dir / "calibration.json");
+
+  // 3. Deploy: the rig's daemon on the port, with the chosen preset and the profile, its state
+  // in verify/ (so that a failed verification leaves the state directory's alone).
+  out << "step 3 of 4, deploy: qbeamd serve on " << options.serial << " with preset "
+      << learned->preset << " and the profile\n"
+      << std::flush;
+  std::vector<std::string> args{"serve",         "--plant",         "firmata",           "--serial",
+                                options.serial,  "--state-dir",     verify_dir.string(), "--preset",
+                                learned->preset, "--plant-profile", profile.string(),    "--http",
+                                "127.0.0.1:0"};
+  if (!options.config_file.empty()) {
+    args.insert(args.end(), {"--config", options.config_file});
+  }
+  for (const auto& assignment : options.assignments) {
+    args.insert(args.end(), {"--set", assignment});
+  }
+  // The learning's seed: the daemon's gate then judges on the same evaluation stream as the
+  // learning's did (core's gate_test), so that it passes what the learning passed.
+  args.insert(args.end(), {"--set", "seed=" + std::to_string(learned->result.config.run.seed),
+                           "--set", "serve.start_mode=idle", "--set", "serve.resume=false"});
+  std::optional<RigDaemon> daemon;
+  try {
+    daemon.emplace(args, 30.0);
+  } catch (const Error& e) {
+    throw step_failed(3, e.what());
+  }
+  const auto fail_with_log = [&](int step, const std::string& why) {
+    const std::string log = daemon->log();
+    daemon->stop();
+    return step_failed(step, why + "\n  the rig's daemon said:\n" + log);
+  };
+  ApiClient api(daemon->url(), 60.0, rig.token);
+  const double link_timeout_s = rig.rig.banner_timeout_s + 15.0;
+  const auto linking = SteadyClock::now();
+  while (!api.get("status").value("plant_ready", false)) {
+    if (seconds_since(linking) > link_timeout_s) {
+      throw fail_with_log(3, "the rig did not come up in " + fixed(link_timeout_s, 0) + " s");
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  }
+  DeployOptions deploy;
+  deploy.from_dir = (dir / "learned").string();
+  deploy.to_url = daemon->url();
+  deploy.mode = "none";
+  deploy.timeout_s = 120.0;
+  try {
+    std::ostringstream deployed;
+    (void)run_deploy_command(deploy, deployed);
+    std::istringstream lines(deployed.str());
+    for (std::string line; std::getline(lines, line);) {
+      out << "  " << line << "\n";
+    }
+  } catch (const Error& e) {
+    throw fail_with_log(3, e.what());
+  }
+  const double held_after_deploy_s = seconds_since(start);
+
+  // 4. Verify on the rig: a knock near each end, then the hold.
+  Verification v;
+  v.mode = mode;
+  // The paper's goal state, the middle of five 8 cm levels, whatever grid the preset learned on
+  // (the fine preset's goal state is a narrow bin).
+  const double setpoint_cm = learned->result.config.learn.setpoint_m * kCmPerM;
+  const double half_cm = 0.1 * learned->result.config.plant.beam_length_m * kCmPerM;
+  v.goal_lo_cm = setpoint_cm - half_cm;
+  v.goal_hi_cm = setpoint_cm + half_cm;
+  v.period_s = learned->result.config.learn.period_s;
+  out << "step 4 of 4, verify on the rig: " << mode << " from near each end into the goal state ("
+      << fixed(v.goal_lo_cm, 0) << "-" << fixed(v.goal_hi_cm, 0) << " cm), then held "
+      << fixed(options.hold_s, 0) << " s\n"
+      << std::flush;
+  std::vector<Knock> knocks;
+  double inside = 0.0;
+  double first_held_s = 0.0;
+  try {
+    const double length_cm = learned->result.config.plant.beam_length_m * kCmPerM;
+    for (const double target : {0.125 * length_cm, 0.875 * length_cm}) {
+      knocks.push_back(knock(api, v, target));
+      const Knock& k = knocks.back();
+      if (knocks.size() == 1) {
+        first_held_s = seconds_since(start);
+      }
+      out << "  from " << fixed(k.placed_cm, 1) << " cm (placed by the LQR in "
+          << fixed(k.placing_s, 1) << " s): in the goal state after " << fixed(k.settle_s, 1)
+          << " s\n"
+          << std::flush;
+    }
+    inside = hold(api, v, options.hold_s);
+  } catch (const ApiRefused& e) {
+    throw fail_with_log(4, e.what());
+  } catch (const Error& e) {
+    throw fail_with_log(4, e.what());
+  }
+  out << "  held " << fixed(options.hold_s, 0) << " s: " << fixed(100.0 * inside, 1)
+      << " % of the readings inside the goal state\n";
+  if (inside < 0.9) {
+    throw fail_with_log(4, "the ball was inside the goal state for " + fixed(100.0 * inside, 1) +
+                               " % of the hold, under 90 %");
+  }
+  const int stopped = daemon->stop();
+  if (stopped != 0) {
+    throw step_failed(4, "the rig's daemon exited with status " + std::to_string(stopped) +
+                             " when stopped:\n" + daemon->log());
+  }
+
+  // Commissioned: what was learned and verified becomes the state directory's, and its serve
+  // configuration the rig's daemon's.
+  for (const char* file : {"q.json", "network.json"}) {
+    copy_if_present(verify_dir / file, state / file);
+  }
+  json profile_doc = json::parse(read_text_file(profile));
+  json report{
+      {"preset", learned->preset},
+      {"seed", learned->result.config.run.seed},
+      {"profile", profile_doc},
+      {"mode", mode},
+      {"identification",
+       {{"validation_rms_cm", id.doc.at("validation_rms_cm")}, {"centring_s", id.rig.centring_s}}},
+      {"learning",
+       {{"rounds", learned->result.rounds.rounds},
+        {"trials", learned->result.rounds.trials},
+        {"wall_s", learned->wall_s}}},
+      {"verification", json::array()},
+      {"held_fraction", inside},
+      {"held_after_s", first_held_s},
+      {"deployed_after_s", held_after_deploy_s},
+      {"total_s", seconds_since(start)}};
+  for (const auto& k : knocks) {
+    report["verification"].push_back(
+        {{"placed_cm", k.placed_cm}, {"placing_s", k.placing_s}, {"settle_s", k.settle_s}});
+  }
+  write_file_atomically(commissioned_file(state.string()), report.dump(2) + "\n");
+  out << "commissioned in " << fixed(seconds_since(start), 0) << " s (the ball first held after "
+      << fixed(first_held_s, 0) << " s): " << commissioned_file(state.string()).string()
+      << "\n  qbeamd serve --plant firmata --serial " << options.serial << " --state-dir "
+      << state.string() << " now runs preset " << learned->preset
+      << " on the rig's model (the gate, the fallback and placement) and resumes with the " << mode
+      << " controller\n";
+  return 0;
+}
+
+}  // namespace qbeam::daemon

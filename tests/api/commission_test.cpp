@@ -1,0 +1,154 @@
+// qbeamd commission: from a board nobody tuned for to a learned controller holding its ball, with
+// nobody touching it. On the fake Uno and on the emulated Uno (the real StandardFirmata), each
+// behind a plant unlike the default one, the ball starting at the 40 cm end stop where
+// calibration leaves it; then the rig's daemon started as a person would start it, which must
+// run on the commissioned model and resume with what was learned.
+#include <gtest/gtest.h>
+
+#include <chrono>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "qbeam/core/experiment_config.hpp"
+#include "support/board.hpp"
+#include "support/daemon_process.hpp"
+#include "support/qbeamd_command.hpp"
+#include "support/temp_dir.hpp"
+
+namespace qbeam {
+namespace {
+
+using nlohmann::json;
+using namespace std::chrono_literals;
+
+/// Two rigs unlike the default (viscous 4 1/s, rolling 10 and breakaway 28 cm/s^2, a 0.05 s
+/// servo at 300 deg/s), each on one board: a lighter, slower-servoed one, and a stickier one
+/// with a quicker servo.
+const std::vector<std::string> kLightRig{
+    "plant.viscous_friction_per_s=2",    "plant.coulomb_friction_cm_s2=6",
+    "plant.breakaway_friction_cm_s2=18", "plant.servo_time_constant_s=0.07",
+    "plant.servo_rate_limit_deg_s=200",
+};
+const std::vector<std::string> kStickyRig{
+    "plant.viscous_friction_per_s=5",    "plant.coulomb_friction_cm_s2=14",
+    "plant.breakaway_friction_cm_s2=35", "plant.servo_time_constant_s=0.06",
+    "plant.servo_rate_limit_deg_s=250",
+};
+
+class CommissionOnBoard : public test::TempDirTest,
+                          public ::testing::WithParamInterface<test::BoardKind> {};
+
+TEST_P(CommissionOnBoard, ARigUnlikeTheDefaultEndsHoldingTheBallAndItsDaemonUsesWhatWasLearned) {
+  test::BoardOptions options;
+  options.ball_start_m = 0.4;
+  const auto& rig = GetParam() == test::BoardKind::fake ? kLightRig : kStickyRig;
+  ASSERT_FALSE(experiment_params().apply(options.config, rig)) << "the rig's keys";
+  auto board = test::make_board(GetParam(), options);
+  const auto port = dir_ / "arduino";
+  board->link_at(port);
+  const auto state = dir_ / "state";
+  const auto started = std::chrono::steady_clock::now();
+  const test::Outcome run =
+      test::run_qbeamd(dir_, "commission --serial " + port.string() + " --state-dir " +
+                                 state.string() + " --seed 3 --hold-s 20");
+  const double took_s =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
+  std::cout << run.out << run.err;
+  ASSERT_EQ(run.status, 0) << run.out << run.err;
+  for (const char* said :
+       {"step 1 of 4, identify", "the ball rested at the middle after", "step 2 of 4, learn",
+        "passed the gate on the profile", "step 3 of 4, deploy", "passed the gate on the daemon's",
+        "step 4 of 4, verify on the rig", "in the goal state after", "commissioned in"}) {
+    EXPECT_NE(run.out.find(said), std::string::npos) << said << "\n" << run.out;
+  }
+  // The beam is level: the rig's daemon levelled it when it stopped.
+  EXPECT_NEAR(board->servo_deg(), 90.0, 0.5);
+
+  // What the rig's daemon is to run from now on, with the figures.
+  const json commissioned = json::parse(std::ifstream(state / "commissioning" / "serve.json"));
+  const std::string preset = commissioned.at("preset").get<std::string>();
+  EXPECT_TRUE(preset == "paper" || preset == "fine") << preset;
+  EXPECT_EQ(commissioned.at("seed"), 3);
+  EXPECT_TRUE(commissioned.at("profile").contains("plant.viscous_friction_per_s"));
+  EXPECT_GE(commissioned.at("held_fraction").get<double>(), 0.9);
+  ASSERT_EQ(commissioned.at("verification").size(), 2U);
+  for (const auto& knock : commissioned.at("verification")) {
+    EXPECT_LT(knock.at("settle_s").get<double>(), 60.0);
+  }
+  std::cout << "commissioned (" << test::board_name(GetParam()) << ") in " << took_s
+            << " s: " << commissioned.dump() << "\n";
+  for (const char* file : {"q.json", "network.json", "identification/profile.json"}) {
+    EXPECT_TRUE(std::filesystem::exists(state / file)) << file;
+  }
+
+  // The rig's daemon as a person starts it: the commissioned preset and model, and, once the
+  // link is up, the learned controller resumed (the gate on the rig's model passes it again).
+  board->link_at(port);
+  test::DaemonProcess daemon;
+  daemon.start({"serve", "--plant", "firmata", "--serial", port.string(), "--state-dir",
+                state.string(), "--http", "127.0.0.1:0"},
+               dir_ / "serve.log");
+  ASSERT_TRUE(daemon.wait_for_port(20s)) << daemon.log();
+  const std::string mode = commissioned.at("mode").get<std::string>();
+  const std::string resumed = "entering " + mode;
+  const auto deadline = std::chrono::steady_clock::now() + 30s;
+  while (daemon.log().find(resumed) == std::string::npos &&
+         std::chrono::steady_clock::now() < deadline) {
+    std::this_thread::sleep_for(100ms);
+  }
+  const std::string log = daemon.log();
+  EXPECT_NE(log.find("serving preset " + preset + " on the rig"), std::string::npos) << log;
+  EXPECT_NE(log.find("the commissioned rig's preset and plant model"), std::string::npos) << log;
+  EXPECT_NE(log.find(resumed), std::string::npos) << log;
+  EXPECT_EQ(daemon.stop(10s), 0) << daemon.log();
+}
+
+INSTANTIATE_TEST_SUITE_P(Boards, CommissionOnBoard,
+                         ::testing::Values(test::BoardKind::fake, test::BoardKind::uno),
+                         [](const auto& param_info) { return test::board_name(param_info.param); });
+
+using Commission = test::TempDirTest;
+
+TEST_F(Commission, ABallHeldAtTheEndStopEndsStepOneWithTheBeamLevelAndNothingCommissioned) {
+  test::BoardOptions options;
+  options.ball_start_m = 0.4;
+  auto board = test::make_board(test::BoardKind::fake, options);
+  board->hold_ball(0.4);  // a hand, or a ball stuck at the stop
+  const auto port = dir_ / "arduino";
+  board->link_at(port);
+  const auto state = dir_ / "state";
+  const test::Outcome run = test::run_qbeamd(
+      dir_, "commission --serial " + port.string() + " --state-dir " + state.string());
+  EXPECT_EQ(run.status, 1) << run.out << run.err;
+  EXPECT_NE(run.err.find("commission: step 1 (identify) failed: identify: the LQR did not bring "
+                         "the ball to rest within 1 cm of the middle in 30 s"),
+            std::string::npos)
+      << run.err;
+  EXPECT_NE(run.err.find("the beam is level"), std::string::npos) << run.err;
+  EXPECT_NEAR(board->servo_deg(), 90.0, 0.5);
+  EXPECT_FALSE(std::filesystem::exists(state / "commissioning" / "serve.json"));
+  EXPECT_FALSE(std::filesystem::exists(state / "identification" / "profile.json"));
+}
+
+TEST_F(Commission, BadOptionsAreNamedBeforeTheRigIsTouched) {
+  const auto refused = [&](const std::string& args) {
+    const test::Outcome run = test::run_qbeamd(dir_, "commission " + args);
+    EXPECT_EQ(run.status, 2) << args;
+    return run.err;
+  };
+  EXPECT_NE(refused("").find("--serial is required"), std::string::npos);
+  EXPECT_NE(refused("--serial /nonexistent --hold-s 1").find("--hold-s: 1 is outside [5, 3600] s"),
+            std::string::npos);
+  EXPECT_NE(refused("--serial /nonexistent --duration-s 5").find("--duration-s: 5 is outside"),
+            std::string::npos);
+  EXPECT_NE(refused("--serial /nonexistent --preset nope").find("--preset: 'nope' is not a preset"),
+            std::string::npos);
+}
+
+}  // namespace
+}  // namespace qbeam

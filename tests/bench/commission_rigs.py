@@ -1,0 +1,114 @@
+#!/usr/bin/env python3
+"""`qbeamd commission` on emulated rigs it has never seen: for each rig a fresh emulated Uno
+(qbeam-uno, the real StandardFirmata 2.4) whose plant is that rig, the ball left at the 40 cm end
+stop as calibration leaves it, then the command exactly as a person runs it (nobody touching the
+board). Prints one markdown row per rig (the preset chosen, the identification's residual, the
+learning's time, when the ball was first held, the whole command's time, the share of the hold
+inside the goal state, or the step that failed and why) and the median time to a held ball.
+Exits 1 when fewer than --need rigs ended commissioned.
+  tests/bench/commission_rigs.py [--build build/release] [--seed 3] [--hold-s 60] [--rigs 1-8]
+"""
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+
+# Spread over the issue's ranges: viscous 0.5-6 1/s, rolling 0-20 and breakaway 0-35 cm/s^2,
+# servo 150-600 deg/s, lag 0-0.08 s. None is the default plant (4, 10, 28, 300, 0.05).
+RIGS = [
+    ("light, frictionless", dict(v=0.5, r=0, b=0, rate=600, lag=0.02)),
+    ("light, quick servo", dict(v=1, r=5, b=10, rate=400, lag=0.04)),
+    ("slow servo", dict(v=2, r=6, b=18, rate=200, lag=0.07)),
+    ("mid", dict(v=3, r=10, b=20, rate=300, lag=0.05)),
+    ("laggy, slowest servo", dict(v=4, r=15, b=25, rate=150, lag=0.08)),
+    ("sticky", dict(v=5, r=14, b=35, rate=250, lag=0.06)),
+    ("stickiest, quick servo", dict(v=6, r=20, b=35, rate=500, lag=0.03)),
+    ("no lag, slow servo", dict(v=1.5, r=2, b=5, rate=150, lag=0.0)),
+]
+
+
+def plant_keys(p):
+    return [f"plant.viscous_friction_per_s={p['v']}", f"plant.coulomb_friction_cm_s2={p['r']}",
+            f"plant.breakaway_friction_cm_s2={p['b']}", f"plant.servo_rate_limit_deg_s={p['rate']}",
+            f"plant.servo_time_constant_s={p['lag']}"]
+
+
+def run_rig(build, firmware, index, name, plant, args):
+    work = tempfile.mkdtemp(prefix=f"qbeam-commission-{index}-")
+    link = os.path.join(work, "uno")
+    uno = subprocess.Popen([os.path.join(build, "tests", "qbeam-uno"), "--firmware", firmware,
+                            "--link", link, "--ball-cm", "40", "--set", *plant_keys(plant)],
+                           stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        for _ in range(100):
+            if os.path.exists(link):
+                break
+            time.sleep(0.05)
+        state = os.path.join(work, "state")
+        start = time.monotonic()
+        run = subprocess.run([os.path.join(build, "daemon", "qbeamd"), "commission", "--serial",
+                              link, "--state-dir", state, "--seed", str(args.seed), "--hold-s",
+                              str(args.hold_s)], capture_output=True, text=True)
+        wall_s = time.monotonic() - start
+    finally:
+        uno.terminate()
+        uno.wait()
+    row = {"rig": f"{index}. {name}", "plant": plant, "status": run.returncode, "wall_s": wall_s}
+    if run.returncode == 0:
+        with open(os.path.join(state, "commissioning", "serve.json")) as f:
+            row["report"] = json.load(f)
+    else:
+        lines = [line for line in run.stderr.splitlines() if "commission: step" in line]
+        row["why"] = lines[-1].split("error: ", 1)[-1] if lines else run.stderr[-300:]
+    with open(os.path.join(work, "out.log"), "w") as f:
+        f.write(run.stdout + run.stderr)
+    row["log"] = os.path.join(work, "out.log")
+    return row
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--build", default="build/release")
+    parser.add_argument("--firmware", default="tests/uno/firmware/StandardFirmata-2.4-uno.hex")
+    parser.add_argument("--seed", type=int, default=3)
+    parser.add_argument("--hold-s", type=float, default=60.0)
+    parser.add_argument("--rigs", default=f"1-{len(RIGS)}")
+    parser.add_argument("--need", type=int, default=7)
+    args = parser.parse_args()
+    lo, _, hi = args.rigs.partition("-")
+    chosen = range(int(lo), int(hi or lo) + 1)
+    print("| rig | viscous 1/s, rolling, breakaway cm/s², servo °/s, lag s | preset | "
+          "id. residual cm | learning s | ball first held s | command s | hold inside | result |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    held = []
+    rows = []
+    for index in chosen:
+        name, plant = RIGS[index - 1]
+        row = run_rig(args.build, args.firmware, index, name, plant, args)
+        rows.append(row)
+        p = plant
+        rig = f"{p['v']}, {p['r']}, {p['b']}, {p['rate']}, {p['lag']}"
+        if row["status"] == 0:
+            r = row["report"]
+            held.append(r["held_after_s"])
+            print(f"| {row['rig']} | {rig} | {r['preset']} | "
+                  f"{r['identification']['validation_rms_cm']:.3f} | "
+                  f"{r['learning']['wall_s']:.1f} | {r['held_after_s']:.0f} | {r['total_s']:.0f} | "
+                  f"{100 * r['held_fraction']:.1f} % | held |", flush=True)
+        else:
+            print(f"| {row['rig']} | {rig} | | | | | {row['wall_s']:.0f} | | "
+                  f"{row['why']} |", flush=True)
+    print()
+    print(f"commissioned {len(held)} of {len(rows)}; median time to the held ball "
+          f"{statistics.median(held):.0f} s" if held else f"commissioned 0 of {len(rows)}")
+    for row in rows:
+        print(f"log of {row['rig']}: {row['log']}")
+    return 0 if len(held) >= min(args.need, len(rows)) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
