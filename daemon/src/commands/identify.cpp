@@ -94,15 +94,24 @@ void print_report(const json& doc, const std::string& out_dir, std::ostream& out
       << fixed(doc.at("validation_rms_cm").get<double>(), 3)
       << " cm (the initial parameters: " << fixed(doc.at("initial_rms_cm").get<double>(), 3)
       << " cm)\n";
+  const json& profile = doc.at("profile");
   for (const auto& p : doc.at("parameters")) {
+    if (p.at("key") == "plant.breakaway_friction_cm_s2" && !p.at("excited").get<bool>() &&
+        profile.contains("plant.breakaway_friction_cm_s2")) {
+      out << "the breakaway friction was not excited (the ball did not come to rest): the "
+             "profile takes the rolling friction's "
+          << fixed(profile.at("plant.breakaway_friction_cm_s2").get<double>(), 2)
+          << " cm/s^2, the least the model allows, not the default\n";
+    }
     if (p.at("key") == "level_offset_deg" && std::abs(p.at("value").get<double>()) > 0.5) {
       out << "the beam is " << fixed(p.at("value").get<double>(), 2)
           << " deg off level at a commanded 0: calibrate the level again (qbeamd calibrate)\n";
     }
   }
   if (!out_dir.empty()) {
-    const std::string profile = (std::filesystem::path(out_dir) / "profile.json").string();
-    out << "profile: " << profile << " (qbeamd experiment --plant-profile " << profile << ")\n";
+    const std::string profile_path = (std::filesystem::path(out_dir) / "profile.json").string();
+    out << "profile: " << profile_path << " (qbeamd experiment --plant-profile " << profile_path
+        << ")\n";
   }
 }
 

@@ -16,16 +16,32 @@ namespace {
 
 using nlohmann::json;
 
+constexpr const char* kRollingKey = "plant.coulomb_friction_cm_s2";
+constexpr const char* kBreakawayKey = "plant.breakaway_friction_cm_s2";
+
 /// The fitted keys as a plant profile: what --plant-profile and a serve config file read.
 /// With a rig's record, also the rig's angle limit (its calibration's, when that is smaller than
 /// the configured one): an experiment on the profile then learns the rig's action grid, which the
 /// rig's daemon's PUT /q demands.
 json profile_json(const IdentificationResult& result, std::optional<double> rig_angle_limit_rad) {
   json profile = json::object();
+  std::optional<double> rolling;
+  bool breakaway_excited = false;
   for (const auto& p : result.parameters) {
     if (p.excited && p.key.find('.') != std::string::npos) {
       profile[p.key] = std::round(p.value * 1e6) / 1e6;
     }
+    if (p.key == kRollingKey) {
+      rolling = p.value;
+    }
+    breakaway_excited = breakaway_excited || (p.key == kBreakawayKey && p.excited);
+  }
+  // A ball that never came to rest under the excitation says nothing of its breakaway friction.
+  // Left out, the simulator would take its default (28 cm/s^2) on a rig that may have none: the
+  // profile takes the least the model allows, the rolling friction, and the stiction that helps
+  // a controller hold the ball is not assumed.
+  if (!breakaway_excited && rolling) {
+    profile[kBreakawayKey] = std::round(*rolling * 1e6) / 1e6;
   }
   if (rig_angle_limit_rad) {
     profile["plant.angle_limit_deg"] = std::round(*rig_angle_limit_rad * kDegPerRad * 1e6) / 1e6;
