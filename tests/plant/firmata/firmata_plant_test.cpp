@@ -342,6 +342,34 @@ TEST_F(FirmataPlantTest, ReadingsOffTheCalibratedBeamFault) {
   EXPECT_EQ(plant.fault(), Fault::kOutOfRange);
 }
 
+// A wiper that loses contact for a few ms reads 0 V, which is a position on the beam (0 cm) and
+// no fault: the loop must not see the ball jump there. A reading that stays is taken.
+TEST_F(FirmataPlantTest, AWiperThatLosesContactForAMomentIsNotTakenForTheBall) {
+  const OnThread as_loop(rt::loop_thread);  // the test plays the loop's thread
+  const Rig rig = connect();
+  test::FakeArduino& board = rig.board;
+  FirmataPlant& plant = rig.plant;
+  ASSERT_TRUE(ready_soon(plant));
+  const double before_m = period(plant).position_m;
+  ASSERT_GT(before_m, 0.05);
+  for (int dropout = 0; dropout < 3; ++dropout) {
+    board.stick_at(0);  // A0 reads 0 for a period (10 ms; reports every 10 ms)
+    EXPECT_NEAR(period(plant).position_m, before_m, 0.02) << "dropout " << dropout;
+    board.stick_at(-1);
+    for (int i = 0; i < 3; ++i) {
+      EXPECT_NEAR(period(plant).position_m, before_m, 0.02) << "dropout " << dropout;
+    }
+  }
+  EXPECT_GE(plant.counters().dropouts, 1U);
+  EXPECT_EQ(plant.fault(), Fault::kNone);
+  // Held at 0 V for longer than rig.dropout_hold_s (50 ms): the reading is where the ball is.
+  board.stick_at(0);
+  EXPECT_TRUE(run_until(
+      plant, [&]() QBEAM_REQUIRES(rt::loop_thread) { return plant.read().position_m < 0.005; },
+      1s));
+  EXPECT_EQ(status_of(plant).at("dropouts").get<std::uint64_t>(), plant.counters().dropouts);
+}
+
 TEST_F(FirmataPlantTest, ANewCalibrationAppliesToTheNextReadAndMovesTheLevel) {
   const OnThread as_loop(rt::loop_thread);  // the test plays the loop's thread
   const Rig rig = connect();

@@ -193,6 +193,7 @@ nlohmann::json FirmataPlant::describe() const {
       {"serial_errors", c.serial_errors},
       {"decode_errors", c.decode_errors},
       {"write_retries", c.write_retries},
+      {"dropouts", c.dropouts},
       {"adc", c.adc >= 0.0 ? nlohmann::json(c.adc) : nlohmann::json(nullptr)},
       {"position_cm", c.position_m * kCmPerM},
       {"servo_deg", c.servo_deg},

@@ -81,7 +81,18 @@ void FirmataPlant::drain(std::int64_t now_ns) {
 }
 
 void FirmataPlant::check_sample(std::int64_t now_ns) {
-  local_.position_m = calibration_.position_m(local_.adc);
+  const double position_m = calibration_.position_m(local_.adc);
+  // A wiper that loses contact for a few ms reads 0 V: a jump no ball makes keeps the last
+  // reading taken, until it has lasted rig.dropout_hold_s (then it is where the ball is, or a
+  // broken wire, for the range check to judge).
+  if (taken_ns_ != 0 && params_.dropout_jump_m > 0.0 &&
+      std::abs(position_m - local_.position_m) > params_.dropout_jump_m &&
+      static_cast<double>(now_ns - taken_ns_) * 1e-9 <= params_.dropout_hold_s) {
+    ++local_.dropouts;
+    return;
+  }
+  taken_ns_ = now_ns;
+  local_.position_m = position_m;
   const double margin = params_.range_margin_m;
   if (local_.position_m < -margin || local_.position_m > beam_length_m_ + margin) {
     fail(Fault::kOutOfRange, false);
@@ -120,6 +131,7 @@ Measurement FirmataPlant::read() {
       last_sample_ns_ = now;
       last_written_ = -1;
       local_.adc = -1.0;
+      taken_ns_ = 0;
     }
     drain(now);
     if (link_.load(std::memory_order_relaxed) == kUp &&

@@ -39,6 +39,7 @@ struct RigCounters {
   std::uint64_t decode_errors = 0;  ///< partial messages, stray bytes, oversized sysex, readings
                                     ///< above the converter's range
   std::uint64_t write_retries = 0;  ///< servo writes that found the output full
+  std::uint64_t dropouts = 0;       ///< readings taken for a wiper off the track, not used
   std::int64_t last_sample_ns = 0;  ///< CLOCK_MONOTONIC of the read that brought the newest
   double adc = -1.0;                ///< newest reading; -1 before the first
   double position_m = 0.0;
@@ -142,6 +143,7 @@ class FirmataPlant final : public Plant {
   std::int64_t last_sample_ns_ = 0;
   std::int64_t stuck_since_ns_ = 0;
   double stuck_adc_ = -1.0;
+  std::int64_t taken_ns_ = 0;  ///< when the last reading was taken (not a dropout); 0: none yet
   double stuck_min_rad_ = 0.0;
   double stuck_max_rad_ = 0.0;
   double commanded_rad_ = 0.0;

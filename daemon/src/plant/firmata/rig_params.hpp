@@ -28,6 +28,10 @@ namespace qbeam::daemon {
     "The tilt each way that must have moved the ball for the stuck-sensor check.") \
   X(double, range_margin_m, "range_margin_cm", "cm", 0.01, 2.0, 0.0, 100.0, \
     "Fault when the calibrated position leaves the beam by more than this.") \
+  X(double, dropout_jump_m, "dropout_jump_cm", "cm", 0.01, 5.0, 0.0, 100.0, \
+    "A reading this far from the last one taken is a wiper that lost contact (a ball moves about 1.4 cm in 10 ms at most): the last reading is kept instead, for up to rig.dropout_hold_s; 0 = off.") \
+  X(double, dropout_hold_s, "dropout_hold_s", "s", 1.0, 0.05, 0.0, 10.0, \
+    "How long a jump is taken for a lost contact; a reading that stays there longer is where the ball is (and the range and stuck checks judge it).") \
   X(double, reconnect_min_s, "reconnect_min_s", "s", 1.0, 0.5, 0.01, 3600.0, \
     "First wait before reopening the port after a failure; doubles each failure.") \
   X(double, reconnect_max_s, "reconnect_max_s", "s", 1.0, 10.0, 0.01, 3600.0, \
