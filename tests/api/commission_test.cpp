@@ -1,11 +1,13 @@
 // qbeamd commission: from a board nobody tuned for to a learned controller holding its ball, with
-// nobody touching it. On the fake Uno and on the emulated Uno (the real StandardFirmata), each
-// behind a plant unlike the default one, the ball starting at the 40 cm end stop where
-// calibration leaves it; then the rig's daemon started as a person would start it, which must
-// run on the commissioned model and resume with what was learned.
+// nobody touching it. On the fake Uno and on the emulated Uno (the real StandardFirmata, with a
+// bench rig's play, dead band, bowed rail and wiper dropouts), each behind a plant unlike the
+// default one, the ball starting at the 40 cm end stop where calibration leaves it; then the rig's
+// daemon started as a person would start it, which must run on the commissioned model and resume
+// with what was learned.
 #include <gtest/gtest.h>
 
 #include <chrono>
+#include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <iostream>
@@ -43,15 +45,45 @@ const std::vector<std::string> kStickyRig{
 class CommissionOnBoard : public test::TempDirTest,
                           public ::testing::WithParamInterface<test::BoardKind> {};
 
+/// A bench rig's non-idealities, for the emulated Uno: 1.5 degrees of play between horn and beam,
+/// a 4 us servo dead band, a rail 3 % bowed mid-way, and a wiper that loses contact for 4 ms
+/// every 2 s on average.
+test::BenchFlaws bench_flaws() {
+  test::BenchFlaws flaws;
+  flaws.backlash_deg = 1.5;
+  flaws.deadband_us = 4.0;
+  flaws.nonlinearity = 0.03;
+  flaws.dropout_every_s = 2.0;
+  flaws.dropout_s = 0.004;
+  return flaws;
+}
+
+/// What calibrate's 16 points record on that bowed rail (a person's part, done before).
+json sixteen_point_calibration(double nonlinearity) {
+  json points = json::array();
+  for (int k = 0; k < 16; ++k) {
+    const double fraction = k / 15.0;
+    const double read = fraction + nonlinearity * 4.0 * fraction * (1.0 - fraction);
+    points.push_back({{"adc", std::round(read * 1023.0)}, {"position_cm", 40.0 * fraction}});
+  }
+  return json{{"adc_points", points}};
+}
+
 TEST_P(CommissionOnBoard, ARigUnlikeTheDefaultEndsHoldingTheBallAndItsDaemonUsesWhatWasLearned) {
   test::BoardOptions options;
   options.ball_start_m = 0.4;
   const auto& rig = GetParam() == test::BoardKind::fake ? kLightRig : kStickyRig;
   ASSERT_FALSE(experiment_params().apply(options.config, rig)) << "the rig's keys";
+  const auto state = dir_ / "state";
+  if (GetParam() == test::BoardKind::uno) {
+    options.flaws = bench_flaws();
+    std::filesystem::create_directories(state);
+    std::ofstream(state / "calibration.json")
+        << sixteen_point_calibration(options.flaws.nonlinearity).dump(2) << "\n";
+  }
   auto board = test::make_board(GetParam(), options);
   const auto port = dir_ / "arduino";
   board->link_at(port);
-  const auto state = dir_ / "state";
   const auto started = std::chrono::steady_clock::now();
   const test::Outcome run =
       test::run_qbeamd(dir_, "commission --serial " + port.string() + " --state-dir " +

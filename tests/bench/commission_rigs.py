@@ -1,7 +1,9 @@
 #!/usr/bin/env python3
 """`qbeamd commission` on emulated rigs it has never seen: for each rig a fresh emulated Uno
 (qbeam-uno, the real StandardFirmata 2.4) whose plant is that rig, the ball left at the 40 cm end
-stop as calibration leaves it, then the command exactly as a person runs it (nobody touching the
+stop as calibration leaves it; on half of them a bench rig's flaws (1.5 degrees of play, a 4 us
+servo dead band, a rail bowed 3 % with its 16-point calibration, 4 ms wiper dropouts every 2 s).
+Then the command exactly as a person runs it (nobody touching the
 board). Prints one markdown row per rig (the preset chosen, the identification's residual, the
 learning's time, when the ball was first held, the whole command's time, the share of the hold
 inside the goal state, or the step that failed and why) and the median time to a held ball.
@@ -19,15 +21,19 @@ import time
 
 # Spread over the issue's ranges: viscous 0.5-6 1/s, rolling 0-20 and breakaway 0-35 cm/s^2,
 # servo 150-600 deg/s, lag 0-0.08 s. None is the default plant (4, 10, 28, 300, 0.05).
+# A bench rig's non-idealities on half of them: play between horn and beam, a servo dead band, a
+# bowed rail (with the 16-point calibration a person records for it) and wiper dropouts.
+FLAWS = dict(backlash_deg=1.5, deadband_us=4, nonlinearity=0.03, dropout_every_s=2,
+             dropout_s=0.004)
 RIGS = [
-    ("light, frictionless", dict(v=0.5, r=0, b=0, rate=600, lag=0.02)),
-    ("light, quick servo", dict(v=1, r=5, b=10, rate=400, lag=0.04)),
-    ("slow servo", dict(v=2, r=6, b=18, rate=200, lag=0.07)),
-    ("mid", dict(v=3, r=10, b=20, rate=300, lag=0.05)),
-    ("laggy, slowest servo", dict(v=4, r=15, b=25, rate=150, lag=0.08)),
-    ("sticky", dict(v=5, r=14, b=35, rate=250, lag=0.06)),
-    ("stickiest, quick servo", dict(v=6, r=20, b=35, rate=500, lag=0.03)),
-    ("no lag, slow servo", dict(v=1.5, r=2, b=5, rate=150, lag=0.0)),
+    ("light, frictionless", dict(v=0.5, r=0, b=0, rate=600, lag=0.02), {}),
+    ("light, quick servo", dict(v=1, r=5, b=10, rate=400, lag=0.04), FLAWS),
+    ("slow servo", dict(v=2, r=6, b=18, rate=200, lag=0.07), {}),
+    ("mid", dict(v=3, r=10, b=20, rate=300, lag=0.05), FLAWS),
+    ("laggy, slowest servo", dict(v=4, r=15, b=25, rate=150, lag=0.08), {}),
+    ("sticky", dict(v=5, r=14, b=35, rate=250, lag=0.06), FLAWS),
+    ("stickiest, quick servo", dict(v=6, r=20, b=35, rate=500, lag=0.03), {}),
+    ("no lag, slow servo", dict(v=1.5, r=2, b=5, rate=150, lag=0.0), FLAWS),
 ]
 
 
@@ -37,18 +43,36 @@ def plant_keys(p):
             f"plant.servo_time_constant_s={p['lag']}"]
 
 
-def run_rig(build, firmware, index, name, plant, args):
+def sixteen_points(nonlinearity):
+    """What calibrate's 16 points record on a rail bowed by `nonlinearity` (the emulated Uno's
+    bow: the reading is x + n*4x(1-x) of the span)."""
+    points = []
+    for k in range(16):
+        x = k / 15
+        points.append({"adc": round((x + nonlinearity * 4 * x * (1 - x)) * 1023),
+                       "position_cm": 40 * x})
+    return {"adc_points": points}
+
+
+def run_rig(build, firmware, index, name, plant, flaws, args):
     work = tempfile.mkdtemp(prefix=f"qbeam-commission-{index}-")
     link = os.path.join(work, "uno")
+    state = os.path.join(work, "state")
+    os.makedirs(state)
+    if flaws.get("nonlinearity"):
+        with open(os.path.join(state, "calibration.json"), "w") as f:
+            json.dump(sixteen_points(flaws["nonlinearity"]), f)
+    flaw_args = [a for key, value in flaws.items()
+                 for a in ("--" + key.replace("_", "-"), str(value))]
     uno = subprocess.Popen([os.path.join(build, "tests", "qbeam-uno"), "--firmware", firmware,
-                            "--link", link, "--ball-cm", "40", "--set", *plant_keys(plant)],
+                            "--link", link, "--ball-cm", "40", *flaw_args,
+                            "--set", *plant_keys(plant)],
                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         for _ in range(100):
             if os.path.exists(link):
                 break
             time.sleep(0.05)
-        state = os.path.join(work, "state")
         start = time.monotonic()
         run = subprocess.run([os.path.join(build, "daemon", "qbeamd"), "commission", "--serial",
                               link, "--state-dir", state, "--seed", str(args.seed), "--hold-s",
@@ -57,7 +81,7 @@ def run_rig(build, firmware, index, name, plant, args):
     finally:
         uno.terminate()
         uno.wait()
-    row = {"rig": f"{index}. {name}", "plant": plant, "status": run.returncode, "wall_s": wall_s}
+    row = {"rig": f"{index}. {name}" + (" (flaws)" if flaws else ""), "plant": plant, "status": run.returncode, "wall_s": wall_s}
     if run.returncode == 0:
         with open(os.path.join(state, "commissioning", "serve.json")) as f:
             row["report"] = json.load(f)
@@ -87,8 +111,8 @@ def main():
     held = []
     rows = []
     for index in chosen:
-        name, plant = RIGS[index - 1]
-        row = run_rig(args.build, args.firmware, index, name, plant, args)
+        name, plant, flaws = RIGS[index - 1]
+        row = run_rig(args.build, args.firmware, index, name, plant, flaws, args)
         rows.append(row)
         p = plant
         rig = f"{p['v']}, {p['r']}, {p['b']}, {p['rate']}, {p['lag']}"

@@ -266,15 +266,17 @@ TEST_F(Cli, CompletionAndManualPageListEveryCommand) {
       "bash " + (dir_ / "complete.sh").string() + " > " + (dir_ / "completed").string();
   ASSERT_EQ(std::system(script.c_str()), 0);  // NOLINT(cert-env33-c)
   EXPECT_EQ(slurp(dir_ / "completed"),
-            "--preset\npaper fine light-friction\nexperiment identify simulate serve deploy ports "
+            "--preset\npaper fine light-friction\nexperiment identify simulate serve deploy "
+            "commission ports "
             "calibrate params completion --help --version\n");
   EXPECT_EQ(qbeamd("completion zsh").status, 2);
 
   const Outcome manual = qbeamd("manual");
   ASSERT_EQ(manual.status, 0) << manual.err;
-  for (const char* text : {".TH QBEAMD 1", ".SS \"qbeamd serve\"", ".SS \"qbeamd identify\"",
-                           "\\fB\\-\\-figure\\-style\\fR", "\\fB\\-\\-plant\\-profile\\fR",
-                           "\\fB\\-\\-plant\\fR", ".SH EXIT STATUS"}) {
+  for (const char* text :
+       {".TH QBEAMD 1", ".SS \"qbeamd serve\"", ".SS \"qbeamd identify\"",
+        ".SS \"qbeamd commission\"", "\\fB\\-\\-figure\\-style\\fR",
+        "\\fB\\-\\-plant\\-profile\\fR", "\\fB\\-\\-plant\\fR", ".SH EXIT STATUS"}) {
     EXPECT_NE(manual.out.find(text), std::string::npos) << text;
   }
   EXPECT_EQ(manual.out.find(".SS \"qbeamd manual\""), std::string::npos);  // hidden

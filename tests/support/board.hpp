@@ -92,11 +92,22 @@ inline void run_as_hardware() {
 
 enum class BoardKind { fake, uno };
 
+/// A bench rig's non-idealities behind the emulated Uno (tests/uno/emulated_uno.hpp); the fake
+/// Uno has none.
+struct BenchFlaws {
+  double backlash_deg = 0.0;
+  double deadband_us = 0.0;
+  double nonlinearity = 0.0;
+  double dropout_every_s = 0.0;
+  double dropout_s = 0.004;
+};
+
 struct BoardOptions {
   bool resets_on_open = true;  ///< false: a board that does not reset (nor announce) on open
   double ball_start_m = 0.10;
   double fake_boot_delay_s = 0.3;  ///< the fake's; the emulated Uno boots as the firmware does
   ExperimentConfig config;         ///< the plant and sensor behind the board
+  BenchFlaws flaws;                ///< the emulated Uno's only
 };
 
 std::unique_ptr<Board> make_board(BoardKind kind, const BoardOptions& options = {});

@@ -20,6 +20,11 @@ std::unique_ptr<Board> make_board(BoardKind kind, const BoardOptions& options) {
       std::filesystem::path(source_dir()) / "tests/uno/firmware/StandardFirmata-2.4-uno.hex";
   uno.reset_on_open = options.resets_on_open;
   uno.ball_start_m = options.ball_start_m;
+  uno.backlash_deg = options.flaws.backlash_deg;
+  uno.deadband_us = options.flaws.deadband_us;
+  uno.nonlinearity = options.flaws.nonlinearity;
+  uno.dropout_every_s = options.flaws.dropout_every_s;
+  uno.dropout_s = options.flaws.dropout_s;
   return std::make_unique<EmulatedUno>(uno, options.config);
 }
 

@@ -302,8 +302,24 @@ void EmulatedUno::step_locked() {
     if (!std::isnan(held_m_)) {
       rig_.place_ball(held_m_, rig_.model().state().angle_rad);
     }
-    const double fraction =
-        std::clamp(rig_.measure().position_m / config_.plant.beam_length_m, 0.0, 1.0);
+    double fraction = std::clamp(rig_.measure().position_m / config_.plant.beam_length_m, 0.0, 1.0);
+    // A bowed rail: the same ends, the middle off by `nonlinearity` of the span.
+    fraction += options_.nonlinearity * 4.0 * fraction * (1.0 - fraction);
+    if (options_.dropout_every_s > 0.0) {
+      // A dropout starts in this step with probability step / every (splitmix64 of a counter).
+      std::uint64_t z = (++dropout_draws_) * 0x9E3779B97F4A7C15ULL;
+      z = (z ^ (z >> 30U)) * 0xBF58476D1CE4E5B9ULL;
+      z = (z ^ (z >> 27U)) * 0x94D049BB133111EBULL;
+      z ^= z >> 31U;
+      const double draw = static_cast<double>(z >> 11U) * 0x1.0p-53;
+      if (draw < static_cast<double>(kPlantStepNs) * 1e-9 / options_.dropout_every_s) {
+        dropout_until_ns_ =
+            plant_ns_ + static_cast<std::int64_t>(std::llround(options_.dropout_s * 1e9));
+      }
+      if (plant_ns_ < dropout_until_ns_) {
+        fraction = 0.0;  // the wiper off the track: the divider reads 0 V
+      }
+    }
     avr_raise_irq(adc0_, static_cast<std::uint32_t>(std::lround(fraction * 5000.0)));
   }
 }
@@ -430,8 +446,18 @@ void EmulatedUno::on_servo_pin(avr_irq_t* /*irq*/, std::uint32_t value, void* se
       std::sort(sorted.begin(), sorted.end());
       uno->pulse_us_ = uno->pulses_ < 2 ? us : sorted[1];
       ++uno->pulses_;
-      const double deg = 180.0 * (uno->pulse_us_ - kPulseMinUs) / (kPulseMaxUs - kPulseMinUs);
-      uno->beam_command_rad_ = (deg - 90.0) * kPi / 180.0;  // linkage 1:1, level at 90°
+      // The servo's dead band: a change of the pulse smaller than it moves nothing.
+      if (uno->pulses_ == 1 ||
+          std::abs(uno->pulse_us_ - uno->deadband_pulse_us_) >= uno->options_.deadband_us) {
+        uno->deadband_pulse_us_ = uno->pulse_us_;
+      }
+      const double deg =
+          180.0 * (uno->deadband_pulse_us_ - kPulseMinUs) / (kPulseMaxUs - kPulseMinUs);
+      uno->horn_rad_ = (deg - 90.0) * kPi / 180.0;  // linkage 1:1, level at 90°
+      // The play between horn and beam: the beam follows only once the horn has taken it up.
+      const double half_play_rad = 0.5 * uno->options_.backlash_deg * kPi / 180.0;
+      uno->beam_command_rad_ = std::clamp(uno->beam_command_rad_, uno->horn_rad_ - half_play_rad,
+                                          uno->horn_rad_ + half_play_rad);
     }
   }
   uno->pin_high_ = high;

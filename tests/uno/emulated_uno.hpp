@@ -39,6 +39,14 @@ class EmulatedUno : public Board {
     bool reset_on_open = true;  ///< false: a board whose auto-reset is cut (or a clone without)
     double ball_start_m = 0.10;
     std::uint64_t seed = 11;
+    // A bench rig's non-idealities (all off by default): play between the servo's horn and the
+    // beam, a servo that ignores pulse changes smaller than its dead band, a rail a few percent
+    // nonlinear, and a wiper that loses contact now and then, reading 0 V.
+    double backlash_deg = 0.0;  ///< total play: the beam moves once the horn has crossed it
+    double deadband_us = 0.0;   ///< pulse-width changes smaller than this are ignored
+    double nonlinearity = 0.0;  ///< the rail's reading bows by this fraction of its span mid-rail
+    double dropout_every_s = 0.0;  ///< a dropout starts this often on average (0: never)
+    double dropout_s = 0.004;      ///< and lasts this long
   };
 
   EmulatedUno(const Options& options, const ExperimentConfig& config);
@@ -149,6 +157,10 @@ class EmulatedUno : public Board {
   std::atomic<double> pulse_us_{0.0};
   std::atomic<long> pulses_{0};
   double beam_command_rad_ = 0.0;
+  double horn_rad_ = 0.0;           ///< where the servo's horn is told to go (before the play)
+  double deadband_pulse_us_ = 0.0;  ///< the pulse width the servo follows (its dead band)
+  std::int64_t dropout_until_ns_ = 0;
+  std::uint64_t dropout_draws_ = 0;  ///< the dropouts' stream (a hash of it, deterministic)
   double held_m_ = std::numeric_limits<double>::quiet_NaN();
   // counters
   std::atomic<int> opens_{0};

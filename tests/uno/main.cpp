@@ -40,6 +40,21 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(0.0, 40.0));
   app.add_flag("--no-reset-on-open", no_reset,
                "A board whose auto-reset is cut: opening the port does not restart the sketch");
+  app.add_option("--backlash-deg", options.backlash_deg,
+                 "Play between the servo's horn and the beam (a bench rig's: 1-2 degrees)")
+      ->check(CLI::Range(0.0, 10.0));
+  app.add_option("--deadband-us", options.deadband_us,
+                 "The servo ignores pulse changes smaller than this (a hobby servo's: 2-8 us)")
+      ->check(CLI::Range(0.0, 50.0));
+  app.add_option("--nonlinearity", options.nonlinearity,
+                 "The rail's reading bows by this fraction of its span mid-rail (0.03: 3 %)")
+      ->check(CLI::Range(-0.2, 0.2));
+  app.add_option("--dropout-every-s", options.dropout_every_s,
+                 "The wiper loses contact (reads 0 V) this often on average; 0: never")
+      ->check(CLI::Range(0.0, 3600.0));
+  app.add_option("--dropout-s", options.dropout_s, "How long each dropout lasts")
+      ->capture_default_str()
+      ->check(CLI::Range(0.0, 1.0));
   app.add_option("--set", plant,
                  "The plant behind the board, key=value of plant.* and sensor.* keys (qbeamd "
                  "params): a rig unlike the default")
