@@ -17,7 +17,7 @@ set(qbeam_long_tests
     "unit|Robustness.TheNetworkRefinedOnARigsModelHoldsWhereTheNominalOneMisses"
     "daemon|ControlLoop.FinePresetLearnedOnlineSettlesTheBallWithTabularAndNetwork"
     "api|IdentifyOnTheRig.TheFitRecoversTheBoardsParametersThroughTheSerialPath"
-    "api|Boards/CommissionOnBoard.ARigUnlikeTheDefaultEndsHoldingTheBallAndItsDaemonUsesWhatWasLearned/Fake"
+    "api|CommissionOnBoard.OnTheFakeUnoALightRigEndsHeldAndItsDaemonUsesWhatWasLearned"
     "api|IdentificationApi.TheDaemonFitsItsSimulatedPlantAndKeepsTheResultAcrossARestart"
     "api|IdentificationApi.TheDaemonIdentifiesTheFakeBoardThroughTheSerialPath"
     "cli|Cli.SeedSweepKeyFiguresOnAFixedRange"
@@ -41,6 +41,6 @@ set_tests_properties("IdentifyOnTheRig.TheFitRecoversTheBoardsParametersThroughT
 # Commissioning records up to three identifications, learns (the fine preset about 25 s) and
 # verifies on the board for over a minute.
 set_tests_properties(
-  "Boards/CommissionOnBoard.ARigUnlikeTheDefaultEndsHoldingTheBallAndItsDaemonUsesWhatWasLearned/Fake"
-  "Boards/CommissionOnBoard.ARigUnlikeTheDefaultEndsHoldingTheBallAndItsDaemonUsesWhatWasLearned/Uno"
+  "CommissionOnBoard.OnTheFakeUnoALightRigEndsHeldAndItsDaemonUsesWhatWasLearned"
+  "UnoCommission.AStickyRigWithABenchsFlawsEndsHeldAndItsDaemonUsesWhatWasLearned"
   PROPERTIES TIMEOUT 900)

@@ -42,8 +42,12 @@ const std::vector<std::string> kStickyRig{
     "plant.servo_rate_limit_deg_s=250",
 };
 
-class CommissionOnBoard : public test::TempDirTest,
-                          public ::testing::WithParamInterface<test::BoardKind> {};
+class CommissionOnBoard : public test::TempDirTest {
+ protected:
+  /// `qbeamd commission` on a board of `kind` (the fake Uno behind the light rig, the emulated
+  /// one behind the sticky rig with a bench's flaws), then the rig's daemon as a person starts it.
+  void commission_and_serve(test::BoardKind kind);
+};
 
 /// A bench rig's non-idealities, for the emulated Uno: 1.5 degrees of play between horn and beam,
 /// a 4 us servo dead band, a rail 3 % bowed mid-way, and a wiper that loses contact for 4 ms
@@ -69,19 +73,19 @@ json sixteen_point_calibration(double nonlinearity) {
   return json{{"adc_points", points}};
 }
 
-TEST_P(CommissionOnBoard, ARigUnlikeTheDefaultEndsHoldingTheBallAndItsDaemonUsesWhatWasLearned) {
+void CommissionOnBoard::commission_and_serve(test::BoardKind kind) {
   test::BoardOptions options;
   options.ball_start_m = 0.4;
-  const auto& rig = GetParam() == test::BoardKind::fake ? kLightRig : kStickyRig;
+  const auto& rig = kind == test::BoardKind::fake ? kLightRig : kStickyRig;
   ASSERT_FALSE(experiment_params().apply(options.config, rig)) << "the rig's keys";
   const auto state = dir_ / "state";
-  if (GetParam() == test::BoardKind::uno) {
+  if (kind == test::BoardKind::uno) {
     options.flaws = bench_flaws();
     std::filesystem::create_directories(state);
     std::ofstream(state / "calibration.json")
         << sixteen_point_calibration(options.flaws.nonlinearity).dump(2) << "\n";
   }
-  auto board = test::make_board(GetParam(), options);
+  auto board = test::make_board(kind, options);
   const auto port = dir_ / "arduino";
   board->link_at(port);
   const auto started = std::chrono::steady_clock::now();
@@ -112,7 +116,7 @@ TEST_P(CommissionOnBoard, ARigUnlikeTheDefaultEndsHoldingTheBallAndItsDaemonUses
   for (const auto& knock : commissioned.at("verification")) {
     EXPECT_LT(knock.at("settle_s").get<double>(), 60.0);
   }
-  std::cout << "commissioned (" << test::board_name(GetParam()) << ") in " << took_s
+  std::cout << "commissioned (" << test::board_name(kind) << ") in " << took_s
             << " s: " << commissioned.dump() << "\n";
   for (const char* file : {"q.json", "network.json", "identification/profile.json"}) {
     EXPECT_TRUE(std::filesystem::exists(state / file)) << file;
@@ -140,9 +144,16 @@ TEST_P(CommissionOnBoard, ARigUnlikeTheDefaultEndsHoldingTheBallAndItsDaemonUses
   EXPECT_EQ(daemon.stop(10s), 0) << daemon.log();
 }
 
-INSTANTIATE_TEST_SUITE_P(Boards, CommissionOnBoard,
-                         ::testing::Values(test::BoardKind::fake, test::BoardKind::uno),
-                         [](const auto& param_info) { return test::board_name(param_info.param); });
+TEST_F(CommissionOnBoard, OnTheFakeUnoALightRigEndsHeldAndItsDaemonUsesWhatWasLearned) {
+  commission_and_serve(test::BoardKind::fake);
+}
+
+// The emulated Uno's suite name starts with Uno: tests/emulated_uno_tests.cmake labels it.
+using UnoCommission = CommissionOnBoard;
+
+TEST_F(UnoCommission, AStickyRigWithABenchsFlawsEndsHeldAndItsDaemonUsesWhatWasLearned) {
+  commission_and_serve(test::BoardKind::uno);
+}
 
 using Commission = test::TempDirTest;
 

@@ -145,6 +145,13 @@ TEST_F(CommissionedRig, TheRigsDaemonRunsItsPresetSeedAndProfileUnlessToldOtherw
   EXPECT_DOUBLE_EQ(commissioned.experiment.plant.viscous_friction_per_s, 2.5);
   EXPECT_DOUBLE_EQ(commissioned.experiment.sensor.noise_m, 0.002);
   EXPECT_EQ(commissioned.commissioned, (dir_ / "commissioning" / "serve.json").string());
+  EXPECT_EQ(commissioned.serve.after_learning, Mode::kNetwork);
+  std::ofstream(dir_ / "commissioning" / "serve.json")
+      << R"({"preset": "paper", "mode": "tabular", "profile": {}})";
+  EXPECT_EQ(build_serve_config(json::object(), rig).serve.after_learning, Mode::kTabular);
+  std::ofstream(dir_ / "commissioning" / "serve.json")
+      << R"({"preset": "fine", "seed": 17, "mode": "network",
+             "profile": {"plant.viscous_friction_per_s": 2.5, "sensor.noise_cm": 0.2}})";
 
   // A preset, a profile or a key given says otherwise; the simulated plant is not the rig.
   ServeOptions told = rig;

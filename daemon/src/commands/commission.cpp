@@ -66,6 +66,7 @@ class RigDaemon {
       throw Error{std::string("commission: pipe: ") + std::strerror(errno), 1};
     }
     std::vector<char*> argv;
+    argv.reserve(args.size() + 2);
     std::vector<std::string> owned = args;
     owned.insert(owned.begin(), "/proc/self/exe");
     for (auto& arg : owned) {
@@ -419,9 +420,7 @@ void copy_if_present(const fs::path& from, const fs::path& to) {
   }
 }
 
-}  // namespace
-
-int run_commission_command(const CommissionOptions& options, std::ostream& out) {
+void check_options(const CommissionOptions& options) {
   if (options.serial.empty()) {
     throw UsageError{"--serial: the rig's port is needed (e.g. /dev/qbeam-arduino)"};
   }
@@ -438,21 +437,11 @@ int run_commission_command(const CommissionOptions& options, std::ostream& out) 
   if (!options.preset.empty() && find_preset(options.preset) == nullptr) {
     throw UsageError{"--preset: '" + options.preset + "' is not a preset (qbeamd params)"};
   }
-  std::signal(SIGPIPE, SIG_IGN);  // a daemon that hangs up mid-answer is an error, not an end
-  const auto start = SteadyClock::now();
-  IdentifyCommandOptions identify;
-  identify.serial = options.serial;
-  identify.config_file = options.config_file;
-  identify.state_dir = options.state_dir;
-  identify.assignments = options.assignments;
-  identify.seed = options.seed;
-  const ServeConfig rig = serve_config_for_rig(identify);
-  const fs::path state = rig.state_dir;
-  const fs::path dir = state / "commissioning";
-  out << "commission: the rig on " << options.serial << ", state in " << state.string()
-      << "; nobody needs to touch it from here\n";
+}
 
-  // 1. Identify, until a record fits.
+/// Step 1: records until one fits (options.attempts at most), saved in state/identification/.
+RigIdentification identify_step(const CommissionOptions& options, const ServeConfig& rig,
+                                std::ostream& out) {
   out << "step 1 of 4, identify: the ball to rest mid-beam, then " << fixed(options.duration_s, 0)
       << " s of excitation at 20 ms\n"
       << std::flush;
@@ -482,9 +471,8 @@ int run_commission_command(const CommissionOptions& options, std::ostream& out) 
     throw step_failed(1, "no record of " + std::to_string(options.attempts) +
                              " fitted well (the last: " + id.poor + ")");
   }
-  const fs::path identified = state / "identification";
+  const fs::path identified = fs::path(rig.state_dir) / "identification";
   write_identification(identified, id.rig.record, id.result, id.doc);
-  const fs::path profile = identified / "profile.json";
   out << "  fitted: residual " << fixed(id.doc.at("validation_rms_cm").get<double>(), 3)
       << " cm on the held-out quarter;";
   for (const auto& p : id.doc.at("parameters")) {
@@ -492,7 +480,124 @@ int run_commission_command(const CommissionOptions& options, std::ostream& out) 
       out << " " << p.at("key").get<std::string>() << " " << fixed(p.at("value").get<double>(), 3);
     }
   }
-  out << "\n  profile: " << profile.string() << "\n" << std::flush;
+  out << "\n  profile: " << (identified / "profile.json").string() << "\n" << std::flush;
+  return id;
+}
+
+/// `qbeamd serve` on the rig, as step 3 starts it: idle, on a port of its own choosing, its
+/// state in `verify_dir`, with the learned preset, the profile and the learning's seed (the
+/// daemon's gate then judges on the same evaluation stream as the learning's, core's gate_test,
+/// so that it passes what the learning passed).
+std::vector<std::string> rig_daemon_args(const CommissionOptions& options, const Learned& learned,
+                                         const fs::path& verify_dir, const fs::path& profile) {
+  std::vector<std::string> args{"serve",        "--plant",         "firmata",           "--serial",
+                                options.serial, "--state-dir",     verify_dir.string(), "--preset",
+                                learned.preset, "--plant-profile", profile.string(),    "--http",
+                                "127.0.0.1:0"};
+  if (!options.config_file.empty()) {
+    args.insert(args.end(), {"--config", options.config_file});
+  }
+  for (const auto& assignment : options.assignments) {
+    args.insert(args.end(), {"--set", assignment});
+  }
+  args.insert(args.end(), {"--set", "seed=" + std::to_string(learned.result.config.run.seed),
+                           "--set", "serve.start_mode=idle", "--set", "serve.resume=false"});
+  return args;
+}
+
+/// Step 4's figures.
+struct Verified {
+  std::vector<Knock> knocks;
+  double inside = 0.0;        ///< share of the hold's readings in the goal state
+  double first_held_s = 0.0;  ///< from the command's start to the first knock's settling
+};
+
+Verified verify_step(ApiClient& api, const Learned& learned, double hold_s,
+                     SteadyClock::time_point start, std::ostream& out) {
+  Verification v;
+  v.mode = learned.result.rounds.passed_by;
+  // The paper's goal state, the middle of five 8 cm levels, whatever grid the preset learned on
+  // (the fine preset's goal state is a narrow bin).
+  const ExperimentConfig& config = learned.result.config;
+  const double setpoint_cm = config.learn.setpoint_m * kCmPerM;
+  const double length_cm = config.plant.beam_length_m * kCmPerM;
+  v.goal_lo_cm = setpoint_cm - 0.1 * length_cm;
+  v.goal_hi_cm = setpoint_cm + 0.1 * length_cm;
+  v.period_s = config.learn.period_s;
+  out << "step 4 of 4, verify on the rig: " << v.mode << " from near each end into the goal state ("
+      << fixed(v.goal_lo_cm, 0) << "-" << fixed(v.goal_hi_cm, 0) << " cm), then held "
+      << fixed(hold_s, 0) << " s\n"
+      << std::flush;
+  Verified verified;
+  for (const double target : {0.125 * length_cm, 0.875 * length_cm}) {
+    verified.knocks.push_back(knock(api, v, target));
+    const Knock& k = verified.knocks.back();
+    if (verified.knocks.size() == 1) {
+      verified.first_held_s = seconds_since(start);
+    }
+    out << "  from " << fixed(k.placed_cm, 1) << " cm (placed by the LQR in "
+        << fixed(k.placing_s, 1) << " s): in the goal state after " << fixed(k.settle_s, 1)
+        << " s\n"
+        << std::flush;
+  }
+  verified.inside = hold(api, v, hold_s);
+  out << "  held " << fixed(hold_s, 0) << " s: " << fixed(100.0 * verified.inside, 1)
+      << " % of the readings inside the goal state\n";
+  if (verified.inside < 0.9) {
+    throw step_failed(4, "the ball was inside the goal state for " +
+                             fixed(100.0 * verified.inside, 1) + " % of the hold, under 90 %");
+  }
+  return verified;
+}
+
+/// commissioning/serve.json: what the rig's daemon runs from now on, and every figure.
+json commissioned_report(const Learned& learned, const RigIdentification& id,
+                         const fs::path& profile, const Verified& verified, double deployed_s,
+                         double total_s) {
+  json report{
+      {"preset", learned.preset},
+      {"seed", learned.result.config.run.seed},
+      {"profile", json::parse(read_text_file(profile))},
+      {"mode", learned.result.rounds.passed_by},
+      {"identification",
+       {{"validation_rms_cm", id.doc.at("validation_rms_cm")}, {"centring_s", id.rig.centring_s}}},
+      {"learning",
+       {{"rounds", learned.result.rounds.rounds},
+        {"trials", learned.result.rounds.trials},
+        {"wall_s", learned.wall_s}}},
+      {"verification", json::array()},
+      {"held_fraction", verified.inside},
+      {"held_after_s", verified.first_held_s},
+      {"deployed_after_s", deployed_s},
+      {"total_s", total_s}};
+  for (const auto& k : verified.knocks) {
+    report["verification"].push_back(
+        {{"placed_cm", k.placed_cm}, {"placing_s", k.placing_s}, {"settle_s", k.settle_s}});
+  }
+  return report;
+}
+
+}  // namespace
+
+int run_commission_command(const CommissionOptions& options, std::ostream& out) {
+  check_options(options);
+  std::signal(SIGPIPE, SIG_IGN);  // a daemon that hangs up mid-answer is an error, not an end
+  const auto start = SteadyClock::now();
+  IdentifyCommandOptions identify;
+  identify.serial = options.serial;
+  identify.config_file = options.config_file;
+  identify.state_dir = options.state_dir;
+  identify.assignments = options.assignments;
+  identify.seed = options.seed;
+  const ServeConfig rig = serve_config_for_rig(identify);
+  const fs::path state = rig.state_dir;
+  const fs::path dir = state / "commissioning";
+  out << "commission: the rig on " << options.serial << ", state in " << state.string()
+      << "; nobody needs to touch it from here\n";
+
+  // 1. Identify, until a record fits.
+  const RigIdentification id = identify_step(options, rig, out);
+  const fs::path profile = state / "identification" / "profile.json";
 
   // 2. Learn offline on the profile, as the rig's daemon will run.
   out << "step 2 of 4, learn in simulation on the profile until a controller passes the gate\n"
@@ -504,7 +609,6 @@ int run_commission_command(const CommissionOptions& options, std::ostream& out) 
                       "profile (kept in " +
                           profile.string() + ")");
   }
-  const std::string mode = learned->result.rounds.passed_by;
   const fs::path verify_dir = dir / "verify";
   std::error_code ec;
   fs::remove_all(verify_dir, ec);
@@ -512,103 +616,62 @@ int run_commission_command(const CommissionOptions& options, std::ostream& out) 
   write_outputs(learned->result, dir / "learned");
   copy_if_present(state / "calibration.json", verify_dir / "calibration.json");
 
-  // 3. Deploy: the rig's daemon on the port, with the chosen preset and the profile, its state
-  // in verify/ (so that a failed verification leaves the state directory's alone).
+  // 3. Deploy: the rig's daemon on the port, its state in verify/ (so that a failed
+  // verification leaves the state directory's alone).
   out << "step 3 of 4, deploy: qbeamd serve on " << options.serial << " with preset "
       << learned->preset << " and the profile\n"
       << std::flush;
-  std::vector<std::string> args{"serve",         "--plant",         "firmata",           "--serial",
-                                options.serial,  "--state-dir",     verify_dir.string(), "--preset",
-                                learned->preset, "--plant-profile", profile.string(),    "--http",
-                                "127.0.0.1:0"};
-  if (!options.config_file.empty()) {
-    args.insert(args.end(), {"--config", options.config_file});
-  }
-  for (const auto& assignment : options.assignments) {
-    args.insert(args.end(), {"--set", assignment});
-  }
-  // The learning's seed: the daemon's gate then judges on the same evaluation stream as the
-  // learning's did (core's gate_test), so that it passes what the learning passed.
-  args.insert(args.end(), {"--set", "seed=" + std::to_string(learned->result.config.run.seed),
-                           "--set", "serve.start_mode=idle", "--set", "serve.resume=false"});
   std::optional<RigDaemon> daemon;
   try {
-    daemon.emplace(args, 30.0);
+    daemon.emplace(rig_daemon_args(options, *learned, verify_dir, profile), 30.0);
   } catch (const Error& e) {
     throw step_failed(3, e.what());
   }
-  const auto fail_with_log = [&](int step, const std::string& why) {
+  const auto fail_with_log = [&](const Error& e) {
     const std::string log = daemon->log();
     daemon->stop();
-    return step_failed(step, why + "\n  the rig's daemon said:\n" + log);
+    return Error{std::string(e.what()) + "\n  the rig's daemon said:\n" + log, 1};
   };
   ApiClient api(daemon->url(), 60.0, rig.token);
-  const double link_timeout_s = rig.rig.banner_timeout_s + 15.0;
-  const auto linking = SteadyClock::now();
-  while (!api.get("status").value("plant_ready", false)) {
-    if (seconds_since(linking) > link_timeout_s) {
-      throw fail_with_log(3, "the rig did not come up in " + fixed(link_timeout_s, 0) + " s");
-    }
-    std::this_thread::sleep_for(std::chrono::milliseconds(100));
-  }
-  DeployOptions deploy;
-  deploy.from_dir = (dir / "learned").string();
-  deploy.to_url = daemon->url();
-  deploy.mode = "none";
-  deploy.timeout_s = 120.0;
+  Verified verified;
+  double deployed_s = 0.0;
   try {
+    const double link_timeout_s = rig.rig.banner_timeout_s + 15.0;
+    const auto linking = SteadyClock::now();
+    try {
+      while (!api.get("status").value("plant_ready", false)) {
+        if (seconds_since(linking) > link_timeout_s) {
+          throw step_failed(3, "the rig did not come up in " + fixed(link_timeout_s, 0) + " s");
+        }
+        std::this_thread::sleep_for(std::chrono::milliseconds(100));
+      }
+    } catch (const ApiRefused& e) {
+      throw step_failed(3, e.what());
+    }
+    DeployOptions deploy;
+    deploy.from_dir = (dir / "learned").string();
+    deploy.to_url = daemon->url();
+    deploy.mode = "none";
+    deploy.timeout_s = 120.0;
     std::ostringstream deployed;
-    (void)run_deploy_command(deploy, deployed);
+    try {
+      (void)run_deploy_command(deploy, deployed);
+    } catch (const Error& e) {
+      throw step_failed(3, e.what());
+    }
     std::istringstream lines(deployed.str());
     for (std::string line; std::getline(lines, line);) {
       out << "  " << line << "\n";
     }
-  } catch (const Error& e) {
-    throw fail_with_log(3, e.what());
-  }
-  const double held_after_deploy_s = seconds_since(start);
-
-  // 4. Verify on the rig: a knock near each end, then the hold.
-  Verification v;
-  v.mode = mode;
-  // The paper's goal state, the middle of five 8 cm levels, whatever grid the preset learned on
-  // (the fine preset's goal state is a narrow bin).
-  const double setpoint_cm = learned->result.config.learn.setpoint_m * kCmPerM;
-  const double half_cm = 0.1 * learned->result.config.plant.beam_length_m * kCmPerM;
-  v.goal_lo_cm = setpoint_cm - half_cm;
-  v.goal_hi_cm = setpoint_cm + half_cm;
-  v.period_s = learned->result.config.learn.period_s;
-  out << "step 4 of 4, verify on the rig: " << mode << " from near each end into the goal state ("
-      << fixed(v.goal_lo_cm, 0) << "-" << fixed(v.goal_hi_cm, 0) << " cm), then held "
-      << fixed(options.hold_s, 0) << " s\n"
-      << std::flush;
-  std::vector<Knock> knocks;
-  double inside = 0.0;
-  double first_held_s = 0.0;
-  try {
-    const double length_cm = learned->result.config.plant.beam_length_m * kCmPerM;
-    for (const double target : {0.125 * length_cm, 0.875 * length_cm}) {
-      knocks.push_back(knock(api, v, target));
-      const Knock& k = knocks.back();
-      if (knocks.size() == 1) {
-        first_held_s = seconds_since(start);
-      }
-      out << "  from " << fixed(k.placed_cm, 1) << " cm (placed by the LQR in "
-          << fixed(k.placing_s, 1) << " s): in the goal state after " << fixed(k.settle_s, 1)
-          << " s\n"
-          << std::flush;
+    deployed_s = seconds_since(start);
+    // 4. Verify on the rig: a knock near each end, then the hold.
+    try {
+      verified = verify_step(api, *learned, options.hold_s, start, out);
+    } catch (const ApiRefused& e) {
+      throw step_failed(4, e.what());
     }
-    inside = hold(api, v, options.hold_s);
-  } catch (const ApiRefused& e) {
-    throw fail_with_log(4, e.what());
   } catch (const Error& e) {
-    throw fail_with_log(4, e.what());
-  }
-  out << "  held " << fixed(options.hold_s, 0) << " s: " << fixed(100.0 * inside, 1)
-      << " % of the readings inside the goal state\n";
-  if (inside < 0.9) {
-    throw fail_with_log(4, "the ball was inside the goal state for " + fixed(100.0 * inside, 1) +
-                               " % of the hold, under 90 %");
+    throw fail_with_log(e);
   }
   const int stopped = daemon->stop();
   if (stopped != 0) {
@@ -621,34 +684,17 @@ int run_commission_command(const CommissionOptions& options, std::ostream& out) 
   for (const char* file : {"q.json", "network.json"}) {
     copy_if_present(verify_dir / file, state / file);
   }
-  json profile_doc = json::parse(read_text_file(profile));
-  json report{
-      {"preset", learned->preset},
-      {"seed", learned->result.config.run.seed},
-      {"profile", profile_doc},
-      {"mode", mode},
-      {"identification",
-       {{"validation_rms_cm", id.doc.at("validation_rms_cm")}, {"centring_s", id.rig.centring_s}}},
-      {"learning",
-       {{"rounds", learned->result.rounds.rounds},
-        {"trials", learned->result.rounds.trials},
-        {"wall_s", learned->wall_s}}},
-      {"verification", json::array()},
-      {"held_fraction", inside},
-      {"held_after_s", first_held_s},
-      {"deployed_after_s", held_after_deploy_s},
-      {"total_s", seconds_since(start)}};
-  for (const auto& k : knocks) {
-    report["verification"].push_back(
-        {{"placed_cm", k.placed_cm}, {"placing_s", k.placing_s}, {"settle_s", k.settle_s}});
-  }
-  write_file_atomically(commissioned_file(state.string()), report.dump(2) + "\n");
+  write_file_atomically(
+      commissioned_file(state.string()),
+      commissioned_report(*learned, id, profile, verified, deployed_s, seconds_since(start))
+              .dump(2) +
+          "\n");
   out << "commissioned in " << fixed(seconds_since(start), 0) << " s (the ball first held after "
-      << fixed(first_held_s, 0) << " s): " << commissioned_file(state.string()).string()
+      << fixed(verified.first_held_s, 0) << " s): " << commissioned_file(state.string()).string()
       << "\n  qbeamd serve --plant firmata --serial " << options.serial << " --state-dir "
       << state.string() << " now runs preset " << learned->preset
-      << " on the rig's model (the gate, the fallback and placement) and resumes with the " << mode
-      << " controller\n";
+      << " on the rig's model (the gate, the fallback and placement) and resumes with the "
+      << learned->result.rounds.passed_by << " controller\n";
   return 0;
 }
 

@@ -1,6 +1,7 @@
 #include "commands/rig_excitation.hpp"
 
 #include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <cmath>
 #include <csignal>
@@ -64,6 +65,62 @@ Calibration rig_calibration(const ServeConfig& config, bool& saved, std::ostream
   return loaded.value_or(default_calibration(experiment.plant.beam_length_m));
 }
 
+/// What came up, read while the link is (the answer has no board once it is down): the board's
+/// name and its reporting interval, into `result`.
+void describe_board(const FirmataPlant& rig, RigRecord& result) {
+  const nlohmann::json described = rig.describe();
+  const nlohmann::json board = described.value("board", nlohmann::json::object());
+  result.board = board.value("firmware", std::string("a board")) + " " +
+                 board.value("firmware_version", std::string()) + " over " +
+                 (described.value("backend", nlohmann::json()).is_string()
+                      ? described.at("backend").get<std::string>()
+                      : std::string("the serial port"));
+  result.sampling_interval_s = board.value("sampling_interval_ms", 0.0) / 1000.0;
+}
+
+/// Before the record: the LQR alone, one period at a time (`next_period` waits for the next),
+/// until the ball has rested mid-beam, the rig faulted (`fault`), `stop` or the timeout; the
+/// periods it took.
+template <class NextPeriod>
+int centre_ball(FirmataPlant& rig, Excitation& excitation, NextPeriod&& next_period,
+                const std::atomic<bool>& stop, Fault& fault) QBEAM_REQUIRES(rt::loop_thread) {
+  int periods = 0;
+  for (; !stop && !excitation.centred() && periods < excitation.centre_timeout_periods();
+       ++periods) {
+    next_period();
+    const Measurement m = rig.read();
+    if (rig.fault() != Fault::kNone) {
+      fault = rig.fault();
+      break;
+    }
+    rig.write(excitation.centre(m));
+  }
+  return periods;
+}
+
+/// A record of a rig that came up but is not whole: the fault, the ball never at rest mid-beam,
+/// or a signal, named.
+void throw_unless_whole(const ExcitationParams& params, std::size_t recorded, Fault fault,
+                        bool centred, bool stop) {
+  const std::string after = fixed(static_cast<double>(recorded) * params.period_s, 1) + " s";
+  if (fault != Fault::kNone) {
+    throw SerialError{"identify: the rig faulted after " + after + ": " +
+                      std::string(kFaultNames[static_cast<std::size_t>(fault)]) +
+                      " (level commanded; nothing saved)"};
+  }
+  if (!centred && !stop) {
+    throw SerialError{"identify: the LQR did not bring the ball to rest within " +
+                      fixed(params.centre_tolerance_m * kCmPerM, 0) + " cm of the middle in " +
+                      fixed(params.centre_timeout_s, 0) +
+                      " s (level commanded; nothing recorded): is the ball on the beam, and the "
+                      "calibration's sign right?"};
+  }
+  if (stop) {
+    throw UsageError{"identify: stopped after " + after +
+                     " (the beam was levelled; nothing saved)"};
+  }
+}
+
 }  // namespace
 
 RigRecord record_excitation_on_rig(const ServeConfig& config, const ExcitationParams& params,
@@ -113,19 +170,11 @@ RigRecord record_excitation_on_rig(const ServeConfig& config, const ExcitationPa
         }
         up = came_up;
         // The ball to rest at the middle first: not recorded, not counted as late.
-        int centring = 0;
-        for (; came_up && !stop && !excitation.centred() &&
-               centring < excitation.centre_timeout_periods();
-             ++centring) {
-          next_period();
-          const Measurement m = rig.read();
-          if (rig.fault() != Fault::kNone) {
-            fault = rig.fault();
-            break;
-          }
-          rig.write(excitation.centre(m));
+        if (came_up) {
+          result.centring_s =
+              static_cast<double>(centre_ball(rig, excitation, next_period, stop, fault)) *
+              params.period_s;
         }
-        result.centring_s = static_cast<double>(centring) * params.period_s;
         centred = excitation.centred();
         const double length_m = config.experiment.plant.beam_length_m;
         for (int k = 0; came_up && centred && fault == Fault::kNone && k < periods && !stop; ++k) {
@@ -157,15 +206,7 @@ RigRecord record_excitation_on_rig(const ServeConfig& config, const ExcitationPa
     }
     if (up && !announced) {
       announced = true;
-      // What came up, read while the link is: the answer has no board once it is down.
-      const nlohmann::json described = rig.describe();
-      const nlohmann::json board = described.value("board", nlohmann::json::object());
-      result.board = board.value("firmware", std::string("a board")) + " " +
-                     board.value("firmware_version", std::string()) + " over " +
-                     (described.value("backend", nlohmann::json()).is_string()
-                          ? described.at("backend").get<std::string>()
-                          : std::string("the serial port"));
-      result.sampling_interval_s = board.value("sampling_interval_ms", 0.0) / 1000.0;
+      describe_board(rig, result);
       out << "excitation: the LQR brings the ball to rest at the middle, then "
           << fixed(params.duration_s, 0) << " s at " << shortest(params.period_s)
           << " s; the ball stays within " << fixed(params.excursion_m * kCmPerM, 0)
@@ -185,24 +226,7 @@ RigRecord record_excitation_on_rig(const ServeConfig& config, const ExcitationPa
                            fixed(connect_timeout_s, 0) + " s" + (why.empty() ? "" : ": " + why),
                        1};
   }
-  if (fault != Fault::kNone) {
-    throw SerialError{"identify: the rig faulted after " +
-                      fixed(static_cast<double>(record.position_m.size()) * params.period_s, 1) +
-                      " s: " + std::string(kFaultNames[static_cast<std::size_t>(fault)]) +
-                      " (level commanded; nothing saved)"};
-  }
-  if (!centred && !stop) {
-    throw SerialError{"identify: the LQR did not bring the ball to rest within " +
-                      fixed(params.centre_tolerance_m * kCmPerM, 0) + " cm of the middle in " +
-                      fixed(params.centre_timeout_s, 0) +
-                      " s (level commanded; nothing recorded): is the ball on the beam, and the "
-                      "calibration's sign right?"};
-  }
-  if (stop) {
-    throw UsageError{"identify: stopped after " +
-                     fixed(static_cast<double>(record.position_m.size()) * params.period_s, 1) +
-                     " s (the beam was levelled; nothing saved)"};
-  }
+  throw_unless_whole(params, record.position_m.size(), fault, centred, stop);
   return result;
 }
 

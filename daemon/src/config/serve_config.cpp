@@ -305,12 +305,19 @@ std::optional<Commissioned> load_commissioned(const std::string& state_dir) {
   }
   if (!doc.is_object() || !doc.contains("preset") || !doc.at("preset").is_string() ||
       !doc.contains("profile")) {
-    throw UsageError{where + ": expected {\"preset\": NAME, \"profile\": {plant.* keys}}"};
+    throw UsageError{where + R"(: expected {"preset": NAME, "profile": {plant.* keys}})"};
   }
   Commissioned out;
   out.file = path.string();
   out.preset = doc.at("preset").get<std::string>();
   out.profile = plant_profile_assignments(doc.at("profile"), where + ": profile");
+  if (doc.contains("mode")) {
+    const json& mode = doc.at("mode");
+    if (!mode.is_string() || (mode != "tabular" && mode != "network")) {
+      throw UsageError{where + R"(: mode: expected "tabular" or "network")"};
+    }
+    out.mode = mode.get<std::string>();
+  }
   if (doc.contains("seed")) {
     if (!doc.at("seed").is_number_integer()) {
       throw UsageError{where + ": seed: expected an integer"};
@@ -328,6 +335,32 @@ std::string file_string(const json& file, const char* key, const std::string& fa
   return found != file.end() && found->is_string() ? found->get<std::string>() : fallback;
 }
 
+/// The rig that `qbeamd commission` commissioned in the state directory the daemon will have,
+/// when it will drive the rig (plant firmata); nothing otherwise.
+std::optional<Commissioned> commissioned_rig(const json& file, const ServeOptions& options) {
+  if (options.plant.value_or(file_string(file, "plant", "sim")) != "firmata") {
+    return std::nullopt;
+  }
+  const char* env_state = std::getenv("STATE_DIRECTORY");
+  const std::string state_dir = options.state_dir.value_or(
+      file_string(file, "state_dir", env_state != nullptr ? std::string(env_state) : "state"));
+  return load_commissioned(state_dir.empty() ? std::string("state") : state_dir);
+}
+
+/// The commissioned rig's profile, seed and verified controller, over the file's keys.
+void apply_commissioned(const Commissioned& commissioned, ServeConfig& config) {
+  for (const auto& assignment : commissioned.profile) {
+    set_from_text(config, assignment);
+  }
+  if (commissioned.seed) {
+    set_from_text(config, "seed=" + std::to_string(*commissioned.seed));
+  }
+  if (commissioned.mode) {
+    set_from_text(config, "serve.after_learning=" + *commissioned.mode);
+  }
+  config.commissioned = commissioned.file;
+}
+
 }  // namespace
 
 ServeConfig build_serve_config(const json& file, const ServeOptions& options) {
@@ -340,15 +373,8 @@ ServeConfig build_serve_config(const json& file, const ServeOptions& options) {
   ServeConfig config;
   std::string token_file;
   std::string plant = "sim";
-  // A rig that `qbeamd commission` commissioned: its preset and profile, unless the options or
-  // the file name others (the state directory and the plant as they will be, below).
-  const char* env_state = std::getenv("STATE_DIRECTORY");
-  const std::string state_dir = options.state_dir.value_or(
-      file_string(file, "state_dir", env_state != nullptr ? std::string(env_state) : "state"));
-  const std::optional<Commissioned> commissioned =
-      options.plant.value_or(file_string(file, "plant", "sim")) == "firmata"
-          ? load_commissioned(state_dir.empty() ? std::string("state") : state_dir)
-          : std::nullopt;
+  // A commissioned rig: its preset and profile, unless the options or the file name others.
+  const std::optional<Commissioned> commissioned = commissioned_rig(file, options);
   const auto named = file.find("preset");
   std::string preset = options.preset.value_or(
       named != file.end() ? named->get<std::string>()
@@ -393,13 +419,7 @@ ServeConfig build_serve_config(const json& file, const ServeOptions& options) {
       set_from_text(config, assignment);
     }
   } else if (commissioned) {
-    for (const auto& assignment : commissioned->profile) {
-      set_from_text(config, assignment);
-    }
-    if (commissioned->seed) {
-      set_from_text(config, "seed=" + std::to_string(*commissioned->seed));
-    }
-    config.commissioned = commissioned->file;
+    apply_commissioned(*commissioned, config);
   }
   for (const auto& assignment : options.assignments) {
     set_from_text(config, assignment);

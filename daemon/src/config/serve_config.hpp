@@ -146,6 +146,9 @@ struct Commissioned {
   /// The learning's run.seed: the gate's evaluation stream, so that the daemon's gate judges as
   /// the commissioning's did.
   std::optional<std::int64_t> seed;
+  /// The controller the commissioning verified on the rig (tabular or network): what the daemon
+  /// resumes with (serve.after_learning).
+  std::optional<std::string> mode;
 };
 /// <state_dir>/commissioning/serve.json.
 std::filesystem::path commissioned_file(const std::string& state_dir);
