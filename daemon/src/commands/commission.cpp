@@ -51,6 +51,17 @@ Error step_failed(int step, const std::string& why) {
                1};
 }
 
+/// Step 4 failed: the learned controller did not hold the ball on the rig. Commission tries the
+/// next preset then.
+class VerifyFailed : public Error {
+ public:
+  explicit VerifyFailed(const std::string& why) : Error(step_failed(4, why).what(), 1), why_(why) {}
+  [[nodiscard]] const std::string& why() const { return why_; }
+
+ private:
+  std::string why_;
+};
+
 double seconds_since(SteadyClock::time_point start) {
   return std::chrono::duration<double>(SteadyClock::now() - start).count();
 }
@@ -328,12 +339,11 @@ Knock knock(ApiClient& api, const Verification& v, double target_cm) {
     return settle.has_value();
   });
   if (!settle) {
-    throw step_failed(
-        4, v.mode + " did not bring the ball from " + fixed(k.placed_cm, 1) +
-               " cm into the goal state (" + fixed(v.goal_lo_cm, 0) + "-" + fixed(v.goal_hi_cm, 0) +
-               " cm) for " + fixed(v.settle_s, 0) + " s within 60 s (the last reading: " +
-               (after.empty() ? std::string("none") : fixed(after.back().position_cm, 1) + " cm") +
-               ")");
+    throw VerifyFailed(
+        v.mode + " did not bring the ball from " + fixed(k.placed_cm, 1) +
+        " cm into the goal state (" + fixed(v.goal_lo_cm, 0) + "-" + fixed(v.goal_hi_cm, 0) +
+        " cm) for " + fixed(v.settle_s, 0) + " s within 60 s (the last reading: " +
+        (after.empty() ? std::string("none") : fixed(after.back().position_cm, 1) + " cm") + ")");
   }
   k.settle_s = *settle;
   return k;
@@ -348,8 +358,8 @@ double hold(ApiClient& api, const Verification& v, double hold_s) {
   int inside = 0;
   for (const auto& r : seen) {
     if (r.mode != v.mode) {
-      throw step_failed(4, "the daemon left " + v.mode + " for " + r.mode +
-                               " while it held the ball (a fault or the gate's fallback)");
+      throw VerifyFailed("the daemon left " + v.mode + " for " + r.mode +
+                         " while it held the ball (a fault or the gate's fallback)");
     }
     inside += r.position_cm >= v.goal_lo_cm && r.position_cm <= v.goal_hi_cm ? 1 : 0;
   }
@@ -378,38 +388,40 @@ ServeOptions rig_serve_options(const CommissionOptions& options, const std::stri
   return serve;
 }
 
+/// The presets commission tries, in order: the one asked for, else the paper's, then the fine one
+/// (position and velocity, 0.1 s) when the paper's controllers fail the gate or the rig.
+std::vector<std::string> presets_to_try(const CommissionOptions& options) {
+  return options.preset.empty() ? std::vector<std::string>{"paper", "fine"}
+                                : std::vector<std::string>{options.preset};
+}
+
+/// Step 2 with one preset: nothing when no learned controller passed the gate on the profile.
 std::optional<Learned> learn_on_profile(const CommissionOptions& options,
                                         const std::string& state_dir, const fs::path& profile,
-                                        std::ostream& out) {
-  const std::vector<std::string> presets = options.preset.empty()
-                                               ? std::vector<std::string>{"paper", "fine"}
-                                               : std::vector<std::string>{options.preset};
-  for (const auto& preset : presets) {
-    ServeOptions serve = rig_serve_options(options, state_dir);
-    serve.preset = preset;
-    serve.plant_profile = profile.string();
-    ExperimentConfig config = build_serve_config(serve).experiment;
-    if (options.seed) {
-      config.run.seed = *options.seed;
-    }
-    const auto start = SteadyClock::now();
-    Learned learned{preset, run_experiment(config), 0.0};
-    learned.wall_s = seconds_since(start);
-    const LearningRounds& rounds = learned.result.rounds;
-    const GateResult& gate = rounds.passed_by == "tabular" ? rounds.tabular : rounds.network;
-    out << "  preset " << preset << " (period " << shortest(config.learn.period_s) << " s): "
-        << (rounds.passed_by.empty() ? "no learned controller passed"
-                                     : rounds.passed_by + " passed")
-        << " the gate on the profile (settled from " << gate.settled << " of " << gate.starts
-        << " starts) after " << rounds.rounds << " rounds, " << rounds.trials << " trials ("
-        << fixed(rounds.plant_s, 0) << " s of the rig's time), in " << fixed(learned.wall_s, 2)
-        << " s\n"
-        << std::flush;
-    if (!rounds.passed_by.empty()) {
-      return learned;
-    }
+                                        const std::string& preset, std::ostream& out) {
+  ServeOptions serve = rig_serve_options(options, state_dir);
+  serve.preset = preset;
+  serve.plant_profile = profile.string();
+  ExperimentConfig config = build_serve_config(serve).experiment;
+  if (options.seed) {
+    config.run.seed = *options.seed;
   }
-  return std::nullopt;
+  const auto start = SteadyClock::now();
+  Learned learned{preset, run_experiment(config), 0.0};
+  learned.wall_s = seconds_since(start);
+  const LearningRounds& rounds = learned.result.rounds;
+  const GateResult& gate = rounds.passed_by == "tabular" ? rounds.tabular : rounds.network;
+  out << "  preset " << preset << " (period " << shortest(config.learn.period_s) << " s): "
+      << (rounds.passed_by.empty() ? "no learned controller passed" : rounds.passed_by + " passed")
+      << " the gate on the profile (settled from " << gate.settled << " of " << gate.starts
+      << " starts) after " << rounds.rounds << " rounds, " << rounds.trials << " trials ("
+      << fixed(rounds.plant_s, 0) << " s of the rig's time), in " << fixed(learned.wall_s, 2)
+      << " s\n"
+      << std::flush;
+  if (rounds.passed_by.empty()) {
+    return std::nullopt;
+  }
+  return learned;
 }
 
 /// Copies `from` over `to` atomically, when it exists.
@@ -544,8 +556,8 @@ Verified verify_step(ApiClient& api, const Learned& learned, double hold_s,
   out << "  held " << fixed(hold_s, 0) << " s: " << fixed(100.0 * verified.inside, 1)
       << " % of the readings inside the goal state\n";
   if (verified.inside < 0.9) {
-    throw step_failed(4, "the ball was inside the goal state for " +
-                             fixed(100.0 * verified.inside, 1) + " % of the hold, under 90 %");
+    throw VerifyFailed("the ball was inside the goal state for " +
+                       fixed(100.0 * verified.inside, 1) + " % of the hold, under 90 %");
   }
   return verified;
 }
@@ -577,64 +589,37 @@ json commissioned_report(const Learned& learned, const RigIdentification& id,
   return report;
 }
 
-}  // namespace
+/// What one preset's learning did on the rig: deployed into the rig's daemon and verified.
+struct Deployed {
+  Verified verified;
+  double deployed_s = 0.0;  ///< from the command's start to the controller installed
+};
 
-int run_commission_command(const CommissionOptions& options, std::ostream& out) {
-  check_options(options);
-  std::signal(SIGPIPE, SIG_IGN);  // a daemon that hangs up mid-answer is an error, not an end
-  const auto start = SteadyClock::now();
-  IdentifyCommandOptions identify;
-  identify.serial = options.serial;
-  identify.config_file = options.config_file;
-  identify.state_dir = options.state_dir;
-  identify.assignments = options.assignments;
-  identify.seed = options.seed;
-  const ServeConfig rig = serve_config_for_rig(identify);
-  const fs::path state = rig.state_dir;
-  const fs::path dir = state / "commissioning";
-  out << "commission: the rig on " << options.serial << ", state in " << state.string()
-      << "; nobody needs to touch it from here\n";
-
-  // 1. Identify, until a record fits.
-  const RigIdentification id = identify_step(options, rig, out);
-  const fs::path profile = state / "identification" / "profile.json";
-
-  // 2. Learn offline on the profile, as the rig's daemon will run.
-  out << "step 2 of 4, learn in simulation on the profile until a controller passes the gate\n"
-      << std::flush;
-  const std::optional<Learned> learned = learn_on_profile(options, state.string(), profile, out);
-  if (!learned) {
-    throw step_failed(2,
-                      "no preset learned a controller that passes the gate on the rig's "
-                      "profile (kept in " +
-                          profile.string() + ")");
-  }
+/// Steps 3 and 4 for what `learned` learned: the rig's daemon started on the port (its state in
+/// `verify_dir`, so that a failed verification leaves the state directory's alone), the table and
+/// network put in, the verification, the daemon stopped (the beam level). Throws VerifyFailed
+/// when the learned controller did not hold the ball, Error (step 3 or 4) for anything else.
+Deployed deploy_and_verify(const CommissionOptions& options, const ServeConfig& rig,
+                           const Learned& learned, const fs::path& dir, const fs::path& profile,
+                           SteadyClock::time_point start, std::ostream& out) {
   const fs::path verify_dir = dir / "verify";
   std::error_code ec;
   fs::remove_all(verify_dir, ec);
   fs::create_directories(verify_dir, ec);
-  write_outputs(learned->result, dir / "learned");
-  copy_if_present(state / "calibration.json", verify_dir / "calibration.json");
-
-  // 3. Deploy: the rig's daemon on the port, its state in verify/ (so that a failed
-  // verification leaves the state directory's alone).
+  write_outputs(learned.result, dir / "learned");
+  copy_if_present(fs::path(rig.state_dir) / "calibration.json", verify_dir / "calibration.json");
   out << "step 3 of 4, deploy: qbeamd serve on " << options.serial << " with preset "
-      << learned->preset << " and the profile\n"
+      << learned.preset << " and the profile\n"
       << std::flush;
   std::optional<RigDaemon> daemon;
   try {
-    daemon.emplace(rig_daemon_args(options, *learned, verify_dir, profile), 30.0);
+    daemon.emplace(rig_daemon_args(options, learned, verify_dir, profile), 30.0);
   } catch (const Error& e) {
     throw step_failed(3, e.what());
   }
-  const auto fail_with_log = [&](const Error& e) {
-    const std::string log = daemon->log();
-    daemon->stop();
-    return Error{std::string(e.what()) + "\n  the rig's daemon said:\n" + log, 1};
-  };
+  const std::string said = "\n  the rig's daemon said:\n";
   ApiClient api(daemon->url(), 60.0, rig.token);
-  Verified verified;
-  double deployed_s = 0.0;
+  Deployed out_of;
   try {
     const double link_timeout_s = rig.rig.banner_timeout_s + 15.0;
     const auto linking = SteadyClock::now();
@@ -663,34 +648,95 @@ int run_commission_command(const CommissionOptions& options, std::ostream& out) 
     for (std::string line; std::getline(lines, line);) {
       out << "  " << line << "\n";
     }
-    deployed_s = seconds_since(start);
-    // 4. Verify on the rig: a knock near each end, then the hold.
+    out_of.deployed_s = seconds_since(start);
     try {
-      verified = verify_step(api, *learned, options.hold_s, start, out);
+      out_of.verified = verify_step(api, learned, options.hold_s, start, out);
     } catch (const ApiRefused& e) {
       throw step_failed(4, e.what());
     }
+  } catch (const VerifyFailed& e) {
+    const std::string log = daemon->log();
+    daemon->stop();
+    throw VerifyFailed(e.why() + said + log);
   } catch (const Error& e) {
-    throw fail_with_log(e);
+    const std::string log = daemon->log();
+    daemon->stop();
+    throw Error{std::string(e.what()) + said + log, 1};
   }
   const int stopped = daemon->stop();
   if (stopped != 0) {
     throw step_failed(4, "the rig's daemon exited with status " + std::to_string(stopped) +
                              " when stopped:\n" + daemon->log());
   }
+  return out_of;
+}
+
+}  // namespace
+
+int run_commission_command(const CommissionOptions& options, std::ostream& out) {
+  check_options(options);
+  std::signal(SIGPIPE, SIG_IGN);  // a daemon that hangs up mid-answer is an error, not an end
+  const auto start = SteadyClock::now();
+  IdentifyCommandOptions identify;
+  identify.serial = options.serial;
+  identify.config_file = options.config_file;
+  identify.state_dir = options.state_dir;
+  identify.assignments = options.assignments;
+  identify.seed = options.seed;
+  const ServeConfig rig = serve_config_for_rig(identify);
+  const fs::path state = rig.state_dir;
+  const fs::path dir = state / "commissioning";
+  out << "commission: the rig on " << options.serial << ", state in " << state.string()
+      << "; nobody needs to touch it from here\n";
+
+  // 1. Identify, until a record fits.
+  const RigIdentification id = identify_step(options, rig, out);
+  const fs::path profile = state / "identification" / "profile.json";
+
+  // 2-4 for each preset in turn, until what one learned holds the ball on the rig.
+  std::optional<Learned> learned;
+  Deployed deployed;
+  std::string why = "no preset learned a controller that passes the gate on the rig's profile";
+  int failed_step = 2;
+  const std::vector<std::string> presets = presets_to_try(options);
+  for (std::size_t i = 0; i < presets.size(); ++i) {
+    out << "step 2 of 4, learn in simulation on the profile until a controller passes the gate\n"
+        << std::flush;
+    learned = learn_on_profile(options, state.string(), profile, presets[i], out);
+    if (!learned) {
+      continue;
+    }
+    try {
+      deployed = deploy_and_verify(options, rig, *learned, dir, profile, start, out);
+      break;
+    } catch (const VerifyFailed& e) {
+      why = e.why();
+      failed_step = 4;
+      learned.reset();
+      if (i + 1 < presets.size()) {
+        out << "  what preset " << presets[i] << " learned did not hold the ball on the rig ("
+            << why.substr(0, why.find('\n')) << "); learning with preset " << presets[i + 1] << "\n"
+            << std::flush;
+      }
+    }
+  }
+  if (!learned) {
+    throw step_failed(failed_step, why + " (the profile is kept in " + profile.string() + ")");
+  }
 
   // Commissioned: what was learned and verified becomes the state directory's, and its serve
   // configuration the rig's daemon's.
   for (const char* file : {"q.json", "network.json"}) {
-    copy_if_present(verify_dir / file, state / file);
+    copy_if_present(dir / "verify" / file, state / file);
   }
-  write_file_atomically(
-      commissioned_file(state.string()),
-      commissioned_report(*learned, id, profile, verified, deployed_s, seconds_since(start))
-              .dump(2) +
-          "\n");
+  write_file_atomically(commissioned_file(state.string()),
+                        commissioned_report(*learned, id, profile, deployed.verified,
+                                            deployed.deployed_s, seconds_since(start))
+                                .dump(2) +
+                            "\n");
   out << "commissioned in " << fixed(seconds_since(start), 0) << " s (the ball first held after "
-      << fixed(verified.first_held_s, 0) << " s): " << commissioned_file(state.string()).string()
+      << fixed(deployed.verified.first_held_s, 0)
+      << " s): " << commissioned_file(state.string()).string()
       << "\n  qbeamd serve --plant firmata --serial " << options.serial << " --state-dir "
       << state.string() << " now runs preset " << learned->preset
       << " on the rig's model (the gate, the fallback and placement) and resumes with the "
