@@ -410,13 +410,21 @@ std::optional<Learned> learn_on_profile(const CommissionOptions& options,
   Learned learned{preset, run_experiment(config), 0.0};
   learned.wall_s = seconds_since(start);
   const LearningRounds& rounds = learned.result.rounds;
-  const GateResult& gate = rounds.passed_by == "tabular" ? rounds.tabular : rounds.network;
+  const auto gate_text = [](const char* name, const GateResult& gate) {
+    return std::string(name) + " settled from " + std::to_string(gate.settled) + " of " +
+           std::to_string(gate.starts) + " starts" +
+           (gate.end_stops > 0 ? ", at an end stop from " + std::to_string(gate.end_stops) : "");
+  };
+  const std::string gates =
+      rounds.passed_by == "tabular" ? gate_text("tabular", rounds.tabular)
+      : rounds.passed_by == "network"
+          ? gate_text("network", rounds.network)
+          : gate_text("tabular", rounds.tabular) + "; " + gate_text("network", rounds.network);
   out << "  preset " << preset << " (period " << shortest(config.learn.period_s) << " s): "
       << (rounds.passed_by.empty() ? "no learned controller passed" : rounds.passed_by + " passed")
-      << " the gate on the profile (settled from " << gate.settled << " of " << gate.starts
-      << " starts) after " << rounds.rounds << " rounds, " << rounds.trials << " trials ("
-      << fixed(rounds.plant_s, 0) << " s of the rig's time), in " << fixed(learned.wall_s, 2)
-      << " s\n"
+      << " the gate on the profile (" << gates << ") after " << rounds.rounds << " rounds, "
+      << rounds.trials << " trials (" << fixed(rounds.plant_s, 0) << " s of the rig's time), in "
+      << fixed(learned.wall_s, 2) << " s\n"
       << std::flush;
   if (rounds.passed_by.empty()) {
     return std::nullopt;
