@@ -39,8 +39,13 @@ set_tests_properties("IdentifyOnTheRig.TheFitRecoversTheBoardsParametersThroughT
                      "IdentificationApi.TheDaemonIdentifiesTheFakeBoardThroughTheSerialPath"
                      PROPERTIES TIMEOUT 480)
 # Commissioning records up to three identifications, learns (the fine preset about 25 s) and
-# verifies on the board for over a minute.
+# verifies on the board for over a minute. The fake board's runs alone, as the emulated one's
+# does (tests/emulated_uno_tests.cmake): its ball is simulated in real time beside the daemon
+# that holds it, and a test beside them on two cores takes time from both.
 set_tests_properties(
   "CommissionOnBoard.OnTheFakeUnoALightRigEndsHeldAndItsDaemonUsesWhatWasLearned"
   "UnoCommission.AStickyRigWithABenchsFlawsEndsHeldAndItsDaemonUsesWhatWasLearned"
   PROPERTIES TIMEOUT 900)
+set_tests_properties(
+  "CommissionOnBoard.OnTheFakeUnoALightRigEndsHeldAndItsDaemonUsesWhatWasLearned"
+  PROPERTIES PROCESSORS 2)
