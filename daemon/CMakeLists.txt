@@ -33,7 +33,8 @@ qbeam_daemon_library(qbeam_rt FOLDER rt SOURCES src/rt/thread.cpp
   DEPENDS qbeam::core_base Threads::Threads)
 # Clock, units' text, log lines, atomic files, trial ids, errors, the mode names.
 qbeam_daemon_library(qbeam_common FOLDER common
-  SOURCES src/common/atomic_file.cpp src/common/clock.cpp src/common/log.cpp
+  SOURCES src/common/atomic_file.cpp src/common/child_process.cpp src/common/clock.cpp
+          src/common/log.cpp
           src/common/trial_id.cpp
   DEPENDS qbeam::core)
 # The Plant interface and the simulated plant (headers only).
@@ -66,7 +67,8 @@ qbeam_daemon_library(qbeam_report FOLDER report
 qbeam_daemon_library(qbeam_supervisor FOLDER supervisor
   SOURCES src/supervisor/housekeeping.cpp src/supervisor/learning_sessions.cpp
           src/supervisor/model_refiner.cpp src/supervisor/sd_notifier.cpp
-          src/supervisor/gate.cpp src/supervisor/identifications.cpp
+          src/supervisor/commissioning.cpp src/supervisor/gate.cpp
+          src/supervisor/identifications.cpp
           src/supervisor/session_log.cpp src/supervisor/state_store.cpp
           src/supervisor/supervisor.cpp src/supervisor/telemetry_history.cpp
   DEPENDS qbeam_loop qbeam_config qbeam_firmata qbeam_report qbeam_common qbeam::api
@@ -88,7 +90,8 @@ qbeam_daemon_library(qbeam_commands FOLDER commands
           PkgConfig::HTTPLIB)
 # `qbeamd serve`: the wiring, the plant factory, PM QoS, shutdown.
 qbeam_daemon_library(qbeam_serve FOLDER serve
-  SOURCES src/serve/plant_factory.cpp src/serve/pm_qos.cpp src/serve/serve.cpp
+  SOURCES src/serve/commission_handover.cpp src/serve/plant_factory.cpp src/serve/pm_qos.cpp
+          src/serve/serve.cpp
           src/serve/shutdown.cpp
   DEPENDS qbeam_api_backend qbeam_supervisor qbeam_loop qbeam_config qbeam_rt qbeam::api)
 target_compile_definitions(qbeam_serve PRIVATE

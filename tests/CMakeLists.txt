@@ -260,6 +260,11 @@ if(CHROMIUM AND NODE AND EXISTS ${PROJECT_SOURCE_DIR}/web/node_modules/playwrigh
            WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}/web)
   set_tests_properties(browser.dashboard PROPERTIES LABELS browser TIMEOUT 300 COST 100
     ENVIRONMENT "QBEAMD=$<TARGET_FILE:qbeamd>;CHROMIUM=${CHROMIUM};QBEAM_TEST_OUTPUT=${CMAKE_BINARY_DIR}/test-output;QBEAM_WEB_DIR=${QBEAM_WEB_DIST}")
+  # The commissioning panel's test drives the emulated Uno, where it is built.
+  if(TARGET qbeam-uno)
+    set_property(TEST browser.dashboard APPEND PROPERTY ENVIRONMENT
+      "QBEAM_UNO=$<TARGET_FILE:qbeam-uno>;QBEAM_UNO_FIRMWARE=${QBEAM_UNO_FIRMWARE}")
+  endif()
 endif()
 
 # Lint: the OpenAPI document passes Redocly's recommended rules (web/'s npm tools).

@@ -1,5 +1,6 @@
 # Read by ctest after the gtest tests are discovered, as tests/long_tests.cmake is. The one place
-# that says which tests run on the emulated Uno (a "/Uno" variant, UnoRig.* or UnoCommission.*):
+# that says which tests run on the emulated Uno (a "/Uno" variant, UnoRig.*, UnoCommission.* or
+# UnoCommissionFromTheApi.*):
 # they get the label `uno`, which the sanitized test presets leave out (CMakePresets.json), and
 # declare both cores: simavr needs one to run the firmware in real time and the daemon it feeds
 # the other.
@@ -11,7 +12,7 @@ foreach(entry IN ITEMS "rig|qbeam_rig_tests" "api|qbeam_api_tests" "cli|qbeam_cl
   list(GET parts 0 label)
   list(GET parts 1 target)
   foreach(name IN LISTS ${target}_TESTS)
-    if(name MATCHES "/Uno( |$)|^Uno(Rig|Commission)\\.")
+    if(name MATCHES "/Uno( |$)|^Uno(Rig|Commission|CommissionFromTheApi)\\.")
       set_tests_properties("${name}" PROPERTIES LABELS "${label};uno" PROCESSORS 2)
     endif()
   endforeach()

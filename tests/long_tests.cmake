@@ -18,6 +18,7 @@ set(qbeam_long_tests
     "daemon|ControlLoop.FinePresetLearnedOnlineSettlesTheBallWithTabularAndNetwork"
     "api|IdentifyOnTheRig.TheFitRecoversTheBoardsParametersThroughTheSerialPath"
     "api|CommissionOnBoard.OnTheFakeUnoALightRigEndsHeldAndItsDaemonUsesWhatWasLearned"
+    "api|CommissionFromTheApi.TheLightRigIsCommissionedAndServedAgainWithTheVerifiedController"
     "api|IdentificationApi.TheDaemonFitsItsSimulatedPlantAndKeepsTheResultAcrossARestart"
     "api|IdentificationApi.TheDaemonIdentifiesTheFakeBoardThroughTheSerialPath"
     "cli|Cli.SeedSweepKeyFiguresOnAFixedRange"
@@ -45,7 +46,15 @@ set_tests_properties("IdentifyOnTheRig.TheFitRecoversTheBoardsParametersThroughT
 set_tests_properties(
   "CommissionOnBoard.OnTheFakeUnoALightRigEndsHeldAndItsDaemonUsesWhatWasLearned"
   "UnoCommission.AStickyRigWithABenchsFlawsEndsHeldAndItsDaemonUsesWhatWasLearned"
+  "CommissionFromTheApi.TheLightRigIsCommissionedAndServedAgainWithTheVerifiedController"
+  "UnoCommissionFromTheApi.TheLightRigIsCommissionedAndServedAgainWithTheVerifiedController"
   PROPERTIES TIMEOUT 900)
 set_tests_properties(
   "CommissionOnBoard.OnTheFakeUnoALightRigEndsHeldAndItsDaemonUsesWhatWasLearned"
+  "CommissionFromTheApi.TheLightRigIsCommissionedAndServedAgainWithTheVerifiedController"
   PROPERTIES PROCESSORS 2)
+# Two commissionings from the API, each stopped in step 1, and the daemon served again after
+# each: the fake board's identification begins twice, and the daemon starts three times.
+set_tests_properties(
+  "CommissionFromTheApi.AStopAndTheEStopEachEndItWithTheBeamLevelAndTheRigServedIdle"
+  PROPERTIES TIMEOUT 300)

@@ -76,7 +76,7 @@ struct Route {
 };
 
 // Every route of version 1; the OpenAPI document lists the same (a test holds them equal).
-constexpr std::array<Route, 31> kRoutes{{
+constexpr std::array<Route, 34> kRoutes{{
     {"get", "/api/v1/status", false},
     {"get", "/api/v1/health", false},
     {"get", "/api/v1/config", false},
@@ -100,6 +100,9 @@ constexpr std::array<Route, 31> kRoutes{{
     {"post", "/api/v1/identification", true},
     {"post", "/api/v1/identification/stop", false},
     {"get", "/api/v1/identification/profile", false},
+    {"get", "/api/v1/commissioning", false},
+    {"post", "/api/v1/commissioning", true},
+    {"post", "/api/v1/commissioning/stop", false},
     {"put", "/api/v1/mode", true},
     {"post", "/api/v1/estop", false},
     {"post", "/api/v1/fault/reset", false},
@@ -446,6 +449,12 @@ void RestServer::Impl::install_routes() {
     res.set_header("Content-Disposition", "attachment; filename=\"profile.json\"");
     ok(res, backend.identification_profile());
   });
+  add(route("get", "/api/v1/commissioning"),
+      [&](Req, Res res, Body) { ok(res, backend.commissioning()); });
+  add(route("post", "/api/v1/commissioning"),
+      [&](Req, Res res, Body body) { send_json(res, 202, backend.start_commissioning(body)); });
+  add(route("post", "/api/v1/commissioning/stop"),
+      [&](Req, Res res, Body) { ok(res, backend.stop_commissioning()); });
   add(route("put", "/api/v1/mode"),
       [&](Req, Res res, Body body) { ok(res, backend.set_mode(body)); });
   add(route("post", "/api/v1/estop"), [&](Req, Res res, Body) { ok(res, backend.estop()); });

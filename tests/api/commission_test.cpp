@@ -5,6 +5,9 @@
 // daemon started as a person would start it, which must run on the commissioned model and resume
 // with what was learned.
 #include <gtest/gtest.h>
+#include <netinet/in.h>
+#include <sys/socket.h>
+#include <unistd.h>
 
 #include <chrono>
 #include <cmath>
@@ -17,6 +20,7 @@
 #include <vector>
 
 #include "qbeam/core/experiment_config.hpp"
+#include "support/api_fixture.hpp"
 #include "support/board.hpp"
 #include "support/daemon_process.hpp"
 #include "support/qbeamd_command.hpp"
@@ -191,6 +195,214 @@ TEST_F(Commission, BadOptionsAreNamedBeforeTheRigIsTouched) {
             std::string::npos);
   EXPECT_NE(refused("--serial /nonexistent --preset nope").find("--preset: 'nope' is not a preset"),
             std::string::npos);
+}
+
+/// A port nobody listens on now: the rig's daemon is served on it, and on it again after a
+/// commissioning, as a dashboard's daemon is on 8080.
+int free_port() {
+  const int fd = socket(AF_INET, SOCK_STREAM, 0);
+  sockaddr_in address{};
+  address.sin_family = AF_INET;
+  address.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  socklen_t length = sizeof address;
+  // NOLINTNEXTLINE(cppcoreguidelines-pro-type-reinterpret-cast): the sockets API
+  auto* any = reinterpret_cast<sockaddr*>(&address);
+  EXPECT_EQ(bind(fd, any, sizeof address), 0);
+  EXPECT_EQ(getsockname(fd, any, &length), 0);
+  close(fd);
+  return ntohs(address.sin_port);
+}
+
+/// The dashboard's action: POST /api/v1/commissioning to the rig's daemon, which hands the rig
+/// over to `qbeamd commission` and serves it again afterwards, on the same port.
+class CommissionFromTheApi : public test::ApiTest {
+ protected:
+  /// POST /commissioning to the rig's daemon on a board of `kind` behind the light rig, through
+  /// to the daemon served again driving with what was verified.
+  void commission_through_the_api(test::BoardKind kind);
+  /// The rig's daemon on the fake board, idle, as a person starts it before commissioning.
+  void serve_on(test::Board& board) {
+    board.link_at(dir_ / "arduino");
+    port_ = free_port();
+    daemon_.start({"serve", "--plant", "firmata", "--serial", (dir_ / "arduino").string(),
+                   "--state-dir", state().string(), "--http", "127.0.0.1:" + std::to_string(port_),
+                   "--set", "serve.start_mode=idle"},
+                  dir_ / "stderr");
+    ASSERT_TRUE(daemon_.wait_for_port(20s)) << daemon_.log();
+    wait_ready();
+  }
+  void wait_ready() {
+    (void)served_status([](const json& s) { return s.value("plant_ready", false); }, 30s);
+  }
+  /// GET /status until `done(it)`, through a restart of the daemon.
+  json served_status(const std::function<bool(const json&)>& done, std::chrono::seconds timeout) {
+    return poll("/api/v1/status", done, timeout);
+  }
+  [[nodiscard]] std::filesystem::path state() const { return dir_ / "state"; }
+
+  /// GET /commissioning until `done(it)`, through the daemon's restart after it ends.
+  json wait_commissioning(const std::function<bool(const json&)>& done,
+                          std::chrono::seconds timeout) {
+    return poll("/api/v1/commissioning", done, timeout);
+  }
+  /// GET `path` until `done(answer)`; a refused connection is the daemon's restart, waited out.
+  json poll(const std::string& path, const std::function<bool(const json&)>& done,
+            std::chrono::seconds timeout) {
+    const auto deadline = std::chrono::steady_clock::now() + timeout;
+    json seen;
+    while (std::chrono::steady_clock::now() < deadline) {
+      if (auto res = client().Get(path); res && res->status == 200) {
+        seen = json::parse(res->body);
+        if (done(seen)) {
+          return seen;
+        }
+      }
+      std::this_thread::sleep_for(100ms);
+    }
+    ADD_FAILURE() << path << " never reached the condition: " << seen.dump(2);
+    return seen;
+  }
+  static bool has_line(const json& c, const std::string& text) {
+    for (const auto& line : c.at("lines")) {
+      if (line.get<std::string>().find(text) != std::string::npos) {
+        return true;
+      }
+    }
+    return false;
+  }
+  /// The daemon's log until it holds `text` (its restart after a commissioning says so).
+  bool log_says(const std::string& text, std::chrono::seconds timeout) {
+    const auto deadline = std::chrono::steady_clock::now() + timeout;
+    while (daemon_.log().find(text) == std::string::npos) {
+      if (std::chrono::steady_clock::now() > deadline) {
+        return false;
+      }
+      std::this_thread::sleep_for(100ms);
+    }
+    return true;
+  }
+};
+
+void CommissionFromTheApi::commission_through_the_api(test::BoardKind kind) {
+  test::BoardOptions options;
+  options.ball_start_m = 0.4;
+  ASSERT_FALSE(experiment_params().apply(options.config, kLightRig)) << "the rig's keys";
+  auto board = test::make_board(kind, options);
+  serve_on(*board);
+  const auto started = std::chrono::steady_clock::now();
+  auto res = send("POST", "/api/v1/commissioning", json{{"seed", 3}, {"hold_s", 15}});
+  ASSERT_TRUE(res);
+  ASSERT_EQ(res->status, 202) << res->body;
+  EXPECT_EQ(json::parse(res->body).at("state"), "starting");
+  // Handed over: the loop does not run, and writes other than the e-stop are refused.
+  (void)wait_commissioning(
+      [](const json& c) { return c.at("state") == "running" && c.at("step") == 1; }, 30s);
+  EXPECT_FALSE(get_json("/api/v1/status").at("plant_ready").get<bool>());
+  EXPECT_EQ(get_json("/api/v1/status").at("commissioning").at("state"), "running");
+  res = send("PUT", "/api/v1/mode", json{{"mode", "lqr"}});
+  EXPECT_EQ(error_code(res), "commissioning");
+  res = send("POST", "/api/v1/commissioning", json::object());
+  EXPECT_EQ(error_code(res), "commissioning");
+
+  const json ended = wait_commissioning(
+      [](const json& c) {
+        const auto state = c.at("state").get<std::string>();
+        return state == "completed" || state == "failed" || state == "stopped";
+      },
+      840s);
+  ASSERT_EQ(ended.at("state"), "completed") << ended.dump(2);
+  EXPECT_EQ(ended.at("exit_status"), 0);
+  EXPECT_EQ(ended.at("step"), 4);
+  for (const char* said : {"step 1 of 4, identify", "passed the gate on the profile",
+                           "step 3 of 4, deploy", "in the goal state after", "commissioned in"}) {
+    EXPECT_TRUE(has_line(ended, said)) << said << "\n" << ended.dump(2);
+  }
+  const json commissioned = json::parse(std::ifstream(state() / "commissioning" / "serve.json"));
+  const std::string mode = commissioned.at("mode").get<std::string>();
+  // Served again on the same port: the commissioned preset and model, driving with what was
+  // verified once the link is up.
+  ASSERT_TRUE(log_says("serving again on the commissioned rig", 30s)) << daemon_.log();
+  ASSERT_TRUE(log_says("commissioned: entering " + mode, 60s)) << daemon_.log();
+  EXPECT_NE(daemon_.log().find("the commissioned rig's preset and plant model"), std::string::npos);
+  const json status = served_status(
+      [&](const json& s) { return s.at("mode") == mode && s.value("plant_ready", false); }, 30s);
+  EXPECT_EQ(status.at("commissioning").at("state"), "completed");
+  std::cout << "commissioned through the API (" << test::board_name(kind) << ") in "
+            << std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count()
+            << " s: " << commissioned.dump() << "\n";
+  // What GET /commissioning shows outlives the restart: commissioning/last.json.
+  EXPECT_TRUE(std::filesystem::exists(state() / "commissioning" / "last.json"));
+  EXPECT_EQ(daemon_.stop(10s), 0) << daemon_.log();
+  EXPECT_NEAR(board->servo_deg(), 90.0, 0.5);
+}
+
+TEST_F(CommissionFromTheApi, TheLightRigIsCommissionedAndServedAgainWithTheVerifiedController) {
+  commission_through_the_api(test::BoardKind::fake);
+}
+
+// The emulated Uno's (tests/emulated_uno_tests.cmake labels the suite): the dashboard's request on
+// the real StandardFirmata.
+using UnoCommissionFromTheApi = CommissionFromTheApi;
+
+TEST_F(UnoCommissionFromTheApi, TheLightRigIsCommissionedAndServedAgainWithTheVerifiedController) {
+  commission_through_the_api(test::BoardKind::uno);
+}
+
+TEST_F(CommissionFromTheApi, AStopAndTheEStopEachEndItWithTheBeamLevelAndTheRigServedIdle) {
+  test::BoardOptions options;
+  options.ball_start_m = 0.4;
+  auto board = test::make_board(test::BoardKind::fake, options);
+  serve_on(*board);
+  const auto stop_in_step_one = [&](const std::string& method, const std::string& path,
+                                    const std::string& by) {
+    auto res = send("POST", "/api/v1/commissioning", json{{"hold_s", 5}});
+    ASSERT_TRUE(res);
+    ASSERT_EQ(res->status, 202) << res->body;
+    // The excitation has the beam: the LQR carrying the ball from the end stop to the middle.
+    (void)wait_commissioning([](const json& c) { return has_line(c, "excitation:"); }, 60s);
+    std::this_thread::sleep_for(500ms);
+    res = send(method, path, json(nullptr));
+    ASSERT_TRUE(res);
+    EXPECT_EQ(res->status, 200) << res->body;
+    const json stopped =
+        wait_commissioning([](const json& c) { return c.at("state") != "running"; }, 40s);
+    EXPECT_EQ(stopped.at("state"), "stopped") << stopped.dump(2);
+    EXPECT_EQ(stopped.at("stopped_by"), by);
+    EXPECT_EQ(stopped.at("step"), 1);
+    EXPECT_NEAR(board->servo_deg(), 90.0, 0.5) << "the beam is level";
+    // Served again, idle, on the same port, the rig's link up.
+    wait_ready();
+    const json status = get_json("/api/v1/status");
+    EXPECT_EQ(status.at("mode"), "idle");
+    EXPECT_EQ(status.at("commissioning").at("state"), "stopped");
+  };
+  stop_in_step_one("POST", "/api/v1/commissioning/stop", "POST /api/v1/commissioning/stop");
+  EXPECT_TRUE(log_says("serving again, idle: the rig was not commissioned", 10s));
+  stop_in_step_one("POST", "/api/v1/estop", "the e-stop");
+  EXPECT_FALSE(std::filesystem::exists(state() / "commissioning" / "serve.json"));
+  EXPECT_FALSE(std::filesystem::exists(state() / "identification" / "profile.json"));
+  auto res = send("POST", "/api/v1/commissioning/stop", json(nullptr));
+  EXPECT_EQ(error_code(res), "not_commissioning");
+}
+
+TEST_F(CommissionFromTheApi, OnTheSimulatedPlantItIsRefusedAndABadBodyIsNamed) {
+  start();
+  EXPECT_EQ(get_json("/api/v1/commissioning").at("state"), "none");
+  auto res = send("POST", "/api/v1/commissioning", json::object());
+  EXPECT_EQ(error_code(res), "not_a_rig");
+  EXPECT_EQ(res->status, 409);
+  res = send("POST", "/api/v1/commissioning", json{{"hold_s", 1}});
+  EXPECT_EQ(res->status, 400);
+  EXPECT_NE(res->body.find("hold_s"), std::string::npos) << res->body;
+  res = send("POST", "/api/v1/commissioning", json{{"preset", "nope"}});
+  EXPECT_EQ(res->status, 400);
+  EXPECT_NE(res->body.find("preset"), std::string::npos) << res->body;
+  res = send("POST", "/api/v1/commissioning", json{{"holds", 60}});
+  EXPECT_EQ(res->status, 400);
+  EXPECT_NE(res->body.find("holds"), std::string::npos) << res->body;
+  res = send("POST", "/api/v1/commissioning/stop", json(nullptr));
+  EXPECT_EQ(error_code(res), "not_commissioning");
+  EXPECT_EQ(get_json("/api/v1/status").at("commissioning").at("state"), "none");
 }
 
 }  // namespace

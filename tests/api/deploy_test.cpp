@@ -138,7 +138,12 @@ TEST_F(Deploy, AControllerThatFailsTheRigsGateIsInstalledButDoesNotDrive) {
       << run.out;
   EXPECT_NE(run.out.find("mode: not switched to network: it failed the gate"), std::string::npos)
       << run.out;
-  EXPECT_EQ(get_json("/api/v1/status").at("mode"), "idle");
+  // The daemon was idle, its ball at an end stop: the gate's fallback holds it instead.
+  EXPECT_NE(run.out.find("; the daemon's fallback (serve.gate_fallback) lqr holds the ball "
+                         "instead"),
+            std::string::npos)
+      << run.out;
+  EXPECT_EQ(get_json("/api/v1/status").at("mode"), "lqr");
   auto res = send("PUT", "/api/v1/mode", json{{"mode", "network"}});
   EXPECT_EQ(res->status, 409);
   EXPECT_EQ(error_code(res), "gate_failed");

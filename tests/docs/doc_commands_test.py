@@ -72,6 +72,10 @@ NEEDS_HARDWARE = {
     "qbeamd serve --plant firmata --serial /dev/qbeam-arduino --set serve.start_mode=idle":
         "the rig itself (tests/api/rig_api_test.cpp drives the same serve on a fake board)",
     "qbeamd ports": "an Arduino on USB (what it lists is this machine's ports)",
+    "curl -s -X POST $API/commissioning $J -d '{\"hold_s\": 60}'":
+        "the rig (tests/api/commission_test.cpp commissions the fake board with this request)",
+    "curl -s -X POST $API/commissioning/stop":
+        "a commissioning under way (tests/api/commission_test.cpp stops one in step 1)",
 }
 
 
@@ -326,13 +330,13 @@ class Runner:
                     if assignment:  # API=… and J=… set for the lines after them, as in a shell
                         env[assignment.group(1)] = self.address(shlex.split(assignment.group(2))[0])
                         continue
-                    if text.startswith("curl "):
+                    if text in NEEDS_HARDWARE:
+                        self.skipped += 1
+                        print(f"skip {where}: needs {NEEDS_HARDWARE[text]}")
+                    elif text.startswith("curl "):
                         if re.search(r"-X ?POST \S*/(trials|identification)(\s|$)", text):
                             self.end_session()  # one at a time; the docs' lines each start one
                         self.run_curl(where, text, env)
-                    elif text in NEEDS_HARDWARE:
-                        self.skipped += 1
-                        print(f"skip {where}: needs {NEEDS_HARDWARE[text]}")
 
     def run_transcripts(self):
         """`$ qbeamd …` lines with the output that follows them in the same block."""

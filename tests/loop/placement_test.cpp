@@ -86,6 +86,36 @@ TEST_F(PlacementTest, AnAttemptThatTimesOutIsRetriedThenPausedUntilContinued) {
   EXPECT_EQ(placement_.status().attempt, 1);
 }
 
+TEST_F(PlacementTest, APausedBaselineThatLetsTheBallReachAnEndStopLeavesTheBeamLevel) {
+  const OnThread as_loop(rt::loop_thread);
+  BallPlacement placement{config_.learn, config_.sensor.noise_m, 0.02, lqr_, 0.40};
+  std::uint64_t period = 100;
+  const auto at = [&](double x_m) QBEAM_REQUIRES(rt::loop_thread) {
+    const Observation obs{static_cast<double>(period) * 0.02, x_m, 0.0};
+    return placement.update(obs, period++);
+  };
+  placement.begin(0.10, false, period);
+  for (int k = 0; k < 104; ++k) {
+    (void)at(0.30);
+  }
+  ASSERT_EQ(placement.state(), PlacementState::kPaused);
+  // Paused, the baseline still steers while the ball is on the beam.
+  EXPECT_NE(at(0.30).angle_rad, 0.0);
+  EXPECT_FALSE(placement.status().levelled);
+  // It let the ball reach the 40 cm end stop: it does not hold this rig, and the beam is level
+  // from then on, wherever the ball goes.
+  EXPECT_EQ(at(0.395).angle_rad, 0.0);
+  EXPECT_TRUE(placement.status().levelled);
+  for (int k = 0; k < 50; ++k) {
+    EXPECT_EQ(at(0.30).angle_rad, 0.0) << k;
+  }
+  EXPECT_EQ(placement.state(), PlacementState::kPaused);
+  // Continued: the baseline tries again.
+  EXPECT_TRUE(placement.continue_requested(period));
+  EXPECT_FALSE(placement.status().levelled);
+  EXPECT_NE(at(0.30).angle_rad, 0.0);
+}
+
 TEST_F(PlacementTest, APersonsPlacementWaitsLevelUntilContinued) {
   const OnThread as_loop(rt::loop_thread);
   placement_.begin(0.25, true, period_);

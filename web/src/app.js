@@ -263,6 +263,9 @@ function showNow(s) {
   if (s.fault.latched) {
     state = "safe";
     text = `Safe: latched by ${latchedBy[s.fault.reason] ?? s.fault.reason}; the beam is level. Press Reset in the banner below when the rig is safe.`;
+  } else if (s.commissioning.state === "starting" || s.commissioning.state === "running") {
+    state = "commissioning";
+    text = `Commissioning the rig: step ${s.commissioning.step ?? 1} of 4; nobody needs to touch it (the Commissioning panel shows each step). The e-stop stops it and levels the beam.`;
   } else if (s.identification.state === "recording" || s.identification.state === "fitting") {
     text = s.identification.state === "recording" ? "Identifying: recording the plant's response to random steps (the Identification panel shows how far)." : "Identifying: fitting the model to the record.";
   } else if (g.active && session) {
@@ -280,7 +283,7 @@ function showNow(s) {
   }
   $("now").dataset.state = state;
   $("now-text").textContent = text;
-  $("now-learn").hidden = g.active || s.fault.latched;
+  $("now-learn").hidden = g.active || s.fault.latched || state === "commissioning";
   $("now-learn").textContent = session ? "Learn again" : "Start learning";
   $("now-drive").hidden = !drive;
   $("now-drive").dataset.mode = drive ?? "";
@@ -358,6 +361,15 @@ async function pollStatus() {
     last.state = state;
     await loadQ();  // first: the actions' range that the policy's chart and maps use
     await Promise.all([loadTrials(), loadPolicy(), newSession ? loadDefaults() : null]);
+  }
+  // The commissioning's panel follows its state; while it runs, every poll.
+  const commissioning = s.commissioning;
+  const rig = s.plant.kind === "firmata";
+  if (commissioning.state !== last.commissioning || rig !== last.rig ||
+      commissioning.state === "starting" || commissioning.state === "running") {
+    last.commissioning = commissioning.state;
+    last.rig = rig;
+    await loadCommissioning(rig);
   }
   // The identification's panel follows its state; while it records or fits, every poll.
   const ident = s.identification;
@@ -758,6 +770,51 @@ $("ident-start").onclick = act(async () => {
   await pollStatus();
 });
 $("ident-stop").onclick = act(() => call("POST", "identification/stop").then(loadIdentification));
+
+// --- commissioning: identify, learn on the rig's model, deploy, verify -------------------------
+
+const commissionSteps = ["identify", "learn", "deploy", "verify"];
+
+function commissioningText(d, rig) {
+  if (!rig && (d.state === "none" || d.state === "completed" || d.state === "failed" || d.state === "stopped")) {
+    return "Commissioning needs the rig: this daemon runs the simulated plant (qbeamd serve --plant firmata --serial DEVICE).";
+  }
+  const newest = d.lines.length ? d.lines[d.lines.length - 1] : "";
+  switch (d.state) {
+    case "none": return "Not commissioned yet.";
+    case "starting": return "Handing the rig over: the beam is levelled and the loop stops.";
+    case "running": return `Step ${d.step ?? 1} of 4 (${d.step_name ?? "identify"}): ${newest}`;
+    case "completed": return `Commissioned: ${d.lines.find((l) => l.startsWith("commissioned in")) ?? newest}`;
+    case "stopped": return `Stopped by ${d.stopped_by ?? "a request"}; the beam is level and the earlier commissioning, if any, is unchanged.`;
+    default: return `Failed: ${newest}`;
+  }
+}
+
+async function loadCommissioning(rig) {
+  const d = await call("GET", "commissioning");
+  const busy = d.state === "starting" || d.state === "running";
+  $("commission-state").textContent = commissioningText(d, rig);
+  $("commission-state").dataset.state = d.state;
+  $("commission-start").disabled = busy || !rig;
+  $("commission-stop").hidden = !busy;
+  $("commission-steps").innerHTML = commissionSteps.map((name, i) => {
+    const step = i + 1;
+    const now = d.step ?? 0;
+    const state = step < now || d.state === "completed" ? "done"
+      : step === now ? (busy ? "running" : d.state) : "waiting";
+    return `<li data-step="${name}" data-state="${state}">${name}</li>`;
+  }).join("");
+  $("commission-lines").hidden = d.lines.length === 0;
+  $("commission-lines").textContent = d.lines.join("\n");
+}
+
+$("commission-start").onclick = act(async () => {
+  await call("POST", "commissioning", {
+    hold_s: field("commission-hold", "Hold, s", 5, 3600, { unit: " s" }),
+  });
+  await loadCommissioning(true);
+});
+$("commission-stop").onclick = act(() => call("POST", "commissioning/stop").then(() => loadCommissioning(true)));
 
 // --- start ------------------------------------------------------------------------------------
 

@@ -32,6 +32,12 @@ void ApiBackend::refuse_when_closing() const {
   if (supervisor_.closing()) {
     throw ApiError(503, "shutting_down", "the daemon is shutting down; the beam is level");
   }
+  if (supervisor_.commissioning().handed_over()) {
+    throw ApiError(409, "commissioning",
+                   "the rig is handed over to a commissioning: the loop does not run until it "
+                   "ends (GET /api/v1/commissioning shows it; POST /api/v1/commissioning/stop or "
+                   "the e-stop stops it)");
+  }
 }
 
 std::uint64_t ApiBackend::post(OwnedCommand command) {
@@ -71,6 +77,7 @@ void ApiBackend::refuse_while_learning(const char* what) const {
 }
 
 void ApiBackend::refuse_while_finishing(const char* what) const {
+  refuse_when_closing();
   if (supervisor_.sessions().finishing()) {
     throw ApiError(409, "finishing",
                    std::string(what) +
@@ -94,6 +101,7 @@ json ApiBackend::calibration() {
 }
 
 json ApiBackend::put_calibration(const json& document) {
+  refuse_when_closing();
   const auto& plant = loop_.config().plant;
   Calibration calibration;
   try {
@@ -135,6 +143,7 @@ json ApiBackend::config() {
 }
 
 json ApiBackend::patch_config(const json& changes) {
+  refuse_when_closing();
   if (!changes.is_object() || changes.empty()) {
     throw ApiError(400, "invalid_body", "the body must be a non-empty object of key: value");
   }
@@ -164,6 +173,7 @@ json ApiBackend::patch_config(const json& changes) {
 // --- learning sessions ---
 
 json ApiBackend::start_trials(const json& request) {
+  refuse_when_closing();
   return start_session(parse_session_request(request));
 }
 
@@ -177,6 +187,7 @@ json ApiBackend::start_session(const SessionRequest& request) {
 }
 
 json ApiBackend::stop_trials() {
+  refuse_when_closing();
   if (loop_.status().mode != Mode::kLearn) {
     throw ApiError(409, "not_learning", "no learning session is running");
   }
@@ -190,6 +201,7 @@ json ApiBackend::stop_trials() {
 }
 
 json ApiBackend::continue_trial() {
+  refuse_when_closing();
   const LoopStatus before = loop_.status();
   if (before.mode != Mode::kLearn) {
     throw ApiError(409, "not_learning", "no learning session is running");
@@ -577,6 +589,48 @@ json ApiBackend::identification_profile() {
   return *profile;
 }
 
+// --- commissioning ---
+
+json ApiBackend::start_commissioning(const json& request) {
+  const CommissionRequest r = parse_commission_request(request);
+  refuse_when_closing();
+  refuse_while_learning("commissioning");
+  if (const IdentificationState id = supervisor_.identifications().state();
+      id == IdentificationState::kRecording || id == IdentificationState::kFitting) {
+    throw ApiError(409, "identifying",
+                   "commissioning is refused while an identification records or fits; POST "
+                   "/api/v1/identification/stop first");
+  }
+  try {
+    supervisor_.commissioning().request(r);
+  } catch (const Refused& refused) {
+    throw api_error(refused);
+  }
+  log(kLogInfo, "commissioning asked for: the rig is handed over to qbeamd commission");
+  changed();
+  return commissioning();
+}
+
+json ApiBackend::commissioning() { return supervisor_.commissioning().describe(); }
+
+json ApiBackend::stop_commissioning() {
+  try {
+    supervisor_.commissioning().ask_stop("POST /api/v1/commissioning/stop");
+  } catch (const Refused& refused) {
+    throw api_error(refused);
+  }
+  wait_until_handed_back();
+  changed();
+  return commissioning();
+}
+
+void ApiBackend::wait_until_handed_back() const {
+  // The command levels the beam as it stops (its rig daemon's shutdown, or the excitation's).
+  for (int i = 0; i < 600 && supervisor_.commissioning().handed_over(); ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+}
+
 // --- modes ---
 
 json ApiBackend::set_mode(const json& request_body) {
@@ -586,6 +640,7 @@ json ApiBackend::set_mode(const json& request_body) {
   if (mode == Mode::kSafe) {
     return estop(Fault::kModeSafe);
   }
+  refuse_when_closing();
   if (mode == Mode::kLearn) {
     return json{{"mode", "learn"}, {"session", start_session(SessionRequest{})}};
   }
@@ -645,6 +700,16 @@ json ApiBackend::set_mode(const json& request_body) {
 }
 
 json ApiBackend::estop(Fault reason) {
+  if (supervisor_.commissioning().handed_over()) {
+    // The loop does not run: the commissioning holds the rig, and stopping it levels the beam.
+    try {
+      supervisor_.commissioning().ask_stop(reason == Fault::kEstop ? "the e-stop" : "mode safe");
+    } catch (const Refused&) {
+      // It ended meanwhile: the daemon is taking the rig back, beam level.
+    }
+    wait_until_handed_back();
+    return json{{"mode", "idle"}, {"fault", nullptr}};
+  }
   const auto st = loop_.wait_applied(post(cmd::Estop{reason}));
   if (!st) {
     // Queued all the same: the loop levels the beam when it next runs.
@@ -657,6 +722,7 @@ json ApiBackend::estop(Fault reason) {
 }
 
 json ApiBackend::reset_fault() {
+  refuse_when_closing();
   if (loop_.status().mode != Mode::kSafe) {
     throw ApiError(409, "no_fault", "no fault is latched");
   }

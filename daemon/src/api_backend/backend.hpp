@@ -50,6 +50,9 @@ class ApiBackend final : public api::Backend {
   nlohmann::json identification() override;
   nlohmann::json stop_identification() override;
   nlohmann::json identification_profile() override;
+  nlohmann::json start_commissioning(const nlohmann::json& request) override;
+  nlohmann::json commissioning() override;
+  nlohmann::json stop_commissioning() override;
   nlohmann::json calibration() override;
   nlohmann::json put_calibration(const nlohmann::json& document) override;
   nlohmann::json set_mode(const nlohmann::json& request_body) override;
@@ -63,8 +66,11 @@ class ApiBackend final : public api::Backend {
   void write_metrics(api::MetricsWriter& out) override;
 
  private:
-  /// 503 shutting_down once the supervisor shuts down.
+  /// 503 shutting_down once the supervisor shuts down; 409 commissioning while the rig is handed
+  /// over to one (every write but the e-stop and the commissioning's stop).
   void refuse_when_closing() const;
+  /// Up to 30 s for a commissioning asked to stop to hand the rig back.
+  void wait_until_handed_back() const;
   /// Posts a command (after shutdown only an e-stop); its ticket. 503 when the queue is full.
   std::uint64_t post(OwnedCommand command);
   /// 409 learning while a session runs, and 409 finishing while one that ended installs its

@@ -8,6 +8,8 @@
 #include "api_backend/api_errors.hpp"
 #include "common/text_format.hpp"
 #include "qbeam/api/backend.hpp"
+#include "qbeam/core/experiment_config.hpp"
+#include "qbeam/core/identification.hpp"
 #include "qbeam/core/units.hpp"
 
 namespace qbeam::daemon {
@@ -114,6 +116,30 @@ ModeRequest parse_mode_request(const json& request, const BallBeamParams& plant)
   r.stop_learning = bool_field(request, "stop_learning", false, "true: end the running session");
   r.accept_failed_gate = bool_field(request, "accept_failed_gate", false,
                                     "true: drive with a controller that failed the gate");
+  return r;
+}
+
+CommissionRequest parse_commission_request(const json& request) {
+  only_keys(request, {"seed", "duration_s", "attempts", "preset", "hold_s"});
+  CommissionRequest r;
+  if (request.contains("seed")) {
+    r.seed = int_field(request, "seed", 0, 1, INT64_MAX);
+  }
+  if (request.contains("duration_s")) {
+    r.duration_s = number_field(request, "duration_s", kShortestRecordS, kLongestRecordS);
+  }
+  r.attempts = static_cast<int>(int_field(request, "attempts", r.attempts, 1, 10));
+  if (request.contains("hold_s")) {
+    r.hold_s = number_field(request, "hold_s", 5.0, 3600.0);
+  }
+  if (request.contains("preset")) {
+    const json& preset = request.at("preset");
+    if (!preset.is_string() || find_preset(preset.get<std::string>()) == nullptr) {
+      throw ApiError(400, "invalid_field",
+                     "preset: expected the name of a preset (qbeamd params), got " + preset.dump());
+    }
+    r.preset = preset.get<std::string>();
+  }
   return r;
 }
 

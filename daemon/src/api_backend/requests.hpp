@@ -12,6 +12,7 @@
 
 #include "common/mode.hpp"
 #include "qbeam/core/ball_beam_model.hpp"
+#include "supervisor/commissioning.hpp"
 #include "supervisor/learning_sessions.hpp"
 
 namespace qbeam::daemon {
@@ -37,5 +38,9 @@ struct ModeRequest {
   bool accept_failed_gate = false;    ///< drive with a controller that failed the gate
 };
 ModeRequest parse_mode_request(const nlohmann::json& request, const BallBeamParams& plant);
+
+/// The body of POST /api/v1/commissioning: `qbeamd commission`'s options, with its bounds; an
+/// empty body asks for its defaults.
+CommissionRequest parse_commission_request(const nlohmann::json& request);
 
 }  // namespace qbeam::daemon

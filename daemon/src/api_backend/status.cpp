@@ -48,6 +48,10 @@ json persistence_json(const PersistenceHealth& h) {
 json ApiBackend::status() {
   const LoopStatus st = loop_.status();
   const auto& learn = loop_.config().learn;
+  // While a commissioning holds the rig the loop does not run: what it published last is shown,
+  // but not as a plant ready to control.
+  const json commissioning = supervisor_.commissioning().describe();
+  const bool handed_over = supervisor_.commissioning().handed_over();
   return json{
       {"version", QBEAM_VERSION},
       {"uptime_s", seconds_since(supervisor_.started_ns())},
@@ -65,7 +69,7 @@ json ApiBackend::status() {
       {"manual_angle_deg", st.manual_angle_rad * kDegPerRad},
       {"position_cm", st.position_m * kCmPerM},
       {"angle_deg", st.angle_rad * kDegPerRad},
-      {"plant_ready", st.plant_ready},
+      {"plant_ready", st.plant_ready && !handed_over},
       {"plant", loop_.plant().describe()},
       {"fault",
        {{"latched", st.mode == Mode::kSafe},
@@ -82,6 +86,7 @@ json ApiBackend::status() {
         {"recorded_periods", st.identification_rows},
         {"periods", st.identification_periods},
         {"resumed_mode", supervisor_.identifications().resumed_mode()}}},
+      {"commissioning", {{"state", commissioning.at("state")}, {"step", commissioning.at("step")}}},
   };
 }
 
@@ -194,8 +199,12 @@ json ApiBackend::learning_json(const LoopStatus& st) const {
       case PlacementState::kPaused:
         message = "paused: the ball did not come to rest at " + target + " in " +
                   std::to_string(attempts) + " attempts of " +
-                  fixed(loop_.config().learn.placement_timeout_s, 0) +
-                  " s; the baseline holds it; POST /api/v1/trials/continue tries again";
+                  fixed(loop_.config().learn.placement_timeout_s, 0) + " s; " +
+                  (st.placement_levelled
+                       ? "the baseline does not hold this rig (it let the ball reach an end "
+                         "stop), so the beam is level"
+                       : "the baseline holds it") +
+                  "; POST /api/v1/trials/continue tries again";
         break;
       case PlacementState::kNone:
         break;
@@ -205,6 +214,7 @@ json ApiBackend::learning_json(const LoopStatus& st) const {
                      {"attempt", st.placement_attempt},
                      {"attempts", attempts},
                      {"elapsed_s", st.placement_elapsed_s},
+                     {"levelled", st.placement_levelled},
                      {"message", message}};
   }
   return json{{"active", learning},

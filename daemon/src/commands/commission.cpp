@@ -1,14 +1,13 @@
 #include "commands/commission.hpp"
 
-#include <fcntl.h>
-#include <sys/prctl.h>
+#include <pthread.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <atomic>
 #include <cerrno>
 #include <chrono>
 #include <cmath>
-#include <condition_variable>
 #include <csignal>
 #include <cstring>
 #include <filesystem>
@@ -24,6 +23,7 @@
 #include "commands/experiment_report.hpp"
 #include "commands/identify.hpp"
 #include "common/atomic_file.hpp"
+#include "common/child_process.hpp"
 #include "common/error.hpp"
 #include "common/text_format.hpp"
 #include "config/serve_config.hpp"
@@ -68,58 +68,25 @@ double seconds_since(SteadyClock::time_point start) {
 
 /// `qbeamd serve` on the rig, this binary run again: started idle on a port of its own choosing,
 /// its log kept (and shown when a step fails). SIGTERM when it goes out of scope, which levels
-/// the beam; the kernel sends it too if this process dies first.
+/// the beam; the kernel sends it too if this process dies first. Its pid is in g_rig_daemon
+/// while it runs, for the signal watcher (StopOnSignal).
+std::atomic<pid_t> g_rig_daemon{0};
+
 class RigDaemon {
  public:
-  RigDaemon(const std::vector<std::string>& args, double timeout_s) {
-    int pipe_fds[2];
-    if (pipe2(pipe_fds, O_CLOEXEC) != 0) {
-      throw Error{std::string("commission: pipe: ") + std::strerror(errno), 1};
-    }
-    std::vector<char*> argv;
-    argv.reserve(args.size() + 2);
-    std::vector<std::string> owned = args;
-    owned.insert(owned.begin(), "/proc/self/exe");
-    for (auto& arg : owned) {
-      argv.push_back(arg.data());
-    }
-    argv.push_back(nullptr);
-    const pid_t parent = getpid();
-    pid_ = fork();
-    if (pid_ < 0) {
-      throw Error{std::string("commission: fork: ") + std::strerror(errno), 1};
-    }
-    if (pid_ == 0) {
-      // The child: only async-signal-safe calls until exec.
-      (void)prctl(PR_SET_PDEATHSIG, SIGTERM);
-      if (getppid() != parent) {
-        _exit(1);
-      }
-      sigset_t none;
-      sigemptyset(&none);
-      sigprocmask(SIG_SETMASK, &none, nullptr);
-      dup2(pipe_fds[1], STDERR_FILENO);
-      execv(argv[0], argv.data());
-      _exit(127);
-    }
-    ::close(pipe_fds[1]);
-    log_fd_ = pipe_fds[0];
-    reader_ = std::thread([this] { read_log(); });
-    bool listening = false;
-    {
-      MutexLock lock(mutex_);
-      const auto deadline = SteadyClock::now() + std::chrono::duration<double>(timeout_s);
-      while (port_ < 0 && !ended_ && SteadyClock::now() < deadline) {
-        changed_.wait_until(lock.native(), deadline);
-      }
-      listening = port_ >= 0;
-    }
-    if (!listening) {
+  RigDaemon(const std::vector<std::string>& args, double timeout_s) : child_(args, 40) {
+    g_rig_daemon.store(child_.pid());
+    constexpr std::string_view kApi = "API and dashboard on http://127.0.0.1:";
+    const auto line =
+        child_.wait_for_line(std::string(kApi), std::chrono::duration<double>(timeout_s));
+    if (!line) {
       // No destructor runs for a constructor that throws: the daemon is stopped here.
       (void)stop();
-      throw Error{
-          "the rig's daemon did not start its API in " + fixed(timeout_s, 0) + " s:\n" + log(), 1};
+      throw Error{"the rig's daemon did not start its API in " + fixed(timeout_s, 0) + " s:\n" +
+                      child_.log(),
+                  1};
     }
+    port_ = std::atoi(line->c_str() + line->find(kApi) + kApi.size());
   }
   RigDaemon(const RigDaemon&) = delete;
   RigDaemon& operator=(const RigDaemon&) = delete;
@@ -127,98 +94,73 @@ class RigDaemon {
   RigDaemon& operator=(RigDaemon&&) = delete;
   ~RigDaemon() { (void)stop(); }
 
-  [[nodiscard]] std::string url() const {
-    const MutexLock lock(mutex_);
-    return "http://127.0.0.1:" + std::to_string(port_);
-  }
+  [[nodiscard]] std::string url() const { return "http://127.0.0.1:" + std::to_string(port_); }
 
   /// SIGTERM (the daemon levels the beam and saves what it holds), then its exit status; -1 when
   /// it had to be killed.
   int stop() {
-    if (pid_ <= 0) {
-      return status_;
-    }
-    (void)kill(pid_, SIGTERM);
-    int status = 0;
-    const auto deadline = SteadyClock::now() + std::chrono::seconds(20);
-    pid_t waited = 0;
-    while ((waited = waitpid(pid_, &status, WNOHANG)) == 0 && SteadyClock::now() < deadline) {
-      std::this_thread::sleep_for(std::chrono::milliseconds(20));
-    }
-    if (waited == 0) {
-      (void)kill(pid_, SIGKILL);
-      (void)waitpid(pid_, &status, 0);
-      status_ = -1;
-    } else {
-      status_ = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-    }
-    pid_ = 0;
-    if (reader_.joinable()) {
-      reader_.join();
-    }
-    ::close(log_fd_);
-    return status_;
+    const int status = child_.stop();
+    g_rig_daemon.store(0);
+    return status;
   }
 
-  [[nodiscard]] std::string log() const {
-    const MutexLock lock(mutex_);
-    return log_locked();
+  [[nodiscard]] std::string log() const { return child_.log(); }
+
+ private:
+  ChildProcess child_;
+  int port_ = -1;
+};
+
+/// From step 2 on, SIGTERM and SIGINT end the command this way: the rig's daemon, when one runs,
+/// is stopped first (it levels the beam and lets go of the port, so that whatever started the
+/// command can open it at once), then the command exits 1 saying so. In step 1 the excitation
+/// takes them itself: it levels the beam and the step fails.
+class StopOnSignal {
+ public:
+  StopOnSignal() {
+    sigemptyset(&signals_);
+    sigaddset(&signals_, SIGINT);
+    sigaddset(&signals_, SIGTERM);
+    pthread_sigmask(SIG_BLOCK, &signals_, &old_);
+    watcher_ = std::thread([this] { watch(); });
+  }
+  StopOnSignal(const StopOnSignal&) = delete;
+  StopOnSignal& operator=(const StopOnSignal&) = delete;
+  StopOnSignal(StopOnSignal&&) = delete;
+  StopOnSignal& operator=(StopOnSignal&&) = delete;
+  ~StopOnSignal() {
+    done_.store(true);
+    watcher_.join();
+    pthread_sigmask(SIG_SETMASK, &old_, nullptr);
   }
 
  private:
-  [[nodiscard]] std::string log_locked() const QBEAM_REQUIRES(mutex_) {
-    std::string text;
-    for (const auto& line : lines_) {
-      text += "  | " + line + "\n";
-    }
-    return text;
-  }
-
-  void read_log() {
-    std::string pending;
-    char buffer[4096];
-    for (;;) {
-      const ssize_t n = ::read(log_fd_, buffer, sizeof buffer);
-      if (n < 0 && errno == EINTR) {
+  void watch() {
+    while (!done_.load()) {
+      timespec wait{0, 100'000'000};
+      if (sigtimedwait(&signals_, nullptr, &wait) <= 0) {
         continue;
       }
-      if (n <= 0) {
-        break;
+      if (const pid_t rig = g_rig_daemon.load(); rig > 0) {
+        (void)kill(rig, SIGTERM);
+        const auto deadline = SteadyClock::now() + std::chrono::seconds(20);
+        while (waitpid(rig, nullptr, WNOHANG) == 0 && SteadyClock::now() < deadline) {
+          std::this_thread::sleep_for(std::chrono::milliseconds(20));
+        }
       }
-      pending.append(buffer, static_cast<std::size_t>(n));
-      std::size_t end = 0;
-      while ((end = pending.find('\n')) != std::string::npos) {
-        take_line(pending.substr(0, end));
-        pending.erase(0, end + 1);
-      }
+      constexpr std::string_view kStopped =
+          "commission: stopped by a signal; the beam is level and the earlier commissioning, if "
+          "any, is unchanged\n";
+      const ssize_t written = ::write(STDOUT_FILENO, kStopped.data(), kStopped.size());
+      (void)written;
+      _exit(1);
     }
-    const MutexLock lock(mutex_);
-    ended_ = true;
-    changed_.notify_all();
   }
 
-  void take_line(const std::string& line) {
-    const MutexLock lock(mutex_);
-    constexpr std::string_view kApi = "API and dashboard on http://127.0.0.1:";
-    if (const auto at = line.find(kApi); at != std::string::npos && port_ < 0) {
-      port_ = std::atoi(line.c_str() + at + kApi.size());
-    }
-    lines_.push_back(line);
-    if (lines_.size() > 40) {
-      lines_.erase(lines_.begin());
-    }
-    changed_.notify_all();
-  }
-
-  pid_t pid_ = 0;
-  int status_ = -1;
-  int log_fd_ = -1;
-  std::thread reader_;
-  mutable Mutex mutex_;
-  std::condition_variable changed_;
-  int port_ QBEAM_GUARDED_BY(mutex_) = -1;
-  bool ended_ QBEAM_GUARDED_BY(mutex_) = false;
-  std::vector<std::string> lines_ QBEAM_GUARDED_BY(mutex_);
+  sigset_t signals_{};
+  sigset_t old_{};
+  std::atomic<bool> done_{false};
+  std::thread watcher_;
 };
 
 /// One telemetry sample, as the verification judges it.
@@ -700,6 +642,7 @@ int run_commission_command(const CommissionOptions& options, std::ostream& out) 
   // 1. Identify, until a record fits.
   const RigIdentification id = identify_step(options, rig, out);
   const fs::path profile = state / "identification" / "profile.json";
+  const StopOnSignal stop_on_signal;
 
   // 2-4 for each preset in turn, until what one learned holds the ball on the rig.
   std::optional<Learned> learned;

@@ -106,7 +106,17 @@ int run_deploy_command(const DeployOptions& options, std::ostream& out) {
   }
   if (failed_gate && !options.accept_failed_gate) {
     out << "mode: not switched to " << options.mode
-        << ": it failed the gate (--accept-failed-gate drives with it anyway)\n";
+        << ": it failed the gate (--accept-failed-gate drives with it anyway)";
+    // An idle rig's ball lies at an end stop: the daemon's fallback, the one its gate hands the
+    // ball to at a session's end, holds it instead.
+    const std::string fallback =
+        api.get("config").at("values").value("serve.gate_fallback", std::string("idle"));
+    if (api.get("status").value("mode", std::string()) == "idle" && fallback != "idle") {
+      const json answer = api.put("mode", json{{"mode", fallback}}.dump());
+      out << "; the daemon's fallback (serve.gate_fallback) " << answer.value("mode", fallback)
+          << " holds the ball instead";
+    }
+    out << "\n";
     return 1;
   }
   json request{{"mode", options.mode}};

@@ -45,7 +45,8 @@ ControlLoop::ControlLoop(const ExperimentConfig& config, std::unique_ptr<Plant> 
       starts_(derive_seed(static_cast<std::uint64_t>(config.run.seed), 1)),
       pid_(make_pid(config)),
       lqr_(make_lqr(config)),
-      placement_(config_.learn, config_.sensor.noise_m, config_.learn.period_s, lqr_),
+      placement_(config_.learn, config_.sensor.noise_m, config_.learn.period_s, lqr_,
+                 config_.plant.beam_length_m),
       period_s_(config.learn.period_s),
       q_out_(2 * static_cast<std::size_t>(space_.states() * space_.actions())) {
   state_.setpoint_m = config.learn.setpoint_m;
@@ -197,6 +198,7 @@ void ControlLoop::show_placement() {
   state_.placement_attempt = p.attempt;
   state_.placement_target_m = p.target_m;
   state_.placement_elapsed_s = p.elapsed_s;
+  state_.placement_levelled = p.levelled;
 }
 
 double ControlLoop::update_learning(const Observation& obs) {

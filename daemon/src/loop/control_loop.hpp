@@ -82,6 +82,7 @@ struct LoopStatus {
   std::int32_t placement_attempt = 0;  ///< 1-based, of learn.placement_attempts
   double placement_target_m = 0.0;     ///< the start being placed
   double placement_elapsed_s = 0.0;    ///< of this attempt (or of the wait)
+  bool placement_levelled = false;     ///< paused, the baseline failed: the beam held level
   bool has_network = false;
   bool plant_ready = true;  ///< the plant can be controlled (a rig: linked and reporting)
   double position_m = 0.0;

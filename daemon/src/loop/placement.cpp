@@ -4,6 +4,12 @@
 #include <cmath>
 
 namespace qbeam::daemon {
+namespace {
+
+/// A reading this close to either end is the ball at its end stop.
+constexpr double kEndStopM = 0.01;
+
+}  // namespace
 
 void BallPlacement::begin(double target_m, bool by_person, std::uint64_t period) {
   status_ = PlacementStatus{};
@@ -24,6 +30,7 @@ bool BallPlacement::continue_requested(std::uint64_t period) {
   }
   if (status_.state == PlacementState::kPaused) {
     status_.attempt = 0;
+    status_.levelled = false;
     start_attempt(period);
     return true;
   }
@@ -46,8 +53,17 @@ BallPlacement::Step BallPlacement::update(const Observation& obs, std::uint64_t 
     case PlacementState::kWaiting:
       return {0.0, continue_requested_};  // level, for the person's hand; their ball, where it is
     case PlacementState::kPaused:
-      carrier_.set_setpoint(status_.target_m);          // a baseline's setpoint may have been set
-      return {carrier_.update(obs, period_s_), false};  // held near the start until continued
+      // Held near the start until continued, unless the baseline lets the ball reach an end
+      // stop: then it does not hold this rig, and the beam is left level.
+      if (beam_length_m_ > 0.0 &&
+          (obs.position_m <= kEndStopM || obs.position_m >= beam_length_m_ - kEndStopM)) {
+        status_.levelled = true;
+      }
+      if (status_.levelled) {
+        return {0.0, false};
+      }
+      carrier_.set_setpoint(status_.target_m);  // a baseline's setpoint may have been set
+      return {carrier_.update(obs, period_s_), false};
     case PlacementState::kNone:
       return {};
     case PlacementState::kPlacing:

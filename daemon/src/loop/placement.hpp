@@ -29,15 +29,23 @@ struct PlacementStatus {
   std::int32_t attempt = 0;  ///< 1-based, of learn.placement_attempts
   double target_m = 0.0;     ///< the start being placed
   double elapsed_s = 0.0;    ///< of this attempt (or of the wait)
+  /// Paused, and the baseline let the ball reach an end stop: it does not hold this rig, so the
+  /// beam is held level until continued.
+  bool levelled = false;
 };
 
 /// One trial's placement at a time. `carrier` is the loop's LQR, which the placement steers with
 /// while it places and holds the ball (its setpoint is the start's then; the loop sets it back).
 class BallPlacement {
  public:
+  /// `beam_length_m`: where the far end stop is (0: none is watched for).
   BallPlacement(const LearningParams& learn, double sensor_noise_m, double period_s,
-                LqrController& carrier)
-      : learn_(learn), sensor_noise_m_(sensor_noise_m), period_s_(period_s), carrier_(carrier) {}
+                LqrController& carrier, double beam_length_m = 0.0)
+      : learn_(learn),
+        sensor_noise_m_(sensor_noise_m),
+        period_s_(period_s),
+        beam_length_m_(beam_length_m),
+        carrier_(carrier) {}
 
   [[nodiscard]] const PlacementStatus& status() const { return status_; }
   [[nodiscard]] PlacementState state() const { return status_.state; }
@@ -73,6 +81,7 @@ class BallPlacement {
   const LearningParams& learn_;
   const double sensor_noise_m_;
   const double period_s_;
+  const double beam_length_m_;
   LqrController& carrier_;
   PlacementStatus status_;
   std::uint64_t since_ = 0;  ///< the period the current attempt (or wait) began

@@ -19,6 +19,7 @@
 #include "loop/loop_handle.hpp"
 #include "qbeam/api/rest_server.hpp"
 #include "rt/thread.hpp"
+#include "serve/commission_handover.hpp"
 #include "serve/plant_factory.hpp"
 #include "serve/pm_qos.hpp"
 #include "serve/shutdown.hpp"
@@ -122,10 +123,27 @@ std::string probe_state_dir(const ServeConfig& config) {
   }
 }
 
+/// How a serve starts: as asked, or again after a commissioning held the rig.
+enum class Start : std::uint8_t {
+  kAsConfigured,  ///< serve.start_mode
+  kCommissioned,  ///< with what the commissioning verified (the gate tests it first)
+  kHandedBack,    ///< idle: a commissioning that failed or was stopped levelled the beam
+};
+
 /// serve.start_mode, unless it is learn and the state directory held what was learned: then
 /// (serve.resume) the daemon balances with it, as after a session, and says so. A rig that lost
-/// power comes back holding the ball, not relearning from the first trial.
-Mode start_mode(const ServeConfig& config, bool learned, Supervisor& supervisor) {
+/// power comes back holding the ball, not relearning from the first trial. After a
+/// commissioning: what it verified, or idle when it did not commission the rig.
+Mode start_mode(const ServeConfig& config, bool learned, Supervisor& supervisor, Start start) {
+  if (start == Start::kHandedBack) {
+    return Mode::kIdle;
+  }
+  if (start == Start::kCommissioned && learned) {
+    const Mode resumed = supervisor.resume_mode();
+    log(kLogInfo, "commissioned: entering " + std::string(mode_name(resumed)) +
+                      " with the verified Q and network");
+    return resumed;
+  }
   const Mode mode = config.serve.start_mode;
   if (mode != Mode::kLearn || !learned || !config.serve.resume) {
     return mode;
@@ -170,9 +188,68 @@ void reload_config(const ServeOptions& options, Supervisor& supervisor) {
   SdNotifier::ready();
 }
 
-}  // namespace
+/// The last line: how it stopped, and the loop's figures.
+void log_stopped(LoopHandle& handle, int exit_signal) {
+  const LoopStatus status = handle.status();
+  const LoopLatency latency = handle.latency();
+  log(kLogInfo, std::string("stopped") +
+                    (exit_signal != 0 ? std::string(" on ") + strsignal(exit_signal) : "") +
+                    " after " + std::to_string(status.periods) + " periods, " +
+                    std::to_string(status.overruns) + " overruns; wake-up latency p99 " +
+                    fixed(latency.wakeup.quantile_us(0.99), 0) + " us, max " +
+                    std::to_string(latency.wakeup.max_ns / 1000) + " us");
+}
 
-int run_serve_command(const ServeOptions& options) {
+/// SIGTERM, SIGINT and SIGHUP blocked here and in every thread started from here on: the main
+/// thread takes them with sigtimedwait.
+sigset_t block_signals() {
+  sigset_t signals;
+  sigemptyset(&signals);
+  sigaddset(&signals, SIGTERM);
+  sigaddset(&signals, SIGINT);
+  sigaddset(&signals, SIGHUP);
+  pthread_sigmask(SIG_BLOCK, &signals, nullptr);
+  return signals;
+}
+
+/// What one serve ended with: the exit code, or another serve to run (after a commissioning).
+struct Served {
+  int exit_code = 0;
+  std::optional<Start> again;
+};
+
+/// The loop stopped for a commissioning: the beam levelled, what the rings held taken, Q and the
+/// network saved, the port closed; then `qbeamd commission` runs on it (the API stays up) and
+/// serve starts again on what it left in the state directory, unless a signal ended it.
+Served hand_over(const sigset_t& signals, const ServeOptions& options, const ServeConfig& config,
+                 Supervisor& supervisor, LoopHandle& handle, rt::FifoThread& rt, FirmataPlant* rig,
+                 double wall_period_s) {
+  SdNotifier::reloading();
+  log(kLogInfo, "commissioning: the beam levelled and the rig handed over to qbeamd commission");
+  level_and_stop(handle, rt, rig, wall_period_s);
+  try {
+    supervisor.tick(monotonic_ns(), wall_period_s);
+  } catch (const std::exception& e) {
+    log(kLogErr, std::string("housekeeping at the handover: ") + e.what());
+  }
+  supervisor.persist_all();
+  if (rig != nullptr) {
+    rig->release();
+  }
+  const std::optional<CommissionRequest> request = supervisor.commissioning().take_request();
+  const int exit_signal = run_commissioning(signals, supervisor,
+                                            request.value_or(CommissionRequest{}), options, config);
+  if (exit_signal != 0) {
+    log(kLogInfo, std::string("stopped on ") + strsignal(exit_signal) + " while commissioning");
+    return {};
+  }
+  const bool commissioned = supervisor.commissioning().state() == CommissioningState::kCompleted;
+  log(kLogInfo, commissioned ? "serving again on the commissioned rig"
+                             : "serving again, idle: the rig was not commissioned");
+  return {0, commissioned ? Start::kCommissioned : Start::kHandedBack};
+}
+
+Served serve_once(const ServeOptions& options, Start start) {
   ServeConfig config = build_serve_config(options);
   const fs::path state_dir = config.state_dir;
   std::error_code ec;
@@ -182,12 +259,7 @@ int run_serve_command(const ServeOptions& options) {
   }
   const std::string unwritable = probe_state_dir(config);
   // SIGTERM, SIGINT and SIGHUP are taken by sigtimedwait below; every thread inherits the mask.
-  sigset_t signals;
-  sigemptyset(&signals);
-  sigaddset(&signals, SIGTERM);
-  sigaddset(&signals, SIGINT);
-  sigaddset(&signals, SIGHUP);
-  pthread_sigmask(SIG_BLOCK, &signals, nullptr);
+  const sigset_t signals = block_signals();
   // A client that hangs up mid-response must not end the daemon.
   std::signal(SIGPIPE, SIG_IGN);
 
@@ -247,13 +319,13 @@ int run_serve_command(const ServeOptions& options) {
     log(kLogErr, std::string("API: ") + e.what());
     level_and_stop(handle, rt, rig, wall_period_s);
     supervisor.persist_all();
-    return 1;
+    return {1, std::nullopt};
   }
 
   log_serving(config, rig != nullptr, rt.realtime(), rest ? rest->port() : -1);
 
   // The rig: once its link is up.
-  supervisor.housekeeping().start_when_ready(start_mode(config, learned, supervisor));
+  supervisor.housekeeping().start_when_ready(start_mode(config, learned, supervisor, start));
 
   int exit_signal = 0;
   int exit_code = 0;
@@ -264,6 +336,14 @@ int run_serve_command(const ServeOptions& options) {
   } catch (const std::exception& e) {
     log(kLogErr, std::string("housekeeping failed: ") + e.what() + "; shutting down");
     exit_code = 1;
+  }
+  if (exit_signal == kCommissionAsked) {
+    Served served = hand_over(signals, options, config, supervisor, handle, rt, rig, wall_period_s);
+    supervisor.shut_down();
+    if (rest) {
+      rest->stop();
+    }
+    return served;
   }
 
   // Shutdown: level the beam first (the API's threads may take a moment to close), then close
@@ -280,15 +360,21 @@ int run_serve_command(const ServeOptions& options) {
     log(kLogErr, std::string("housekeeping at shutdown: ") + e.what());
   }
   supervisor.persist_all();
-  const LoopStatus status = handle.status();
-  const LoopLatency latency = handle.latency();
-  log(kLogInfo, std::string("stopped") +
-                    (exit_signal != 0 ? std::string(" on ") + strsignal(exit_signal) : "") +
-                    " after " + std::to_string(status.periods) + " periods, " +
-                    std::to_string(status.overruns) + " overruns; wake-up latency p99 " +
-                    fixed(latency.wakeup.quantile_us(0.99), 0) + " us, max " +
-                    std::to_string(latency.wakeup.max_ns / 1000) + " us");
-  return exit_code;
+  log_stopped(handle, exit_signal);
+  return {exit_code, std::nullopt};
+}
+
+}  // namespace
+
+int run_serve_command(const ServeOptions& options) {
+  Start start = Start::kAsConfigured;
+  for (;;) {
+    const Served served = serve_once(options, start);
+    if (!served.again) {
+      return served.exit_code;
+    }
+    start = *served.again;
+  }
 }
 
 }  // namespace qbeam::daemon

@@ -27,6 +27,9 @@ int housekeep_until_signal(const sigset_t& signals, Supervisor& supervisor, doub
       return 0;
     }
     supervisor.tick(now, wall_period_s);
+    if (supervisor.commissioning().state() == CommissioningState::kStarting) {
+      return kCommissionAsked;
+    }
   }
 }
 

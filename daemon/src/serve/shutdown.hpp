@@ -12,8 +12,12 @@
 
 namespace qbeam::daemon {
 
-/// Every 10 ms: the supervisor's tick; until SIGTERM or SIGINT (returned) or `duration_s` of
-/// wall time (0 returned; 0 s = no limit). SIGHUP calls `reload` and carries on.
+/// What housekeep_until_signal returns when a commissioning asks for the rig.
+inline constexpr int kCommissionAsked = -1;
+
+/// Every 10 ms: the supervisor's tick; until SIGTERM or SIGINT (returned), `duration_s` of
+/// wall time (0 returned; 0 s = no limit) or a commissioning asked for (kCommissionAsked).
+/// SIGHUP calls `reload` and carries on.
 int housekeep_until_signal(const sigset_t& signals, Supervisor& supervisor, double duration_s,
                            double wall_period_s, const std::function<void()>& reload);
 

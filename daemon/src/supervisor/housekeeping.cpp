@@ -1,6 +1,8 @@
 #include "supervisor/housekeeping.hpp"
 
 #include "common/log.hpp"
+#include "common/text_format.hpp"
+#include "qbeam/core/units.hpp"
 
 namespace qbeam::daemon {
 
@@ -49,6 +51,9 @@ void Housekeeping::tick(std::int64_t now, double wall_period_s) {
       log(kLogInfo, "fault reset: the loop is idle");
     }
   }
+  if (status.placement != last_placement_ || status.placement_levelled != last_levelled_) {
+    log_placement(status);
+  }
   if (status.mode == Mode::kLearn && now - last_progress_ns_ > 10'000'000'000) {
     last_progress_ns_ = now;
     log(kLogInfo, "learning: trial " + std::to_string(status.trial + 1) + " of " +
@@ -57,6 +62,26 @@ void Housekeeping::tick(std::int64_t now, double wall_period_s) {
                       std::to_string(status.max_iterations) + ", " +
                       std::to_string(status.settled_trials) + " settled so far");
   }
+}
+
+void Housekeeping::log_placement(const LoopStatus& status) {
+  const bool paused = status.placement == PlacementState::kPaused;
+  if (paused && (last_placement_ != PlacementState::kPaused || status.placement_levelled)) {
+    const std::string target = fixed(status.placement_target_m * kCmPerM, 1) + " cm";
+    log(kLogWarning,
+        "learning paused before trial " + std::to_string(status.trial + 1) + ": the ball did " +
+            "not come to rest at " + target + " in " + std::to_string(status.placement_attempt) +
+            " attempts; " +
+            (status.placement_levelled
+                 ? "the baseline does not hold this rig (it let the ball reach an end stop), so "
+                   "the beam is level"
+                 : "the baseline holds it near the start") +
+            "; POST /api/v1/trials/continue tries again");
+  } else if (last_placement_ == PlacementState::kPaused && !paused) {
+    log(kLogInfo, "learning: the placement goes on");
+  }
+  last_placement_ = status.placement;
+  last_levelled_ = status.placement_levelled;
 }
 
 std::string Housekeeping::status_line(const LoopStatus& status) const {

@@ -43,6 +43,9 @@ class Housekeeping {
   void drain();
   void start_pending(const LoopStatus& status);
   [[nodiscard]] std::string status_line(const LoopStatus& status) const;
+  /// A placement that paused (and whether the baseline let the ball reach an end stop), or went
+  /// on again, said in the log once.
+  void log_placement(const LoopStatus& status);
 
   LoopHandle& loop_;
   TelemetryHistory& history_;
@@ -58,6 +61,8 @@ class Housekeeping {
   std::optional<Mode> pending_start_;
   bool waiting_logged_ = false;
   std::int64_t last_progress_ns_ = 0;
+  PlacementState last_placement_ = PlacementState::kNone;
+  bool last_levelled_ = false;
 };
 
 }  // namespace qbeam::daemon

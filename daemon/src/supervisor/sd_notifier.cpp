@@ -33,4 +33,8 @@ void SdNotifier::reloading() { sd_notify(0, "RELOADING=1"); }
 
 void SdNotifier::ready() { sd_notify(0, "READY=1"); }
 
+void SdNotifier::status(const std::string& line) { sd_notify(0, ("STATUS=" + line).c_str()); }
+
+void SdNotifier::feed_watchdog() { sd_notify(0, "WATCHDOG=1"); }
+
 }  // namespace qbeam::daemon

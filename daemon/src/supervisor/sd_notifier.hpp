@@ -17,6 +17,10 @@ class SdNotifier {
   /// RELOADING=1 and READY=1 around a reload (Type=notify's reload protocol).
   static void reloading();
   static void ready();
+  /// STATUS= of its own, and WATCHDOG=1 when the loop is not running to earn it (a
+  /// commissioning holds the rig).
+  static void status(const std::string& line);
+  static void feed_watchdog();
 
  private:
   bool ready_ = false;

@@ -19,6 +19,7 @@ Supervisor::Supervisor(LoopHandle& loop, const ServeConfig& config)
       refiner_(loop.space(), config.experiment.learn),
       sessions_(loop, log_, store_, network_, refiner_, config_, closing_),
       identifications_(loop, config_, config.state_dir, closing_),
+      commissioning_(config.state_dir, config.plant == PlantKind::kFirmata),
       housekeeping_(loop, history_, log_, sessions_, identifications_, refiner_, store_, config_) {}
 
 bool Supervisor::load_saved_state() {

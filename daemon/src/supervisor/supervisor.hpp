@@ -14,6 +14,7 @@
 #include "loop/loop_handle.hpp"
 #include "plant/firmata/calibration.hpp"
 #include "qbeam/core/thread_safety.hpp"
+#include "supervisor/commissioning.hpp"
 #include "supervisor/housekeeping.hpp"
 #include "supervisor/identifications.hpp"
 #include "supervisor/learning_sessions.hpp"
@@ -87,6 +88,7 @@ class Supervisor {
   [[nodiscard]] NetworkSlot& network() { return network_; }
   [[nodiscard]] LearningSessions& sessions() { return sessions_; }
   [[nodiscard]] Identifications& identifications() { return identifications_; }
+  [[nodiscard]] Commissioning& commissioning() { return commissioning_; }
   [[nodiscard]] Housekeeping& housekeeping() { return housekeeping_; }
   [[nodiscard]] CalibrationState& calibration() { return calibration_; }
   [[nodiscard]] ServeFacts& facts() { return facts_; }
@@ -107,6 +109,7 @@ class Supervisor {
   ServeFacts facts_;
   LearningSessions sessions_;
   Identifications identifications_;
+  Commissioning commissioning_;
   Housekeeping housekeeping_;
   /// What load_saved_state() installed, until resume_mode() has tested it.
   struct Loaded {

@@ -97,6 +97,10 @@ class Backend {
   virtual nlohmann::json identification() = 0;
   virtual nlohmann::json stop_identification() = 0;
   virtual nlohmann::json identification_profile() = 0;
+  /// POST /api/v1/commissioning (202): the rig handed over to `qbeamd commission`.
+  virtual nlohmann::json start_commissioning(const nlohmann::json& request) = 0;
+  virtual nlohmann::json commissioning() = 0;
+  virtual nlohmann::json stop_commissioning() = 0;
 
   virtual nlohmann::json set_mode(const nlohmann::json& request) = 0;
   virtual nlohmann::json estop() = 0;

@@ -29,10 +29,15 @@ FirmataPlant::FirmataPlant(std::string path, const RigParams& params,
   counters_.write(local_);
 }
 
-FirmataPlant::~FirmataPlant() {
+FirmataPlant::~FirmataPlant() { release(); }
+
+void FirmataPlant::release() {
   stop_.store(true);
   wake_.notify_all();
   link_thread_.reset();  // joins
+  link_.store(kDown, std::memory_order_release);
+  const MutexLock lock(mutex_);
+  port_.reset();
 }
 
 void FirmataPlant::start(int fifo_priority) {

@@ -63,6 +63,10 @@ class FirmataPlant final : public Plant {
   /// scheduled after they arrive is how old they are); otherwise, and without the privilege
   /// (logged), SCHED_OTHER. Its stack is prefaulted, as the loop's is (rt::FifoThread).
   void start(int fifo_priority = 0);
+  /// Stops the link thread and closes the port (the advisory lock goes with it), so that another
+  /// process may open the board: after the loop has stopped, for a commissioning. The plant
+  /// stays down from then on.
+  void release();
 
   // --- the loop ---
   Measurement read() QBEAM_REQUIRES(rt::loop_thread) override;
