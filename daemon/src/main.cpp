@@ -42,6 +42,12 @@ void add_rig_commands(CLI::App& app, RigCommands& rig) {
                   "Where calibration.json is saved (default $STATE_DIRECTORY, else ./state)");
   cal->add_option("--set", rig.calibrate.assignments, "Override a parameter, key=value")
       ->take_all();
+  cal->add_flag("--by-tilt", rig.calibrate.by_tilt,
+                "The rig finds the rail's ends and the servo's direction itself, tilting the ball "
+                "onto each end stop");
+  cal->add_flag("--keep-linkage", rig.calibrate.keep_linkage,
+                "With --by-tilt: keep the saved (or default) level and linkage ratio, ask nothing")
+      ->needs("--by-tilt");
 }
 
 /// `deploy`: an experiment's Q and network into a running daemon, through its API.

@@ -14,6 +14,7 @@
 #include <ext/stdio_filebuf.h>
 #include <fstream>
 #include <future>
+#include <iostream>
 #include <limits>
 #include <nlohmann/json.hpp>
 #include <thread>
@@ -300,6 +301,65 @@ TEST_F(CalibrateOnTheFake, ARailThatDoesNotMoveSavesNothing) {
   answer("");
   const std::string error = done.get();
   EXPECT_NE(error.find("the two ends read 512.0 and 512.0"), std::string::npos) << error;
+  EXPECT_FALSE(std::filesystem::exists(dir_ / "state" / "calibration.json"));
+}
+
+TEST_P(Calibrate, ByTiltTheRigFindsItsEndsAndDirectionWithNobodyThere) {
+  const auto rig = board();
+  test::Board& board = *rig;
+  CalibrateOptions options = options_for(board);
+  options.by_tilt = true;
+  options.keep_linkage = true;
+  auto done = run(options);
+  end_input();  // nobody answers anything
+  EXPECT_EQ(done.get(), "");
+  wait_for("saved");
+  EXPECT_NE(seen_.find("the ball rests at"), std::string::npos) << seen_;
+  EXPECT_EQ(seen_.find("[y/n]"), std::string::npos) << seen_;
+  const auto saved = nlohmann::json::parse(test::slurp(dir_ / "state" / "calibration.json"));
+  // The readings at the two end stops, as a person holding the ball there reads them.
+  EXPECT_NEAR(saved.at("adc_points")[0].at("adc").get<double>(), 0.0, 15.0);
+  EXPECT_EQ(saved.at("adc_points")[0].at("position_cm"), 0.0);
+  EXPECT_NEAR(saved.at("adc_points")[1].at("adc").get<double>(), 1023.0, 15.0);
+  EXPECT_EQ(saved.at("adc_points")[1].at("position_cm"), 40.0);
+  EXPECT_EQ(saved.at("servo").at("sign"), 1);  // the board's servo lowers the far end
+  EXPECT_EQ(saved.at("servo").at("level_deg"), 90.0);
+  EXPECT_EQ(saved.at("servo").at("deg_per_beam_deg"), 1.0);
+  std::this_thread::sleep_for(100ms);
+  EXPECT_NEAR(board.servo_deg(), 90.0, 0.2);  // left level
+  std::cout << seen_;
+}
+
+TEST_F(CalibrateOnTheFake, ByTiltThePersonOnlyLevelsTheBeamAndGivesTheTilt) {
+  test::FakeArduino board(test::FakeArduino::Options{});
+  CalibrateOptions options = options_for(board);
+  options.by_tilt = true;
+  auto done = run(options);
+  ASSERT_TRUE(wait_for("deg> ")) << seen_;
+  answer("92");
+  ASSERT_TRUE(wait_for("deg> ")) << seen_;
+  answer("");
+  ASSERT_TRUE(wait_for("tilt?")) << seen_;
+  answer("5");
+  EXPECT_EQ(done.get(), "");
+  EXPECT_EQ(seen_.find("[y/n]"), std::string::npos) << "the direction came from the tilt";
+  const auto saved = nlohmann::json::parse(test::slurp(dir_ / "state" / "calibration.json"));
+  EXPECT_EQ(saved.at("servo").at("level_deg"), 92.0);
+  EXPECT_EQ(saved.at("servo").at("deg_per_beam_deg"), 2.0);
+  EXPECT_EQ(saved.at("servo").at("sign"), 1);
+}
+
+TEST_F(CalibrateOnTheFake, ByTiltARailThatDoesNotMoveSavesNothing) {
+  test::FakeArduino board(test::FakeArduino::Options{});
+  board.stick_at(512);
+  CalibrateOptions options = options_for(board);
+  options.by_tilt = true;
+  options.keep_linkage = true;
+  auto done = run(options);
+  const std::string error = done.get();
+  EXPECT_NE(error.find("the ends read 512.0 and 512.0 with the beam tilted either way"),
+            std::string::npos)
+      << error;
   EXPECT_FALSE(std::filesystem::exists(dir_ / "state" / "calibration.json"));
 }
 

@@ -2,10 +2,12 @@
 #include "commands/calibrate.hpp"
 
 #include <atomic>
+#include <chrono>
 #include <cmath>
 #include <iomanip>
 #include <iostream>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <sstream>
 #include <thread>
 
@@ -154,6 +156,68 @@ double measure_end(SerialPort& port, int channel, const Calibration& c, std::ist
   }
 }
 
+/// Servo degrees either side of level that roll the ball onto an end stop when the rig finds its
+/// ends itself: through a 4.5:1 linkage still 4.4 degrees of beam, 54 cm/s^2 of the ball's
+/// acceleration, over a sticky rail's breakaway friction.
+constexpr double kEndTiltDeg = 20.0;
+/// How long the ball may take to reach an end stop and come to rest there.
+constexpr double kEndTimeout_s = 15.0;
+
+/// The beam tilted by `servo_deg` and held until the ball rests at the end it rolled to: two
+/// steady half-seconds in a row that agree. Its reading; UsageError when it does not come to rest.
+double reading_at_rest(SerialPort& port, const RigParams& rig, const Calibration& c,
+                       double servo_deg, std::ostream& out) {
+  move_servo(port, rig, c, servo_deg);
+  out << "     servo at " << fixed(servo_deg, 1) << " deg: " << std::flush;
+  // The servo's travel and a sticky ball's breakaway: a ball that has not started yet must not
+  // pass for one at rest.
+  std::this_thread::sleep_for(std::chrono::duration<double>(kSampleSeconds));
+  std::optional<Sampled> before;
+  for (double waited_s = 0.0; waited_s < kEndTimeout_s; waited_s += kSampleSeconds) {
+    const Sampled s = sample_fresh(port, rig.analog_channel, kSampleSeconds);
+    const bool steady = s.max - s.min < kSteadyCounts;
+    if (steady && before && std::abs(s.mean - before->mean) < kSteadyCounts) {
+      out << "the ball rests at " << fixed(s.mean, 1) << " after "
+          << fixed(waited_s + 2.0 * kSampleSeconds, 1) << " s\n";
+      return s.mean;
+    }
+    before = steady ? std::optional<Sampled>(s) : std::nullopt;
+  }
+  move_servo(port, rig, c, c.servo_level_deg);
+  throw UsageError{"calibrate: the ball did not come to rest at an end within " +
+                   fixed(kEndTimeout_s, 0) + " s of tilting the servo to " + fixed(servo_deg, 1) +
+                   " degrees (is the ball on the beam, and does the servo move it?); the beam is "
+                   "level, nothing saved"};
+}
+
+/// Steps 1, 2 and the servo's direction by the rig itself: the ball rolled onto each end stop.
+/// The end with the lower reading is 0 cm (the goal state is the middle, so either way round
+/// serves); the sign is the direction that lowered the far end.
+void ends_by_tilt(SerialPort& port, const RigParams& rig, Calibration& c, double length_m,
+                  std::ostream& out) {
+  out << "1-2/4  The rig finds its ends: the beam tilts the ball onto each end stop in turn.\n";
+  const double up = std::min(180.0, c.servo_level_deg + kEndTiltDeg);
+  const double down = std::max(0.0, c.servo_level_deg - kEndTiltDeg);
+  const double adc_up = reading_at_rest(port, rig, c, up, out);
+  const double adc_down = reading_at_rest(port, rig, c, down, out);
+  move_servo(port, rig, c, c.servo_level_deg);
+  if (std::abs(adc_up - adc_down) < 20.0) {
+    throw UsageError{"calibrate: the ends read " + fixed(adc_up, 1) + " and " + fixed(adc_down, 1) +
+                     " with the beam tilted either way: is the rail's wiper "
+                     "on A" +
+                     std::to_string(rig.analog_channel) +
+                     ", and does the servo tilt the beam? Nothing saved"};
+  }
+  c.point_count = 2;
+  c.points[0] = AdcPoint{std::min(adc_up, adc_down), 0.0};
+  c.points[1] = AdcPoint{std::max(adc_up, adc_down), length_m};
+  // A larger servo angle sent the ball to the far end: it lowered that end.
+  c.sign = adc_up > adc_down ? 1 : -1;
+  out << "     0 cm reads " << fixed(c.points[0].adc, 1) << ", " << fixed(length_m * kCmPerM, 0)
+      << " cm reads " << fixed(c.points[1].adc, 1) << "; a larger servo angle lowers the "
+      << (c.sign > 0 ? "far" : "near") << " end (sign " << c.sign << ")\n";
+}
+
 /// The linkage ratio from the beam's tilt for the servo's kTestTiltDeg, asked until it is one the
 /// rig can use. When the servo cannot reach the configured angle limit from its level, offers the
 /// tilt it can reach as this rig's limit (servo.beam_limit_deg).
@@ -213,6 +277,57 @@ void ask_linkage(Calibration& c, double limit_deg, std::istream& in, std::ostrea
   }
 }
 
+/// Step 3: the person levels the beam, nudging the servo; its level saved in `c`.
+void ask_level(SerialPort& port, const RigParams& rig, Calibration& c, std::istream& in,
+               std::ostream& out) {
+  double level = c.servo_level_deg;
+  move_servo(port, rig, c, level);
+  out << "3/4  Level the beam: type a servo angle in degrees, or + / - to nudge it by 1 degree,\n"
+         "     then Enter; an empty line when the beam is level.\n";
+  while (true) {
+    const std::string line = ask(in, out, "     servo " + fixed(level, 1) + " deg> ");
+    if (line.empty()) {
+      break;
+    }
+    double next = level;
+    if (line.find_first_not_of('+') == std::string::npos) {
+      next += static_cast<double>(line.size());
+    } else if (line.find_first_not_of('-') == std::string::npos) {
+      next -= static_cast<double>(line.size());
+    } else {
+      try {
+        std::size_t used = 0;
+        next = std::stod(line, &used);
+        if (used != line.size()) {
+          throw std::invalid_argument(line);
+        }
+      } catch (const std::exception&) {
+        out << "     not an angle: '" << line << "'\n";
+        continue;
+      }
+    }
+    if (!(next >= 0.0 && next <= 180.0)) {
+      out << "     the servo goes from 0 to 180 degrees\n";
+      continue;
+    }
+    level = next;
+    move_servo(port, rig, c, level);
+  }
+  c.servo_level_deg = level;
+}
+
+/// Checks and saves `c` as `file`, atomically; shows it.
+int save_calibration(const Calibration& c, const std::filesystem::path& file, double length_m,
+                     double limit_rad, std::ostream& out) {
+  if (auto error = validate(c, length_m, limit_rad)) {
+    throw UsageError{"calibrate: " + *error + "; nothing saved"};
+  }
+  std::filesystem::create_directories(file.parent_path());
+  write_file_atomically(file, calibration_to_json(c).dump(2) + "\n");
+  out << "\nsaved " << file.string() << ":\n" << calibration_to_json(c).dump(2) << "\n";
+  return 0;
+}
+
 }  // namespace
 
 int run_calibrate_command(const CalibrateOptions& options, std::istream& in, std::ostream& out) {
@@ -245,6 +360,21 @@ int run_calibrate_command(const CalibrateOptions& options, std::istream& in, std
 
   const std::string far_cm = fixed(length_m * kCmPerM, 0);
   const int channel = config.rig.analog_channel;
+  if (options.by_tilt) {
+    ends_by_tilt(*port, config.rig, c, length_m, out);
+    if (!options.keep_linkage) {
+      ask_level(*port, config.rig, c, in, out);
+      move_servo(*port, config.rig, c, std::min(180.0, c.servo_level_deg + kTestTiltDeg));
+      out << "4/4  The servo turned " << fixed(kTestTiltDeg, 0) << " degrees further.\n";
+      ask_linkage(c, limit_rad / kRadPerDeg, in, out);
+    } else {
+      out << "3-4/4  Kept: the servo level at " << fixed(c.servo_level_deg, 1)
+          << " deg, the linkage " << fixed(c.servo_deg_per_beam_deg, 2)
+          << " servo degrees per beam degree (--keep-linkage)\n";
+    }
+    move_servo(*port, config.rig, c, c.servo_level_deg);
+    return save_calibration(c, file, length_m, limit_rad, out);
+  }
   const double adc_near =
       measure_end(*port, channel, c, in, out,
                   "1/4  Roll the ball to the end that is 0 cm and hold it there; press Enter.");
@@ -260,40 +390,8 @@ int run_calibrate_command(const CalibrateOptions& options, std::istream& in, std
   c.points[0] = adc_near < adc_far ? AdcPoint{adc_near, 0.0} : AdcPoint{adc_far, length_m};
   c.points[1] = adc_near < adc_far ? AdcPoint{adc_far, length_m} : AdcPoint{adc_near, 0.0};
 
-  double level = c.servo_level_deg;
-  move_servo(*port, config.rig, c, level);
-  out << "3/4  Level the beam: type a servo angle in degrees, or + / - to nudge it by 1 degree,\n"
-         "     then Enter; an empty line when the beam is level.\n";
-  while (true) {
-    const std::string line = ask(in, out, "     servo " + fixed(level, 1) + " deg> ");
-    if (line.empty()) {
-      break;
-    }
-    double next = level;
-    if (line.find_first_not_of('+') == std::string::npos) {
-      next += static_cast<double>(line.size());
-    } else if (line.find_first_not_of('-') == std::string::npos) {
-      next -= static_cast<double>(line.size());
-    } else {
-      try {
-        std::size_t used = 0;
-        next = std::stod(line, &used);
-        if (used != line.size()) {
-          throw std::invalid_argument(line);
-        }
-      } catch (const std::exception&) {
-        out << "     not an angle: '" << line << "'\n";
-        continue;
-      }
-    }
-    if (!(next >= 0.0 && next <= 180.0)) {
-      out << "     the servo goes from 0 to 180 degrees\n";
-      continue;
-    }
-    level = next;
-    move_servo(*port, config.rig, c, level);
-  }
-  c.servo_level_deg = level;
+  ask_level(*port, config.rig, c, in, out);
+  const double level = c.servo_level_deg;
 
   move_servo(*port, config.rig, c, std::min(180.0, level + kTestTiltDeg));
   std::string answer;
@@ -305,14 +403,7 @@ int run_calibrate_command(const CalibrateOptions& options, std::istream& in, std
   c.sign = answer == "y" ? 1 : -1;
   ask_linkage(c, limit_rad / kRadPerDeg, in, out);
   move_servo(*port, config.rig, c, level);
-
-  if (auto error = validate(c, length_m, limit_rad)) {
-    throw UsageError{"calibrate: " + *error + "; nothing saved"};
-  }
-  std::filesystem::create_directories(file.parent_path());
-  write_file_atomically(file, calibration_to_json(c).dump(2) + "\n");
-  out << "\nsaved " << file.string() << ":\n" << calibration_to_json(c).dump(2) << "\n";
-  return 0;
+  return save_calibration(c, file, length_m, limit_rad, out);
 }
 
 }  // namespace qbeam::daemon

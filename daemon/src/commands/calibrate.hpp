@@ -14,6 +14,12 @@ struct CalibrateOptions {
   std::string config_file;
   std::optional<std::string> state_dir;
   std::vector<std::string> assignments;  ///< key=value (rig.* keys, plant.beam_length_cm, ...)
+  /// The rig finds the rail's ends and the servo's direction itself: the beam tilts the ball
+  /// onto each end stop in turn (steps 1, 2 and the direction of 4 without a person).
+  bool by_tilt = false;
+  /// The level and the linkage ratio are kept as saved (or the defaults, 90 degrees and 1:1),
+  /// not asked: with by_tilt, no question at all.
+  bool keep_linkage = false;
 };
 
 /// Prompts on `out`, answers from `in`. Throws UsageError or SerialError; saves nothing unless
