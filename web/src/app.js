@@ -806,6 +806,7 @@ async function loadCommissioning(rig) {
   }).join("");
   $("commission-lines").hidden = d.lines.length === 0;
   $("commission-lines").textContent = d.lines.join("\n");
+  $("commission-lines").scrollTop = $("commission-lines").scrollHeight;  // the newest line in view
 }
 
 $("commission-start").onclick = act(async () => {
