@@ -92,7 +92,9 @@ def run_seed(client, seed, args):
     request = {"trials": args.trials, "seed": seed}
     if args.max_iterations:
         request["max_iterations"] = args.max_iterations
+    gate_on = client.call("GET", "/api/v1/config")["values"].get("serve.gate", True)
     sid = client.call("POST", "/api/v1/trials", request)["id"]
+    ended_at = None
     while True:
         status = client.call("GET", "/api/v1/status")
         learning = status["learning"]
@@ -105,8 +107,12 @@ def run_seed(client, seed, args):
         current = chain[-1]
         if current["state"] not in ("pending", "running") and not goes_on(current):
             gate = learning.get("gate") or {}
-            # The gate's verdict, once the end's mode is applied (a moment after "completed").
-            if not gate or gate.get("session") != current["id"] or status["mode"] == gate["chosen"]:
+            ended_at = ended_at or time.monotonic()
+            # A completed session's gate verdict comes a moment after "completed", and its mode
+            # once applied: waited for (at most 30 s) unless the gate is off or the session stopped.
+            verdict = gate.get("session") == current["id"] and status["mode"] == gate.get("chosen")
+            if (not gate_on or current["state"] != "completed" or verdict
+                    or time.monotonic() - ended_at > 30.0):
                 print(f"\rseed {seed}: session {current['id']} {current['state']}, "
                       f"{current['settled_trials']} of {current['trials']} trials settled"
                       + (f"; {current['outcome']}" if current.get("outcome") else "") + " " * 8)

@@ -353,15 +353,15 @@ TEST_F(CommissionFromTheApi, AStopAndTheEStopEachEndItWithTheBeamLevelAndTheRigS
   options.ball_start_m = 0.4;
   auto board = test::make_board(test::BoardKind::fake, options);
   serve_on(*board);
-  const auto stop_in_step_one = [&](const std::string& method, const std::string& path,
+  const auto stop_in_step_one = [&](const json& body, const std::string& path,
                                     const std::string& by) {
-    auto res = send("POST", "/api/v1/commissioning", json{{"hold_s", 5}});
+    auto res = send("POST", "/api/v1/commissioning", body);
     ASSERT_TRUE(res);
     ASSERT_EQ(res->status, 202) << res->body;
     // The excitation has the beam: the LQR carrying the ball from the end stop to the middle.
     (void)wait_commissioning([](const json& c) { return has_line(c, "excitation:"); }, 60s);
     std::this_thread::sleep_for(500ms);
-    res = send(method, path, json(nullptr));
+    res = send("POST", path, json(nullptr));
     ASSERT_TRUE(res);
     EXPECT_EQ(res->status, 200) << res->body;
     const json stopped =
@@ -376,12 +376,23 @@ TEST_F(CommissionFromTheApi, AStopAndTheEStopEachEndItWithTheBeamLevelAndTheRigS
     EXPECT_EQ(status.at("mode"), "idle");
     EXPECT_EQ(status.at("commissioning").at("state"), "stopped");
   };
-  stop_in_step_one("POST", "/api/v1/commissioning/stop", "POST /api/v1/commissioning/stop");
+  // A learning session under way: refused unless the request ends it (the dashboard's does).
+  auto res = send("POST", "/api/v1/trials", json{{"trials", 3}});
+  ASSERT_TRUE(res);
+  ASSERT_LT(res->status, 300) << res->body;
+  res = send("POST", "/api/v1/commissioning", json{{"hold_s", 5}});
+  EXPECT_EQ(error_code(res), "learning");
+  EXPECT_NE(json::parse(res->body).at("error").at("message").get<std::string>().find(
+                "\"stop_learning\": true"),
+            std::string::npos)
+      << res->body;
+  stop_in_step_one(json{{"hold_s", 5}, {"stop_learning", true}}, "/api/v1/commissioning/stop",
+                   "POST /api/v1/commissioning/stop");
   EXPECT_TRUE(log_says("serving again, idle: the rig was not commissioned", 10s));
-  stop_in_step_one("POST", "/api/v1/estop", "the e-stop");
+  stop_in_step_one(json{{"hold_s", 5}}, "/api/v1/estop", "the e-stop");
   EXPECT_FALSE(std::filesystem::exists(state() / "commissioning" / "serve.json"));
   EXPECT_FALSE(std::filesystem::exists(state() / "identification" / "profile.json"));
-  auto res = send("POST", "/api/v1/commissioning/stop", json(nullptr));
+  res = send("POST", "/api/v1/commissioning/stop", json(nullptr));
   EXPECT_EQ(error_code(res), "not_commissioning");
 }
 

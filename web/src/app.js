@@ -812,6 +812,7 @@ async function loadCommissioning(rig) {
 $("commission-start").onclick = act(async () => {
   await call("POST", "commissioning", {
     hold_s: field("commission-hold", "Hold, s", 5, 3600, { unit: " s" }),
+    stop_learning: true,  // the panel says so: a session under way ends first, its Q kept
   });
   await loadCommissioning(true);
 });

@@ -594,6 +594,15 @@ json ApiBackend::identification_profile() {
 json ApiBackend::start_commissioning(const json& request) {
   const CommissionRequest r = parse_commission_request(request);
   refuse_when_closing();
+  if (loop_.status().mode == Mode::kLearn) {
+    if (!r.stop_learning) {
+      throw ApiError(409, "learning",
+                     "commissioning is refused while a learning session runs; send "
+                     "\"stop_learning\": true to end it first (what it learned so far is saved), "
+                     "or POST /api/v1/trials/stop");
+    }
+    (void)stop_trials();  // the commissioning learns on the rig's own model
+  }
   refuse_while_learning("commissioning");
   if (const IdentificationState id = supervisor_.identifications().state();
       id == IdentificationState::kRecording || id == IdentificationState::kFitting) {

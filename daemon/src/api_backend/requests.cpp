@@ -120,8 +120,10 @@ ModeRequest parse_mode_request(const json& request, const BallBeamParams& plant)
 }
 
 CommissionRequest parse_commission_request(const json& request) {
-  only_keys(request, {"seed", "duration_s", "attempts", "preset", "hold_s"});
+  only_keys(request, {"seed", "duration_s", "attempts", "preset", "hold_s", "stop_learning"});
   CommissionRequest r;
+  r.stop_learning =
+      bool_field(request, "stop_learning", false, "true: end the running learning session first");
   if (request.contains("seed")) {
     r.seed = int_field(request, "seed", 0, 1, INT64_MAX);
   }

@@ -40,6 +40,8 @@ struct CommissionRequest {
   int attempts = 3;
   std::string preset;  ///< empty: paper, then fine
   double hold_s = 60.0;
+  bool stop_learning =
+      false;  ///< end a running learning session first (the daemon's, not the command's)
 };
 
 class Commissioning {
