@@ -635,7 +635,7 @@ json ApiBackend::stop_commissioning() {
 
 void ApiBackend::wait_until_handed_back() const {
   // The command levels the beam as it stops (its rig daemon's shutdown, or the excitation's).
-  for (int i = 0; i < 600 && supervisor_.commissioning().handed_over(); ++i) {
+  for (int i = 0; i < 600 && supervisor_.commissioning().under_way(); ++i) {
     std::this_thread::sleep_for(std::chrono::milliseconds(50));
   }
 }

@@ -226,6 +226,7 @@ Served hand_over(const sigset_t& signals, const ServeOptions& options, const Ser
                  double wall_period_s) {
   SdNotifier::reloading();
   log(kLogInfo, "commissioning: the beam levelled and the rig handed over to qbeamd commission");
+  supervisor.commissioning().released();  // from here on writes are refused, the plant not ready
   level_and_stop(handle, rt, rig, wall_period_s);
   try {
     supervisor.tick(monotonic_ns(), wall_period_s);

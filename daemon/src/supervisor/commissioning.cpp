@@ -98,7 +98,7 @@ std::optional<CommissionRequest> Commissioning::take_request() {
   return taken;
 }
 
-bool Commissioning::handed_over() const {
+bool Commissioning::under_way() const {
   const CommissioningState s = state();
   return s == CommissioningState::kStarting || s == CommissioningState::kRunning;
 }

@@ -53,8 +53,13 @@ class Commissioning {
   void request(const CommissionRequest& request);
   /// serve's thread: the request to hand the rig over for, once.
   [[nodiscard]] std::optional<CommissionRequest> take_request();
-  /// The rig is handed over (starting or running): the loop does not run.
-  [[nodiscard]] bool handed_over() const;
+  /// One is asked for or runs (starting or running).
+  [[nodiscard]] bool under_way() const;
+  /// The rig is handed over: one is under way, or this serve let go of the rig for one (its loop
+  /// stays stopped until serve runs again, even once the command has ended).
+  [[nodiscard]] bool handed_over() const { return released_.load() || under_way(); }
+  /// serve's thread: the loop is stopped and the port closed for the commissioning.
+  void released() { released_.store(true); }
   /// serve's thread: the command started.
   void running();
   /// The command's reader thread: one line it printed.
@@ -82,6 +87,7 @@ class Commissioning {
   const std::filesystem::path state_dir_;
   const bool rig_;
   std::atomic<bool> stop_asked_{false};
+  std::atomic<bool> released_{false};
   mutable Mutex mutex_;
   CommissioningState state_ QBEAM_GUARDED_BY(mutex_) = CommissioningState::kNone;
   std::optional<CommissionRequest> pending_ QBEAM_GUARDED_BY(mutex_);
