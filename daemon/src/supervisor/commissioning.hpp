@@ -9,6 +9,7 @@
 /// commissioned rig is served on its model with the verified controller. This class is the
 /// record of it; serve (serve/commission_handover) runs it.
 
+#include <array>
 #include <atomic>
 #include <cstdint>
 #include <filesystem>
@@ -40,8 +41,8 @@ struct CommissionRequest {
   int attempts = 3;
   std::string preset;  ///< empty: paper, then fine
   double hold_s = 60.0;
-  bool stop_learning =
-      false;  ///< end a running learning session first (the daemon's, not the command's)
+  /// End the daemon's running learning session first (the commissioning learns on its own).
+  bool stop_learning = false;
 };
 
 class Commissioning {
