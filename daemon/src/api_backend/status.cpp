@@ -50,8 +50,9 @@ json ApiBackend::status() {
   const auto& learn = loop_.config().learn;
   // While a commissioning holds the rig the loop does not run: what it published last is shown,
   // but not as a plant ready to control.
-  const json commissioning = supervisor_.commissioning().describe();
-  const bool handed_over = supervisor_.commissioning().handed_over();
+  const Commissioning& commissioning = supervisor_.commissioning();
+  const bool handed_over = commissioning.handed_over();
+  const int commissioning_step = commissioning.step();
   return json{
       {"version", QBEAM_VERSION},
       {"uptime_s", seconds_since(supervisor_.started_ns())},
@@ -86,7 +87,9 @@ json ApiBackend::status() {
         {"recorded_periods", st.identification_rows},
         {"periods", st.identification_periods},
         {"resumed_mode", supervisor_.identifications().resumed_mode()}}},
-      {"commissioning", {{"state", commissioning.at("state")}, {"step", commissioning.at("step")}}},
+      {"commissioning",
+       {{"state", kCommissioningStateNames[static_cast<std::size_t>(commissioning.state())]},
+        {"step", commissioning_step == 0 ? json(nullptr) : json(commissioning_step)}}},
   };
 }
 

@@ -108,6 +108,11 @@ CommissioningState Commissioning::state() const {
   return state_;
 }
 
+int Commissioning::step() const {
+  const MutexLock lock(mutex_);
+  return step_;
+}
+
 void Commissioning::running() {
   std::string text;
   {

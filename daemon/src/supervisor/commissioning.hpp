@@ -73,6 +73,8 @@ class Commissioning {
   /// GET /commissioning.
   [[nodiscard]] nlohmann::json describe() const;
   [[nodiscard]] CommissioningState state() const;
+  /// The step the command last began, 1-4; 0 before any.
+  [[nodiscard]] int step() const;
 
   /// `qbeamd commission`'s arguments for `request` on this daemon's rig (its port, state
   /// directory, config file and --set keys).
