@@ -6,9 +6,11 @@
 
 #include <gtest/gtest.h>
 
+#include <array>
 #include <cmath>
 #include <cstdio>
 #include <stdexcept>
+#include <utility>
 
 namespace qbeam {
 namespace {
@@ -17,6 +19,7 @@ struct Truth {
   BallBeamParams plant;
   SensorParams sensor;
   double offset_rad = 0.0;
+  double command_gain = 1.0;  ///< the beam's turn per commanded radian (a linkage ratio off)
 };
 
 const IdentifiedParameter& named(const IdentificationResult& result, const std::string& key) {
@@ -28,12 +31,13 @@ const IdentifiedParameter& named(const IdentificationResult& result, const std::
   throw std::runtime_error("no parameter " + key);
 }
 
-IdentificationResult identify_truth(const Truth& truth, std::uint64_t seed) {
+IdentificationResult identify_truth(const Truth& truth, std::uint64_t seed,
+                                    const IdentifyOptions& options = {}) {
   ExcitationParams excitation;
   excitation.seed = seed;
-  const IdentRecord record =
-      record_excitation(excitation, truth.plant, truth.sensor, truth.offset_rad, seed);
-  const IdentificationResult result = identify(record, BallBeamParams{});
+  const IdentRecord record = record_excitation(excitation, truth.plant, truth.sensor,
+                                               truth.offset_rad, seed, truth.command_gain);
+  const IdentificationResult result = identify(record, BallBeamParams{}, options);
   for (const auto& p : result.parameters) {
     std::printf("%-34s %10.4f ± %8.4f %s (from %.4f)%s\n", p.key.c_str(), p.value, p.sigma,
                 p.unit.c_str(), p.initial, p.excited ? "" : "  not excited");
@@ -95,6 +99,78 @@ TEST(Identification, FindsATransportDelayAndLeavesTheLagTheServos) {
   expect_within(result, "plant.viscous_friction_per_s", 4.0, 0.1);
   expect_within(result, "sensor.noise_cm", 0.1, 0.1);
   EXPECT_LT(result.validation_rms_m, 2.5 * truth.sensor.noise_m);
+}
+
+// The linkage ratio from the ball's acceleration under the excitation's known steps (eq. I1): a
+// calibration whose ratio is off makes the beam turn command_gain times what is commanded, and the
+// fit finds that factor. How close it comes (docs/MODEL.md, "The linkage"):
+// - without rolling friction, within 1 %;
+// - with the stiction of the first test (rolling 6, breakaway 18 cm/s^2), which trades off against
+//   the gain, within 6 % for a ratio a fifth off either way (gains 0.8 and 1.25);
+// - a 4.5:1 linkage calibrated as the default 1:1 (gain 1/4.5: the excitation's LQR drives the
+//   ball with under a quarter of its gain) within 30 %, and the record taken again with that
+//   correction within 6 % of the rest: what qbeamd commission does.
+// Seeds 3, 5, 7 and 8, none used before; the level offset within 10 % (but on the first record
+// 4.5 times off, where it is 26 % off and the second record takes it).
+Truth sticky_rig(double gain) {
+  Truth truth;
+  truth.plant.viscous_friction_per_s = 2.0;
+  truth.plant.coulomb_friction_m_s2 = 0.06;
+  truth.plant.breakaway_friction_m_s2 = 0.18;
+  truth.plant.servo_time_constant_s = 0.07;
+  truth.plant.servo_rate_limit_rad_s = 200.0 * kRadPerDeg;
+  truth.offset_rad = -0.8 * kRadPerDeg;
+  truth.command_gain = gain;
+  return truth;
+}
+
+/// The fitted gain, checked to lie `within` its share of the truth; the level offset and the
+/// residual too when `whole` (a record far off is only the first of two).
+double fitted_gain(const Truth& truth, std::uint64_t seed, double within, bool whole = true) {
+  IdentifyOptions options;
+  options.fit_gain = true;
+  const IdentificationResult result = identify_truth(truth, seed, options);
+  const double gain = truth.command_gain;
+  std::printf("gain %.4f: fitted %.4f (%+.2f %%)\n", gain, result.command_gain,
+              100.0 * (result.command_gain / gain - 1.0));
+  EXPECT_TRUE(named(result, "command_gain").excited);
+  EXPECT_NEAR(result.command_gain, gain, within * gain);
+  if (whole) {
+    expect_within(result, "level_offset_deg", truth.offset_rad * kDegPerRad, 0.1);
+    EXPECT_LT(result.validation_rms_m, 2.5 * truth.sensor.noise_m);
+  }
+  return result.command_gain;
+}
+
+TEST(Identification, FindsTheLinkageWithinAPercentWithoutRollingFriction) {
+  Truth truth = sticky_rig(0.8);
+  truth.plant.coulomb_friction_m_s2 = 0.0;
+  truth.plant.breakaway_friction_m_s2 = 0.0;
+  (void)fitted_gain(truth, 3, 0.01);
+}
+
+TEST(Identification, FindsTheLinkageWithinSixPercentWithStiction) {
+  for (const auto& [gain, seed] :
+       {std::pair{0.8, std::uint64_t{3}}, std::pair{1.25, std::uint64_t{5}}}) {
+    SCOPED_TRACE("gain " + std::to_string(gain));
+    (void)fitted_gain(sticky_rig(gain), seed, 0.06);
+  }
+}
+
+TEST(Identification, ALinkageFourAndAHalfTimesOffComesWithinSixPercentOnTheSecondRecord) {
+  const double first = fitted_gain(sticky_rig(1.0 / 4.5), 7, 0.30, false);
+  (void)fitted_gain(sticky_rig(1.0 / 4.5 / first), 8, 0.06);
+}
+
+// Without fit_gain the gain is held at 1 and is not among the parameters.
+TEST(Identification, HoldsTheGainAtOneUnlessAskedToFitIt) {
+  Truth truth;
+  truth.command_gain = 0.9;
+  const IdentificationResult result = identify_truth(truth, 3);
+  EXPECT_EQ(result.command_gain, 1.0);
+  for (const auto& p : result.parameters) {
+    EXPECT_NE(p.key, "command_gain");
+  }
 }
 
 TEST(Identification, RefusesARecordItCannotFitNamingWhy) {

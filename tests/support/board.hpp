@@ -102,12 +102,24 @@ struct BenchFlaws {
   double dropout_s = 0.004;
 };
 
+/// How the servo's horn turns the beam, on both boards: a rig's linkage that its calibration must
+/// find (the default calibration's: 1:1, level at 90°).
+struct Linkage {
+  double servo_deg_per_beam_deg = 1.0;
+  double servo_level_deg = 90.0;  ///< the servo angle at which the beam is level
+  /// The beam's angle for a servo angle, rad.
+  [[nodiscard]] double beam_rad(double servo_deg) const {
+    return (servo_deg - servo_level_deg) / servo_deg_per_beam_deg * 3.14159265358979323846 / 180.0;
+  }
+};
+
 struct BoardOptions {
   bool resets_on_open = true;  ///< false: a board that does not reset (nor announce) on open
   double ball_start_m = 0.10;
   double fake_boot_delay_s = 0.3;  ///< the fake's; the emulated Uno boots as the firmware does
   ExperimentConfig config;         ///< the plant and sensor behind the board
   BenchFlaws flaws;                ///< the emulated Uno's only
+  Linkage linkage;
 };
 
 std::unique_ptr<Board> make_board(BoardKind kind, const BoardOptions& options = {});

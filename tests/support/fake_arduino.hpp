@@ -37,6 +37,7 @@ class FakeArduino : public Board {
     double ball_start_m = 0.10;
     std::uint64_t seed = 11;
     bool answer_queries = true;  ///< false: a board that says nothing at all
+    Linkage linkage;
   };
 
   explicit FakeArduino(const Options& options) : FakeArduino(options, ExperimentConfig{}) {}
@@ -278,8 +279,8 @@ class FakeArduino : public Board {
     servo_written_ns_ = std::chrono::duration_cast<std::chrono::nanoseconds>(
                             std::chrono::steady_clock::now().time_since_epoch())
                             .count();
-    catch_up_locked();                                          // the old angle held until now
-    beam_rad_ = (deg - 90.0) * 3.14159265358979323846 / 180.0;  // linkage 1:1, level at 90°
+    catch_up_locked();  // the old angle held until now
+    beam_rad_ = options_.linkage.beam_rad(deg);
     ++servo_writes_;
   }
 

@@ -13,6 +13,7 @@ std::unique_ptr<Board> make_board(BoardKind kind, const BoardOptions& options) {
     fake.banner = options.resets_on_open;
     fake.boot_delay_s = options.fake_boot_delay_s;
     fake.ball_start_m = options.ball_start_m;
+    fake.linkage = options.linkage;
     return std::make_unique<FakeArduino>(fake, options.config);
   }
   EmulatedUno::Options uno;
@@ -25,6 +26,7 @@ std::unique_ptr<Board> make_board(BoardKind kind, const BoardOptions& options) {
   uno.nonlinearity = options.flaws.nonlinearity;
   uno.dropout_every_s = options.flaws.dropout_every_s;
   uno.dropout_s = options.flaws.dropout_s;
+  uno.linkage = options.linkage;
   return std::make_unique<EmulatedUno>(uno, options.config);
 }
 

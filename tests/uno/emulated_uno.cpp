@@ -453,9 +453,10 @@ void EmulatedUno::on_servo_pin(avr_irq_t* /*irq*/, std::uint32_t value, void* se
       }
       const double deg =
           180.0 * (uno->deadband_pulse_us_ - kPulseMinUs) / (kPulseMaxUs - kPulseMinUs);
-      uno->horn_rad_ = (deg - 90.0) * kPi / 180.0;  // linkage 1:1, level at 90°
+      uno->horn_rad_ = uno->options_.linkage.beam_rad(deg);  // the horn's turn, in the beam's
       // The play between horn and beam: the beam follows only once the horn has taken it up.
-      const double half_play_rad = 0.5 * uno->options_.backlash_deg * kPi / 180.0;
+      const double half_play_rad = 0.5 * uno->options_.backlash_deg * kPi / 180.0 /
+                                   uno->options_.linkage.servo_deg_per_beam_deg;
       uno->beam_command_rad_ = std::clamp(uno->beam_command_rad_, uno->horn_rad_ - half_play_rad,
                                           uno->horn_rad_ + half_play_rad);
     }

@@ -42,11 +42,13 @@ class EmulatedUno : public Board {
     // A bench rig's non-idealities (all off by default): play between the servo's horn and the
     // beam, a servo that ignores pulse changes smaller than its dead band, a rail a few percent
     // nonlinear, and a wiper that loses contact now and then, reading 0 V.
-    double backlash_deg = 0.0;  ///< total play: the beam moves once the horn has crossed it
+    double backlash_deg =
+        0.0;  ///< total play, servo degrees: the beam moves once the horn has crossed it
     double deadband_us = 0.0;   ///< pulse-width changes smaller than this are ignored
     double nonlinearity = 0.0;  ///< the rail's reading bows by this fraction of its span mid-rail
     double dropout_every_s = 0.0;  ///< a dropout starts this often on average (0: never)
     double dropout_s = 0.004;      ///< and lasts this long
+    Linkage linkage;               ///< horn to beam
   };
 
   EmulatedUno(const Options& options, const ExperimentConfig& config);

@@ -55,6 +55,14 @@ int main(int argc, char** argv) {
   app.add_option("--dropout-s", options.dropout_s, "How long each dropout lasts")
       ->capture_default_str()
       ->check(CLI::Range(0.0, 1.0));
+  app.add_option("--linkage", options.linkage.servo_deg_per_beam_deg,
+                 "Servo degrees per degree of the beam's tilt (an L-shaped link's: 2-5)")
+      ->capture_default_str()
+      ->check(CLI::Range(0.1, 10.0));
+  app.add_option("--level-deg", options.linkage.servo_level_deg,
+                 "The servo angle at which the beam is level")
+      ->capture_default_str()
+      ->check(CLI::Range(0.0, 180.0));
   app.add_option("--set", plant,
                  "The plant behind the board, key=value of plant.* and sensor.* keys (qbeamd "
                  "params): a rig unlike the default")

@@ -68,7 +68,7 @@ double Excitation::command(const Measurement& measurement) {
 
 IdentRecord record_excitation(const ExcitationParams& params, const BallBeamParams& truth,
                               const SensorParams& sensor, double level_offset_rad,
-                              std::uint64_t seed) {
+                              std::uint64_t seed, double command_gain) {
   SimulatedRig rig(truth, sensor, seed);
   rig.place_ball(0.5 * truth.beam_length_m);
   Excitation excitation(params, truth, sensor);
@@ -82,7 +82,7 @@ IdentRecord record_excitation(const ExcitationParams& params, const BallBeamPara
     const double u = excitation.command(m);
     record.position_m.push_back(m.position_m);
     record.command_rad.push_back(u);
-    rig.advance(params.period_s, u + level_offset_rad);
+    rig.advance(params.period_s, command_gain * u + level_offset_rad);
   }
   return record;
 }
@@ -90,9 +90,19 @@ IdentRecord record_excitation(const ExcitationParams& params, const BallBeamPara
 namespace {
 
 // The fitted vector, each in a scale of its typical size so that the steps are comparable.
-enum Index : int { kOffset, kLag, kRate, kViscous, kCoulomb, kBreakawayExtra, kDelay, kCount };
+enum Index : int {
+  kOffset,
+  kLag,
+  kRate,
+  kViscous,
+  kCoulomb,
+  kBreakawayExtra,
+  kDelay,
+  kGain,
+  kCount
+};
 constexpr std::array<double, kCount> kScale{
-    1.0 * kRadPerDeg, 0.01, 50.0 * kRadPerDeg, 1.0, 0.05, 0.05, 0.01};
+    1.0 * kRadPerDeg, 0.01, 50.0 * kRadPerDeg, 1.0, 0.05, 0.05, 0.01, 0.05};
 /// The longest transport delay the fit considers.
 constexpr double kMaxDelay_s = 0.2;
 
@@ -113,6 +123,7 @@ Theta theta_of(const BallBeamParams& p, double offset_rad, double delay_s) {
   Theta t;
   t[kOffset] = offset_rad;
   t[kDelay] = delay_s;
+  t[kGain] = 1.0;
   t[kLag] = p.servo_time_constant_s;
   t[kRate] = p.servo_rate_limit_rad_s;
   t[kViscous] = p.viscous_friction_per_s;
@@ -129,6 +140,7 @@ Theta feasible(Theta t) {
   t[kCoulomb] = std::clamp(t[kCoulomb], 0.0, 10.0);
   t[kBreakawayExtra] = std::clamp(t[kBreakawayExtra], 0.0, 10.0);
   t[kDelay] = std::clamp(t[kDelay], 0.0, kMaxDelay_s);
+  t[kGain] = std::clamp(t[kGain], 0.1, 10.0);
   return t;
 }
 
@@ -148,15 +160,17 @@ BallBeamParams params_of(BallBeamParams p, const Theta& t) {
 
 class Fit {
  public:
-  Fit(const IdentRecord& record, const BallBeamParams& base, const std::function<bool()>& cancelled)
-      : record_(record), base_(base), cancelled_(cancelled) {}
+  Fit(const IdentRecord& record, const BallBeamParams& base, const IdentifyOptions& options)
+      : record_(record), base_(base), cancelled_(options.cancelled), fits_gain_(options.fit_gain) {}
   [[nodiscard]] bool cancelled() const { return cancelled_ && cancelled_(); }
+  /// Whether the command's gain is fitted (IdentifyOptions::fit_gain) or held at 1.
+  [[nodiscard]] bool fits_gain() const { return fits_gain_; }
 
   /// The servo's state at every row under `t`, and whether its rate limit ever held it.
   void run_servo(const Theta& t) {
     BallBeamModel model(params_of(base_, t));
     model.set_state(
-        {0.5 * base_.beam_length_m, 0.0, record_.command_rad.front() + t[kOffset], 0.0});
+        {0.5 * base_.beam_length_m, 0.0, t[kGain] * record_.command_rad.front() + t[kOffset], 0.0});
     angle_.resize(rows());
     rate_.resize(rows());
     rate_bound_ = false;
@@ -277,7 +291,9 @@ class Fit {
     const auto row = static_cast<std::ptrdiff_t>(k) - static_cast<std::ptrdiff_t>(whole);
     const auto last = static_cast<std::ptrdiff_t>(rows()) - 1;
     auto input = [&](std::ptrdiff_t r) {
-      return record_.command_rad[static_cast<std::size_t>(std::clamp<std::ptrdiff_t>(r, 0, last))] +
+      // Eq. I1: the beam's angle for a command u is gain * u + offset.
+      return t[kGain] * record_.command_rad[static_cast<std::size_t>(
+                            std::clamp<std::ptrdiff_t>(r, 0, last))] +
              t[kOffset];
     };
     const std::array<std::pair<double, double>, 2> parts{
@@ -298,6 +314,7 @@ class Fit {
   const IdentRecord& record_;
   BallBeamParams base_;
   const std::function<bool()>& cancelled_;
+  bool fits_gain_ = false;
   std::vector<double> angle_;
   std::vector<double> rate_;
   bool rate_bound_ = false;
@@ -342,7 +359,7 @@ Eigen::MatrixXd projected_jacobian(Fit& fit, const Theta& t, std::vector<Piece>&
   Eigen::MatrixXd j(r.size(), kCount);
   Eigen::VectorXd r1;
   for (int i = 0; i < kCount; ++i) {
-    if (i == kDelay && !fit_delay) {  // held where it is
+    if ((i == kDelay && !fit_delay) || (i == kGain && !fit.fits_gain())) {  // held where it is
       j.col(i).setZero();
       free[static_cast<std::size_t>(i)] = false;
       continue;
@@ -487,11 +504,11 @@ Descent best_descent(Fit& fit, const Theta& first, const std::vector<Piece>& pie
   return best;
 }
 
-/// The residuals' degrees of freedom: rows less the fitted parameters (the delay only when it is
-/// fitted) and each piece's start position and velocity.
-double residual_dof(std::size_t rows, std::size_t pieces, bool with_delay) {
-  return static_cast<double>(rows) - static_cast<double>(kCount) + (with_delay ? 0.0 : 1.0) -
-         2.0 * static_cast<double>(pieces);
+/// The residuals' degrees of freedom: rows less the fitted parameters (the delay and the gain
+/// only when they are fitted) and each piece's start position and velocity.
+double residual_dof(const Fit& fit, std::size_t rows, std::size_t pieces, bool with_delay) {
+  return static_cast<double>(rows) - static_cast<double>(kCount) + (with_delay ? 0.0 : 1.0) +
+         (fit.fits_gain() ? 0.0 : 1.0) - 2.0 * static_cast<double>(pieces);
 }
 
 /// The transport delay, tested: descents with it free, from `best` (the best fit without it)
@@ -522,7 +539,7 @@ Descent with_delay_tested(Fit& fit, Descent best, const Theta& first, double per
     best = std::move(undelayed);
   }
   const double dof =
-      residual_dof(static_cast<std::size_t>(delayed.r.size()), delayed.pieces.size(), true);
+      residual_dof(fit, static_cast<std::size_t>(delayed.r.size()), delayed.pieces.size(), true);
   const double noise2 = delayed.cost / std::max(dof, 1.0);
   constexpr double kChiSquared1 = 10.83;
   statistic = noise2 > 0.0 ? std::max((best.cost - delayed.cost) / noise2, 0.0) : 0.0;
@@ -606,10 +623,11 @@ IdentificationResult identify(const IdentRecord& record, const BallBeamParams& i
     }
   }
 
-  Fit fit(record, initial, options.cancelled);
+  Fit fit(record, initial, options);
   const std::vector<Piece> first_pieces = pieces_over(record, 0, split, rows_per, rows_per);
-  const Theta first =
-      feasible(theta_of(initial, options.initial_offset_rad, options.initial_delay_s));
+  Theta first = theta_of(initial, options.initial_offset_rad, options.initial_delay_s);
+  first[kGain] = options.initial_gain;
+  first = feasible(first);
   IdentificationResult result;
   {
     std::vector<Piece> p = first_pieces;
@@ -633,12 +651,14 @@ IdentificationResult identify(const IdentRecord& record, const BallBeamParams& i
   // At the coarse step: a parameter moves the residuals if a change of a few per cent does.
   const Eigen::MatrixXd jp =
       projected_jacobian(fit, t, pieces, r, kDeltas.front(), delay_found, free);
-  const double dof = residual_dof(static_cast<std::size_t>(r.size()), pieces.size(), delay_found);
+  const double dof =
+      residual_dof(fit, static_cast<std::size_t>(r.size()), pieces.size(), delay_found);
   const double s2 = r.squaredNorm() / std::max(dof, 1.0);
   const std::array<double, kCount> sigma = sigmas(jp, free, s2);
 
   result.plant = params_of(initial, t);
   result.level_offset_rad = t[kOffset];
+  result.command_gain = t[kGain];
   result.delay_s = t[kDelay];
   result.noise_m = std::sqrt(s2);
   result.fit_rms_m = rms(r);
@@ -681,6 +701,9 @@ IdentificationResult identify(const IdentRecord& record, const BallBeamParams& i
       "sensor.noise_cm", "cm", result.noise_m * kCmPerM,
       result.noise_m * kCmPerM / std::sqrt(2.0 * std::max(dof, 1.0)), true, 0.0});
   add(kDelay, "sensor.delay_s", "s", 1.0);
+  if (options.fit_gain) {
+    add(kGain, "command_gain", "", 1.0);
+  }
   // A rate limit the record never reached is not identified: the initial value stays.
   if (!rate_bound) {
     result.plant.servo_rate_limit_rad_s = initial.servo_rate_limit_rad_s;

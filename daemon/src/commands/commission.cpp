@@ -401,18 +401,24 @@ void check_options(const CommissionOptions& options) {
   }
 }
 
-/// Step 1: records until one fits (options.attempts at most), saved in state/identification/.
-RigIdentification identify_step(const CommissionOptions& options, const ServeConfig& rig,
-                                std::ostream& out) {
-  out << "step 1 of 4, identify: the ball to rest mid-beam, then " << fixed(options.duration_s, 0)
-      << " s of excitation at 20 ms\n"
-      << std::flush;
+/// A linkage the fit found this far from the calibration's was recorded with a loop gain that
+/// far off (the LQR's, the excitation's steps): corrected, the record is taken again. Nearer,
+/// the record stands: the fit's gain is itself off by up to 10 % on a rig with friction, and a
+/// record again would move the ratio by that much at random rather than closer (docs/MODEL.md,
+/// "The linkage").
+constexpr double kRecordAgainGainShare = 0.25;
+/// How many records a linkage that far off may take.
+constexpr int kLinkageRecords = 3;
+
+/// Step 1's records until one fits (options.attempts at most).
+RigIdentification fitted_record(const CommissionOptions& options, const ServeConfig& rig,
+                                int first_seed_offset, std::ostream& out) {
   RigIdentification id;
   for (int attempt = 1; attempt <= options.attempts; ++attempt) {
     ExcitationParams excitation;
     excitation.duration_s = options.duration_s;
     excitation.seed = static_cast<std::uint64_t>(rig.experiment.run.seed) +
-                      static_cast<std::uint64_t>(attempt - 1);
+                      static_cast<std::uint64_t>(first_seed_offset + attempt - 1);
     try {
       id = identify_rig(rig, excitation, out);
     } catch (const Error& e) {
@@ -432,6 +438,37 @@ RigIdentification identify_step(const CommissionOptions& options, const ServeCon
   if (!id.poor.empty()) {
     throw step_failed(1, "no record of " + std::to_string(options.attempts) +
                              " fitted well (the last: " + id.poor + ")");
+  }
+  return id;
+}
+
+/// Step 1: records until one fits, saved in state/identification/; the linkage ratio and level
+/// the fit found corrected in calibration.json (the first calibration kept in commissioning/),
+/// and the record taken again while they were far off.
+RigIdentification identify_step(const CommissionOptions& options, const ServeConfig& rig,
+                                std::ostream& out) {
+  out << "step 1 of 4, identify: the ball to rest mid-beam, then " << fixed(options.duration_s, 0)
+      << " s of excitation at 20 ms\n"
+      << std::flush;
+  const fs::path keep_as = fs::path(rig.state_dir) / "commissioning" / "calibration.before.json";
+  RigIdentification id;
+  for (int record = 1; record <= kLinkageRecords; ++record) {
+    id = fitted_record(options, rig, (record - 1) * options.attempts, out);
+    const bool far_off = std::abs(id.result.command_gain - 1.0) > kRecordAgainGainShare;
+    // The first calibration is the one kept: a second correction must not overwrite it.
+    save_corrected_linkage(id, rig, record == 1 ? std::optional(keep_as) : std::nullopt, out);
+    if (!far_off) {
+      break;
+    }
+    if (record == kLinkageRecords) {
+      throw step_failed(1, "the linkage still moved by more than " +
+                               fixed(100.0 * kRecordAgainGainShare, 0) + " % after " +
+                               std::to_string(kLinkageRecords) +
+                               " records: is the linkage loose, or the ball slipping?");
+    }
+    out << "  the linkage was far from the calibration's: the record again with the corrected "
+           "one\n"
+        << std::flush;
   }
   const fs::path identified = fs::path(rig.state_dir) / "identification";
   write_identification(identified, id.rig.record, id.result, id.doc);

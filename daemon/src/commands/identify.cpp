@@ -11,6 +11,7 @@
 
 #include "commands/experiment.hpp"
 #include "commands/rig_excitation.hpp"
+#include "common/atomic_file.hpp"
 #include "common/error.hpp"
 #include "common/text_format.hpp"
 #include "config/serve_config.hpp"
@@ -82,8 +83,9 @@ void print_report(const json& doc, const std::string& out_dir, std::ostream& out
       << "| parameter | fitted | ± 1 sigma | from | truth |\n|---|---|---|---|---|\n";
   for (const auto& p : doc.at("parameters")) {
     const bool excited = p.at("excited").get<bool>();
-    out << "| " << p.at("key").get<std::string>() << " (" << p.at("unit").get<std::string>()
-        << ") | " << fixed(p.at("value").get<double>(), 4) << " | "
+    const auto unit = p.at("unit").get<std::string>();
+    out << "| " << p.at("key").get<std::string>() << (unit.empty() ? "" : " (" + unit + ")")
+        << " | " << fixed(p.at("value").get<double>(), 4) << " | "
         << (excited ? fixed(p.at("sigma").get<double>(), 4) : std::string("not excited")) << " | "
         << (p.at("initial").is_null() ? std::string("-") : fixed(p.at("initial").get<double>(), 4))
         << " | "
@@ -103,7 +105,8 @@ void print_report(const json& doc, const std::string& out_dir, std::ostream& out
           << fixed(profile.at("plant.breakaway_friction_cm_s2").get<double>(), 2)
           << " cm/s^2, the least the model allows, not the default\n";
     }
-    if (p.at("key") == "level_offset_deg" && std::abs(p.at("value").get<double>()) > 0.5) {
+    if (p.at("key") == "level_offset_deg" && std::abs(p.at("value").get<double>()) > 0.5 &&
+        !doc.contains("linkage")) {
       out << "the beam is " << fixed(p.at("value").get<double>(), 2)
           << " deg off level at a commanded 0: calibrate the level again (qbeamd calibrate)\n";
     }
@@ -133,6 +136,12 @@ void report_rig_record(const RigRecord& rig, std::ostream& out) {
   }
 }
 
+/// "the beam turned 0.224 of each commanded degree, 1.02 deg off level at 0".
+std::string linkage_text(const RigIdentification& id) {
+  return "the beam turned " + fixed(id.result.command_gain, 3) + " of each commanded degree, " +
+         fixed(id.result.level_offset_rad * kDegPerRad, 2) + " deg off level at 0";
+}
+
 }  // namespace
 
 ServeConfig serve_config_for_rig(const IdentifyCommandOptions& options) {
@@ -160,15 +169,71 @@ RigIdentification identify_rig(const ServeConfig& rig_config, const ExcitationPa
   report_rig_record(out.rig, progress);
   IdentifyOptions fit;
   fit.initial_delay_s = rig_config.experiment.sensor.delay_s;
+  fit.fit_gain = true;  // the linkage ratio, from the ball's acceleration under the steps
   try {
     out.result = identify(out.rig.record, rig_config.experiment.plant, fit);
   } catch (const std::invalid_argument& e) {
     throw UsageError{std::string("identify: ") + e.what() + " (nothing saved)"};
   }
-  out.doc =
-      identification_json(out.rig.record, out.result, std::nullopt, 0.0, out.rig.angle_limit_rad);
+  const double configured_rad = rig_config.experiment.plant.angle_limit_rad;
+  out.linkage_corrected = std::abs(out.result.command_gain - 1.0) > kLinkageTolerance ||
+                          std::abs(out.result.level_offset_rad * kDegPerRad) > kLevelToleranceDeg;
+  out.corrected = out.linkage_corrected
+                      ? with_identified_linkage(out.rig.calibration, out.result.command_gain,
+                                                out.result.level_offset_rad, configured_rad)
+                      : out.rig.calibration;
+  const double length_m = rig_config.experiment.plant.beam_length_m;
+  if (const auto error = validate(out.corrected, length_m, configured_rad)) {
+    throw SerialError{"identify: the linkage the fit found (" + linkage_text(out) +
+                      ") is not one the servo can drive: " + *error + "; nothing saved"};
+  }
+  // The profile's angle limit is the corrected calibration's: what the rig's daemon will hold.
+  out.doc = identification_json(out.rig.record, out.result, std::nullopt, 0.0,
+                                effective_angle_limit_rad(out.corrected, configured_rad));
+  out.doc["linkage"] = {{"command_gain", out.result.command_gain},
+                        {"level_offset_deg", out.result.level_offset_rad * kDegPerRad},
+                        {"corrected", out.linkage_corrected},
+                        {"before",
+                         {{"deg_per_beam_deg", out.rig.calibration.servo_deg_per_beam_deg},
+                          {"level_deg", out.rig.calibration.servo_level_deg}}},
+                        {"after",
+                         {{"deg_per_beam_deg", out.corrected.servo_deg_per_beam_deg},
+                          {"level_deg", out.corrected.servo_level_deg},
+                          {"beam_limit_deg", out.corrected.beam_limit_deg}}}};
   out.poor = poor_fit(out.doc, out.rig.end_stop_readings);
   return out;
+}
+
+void save_corrected_linkage(const RigIdentification& id, const ServeConfig& rig_config,
+                            const std::optional<std::filesystem::path>& keep_as,
+                            std::ostream& out) {
+  const Calibration& before = id.rig.calibration;
+  if (!id.linkage_corrected) {
+    out << "  linkage: the calibration's " << fixed(before.servo_deg_per_beam_deg, 2)
+        << " servo degrees per beam degree and level at " << fixed(before.servo_level_deg, 1)
+        << " deg agree with the rig's (" << linkage_text(id) << ")\n";
+    return;
+  }
+  const std::filesystem::path file =
+      std::filesystem::path(rig_config.state_dir) / "calibration.json";
+  if (keep_as) {
+    std::error_code ec;
+    std::filesystem::create_directories(keep_as->parent_path(), ec);
+    write_file_atomically(*keep_as, calibration_to_json(before).dump(2) + "\n");
+  }
+  write_file_atomically(file, calibration_to_json(id.corrected).dump(2) + "\n");
+  out << "  linkage corrected (" << linkage_text(id)
+      << "): " << fixed(before.servo_deg_per_beam_deg, 2) << " -> "
+      << fixed(id.corrected.servo_deg_per_beam_deg, 2) << " servo degrees per beam degree, level "
+      << fixed(before.servo_level_deg, 1) << " -> " << fixed(id.corrected.servo_level_deg, 1)
+      << " deg"
+      << (id.corrected.beam_limit_deg > 0.0
+              ? ", angle limit " + fixed(id.corrected.beam_limit_deg, 1) + " deg (what it reaches)"
+              : std::string())
+      << (id.rig.saved_calibration ? "" : "; there was no calibration.json: the default's") << "; "
+      << file.string() << " saved"
+      << (keep_as ? ", the one before as " + keep_as->string() : std::string()) << "\n"
+      << std::flush;
 }
 
 int run_identify_command(const IdentifyCommandOptions& options, std::ostream& out) {
@@ -229,6 +294,8 @@ int run_identify_command(const IdentifyCommandOptions& options, std::ostream& ou
                         "; take the record again with the ball on the beam and free to roll"};
     }
     save_and_report(rig.rig.record, rig.result, rig.doc);
+    save_corrected_linkage(rig, *rig_config,
+                           std::filesystem::path(out_dir) / "calibration.before.json", progress);
     return 0;
   }
   // The fit starts from the declared defaults; what it does not fit (length, limits, the

@@ -46,7 +46,24 @@ struct RigIdentification {
   IdentificationResult result;
   nlohmann::json doc;
   std::string poor;
+  /// The record's calibration with the linkage the fit found (with_identified_linkage); the
+  /// profile's angle limit is what it reaches. The same as rig.calibration when the fit's gain
+  /// and level offset were within kLinkageTolerance and kLevelTolerance of the calibration's.
+  Calibration corrected;
+  bool linkage_corrected = false;
 };
+
+/// A linkage ratio the fit finds within this share of the calibration's is left as it is: the
+/// fit's own error on a rig with friction is 2–4 % (docs/MODEL.md, "The linkage").
+inline constexpr double kLinkageTolerance = 0.05;
+/// A level offset the fit finds within this is left as it is.
+inline constexpr double kLevelToleranceDeg = 0.2;
+
+/// Saves `id.corrected` as the state directory's calibration.json when the fit corrected it,
+/// the one before kept as `keep_as` when given; says what changed beside what the calibration
+/// (the person's answer, or the default) had.
+void save_corrected_linkage(const RigIdentification& id, const ServeConfig& rig_config,
+                            const std::optional<std::filesystem::path>& keep_as, std::ostream& out);
 
 /// Brings the ball to rest mid-beam, records `excitation` on the rig of `rig_config` (progress
 /// on `progress`) and fits the model, starting from the configured one. Saves nothing.

@@ -127,7 +127,8 @@ RigRecord record_excitation_on_rig(const ServeConfig& config, const ExcitationPa
                                    double connect_timeout_s, std::ostream& out) {
   const SignalWatch signals;
   RigRecord result;
-  const Calibration calibration = rig_calibration(config, result.saved_calibration, out);
+  result.calibration = rig_calibration(config, result.saved_calibration, out);
+  const Calibration& calibration = result.calibration;
   result.angle_limit_rad =
       effective_angle_limit_rad(calibration, config.experiment.plant.angle_limit_rad);
   out << "connecting to " << config.serial << " (the board resets; a few seconds)...\n"

@@ -8,6 +8,7 @@
 #include <string>
 
 #include "config/serve_config.hpp"
+#include "plant/firmata/calibration.hpp"
 #include "qbeam/core/identification.hpp"
 #include "report/identification_files.hpp"
 
@@ -22,6 +23,7 @@ struct RigRecord {
   int late_periods = 0;            ///< started more than a tenth of a period late
   double worst_late_s = 0.0;
   bool saved_calibration = false;  ///< calibration.json was found in the state directory
+  Calibration calibration;         ///< the one the record was taken with (saved, or default)
   double angle_limit_rad = 0.0;    ///< the rig's: configured, or its calibration's if smaller
   double centring_s = 0.0;         ///< how long the LQR took to bring the ball to rest mid-beam
   /// The readings of the record that lay within kEndStopMarginM of an end: the ball touched a

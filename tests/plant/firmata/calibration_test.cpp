@@ -49,6 +49,38 @@ TEST(Calibration, ServoCommandsAreMicrosecondsFrom544On) {
   EXPECT_EQ(c.servo_wire_value(5.0), 5);  // below 544 µs StandardFirmata takes degrees
 }
 
+// Eq. I1 read back: a rig whose linkage is 4.5:1 with the beam level at servo 93°, calibrated
+// as the default's 1:1 at 90° (either sign). What the fit sees is the beam turning 1/4.5 of each
+// commanded degree and 3/4.5 deg off level; the corrected calibration commands the rig's beam
+// angles exactly, and its angle limit is what the servo reaches from 93° (87/4.5 = 19.3°).
+TEST(Calibration, TheIdentifiedLinkageMakesCommandsTheRigsBeamAngles) {
+  constexpr double kRad = 3.14159265358979323846 / 180.0;
+  for (const int sign : {1, -1}) {
+    SCOPED_TRACE(sign);
+    Calibration c = default_calibration(kLength);
+    c.sign = sign;
+    const double rig_ratio = 4.5;
+    const double rig_level_deg = 93.0;
+    // The rig's beam angle for a servo angle, and what c commands for a beam angle.
+    auto beam_rad = [&](const Calibration& cal, double commanded_rad) {
+      return sign * (cal.servo_deg(commanded_rad) - rig_level_deg) / rig_ratio * kRad;
+    };
+    const double gain = (beam_rad(c, 5.0 * kRad) - beam_rad(c, -5.0 * kRad)) / (10.0 * kRad);
+    const double offset_rad = beam_rad(c, 0.0);
+    EXPECT_NEAR(gain, 1.0 / 4.5, 1e-12);
+    const Calibration corrected = with_identified_linkage(c, gain, offset_rad, kLimit);
+    EXPECT_NEAR(corrected.servo_deg_per_beam_deg, 4.5, 1e-12);
+    EXPECT_NEAR(corrected.servo_level_deg, 93.0, 1e-12);
+    for (const double deg : {-15.0, 0.0, 7.0, 19.0}) {
+      EXPECT_NEAR(beam_rad(corrected, deg * kRad), deg * kRad, 1e-9) << deg;
+    }
+    EXPECT_DOUBLE_EQ(corrected.beam_limit_deg, 19.3);
+    EXPECT_EQ(validate(corrected, kLength, kLimit), std::nullopt);
+    // A linkage that reaches the configured limit keeps none of its own.
+    EXPECT_DOUBLE_EQ(with_identified_linkage(c, 1.0 / 2.0, offset_rad, kLimit).beam_limit_deg, 0.0);
+  }
+}
+
 TEST(Calibration, RoundTripsThroughJson) {
   Calibration c = default_calibration(kLength);
   c.points[0] = {87.0, 0.0};

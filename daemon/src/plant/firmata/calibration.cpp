@@ -76,6 +76,26 @@ double effective_angle_limit_rad(const Calibration& c, double configured_rad) {
                                 : configured_rad;
 }
 
+Calibration with_identified_linkage(Calibration c, double command_gain, double level_offset_rad,
+                                    double configured_limit_rad) {
+  // The beam's angle for a command u: s (servo - L_rig) / R_rig with servo = L + s R u, so
+  // gain = R / R_rig and offset = s (L - L_rig) / R_rig.
+  // Rounded to what a person reads: a thousandth of the ratio, a hundredth of a servo degree.
+  c.servo_deg_per_beam_deg = std::round(c.servo_deg_per_beam_deg / command_gain * 1e3) / 1e3;
+  c.servo_level_deg =
+      std::clamp(std::round((c.servo_level_deg - static_cast<double>(c.sign) * level_offset_rad *
+                                                     kDegPerRad * c.servo_deg_per_beam_deg) *
+                            1e2) /
+                     1e2,
+                 0.0, kServoMaxDeg);
+  c.beam_limit_deg = 0.0;
+  const double reach_deg = reachable_beam_deg(c);
+  if (reach_deg < configured_limit_rad * kDegPerRad) {
+    c.beam_limit_deg = std::floor(reach_deg * 10.0) / 10.0;
+  }
+  return c;
+}
+
 std::optional<std::string> validate(const Calibration& calibration, double beam_length_m,
                                     double configured_limit_rad) {
   const Calibration& c = calibration;

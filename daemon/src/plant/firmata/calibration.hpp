@@ -53,6 +53,16 @@ Calibration default_calibration(double beam_length_m);
 [[nodiscard]] double effective_angle_limit_rad(const Calibration& calibration,
                                                double configured_rad);
 
+/// The calibration corrected by what an identification on the rig found (docs/MODEL.md, eq. I1):
+/// the beam turned `command_gain` times the angle commanded through `c`, plus `level_offset_rad`.
+/// The linkage ratio becomes servo_deg_per_beam_deg / command_gain (to 0.001), the level moves by
+/// the offset's servo degrees (to 0.01°), and beam_limit_deg is what the servo then reaches (tenths
+/// of a degree, rounded down) when that is short of `configured_limit_rad`, else 0. Check it with
+/// validate().
+[[nodiscard]] Calibration with_identified_linkage(Calibration c, double command_gain,
+                                                  double level_offset_rad,
+                                                  double configured_limit_rad);
+
 /// The sentence naming what is wrong, or nothing. The servo must reach ± the effective angle
 /// limit (`configured_limit_rad`, or the calibration's smaller beam_limit_deg).
 std::optional<std::string> validate(const Calibration& calibration, double beam_length_m,

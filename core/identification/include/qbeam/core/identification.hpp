@@ -79,11 +79,12 @@ class Excitation {
   int rested_periods_ = 0;  ///< centre(): consecutive readings within the tolerance
 };
 
-/// Records an excitation on the simulated rig `truth`; `level_offset_rad` is added to every
-/// command the rig receives (a beam that is not level at a commanded 0, as a miscalibrated rig).
+/// Records an excitation on the simulated rig `truth`. The rig's beam turns `command_gain`
+/// times the angle commanded, plus `level_offset_rad` (a miscalibrated rig: a linkage ratio off
+/// by the factor 1/command_gain, a beam that is not level at a commanded 0).
 IdentRecord record_excitation(const ExcitationParams& params, const BallBeamParams& truth,
                               const SensorParams& sensor, double level_offset_rad,
-                              std::uint64_t seed);
+                              std::uint64_t seed, double command_gain = 1.0);
 
 struct IdentifyOptions {
   double segment_s = 1.0;             ///< the record is fitted in pieces this long
@@ -92,6 +93,10 @@ struct IdentifyOptions {
   int max_iterations = 40;            ///< Levenberg–Marquardt
   double initial_offset_rad = 0.0;    ///< where the level offset's fit starts
   double initial_delay_s = 0.0;       ///< where the transport delay's fit starts
+  /// Also fit the command's gain: how far the beam turns per radian commanded (the calibration's
+  /// linkage ratio over the rig's, eq. I1 of docs/MODEL.md); held at 1 when false.
+  bool fit_gain = false;
+  double initial_gain = 1.0;  ///< where the gain's fit starts
   /// Asked before every iteration: true ends the fit with IdentificationCancelled (a daemon
   /// shutting down).
   std::function<bool()> cancelled;
@@ -117,6 +122,9 @@ struct IdentificationResult {
   BallBeamParams plant;           ///< the initial parameters with the fitted ones replaced
   double noise_m = 0.0;           ///< the sensor's noise: the fit's residual
   double level_offset_rad = 0.0;  ///< the beam's angle when level is commanded
+  /// The beam's turn per radian commanded (IdentifyOptions::fit_gain; else 1): with the
+  /// calibration's linkage ratio R the rig's is R / command_gain.
+  double command_gain = 1.0;
   /// The transport delay from a command in the record to the reading it shows in: the servo's
   /// pipeline and the sensor's together (a profile holds it as sensor.delay_s).
   double delay_s = 0.0;
