@@ -31,9 +31,11 @@ endfunction()
 # Real-time building blocks: rings with one end per thread, seqlocks, histograms, the FIFO thread.
 qbeam_daemon_library(qbeam_rt FOLDER rt SOURCES src/rt/thread.cpp
   DEPENDS qbeam::core_base Threads::Threads)
-# Clock, units' text, log lines, atomic files, trial ids, errors, the mode names.
+# Clock, units' text, log lines, atomic files, blocked signals, child processes, trial ids,
+# errors, the mode names.
 qbeam_daemon_library(qbeam_common FOLDER common
-  SOURCES src/common/atomic_file.cpp src/common/child_process.cpp src/common/clock.cpp
+  SOURCES src/common/atomic_file.cpp src/common/blocked_signals.cpp src/common/child_process.cpp
+          src/common/clock.cpp
           src/common/log.cpp
           src/common/trial_id.cpp
   DEPENDS qbeam::core)

@@ -1,9 +1,10 @@
 // qbeamd commission: from a board nobody tuned for to a learned controller holding its ball, with
 // nobody touching it. On the fake Uno and on the emulated Uno (the real StandardFirmata, with a
 // bench rig's play, dead band, bowed rail and wiper dropouts), each behind a plant unlike the
-// default one, the ball starting at the 40 cm end stop where calibration leaves it; then the rig's
-// daemon started as a person would start it, which must run on the commissioned model and resume
-// with what was learned.
+// default one, the ball starting at the 40 cm end stop where calibration leaves it, and a linkage
+// the calibration does not know (it has the default 1:1 with the level at 90°); then the rig's
+// daemon started as a person would start it, which must run on the commissioned model and
+// calibration and resume with what was learned.
 #include <gtest/gtest.h>
 #include <netinet/in.h>
 #include <sys/socket.h>
@@ -83,6 +84,10 @@ void CommissionOnBoard::commission_and_serve(test::BoardKind kind) {
   const auto& rig = kind == test::BoardKind::fake ? kLightRig : kStickyRig;
   ASSERT_FALSE(experiment_params().apply(options.config, rig)) << "the rig's keys";
   const auto state = dir_ / "state";
+  // A 2:1 linkage levelled at 91° (the fit's first record is 50 % off: recorded again), and a
+  // 1.25:1 one at 92° (20 % off: corrected from the first record).
+  options.linkage =
+      kind == test::BoardKind::fake ? test::Linkage{2.0, 91.0} : test::Linkage{1.25, 92.0};
   if (kind == test::BoardKind::uno) {
     options.flaws = bench_flaws();
     std::filesystem::create_directories(state);
@@ -101,13 +106,24 @@ void CommissionOnBoard::commission_and_serve(test::BoardKind kind) {
   std::cout << run.out << run.err;
   ASSERT_EQ(run.status, 0) << run.out << run.err;
   for (const char* said :
-       {"step 1 of 4, identify", "the ball rested at the middle after", "step 2 of 4, learn",
-        "passed the gate on the profile", "step 3 of 4, deploy", "passed the gate on the daemon's",
-        "step 4 of 4, verify on the rig", "in the goal state after", "commissioned in"}) {
+       {"step 1 of 4, identify", "the ball rested at the middle after", "linkage corrected",
+        "step 2 of 4, learn", "passed the gate on the profile", "step 3 of 4, deploy",
+        "passed the gate on the daemon's", "step 4 of 4, verify on the rig",
+        "in the goal state after", "commissioned in"}) {
     EXPECT_NE(run.out.find(said), std::string::npos) << said << "\n" << run.out;
   }
-  // The beam is level: the rig's daemon levelled it when it stopped.
-  EXPECT_NEAR(board->servo_deg(), 90.0, 0.5);
+  EXPECT_EQ(run.out.find("the record again with the corrected one") != std::string::npos,
+            kind == test::BoardKind::fake)
+      << run.out;
+  // calibration.json has the rig's linkage now, within the fit's 10 % (docs/MODEL.md, "The
+  // linkage"), and its level; the one before is kept.
+  const json calibration = json::parse(std::ifstream(state / "calibration.json")).at("servo");
+  EXPECT_NEAR(calibration.at("deg_per_beam_deg").get<double>(),
+              options.linkage.servo_deg_per_beam_deg, 0.1 * options.linkage.servo_deg_per_beam_deg);
+  EXPECT_NEAR(calibration.at("level_deg").get<double>(), options.linkage.servo_level_deg, 0.5);
+  EXPECT_TRUE(std::filesystem::exists(state / "commissioning" / "calibration.before.json"));
+  // The beam is level: the rig's daemon levelled it, at the rig's level, when it stopped.
+  EXPECT_NEAR(board->servo_deg(), options.linkage.servo_level_deg, 0.5);
 
   // What the rig's daemon is to run from now on, with the figures.
   const json commissioned = json::parse(std::ifstream(state / "commissioning" / "serve.json"));

@@ -121,6 +121,13 @@ def run_rig(build, firmware, index, name, plant, flaws, args):
         servo = json.load(f).get("servo", {})
     row["ratio"] = servo.get("deg_per_beam_deg", 1.0)
     row["level"] = servo.get("level_deg", 90.0)
+    # The last record's own estimate (not applied when within 5 % of the calibration's).
+    try:
+        with open(os.path.join(state, "identification", "identification.json")) as f:
+            linkage = json.load(f)["linkage"]
+        row["fitted_ratio"] = linkage["before"]["deg_per_beam_deg"] / linkage["command_gain"]
+    except (OSError, KeyError):
+        row["fitted_ratio"] = None
     if run.returncode == 0:
         with open(os.path.join(state, "commissioning", "serve.json")) as f:
             row["report"] = json.load(f)
@@ -161,7 +168,9 @@ def main():
         rig = f"{p['v']}, {p['r']}, {p['b']}, {p['rate']}, {p['lag']}"
         error = 100 * (row["ratio"] / p["ratio"] - 1)
         errors.append(abs(error))
-        rig += (f" | {p['ratio']}, {row['ratio']:.2f} ({error:+.1f} %) | "
+        fitted = ("" if row["fitted_ratio"] is None else
+                  f"; the last fit's {100 * (row['fitted_ratio'] / p['ratio'] - 1):+.1f} %")
+        rig += (f" | {p['ratio']}, {row['ratio']:.2f} ({error:+.1f} %{fitted}) | "
                 f"{p['level']}, {row['level']:.1f}")
         if row["status"] == 0:
             r = row["report"]

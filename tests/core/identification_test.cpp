@@ -162,6 +162,44 @@ TEST(Identification, ALinkageFourAndAHalfTimesOffComesWithinSixPercentOnTheSecon
   (void)fitted_gain(sticky_rig(1.0 / 4.5 / first), 8, 0.06);
 }
 
+// Centring before the record on a rig whose linkage the calibration understates fourfold (the
+// beam turns a quarter of each commanded degree: a 4:1 linkage calibrated 1:1), with the stickiest
+// rig of docs/BENCH.md's commissioning table (viscous 6 1/s, rolling 20 and breakaway 35 cm/s^2,
+// lag 0.03 s, 500 deg/s) and a 25 ms delay, the ball starting at the 0 cm end stop: the LQR alone
+// keeps it creeping a centimetre off the middle for the whole 30 s (as the emulated Uno's sticky
+// rigs did), so centre() scales its angle up while the ball stays put off the middle.
+int periods_to_centre(double max_boost, double& boost) {
+  BallBeamParams truth;
+  truth.viscous_friction_per_s = 6.0;
+  truth.coulomb_friction_m_s2 = 0.20;
+  truth.breakaway_friction_m_s2 = 0.35;
+  truth.servo_time_constant_s = 0.03;
+  truth.servo_rate_limit_rad_s = 500.0 * kRadPerDeg;
+  SensorParams sensor;
+  sensor.delay_s = 0.025;
+  SimulatedRig rig(truth, sensor, 3);
+  rig.place_ball(0.0);
+  ExcitationParams params;
+  params.centre_max_boost = max_boost;
+  Excitation excitation(params, BallBeamParams{}, sensor);
+  int k = 0;
+  for (; !excitation.centred() && k < excitation.centre_timeout_periods(); ++k) {
+    rig.advance(params.period_s, 0.25 * excitation.centre(rig.measure()));
+  }
+  boost = excitation.boost();
+  return excitation.centred() ? k : -1;
+}
+
+TEST(Excitation, CentringScalesTheLqrUpWhenTheBallStaysPutOffTheMiddle) {
+  double boost = 0.0;
+  EXPECT_EQ(periods_to_centre(1.0, boost), -1) << "centred without scaling";
+  EXPECT_EQ(boost, 1.0);
+  const int periods = periods_to_centre(6.0, boost);
+  std::printf("centred in %d periods, the LQR's angle scaled %.2f times\n", periods, boost);
+  EXPECT_GT(periods, 0);
+  EXPECT_GT(boost, 1.0);
+}
+
 // Without fit_gain the gain is held at 1 and is not among the parameters.
 TEST(Identification, HoldsTheGainAtOneUnlessAskedToFitIt) {
   Truth truth;

@@ -34,9 +34,23 @@ int Excitation::periods() const {
 
 double Excitation::centre(const Measurement& measurement) {
   const Observation obs = estimator_.update(measurement);
-  const bool near = std::abs(measurement.position_m - middle_m_) <= params_.centre_tolerance_m;
+  const double x = measurement.position_m;
+  const bool near = std::abs(x - middle_m_) <= params_.centre_tolerance_m;
   rested_periods_ = near ? rested_periods_ + 1 : 0;
-  return std::clamp(lqr_.update(obs, params_.period_s), -limit_rad_, limit_rad_);
+  // A ball that stays put away from the middle: the beam turns less than the LQR thinks.
+  window_min_m_ = window_periods_ == 0 ? x : std::min(window_min_m_, x);
+  window_max_m_ = window_periods_ == 0 ? x : std::max(window_max_m_, x);
+  window_all_near_ = (window_periods_ == 0 || window_all_near_) && near;
+  if (++window_periods_ >=
+      static_cast<int>(std::lround(params_.centre_rest_s / params_.period_s))) {
+    // At rest (or creeping within the tolerance's width) but not all of it near the middle.
+    const bool at_rest = window_max_m_ - window_min_m_ <= params_.centre_tolerance_m;
+    if (at_rest && !window_all_near_) {
+      boost_ = std::min(boost_ * params_.centre_boost, params_.centre_max_boost);
+    }
+    window_periods_ = 0;
+  }
+  return std::clamp(boost_ * lqr_.update(obs, params_.period_s), -limit_rad_, limit_rad_);
 }
 
 bool Excitation::centred() const {
@@ -49,7 +63,7 @@ int Excitation::centre_timeout_periods() const {
 
 double Excitation::command(const Measurement& measurement) {
   const Observation obs = estimator_.update(measurement);
-  const double base = lqr_.update(obs, params_.period_s);
+  const double base = boost_ * lqr_.update(obs, params_.period_s);
   step_left_s_ -= params_.period_s;
   if (step_left_s_ <= 0.0) {
     // Full steps (the servo's lag and rate limit, the viscous friction), a fifth of one and

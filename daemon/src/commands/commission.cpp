@@ -23,6 +23,7 @@
 #include "commands/experiment_report.hpp"
 #include "commands/identify.hpp"
 #include "common/atomic_file.hpp"
+#include "common/blocked_signals.hpp"
 #include "common/child_process.hpp"
 #include "common/error.hpp"
 #include "common/text_format.hpp"
@@ -117,13 +118,7 @@ class RigDaemon {
 /// takes them itself: it levels the beam and the step fails.
 class StopOnSignal {
  public:
-  StopOnSignal() {
-    sigemptyset(&signals_);
-    sigaddset(&signals_, SIGINT);
-    sigaddset(&signals_, SIGTERM);
-    pthread_sigmask(SIG_BLOCK, &signals_, &old_);
-    watcher_ = std::thread([this] { watch(); });
-  }
+  StopOnSignal() : watcher_([this] { watch(); }) {}
   StopOnSignal(const StopOnSignal&) = delete;
   StopOnSignal& operator=(const StopOnSignal&) = delete;
   StopOnSignal(StopOnSignal&&) = delete;
@@ -131,14 +126,12 @@ class StopOnSignal {
   ~StopOnSignal() {
     done_.store(true);
     watcher_.join();
-    pthread_sigmask(SIG_SETMASK, &old_, nullptr);
   }
 
  private:
   void watch() {
     while (!done_.load()) {
-      timespec wait{0, 100'000'000};
-      if (sigtimedwait(&signals_, nullptr, &wait) <= 0) {
+      if (signals_.wait(0.1) == 0) {
         continue;
       }
       if (const pid_t rig = g_rig_daemon.load(); rig > 0) {
@@ -157,8 +150,7 @@ class StopOnSignal {
     }
   }
 
-  sigset_t signals_{};
-  sigset_t old_{};
+  const BlockedSignals signals_{SIGINT, SIGTERM};  // before the watcher starts: it inherits them
   std::atomic<bool> done_{false};
   std::thread watcher_;
 };
@@ -319,17 +311,6 @@ struct Learned {
   double wall_s = 0.0;
 };
 
-ServeOptions rig_serve_options(const CommissionOptions& options, const std::string& state_dir) {
-  ServeOptions serve;
-  serve.config_file = options.config_file;
-  serve.state_dir = state_dir;
-  serve.plant = "firmata";
-  serve.serial = options.serial;
-  serve.http = "off";
-  serve.assignments = options.assignments;
-  return serve;
-}
-
 /// The presets commission tries, in order: the one asked for, else the paper's, then the fine one
 /// (position and velocity, 0.1 s) when the paper's controllers fail the gate or the rig.
 std::vector<std::string> presets_to_try(const CommissionOptions& options) {
@@ -339,9 +320,9 @@ std::vector<std::string> presets_to_try(const CommissionOptions& options) {
 
 /// Step 2 with one preset: nothing when no learned controller passed the gate on the profile.
 std::optional<Learned> learn_on_profile(const CommissionOptions& options,
-                                        const std::string& state_dir, const fs::path& profile,
+                                        const IdentifyCommandOptions& rig, const fs::path& profile,
                                         const std::string& preset, std::ostream& out) {
-  ServeOptions serve = rig_serve_options(options, state_dir);
+  ServeOptions serve = rig_serve_options(rig);
   serve.preset = preset;
   serve.plant_profile = profile.string();
   ExperimentConfig config = build_serve_config(serve).experiment;
@@ -551,15 +532,16 @@ Verified verify_step(ApiClient& api, const Learned& learned, double hold_s,
 
 /// commissioning/serve.json: what the rig's daemon runs from now on, and every figure.
 json commissioned_report(const Learned& learned, const RigIdentification& id,
-                         const fs::path& profile, const Verified& verified, double deployed_s,
-                         double total_s) {
+                         const Verified& verified, double deployed_s, double total_s) {
   json report{
       {"preset", learned.preset},
       {"seed", learned.result.config.run.seed},
-      {"profile", json::parse(read_text_file(profile))},
+      {"profile", id.doc.at("profile")},  // what identification/profile.json was written from
       {"mode", learned.result.rounds.passed_by},
       {"identification",
-       {{"validation_rms_cm", id.doc.at("validation_rms_cm")}, {"centring_s", id.rig.centring_s}}},
+       {{"validation_rms_cm", id.doc.at("validation_rms_cm")},
+        {"centring_s", id.rig.centring_s},
+        {"linkage", id.doc.at("linkage")}}},
       {"learning",
        {{"rounds", learned.result.rounds.rounds},
         {"trials", learned.result.rounds.trials},
@@ -690,7 +672,7 @@ int run_commission_command(const CommissionOptions& options, std::ostream& out) 
   for (std::size_t i = 0; i < presets.size(); ++i) {
     out << "step 2 of 4, learn in simulation on the profile until a controller passes the gate\n"
         << std::flush;
-    learned = learn_on_profile(options, state.string(), profile, presets[i], out);
+    learned = learn_on_profile(options, identify, profile, presets[i], out);
     if (!learned) {
       continue;
     }
@@ -718,8 +700,8 @@ int run_commission_command(const CommissionOptions& options, std::ostream& out) 
     copy_if_present(dir / "verify" / file, state / file);
   }
   write_file_atomically(commissioned_file(state.string()),
-                        commissioned_report(*learned, id, profile, deployed.verified,
-                                            deployed.deployed_s, seconds_since(start))
+                        commissioned_report(*learned, id, deployed.verified, deployed.deployed_s,
+                                            seconds_since(start))
                                 .dump(2) +
                             "\n");
   out << "commissioned in " << fixed(seconds_since(start), 0) << " s (the ball first held after "

@@ -122,8 +122,12 @@ void print_report(const json& doc, const std::string& out_dir, std::ostream& out
 /// period than the fit assumes.
 void report_rig_record(const RigRecord& rig, std::ostream& out) {
   const auto periods = rig.record.position_m.size();
-  out << "the ball rested at the middle after " << fixed(rig.centring_s, 1) << " s; recorded "
-      << periods << " periods from " << rig.board << ", reports every "
+  out << "the ball rested at the middle after " << fixed(rig.centring_s, 1) << " s"
+      << (rig.centring_boost > 1.0
+              ? " (the LQR's angle scaled " + fixed(rig.centring_boost, 2) +
+                    " times: the ball stayed put, so the beam turns less than commanded)"
+              : std::string())
+      << "; recorded " << periods << " periods from " << rig.board << ", reports every "
       << shortest(rig.sampling_interval_s * 1000.0) << " ms; "
       << (rig.realtime ? "SCHED_FIFO" : "not real-time (no privilege for SCHED_FIFO)") << ", "
       << rig.late_periods << " periods started over a tenth of a period late (worst "
@@ -144,7 +148,7 @@ std::string linkage_text(const RigIdentification& id) {
 
 }  // namespace
 
-ServeConfig serve_config_for_rig(const IdentifyCommandOptions& options) {
+ServeOptions rig_serve_options(const IdentifyCommandOptions& options) {
   ServeOptions serve;
   serve.config_file = options.config_file;
   serve.state_dir = options.state_dir;
@@ -154,7 +158,11 @@ ServeConfig serve_config_for_rig(const IdentifyCommandOptions& options) {
   serve.assignments.emplace_back("rig.sampling_interval_ms=2");
   serve.assignments.insert(serve.assignments.end(), options.assignments.begin(),
                            options.assignments.end());
-  ServeConfig config = build_serve_config(serve);
+  return serve;
+}
+
+ServeConfig serve_config_for_rig(const IdentifyCommandOptions& options) {
+  ServeConfig config = build_serve_config(rig_serve_options(options));
   if (options.seed) {
     config.experiment.run.seed = *options.seed;
   }

@@ -34,9 +34,11 @@ struct IdentifyCommandOptions {
   bool json = false;
 };
 
-/// The rig's configuration as serve would build it from the same --config, --state-dir and
-/// --set; reports every 2 ms unless they say otherwise (StandardFirmata 2.4 never goes below
-/// 10 ms), so that a reading is at most that old when the period starts.
+/// serve's options for the rig from the same --config, --state-dir and --set, without HTTP;
+/// reports every 2 ms unless they say otherwise (StandardFirmata 2.4 never goes below 10 ms), so
+/// that a reading is at most that old when the period starts.
+ServeOptions rig_serve_options(const IdentifyCommandOptions& options);
+/// The rig's configuration as serve would build it from rig_serve_options, with --seed.
 ServeConfig serve_config_for_rig(const IdentifyCommandOptions& options);
 
 /// A rig's identification: what it recorded, the fit, identification.json's document, and why

@@ -10,6 +10,7 @@
 #include <ostream>
 #include <thread>
 
+#include "common/blocked_signals.hpp"
 #include "common/clock.hpp"
 #include "common/error.hpp"
 #include "common/text_format.hpp"
@@ -18,31 +19,6 @@
 
 namespace qbeam::daemon {
 namespace {
-
-/// SIGINT and SIGTERM blocked in every thread started while it lives; poll() takes one that came.
-class SignalWatch {
- public:
-  SignalWatch() {
-    sigemptyset(&signals_);
-    sigaddset(&signals_, SIGINT);
-    sigaddset(&signals_, SIGTERM);
-    pthread_sigmask(SIG_BLOCK, &signals_, &old_);
-  }
-  SignalWatch(const SignalWatch&) = delete;
-  SignalWatch& operator=(const SignalWatch&) = delete;
-  SignalWatch(SignalWatch&&) = delete;
-  SignalWatch& operator=(SignalWatch&&) = delete;
-  ~SignalWatch() { pthread_sigmask(SIG_SETMASK, &old_, nullptr); }
-  /// Waits up to `timeout_s` for a signal; true when one came.
-  [[nodiscard]] bool poll(double timeout_s) const {
-    const timespec wait = to_timespec(static_cast<std::int64_t>(timeout_s * 1e9));
-    return sigtimedwait(&signals_, nullptr, &wait) > 0;
-  }
-
- private:
-  sigset_t signals_{};
-  sigset_t old_{};
-};
 
 /// The saved calibration, or the default one (said on `out`): a wrong map moves the beam wrong,
 /// so one that does not load ends the command.
@@ -125,7 +101,7 @@ void throw_unless_whole(const ExcitationParams& params, std::size_t recorded, Fa
 
 RigRecord record_excitation_on_rig(const ServeConfig& config, const ExcitationParams& params,
                                    double connect_timeout_s, std::ostream& out) {
-  const SignalWatch signals;
+  const BlockedSignals signals{SIGINT, SIGTERM};
   RigRecord result;
   result.calibration = rig_calibration(config, result.saved_calibration, out);
   const Calibration& calibration = result.calibration;
@@ -177,6 +153,7 @@ RigRecord record_excitation_on_rig(const ServeConfig& config, const ExcitationPa
               params.period_s;
         }
         centred = excitation.centred();
+        result.centring_boost = excitation.boost();
         const double length_m = config.experiment.plant.beam_length_m;
         for (int k = 0; came_up && centred && fault == Fault::kNone && k < periods && !stop; ++k) {
           const std::int64_t late_ns = next_period();
@@ -202,7 +179,7 @@ RigRecord record_excitation_on_rig(const ServeConfig& config, const ExcitationPa
       });
   bool announced = false;
   while (!done) {
-    if (signals.poll(0.05)) {
+    if (signals.wait(0.05) != 0) {
       stop = true;
     }
     if (up && !announced) {

@@ -12,6 +12,7 @@
 
 #include "api_backend/backend.hpp"
 #include "common/atomic_file.hpp"
+#include "common/blocked_signals.hpp"
 #include "common/clock.hpp"
 #include "common/error.hpp"
 #include "common/log.hpp"
@@ -200,18 +201,6 @@ void log_stopped(LoopHandle& handle, int exit_signal) {
                     std::to_string(latency.wakeup.max_ns / 1000) + " us");
 }
 
-/// SIGTERM, SIGINT and SIGHUP blocked here and in every thread started from here on: the main
-/// thread takes them with sigtimedwait.
-sigset_t block_signals() {
-  sigset_t signals;
-  sigemptyset(&signals);
-  sigaddset(&signals, SIGTERM);
-  sigaddset(&signals, SIGINT);
-  sigaddset(&signals, SIGHUP);
-  pthread_sigmask(SIG_BLOCK, &signals, nullptr);
-  return signals;
-}
-
 /// What one serve ended with: the exit code, or another serve to run (after a commissioning).
 struct Served {
   int exit_code = 0;
@@ -250,7 +239,8 @@ Served hand_over(const sigset_t& signals, const ServeOptions& options, const Ser
   return {0, commissioned ? Start::kCommissioned : Start::kHandedBack};
 }
 
-Served serve_once(const ServeOptions& options, Start start) {
+/// One serve, its SIGTERM, SIGINT and SIGHUP taken from `signals` (blocked in every thread).
+Served serve_once(const ServeOptions& options, Start start, const sigset_t& signals) {
   ServeConfig config = build_serve_config(options);
   const fs::path state_dir = config.state_dir;
   std::error_code ec;
@@ -259,8 +249,6 @@ Served serve_once(const ServeOptions& options, Start start) {
     throw UsageError{"state directory " + state_dir.string() + ": " + ec.message()};
   }
   const std::string unwritable = probe_state_dir(config);
-  // SIGTERM, SIGINT and SIGHUP are taken by sigtimedwait below; every thread inherits the mask.
-  const sigset_t signals = block_signals();
   // A client that hangs up mid-response must not end the daemon.
   std::signal(SIGPIPE, SIG_IGN);
 
@@ -368,9 +356,13 @@ Served serve_once(const ServeOptions& options, Start start) {
 }  // namespace
 
 int run_serve_command(const ServeOptions& options) {
+  // SIGTERM, SIGINT and SIGHUP are taken by sigtimedwait in each serve, blocked from here to the
+  // exit (one between two serves waits for the next, one during shutdown changes nothing);
+  // every thread inherits the mask.
+  const BlockedSignals blocked({SIGTERM, SIGINT, SIGHUP}, false);
   Start start = Start::kAsConfigured;
   for (;;) {
-    const Served served = serve_once(options, start);
+    const Served served = serve_once(options, start, blocked.set());
     if (!served.again) {
       return served.exit_code;
     }

@@ -41,6 +41,13 @@ struct ExcitationParams {
   double centre_tolerance_m = 0.01;
   double centre_rest_s = 1.0;
   double centre_timeout_s = 30.0;
+  /// A ball at rest (its readings within the tolerance's width) for centre_rest_s, but not all of
+  /// them within the tolerance of the middle (a linkage whose ratio the
+  /// calibration overstates, so that the beam turns a fraction of what the LQR commands, and the
+  /// stiction holds the ball): the LQR's angle is scaled up by this much, again each time, up
+  /// to centre_max_boost; the scale stays for the record.
+  double centre_boost = 1.5;
+  double centre_max_boost = 6.0;
 };
 
 /// What an excitation recorded, one row per period: the reading at the start of period k and the
@@ -66,6 +73,8 @@ class Excitation {
   [[nodiscard]] bool centred() const;
   /// The periods centre() may take before the rig is given up on.
   [[nodiscard]] int centre_timeout_periods() const;
+  /// How much centre() scaled the LQR's angle up (1: not at all).
+  [[nodiscard]] double boost() const { return boost_; }
 
  private:
   ExcitationParams params_;
@@ -77,6 +86,12 @@ class Excitation {
   double step_rad_ = 0.0;
   double step_left_s_ = 0.0;
   int rested_periods_ = 0;  ///< centre(): consecutive readings within the tolerance
+  // centre()'s stall window: the readings' range over centre_rest_s.
+  int window_periods_ = 0;
+  double window_min_m_ = 0.0;
+  double window_max_m_ = 0.0;
+  bool window_all_near_ = false;
+  double boost_ = 1.0;
 };
 
 /// Records an excitation on the simulated rig `truth`. The rig's beam turns `command_gain`
