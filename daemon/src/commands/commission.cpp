@@ -384,9 +384,9 @@ void check_options(const CommissionOptions& options) {
 
 /// A linkage the fit found this far from the calibration's was recorded with a loop gain that
 /// far off (the LQR's, the excitation's steps): corrected, the record is taken again. Nearer,
-/// the record stands: the fit's gain is itself off by up to 10 % on a rig with friction, and a
-/// record again would move the ratio by that much at random rather than closer (docs/MODEL.md,
-/// "The linkage").
+/// the record stands: the fit's gain is itself off by a few per cent on a light rig and by up to
+/// a third on a sticky one, and a record again would move the ratio by that much at random
+/// rather than closer (docs/MODEL.md, "The linkage").
 constexpr double kRecordAgainGainShare = 0.25;
 /// How many records a linkage that far off may take.
 constexpr int kLinkageRecords = 3;
