@@ -55,14 +55,23 @@ void expect_within(const IdentificationResult& result, const std::string& key, d
   EXPECT_NEAR(p.value, truth, share * std::abs(truth)) << key << " ± " << p.sigma;
 }
 
-TEST(Identification, RecoversEveryParameterOfAKnownPlantWithin10Percent) {
+/// The known rig the fit is tested on: viscous 2 1/s, rolling 6 and breakaway 18 cm/s^2 (the
+/// stiction), a 0.07 s servo at 200 deg/s, the beam `offset_deg` off level, and a beam that turns
+/// `gain` times the angle commanded.
+Truth sticky_rig(double offset_deg, double gain = 1.0) {
   Truth truth;
   truth.plant.viscous_friction_per_s = 2.0;
   truth.plant.coulomb_friction_m_s2 = 0.06;
   truth.plant.breakaway_friction_m_s2 = 0.18;
   truth.plant.servo_time_constant_s = 0.07;
   truth.plant.servo_rate_limit_rad_s = 200.0 * kRadPerDeg;
-  truth.offset_rad = 1.5 * kRadPerDeg;
+  truth.offset_rad = offset_deg * kRadPerDeg;
+  truth.command_gain = gain;
+  return truth;
+}
+
+TEST(Identification, RecoversEveryParameterOfAKnownPlantWithin10Percent) {
+  const Truth truth = sticky_rig(1.5);
   const IdentificationResult result = identify_truth(truth, 11);
   expect_within(result, "level_offset_deg", 1.5, 0.1);
   expect_within(result, "plant.servo_time_constant_s", 0.07, 0.1);
@@ -112,17 +121,8 @@ TEST(Identification, FindsATransportDelayAndLeavesTheLagTheServos) {
 //   correction within 6 % of the rest: what qbeamd commission does.
 // Seeds 3, 5, 7 and 8, none used before; the level offset within 10 % (but on the first record
 // 4.5 times off, where it is 26 % off and the second record takes it).
-Truth sticky_rig(double gain) {
-  Truth truth;
-  truth.plant.viscous_friction_per_s = 2.0;
-  truth.plant.coulomb_friction_m_s2 = 0.06;
-  truth.plant.breakaway_friction_m_s2 = 0.18;
-  truth.plant.servo_time_constant_s = 0.07;
-  truth.plant.servo_rate_limit_rad_s = 200.0 * kRadPerDeg;
-  truth.offset_rad = -0.8 * kRadPerDeg;
-  truth.command_gain = gain;
-  return truth;
-}
+/// The linkage tests' rig: the first test's, the beam 0.8 deg off level the other way.
+Truth linkage_rig(double gain) { return sticky_rig(-0.8, gain); }
 
 /// The fitted gain, checked to lie `within` its share of the truth; the level offset and the
 /// residual too when `whole` (a record far off is only the first of two).
@@ -143,7 +143,7 @@ double fitted_gain(const Truth& truth, std::uint64_t seed, double within, bool w
 }
 
 TEST(Identification, FindsTheLinkageWithinAPercentWithoutRollingFriction) {
-  Truth truth = sticky_rig(0.8);
+  Truth truth = linkage_rig(0.8);
   truth.plant.coulomb_friction_m_s2 = 0.0;
   truth.plant.breakaway_friction_m_s2 = 0.0;
   (void)fitted_gain(truth, 3, 0.01);
@@ -153,13 +153,13 @@ TEST(Identification, FindsTheLinkageWithinSixPercentWithStiction) {
   for (const auto& [gain, seed] :
        {std::pair{0.8, std::uint64_t{3}}, std::pair{1.25, std::uint64_t{5}}}) {
     SCOPED_TRACE("gain " + std::to_string(gain));
-    (void)fitted_gain(sticky_rig(gain), seed, 0.06);
+    (void)fitted_gain(linkage_rig(gain), seed, 0.06);
   }
 }
 
 TEST(Identification, ALinkageFourAndAHalfTimesOffComesWithinSixPercentOnTheSecondRecord) {
-  const double first = fitted_gain(sticky_rig(1.0 / 4.5), 7, 0.30, false);
-  (void)fitted_gain(sticky_rig(1.0 / 4.5 / first), 8, 0.06);
+  const double first = fitted_gain(linkage_rig(1.0 / 4.5), 7, 0.30, false);
+  (void)fitted_gain(linkage_rig(1.0 / 4.5 / first), 8, 0.06);
 }
 
 // Centring before the record on a rig whose linkage the calibration understates fourfold (the
