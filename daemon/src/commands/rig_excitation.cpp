@@ -105,8 +105,6 @@ RigRecord record_excitation_on_rig(const ServeConfig& config, const ExcitationPa
   RigRecord result;
   result.calibration = rig_calibration(config, result.saved_calibration, out);
   const Calibration& calibration = result.calibration;
-  result.angle_limit_rad =
-      effective_angle_limit_rad(calibration, config.experiment.plant.angle_limit_rad);
   out << "connecting to " << config.serial << " (the board resets; a few seconds)...\n"
       << std::flush;
   FirmataPlant rig(config.serial, config.rig, config.experiment, calibration);

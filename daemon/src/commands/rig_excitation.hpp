@@ -24,7 +24,6 @@ struct RigRecord {
   double worst_late_s = 0.0;
   bool saved_calibration = false;  ///< calibration.json was found in the state directory
   Calibration calibration;         ///< the one the record was taken with (saved, or default)
-  double angle_limit_rad = 0.0;    ///< the rig's: configured, or its calibration's if smaller
   double centring_s = 0.0;         ///< how long the LQR took to bring the ball to rest mid-beam
   double centring_boost = 1.0;     ///< how much it scaled its angle up to (Excitation::boost)
   /// The readings of the record that lay within kEndStopMarginM of an end: the ball touched a
