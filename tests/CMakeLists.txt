@@ -24,6 +24,7 @@ if(NOT QBEAM_SANITIZE STREQUAL "thread")
     core/q_agent_test.cpp
     core/random_test.cpp
     core/sensor_model_test.cpp
+    core/simulated_rig_test.cpp
     core/step_metrics_test.cpp
     core/trial_learner_test.cpp)
   target_link_libraries(qbeam_unit_tests PRIVATE qbeam::core qbeam::api GTest::gtest GTest::gtest_main)

@@ -138,6 +138,40 @@ TEST(Experiment, PaperQValuesAreHighestAroundTheDesiredState) {
   EXPECT_LT(r.fit.rmse, 0.5 * kRadPerDeg);
 }
 
+TEST(Experiment, SamplesPerStateFitTheNetworkToTheGreedyPolicyInsideEachStateNotOnlyAtItsCentre) {
+  // A step policy over the paper's five states: fitted on the five centres, the network
+  // interpolates between them; fitted on eight points per state it follows each step.
+  ExperimentConfig config;
+  const LearningSpace space(config.learn, config.plant.beam_length_m);
+  TabularPolicy policy;
+  const std::vector<double> degrees{15.0, 15.0, -2.22, -15.0, -15.0};
+  Eigen::MatrixXi visits = Eigen::MatrixXi::Ones(space.states(), space.actions());
+  for (int s = 0; s < space.states(); ++s) {
+    policy.action.push_back(0);
+    policy.angle_rad.push_back(degrees[static_cast<std::size_t>(s)] * kRadPerDeg);
+  }
+  const auto error_inside_states = [&](int samples) {
+    config.net.samples_per_state = samples;
+    const Mlp network = learn_policy_network(config, space, policy, visits).network;
+    double sum_deg = 0.0;
+    const Grid1D& grid = space.grid().dim(0);
+    for (int s = 0; s < space.states(); ++s) {
+      for (const double f : {0.1, 0.3, 0.7, 0.9}) {
+        std::vector<double> input(static_cast<std::size_t>(network.inputs()), 0.0);
+        input[0] = grid.edge(s) + f * grid.width();
+        sum_deg +=
+            std::abs(network.forward(input) - policy.angle_rad[static_cast<std::size_t>(s)]) /
+            kRadPerDeg;
+      }
+    }
+    return sum_deg / (4.0 * space.states());
+  };
+  const double centres_deg = error_inside_states(1);
+  const double dense_deg = error_inside_states(8);
+  EXPECT_LT(dense_deg, 0.3 * centres_deg)
+      << "centres " << centres_deg << "°, dense " << dense_deg << "°";
+}
+
 TEST(Experiment, EveryControllerIsEvaluatedFromTheSameStart) {
   const ExperimentResult r = run_experiment(preset("paper", 1));
   ASSERT_EQ(r.evaluations.size(), 4U);

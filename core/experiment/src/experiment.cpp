@@ -93,7 +93,8 @@ class TrialRunner {
 Mlp fit_policy_network(const ExperimentConfig& config, const LearningSpace& space,
                        const TabularPolicy& policy, const Eigen::MatrixXi& visits,
                        FitReport& report) {
-  // Table 2, step 6: (state centre → policy angle) for every state visited often enough.
+  // Table 2, step 6: (state → policy angle) for every state visited often enough, at its centre
+  // or at samples_per_state points per dimension spread evenly inside it.
   const int dims = space.grid().dims();
   std::vector<int> visited;
   for (int s = 0; s < space.states(); ++s) {
@@ -102,14 +103,27 @@ Mlp fit_policy_network(const ExperimentConfig& config, const LearningSpace& spac
       visited.push_back(s);
     }
   }
-  Eigen::MatrixXd inputs(static_cast<Eigen::Index>(visited.size()), dims);
-  Eigen::VectorXd targets(static_cast<Eigen::Index>(visited.size()));
-  for (std::size_t k = 0; k < visited.size(); ++k) {
-    const auto row = static_cast<Eigen::Index>(k);
-    for (int d = 0; d < dims; ++d) {
-      inputs(row, d) = space.grid().centre(visited[k], d);
+  const int k = config.net.samples_per_state;
+  int per_state = 1;
+  for (int d = 0; d < dims; ++d) {
+    per_state *= k;
+  }
+  const auto rows = static_cast<Eigen::Index>(visited.size()) * per_state;
+  Eigen::MatrixXd inputs(rows, dims);
+  Eigen::VectorXd targets(rows);
+  Eigen::Index row = 0;
+  for (const int state : visited) {
+    for (int sample = 0; sample < per_state; ++sample, ++row) {
+      int rest = sample;
+      for (int d = 0; d < dims; ++d) {
+        const Grid1D& grid = space.grid().dim(d);
+        const int level = space.grid().level(state, d);
+        inputs(row, d) =
+            k == 1 ? grid.centre(level) : grid.edge(level) + (rest % k + 0.5) * grid.width() / k;
+        rest /= k;
+      }
+      targets(row) = policy.angle_rad[static_cast<std::size_t>(state)];
     }
-    targets(row) = policy.angle_rad[static_cast<std::size_t>(visited[k])];
   }
   Mlp network(dims, config.net.hidden_units);
   for (int d = 0; d < dims; ++d) {

@@ -9,6 +9,9 @@ namespace {
 
 using Binding = ParamBinding<ExperimentConfig>;
 
+// SimulatedRig holds 16 commands in flight: the one just written and 15 earlier ones.
+constexpr double kMaxCommandDelayPeriods = 15.0;
+
 #define QBEAM_BIND(group, prefix, ...) \
   QBEAM_PARAM_BIND(ExperimentConfig, group., prefix, __VA_ARGS__)
 
@@ -130,6 +133,12 @@ std::optional<std::string> validate(const ExperimentConfig& config) {
     return "plant.breakaway_friction_cm_s2: " + cm(config.plant.breakaway_friction_m_s2) +
            " is below plant.coulomb_friction_cm_s2 (" + cm(config.plant.coulomb_friction_m_s2) +
            "); a resting ball is held at least as hard as a rolling one is slowed";
+  }
+  if (config.plant.command_delay_s > kMaxCommandDelayPeriods * config.learn.period_s) {
+    return "plant.command_delay_s: " + std::to_string(config.plant.command_delay_s) +
+           " s is more than " + std::to_string(static_cast<int>(kMaxCommandDelayPeriods)) +
+           " control periods (learn.period_s " + std::to_string(config.learn.period_s) +
+           " s); the simulated rig holds at most 16 commands in flight";
   }
   if (config.learn.start_min_m > config.learn.start_max_m) {
     return "learn.start_min_cm: larger than learn.start_max_cm";

@@ -23,7 +23,19 @@ LearningSpace::LearningSpace(const LearningParams& params, double beam_length_m)
       grid_(make_grid(params, beam_length_m)),
       angles_rad_(static_cast<std::size_t>(params.action_levels)),
       goal_level_(grid_.dim(0).index(params.setpoint_m)) {
-  linspace(-params.action_limit_rad, params.action_limit_rad, angles_rad_);
+  const double limit = params.action_limit_rad;
+  const auto levels = static_cast<double>(params.action_levels);
+  switch (params.action_grid) {
+    case ActionGrid::kEndpoints:
+      linspace(-limit, limit, angles_rad_);
+      break;
+    case ActionGrid::kCentres:
+      linspace(-limit * (levels - 1.0) / levels, limit * (levels - 1.0) / levels, angles_rad_);
+      break;
+    case ActionGrid::kWithZero:
+      linspace(-limit, limit - 2.0 * limit / levels, angles_rad_);
+      break;
+  }
 }
 
 int LearningSpace::state_of(const Observation& observation) const {

@@ -17,9 +17,38 @@ void SimulatedRig::place_ball(double position_m, double angle_rad) {
   state.angle_rad = angle_rad;
   model_.set_state(state);
   sensor_.reset(model_.state().position_m);
+  servo_command_rad_ = angle_rad;
+  in_flight_count_ = 0;
 }
 
 void SimulatedRig::advance(double duration_s, double command_rad) {
+  const double delay_s = model_.params().command_delay_s;
+  if (delay_s <= 0.0) {
+    servo_command_rad_ = command_rad;
+    advance_held(duration_s, command_rad);
+    return;
+  }
+  if (in_flight_count_ == kInFlightCapacity) {
+    // More commands than the ring holds are in flight: the oldest arrives now.
+    servo_command_rad_ = in_flight_[in_flight_head_].command_rad;
+    in_flight_head_ = (in_flight_head_ + 1) % kInFlightCapacity;
+    --in_flight_count_;
+  }
+  in_flight_[(in_flight_head_ + in_flight_count_) % kInFlightCapacity] =
+      InFlight{time_s_ + delay_s, command_rad};
+  ++in_flight_count_;
+  const double end_s = time_s_ + duration_s;
+  while (in_flight_count_ > 0 && in_flight_[in_flight_head_].arrives_s <= end_s) {
+    const InFlight next = in_flight_[in_flight_head_];
+    advance_held(next.arrives_s - time_s_, servo_command_rad_);
+    servo_command_rad_ = next.command_rad;
+    in_flight_head_ = (in_flight_head_ + 1) % kInFlightCapacity;
+    --in_flight_count_;
+  }
+  advance_held(end_s - time_s_, servo_command_rad_);
+}
+
+void SimulatedRig::advance_held(double duration_s, double command_rad) {
   if (duration_s <= 0.0) {
     return;
   }

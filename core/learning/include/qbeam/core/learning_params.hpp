@@ -23,6 +23,12 @@ enum class Selection {
   kEpsilonGreedy,  ///< random action with probability ε, decayed per trial
   kBoltzmann,      ///< softmax of Q / temperature (the paper's introduction, [9])
 };
+/// Which beam angles the learner's action levels are (the paper: "10 actions" over ±20°).
+enum class ActionGrid {
+  kEndpoints,  ///< evenly spaced over ±limit, both ends included (10: ±2.22°, …, ±20°; no 0°)
+  kCentres,    ///< the centres of equal bins over ±limit (10: ±2°, ±6°, …, ±18°)
+  kWithZero,   ///< 2·limit/levels apart from −limit (10: −20°, −16°, …, 0°, …, 16°)
+};
 /// Which action wins when several share the largest Q.
 enum class TieBreak { kFirst, kRandom };
 /// Use of a transition model estimated from the samples (the paper's eqs. (3)–(4)).
@@ -53,12 +59,14 @@ enum class Placement {
 constexpr std::array<std::string_view, 2> kUpdateRuleNames{"paper", "alpha"};
 constexpr std::array<std::string_view, 3> kSelectionNames{"greedy", "epsilon_greedy", "boltzmann"};
 constexpr std::array<std::string_view, 2> kTieBreakNames{"first", "random"};
+constexpr std::array<std::string_view, 3> kActionGridNames{"endpoints", "centres", "with_zero"};
 constexpr std::array<std::string_view, 3> kModelUseNames{"off", "seed", "refine"};
 constexpr std::array<std::string_view, 3> kPlacementNames{"auto", "baseline", "manual"};
 constexpr std::array<std::string_view, 2> kLearnUntilNames{"trials", "gate"};
 constexpr std::span<const std::string_view> choice_names(UpdateRule) { return kUpdateRuleNames; }
 constexpr std::span<const std::string_view> choice_names(Selection) { return kSelectionNames; }
 constexpr std::span<const std::string_view> choice_names(TieBreak) { return kTieBreakNames; }
+constexpr std::span<const std::string_view> choice_names(ActionGrid) { return kActionGridNames; }
 constexpr std::span<const std::string_view> choice_names(ModelUse) { return kModelUseNames; }
 constexpr std::span<const std::string_view> choice_names(Placement) { return kPlacementNames; }
 constexpr std::span<const std::string_view> choice_names(LearnUntil) { return kLearnUntilNames; }
@@ -75,9 +83,11 @@ inline constexpr double kPerDegToPerRad = 1.0 / kRadPerDeg;
   X(double, velocity_limit_m_s, "velocity_limit_cm_s", "cm/s", kMPerCm, 30.0, 0.1, 1000.0, \
     "Velocity grid range ±this; faster balls clamp to the end levels.") \
   X(int, action_levels, "action_levels", "", 1.0, 10.0, 2.0, 201.0, \
-    "Beam angles, evenly spaced over ±action_limit_deg inclusive (paper: 10).") \
+    "Beam angles the learner chooses from, placed by action_grid (paper: 10).") \
   X(double, action_limit_rad, "action_limit_deg", "deg", kRadPerDeg, 20.0, 0.1, 45.0, \
     "Largest beam angle the learner commands (paper: 20).") \
+  X(ActionGrid, action_grid, "action_grid", "", 1.0, 0.0, 0.0, 2.0, \
+    "Which angles the action levels are: endpoints = evenly spaced over ±action_limit_deg, both ends included (10: ±2.22 … ±20, no 0); centres = the centres of equal bins over it (10: ±2, ±6 … ±18); with_zero = 2·action_limit_deg/action_levels apart from −action_limit_deg (10: −20, −16 … 0 … 16).") \
   X(double, setpoint_m, "setpoint_cm", "cm", kMPerCm, 20.0, 0.0, 200.0, \
     "Desired ball position x_desired; its position level is the goal state (paper: 20).") \
   X(double, gamma, "gamma", "", 1.0, 0.99, 0.0, 1.0, \

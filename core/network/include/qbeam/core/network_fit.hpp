@@ -34,6 +34,8 @@ constexpr std::span<const std::string_view> choice_names(NetworkInputs) {
 #define QBEAM_NETWORK_PARAMS(X) \
   X(int, hidden_units, "hidden_units", "", 1.0, 10.0, 1.0, 256.0, \
     "tanh units in the hidden layer.") \
+  X(int, samples_per_state, "samples_per_state", "", 1.0, 1.0, 1.0, 64.0, \
+    "Points per state and dimension the network is fitted on, each with its state's greedy angle: 1 = the state's centre; k > 1 = k evenly spaced inside it (the greedy policy sampled densely along the beam).") \
   X(NetworkInputs, inputs, "inputs", "", 1.0, 0.0, 0.0, 1.0, \
     "What the network reads: readings (the position reading and its finite-difference velocity, the paper's) or observer (the plant model's Kalman estimate of position, velocity and beam angle; needs learn.velocity_levels > 1).") \
   X(Trainer, trainer, "trainer", "", 1.0, 0.0, 0.0, 1.0, \

@@ -38,6 +38,8 @@ constexpr std::span<const std::string_view> choice_names(Integrator) { return kI
     "Largest beam angular speed the servo can drive.") \
   X(double, angle_limit_rad, "angle_limit_deg", "deg", kRadPerDeg, 20.0, 1.0, 45.0, \
     "Mechanical beam angle limit, symmetric about level; commands beyond it are clipped.") \
+  X(double, command_delay_s, "command_delay_s", "s", 1.0, 0.0, 0.0, 1.0, \
+    "Transport delay of the command: a command reaches the servo this long after it was written (a serial round trip; the simulated rig only). At most 15 control periods.") \
   X(Integrator, integrator, "integrator", "", 1.0, 0.0, 0.0, 1.0, \
     "events (the default): the servo's path in closed form, the ball in closed form or by adaptive RK4 steps, stops, breakaways and end stops located in time (faster, and converged: docs/MODEL.md); rk4: fixed RK4 steps of step_s, each event decided at a step's end.") \
   X(double, tolerance_m_s, "tolerance_cm_s", "cm/s", kMPerCm, 1e-7, 1e-12, 1.0, \
