@@ -11,8 +11,8 @@
 
 namespace qbeam::daemon {
 
-/// The values an option takes from a closed set ("--preset": paper, fine, light-friction), for the
-/// completion; options not listed complete file names when they take a value.
+/// The values an option takes from a closed set ("--preset": paper, fine, light-friction,
+/// paper-rig), for the completion; options not listed complete file names when they take a value.
 using OptionChoices = std::map<std::string, std::vector<std::string>, std::less<>>;
 
 /// qbeamd(1) in man(7) macros: every visible subcommand with its options, their descriptions and

@@ -112,7 +112,9 @@ CLI::App* add_experiment_command(CLI::App& app, qbeam::daemon::ExperimentOptions
                                  std::string& experiment_profile) {
   auto* exp_cmd = app.add_subcommand(
       "experiment", "Run the paper's protocol on the simulated plant, faster than real time");
-  exp_cmd->add_option("--preset", experiment.preset, "Learning setup: paper, fine, light-friction")
+  exp_cmd
+      ->add_option("--preset", experiment.preset,
+                   "Learning setup: paper, fine, light-friction, paper-rig")
       ->capture_default_str();
   exp_cmd
       ->add_option("--set", experiment.assignments,
@@ -225,7 +227,8 @@ CLI::App* add_serve_command(CLI::App& app, qbeam::daemon::ServeOptions& serve) {
       "serve", "Run the real-time control loop on the simulated plant or the rig until SIGTERM");
   serve_cmd->add_option("--config", serve.config_file,
                         R"(JSON object of "preset", "state_dir" and parameter keys)");
-  serve_cmd->add_option("--preset", serve.preset, "Learning setup: paper, fine, light-friction");
+  serve_cmd->add_option("--preset", serve.preset,
+                        "Learning setup: paper, fine, light-friction, paper-rig");
   serve_cmd->add_option("--state-dir", serve.state_dir,
                         "Where Q and the network persist (default $STATE_DIRECTORY, else ./state)");
   serve_cmd->add_option("--sim-speed", serve.sim_speed,

@@ -42,7 +42,7 @@ TEST_F(Cli, BadPresetIsOneLineNamingItExitTwoAndNothingWritten) {
   EXPECT_EQ(run.status, 2);
   EXPECT_EQ(run.err,
             "qbeamd: error: --preset: unknown preset 'nope' (known: paper, fine, "
-            "light-friction)\n");
+            "light-friction, paper-rig)\n");
   EXPECT_TRUE(run.out.empty());
   EXPECT_FALSE(fs::exists(out));
 }
@@ -265,10 +265,11 @@ TEST_F(Cli, CompletionAndManualPageListEveryCommand) {
   const std::string script =
       "bash " + (dir_ / "complete.sh").string() + " > " + (dir_ / "completed").string();
   ASSERT_EQ(std::system(script.c_str()), 0);  // NOLINT(cert-env33-c)
-  EXPECT_EQ(slurp(dir_ / "completed"),
-            "--preset\npaper fine light-friction\nexperiment identify simulate serve deploy "
-            "commission ports "
-            "calibrate params completion --help --version\n");
+  EXPECT_EQ(
+      slurp(dir_ / "completed"),
+      "--preset\npaper fine light-friction paper-rig\nexperiment identify simulate serve deploy "
+      "commission ports "
+      "calibrate params completion --help --version\n");
   EXPECT_EQ(qbeamd("completion zsh").status, 2);
 
   const Outcome manual = qbeamd("manual");
@@ -390,6 +391,33 @@ TEST_F(Cli, SeedSweepKeyFiguresOnAFixedRange) {
   EXPECT_EQ(c[2].at("end_stop_runs"), 0);
   EXPECT_EQ(c[3].at("end_stop_runs"), 0);
   EXPECT_EQ(j.at("paper").at("tabular").at("iteration"), 32);
+}
+
+TEST_F(Cli, PaperRigKeyFiguresOnAFixedRange) {
+  // The paper-rig preset was chosen on seeds 1-20 (examples/paper_rig_search.py, docs/MODEL.md);
+  // seeds 21-60 are held out. The goal's figures it meets there: learning trials settled 14 ± 2
+  // of 20, tabular settling 32 ± 8 iterations, network 35 ± 8, and the network settled within
+  // 21 ± 1.5 cm; the exact counts hold the whole chain (plant, learning, fit) to what was
+  // measured.
+  const Outcome run = qbeamd("experiment --preset paper-rig --seeds 21-60 --json");
+  ASSERT_EQ(run.status, 0) << run.err;
+  const auto j = nlohmann::json::parse(run.out);
+  EXPECT_EQ(j.at("experiment"), "qbeam experiment: preset paper-rig, seeds 21-60");
+  const double trials = j.at("learning_trials_settled").at("median");
+  EXPECT_NEAR(trials, 14.0, 2.0);
+  const auto& c = j.at("controllers");
+  ASSERT_EQ(c[0].at("controller"), "tabular");
+  ASSERT_EQ(c[1].at("controller"), "network");
+  const double tabular_iteration = c[0].at("settle_iterations").at("median");
+  const double network_iteration = c[1].at("settle_iterations").at("median");
+  EXPECT_NEAR(tabular_iteration, 32.0, 8.0);
+  EXPECT_NEAR(network_iteration, 35.0, 8.0);
+  const double network_cm = c[1].at("settled_position_cm").at("median");
+  EXPECT_NEAR(network_cm, 21.0, 1.5);
+  EXPECT_EQ(c[0].at("settled"), 30);
+  EXPECT_EQ(c[1].at("settled"), 28);
+  EXPECT_EQ(j.at("network_vs_tabular").at("both_settled"), 24);
+  EXPECT_EQ(j.at("network_vs_tabular").at("closer_to_setpoint"), 18);
 }
 
 TEST_F(Cli, SeedSweepRefusesBadSeedsShardsAndBands) {

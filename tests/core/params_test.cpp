@@ -87,7 +87,8 @@ TEST(Presets, KnownPresetsApplyAndUnknownOnesAreNamed) {
     EXPECT_FALSE(apply_preset(c, preset.name)) << preset.name;
     EXPECT_FALSE(validate(c)) << preset.name;
   }
-  EXPECT_EQ(*apply_preset(c, "nope"), "unknown preset 'nope' (known: paper, fine, light-friction)");
+  EXPECT_EQ(*apply_preset(c, "nope"),
+            "unknown preset 'nope' (known: paper, fine, light-friction, paper-rig)");
   ASSERT_FALSE(apply_preset(c, "fine"));
   EXPECT_EQ(c.learn.velocity_levels, 15);
 }

@@ -74,13 +74,31 @@ constexpr std::array<std::string_view, 3> kLightFriction{"plant.viscous_friction
                                                          "plant.coulomb_friction_cm_s2=0",
                                                          "plant.breakaway_friction_cm_s2=0"};
 
-const std::array<Preset, 3> kPresets{
+// The paper's protocol on a reconstruction of the paper's rig, chosen on seeds 1-20 by
+// examples/paper_rig_search.py (docs/MODEL.md, "The paper's rig, reconstructed"): a slow servo
+// behind a command that arrives 55 ms late, a heavily damped rail with little rolling friction
+// and a noisy reading; the method choices the paper leaves open, each read as the search chose.
+constexpr std::array<std::string_view, 11> kPaperRig{"plant.command_delay_s=0.05479",
+                                                     "plant.servo_time_constant_s=0.5751",
+                                                     "plant.servo_rate_limit_deg_s=300",
+                                                     "plant.viscous_friction_per_s=7.643",
+                                                     "plant.coulomb_friction_cm_s2=1.808",
+                                                     "plant.breakaway_friction_cm_s2=18.84",
+                                                     "sensor.noise_cm=1.201",
+                                                     "learn.action_grid=with_zero",
+                                                     "learn.settle_iterations=20",
+                                                     "net.samples_per_state=8",
+                                                     "net.hidden_units=10"};
+
+const std::array<Preset, 4> kPresets{
     Preset{"paper", "The paper's protocol: 5 states, 10 angles, greedy, eq. (8), 20 trials.",
            kPaper},
     Preset{"fine", "Position and velocity state, finer grids, 0.1 s period, ε-greedy, model.",
            kFine},
     Preset{"light-friction", "The paper's protocol on a lightly damped, frictionless rail.",
            kLightFriction},
+    Preset{"paper-rig", "The paper's protocol on a reconstruction of the paper's rig (MODEL.md).",
+           kPaperRig},
 };
 
 }  // namespace
