@@ -27,7 +27,7 @@ enum class Selection {
 enum class ActionGrid {
   kEndpoints,  ///< evenly spaced over ±limit, both ends included (10: ±2.22°, …, ±20°; no 0°)
   kCentres,    ///< the centres of equal bins over ±limit (10: ±2°, ±6°, …, ±18°)
-  kWithZero,   ///< 2·limit/levels apart from −limit (10: −20°, −16°, …, 0°, …, 16°)
+  kWithZero,  ///< 2·limit/levels apart from −limit (10: −20°, −16°, …, 0°, …, 16°)
 };
 /// Which action wins when several share the largest Q.
 enum class TieBreak { kFirst, kRandom };
