@@ -70,7 +70,7 @@ qbeam_daemon_library(qbeam_supervisor FOLDER supervisor
   SOURCES src/supervisor/housekeeping.cpp src/supervisor/learning_sessions.cpp
           src/supervisor/model_refiner.cpp src/supervisor/sd_notifier.cpp
           src/supervisor/commissioning.cpp src/supervisor/gate.cpp
-          src/supervisor/identifications.cpp
+          src/supervisor/identifications.cpp src/supervisor/calibration_state.cpp
           src/supervisor/session_log.cpp src/supervisor/state_store.cpp
           src/supervisor/supervisor.cpp src/supervisor/telemetry_history.cpp
   DEPENDS qbeam_loop qbeam_config qbeam_firmata qbeam_report qbeam_common qbeam::api

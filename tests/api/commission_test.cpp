@@ -201,6 +201,50 @@ TEST_F(Commission, ABallHeldAtTheEndStopEndsStepOneWithTheBeamLevelAndNothingCom
   EXPECT_FALSE(std::filesystem::exists(state / "identification" / "profile.json"));
 }
 
+TEST_F(Commission, AStepOneThatFailsAfterCorrectingTheCalibrationSaysSoAndHowToUndoIt) {
+  // A 2:1 linkage calibrated 1:1: the first record corrects calibration.json and is taken again;
+  // a hand then holds the ball at the end stop, so the second record cannot start.
+  test::BoardOptions options;
+  options.ball_start_m = 0.4;
+  options.linkage = test::Linkage{2.0, 91.0};
+  ASSERT_FALSE(experiment_params().apply(options.config, kLightRig)) << "the rig's keys";
+  auto board = test::make_board(test::BoardKind::fake, options);
+  const auto port = dir_ / "arduino";
+  board->link_at(port);
+  const auto state = dir_ / "state";
+  const auto kept = state / "commissioning" / "calibration.before.json";
+  test::Outcome run;
+  std::thread commission([&] {
+    run = test::run_qbeamd(dir_, "commission --serial " + port.string() + " --state-dir " +
+                                     state.string() + " --seed 3");
+  });
+  const auto deadline = std::chrono::steady_clock::now() + 150s;
+  while (!std::filesystem::exists(kept) && std::chrono::steady_clock::now() < deadline) {
+    std::this_thread::sleep_for(20ms);
+  }
+  board->hold_ball(0.4);
+  commission.join();
+  ASSERT_TRUE(std::filesystem::exists(kept)) << run.out << run.err;
+  EXPECT_EQ(run.status, 1) << run.out << run.err;
+  EXPECT_NE(run.out.find("the record again with the corrected one"), std::string::npos) << run.out;
+  EXPECT_NE(run.err.find("commission: step 1 (identify) failed: identify: the LQR did not bring "
+                         "the ball to rest"),
+            std::string::npos)
+      << run.err;
+  EXPECT_NE(run.err.find("; the beam is level, " + (state / "calibration.json").string() +
+                         " holds the linkage the rig showed (the one before is " + kept.string() +
+                         ": copy it back to undo), and the earlier commissioning, if any, is "
+                         "otherwise unchanged"),
+            std::string::npos)
+      << run.err;
+  // What it says is so: the corrected ratio is saved, the 1:1 one kept.
+  const json corrected = json::parse(std::ifstream(state / "calibration.json")).at("servo");
+  EXPECT_NEAR(corrected.at("deg_per_beam_deg").get<double>(), 2.0, 0.6);
+  EXPECT_EQ(json::parse(std::ifstream(kept)).at("servo").at("deg_per_beam_deg"), 1.0);
+  EXPECT_NEAR(board->servo_deg(), 91.0, 0.5);
+  EXPECT_FALSE(std::filesystem::exists(state / "commissioning" / "serve.json"));
+}
+
 TEST_F(Commission, BadOptionsAreNamedBeforeTheRigIsTouched) {
   const auto refused = [&](const std::string& args) {
     const test::Outcome run = test::run_qbeamd(dir_, "commission " + args);

@@ -10,6 +10,7 @@
 #include <fstream>
 #include <iostream>
 #include <map>
+#include <memory>
 #include <nlohmann/json.hpp>
 #include <string>
 
@@ -62,6 +63,35 @@ class IdentificationApi : public test::ApiTest {
     }
     ADD_FAILURE() << "the identification did not reach " << state << ": " << last.dump();
     return last;
+  }
+  /// The link is up before the loop has read the board's first report; until then a start is
+  /// refused with plant_not_ready, which names the wait, and a client asks again.
+  httplib::Result start_record() {
+    for (int i = 1;; ++i) {
+      auto res = send("POST", "/api/v1/identification", json{{"seed", 5}});
+      if (i == 100 || !res || res->status != 409 || error_code(res) != "plant_not_ready") {
+        return res;
+      }
+      std::this_thread::sleep_for(100ms);
+    }
+  }
+  /// The fake board with kTruth's plant behind `linkage`, and the daemon on it at the paper's
+  /// period, its model the declared defaults (the fit starts there), the link up.
+  std::unique_ptr<test::Board> board_and_daemon(const test::Linkage& linkage) {
+    test::BoardOptions options;
+    options.ball_start_m = 0.15;
+    options.linkage = linkage;
+    std::vector<std::string> keys;
+    for (const auto& [key, value] : kTruth) {
+      keys.push_back(key + "=" + std::to_string(value));
+    }
+    EXPECT_FALSE(experiment_params().apply(options.config, keys)) << "the board's keys";
+    auto board = test::make_board(test::BoardKind::fake, options);
+    board->link_at(dir_ / "arduino");
+    start({"--plant", "firmata", "--serial", (dir_ / "arduino").string(), "--set",
+           "rig.banner_timeout_s=1", "--set", "rig.sampling_interval_ms=2"});
+    wait_status([](const json& s) { return s.at("plant").at("link") == "up"; }, 10s);
+    return board;
   }
 };
 
@@ -220,30 +250,7 @@ TEST_F(IdentificationApi, ARecordIsValidatedStoppedOrEstoppedWithNothingFittedAn
 }
 
 TEST_F(IdentificationApi, TheDaemonIdentifiesTheFakeBoardThroughTheSerialPath) {
-  test::BoardOptions options;
-  options.ball_start_m = 0.15;
-  std::vector<std::string> keys;
-  for (const auto& [key, value] : kTruth) {
-    keys.push_back(key + "=" + std::to_string(value));
-  }
-  ASSERT_FALSE(experiment_params().apply(options.config, keys)) << "the board's keys";
-  const auto board = test::make_board(test::BoardKind::fake, options);
-  board->link_at(dir_ / "arduino");
-  // The daemon at the paper's period, its model the declared defaults: the fit starts there.
-  start({"--plant", "firmata", "--serial", (dir_ / "arduino").string(), "--set",
-         "rig.banner_timeout_s=1", "--set", "rig.sampling_interval_ms=2"});
-  wait_status([](const json& s) { return s.at("plant").at("link") == "up"; }, 10s);
-  // The link is up before the loop has read the board's first report; until then a start is
-  // refused with plant_not_ready, which names the wait, and a client asks again.
-  const auto start_record = [&] {
-    for (int i = 1;; ++i) {
-      auto res = send("POST", "/api/v1/identification", json{{"seed", 5}});
-      if (i == 100 || !res || res->status != 409 || error_code(res) != "plant_not_ready") {
-        return res;
-      }
-      std::this_thread::sleep_for(100ms);
-    }
-  };
+  const auto board = board_and_daemon(test::Linkage{});
 
   // The fit assumes even periods, and the result's message says when the record's were not (this
   // VM stalls for hundreds of ms at times); as a person would, such a record is taken again, up
@@ -285,6 +292,48 @@ TEST_F(IdentificationApi, TheDaemonIdentifiesTheFakeBoardThroughTheSerialPath) {
   EXPECT_NEAR(fitted("plant.servo_rate_limit_deg_s"), 200.0, 30.0);
   EXPECT_LT(fitted("sensor.noise_cm"), 0.2);
   EXPECT_LT(result.at("validation_rms_cm").get<double>(), 0.45);
+  // The linkage as the calibration has it (1:1, level at 90°): found within the fit's error.
+  const json& linkage = result.at("linkage");
+  EXPECT_NEAR(linkage.at("command_gain").get<double>(), 1.0, 0.06) << linkage.dump();
+  EXPECT_NEAR(linkage.at("level_offset_deg").get<double>(), 0.0, 0.3) << linkage.dump();
+}
+
+TEST_F(IdentificationApi, OnARigWhoseLinkageIsNotTheCalibrationsTheFitCorrectsAndAppliesIt) {
+  // A 2:1 linkage levelled at 91°, calibrated 1:1 at 90° (the default calibration).
+  const auto board = board_and_daemon(test::Linkage{2.0, 91.0});
+  const auto res = start_record();
+  ASSERT_TRUE(res);
+  ASSERT_EQ(res->status, 202) << res->body;
+  const json done = wait_identification("completed", 150s);
+  ASSERT_EQ(done.at("state"), "completed") << done.dump();
+  const json& linkage = done.at("result").at("linkage");
+  std::cout << "linkage: " << linkage.dump() << "; " << done.at("message") << "\n";
+  EXPECT_TRUE(linkage.at("corrected").get<bool>());
+  // The beam turned about half of each commanded degree: the record drove at half the LQR's
+  // gain, so the fit's error is the first record's of commission (up to 30 %, docs/MODEL.md).
+  EXPECT_NEAR(linkage.at("command_gain").get<double>(), 0.5, 0.15) << linkage.dump();
+  EXPECT_NE(done.at("message").get<std::string>().find("linkage corrected (the beam turned"),
+            std::string::npos)
+      << done.at("message");
+  // Saved, kept and applied: what GET /calibration serves is the corrected one, and the loop
+  // levels the beam at the corrected level.
+  const json served = get_json("/api/v1/calibration");
+  EXPECT_EQ(served.at("source"), "saved");
+  const double ratio = served.at("calibration").at("servo").at("deg_per_beam_deg").get<double>();
+  EXPECT_NEAR(ratio, 2.0, 0.6) << served.dump();
+  EXPECT_EQ(served.at("calibration"),
+            json::parse(std::ifstream(dir_ / "state" / "calibration.json")));
+  const json kept =
+      json::parse(std::ifstream(dir_ / "state" / "identification" / "calibration.before.json"));
+  EXPECT_EQ(kept.at("servo").at("deg_per_beam_deg"), 1.0);
+  const double level = served.at("calibration").at("servo").at("level_deg").get<double>();
+  EXPECT_NEAR(level, 91.0, 1.0) << served.dump();
+  const auto deadline = std::chrono::steady_clock::now() + 5s;
+  while (std::abs(board->servo_deg() - level) > 0.3 &&
+         std::chrono::steady_clock::now() < deadline) {
+    std::this_thread::sleep_for(20ms);
+  }
+  EXPECT_NEAR(board->servo_deg(), level, 0.3);
 }
 
 }  // namespace

@@ -785,7 +785,14 @@ function commissioningText(d, rig) {
     case "starting": return "Handing the rig over: the beam is levelled and the loop stops.";
     case "running": return `Step ${d.step ?? 1} of 4 (${d.step_name ?? "identify"}): ${newest}`;
     case "completed": return `Commissioned: ${d.lines.find((l) => l.startsWith("commissioned in")) ?? newest}`;
-    case "stopped": return `Stopped by ${d.stopped_by ?? "a request"}; the beam is level and the earlier commissioning, if any, is unchanged.`;
+    case "stopped": {
+      // Step 1 says when it corrected calibration.json; a stop after that leaves it corrected.
+      const corrected = d.lines.some((l) => l.includes("linkage corrected ("));
+      const left = corrected
+        ? ", calibration.json holds the linkage the rig showed (the one before is commissioning/calibration.before.json: copy it back to undo), and the earlier commissioning, if any, is otherwise unchanged"
+        : " and the earlier commissioning, if any, is unchanged";
+      return `Stopped by ${d.stopped_by ?? "a request"}; the beam is level${left}.`;
+    }
     default: return `Failed: ${newest}`;
   }
 }

@@ -109,15 +109,12 @@ json ApiBackend::put_calibration(const json& document) {
   } catch (const std::invalid_argument& e) {
     throw ApiError(400, "invalid_calibration", e.what());
   }
-  const MutexLock lock(calibration_writers_);
   try {
-    write_file_atomically(supervisor_.store().dir() / "calibration.json",
-                          calibration_to_json(calibration).dump(2) + "\n");
+    supervisor_.calibration().replace(calibration, supervisor_.store().dir() / "calibration.json",
+                                      loop_.plant());
   } catch (const std::exception& e) {
     throw ApiError(500, "persist_failed", e.what());
   }
-  supervisor_.calibration().set(calibration, true);
-  loop_.plant().set_calibration(calibration);
   log(kLogInfo, "calibration replaced through the API");
   return json{{"calibration", calibration_to_json(calibration)},
               {"source", "saved"},

@@ -102,7 +102,6 @@ class ApiBackend final : public api::Backend {
 
   Supervisor& supervisor_;
   LoopHandle& loop_;
-  Mutex calibration_writers_;  ///< orders PUT /calibration: file, state and plant agree
   /// Keyed on the loop's status and latency versions; besides those the status shows the
   /// supervisor's (session, gate, saving, plant link), at most this old, or rendered again after
   /// any request that changes something.

@@ -44,12 +44,29 @@ constexpr const char* kStepNames[] = {"", "identify", "learn", "deploy", "verify
 
 /// A step failed: what the person reads. The beam is level by then (identification levels it,
 /// the rig's daemon levels it when it stops).
-Error step_failed(int step, const std::string& why) {
+constexpr std::string_view kNothingChanged = " and the earlier commissioning, if any, is unchanged";
+
+/// `left` says what the commissioning did change (a corrected calibration.json).
+Error step_failed(int step, const std::string& why, const std::string& left = {}) {
   return Error{"commission: step " + std::to_string(step) + " (" + kStepNames[step] +
-                   ") failed: " + why +
-                   "; the beam is level and the earlier commissioning, if "
-                   "any, is unchanged",
+                   ") failed: " + why + "; the beam is level" +
+                   (left.empty() ? std::string(kNothingChanged)
+                                 : ", " + left +
+                                       ", and the earlier commissioning, if any, is otherwise "
+                                       "unchanged"),
                1};
+}
+
+/// A step's failure after step 1 corrected calibration.json: the message says so.
+Error with_left(const Error& e, const std::string& left) {
+  std::string message = e.what();
+  const auto at = message.rfind(kNothingChanged);
+  if (at == std::string::npos || at + kNothingChanged.size() != message.size()) {
+    return e;
+  }
+  message.replace(at, kNothingChanged.size(),
+                  ", " + left + ", and the earlier commissioning, if any, is otherwise unchanged");
+  return Error{message, e.exit_status()};
 }
 
 /// Step 4 failed: the learned controller did not hold the ball on the rig. Commission tries the
@@ -391,6 +408,11 @@ constexpr double kRecordAgainGainShare = 0.25;
 /// How many records a linkage that far off may take.
 constexpr int kLinkageRecords = 3;
 
+/// Why step 1's records gave no fit; identify_step says what they left changed.
+struct RecordsFailed {
+  std::string why;
+};
+
 /// Step 1's records until one fits (options.attempts at most).
 RigIdentification fitted_record(const CommissionOptions& options, const ServeConfig& rig,
                                 int first_seed_offset, std::ostream& out) {
@@ -403,7 +425,7 @@ RigIdentification fitted_record(const CommissionOptions& options, const ServeCon
     try {
       id = identify_rig(rig, excitation, out);
     } catch (const Error& e) {
-      throw step_failed(1, e.what());
+      throw RecordsFailed{e.what()};
     }
     if (const char* uneven = uneven_record(id.rig.late_periods, id.rig.worst_late_s,
                                            id.rig.record.position_m.size(), id.rig.record.period_s);
@@ -417,35 +439,53 @@ RigIdentification fitted_record(const CommissionOptions& options, const ServeCon
         << (attempt < options.attempts ? "; taking it again\n" : "\n") << std::flush;
   }
   if (!id.poor.empty()) {
-    throw step_failed(1, "no record of " + std::to_string(options.attempts) +
-                             " fitted well (the last: " + id.poor + ")");
+    throw RecordsFailed{"no record of " + std::to_string(options.attempts) +
+                        " fitted well (the last: " + id.poor + ")"};
   }
   return id;
+}
+
+/// What step 1 left changed once it corrected the linkage, for a later failure's message.
+std::string calibration_left(const ServeConfig& rig) {
+  const fs::path state = rig.state_dir;
+  return (state / "calibration.json").string() +
+         " holds the linkage the rig showed (the one before is " +
+         (state / "commissioning" / "calibration.before.json").string() + ": copy it back to undo)";
 }
 
 /// Step 1: records until one fits, saved in state/identification/; the linkage ratio and level
 /// the fit found corrected in calibration.json (the first calibration kept in commissioning/),
 /// and the record taken again while they were far off.
 RigIdentification identify_step(const CommissionOptions& options, const ServeConfig& rig,
-                                std::ostream& out) {
+                                bool& corrected, std::ostream& out) {
   out << "step 1 of 4, identify: the ball to rest mid-beam, then " << fixed(options.duration_s, 0)
       << " s of excitation at 20 ms\n"
       << std::flush;
   const fs::path keep_as = fs::path(rig.state_dir) / "commissioning" / "calibration.before.json";
   RigIdentification id;
+  // Once a record corrected calibration.json, a failure says so, and how to undo it.
+  corrected = false;
+  const auto failed = [&](const std::string& why) {
+    return step_failed(1, why, corrected ? calibration_left(rig) : std::string());
+  };
   for (int record = 1; record <= kLinkageRecords; ++record) {
-    id = fitted_record(options, rig, (record - 1) * options.attempts, out);
+    try {
+      id = fitted_record(options, rig, (record - 1) * options.attempts, out);
+    } catch (const RecordsFailed& e) {
+      throw failed(e.why);
+    }
     const bool far_off = std::abs(id.result.command_gain - 1.0) > kRecordAgainGainShare;
     // The first calibration is the one kept: a second correction must not overwrite it.
-    save_corrected_linkage(id, rig, record == 1 ? std::optional(keep_as) : std::nullopt, out);
+    save_corrected_linkage(id, rig, corrected ? std::nullopt : std::optional(keep_as), out);
+    corrected = corrected || id.linkage_corrected;
     if (!far_off) {
       break;
     }
     if (record == kLinkageRecords) {
-      throw step_failed(1, "the linkage still moved by more than " +
-                               fixed(100.0 * kRecordAgainGainShare, 0) + " % after " +
-                               std::to_string(kLinkageRecords) +
-                               " records: is the linkage loose, or the ball slipping?");
+      throw failed("the linkage still moved by more than " +
+                   fixed(100.0 * kRecordAgainGainShare, 0) + " % after " +
+                   std::to_string(kLinkageRecords) +
+                   " records: is the linkage loose, or the ball slipping?");
     }
     out << "  the linkage was far from the calibration's: the record again with the corrected "
            "one\n"
@@ -640,26 +680,13 @@ Deployed deploy_and_verify(const CommissionOptions& options, const ServeConfig& 
   return out_of;
 }
 
-}  // namespace
-
-int run_commission_command(const CommissionOptions& options, std::ostream& out) {
-  check_options(options);
-  std::signal(SIGPIPE, SIG_IGN);  // a daemon that hangs up mid-answer is an error, not an end
-  const auto start = SteadyClock::now();
-  IdentifyCommandOptions identify;
-  identify.serial = options.serial;
-  identify.config_file = options.config_file;
-  identify.state_dir = options.state_dir;
-  identify.assignments = options.assignments;
-  identify.seed = options.seed;
-  const ServeConfig rig = serve_config_for_rig(identify);
+/// Steps 2-4, then the commissioned state: what run_commission_command does after step 1.
+int learn_deploy_and_verify(const CommissionOptions& options,
+                            const IdentifyCommandOptions& identify, const ServeConfig& rig,
+                            const RigIdentification& id, SteadyClock::time_point start,
+                            std::ostream& out) {
   const fs::path state = rig.state_dir;
   const fs::path dir = state / "commissioning";
-  out << "commission: the rig on " << options.serial << ", state in " << state.string()
-      << "; nobody needs to touch it from here\n";
-
-  // 1. Identify, until a record fits.
-  const RigIdentification id = identify_step(options, rig, out);
   const fs::path profile = state / "identification" / "profile.json";
   const StopOnSignal stop_on_signal;
 
@@ -712,6 +739,36 @@ int run_commission_command(const CommissionOptions& options, std::ostream& out) 
       << " on the rig's model (the gate, the fallback and placement) and resumes with the "
       << learned->result.rounds.passed_by << " controller\n";
   return 0;
+}
+
+}  // namespace
+
+int run_commission_command(const CommissionOptions& options, std::ostream& out) {
+  check_options(options);
+  std::signal(SIGPIPE, SIG_IGN);  // a daemon that hangs up mid-answer is an error, not an end
+  const auto start = SteadyClock::now();
+  IdentifyCommandOptions identify;
+  identify.serial = options.serial;
+  identify.config_file = options.config_file;
+  identify.state_dir = options.state_dir;
+  identify.assignments = options.assignments;
+  identify.seed = options.seed;
+  const ServeConfig rig = serve_config_for_rig(identify);
+  const fs::path state = rig.state_dir;
+  out << "commission: the rig on " << options.serial << ", state in " << state.string()
+      << "; nobody needs to touch it from here\n";
+
+  // 1. Identify, until a record fits.
+  bool corrected = false;
+  const RigIdentification id = identify_step(options, rig, corrected, out);
+  try {
+    return learn_deploy_and_verify(options, identify, rig, id, start, out);
+  } catch (const Error& e) {
+    if (corrected) {
+      throw with_left(e, calibration_left(rig));
+    }
+    throw;
+  }
 }
 
 }  // namespace qbeam::daemon

@@ -184,12 +184,10 @@ RigIdentification identify_rig(const ServeConfig& rig_config, const ExcitationPa
     throw UsageError{std::string("identify: ") + e.what() + " (nothing saved)"};
   }
   const double configured_rad = rig_config.experiment.plant.angle_limit_rad;
-  out.linkage_corrected = std::abs(out.result.command_gain - 1.0) > kLinkageTolerance ||
-                          std::abs(out.result.level_offset_rad * kDegPerRad) > kLevelToleranceDeg;
-  out.corrected = out.linkage_corrected
-                      ? with_identified_linkage(out.rig.calibration, out.result.command_gain,
-                                                out.result.level_offset_rad, configured_rad)
-                      : out.rig.calibration;
+  const IdentifiedLinkage linkage = identified_linkage(out.rig.calibration, out.result.command_gain,
+                                                       out.result.level_offset_rad, configured_rad);
+  out.linkage_corrected = linkage.corrected;
+  out.corrected = linkage.after;
   const double length_m = rig_config.experiment.plant.beam_length_m;
   if (const auto error = validate(out.corrected, length_m, configured_rad)) {
     throw SerialError{"identify: the linkage the fit found (" + linkage_text(out) +
@@ -198,16 +196,7 @@ RigIdentification identify_rig(const ServeConfig& rig_config, const ExcitationPa
   // The profile's angle limit is the corrected calibration's: what the rig's daemon will hold.
   out.doc = identification_json(out.rig.record, out.result, std::nullopt, 0.0,
                                 effective_angle_limit_rad(out.corrected, configured_rad));
-  out.doc["linkage"] = {{"command_gain", out.result.command_gain},
-                        {"level_offset_deg", out.result.level_offset_rad * kDegPerRad},
-                        {"corrected", out.linkage_corrected},
-                        {"before",
-                         {{"deg_per_beam_deg", out.rig.calibration.servo_deg_per_beam_deg},
-                          {"level_deg", out.rig.calibration.servo_level_deg}}},
-                        {"after",
-                         {{"deg_per_beam_deg", out.corrected.servo_deg_per_beam_deg},
-                          {"level_deg", out.corrected.servo_level_deg},
-                          {"beam_limit_deg", out.corrected.beam_limit_deg}}}};
+  out.doc["linkage"] = linkage_to_json(linkage);
   out.poor = poor_fit(out.doc, out.rig.end_stop_readings);
   return out;
 }

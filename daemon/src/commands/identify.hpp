@@ -55,12 +55,6 @@ struct RigIdentification {
   bool linkage_corrected = false;
 };
 
-/// A linkage ratio the fit finds within this share of the calibration's is left as it is: the
-/// fit's own error on a rig with friction is 2–4 % (docs/MODEL.md, "The linkage").
-inline constexpr double kLinkageTolerance = 0.05;
-/// A level offset the fit finds within this is left as it is.
-inline constexpr double kLevelToleranceDeg = 0.2;
-
 /// Saves `id.corrected` as the state directory's calibration.json when the fit corrected it,
 /// the one before kept as `keep_as` when given; says what changed beside what the calibration
 /// (the person's answer, or the default) had.

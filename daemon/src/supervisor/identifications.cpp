@@ -2,6 +2,7 @@
 
 #include <fstream>
 
+#include "common/atomic_file.hpp"
 #include "common/clock.hpp"
 #include "common/error.hpp"
 #include "common/log.hpp"
@@ -14,8 +15,13 @@ namespace qbeam::daemon {
 using nlohmann::json;
 
 Identifications::Identifications(LoopHandle& loop, RuntimeConfig& config,
-                                 std::filesystem::path state_dir, const std::atomic<bool>& closing)
-    : loop_(loop), config_(config), state_dir_(std::move(state_dir)), closing_(closing) {
+                                 CalibrationState& calibration, std::filesystem::path state_dir,
+                                 const std::atomic<bool>& closing)
+    : loop_(loop),
+      config_(config),
+      calibration_(calibration),
+      state_dir_(std::move(state_dir)),
+      closing_(closing) {
   // The newest result survives a restart; one that does not parse is left where it is and
   // reported, never overwritten by a guess.
   const std::filesystem::path saved = dir() / "identification.json";
@@ -181,17 +187,21 @@ void Identifications::fit(std::unique_ptr<IdentificationRun> run) {
   IdentifyOptions options;
   options.cancelled = [this] { return closing_.load(); };
   options.initial_delay_s = simulated ? 0.0 : config.sensor.delay_s;
+  // On a rig the fit finds the linkage too (eq. I1), as `qbeamd identify --serial` does.
+  options.fit_gain = !simulated;
   const BallBeamParams initial = simulated ? declared_fit_start(config.plant) : config.plant;
   IdentificationState state = IdentificationState::kCompleted;
   std::string message;
+  std::string linkage_said;
   json doc;
   try {
     const IdentificationResult result = identify(record, initial, options);
-    // A rig's profile holds its angle limit: the loop's, which its calibration may have lowered.
-    doc = identification_json(
-        record, result, simulated ? std::optional(config) : std::nullopt, 0.0,
-        simulated ? std::nullopt : std::optional(loop_.config().plant.angle_limit_rad));
-    write_identification(dir(), record, result, doc);
+    if (simulated) {
+      doc = identification_json(record, result, config, 0.0, std::nullopt);
+      write_identification(dir(), record, result, doc);
+    } else {
+      linkage_said = fit_rig(record, result, config, doc);
+    }
   } catch (const IdentificationCancelled&) {
     state = IdentificationState::kFailed;
     message = "the daemon shut down during the fit; nothing saved";
@@ -204,6 +214,10 @@ void Identifications::fit(std::unique_ptr<IdentificationRun> run) {
   ended_at_ = utc_timestamp();
   if (state == IdentificationState::kCompleted) {
     result_ = std::move(doc);
+    if (!linkage_said.empty()) {
+      message_ = message_.empty() ? linkage_said : message_ + "; " + linkage_said;
+      log(kLogInfo, "identification: " + linkage_said);
+    }
     log(kLogInfo, "identification: fitted in " +
                       fixed(static_cast<double>(monotonic_ns() - fit_started_ns_) * 1e-9, 1) +
                       " s, validation residual " +
@@ -213,6 +227,40 @@ void Identifications::fit(std::unique_ptr<IdentificationRun> run) {
     message_ = message;
     log(kLogErr, "identification: " + message);
   }
+}
+
+std::string Identifications::fit_rig(const IdentRecord& record, const IdentificationResult& result,
+                                     const ExperimentConfig& config, json& doc) {
+  const double configured_rad = config.plant.angle_limit_rad;
+  const Calibration before = calibration_.get().first;
+  const IdentifiedLinkage linkage =
+      identified_linkage(before, result.command_gain, result.level_offset_rad, configured_rad);
+  const auto unusable = validate(linkage.after, config.plant.beam_length_m, configured_rad);
+  const bool apply = linkage.corrected && !unusable;
+  // A rig's profile holds its angle limit: what the calibration it will run lets the servo reach.
+  doc = identification_json(
+      record, result, std::nullopt, 0.0,
+      effective_angle_limit_rad(apply ? linkage.after : before, configured_rad));
+  doc["linkage"] = linkage_to_json(linkage);
+  doc["linkage"]["corrected"] = apply;
+  write_identification(dir(), record, result, doc);
+  const std::string found = "the beam turned " + fixed(result.command_gain, 3) +
+                            " of each commanded degree, " +
+                            fixed(result.level_offset_rad * kDegPerRad, 2) + " deg off level at 0";
+  if (!linkage.corrected) {
+    return "";
+  }
+  if (unusable) {
+    return "the linkage the fit found (" + found +
+           ") is not one the servo can drive: " + *unusable + "; calibration.json unchanged";
+  }
+  const std::filesystem::path kept = dir() / "calibration.before.json";
+  write_file_atomically(kept, calibration_to_json(before).dump(2) + "\n");
+  calibration_.replace(linkage.after, state_dir_ / "calibration.json", loop_.plant());
+  return "linkage corrected (" + found + "): " + fixed(before.servo_deg_per_beam_deg, 2) + " -> " +
+         fixed(linkage.after.servo_deg_per_beam_deg, 2) + " servo degrees per beam degree, level " +
+         fixed(before.servo_level_deg, 1) + " -> " + fixed(linkage.after.servo_level_deg, 1) +
+         " deg; calibration.json saved and applied, the one before as " + kept.string();
 }
 
 IdentificationState Identifications::state() const {

@@ -18,6 +18,7 @@
 #include "loop/identification_run.hpp"
 #include "loop/loop_handle.hpp"
 #include "qbeam/core/thread_safety.hpp"
+#include "supervisor/calibration_state.hpp"
 #include "supervisor/refusal.hpp"
 #include "supervisor/runtime_config.hpp"
 
@@ -45,8 +46,9 @@ struct IdentificationRequest {
 
 class Identifications {
  public:
-  Identifications(LoopHandle& loop, RuntimeConfig& config, std::filesystem::path state_dir,
-                  const std::atomic<bool>& closing);
+  /// On a rig, a fit that finds the linkage off corrects `calibration` (docs/API.md).
+  Identifications(LoopHandle& loop, RuntimeConfig& config, CalibrationState& calibration,
+                  std::filesystem::path state_dir, const std::atomic<bool>& closing);
   Identifications(const Identifications&) = delete;
   Identifications& operator=(const Identifications&) = delete;
   Identifications(Identifications&&) = delete;
@@ -74,12 +76,17 @@ class Identifications {
 
  private:
   void fit(std::unique_ptr<IdentificationRun> run);
+  /// A rig's fit: its documents written with the linkage it found, and calibration.json
+  /// corrected (and applied) when that is off; returns what it says of the linkage, or "".
+  std::string fit_rig(const IdentRecord& record, const IdentificationResult& result,
+                      const ExperimentConfig& config, nlohmann::json& doc);
   /// A start the loop refused: what was shown before it.
   void restore_if_recording();
   [[nodiscard]] std::filesystem::path dir() const { return state_dir_ / "identification"; }
 
   LoopHandle& loop_;
   RuntimeConfig& config_;
+  CalibrationState& calibration_;
   const std::filesystem::path state_dir_;
   const std::atomic<bool>& closing_;
   Mutex starts_;         ///< orders start(): one is under way at a time

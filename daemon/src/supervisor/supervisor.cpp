@@ -18,7 +18,7 @@ Supervisor::Supervisor(LoopHandle& loop, const ServeConfig& config)
       log_(store_, config.serve.trial_logs_keep),
       refiner_(loop.space(), config.experiment.learn),
       sessions_(loop, log_, store_, network_, refiner_, config_, closing_),
-      identifications_(loop, config_, config.state_dir, closing_),
+      identifications_(loop, config_, calibration_, config.state_dir, closing_),
       commissioning_(config.state_dir, config.plant == PlantKind::kFirmata),
       housekeeping_(loop, history_, log_, sessions_, identifications_, refiner_, store_, config_) {}
 

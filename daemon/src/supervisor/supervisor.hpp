@@ -14,6 +14,7 @@
 #include "loop/loop_handle.hpp"
 #include "plant/firmata/calibration.hpp"
 #include "qbeam/core/thread_safety.hpp"
+#include "supervisor/calibration_state.hpp"
 #include "supervisor/commissioning.hpp"
 #include "supervisor/housekeeping.hpp"
 #include "supervisor/identifications.hpp"
@@ -35,25 +36,6 @@ struct ServeFacts {
   bool pm_qos_held = false;
   int pm_qos_latency_us = -1;
   std::string pm_qos_error;  ///< why the PM QoS request is not held
-};
-
-/// The rig's calibration as the API serves it. Any thread.
-class CalibrationState {
- public:
-  void set(const Calibration& calibration, bool saved) {
-    const MutexLock lock(mutex_);
-    calibration_ = calibration;
-    saved_ = saved;
-  }
-  [[nodiscard]] std::pair<Calibration, bool> get() const {
-    const MutexLock lock(mutex_);
-    return {calibration_, saved_};
-  }
-
- private:
-  mutable Mutex mutex_;
-  Calibration calibration_ QBEAM_GUARDED_BY(mutex_);
-  bool saved_ QBEAM_GUARDED_BY(mutex_) = false;
 };
 
 class Supervisor {

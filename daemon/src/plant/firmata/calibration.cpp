@@ -96,6 +96,33 @@ Calibration with_identified_linkage(Calibration c, double command_gain, double l
   return c;
 }
 
+IdentifiedLinkage identified_linkage(const Calibration& before, double command_gain,
+                                     double level_offset_rad, double configured_limit_rad) {
+  IdentifiedLinkage out;
+  out.command_gain = command_gain;
+  out.level_offset_rad = level_offset_rad;
+  out.before = before;
+  out.corrected = std::abs(command_gain - 1.0) > kLinkageTolerance ||
+                  std::abs(level_offset_rad * kDegPerRad) > kLevelToleranceDeg;
+  out.after = out.corrected ? with_identified_linkage(before, command_gain, level_offset_rad,
+                                                      configured_limit_rad)
+                            : before;
+  return out;
+}
+
+nlohmann::json linkage_to_json(const IdentifiedLinkage& linkage) {
+  return {{"command_gain", linkage.command_gain},
+          {"level_offset_deg", linkage.level_offset_rad * kDegPerRad},
+          {"corrected", linkage.corrected},
+          {"before",
+           {{"deg_per_beam_deg", linkage.before.servo_deg_per_beam_deg},
+            {"level_deg", linkage.before.servo_level_deg}}},
+          {"after",
+           {{"deg_per_beam_deg", linkage.after.servo_deg_per_beam_deg},
+            {"level_deg", linkage.after.servo_level_deg},
+            {"beam_limit_deg", linkage.after.beam_limit_deg}}}};
+}
+
 std::optional<std::string> validate(const Calibration& calibration, double beam_length_m,
                                     double configured_limit_rad) {
   const Calibration& c = calibration;

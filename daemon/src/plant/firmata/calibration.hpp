@@ -63,6 +63,28 @@ Calibration default_calibration(double beam_length_m);
                                                   double level_offset_rad,
                                                   double configured_limit_rad);
 
+/// A linkage ratio an identification finds within this share of the calibration's is left as it
+/// is: the fit's own error on a rig with friction is 2–4 % (docs/MODEL.md, "The linkage").
+inline constexpr double kLinkageTolerance = 0.05;
+/// A level offset it finds within this is left as it is.
+inline constexpr double kLevelToleranceDeg = 0.2;
+
+/// What a rig's identification found of its linkage (eq. I1), and the calibration it corrects.
+struct IdentifiedLinkage {
+  double command_gain = 1.0;
+  double level_offset_rad = 0.0;
+  Calibration before;
+  /// with_identified_linkage(before, …) when `corrected`, else `before`.
+  Calibration after;
+  /// The gain more than kLinkageTolerance from 1, or the level more than kLevelToleranceDeg off.
+  bool corrected = false;
+};
+[[nodiscard]] IdentifiedLinkage identified_linkage(const Calibration& before, double command_gain,
+                                                   double level_offset_rad,
+                                                   double configured_limit_rad);
+/// identification.json's "linkage": command_gain, level_offset_deg, corrected, before, after.
+nlohmann::json linkage_to_json(const IdentifiedLinkage& linkage);
+
 /// The sentence naming what is wrong, or nothing. The servo must reach ± the effective angle
 /// limit (`configured_limit_rad`, or the calibration's smaller beam_limit_deg).
 std::optional<std::string> validate(const Calibration& calibration, double beam_length_m,
