@@ -3,20 +3,21 @@
 
 Each point of the family is a set of `--set` keys for `qbeamd experiment --seeds 1-20 --json`
 (calibration seeds only: the held-out seeds 21-220 are never run here). Its loss is the sum of
-squared misses of every figure of the paper's Table 3 and section 6, each in units of the issue's
-tolerance, plus hinges on the three seed-by-seed comparisons and on how often the controllers
-settle at all (a median over two settled seeds is no figure). Stage 1 draws points uniformly
-at random over the family; stage 2 perturbs the best ones. With 20 seeds a median over the
-settled ones is noisy, and the single best point is partly a lucky draw: stage 3 ("neighbour")
-runs 8 neighbours of each of the 20 best points (each key moved by a normal step of 5 % of its
-range, the method choices kept), and the point chosen is the one whose own loss and its
-neighbours' have the smallest mean. Stage 4 ("flip") runs the chosen point with each open
-method choice read each other way, one at a time. Every point tried is a row of the CSV, written as it is
-tried; --resume takes the rows an interrupted search wrote (the draws are seeded, so the same
-points come again) and runs only the rest.
+squared misses of every figure of the paper's Table 3 and section 6, each in units of its goal's
+tolerance (docs/MODEL.md), plus hinges on the three seed-by-seed comparisons and on how often
+the controllers settle at all (a median over two settled seeds is no figure). Stage 1 draws
+points uniformly at random over the family; stage 2 perturbs the best ones. With 20 seeds a
+median over the settled ones is noisy, and the single best point is partly a lucky draw: stage 3
+("neighbour") runs 8 neighbours of each of the 20 best points (each key moved by a normal step
+of 5 % of its range, the method choices kept), and the point chosen is the one whose own loss
+and its neighbours' have the smallest mean. Stage 4 ("flip") runs the chosen point with each
+open method choice read each other way, one at a time. Every point tried is a row of the CSV,
+written as it is tried; --resume takes the rows an interrupted search wrote (the draws are
+seeded, so the same points come again) and runs only the rest.
 
   examples/paper_rig_search.py [--qbeamd build/release/daemon/qbeamd] [--seeds 1-20]
-                               [--points 600] [--refine 300] [--seed 1] [--out search.csv]
+                               [--points 600] [--refine 300] [--seed 1]
+                               [--out paper_rig_search.csv]
                                [--resume] [--show CSV] [--median-seed RUNS.csv]
 """
 import argparse
@@ -248,8 +249,8 @@ def main():
                 if other != chosen[key]:
                     run("flip", dict(chosen, **{key: other}))
     show(args.out, 5)
-    print(f"chosen: mean loss {mean:.2f} over it and {NEIGHBOURS} neighbours (its own {value:.2f}): " +
-          " ".join(f"{k}={chosen[k]}" for k in KEYS))
+    print(f"chosen: mean loss {mean:.2f} over it and {NEIGHBOURS} neighbours "
+          f"(its own {value:.2f}): " + " ".join(f"{k}={chosen[k]}" for k in KEYS))
     return 0
 
 
