@@ -15,7 +15,10 @@ install(FILES qbeamd.json DESTINATION ${CMAKE_INSTALL_FULL_SYSCONFDIR}/qbeam)
 # Every document, so that the installed ones' links (HARDWARE.md, PARAMETERS.md, ...) resolve.
 file(GLOB QBEAM_DOCS ${PROJECT_SOURCE_DIR}/docs/*.md)
 # The source tree's layout (README.md beside docs/) keeps the relative links working.
-install(FILES ${QBEAM_DOCS} DESTINATION ${CMAKE_INSTALL_DOCDIR}/docs)
+install(FILES ${QBEAM_DOCS} ${PROJECT_SOURCE_DIR}/docs/paper_rig_search.csv
+        DESTINATION ${CMAKE_INSTALL_DOCDIR}/docs)
+install(DIRECTORY ${PROJECT_SOURCE_DIR}/docs/figures/ DESTINATION ${CMAKE_INSTALL_DOCDIR}/docs/figures
+        FILES_MATCHING PATTERN "*.svg")
 install(FILES ${PROJECT_SOURCE_DIR}/README.md ${PROJECT_SOURCE_DIR}/LICENSE
         DESTINATION ${CMAKE_INSTALL_DOCDIR})
 install(FILES ${PROJECT_SOURCE_DIR}/api/openapi.json DESTINATION ${CMAKE_INSTALL_DOCDIR}/api)

@@ -477,7 +477,7 @@ RigIdentification identify_step(const CommissionOptions& options, const ServeCon
     const bool far_off = std::abs(id.result.command_gain - 1.0) > kRecordAgainGainShare;
     // The first calibration is the one kept: a second correction must not overwrite it.
     save_corrected_linkage(id, rig, corrected ? std::nullopt : std::optional(keep_as), out);
-    corrected = corrected || id.linkage_corrected;
+    corrected = corrected || id.linkage.corrected;
     if (!far_off) {
       break;
     }

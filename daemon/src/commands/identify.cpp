@@ -140,12 +140,6 @@ void report_rig_record(const RigRecord& rig, std::ostream& out) {
   }
 }
 
-/// "the beam turned 0.224 of each commanded degree, 1.02 deg off level at 0".
-std::string linkage_text(const RigIdentification& id) {
-  return "the beam turned " + fixed(id.result.command_gain, 3) + " of each commanded degree, " +
-         fixed(id.result.level_offset_rad * kDegPerRad, 2) + " deg off level at 0";
-}
-
 }  // namespace
 
 ServeOptions rig_serve_options(const IdentifyCommandOptions& options) {
@@ -184,19 +178,17 @@ RigIdentification identify_rig(const ServeConfig& rig_config, const ExcitationPa
     throw UsageError{std::string("identify: ") + e.what() + " (nothing saved)"};
   }
   const double configured_rad = rig_config.experiment.plant.angle_limit_rad;
-  const IdentifiedLinkage linkage = identified_linkage(out.rig.calibration, out.result.command_gain,
-                                                       out.result.level_offset_rad, configured_rad);
-  out.linkage_corrected = linkage.corrected;
-  out.corrected = linkage.after;
+  out.linkage = identified_linkage(out.rig.calibration, out.result.command_gain,
+                                   out.result.level_offset_rad, configured_rad);
   const double length_m = rig_config.experiment.plant.beam_length_m;
-  if (const auto error = validate(out.corrected, length_m, configured_rad)) {
-    throw SerialError{"identify: the linkage the fit found (" + linkage_text(out) +
+  if (const auto error = validate(out.linkage.after, length_m, configured_rad)) {
+    throw SerialError{"identify: the linkage the fit found (" + linkage_found_text(out.linkage) +
                       ") is not one the servo can drive: " + *error + "; nothing saved"};
   }
   // The profile's angle limit is the corrected calibration's: what the rig's daemon will hold.
   out.doc = identification_json(out.rig.record, out.result, std::nullopt, 0.0,
-                                effective_angle_limit_rad(out.corrected, configured_rad));
-  out.doc["linkage"] = linkage_to_json(linkage);
+                                effective_angle_limit_rad(out.linkage.after, configured_rad));
+  out.doc["linkage"] = linkage_to_json(out.linkage);
   out.poor = poor_fit(out.doc, out.rig.end_stop_readings);
   return out;
 }
@@ -204,11 +196,11 @@ RigIdentification identify_rig(const ServeConfig& rig_config, const ExcitationPa
 void save_corrected_linkage(const RigIdentification& id, const ServeConfig& rig_config,
                             const std::optional<std::filesystem::path>& keep_as,
                             std::ostream& out) {
-  const Calibration& before = id.rig.calibration;
-  if (!id.linkage_corrected) {
+  const Calibration& before = id.linkage.before;
+  if (!id.linkage.corrected) {
     out << "  linkage: the calibration's " << fixed(before.servo_deg_per_beam_deg, 2)
         << " servo degrees per beam degree and level at " << fixed(before.servo_level_deg, 1)
-        << " deg agree with the rig's (" << linkage_text(id) << ")\n";
+        << " deg agree with the rig's (" << linkage_found_text(id.linkage) << ")\n";
     return;
   }
   const std::filesystem::path file =
@@ -218,15 +210,9 @@ void save_corrected_linkage(const RigIdentification& id, const ServeConfig& rig_
     std::filesystem::create_directories(keep_as->parent_path(), ec);
     write_file_atomically(*keep_as, calibration_to_json(before).dump(2) + "\n");
   }
-  write_file_atomically(file, calibration_to_json(id.corrected).dump(2) + "\n");
-  out << "  linkage corrected (" << linkage_text(id)
-      << "): " << fixed(before.servo_deg_per_beam_deg, 2) << " -> "
-      << fixed(id.corrected.servo_deg_per_beam_deg, 2) << " servo degrees per beam degree, level "
-      << fixed(before.servo_level_deg, 1) << " -> " << fixed(id.corrected.servo_level_deg, 1)
-      << " deg"
-      << (id.corrected.beam_limit_deg > 0.0
-              ? ", angle limit " + fixed(id.corrected.beam_limit_deg, 1) + " deg (what it reaches)"
-              : std::string())
+  write_file_atomically(file, calibration_to_json(id.linkage.after).dump(2) + "\n");
+  out << "  linkage corrected (" << linkage_found_text(id.linkage)
+      << "): " << linkage_change_text(id.linkage)
       << (id.rig.saved_calibration ? "" : "; there was no calibration.json: the default's") << "; "
       << file.string() << " saved"
       << (keep_as ? ", the one before as " + keep_as->string() : std::string()) << "\n"

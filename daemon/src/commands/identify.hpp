@@ -48,14 +48,12 @@ struct RigIdentification {
   IdentificationResult result;
   nlohmann::json doc;
   std::string poor;
-  /// The record's calibration with the linkage the fit found (with_identified_linkage); the
-  /// profile's angle limit is what it reaches. The same as rig.calibration when the fit's gain
-  /// and level offset were within kLinkageTolerance and kLevelTolerance of the calibration's.
-  Calibration corrected;
-  bool linkage_corrected = false;
+  /// The linkage the fit found and the record's calibration corrected by it (the same as
+  /// rig.calibration when within the tolerances); the profile's angle limit is what it reaches.
+  IdentifiedLinkage linkage;
 };
 
-/// Saves `id.corrected` as the state directory's calibration.json when the fit corrected it,
+/// Saves `id.linkage.after` as the state directory's calibration.json when the fit corrected it,
 /// the one before kept as `keep_as` when given; says what changed beside what the calibration
 /// (the person's answer, or the default) had.
 void save_corrected_linkage(const RigIdentification& id, const ServeConfig& rig_config,

@@ -244,23 +244,19 @@ std::string Identifications::fit_rig(const IdentRecord& record, const Identifica
   doc["linkage"] = linkage_to_json(linkage);
   doc["linkage"]["corrected"] = apply;
   write_identification(dir(), record, result, doc);
-  const std::string found = "the beam turned " + fixed(result.command_gain, 3) +
-                            " of each commanded degree, " +
-                            fixed(result.level_offset_rad * kDegPerRad, 2) + " deg off level at 0";
   if (!linkage.corrected) {
     return "";
   }
   if (unusable) {
-    return "the linkage the fit found (" + found +
+    return "the linkage the fit found (" + linkage_found_text(linkage) +
            ") is not one the servo can drive: " + *unusable + "; calibration.json unchanged";
   }
   const std::filesystem::path kept = dir() / "calibration.before.json";
   write_file_atomically(kept, calibration_to_json(before).dump(2) + "\n");
   calibration_.replace(linkage.after, state_dir_ / "calibration.json", loop_.plant());
-  return "linkage corrected (" + found + "): " + fixed(before.servo_deg_per_beam_deg, 2) + " -> " +
-         fixed(linkage.after.servo_deg_per_beam_deg, 2) + " servo degrees per beam degree, level " +
-         fixed(before.servo_level_deg, 1) + " -> " + fixed(linkage.after.servo_level_deg, 1) +
-         " deg; calibration.json saved and applied, the one before as " + kept.string();
+  return "linkage corrected (" + linkage_found_text(linkage) +
+         "): " + linkage_change_text(linkage) +
+         "; calibration.json saved and applied, the one before as " + kept.string();
 }
 
 IdentificationState Identifications::state() const {

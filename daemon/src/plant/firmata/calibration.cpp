@@ -123,6 +123,22 @@ nlohmann::json linkage_to_json(const IdentifiedLinkage& linkage) {
             {"beam_limit_deg", linkage.after.beam_limit_deg}}}};
 }
 
+std::string linkage_found_text(const IdentifiedLinkage& linkage) {
+  return "the beam turned " + fixed(linkage.command_gain, 3) + " of each commanded degree, " +
+         fixed(linkage.level_offset_rad * kDegPerRad, 2) + " deg off level at 0";
+}
+
+std::string linkage_change_text(const IdentifiedLinkage& linkage) {
+  const Calibration& before = linkage.before;
+  const Calibration& after = linkage.after;
+  return fixed(before.servo_deg_per_beam_deg, 2) + " -> " + fixed(after.servo_deg_per_beam_deg, 2) +
+         " servo degrees per beam degree, level " + fixed(before.servo_level_deg, 1) + " -> " +
+         fixed(after.servo_level_deg, 1) + " deg" +
+         (after.beam_limit_deg > 0.0
+              ? ", angle limit " + fixed(after.beam_limit_deg, 1) + " deg (what it reaches)"
+              : std::string());
+}
+
 std::optional<std::string> validate(const Calibration& calibration, double beam_length_m,
                                     double configured_limit_rad) {
   const Calibration& c = calibration;

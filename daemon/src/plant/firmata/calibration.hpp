@@ -84,6 +84,11 @@ struct IdentifiedLinkage {
                                                    double configured_limit_rad);
 /// identification.json's "linkage": command_gain, level_offset_deg, corrected, before, after.
 nlohmann::json linkage_to_json(const IdentifiedLinkage& linkage);
+/// What the fit found: "the beam turned 0.497 of each commanded degree, -0.51 deg off level at 0".
+std::string linkage_found_text(const IdentifiedLinkage& linkage);
+/// What a correction changes: "1.00 -> 2.01 servo degrees per beam degree, level 90.0 -> 91.0
+/// deg", and the angle limit when the corrected servo reaches less than the configured one.
+std::string linkage_change_text(const IdentifiedLinkage& linkage);
 
 /// The sentence naming what is wrong, or nothing. The servo must reach ± the effective angle
 /// limit (`configured_limit_rad`, or the calibration's smaller beam_limit_deg).
