@@ -21,6 +21,8 @@ set(qbeam_long_tests
     "api|CommissionFromTheApi.TheLightRigIsCommissionedAndServedAgainWithTheVerifiedController"
     "api|IdentificationApi.TheDaemonFitsItsSimulatedPlantAndKeepsTheResultAcrossARestart"
     "api|IdentificationApi.TheDaemonIdentifiesTheFakeBoardThroughTheSerialPath"
+    "api|IdentificationApi.OnARigWhoseLinkageIsNotTheCalibrationsTheFitCorrectsAndAppliesIt"
+    "api|Commission.AStepOneThatFailsAfterCorrectingTheCalibrationSaysSoAndHowToUndoIt"
     "cli|Cli.SeedSweepKeyFiguresOnAFixedRange"
     "cli|Cli.IdentifyWritesAProfileThatExperimentSimulatesAndARecordFitsNearlyTheSame")
 # Release has no history on a fresh clone, and ctest then starts tests in the order they were
@@ -39,6 +41,15 @@ endforeach()
 set_tests_properties("IdentifyOnTheRig.TheFitRecoversTheBoardsParametersThroughTheSerialPath"
                      "IdentificationApi.TheDaemonIdentifiesTheFakeBoardThroughTheSerialPath"
                      PROPERTIES TIMEOUT 480)
+# A record of 60 s and its fit with the linkage (72 s on a quiet machine).
+set_tests_properties(
+  "IdentificationApi.OnARigWhoseLinkageIsNotTheCalibrationsTheFitCorrectsAndAppliesIt"
+  PROPERTIES TIMEOUT 300)
+# A whole first record that corrects the calibration, then the second's 30 s of trying to bring
+# the ball to the middle (103 s on a quiet machine).
+set_tests_properties(
+  "Commission.AStepOneThatFailsAfterCorrectingTheCalibrationSaysSoAndHowToUndoIt"
+  PROPERTIES TIMEOUT 300)
 # Commissioning records up to three identifications, learns (the fine preset about 25 s) and
 # verifies on the board for over a minute. The fake board's runs alone, as the emulated one's
 # does (tests/emulated_uno_tests.cmake): its ball is simulated in real time beside the daemon
