@@ -218,7 +218,8 @@ TEST_F(Commission, AStepOneThatFailsAfterCorrectingTheCalibrationSaysSoAndHowToU
     run = test::run_qbeamd(dir_, "commission --serial " + port.string() + " --state-dir " +
                                      state.string() + " --seed 3");
   });
-  const auto deadline = std::chrono::steady_clock::now() + 150s;
+  // A first record refused for uneven periods (a host stall) is taken again, up to three.
+  const auto deadline = std::chrono::steady_clock::now() + 250s;
   while (!std::filesystem::exists(kept) && std::chrono::steady_clock::now() < deadline) {
     std::this_thread::sleep_for(20ms);
   }
