@@ -46,18 +46,14 @@ constexpr const char* kStepNames[] = {"", "identify", "learn", "deploy", "verify
 /// the rig's daemon levels it when it stops).
 constexpr std::string_view kNothingChanged = " and the earlier commissioning, if any, is unchanged";
 
-/// `left` says what the commissioning did change (a corrected calibration.json).
-Error step_failed(int step, const std::string& why, const std::string& left = {}) {
+Error step_failed(int step, const std::string& why) {
   return Error{"commission: step " + std::to_string(step) + " (" + kStepNames[step] +
-                   ") failed: " + why + "; the beam is level" +
-                   (left.empty() ? std::string(kNothingChanged)
-                                 : ", " + left +
-                                       ", and the earlier commissioning, if any, is otherwise "
-                                       "unchanged"),
+                   ") failed: " + why + "; the beam is level" + std::string(kNothingChanged),
                1};
 }
 
-/// A step's failure after step 1 corrected calibration.json: the message says so.
+/// A step's failure after step 1 corrected calibration.json: the message says so
+/// (run_commission_command, for every step).
 Error with_left(const Error& e, const std::string& left) {
   std::string message = e.what();
   const auto at = message.rfind(kNothingChanged);
@@ -408,11 +404,6 @@ constexpr double kRecordAgainGainShare = 0.25;
 /// How many records a linkage that far off may take.
 constexpr int kLinkageRecords = 3;
 
-/// Why step 1's records gave no fit; identify_step says what they left changed.
-struct RecordsFailed {
-  std::string why;
-};
-
 /// Step 1's records until one fits (options.attempts at most).
 RigIdentification fitted_record(const CommissionOptions& options, const ServeConfig& rig,
                                 int first_seed_offset, std::ostream& out) {
@@ -425,7 +416,7 @@ RigIdentification fitted_record(const CommissionOptions& options, const ServeCon
     try {
       id = identify_rig(rig, excitation, out);
     } catch (const Error& e) {
-      throw RecordsFailed{e.what()};
+      throw step_failed(1, e.what());
     }
     if (const char* uneven = uneven_record(id.rig.late_periods, id.rig.worst_late_s,
                                            id.rig.record.position_m.size(), id.rig.record.period_s);
@@ -439,18 +430,22 @@ RigIdentification fitted_record(const CommissionOptions& options, const ServeCon
         << (attempt < options.attempts ? "; taking it again\n" : "\n") << std::flush;
   }
   if (!id.poor.empty()) {
-    throw RecordsFailed{"no record of " + std::to_string(options.attempts) +
-                        " fitted well (the last: " + id.poor + ")"};
+    throw step_failed(1, "no record of " + std::to_string(options.attempts) +
+                             " fitted well (the last: " + id.poor + ")");
   }
   return id;
 }
 
+/// Where step 1 keeps the calibration it found before correcting the linkage.
+fs::path calibration_kept_as(const ServeConfig& rig) {
+  return fs::path(rig.state_dir) / "commissioning" / "calibration.before.json";
+}
+
 /// What step 1 left changed once it corrected the linkage, for a later failure's message.
 std::string calibration_left(const ServeConfig& rig) {
-  const fs::path state = rig.state_dir;
-  return (state / "calibration.json").string() +
+  return (fs::path(rig.state_dir) / "calibration.json").string() +
          " holds the linkage the rig showed (the one before is " +
-         (state / "commissioning" / "calibration.before.json").string() + ": copy it back to undo)";
+         calibration_kept_as(rig).string() + ": copy it back to undo)";
 }
 
 /// Step 1: records until one fits, saved in state/identification/; the linkage ratio and level
@@ -461,19 +456,12 @@ RigIdentification identify_step(const CommissionOptions& options, const ServeCon
   out << "step 1 of 4, identify: the ball to rest mid-beam, then " << fixed(options.duration_s, 0)
       << " s of excitation at 20 ms\n"
       << std::flush;
-  const fs::path keep_as = fs::path(rig.state_dir) / "commissioning" / "calibration.before.json";
+  const fs::path keep_as = calibration_kept_as(rig);
   RigIdentification id;
-  // Once a record corrected calibration.json, a failure says so, and how to undo it.
+  // Set before any later record can fail: the failure's message then says what it left.
   corrected = false;
-  const auto failed = [&](const std::string& why) {
-    return step_failed(1, why, corrected ? calibration_left(rig) : std::string());
-  };
   for (int record = 1; record <= kLinkageRecords; ++record) {
-    try {
-      id = fitted_record(options, rig, (record - 1) * options.attempts, out);
-    } catch (const RecordsFailed& e) {
-      throw failed(e.why);
-    }
+    id = fitted_record(options, rig, (record - 1) * options.attempts, out);
     const bool far_off = std::abs(id.result.command_gain - 1.0) > kRecordAgainGainShare;
     // The first calibration is the one kept: a second correction must not overwrite it.
     save_corrected_linkage(id, rig, corrected ? std::nullopt : std::optional(keep_as), out);
@@ -482,10 +470,10 @@ RigIdentification identify_step(const CommissionOptions& options, const ServeCon
       break;
     }
     if (record == kLinkageRecords) {
-      throw failed("the linkage still moved by more than " +
-                   fixed(100.0 * kRecordAgainGainShare, 0) + " % after " +
-                   std::to_string(kLinkageRecords) +
-                   " records: is the linkage loose, or the ball slipping?");
+      throw step_failed(1, "the linkage still moved by more than " +
+                               fixed(100.0 * kRecordAgainGainShare, 0) + " % after " +
+                               std::to_string(kLinkageRecords) +
+                               " records: is the linkage loose, or the ball slipping?");
     }
     out << "  the linkage was far from the calibration's: the record again with the corrected "
            "one\n"
@@ -758,10 +746,11 @@ int run_commission_command(const CommissionOptions& options, std::ostream& out) 
   out << "commission: the rig on " << options.serial << ", state in " << state.string()
       << "; nobody needs to touch it from here\n";
 
-  // 1. Identify, until a record fits.
+  // 1. Identify, until a record fits; then 2-4. A failure after step 1 corrected the calibration
+  // says so, whichever step failed.
   bool corrected = false;
-  const RigIdentification id = identify_step(options, rig, corrected, out);
   try {
+    const RigIdentification id = identify_step(options, rig, corrected, out);
     return learn_deploy_and_verify(options, identify, rig, id, start, out);
   } catch (const Error& e) {
     if (corrected) {
