@@ -28,3 +28,8 @@ qbeam_set_warnings(estop_latency)
 add_executable(integrator_accuracy integrator_accuracy.cpp)
 target_link_libraries(integrator_accuracy PRIVATE qbeam::core)
 qbeam_set_warnings(integrator_accuracy)
+
+# The LQR an unidentified rig gets, on rigs spread over what a bench rig may be (docs/MODEL.md).
+add_executable(unidentified_baselines unidentified_baselines.cpp)
+target_link_libraries(unidentified_baselines PRIVATE qbeam::core)
+qbeam_set_warnings(unidentified_baselines)

@@ -128,6 +128,40 @@ TEST(ServeConfig, APlantProfileSitsBetweenTheFileAndTheCommandLine) {
   std::filesystem::remove(file);
 }
 
+// A rig with neither a profile nor a commissioning gets the LQR for any rig; with either it gets
+// the LQR of its own model; a key given wins; the simulated plant is the model.
+TEST(ServeConfig, ARigWithoutAModelOfItsOwnGetsTheLqrForAnyRig) {
+  ServeOptions rig;
+  rig.plant = "firmata";
+  rig.serial = "/dev/qbeam-arduino";
+  rig.state_dir = (std::filesystem::temp_directory_path() / "qbeam-no-commissioning").string();
+  const ServeConfig unidentified = build_serve_config(json::object(), rig);
+  EXPECT_TRUE(unidentified.unidentified_rig);
+  EXPECT_DOUBLE_EQ(unidentified.experiment.lqr.design_viscous_friction_per_s, 0.5);
+  EXPECT_DOUBLE_EQ(unidentified.experiment.lqr.angle_scale_fraction, 2.0);
+  EXPECT_DOUBLE_EQ(unidentified.experiment.lqr.error_clip_m, 0.05);
+  EXPECT_DOUBLE_EQ(
+      build_serve_config(json{{"lqr.error_clip_cm", 4}}, rig).experiment.lqr.error_clip_m, 0.04);
+  ServeOptions told = rig;
+  told.assignments = {"lqr.design_viscous_friction_per_s=0"};
+  EXPECT_DOUBLE_EQ(
+      build_serve_config(json::object(), told).experiment.lqr.design_viscous_friction_per_s, 0.0);
+
+  const auto profile = std::filesystem::temp_directory_path() / "qbeam-rig-profile.json";
+  std::ofstream(profile) << R"({"plant.viscous_friction_per_s": 2.5})";
+  ServeOptions profiled = rig;
+  profiled.plant_profile = profile.string();
+  const ServeConfig identified = build_serve_config(json::object(), profiled);
+  EXPECT_FALSE(identified.unidentified_rig);
+  EXPECT_DOUBLE_EQ(identified.experiment.lqr.design_viscous_friction_per_s, 0.0);
+  EXPECT_DOUBLE_EQ(identified.experiment.lqr.error_clip_m, 0.03);
+  std::filesystem::remove(profile);
+
+  const ServeConfig simulated = build_serve_config(json::object(), ServeOptions{});
+  EXPECT_FALSE(simulated.unidentified_rig);
+  EXPECT_DOUBLE_EQ(simulated.experiment.lqr.angle_scale_fraction, 1.0);
+}
+
 using CommissionedRig = test::TempDirTest;
 
 TEST_F(CommissionedRig, TheRigsDaemonRunsItsPresetSeedAndProfileUnlessToldOtherwise) {
@@ -146,6 +180,8 @@ TEST_F(CommissionedRig, TheRigsDaemonRunsItsPresetSeedAndProfileUnlessToldOtherw
   EXPECT_DOUBLE_EQ(commissioned.experiment.sensor.noise_m, 0.002);
   EXPECT_EQ(commissioned.commissioned, (dir_ / "commissioning" / "serve.json").string());
   EXPECT_EQ(commissioned.serve.after_learning, Mode::kNetwork);
+  EXPECT_FALSE(commissioned.unidentified_rig);
+  EXPECT_DOUBLE_EQ(commissioned.experiment.lqr.design_viscous_friction_per_s, 0.0);
   std::ofstream(dir_ / "commissioning" / "serve.json")
       << R"({"preset": "paper", "mode": "tabular", "profile": {}})";
   EXPECT_EQ(build_serve_config(json::object(), rig).serve.after_learning, Mode::kTabular);

@@ -4,7 +4,12 @@
 
 #include <Eigen/Eigenvalues>
 #include <cmath>
+#include <string>
 
+#include "qbeam/core/experiment.hpp"
+#include "qbeam/core/experiment_config.hpp"
+#include "qbeam/core/learning_space.hpp"
+#include "qbeam/core/units.hpp"
 #include "support/robustness_grid.hpp"
 
 namespace qbeam {
@@ -109,6 +114,84 @@ TEST(Lqr, SettlesOnEveryPointOfTheRobustnessGrid) {
   int points = 0;
   EXPECT_EQ(test::grid_failures(make_lqr, "lqr", points), "");
   EXPECT_EQ(points, 96);
+}
+
+// The design's viscous friction stands in for the plant's in the gain, the filter and the
+// compensation alike; 0 leaves the plant's.
+TEST(Lqr, TheDesignsViscousFrictionIsThePlantModelsWhenUnset) {
+  BallBeamParams light;
+  light.viscous_friction_per_s = 0.5;
+  LqrParams params;
+  const LqrController plain(params, BallBeamParams{}, SensorParams{}, 0.3192, 0.2, 0.35);
+  const LqrController on_light(params, light, SensorParams{}, 0.3192, 0.2, 0.35);
+  params.design_viscous_friction_per_s = 0.5;
+  const LqrController designed_light(params, BallBeamParams{}, SensorParams{}, 0.3192, 0.2, 0.35);
+  EXPECT_TRUE(designed_light.gain().isApprox(on_light.gain(), 1e-12));
+  EXPECT_FALSE(designed_light.gain().isApprox(plain.gain(), 1e-3));
+}
+
+/// The ball from `start_cm` on a rig the LQR was not designed from, whose beam turns `linkage` ×
+/// the command: held when it never reaches an end stop and is in the goal state (16-24 cm) for
+/// the last 10 s of 38 s.
+bool holds(const LqrParams& lqr_params, double start_cm, double viscous_per_s, double rolling_cm_s2,
+           double breakaway_cm_s2, double lag_s, double linkage) {
+  ExperimentConfig paper;
+  apply_preset(paper, "paper");
+  ExperimentConfig rig = paper;
+  rig.plant.viscous_friction_per_s = viscous_per_s;
+  rig.plant.coulomb_friction_m_s2 = rolling_cm_s2 * kMPerCm;
+  rig.plant.breakaway_friction_m_s2 = breakaway_cm_s2 * kMPerCm;
+  rig.plant.servo_time_constant_s = lag_s;
+  rig.eval.iterations = static_cast<int>(std::ceil(38.0 / rig.learn.period_s));
+  LqrController lqr(lqr_params, paper.plant, paper.sensor, rig.learn.period_s, rig.learn.setpoint_m,
+                    rig.plant.angle_limit_rad);
+  struct Linked final : Controller {
+    Linked(Controller& wrapped, double by) : inner(wrapped), gain(by) {}
+    double update(const Observation& o, double dt_s) override {
+      return gain * inner.update(o, dt_s);
+    }
+    void reset() override { inner.reset(); }
+    Controller& inner;
+    double gain;
+  } linked(lqr, linkage);
+  const LearningSpace space(rig.learn, rig.plant.beam_length_m);
+  const ControllerEvaluation e = evaluate_controller(rig, space, linked, "lqr", start_cm * kMPerCm);
+  return !e.reached_end_stop && e.goal_band.settled && e.goal_band.settling_time_s <= 28.0;
+}
+
+// Before a rig is identified, placement and the fallback run the LQR of unidentified_rig_lqr()
+// on the nominal model. At the paper's period the nominal design lets the ball swing on a light
+// rig with no rolling friction (viscous 0.5 1/s); the unidentified rig's design holds it there
+// and on every rig of a spread over friction, lag and a linkage off by 20-25 %, from near
+// either end (tests/bench/unidentified_baselines runs the whole range).
+TEST(Lqr, TheUnidentifiedRigsDesignHoldsRigsTheNominalOneLetsSwing) {
+  ExperimentConfig nominal;
+  apply_preset(nominal, "paper");
+  ExperimentConfig unidentified = nominal;
+  apply_unidentified_rig_lqr(unidentified);
+  EXPECT_DOUBLE_EQ(unidentified.lqr.design_viscous_friction_per_s, 0.5);
+  EXPECT_FALSE(holds(nominal.lqr, 37.4, 0.5, 0.0, 0.0, 0.05, 1.0));
+  EXPECT_TRUE(holds(unidentified.lqr, 37.4, 0.5, 0.0, 0.0, 0.05, 1.0));
+  std::string misses;
+  for (const double c : {0.5, 2.0, 6.0}) {
+    for (const double rolling : {0.0, 20.0}) {
+      for (const double above : {0.0, 15.0}) {
+        for (const double lag : {0.0, 0.08}) {
+          for (const double linkage : {0.8, 1.25}) {
+            for (const double start : {2.0, 38.0}) {
+              if (!holds(unidentified.lqr, start, c, rolling, rolling + above, lag, linkage)) {
+                misses += "c " + std::to_string(c) + ", rolling " + std::to_string(rolling) +
+                          ", breakaway " + std::to_string(rolling + above) + ", lag " +
+                          std::to_string(lag) + ", linkage " + std::to_string(linkage) + ", from " +
+                          std::to_string(start) + "\n";
+              }
+            }
+          }
+        }
+      }
+    }
+  }
+  EXPECT_EQ(misses, "");
 }
 
 TEST(Lqr, PushesTheBallTowardsTheSetpoint) {

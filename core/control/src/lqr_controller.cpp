@@ -15,13 +15,31 @@ Eigen::RowVector3d design_lqr_gain(const BallBeamParams& plant, double period_s,
                             period_s / (angle_scale_rad * angle_scale_rad));
 }
 
+namespace {
+
+/// The model the LQR is designed from: the plant's, with the design's viscous friction if set.
+BallBeamParams design_model(const LqrParams& params, BallBeamParams plant) {
+  if (params.design_viscous_friction_per_s > 0.0) {
+    plant.viscous_friction_per_s = params.design_viscous_friction_per_s;
+  }
+  return plant;
+}
+
+}  // namespace
+
 LqrController::LqrController(const LqrParams& params, const BallBeamParams& plant,
                              const SensorParams& sensor, double period_s, double setpoint_m,
                              double limit_rad)
-    : gain_(design_lqr_gain(plant, period_s, params.position_scale_m,
+    : LqrController(params, design_model(params, plant), sensor, period_s, setpoint_m, limit_rad,
+                    Designed{}) {}
+
+LqrController::LqrController(const LqrParams& params, const BallBeamParams& model,
+                             const SensorParams& sensor, double period_s, double setpoint_m,
+                             double limit_rad, Designed /*tag*/)
+    : gain_(design_lqr_gain(model, period_s, params.position_scale_m,
                             params.angle_scale_fraction * limit_rad)),
-      observer_(plant, sensor, period_s),
-      friction_(plant, params.friction_band_m),
+      observer_(model, sensor, period_s),
+      friction_(model, params.friction_band_m),
       error_clip_m_(params.error_clip_m),
       setpoint_m_(setpoint_m),
       limit_rad_(limit_rad) {}

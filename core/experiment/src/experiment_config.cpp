@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <array>
+#include <cassert>
 #include <vector>
 
 namespace qbeam {
@@ -133,6 +134,22 @@ std::optional<std::string> apply_preset(ExperimentConfig& config, std::string_vi
     }
   }
   return std::nullopt;
+}
+
+namespace {
+constexpr std::array<std::string_view, 3> kUnidentifiedRigLqr{
+    "lqr.design_viscous_friction_per_s=0.5", "lqr.angle_scale_fraction=2", "lqr.error_clip_cm=5"};
+}  // namespace
+
+std::span<const std::string_view> unidentified_rig_lqr() { return kUnidentifiedRigLqr; }
+
+void apply_unidentified_rig_lqr(ExperimentConfig& config) {
+  for (const auto& assignment : kUnidentifiedRigLqr) {
+    const auto eq = assignment.find('=');
+    [[maybe_unused]] const auto error =
+        kTable.set(config, assignment.substr(0, eq), assignment.substr(eq + 1));
+    assert(!error);
+  }
 }
 
 void fit_actions_to_plant(ExperimentConfig& config) {

@@ -383,6 +383,13 @@ ServeConfig build_serve_config(const json& file, const ServeOptions& options) {
     throw UsageError{"preset: " + *error};
   }
   config.preset = preset;
+  // A rig with no model of its own (neither a profile nor a commissioning) gets the LQR that
+  // holds any rig of a bench rig's range; the file's and the command line's lqr.* keys still win.
+  if (options.plant.value_or(file_string(file, "plant", "sim")) == "firmata" &&
+      !options.plant_profile && !commissioned) {
+    apply_unidentified_rig_lqr(config.experiment);
+    config.unidentified_rig = true;
+  }
   // The daemon's job is a learned controller that holds the ball: it learns in rounds until one
   // passes the gate. `qbeamd experiment` keeps the paper's single session (learn.until=trials).
   config.experiment.learn.until = LearnUntil::kGate;

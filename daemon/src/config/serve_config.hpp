@@ -81,6 +81,8 @@ struct ServeConfig {
   std::string serial;                 ///< the rig's port, e.g. /dev/ttyACM0 or /dev/qbeam-arduino
   std::string
       commissioned;  ///< the commissioned rig's file whose preset and profile apply, or empty
+  /// A rig with neither a profile nor a commissioning: its LQR is unidentified_rig_lqr()'s.
+  bool unidentified_rig = false;
   std::string http = "127.0.0.1:8080";  ///< ADDRESS:PORT of the API and dashboard, or "off"
   std::string token;                    ///< bearer token for mutating requests; empty = none
   std::string web_dir;  ///< the dashboard's files; empty = the installed or built ones

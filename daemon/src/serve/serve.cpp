@@ -88,6 +88,16 @@ void log_serving(const ServeConfig& config, bool rig, bool realtime, int api_por
                : " on the simulated plant: period " + fixed(period_s, 4) + " s at sim speed " +
                      fixed(config.serve.sim_speed, 1)) +
           (realtime ? ", SCHED_FIFO" : ", SCHED_OTHER") + "; state in " + config.state_dir);
+  if (config.unidentified_rig) {
+    std::string keys;
+    for (const auto& assignment : unidentified_rig_lqr()) {
+      keys += (keys.empty() ? "" : ", ") + std::string(assignment);
+    }
+    log(kLogInfo,
+        "the rig has no identified model: placement and the fallback use the LQR for "
+        "any rig (" +
+            keys + "); qbeamd commission designs them from the rig's own");
+  }
   if (!config.commissioned.empty()) {
     log(kLogInfo, "the commissioned rig's preset and plant model (" + config.commissioned +
                       "): the gate, the fallback and placement use it");

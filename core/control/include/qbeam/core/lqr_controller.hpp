@@ -19,7 +19,9 @@ namespace qbeam {
   X(double, error_clip_m, "error_clip_cm", "cm", kMPerCm, 3.0, 0.1, 200.0, \
     "Largest position error the feedback acts on: a long step approaches at a bounded speed instead of overshooting.") \
   X(double, friction_band_m, "friction_band_cm", "cm", kMPerCm, 0.7, 0.0, 20.0, \
-    "Within this distance of the setpoint no friction compensation (eq. M5): friction may hold the ball there.")
+    "Within this distance of the setpoint no friction compensation (eq. M5): friction may hold the ball there.") \
+  X(double, design_viscous_friction_per_s, "design_viscous_friction_per_s", "1/s", 1.0, 0.0, 0.0, 100.0, \
+    "Design the gain, filter and compensation as if the viscous friction were this; 0 = the plant model's. A rig without an identified model gets 0.5, the light end of a bench rig's range (docs/MODEL.md, \"The LQR of a rig not yet identified\").")
 // clang-format on
 
 struct LqrParams {
@@ -30,7 +32,8 @@ struct LqrParams {
 /// the Kalman filter's estimate z = [x − x_d (clipped to error_clip), v, α], with K from the DARE
 /// of the ZOH-discretised model and Bryson's weights (Q = T/position_scale², R =
 /// T/(angle_scale_fraction·limit)², continuous-time costs over the period), plus the friction
-/// compensation of eq. M5. @note update() is real-time safe.
+/// compensation of eq. M5. The model is the plant's, with design_viscous_friction_per_s for its
+/// viscous friction when that is set. @note update() is real-time safe.
 class LqrController final : public Controller {
  public:
   LqrController(const LqrParams& params, const BallBeamParams& plant, const SensorParams& sensor,
@@ -43,6 +46,11 @@ class LqrController final : public Controller {
   [[nodiscard]] const BallObserver& observer() const { return observer_; }
 
  private:
+  struct Designed {};
+  /// `model` is already the design model.
+  LqrController(const LqrParams& params, const BallBeamParams& model, const SensorParams& sensor,
+                double period_s, double setpoint_m, double limit_rad, Designed tag);
+
   Eigen::RowVector3d gain_;
   BallObserver observer_;
   FrictionCompensation friction_;

@@ -67,6 +67,14 @@ const Preset* find_preset(std::string_view name);
 /// Defaults, then the preset's overrides. An unknown preset is an error naming it.
 std::optional<std::string> apply_preset(ExperimentConfig& config, std::string_view name);
 
+/// The LQR of a rig whose model is not identified yet (docs/MODEL.md, "The LQR of a rig not yet
+/// identified"): designed for the light end of a bench rig's viscous friction, with a softer
+/// angle cost and a longer error clip, so that it places and catches the ball on any rig of that
+/// range. "key=value" assignments over the lqr.* keys.
+std::span<const std::string_view> unidentified_rig_lqr();
+/// Applies unidentified_rig_lqr() to `config`.
+void apply_unidentified_rig_lqr(ExperimentConfig& config);
+
 /// Checks between keys (setpoint on the beam, start range ordered, model size bounded).
 std::optional<std::string> validate(const ExperimentConfig& config);
 /// The learned actions never beyond what the plant can tilt: learn.action_limit_deg at most
