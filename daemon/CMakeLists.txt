@@ -54,7 +54,8 @@ qbeam_daemon_library(qbeam_firmata FOLDER plant/firmata
   DEPENDS qbeam_plant qbeam_rt qbeam_common PkgConfig::SERIALPORT Threads::Threads)
 # The control loop (its thread alone) and its handle (every other thread's side of it).
 qbeam_daemon_library(qbeam_loop FOLDER loop
-  SOURCES src/loop/control_loop.cpp src/loop/loop_handle.cpp src/loop/placement.cpp
+  SOURCES src/loop/control_loop.cpp src/loop/control_loop_agent.cpp src/loop/loop_handle.cpp
+          src/loop/placement.cpp
   DEPENDS qbeam_plant qbeam_rt qbeam_common qbeam::core)
 # What serve runs with: the serve.* keys and the configuration's sources.
 qbeam_daemon_library(qbeam_config FOLDER config SOURCES src/config/serve_config.cpp
@@ -93,7 +94,7 @@ qbeam_daemon_library(qbeam_commands FOLDER commands
 # `qbeamd serve`: the wiring, the plant factory, PM QoS, shutdown.
 qbeam_daemon_library(qbeam_serve FOLDER serve
   SOURCES src/serve/commission_handover.cpp src/serve/plant_factory.cpp src/serve/pm_qos.cpp
-          src/serve/serve.cpp
+          src/serve/serve.cpp src/serve/agent_server.cpp
           src/serve/shutdown.cpp
   DEPENDS qbeam_api_backend qbeam_supervisor qbeam_loop qbeam_config qbeam_rt qbeam::api)
 target_compile_definitions(qbeam_serve PRIVATE

@@ -99,6 +99,17 @@ void ApiBackend::write_metrics(api::MetricsWriter& out) {
              static_cast<double>(st.trials_settled_total));
   out.sample("qbeam_trials_total", "ended=\"max_iterations\"",
              static_cast<double>(st.trials_max_iterations_total));
+  out.counter("qbeam_agent_actions_total", "External agent's actions applied, fresh or late.",
+              static_cast<double>(st.agent_actions));
+  out.counter("qbeam_agent_late_actions_total",
+              "External agent's actions applied a period after the one they were for.",
+              static_cast<double>(st.agent_late_actions));
+  out.counter("qbeam_agent_deadline_misses_total",
+              "Periods of an external agent's episode without an action to apply.",
+              static_cast<double>(st.agent_deadline_misses));
+  out.counter("qbeam_agent_fallbacks_total",
+              "Times agent.deadline_misses handed the ball to the fallback.",
+              static_cast<double>(st.agent_fallbacks));
   out.counter("qbeam_q_updates_total", "Q-table updates (eq. 8) since start.",
               static_cast<double>(st.q_updates));
   out.counter("qbeam_learning_sessions_total", "Learning sessions started.",

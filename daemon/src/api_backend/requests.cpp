@@ -98,6 +98,11 @@ ModeRequest parse_mode_request(const json& request, const BallBeamParams& plant)
     throw ApiError(400, "invalid_field",
                    "mode: identify is entered by POST /api/v1/identification, not PUT /mode");
   }
+  if (r.mode == Mode::kAgent) {
+    throw ApiError(400, "invalid_field",
+                   "mode: agent is entered by an agent's connection on the agent socket "
+                   "(docs/AGENTS.md), not PUT /mode");
+  }
   if (request.contains("setpoint_cm")) {
     if (r.mode != Mode::kPid && r.mode != Mode::kLqr) {
       throw ApiError(400, "invalid_field",

@@ -1,5 +1,6 @@
 // GET /api/v1/status: one snapshot of the loop, the plant, the session and the saving.
 #include <algorithm>
+#include <array>
 
 #include "api_backend/backend.hpp"
 #include "common/clock.hpp"
@@ -41,6 +42,34 @@ json persistence_json(const PersistenceHealth& h) {
               {"writable", h.writable},
               {"logs_paused", h.logs_paused},
               {"reserve_kb", h.reserve_bytes / 1024.0}};
+}
+
+constexpr std::array<std::string_view, 6> kAgentEndNames{"running",        "settled",  "end_stop",
+                                                         "max_iterations", "fallback", "left"};
+
+/// The external agent's part of the status (docs/AGENTS.md).
+json agent_json(const LoopStatus& st, Mode fallback) {
+  const AgentEnd end = st.agent_end;
+  std::string message;
+  if (st.mode == Mode::kAgent) {
+    message = std::string("an agent drives the beam on the ") +
+              (st.agent_clock == AgentClock::kLockStep ? "lock-step" : "real") + " clock";
+  } else if (end == AgentEnd::kFallback) {
+    message = "the agent sent no action for " + std::to_string(st.agent_deadline_periods) +
+              " periods in a row (agent.deadline_misses): " + std::string(mode_name(fallback)) +
+              " took the ball";
+  } else if (end == AgentEnd::kLeft && st.agent_episodes > 0) {
+    message = "the agent left, or the loop left mode agent";
+  }
+  return json{{"connected", st.mode == Mode::kAgent},
+              {"clock", st.agent_clock == AgentClock::kLockStep ? "lockstep" : "realtime"},
+              {"episodes", st.agent_episodes},
+              {"actions", st.agent_actions},
+              {"late_actions", st.agent_late_actions},
+              {"deadline_misses", st.agent_deadline_misses},
+              {"fallbacks", st.agent_fallbacks},
+              {"last_end", kAgentEndNames[static_cast<std::size_t>(end)]},
+              {"message", message.empty() ? json(nullptr) : json(message)}};
 }
 
 }  // namespace
@@ -87,6 +116,8 @@ json ApiBackend::status() {
         {"recorded_periods", st.identification_rows},
         {"periods", st.identification_periods},
         {"resumed_mode", supervisor_.identifications().resumed_mode()}}},
+      {"agent", agent_json(st, supervisor_.config().read(
+                                   [](const ServeConfig& c) { return c.serve.agent_fallback; }))},
       {"commissioning",
        {{"state", kCommissioningStateNames[static_cast<std::size_t>(commissioning.state())]},
         {"step", commissioning_step == 0 ? json(nullptr) : json(commissioning_step)}}},

@@ -9,8 +9,9 @@
 
 namespace qbeam::daemon {
 
-/// kIdentify is last: it is entered only by an identification (POST /api/v1/identification),
-/// never named by a configuration or PUT /mode.
+/// kIdentify and kAgent come last: one is entered only by an identification (POST
+/// /api/v1/identification), the other only by an agent's connection (docs/AGENTS.md); neither is
+/// named by a configuration or PUT /mode.
 enum class Mode : std::uint8_t {
   kIdle,
   kLearn,
@@ -20,10 +21,11 @@ enum class Mode : std::uint8_t {
   kLqr,
   kManual,
   kSafe,
-  kIdentify
+  kIdentify,
+  kAgent
 };
-constexpr std::array<std::string_view, 9> kModeNames{"idle", "learn",  "tabular", "network", "pid",
-                                                     "lqr",  "manual", "safe",    "identify"};
+constexpr std::array<std::string_view, 10> kModeNames{
+    "idle", "learn", "tabular", "network", "pid", "lqr", "manual", "safe", "identify", "agent"};
 /// The modes a configuration key (serve.start_mode, ...) may name.
 constexpr std::span<const std::string_view> choice_names(Mode) {
   return std::span<const std::string_view>(kModeNames).first(8);

@@ -4,6 +4,7 @@
 #include <array>
 #include <charconv>
 #include <cstdlib>
+#include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <set>
@@ -21,7 +22,9 @@ namespace {
 using nlohmann::json;
 
 #define QBEAM_BIND_SERVE(...) QBEAM_PARAM_BIND(ServeParams, , "serve.", __VA_ARGS__)
-const std::vector<ParamBinding<ServeParams>> kServeBindings{QBEAM_SERVE_PARAMS(QBEAM_BIND_SERVE)};
+#define QBEAM_BIND_AGENT(...) QBEAM_PARAM_BIND(ServeParams, , "agent.", __VA_ARGS__)
+const std::vector<ParamBinding<ServeParams>> kServeBindings{
+    QBEAM_SERVE_PARAMS(QBEAM_BIND_SERVE) QBEAM_AGENT_PARAMS(QBEAM_BIND_AGENT)};
 const ParamTable<ServeParams> kServeTable{kServeBindings};
 
 /// Sets `key` from text through whichever table declares it (serve.* or the experiment's).
@@ -398,17 +401,18 @@ ServeConfig build_serve_config(const json& file, const ServeOptions& options) {
       continue;
     }
     if (key == "state_dir" || key == "http" || key == "api_token_file" || key == "web_dir" ||
-        key == "plant" || key == "serial") {
+        key == "plant" || key == "serial" || key == "agent_socket") {
       if (!value.is_string()) {
         throw UsageError{"config: " + key + ": expected a string"};
       }
       const std::string text = value.get<std::string>();
-      (key == "state_dir" ? config.state_dir
-       : key == "http"    ? config.http
-       : key == "web_dir" ? config.web_dir
-       : key == "plant"   ? plant
-       : key == "serial"  ? config.serial
-                          : token_file) = text;
+      (key == "state_dir"      ? config.state_dir
+       : key == "http"         ? config.http
+       : key == "web_dir"      ? config.web_dir
+       : key == "plant"        ? plant
+       : key == "serial"       ? config.serial
+       : key == "agent_socket" ? config.agent_socket
+                               : token_file) = text;
       continue;
     }
     if (auto* list = list_key(config, key)) {
@@ -459,6 +463,20 @@ ServeConfig build_serve_config(const json& file, const ServeOptions& options) {
     throw UsageError{
         "serve.sim_speed: the rig runs in real time; only the simulated plant runs at " +
         fixed(config.serve.sim_speed, 1) + "x"};
+  }
+  if (const Mode f = config.serve.agent_fallback;
+      f != Mode::kLqr && f != Mode::kPid && f != Mode::kIdle) {
+    throw UsageError{"agent.fallback: '" + std::string(mode_name(f)) +
+                     "' is not one of lqr, pid, idle"};
+  }
+  if (config.agent_socket.empty()) {
+    config.agent_socket = (std::filesystem::path(config.state_dir) / "agent.sock").string();
+  }
+  if (config.agent_socket != "off" && config.agent_socket.size() > kAgentSocketPathMax) {
+    throw UsageError{"agent_socket: '" + config.agent_socket + "' is longer than " +
+                     std::to_string(kAgentSocketPathMax) +
+                     " bytes, the most a Unix socket's path may be; name a shorter one (or "
+                     "\"off\")"};
   }
   if (config.rig.reconnect_max_s < config.rig.reconnect_min_s) {
     throw UsageError{"rig.reconnect_max_s must not be below rig.reconnect_min_s"};

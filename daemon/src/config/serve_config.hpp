@@ -62,8 +62,18 @@ namespace qbeam::daemon {
     "Free space on the state directory's filesystem kept for Q and the network: trial logs pause below it.")
 // clang-format on
 
+// The external agent (docs/AGENTS.md): agent.* keys, members of ServeParams.
+// clang-format off
+#define QBEAM_AGENT_PARAMS(X) \
+  X(int, agent_deadline_misses, "deadline_misses", "", 1.0, 5.0, 1.0, 100000.0, \
+    "An agent on the real clock: after this many periods of an episode in a row without an action, its fallback takes the ball.") \
+  X(Mode, agent_fallback, "fallback", "", 1.0, 5.0, 0.0, 7.0, \
+    "What holds the ball when an agent misses its deadlines or leaves: lqr, pid or idle (level).")
+// clang-format on
+
 struct ServeParams {
   QBEAM_SERVE_PARAMS(QBEAM_PARAM_MEMBER)
+  QBEAM_AGENT_PARAMS(QBEAM_PARAM_MEMBER)
 };
 
 /// The serial link thread's SCHED_FIFO priority: just below the control (or recording) thread's,
@@ -86,13 +96,18 @@ struct ServeConfig {
   std::string http = "127.0.0.1:8080";  ///< ADDRESS:PORT of the API and dashboard, or "off"
   std::string token;                    ///< bearer token for mutating requests; empty = none
   std::string web_dir;  ///< the dashboard's files; empty = the installed or built ones
+  /// The agent socket (docs/AGENTS.md): a path, "off", or empty for <state_dir>/agent.sock.
+  std::string agent_socket;
   /// api.allowed_origins: pages (scheme://host[:port]) that may send mutating requests.
   std::vector<std::string> allowed_origins;
   /// api.allowed_hosts: names the API answers to besides loopback names and IP addresses.
   std::vector<std::string> allowed_hosts;
 };
 
-/// The serve.* keys.
+/// The longest path a Unix socket may bind (sun_path less its terminating NUL).
+inline constexpr std::size_t kAgentSocketPathMax = 107;
+
+/// The serve.* and agent.* keys.
 const ParamTable<ServeParams>& serve_params();
 
 /// Sets a declared key (serve.*, rig.* or the experiment's) from a JSON number, boolean or string;

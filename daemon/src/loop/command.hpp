@@ -10,6 +10,7 @@
 #include <variant>
 
 #include "common/mode.hpp"
+#include "loop/agent_channel.hpp"
 #include "plant/plant.hpp"
 #include "qbeam/core/network_controller.hpp"
 #include "qbeam/core/policy.hpp"
@@ -74,16 +75,30 @@ struct StartIdentification {
 };
 /// Ends a running identification (the run comes back stopped); refused otherwise.
 struct StopIdentification {};
+/// An agent connected (docs/AGENTS.md): mode agent, on `clock`, its episodes ended by the paper's
+/// settle rule when `settle_ends`, truncated after `max_iterations` periods. After
+/// `deadline_misses` periods in a row without an action, or when the agent leaves, `fallback`
+/// holds the ball. Refused while learning, identifying or safe, on a plant that is not ready,
+/// and for lock-step on a plant that is not the simulation.
+struct StartAgent {
+  AgentClock clock = AgentClock::kRealTime;
+  bool settle_ends = true;
+  int max_iterations = 0;
+  int deadline_misses = 5;
+  Mode fallback = Mode::kLqr;
+};
+/// The agent left: its fallback takes the ball (when the loop is still in agent mode).
+struct StopAgent {};
 
 }  // namespace qbeam::daemon::cmd
 
 namespace qbeam::daemon {
 
-using CommandBody =
-    std::variant<cmd::SetMode, cmd::SetManualAngle, cmd::StartLearning, cmd::StopLearning,
-                 cmd::ContinueTrial, cmd::Estop, cmd::ResetFault, cmd::InstallTabular,
-                 cmd::InstallNetwork, cmd::ReplaceQ, cmd::ResetQ, cmd::SetSetpoint,
-                 cmd::StartIdentification, cmd::StopIdentification>;
+using CommandBody = std::variant<cmd::SetMode, cmd::SetManualAngle, cmd::StartLearning,
+                                 cmd::StopLearning, cmd::ContinueTrial, cmd::Estop, cmd::ResetFault,
+                                 cmd::InstallTabular, cmd::InstallNetwork, cmd::ReplaceQ,
+                                 cmd::ResetQ, cmd::SetSetpoint, cmd::StartIdentification,
+                                 cmd::StopIdentification, cmd::StartAgent, cmd::StopAgent>;
 
 /// A request into the loop (or an object retired from it), as the rings carry it.
 struct Command {

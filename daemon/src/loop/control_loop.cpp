@@ -47,6 +47,7 @@ ControlLoop::ControlLoop(const ExperimentConfig& config, std::unique_ptr<Plant> 
       lqr_(make_lqr(config)),
       placement_(config_.learn, config_.sensor.noise_m, config_.learn.period_s, lqr_,
                  config_.plant.beam_length_m),
+      agent_starts_(derive_seed(static_cast<std::uint64_t>(config.run.seed), 4)),
       period_s_(config.learn.period_s),
       q_out_(2 * static_cast<std::size_t>(space_.states() * space_.actions())) {
   state_.setpoint_m = config.learn.setpoint_m;
@@ -119,8 +120,8 @@ void ControlLoop::set_mode(Mode mode) {
     ++state_.rejected_commands;
     return;
   }
-  if (mode == Mode::kIdentify) {
-    ++state_.rejected_commands;  // only cmd::StartIdentification enters it
+  if (mode == Mode::kIdentify || mode == Mode::kAgent) {
+    ++state_.rejected_commands;  // only cmd::StartIdentification or cmd::StartAgent enters it
     return;
   }
   if (mode == Mode::kLearn) {
@@ -137,6 +138,9 @@ void ControlLoop::set_mode(Mode mode) {
   if (state_.mode == Mode::kLearn) {
     state_.trial = -1;
     placement_.end();
+  }
+  if (state_.mode == Mode::kAgent) {
+    leave_agent(mode);
   }
   pid_.reset();
   lqr_.reset();
@@ -156,6 +160,9 @@ void ControlLoop::enter_safe(Fault fault) {
                            ? IdentificationEnd::kStopped
                            : IdentificationEnd::kFaulted,
                        fault, false);
+  }
+  if (state_.mode == Mode::kAgent) {
+    leave_agent(Mode::kSafe);
   }
   state_.trial = -1;
   placement_.end();
@@ -309,6 +316,12 @@ void ControlLoop::apply(const Command& command) {
               ++state_.rejected_commands;
             }
           },
+          [this](const cmd::StartAgent& c) QBEAM_REQUIRES(rt::loop_thread) { start_agent(c); },
+          [this](const cmd::StopAgent&) QBEAM_REQUIRES(rt::loop_thread) {
+            if (state_.mode == Mode::kAgent) {
+              set_mode(plant_->ready() ? external_.fallback : Mode::kIdle);
+            }
+          },
       },
       command.body);
 }
@@ -423,6 +436,17 @@ void ControlLoop::replace_q(const cmd::ReplaceQ& c) {
   retire(c);
 }
 
+bool ControlLoop::apply_commands() {
+  bool applied = false;
+  while (auto command = commands_in_.try_pop()) {
+    apply(*command);
+    ++state_.applied_commands;
+    state_.applied_ticket = command->ticket;
+    applied = true;
+  }
+  return applied;
+}
+
 void ControlLoop::step() {
   // read → commands → update → write → telemetry. Commands come before the update so that an
   // e-stop (or any mode) posted during the sleep drives this period's write: the beam is levelled
@@ -433,13 +457,7 @@ void ControlLoop::step() {
   if (faulted) {
     enter_safe(plant_fault);  // the beam is levelled below, in this same period
   }
-  bool applied = faulted;
-  while (auto command = commands_in_.try_pop()) {
-    apply(*command);
-    ++state_.applied_commands;
-    state_.applied_ticket = command->ticket;
-    applied = true;
-  }
+  bool applied = apply_commands() || faulted;
   const Observation obs = estimator_.update(measurement);
   double angle = 0.0;
   Mode mode = state_.mode;  // the period's, as its telemetry sample says
@@ -471,6 +489,10 @@ void ControlLoop::step() {
       break;
     case Mode::kManual:
       angle = state_.manual_angle_rad;
+      break;
+    case Mode::kAgent:
+      angle = update_agent(obs);
+      mode = state_.mode;  // the fallback's, when it took over this period
       break;
     case Mode::kIdentify:
       if (identification_->full()) {
@@ -521,6 +543,13 @@ void ControlLoop::run(double wall_period_s) {
   set_wall_period(period_s_);
   std::int64_t deadline = monotonic_ns();
   while (!stop_.load(std::memory_order_acquire)) {
+    if (lockstep()) {
+      // The agent is the clock: a period per action, as fast as it acts.
+      lockstep_once();
+      deadline = monotonic_ns();
+      heartbeat_ns_.store(deadline, std::memory_order_release);
+      continue;
+    }
     // An identification changes the grid from the period after the one that started or ended it.
     const std::int64_t period_ns = period_ns_;
     deadline += period_ns;

@@ -96,6 +96,15 @@ struct LoopStatus {
   std::int32_t identification_rows = 0;  ///< recorded so far by the running (or last) one
   std::int32_t identification_periods = 0;  ///< of the running (or last) identification
   std::int32_t identifications_started = 0;
+  // The external agent (docs/AGENTS.md), totals since the daemon started.
+  AgentClock agent_clock = AgentClock::kRealTime;  ///< of the agent connected (or the last)
+  AgentEnd agent_end = AgentEnd::kRunning;         ///< how its newest episode (or control) ended
+  std::uint64_t agent_episodes = 0;
+  std::uint64_t agent_actions = 0;  ///< applied, fresh or late
+  std::uint64_t agent_late_actions = 0;
+  std::uint64_t agent_deadline_misses = 0;  ///< periods of an episode without an action
+  std::uint64_t agent_fallbacks = 0;        ///< times agent.deadline_misses handed the ball over
+  std::int32_t agent_deadline_periods = 0;  ///< agent.deadline_misses of the agent connected
 };
 
 /// The loop's timing, as cyclictest reports it. Published on its own, about once a second (and
@@ -156,6 +165,29 @@ class ControlLoop {
   double update_placement(const Observation& obs) QBEAM_REQUIRES(rt::loop_thread);
   /// The status's copy of the placement's.
   void show_placement() QBEAM_REQUIRES(rt::loop_thread);
+  // The external agent (control_loop_agent.cpp).
+  void start_agent(const cmd::StartAgent& command) QBEAM_REQUIRES(rt::loop_thread);
+  /// Mode agent's period: the newest action (real time), the episode's bookkeeping on `obs`, the
+  /// observation published; the angle to write.
+  double update_agent(const Observation& obs) QBEAM_REQUIRES(rt::loop_thread);
+  /// An action (or reset) not applied before. `before_read`: lock-step, ahead of the period's read.
+  void take_agent_action(const AgentAction& action, bool before_read)
+      QBEAM_REQUIRES(rt::loop_thread);
+  void begin_agent_episode(const AgentAction& reset, bool before_read)
+      QBEAM_REQUIRES(rt::loop_thread);
+  void publish_agent(const Observation& obs, double angle_rad) QBEAM_REQUIRES(rt::loop_thread);
+  /// The loop leaves mode agent for `next`: the agent is told (kLeft, unless the episode's end
+  /// says more).
+  void leave_agent(Mode next) QBEAM_REQUIRES(rt::loop_thread);
+  /// Lock-step: waits up to 10 ms for the agent's next action and runs its period; without one,
+  /// applies the commands posted meanwhile.
+  void lockstep_once() QBEAM_REQUIRES(rt::loop_thread);
+  [[nodiscard]] bool lockstep() const QBEAM_REQUIRES(rt::loop_thread) {
+    return state_.mode == Mode::kAgent && external_.clock == AgentClock::kLockStep;
+  }
+  /// Applies the commands queued (the start of step(), and lock-step while the agent thinks);
+  /// whether any was.
+  bool apply_commands() QBEAM_REQUIRES(rt::loop_thread);
   void publish_q() QBEAM_REQUIRES(rt::loop_thread);
   void publish_status() QBEAM_REQUIRES(rt::loop_thread);
   /// Hands an object the loop no longer uses back to housekeeping, which frees it.
@@ -175,6 +207,34 @@ class ControlLoop {
   NetworkController* network_ = nullptr;
   IdentificationRun* identification_ = nullptr;  ///< while mode is identify
   Mode before_identification_ = Mode::kIdle;     ///< what a stopped or whole record returns to
+
+  /// The agent connected: its settings (cmd::StartAgent) and its episode.
+  struct ExternalAgent {
+    AgentClock clock = AgentClock::kRealTime;
+    bool settle_ends = true;
+    int max_iterations = 0;
+    int deadline_misses = 5;
+    Mode fallback = Mode::kLqr;
+    std::uint64_t applied_sequence = 0;  ///< of the newest action taken
+    bool in_episode = false;             ///< between a reset and the episode's end
+    bool placing = false;                ///< the reset's placement is carrying the ball (a rig)
+    bool skip_observation = false;       ///< this period's reading is from before the reset
+    bool fresh = false;                  ///< this period took an action
+    int iteration = -1;                  ///< of the episode's observations (the reset's is 0)
+    int goal_run = 0;
+    int misses_in_row = 0;
+    double angle_rad = 0.0;          ///< the newest action's, clamped: written each period
+    double in_effect_rad = 0.0;      ///< written last period: what this reading is the outcome of
+    double before_effect_rad = 0.0;  ///< written the period before
+    double reward = 0.0;
+    AgentEnd end = AgentEnd::kRunning;
+    std::uint64_t actions = 0;  ///< since it connected
+    std::uint64_t late = 0;
+    std::uint64_t misses = 0;
+  };
+  ExternalAgent external_;
+  AgentChannel agent_channel_;
+  Rng agent_starts_;  ///< the agent's random starts (reseeded by a reset's seed)
 
   LoopStatus state_;  ///< owned by the loop; copied out through status_
   rt::Seqlock<LoopStatus> status_;

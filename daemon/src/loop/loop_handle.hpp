@@ -81,6 +81,8 @@ class LoopHandle {
   // --- fixed at construction ---
   [[nodiscard]] const LearningSpace& space() const { return loop_.space(); }
   [[nodiscard]] const ExperimentConfig& config() const { return loop_.config(); }
+  /// The external agent's channel: the agent server writes its actions and reads observations.
+  [[nodiscard]] AgentChannel& agent() const { return loop_.agent_channel_; }
   /// The plant, for its any-thread side (describe, health, set_calibration).
   [[nodiscard]] Plant& plant() const { return *loop_.plant_; }
 

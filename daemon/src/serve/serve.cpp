@@ -20,6 +20,7 @@
 #include "loop/loop_handle.hpp"
 #include "qbeam/api/rest_server.hpp"
 #include "rt/thread.hpp"
+#include "serve/agent_server.hpp"
 #include "serve/commission_handover.hpp"
 #include "serve/plant_factory.hpp"
 #include "serve/pm_qos.hpp"
@@ -323,6 +324,20 @@ Served serve_once(const ServeOptions& options, Start start, const sigset_t& sign
 
   log_serving(config, rig != nullptr, rt.realtime(), rest ? rest->port() : -1);
 
+  // The agent socket (docs/AGENTS.md): after the API, on its own thread.
+  std::unique_ptr<AgentServer> agent_server;
+  if (config.agent_socket != "off") {
+    try {
+      agent_server = std::make_unique<AgentServer>(
+          handle, AgentServer::Settings{config.agent_socket, config.token,
+                                        config.serve.agent_deadline_misses,
+                                        config.serve.agent_fallback});
+      log(kLogInfo, "agent socket on " + config.agent_socket);
+    } catch (const std::exception& e) {
+      log(kLogWarning, std::string(e.what()) + "; no agent can connect");
+    }
+  }
+
   // The rig: once its link is up.
   supervisor.housekeeping().start_when_ready(start_mode(config, learned, supervisor, start));
 
@@ -336,6 +351,7 @@ Served serve_once(const ServeOptions& options, Start start, const sigset_t& sign
     log(kLogErr, std::string("housekeeping failed: ") + e.what() + "; shutting down");
     exit_code = 1;
   }
+  agent_server.reset();  // the fallback takes the ball before anything else stops
   if (exit_signal == kCommissionAsked) {
     Served served = hand_over(signals, options, config, supervisor, handle, rt, rig, wall_period_s);
     supervisor.shut_down();
