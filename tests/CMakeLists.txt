@@ -55,6 +55,7 @@ gtest_discover_tests(qbeam_rt_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS rt)
 # The loop and its handle on the simulated plant, in-process; the supervisor's parts; the API
 # backend with the loop on its own thread.
 add_executable(qbeam_daemon_tests loop/control_loop_test.cpp loop/loop_handle_test.cpp
+                                  loop/agent_mode_test.cpp
                                   loop/placement_test.cpp
                                   supervisor/supervisor_test.cpp supervisor/session_log_test.cpp
                                   supervisor/telemetry_history_test.cpp

@@ -130,6 +130,38 @@ TEST_P(LoopAllocation, NoneInAnyModeOverThousandsOfPeriods) {
     EXPECT_EQ(counts.frees, 0) << kModeNames[static_cast<std::size_t>(m)];
     EXPECT_EQ(loop->status().mode, m);
   }
+  // Mode agent on the real clock: an episode, an action most periods, misses, the fallback.
+  ASSERT_NE(loop->post(cmd::ResetFault{}), 0U);  // the list ended in safe
+  ASSERT_NE(loop->post(cmd::StartAgent{AgentClock::kRealTime, false, 100000, 50, Mode::kLqr}), 0U);
+  loop.step();
+  ASSERT_EQ(loop->status().mode, Mode::kAgent);
+  AgentChannel& channel = loop->agent();
+  std::uint64_t sequence = channel.action.read().sequence;
+  AgentAction reset;
+  reset.sequence = ++sequence;
+  reset.reset = true;
+  reset.reset_start_m = 0.1;
+  channel.action.write(reset);
+  {
+    const test::CountAllocations counter;
+    for (int i = 0; i < 2000 && loop->status().mode == Mode::kAgent; ++i) {
+      if (i % 7 != 0 && i < 1500) {
+        AgentAction act;
+        act.sequence = ++sequence;
+        act.period = channel.observation.read().period;
+        act.angle_rad = i > 1490 ? 0.0 : channel.observation.read().position_m < 0.2 ? 0.05 : -0.05;
+        channel.action.write(act);
+      }
+      loop.step();
+      while (loop->pop_telemetry()) {
+      }
+    }
+    EXPECT_EQ(test::CountAllocations::allocations(), 0) << "agent";
+    EXPECT_EQ(test::CountAllocations::frees(), 0) << "agent";
+  }
+  // 50 misses in a row after the 1500th period, the beam level meanwhile.
+  EXPECT_EQ(loop->status().mode, Mode::kLqr);
+  EXPECT_EQ(loop->status().agent_fallbacks, 1U);
 }
 
 INSTANTIATE_TEST_SUITE_P(Presets, LoopAllocation,
