@@ -370,3 +370,24 @@ endif()
 if(QBEAM_FUZZ)
   add_subdirectory(fuzz)
 endif()
+
+# python/qbeam and the example agent against the real daemon (docs/AGENTS.md), on Debian's
+# Python with python3-numpy (.ci/install-deps installs both).
+find_program(QBEAM_SYSTEM_PYTHON python3 PATHS /usr/bin NO_DEFAULT_PATH)
+if(NOT QBEAM_SYSTEM_PYTHON)
+  message(FATAL_ERROR "/usr/bin/python3 is missing; .ci/install-deps installs it")
+endif()
+execute_process(COMMAND ${QBEAM_SYSTEM_PYTHON} -c "import numpy" RESULT_VARIABLE numpy_missing
+                OUTPUT_QUIET ERROR_QUIET)
+if(numpy_missing)
+  message(FATAL_ERROR "numpy is missing from ${QBEAM_SYSTEM_PYTHON} (Debian: python3-numpy); "
+                      ".ci/install-deps installs it")
+endif()
+foreach(case same_q holds realtime refusals pip)
+  add_test(NAME agent.${case}
+           COMMAND ${QBEAM_SYSTEM_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/agent/agent_test.py
+                   $<TARGET_FILE:qbeamd> ${PROJECT_SOURCE_DIR} ${case})
+  set_tests_properties(agent.${case} PROPERTIES LABELS agent TIMEOUT 300)
+endforeach()
+# agent.realtime runs itself once more when the machine stalled the agent past its deadline (its
+# own longest gap between actions says so), and says so.

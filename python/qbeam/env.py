@@ -74,15 +74,16 @@ class QbeamEnv(_Base):
     estimate, the angle commanded in that period). Action: the beam angle in rad, within the
     daemon's learn.action_limit_deg. Reward: eq. 7 of the paper on the reading step() returns.
     terminated: the ball settled in the goal state (the paper's settle rule, unless
-    ``settle_ends=False``) or reached an end stop; truncated: the episode's length, or the loop
+    ``settle_ends=False``) or reached an end stop (unless ``end_stops_end=False``: the paper's
+    trials go on there); truncated: the episode's length, or the loop
     left mode agent (``info["end"]`` is then ``"fallback"`` or ``"left"``).
     """
 
     metadata = {"render_modes": []}
 
     def __init__(self, socket_path: str | None = None, *, clock: str = "lockstep",
-                 token: str | None = None, settle_ends: bool = True, max_iterations: int = 0,
-                 timeout_s: float = 5.0):
+                 token: str | None = None, settle_ends: bool = True, end_stops_end: bool = True,
+                 max_iterations: int = 0, timeout_s: float = 5.0):
         if clock not in ("lockstep", "realtime"):
             raise ValueError(f"clock: {clock!r} is not 'lockstep' or 'realtime'")
         self.clock = clock
@@ -99,7 +100,7 @@ class QbeamEnv(_Base):
         if token is None:
             token = os.environ.get("QBEAM_API_TOKEN", "")
         code = protocol.CLOCK_LOCK_STEP if clock == "lockstep" else protocol.CLOCK_REAL_TIME
-        self._sock.send(protocol.hello(code, settle_ends, max_iterations, token))
+        self._send(protocol.hello(code, settle_ends, end_stops_end, max_iterations, token))
         welcome = self._receive()
         if not isinstance(welcome, protocol.Welcome):
             raise AgentError(0, "the daemon did not welcome the agent")
@@ -118,8 +119,8 @@ class QbeamEnv(_Base):
         if _Base is not object:
             super().reset(seed=seed)
         start_m = float((options or {}).get("start_m", -1.0))
-        before = self._drain_newest()
-        self._sock.send(protocol.reset(0 if seed is None else int(seed), start_m))
+        before = self._drain_newest() or self._last
+        self._send(protocol.reset(0 if seed is None else int(seed), start_m))
         if self.clock == "lockstep":
             obs = self._receive_observation()
         else:
@@ -136,7 +137,7 @@ class QbeamEnv(_Base):
         if self._last is None:
             raise AgentError(409, "step() before reset()")
         angle = float(np.asarray(action, dtype=np.float64).reshape(-1)[0])
-        self._sock.send(protocol.act(self._last.period, angle))
+        self._send(protocol.act(self._last.period, angle))
         if self.clock == "lockstep":
             obs = self._receive_observation()
         else:
@@ -169,11 +170,26 @@ class QbeamEnv(_Base):
         return self._last
 
     # --- the socket ---
+    def _send(self, frame: bytes):
+        try:
+            self._sock.send(frame)
+        except OSError as e:
+            # The daemon refused and hung up (another agent, a bad frame): its reason is queued.
+            try:
+                reply = self._sock.recv(512)
+            except OSError:
+                reply = b""
+            if reply:
+                protocol.decode(reply)
+            raise AgentError(0, f"the daemon closed the agent socket ({e.strerror})") from e
+
     def _receive(self):
         try:
             frame = self._sock.recv(512)
         except socket.timeout as e:
             raise AgentError(504, "the daemon did not answer in time") from e
+        except ConnectionResetError as e:
+            raise AgentError(0, "the daemon reset the agent socket's connection") from e
         if not frame:
             raise AgentError(0, "the daemon closed the agent socket")
         return protocol.decode(frame)
@@ -185,10 +201,10 @@ class QbeamEnv(_Base):
         return obs
 
     def _drain_newest(self) -> Observation | None:
-        """Real time: the newest observation already queued (none in lock-step)."""
+        """Real time: the newest observation already queued, or None (always in lock-step)."""
         newest = None
         if self.clock != "realtime":
-            return self._last
+            return None
         self._sock.setblocking(False)
         try:
             while True:
@@ -203,7 +219,7 @@ class QbeamEnv(_Base):
                     newest = obs
         finally:
             self._sock.settimeout(self._timeout_s)
-        return newest or self._last
+        return newest
 
     @staticmethod
     def _array(obs: Observation) -> np.ndarray:

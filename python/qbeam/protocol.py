@@ -86,11 +86,13 @@ class AgentError(RuntimeError):
         self.message = message
 
 
-def hello(clock: int, settle_ends: bool, max_iterations: int, token: str) -> bytes:
+def hello(clock: int, settle_ends: bool, end_stops_end: bool, max_iterations: int,
+          token: str) -> bytes:
     raw = token.encode()
     if len(raw) >= 128:
         raise ValueError("token: longer than 127 bytes")
-    return HELLO_FRAME.pack(MAGIC, HELLO, VERSION, clock, int(settle_ends), 0, max_iterations, raw)
+    rules = (1 if settle_ends else 0) | (2 if end_stops_end else 0)
+    return HELLO_FRAME.pack(MAGIC, HELLO, VERSION, clock, rules, 0, max_iterations, raw)
 
 
 def reset(seed: int, start_m: float) -> bytes:

@@ -54,7 +54,7 @@ class Agent {
 };
 
 void start(TestLoop& loop, AgentClock clock, int deadline_misses = 5) {
-  ASSERT_NE(loop->post(cmd::StartAgent{clock, true, 0, deadline_misses, Mode::kLqr}), 0U);
+  ASSERT_NE(loop->post(cmd::StartAgent{clock, true, true, 0, deadline_misses, Mode::kLqr}), 0U);
 }
 
 // On the real clock the newest action answering the previous period's observation is written in
@@ -186,7 +186,8 @@ TEST(AgentMode, InLockStepEachActionAdvancesThePlantOnePeriodWithIt) {
 TEST(AgentMode, EpisodesEndAtAnEndStopAndAtTheirLength) {
   TestLoop loop(paper());
   Agent agent(loop);
-  ASSERT_NE(loop->post(cmd::StartAgent{AgentClock::kRealTime, true, 4, 1000, Mode::kLqr}), 0U);
+  ASSERT_NE(loop->post(cmd::StartAgent{AgentClock::kRealTime, true, true, 4, 1000, Mode::kLqr}),
+            0U);
   loop.step();
   agent.reset(3, 0.2);
   loop.step();

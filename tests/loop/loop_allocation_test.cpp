@@ -132,7 +132,8 @@ TEST_P(LoopAllocation, NoneInAnyModeOverThousandsOfPeriods) {
   }
   // Mode agent on the real clock: an episode, an action most periods, misses, the fallback.
   ASSERT_NE(loop->post(cmd::ResetFault{}), 0U);  // the list ended in safe
-  ASSERT_NE(loop->post(cmd::StartAgent{AgentClock::kRealTime, false, 100000, 50, Mode::kLqr}), 0U);
+  ASSERT_NE(loop->post(cmd::StartAgent{AgentClock::kRealTime, false, true, 100000, 50, Mode::kLqr}),
+            0U);
   loop.step();
   ASSERT_EQ(loop->status().mode, Mode::kAgent);
   AgentChannel& channel = loop->agent();

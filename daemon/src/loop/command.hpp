@@ -83,6 +83,7 @@ struct StopIdentification {};
 struct StartAgent {
   AgentClock clock = AgentClock::kRealTime;
   bool settle_ends = true;
+  bool end_stops_end = true;  ///< false: as the paper's trials, an episode goes on at an end stop
   int max_iterations = 0;
   int deadline_misses = 5;
   Mode fallback = Mode::kLqr;

@@ -212,6 +212,7 @@ class ControlLoop {
   struct ExternalAgent {
     AgentClock clock = AgentClock::kRealTime;
     bool settle_ends = true;
+    bool end_stops_end = true;
     int max_iterations = 0;
     int deadline_misses = 5;
     Mode fallback = Mode::kLqr;

@@ -35,6 +35,7 @@ void ControlLoop::start_agent(const cmd::StartAgent& c) {
   ExternalAgent& e = external_;
   e.clock = c.clock;
   e.settle_ends = c.settle_ends;
+  e.end_stops_end = c.end_stops_end;
   e.max_iterations = c.max_iterations > 0 ? c.max_iterations : config_.learn.max_iterations;
   e.deadline_misses = c.deadline_misses;
   e.fallback = c.fallback;
@@ -65,13 +66,15 @@ void ControlLoop::begin_agent_episode(const AgentAction& reset, bool before_read
     agent_starts_ = Rng(derive_seed(reset.reset_seed, 1));
     plant_->reseed(derive_seed(reset.reset_seed, 3));
   }
-  // Never where the episode would end at once: a start is at least kStartMargin_m from an end.
+  // Where the end stops end an episode, never where it would end at once: a start is then at
+  // least kStartMargin_m from an end.
   const double length = config_.plant.beam_length_m;
-  const double x0 =
-      std::clamp(reset.reset_start_m >= 0.0
-                     ? reset.reset_start_m
-                     : agent_starts_.uniform(config_.learn.start_min_m, config_.learn.start_max_m),
-                 kStartMargin_m, length - kStartMargin_m);
+  double x0 = reset.reset_start_m >= 0.0
+                  ? reset.reset_start_m
+                  : agent_starts_.uniform(config_.learn.start_min_m, config_.learn.start_max_m);
+  if (e.end_stops_end) {
+    x0 = std::clamp(x0, kStartMargin_m, length - kStartMargin_m);
+  }
   ++state_.agent_episodes;
   e.in_episode = true;
   e.iteration = -1;
@@ -144,7 +147,8 @@ double ControlLoop::update_agent(const Observation& obs) {
     e.reward = space_.reward(obs, e.in_effect_rad, e.before_effect_rad);
     const double length = config_.plant.beam_length_m;
     e.goal_run = space_.in_goal(obs) ? e.goal_run + 1 : 0;
-    if (obs.position_m <= kEndStopMargin_m || obs.position_m >= length - kEndStopMargin_m) {
+    if (e.end_stops_end &&
+        (obs.position_m <= kEndStopMargin_m || obs.position_m >= length - kEndStopMargin_m)) {
       e.end = AgentEnd::kEndStop;
     } else if (e.settle_ends && e.goal_run > config_.learn.settle_iterations) {
       e.end = AgentEnd::kSettled;  // the paper's settle rule, as a trial's

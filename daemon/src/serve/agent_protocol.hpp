@@ -17,7 +17,7 @@ inline constexpr std::uint32_t kMagic = 0x31414251;  // "QBA1"
 inline constexpr std::uint16_t kVersion = 1;
 
 enum class FrameType : std::uint16_t {
-  kHello = 1,        ///< agent → daemon, first: clock, settle rule, episode length, token
+  kHello = 1,        ///< agent → daemon, first: clock, rules (settle, end stops), episode length, token
   kWelcome = 2,      ///< daemon → agent: the loop's period, the beam, the action limit, the rules
   kError = 3,        ///< daemon → agent: an HTTP-like code and the sentence saying what was wrong
   kReset = 4,        ///< agent → daemon: a new episode (seed, start)

@@ -147,6 +147,12 @@ void AgentServer::serve(int fd) {
     if ((fds[3].revents & POLLIN) != 0) {
       const int other = ::accept4(listen_fd_, nullptr, nullptr, SOCK_CLOEXEC);
       if (other >= 0) {
+        // Its hello read first: a connection closed with a frame unread is reset, and the
+        // refusal with it.
+        pollfd hello{other, POLLIN, 0};
+        if (::poll(&hello, 1, 100) > 0) {
+          (void)::recv(other, buffer.data(), buffer.size(), MSG_DONTWAIT);
+        }
         send_error(other, 409, "another agent is connected; one at a time");
         ::close(other);
       }
@@ -239,7 +245,7 @@ bool AgentServer::on_frame(int fd, std::span<const unsigned char> frame) {
 bool AgentServer::on_hello(int fd, std::span<const unsigned char> frame) {
   FrameReader r(frame.subspan(agent::kHeaderSize));
   const auto clock = r.get<std::uint8_t>();
-  const auto settle_ends = r.get<std::uint8_t>();
+  const auto rules = r.get<std::uint8_t>();  // bit 0: the settle rule ends; bit 1: end stops do
   (void)r.get<std::uint16_t>();
   const auto max_iterations = r.get<std::int32_t>();
   const std::string token = r.get_text(agent::kTokenSize);
@@ -249,19 +255,21 @@ bool AgentServer::on_hello(int fd, std::span<const unsigned char> frame) {
                              : "hello: the token is not the API's bearer token");
     return false;
   }
-  if (clock > 1 || settle_ends > 1 || max_iterations < 0 || max_iterations > 100000000) {
+  if (clock > 1 || rules > 3 || max_iterations < 0 || max_iterations > 100000000) {
     send_error(fd, 400,
                clock > 1 ? "hello: clock " + std::to_string(clock) +
                                " is not 0 (real time) or 1 (lock-step)"
-               : settle_ends > 1 ? "hello: settle_ends must be 0 or 1"
-                                 : "hello: max_iterations " + std::to_string(max_iterations) +
-                                       " is not 0 (the daemon's learn.max_iterations) to 1e8");
+               : rules > 3 ? "hello: rules " + std::to_string(rules) +
+                                 " has bits beyond 1 (settle ends) and 2 (end stops end)"
+                           : "hello: max_iterations " + std::to_string(max_iterations) +
+                                 " is not 0 (the daemon's learn.max_iterations) to 1e8");
     return false;
   }
   clock_ = clock == 1 ? AgentClock::kLockStep : AgentClock::kRealTime;
   const PlantKind plant = loop_.plant().kind();
-  const std::uint64_t ticket = loop_.post(cmd::StartAgent{
-      clock_, settle_ends == 1, max_iterations, settings_.deadline_misses, settings_.fallback});
+  const std::uint64_t ticket =
+      loop_.post(cmd::StartAgent{clock_, (rules & 1U) != 0, (rules & 2U) != 0, max_iterations,
+                                 settings_.deadline_misses, settings_.fallback});
   const std::optional<LoopStatus> st = ticket == 0 ? std::nullopt : loop_.wait_applied(ticket);
   if (!st || st->mode != Mode::kAgent) {
     send_error(fd, 409, st ? refusal(*st, clock_, plant) : "the loop did not take the command");

@@ -329,9 +329,9 @@ Served serve_once(const ServeOptions& options, Start start, const sigset_t& sign
   if (config.agent_socket != "off") {
     try {
       agent_server = std::make_unique<AgentServer>(
-          handle, AgentServer::Settings{config.agent_socket, config.token,
-                                        config.serve.agent_deadline_misses,
-                                        config.serve.agent_fallback});
+          handle,
+          AgentServer::Settings{config.agent_socket, config.token,
+                                config.serve.agent_deadline_misses, config.serve.agent_fallback});
       log(kLogInfo, "agent socket on " + config.agent_socket);
     } catch (const std::exception& e) {
       log(kLogWarning, std::string(e.what()) + "; no agent can connect");
