@@ -147,7 +147,7 @@ endif()
 add_executable(qbeam_api_tests api/rest_api_test.cpp api/rig_api_test.cpp api/safety_test.cpp
                                api/persistence_test.cpp api/reload_test.cpp api/deploy_test.cpp
                                api/identify_rig_test.cpp api/identification_api_test.cpp
-                               api/commission_test.cpp)
+                               api/commission_test.cpp api/agent_rig_test.cpp)
 target_link_libraries(qbeam_api_tests PRIVATE qbeam::core qbeam_test_boards PkgConfig::HTTPLIB nlohmann_json::nlohmann_json
                                               GTest::gtest GTest::gtest_main Threads::Threads util)
 target_compile_definitions(qbeam_api_tests PRIVATE QBEAM_VERSION="${PROJECT_VERSION}")
