@@ -1,5 +1,6 @@
 #!/usr/bin/env python3
-"""Remote experiment automation against a running qbeamd, with nothing but the standard library.
+"""Remote experiment automation against a running qbeamd, with nothing but the standard library
+(and python/qbeam's Client, which uses nothing else).
 
 Learns once per seed and waits for it with a progress line: one learning session, or, when the
 daemon learns until the gate passes (learn.until=gate, its default), the rounds that follow it as
@@ -17,41 +18,14 @@ A token for mutating requests comes from --token or QBEAM_API_TOKEN.
 """
 import argparse
 import csv
-import json
 import os
 import sys
 import time
-import urllib.error
-import urllib.request
 
 
-class ApiError(Exception):
-    pass
-
-
-class Client:
-    def __init__(self, url, token):
-        self.url = url.rstrip("/")
-        self.token = token
-
-    def call(self, method, path, body=None):
-        data = None if body is None else json.dumps(body).encode()
-        request = urllib.request.Request(self.url + path, data=data, method=method)
-        if data is not None:
-            request.add_header("Content-Type", "application/json")
-        if self.token and method != "GET":
-            request.add_header("Authorization", "Bearer " + self.token)
-        try:
-            with urllib.request.urlopen(request, timeout=30) as response:
-                return json.loads(response.read() or b"null")
-        except urllib.error.HTTPError as e:
-            try:
-                error = json.loads(e.read())["error"]
-                raise ApiError(f"{method} {path}: {e.code} {error['code']}: {error['message']}")
-            except (ValueError, KeyError):
-                raise ApiError(f"{method} {path}: HTTP {e.code}") from None
-        except urllib.error.URLError as e:
-            raise ApiError(f"{method} {path}: cannot reach {self.url} ({e.reason})") from None
+# The package in python/ (docs/AGENTS.md), from the source tree when it is not installed.
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "python"))
+from qbeam.client import ApiError, Client  # noqa: E402
 
 
 def check_preconditions(client):
