@@ -364,6 +364,37 @@ void apply_commissioned(const Commissioned& commissioned, ServeConfig& config) {
   config.commissioned = commissioned.file;
 }
 
+/// A rig with no model of its own (neither a profile nor a commissioning) gets the LQR that
+/// holds any rig of a bench rig's range; the file's and the command line's lqr.* keys, applied
+/// after it, still win.
+void apply_unidentified_rig(const json& file, const ServeOptions& options, bool commissioned,
+                            ServeConfig& config) {
+  if (options.plant.value_or(file_string(file, "plant", "sim")) == "firmata" &&
+      !options.plant_profile && !commissioned) {
+    apply_unidentified_rig_lqr(config.experiment);
+    config.unidentified_rig = true;
+  }
+}
+
+/// agent.fallback one of the modes that can hold a ball; the agent socket's path defaulted and
+/// short enough to bind.
+void check_agent_settings(ServeConfig& config) {
+  if (const Mode f = config.serve.agent_fallback;
+      f != Mode::kLqr && f != Mode::kPid && f != Mode::kIdle) {
+    throw UsageError{"agent.fallback: '" + std::string(mode_name(f)) +
+                     "' is not one of lqr, pid, idle"};
+  }
+  if (config.agent_socket.empty()) {
+    config.agent_socket = (std::filesystem::path(config.state_dir) / "agent.sock").string();
+  }
+  if (config.agent_socket != "off" && config.agent_socket.size() > kAgentSocketPathMax) {
+    throw UsageError{"agent_socket: '" + config.agent_socket + "' is longer than " +
+                     std::to_string(kAgentSocketPathMax) +
+                     " bytes, the most a Unix socket's path may be; name a shorter one (or "
+                     "\"off\")"};
+  }
+}
+
 }  // namespace
 
 ServeConfig build_serve_config(const json& file, const ServeOptions& options) {
@@ -386,13 +417,7 @@ ServeConfig build_serve_config(const json& file, const ServeOptions& options) {
     throw UsageError{"preset: " + *error};
   }
   config.preset = preset;
-  // A rig with no model of its own (neither a profile nor a commissioning) gets the LQR that
-  // holds any rig of a bench rig's range; the file's and the command line's lqr.* keys still win.
-  if (options.plant.value_or(file_string(file, "plant", "sim")) == "firmata" &&
-      !options.plant_profile && !commissioned) {
-    apply_unidentified_rig_lqr(config.experiment);
-    config.unidentified_rig = true;
-  }
+  apply_unidentified_rig(file, options, commissioned.has_value(), config);
   // The daemon's job is a learned controller that holds the ball: it learns in rounds until one
   // passes the gate. `qbeamd experiment` keeps the paper's single session (learn.until=trials).
   config.experiment.learn.until = LearnUntil::kGate;
@@ -464,20 +489,7 @@ ServeConfig build_serve_config(const json& file, const ServeOptions& options) {
         "serve.sim_speed: the rig runs in real time; only the simulated plant runs at " +
         fixed(config.serve.sim_speed, 1) + "x"};
   }
-  if (const Mode f = config.serve.agent_fallback;
-      f != Mode::kLqr && f != Mode::kPid && f != Mode::kIdle) {
-    throw UsageError{"agent.fallback: '" + std::string(mode_name(f)) +
-                     "' is not one of lqr, pid, idle"};
-  }
-  if (config.agent_socket.empty()) {
-    config.agent_socket = (std::filesystem::path(config.state_dir) / "agent.sock").string();
-  }
-  if (config.agent_socket != "off" && config.agent_socket.size() > kAgentSocketPathMax) {
-    throw UsageError{"agent_socket: '" + config.agent_socket + "' is longer than " +
-                     std::to_string(kAgentSocketPathMax) +
-                     " bytes, the most a Unix socket's path may be; name a shorter one (or "
-                     "\"off\")"};
-  }
+  check_agent_settings(config);
   if (config.rig.reconnect_max_s < config.rig.reconnect_min_s) {
     throw UsageError{"rig.reconnect_max_s must not be below rig.reconnect_min_s"};
   }

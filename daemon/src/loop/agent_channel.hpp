@@ -80,7 +80,7 @@ class EventFd {
     [[maybe_unused]] const ssize_t n = ::write(fd_, &one, sizeof one);
   }
   /// Clears the counter; whether it was signalled. Nonblocking.
-  bool drain() const {
+  bool drain() const {  // NOLINT(modernize-use-nodiscard): callers may only want it cleared
     std::uint64_t count = 0;
     return ::read(fd_, &count, sizeof count) == static_cast<ssize_t>(sizeof count);
   }

@@ -17,7 +17,7 @@ inline constexpr std::uint32_t kMagic = 0x31414251;  // "QBA1"
 inline constexpr std::uint16_t kVersion = 1;
 
 enum class FrameType : std::uint16_t {
-  kHello = 1,        ///< agent → daemon, first: clock, rules (settle, end stops), episode length, token
+  kHello = 1,  ///< agent → daemon, first: clock, rules (settle, end stops), episode length, token
   kWelcome = 2,      ///< daemon → agent: the loop's period, the beam, the action limit, the rules
   kError = 3,        ///< daemon → agent: an HTTP-like code and the sentence saying what was wrong
   kReset = 4,        ///< agent → daemon: a new episode (seed, start)
@@ -30,12 +30,15 @@ enum class FrameType : std::uint16_t {
 inline constexpr std::size_t kHeaderSize = 8;
 inline constexpr std::size_t kTokenSize = 128;
 inline constexpr std::size_t kHelloSize = kHeaderSize + 8 + kTokenSize;
-inline constexpr std::size_t kWelcomeSize = kHeaderSize + 8 * 8 + 3 * 4 + 4;
+inline constexpr std::size_t kWelcomeSize =
+    kHeaderSize + std::size_t{8} * 8 + std::size_t{3} * 4 + 4;
 inline constexpr std::size_t kErrorMessageSize = 240;
 inline constexpr std::size_t kErrorSize = kHeaderSize + 8 + kErrorMessageSize;
 inline constexpr std::size_t kResetSize = kHeaderSize + 16;
 inline constexpr std::size_t kActSize = kHeaderSize + 16;
-inline constexpr std::size_t kObservationSize = kHeaderSize + 3 * 8 + 5 * 8 + 2 * 4 + 3 * 8 + 4 + 4;
+inline constexpr std::size_t kObservationSize = kHeaderSize + std::size_t{3} * 8 +
+                                                std::size_t{5} * 8 + std::size_t{2} * 4 +
+                                                std::size_t{3} * 8 + 4 + 4;
 inline constexpr std::size_t kByeSize = kHeaderSize;
 inline constexpr std::size_t kLargestFrame = kErrorSize;
 

@@ -66,6 +66,16 @@ void send_frame(int fd, const FrameWriter& frame, bool wait) {
   (void)::send(fd, bytes.data(), bytes.size(), MSG_NOSIGNAL | (wait ? 0 : MSG_DONTWAIT));
 }
 
+/// An error frame: the code and the sentence saying what was wrong.
+void send_error(int fd, int code, const std::string& message) {
+  FrameWriter frame(FrameType::kError);
+  frame.put(static_cast<std::uint16_t>(code))
+      .put(static_cast<std::uint16_t>(0))
+      .put(static_cast<std::uint32_t>(0))
+      .put_text(message, agent::kErrorMessageSize);
+  send_frame(fd, frame, true);
+}
+
 }  // namespace
 
 AgentServer::AgentServer(LoopHandle& loop, Settings settings)
@@ -366,15 +376,6 @@ void AgentServer::send_observation(int fd, const AgentObservation& obs) {
   last_ = obs;
   sent_period_ = obs.period;
   sent_any_ = true;
-}
-
-void AgentServer::send_error(int fd, int code, const std::string& message) {
-  FrameWriter frame(FrameType::kError);
-  frame.put(static_cast<std::uint16_t>(code))
-      .put(static_cast<std::uint16_t>(0))
-      .put(static_cast<std::uint32_t>(0))
-      .put_text(message, agent::kErrorMessageSize);
-  send_frame(fd, frame, true);
 }
 
 void AgentServer::leave() {

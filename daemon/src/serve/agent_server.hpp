@@ -50,7 +50,6 @@ class AgentServer {
   /// Real time: every observation not sent yet, as the loop publishes them.
   void stream(int fd);
   void send_observation(int fd, const AgentObservation& obs);
-  void send_error(int fd, int code, const std::string& message);
   void leave();
 
   LoopHandle& loop_;

@@ -250,6 +250,24 @@ Served hand_over(const sigset_t& signals, const ServeOptions& options, const Ser
   return {0, commissioned ? Start::kCommissioned : Start::kHandedBack};
 }
 
+/// The agent socket's server, or nothing when it is off or cannot bind (said in the log).
+std::unique_ptr<AgentServer> start_agent_server(const ServeConfig& config, LoopHandle& loop) {
+  if (config.agent_socket == "off") {
+    return nullptr;
+  }
+  try {
+    auto server = std::make_unique<AgentServer>(
+        loop,
+        AgentServer::Settings{config.agent_socket, config.token, config.serve.agent_deadline_misses,
+                              config.serve.agent_fallback});
+    log(kLogInfo, "agent socket on " + config.agent_socket);
+    return server;
+  } catch (const std::exception& e) {
+    log(kLogWarning, std::string(e.what()) + "; no agent can connect");
+    return nullptr;
+  }
+}
+
 /// One serve, its SIGTERM, SIGINT and SIGHUP taken from `signals` (blocked in every thread).
 Served serve_once(const ServeOptions& options, Start start, const sigset_t& signals) {
   ServeConfig config = build_serve_config(options);
@@ -325,18 +343,7 @@ Served serve_once(const ServeOptions& options, Start start, const sigset_t& sign
   log_serving(config, rig != nullptr, rt.realtime(), rest ? rest->port() : -1);
 
   // The agent socket (docs/AGENTS.md): after the API, on its own thread.
-  std::unique_ptr<AgentServer> agent_server;
-  if (config.agent_socket != "off") {
-    try {
-      agent_server = std::make_unique<AgentServer>(
-          handle,
-          AgentServer::Settings{config.agent_socket, config.token,
-                                config.serve.agent_deadline_misses, config.serve.agent_fallback});
-      log(kLogInfo, "agent socket on " + config.agent_socket);
-    } catch (const std::exception& e) {
-      log(kLogWarning, std::string(e.what()) + "; no agent can connect");
-    }
-  }
+  std::unique_ptr<AgentServer> agent_server = start_agent_server(config, handle);
 
   // The rig: once its link is up.
   supervisor.housekeeping().start_when_ready(start_mode(config, learned, supervisor, start));
