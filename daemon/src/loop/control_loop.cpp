@@ -461,7 +461,6 @@ void ControlLoop::step() {
   const Observation obs = estimator_.update(measurement);
   double angle = 0.0;
   Mode mode = state_.mode;  // the period's, as its telemetry sample says
-  const Mode before_update = state_.mode;
   const PlacementState placement_before = placement_.state();
   sample_trial_ = -1;
   sample_iteration_ = 0;
@@ -519,7 +518,7 @@ void ControlLoop::step() {
   state_.angle_rad = angle;
   const bool delivered = plant_->delivered();
   show_placement();
-  applied = applied || delivered != state_.angle_delivered || state_.mode != before_update ||
+  applied = applied || delivered != state_.angle_delivered ||
             state_.placement != placement_before;  // readers see each placement step
   state_.angle_delivered = delivered;
   const double setpoint_m =

@@ -161,6 +161,7 @@ double ControlLoop::update_agent(const Observation& obs) {
       e.angle_rad = 0.0;
       angle = 0.0;
       lqr_.reset();
+      lqr_.set_setpoint(config_.learn.setpoint_m);  // a rig's placement moved it
     } else if (e.iteration == 0) {
       angle = 0.0;  // the agent answers this first reading from the next period on
     } else {
@@ -173,6 +174,7 @@ double ControlLoop::update_agent(const Observation& obs) {
           ++state_.agent_fallbacks;
           e.in_episode = false;
           set_mode(plant_->ready() ? e.fallback : Mode::kIdle);  // tells the agent (leave_agent)
+          publish_status();  // readers see the hand-over in this period
           return state_.mode == Mode::kLqr   ? lqr_.update(obs, period_s_)
                  : state_.mode == Mode::kPid ? pid_.update(obs, period_s_)
                                              : 0.0;
