@@ -40,7 +40,10 @@ void ControlLoop::start_agent(const cmd::StartAgent& c) {
   e.deadline_misses = c.deadline_misses;
   e.fallback = c.fallback;
   // Actions written before this connection (an earlier agent's) are not this one's.
-  e.applied_sequence = agent_channel_.action.read().sequence;
+  // (The agent server waits for this command meanwhile: no write is in progress.)
+  if (const auto newest = agent_channel_.action.try_read(16)) {
+    e.applied_sequence = newest->sequence;
+  }
   e.in_episode = false;
   e.placing = false;
   e.skip_observation = false;
