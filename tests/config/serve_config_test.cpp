@@ -162,6 +162,24 @@ TEST(ServeConfig, ARigWithoutAModelOfItsOwnGetsTheLqrForAnyRig) {
   EXPECT_DOUBLE_EQ(simulated.experiment.lqr.angle_scale_fraction, 1.0);
 }
 
+// The agent socket: <state_dir>/agent.sock; a default too long for a Unix socket leaves serve
+// without one, saying why; a path given that is too long is refused, naming it.
+TEST(ServeConfig, TheAgentSocketsDefaultTooLongLeavesItOffAndAGivenOneIsRefused) {
+  ServeOptions options;
+  options.state_dir = "/tmp/qbeam-state";
+  EXPECT_EQ(build_serve_config(json::object(), options).agent_socket,
+            "/tmp/qbeam-state/agent.sock");
+  options.state_dir = "/tmp/" + std::string(120, 'd');
+  const ServeConfig deep = build_serve_config(json::object(), options);
+  EXPECT_EQ(deep.agent_socket, "off");
+  EXPECT_NE(deep.agent_socket_unavailable.find("no agent can connect"), std::string::npos);
+  EXPECT_EQ(refusal(json{{"agent_socket", "/tmp/" + std::string(120, 's')}}, ServeOptions{})
+                .find("agent_socket: '/tmp/"),
+            0U);
+  EXPECT_EQ(refusal(json{{"agent.fallback", "tabular"}}, ServeOptions{}),
+            "agent.fallback: 'tabular' is not one of lqr, pid, idle");
+}
+
 using CommissionedRig = test::TempDirTest;
 
 TEST_F(CommissionedRig, TheRigsDaemonRunsItsPresetSeedAndProfileUnlessToldOtherwise) {

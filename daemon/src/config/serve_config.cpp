@@ -386,6 +386,15 @@ void check_agent_settings(ServeConfig& config) {
   }
   if (config.agent_socket.empty()) {
     config.agent_socket = (std::filesystem::path(config.state_dir) / "agent.sock").string();
+    if (config.agent_socket.size() > kAgentSocketPathMax) {
+      // The default under a deep state directory: serve without the socket rather than not at all.
+      config.agent_socket_unavailable =
+          "the agent socket's default path, " + config.agent_socket + ", is longer than " +
+          std::to_string(kAgentSocketPathMax) +
+          " bytes, the most a Unix socket's path may be: no agent can connect (set "
+          "\"agent_socket\" in the config file to a shorter path)";
+      config.agent_socket = "off";
+    }
   }
   if (config.agent_socket != "off" && config.agent_socket.size() > kAgentSocketPathMax) {
     throw UsageError{"agent_socket: '" + config.agent_socket + "' is longer than " +

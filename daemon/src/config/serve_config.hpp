@@ -98,6 +98,8 @@ struct ServeConfig {
   std::string web_dir;  ///< the dashboard's files; empty = the installed or built ones
   /// The agent socket (docs/AGENTS.md): a path, "off", or empty for <state_dir>/agent.sock.
   std::string agent_socket;
+  /// Why there is none although none was asked to be off (the default path too long), or empty.
+  std::string agent_socket_unavailable;
   /// api.allowed_origins: pages (scheme://host[:port]) that may send mutating requests.
   std::vector<std::string> allowed_origins;
   /// api.allowed_hosts: names the API answers to besides loopback names and IP addresses.

@@ -253,6 +253,9 @@ Served hand_over(const sigset_t& signals, const ServeOptions& options, const Ser
 /// The agent socket's server, or nothing when it is off or cannot bind (said in the log).
 std::unique_ptr<AgentServer> start_agent_server(const ServeConfig& config, LoopHandle& loop) {
   if (config.agent_socket == "off") {
+    if (!config.agent_socket_unavailable.empty()) {
+      log(kLogWarning, config.agent_socket_unavailable);
+    }
     return nullptr;
   }
   try {
