@@ -1,7 +1,8 @@
 # cmake -DBINARY_DIR=<build> -DLIST=<file> -DKIND=long|timing -P CheckTestList.cmake
 # Fails unless every entry of LIST names a test of BINARY_DIR that has what the list gives it: a
 # renamed or removed test would otherwise quietly drop out of the list.
-# - long (tests/long_tests.cmake, entries "label|test"): the test is labelled `long`.
+# - long (tests/long_tests.cmake, entries "label|test"): the test is labelled `long` (-FA: the
+#   fixtures a timing test requires are not counted with it).
 # - timing (tests/timing_tests.cmake, entries "Suite.Test"): the test requires the fixture
 #   `timing` (a parameterised test's ctest name has "  # GetParam() = …" after it).
 if(KIND STREQUAL "long")
@@ -15,7 +16,7 @@ set(missing "")
 foreach(line IN LISTS entries)
   if(KIND STREQUAL "long")
     string(REGEX REPLACE "^ *\"[a-z]+\\|([^\"]+)\".*" "\\1" name "${line}")
-    execute_process(COMMAND ${CMAKE_CTEST_COMMAND} --test-dir ${BINARY_DIR} -N -L long
+    execute_process(COMMAND ${CMAKE_CTEST_COMMAND} --test-dir ${BINARY_DIR} -N -L long -FA ".*"
                             -R "^${name}$" OUTPUT_VARIABLE listed RESULT_VARIABLE rc)
     set(ok FALSE)
     if(rc EQUAL 0 AND listed MATCHES "Total Tests: 1\n")

@@ -37,10 +37,13 @@ foreach(entry IN LISTS qbeam_long_tests)
 endforeach()
 # The serial identification records 60 s and takes its record again when the host stalled through
 # it, up to three (identify_rig_test.cpp): three records and fits outlast the api tests' 120 s.
-# The daemon's identification of the fake board takes its record again the same way.
+# The daemon's identification of the fake board takes its record again the same way. Both run
+# alone: their figures are the fake board's thread keeping time, and beside each other (one fitting
+# while the other recorded) the daemon's record came out with the lag 23 % and the linkage 10 % low
+# on a machine that did not stall (2026-12-25).
 set_tests_properties("IdentifyOnTheRig.TheFitRecoversTheBoardsParametersThroughTheSerialPath"
                      "IdentificationApi.TheDaemonIdentifiesTheFakeBoardThroughTheSerialPath"
-                     PROPERTIES TIMEOUT 480)
+                     PROPERTIES TIMEOUT 480 PROCESSORS 2)
 # A record of 60 s and its fit with the linkage (72 s on a quiet machine).
 set_tests_properties(
   "IdentificationApi.OnARigWhoseLinkageIsNotTheCalibrationsTheFitCorrectsAndAppliesIt"

@@ -11,6 +11,8 @@ set(qbeam_timing_tests
     "Api.TheLoopKeepsItsPeriodWhileTheApiIsHammered"
     "Boards/RigApi.APulledCableLatchesSafeKeepsWhatWasLearnedAndReconnects/Fake"
     "Boards/RigApi.APulledCableLatchesSafeKeepsWhatWasLearnedAndReconnects/Uno"
+    "IdentificationApi.TheDaemonIdentifiesTheFakeBoardThroughTheSerialPath"
+    "IdentifyOnTheRig.TheFitRecoversTheBoardsParametersThroughTheSerialPath"
     "Serve.SigtermLevelsStopsAndExitsZeroWithinASecond"
     "Serve.WatchdogPingsAtHalfTheIntervalAndStopWhileTheLoopStalls"
     "TelemetryHistory.AWaitEndsWithANewSampleOrAtClose")

@@ -16,6 +16,7 @@
 
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <cstdint>
 #include <cstdlib>
 #include <filesystem>
@@ -51,6 +52,12 @@ class TimingJudge {
     if (!held) {
       missed_.push_back(what);
     }
+  }
+  /// A figure measured in real time within `tolerance` of `target`.
+  void expect_within(const std::string& what, double value, double target, double tolerance) {
+    expect(std::abs(value - target) <= tolerance, what + " " + std::to_string(value) + " within " +
+                                                      std::to_string(tolerance) + " of " +
+                                                      std::to_string(target));
   }
   /// The loop's overruns: at most `allowed`, plus one for each time the machine itself took a
   /// whole loop period (the loop skips the periods a stall cost it, so one stall is one overrun).
@@ -109,6 +116,8 @@ class TimingJudge {
   }
 
   [[nodiscard]] const std::string& report() const { return report_; }
+  /// Whether a bound was missed so far.
+  [[nodiscard]] bool missed() const { return !missed_.empty(); }
 
   /// <build>/test-output/timing, where the records go.
   static std::filesystem::path timing_dir() { return build_dir() / "test-output" / "timing"; }
