@@ -60,6 +60,7 @@ add_executable(qbeam_daemon_tests loop/control_loop_test.cpp loop/loop_handle_te
                                   supervisor/supervisor_test.cpp supervisor/session_log_test.cpp
                                   supervisor/telemetry_history_test.cpp
                                   supervisor/state_store_test.cpp supervisor/model_refiner_test.cpp
+                                  supervisor/calibration_state_test.cpp
                                   config/serve_config_test.cpp api_backend/body_cache_test.cpp
                                   api_backend/requests_test.cpp api_backend/mode_names_test.cpp
                                   report/identification_files_test.cpp)

@@ -193,9 +193,26 @@ TEST_F(IdentificationApi, ARecordIsValidatedStoppedOrEstoppedWithNothingFittedAn
   // 600 s of plant time is a minute of the wall clock here: the stop comes long before its end.
   res = send("POST", "/api/v1/identification", json{{"duration_s", 600}});
   ASSERT_EQ(res->status, 202) << res->body;
+  // A new calibration waits for the record to end: a rig's fit corrects the one it was taken
+  // under. Once stopped, the same one is taken.
+  const json calibration = {
+      {"adc_points", {{{"adc", 87}, {"position_cm", 0}}, {{"adc", 951}, {"position_cm", 40}}}},
+      {"servo", {{"level_deg", 93}, {"sign", 1}}}};
+  auto put = send("PUT", "/api/v1/calibration", calibration);
+  ASSERT_TRUE(put);
+  EXPECT_EQ(put->status, 409) << put->body;
+  EXPECT_EQ(error_code(put), "identifying");
+  EXPECT_NE(put->body.find("a new calibration is refused while an identification records or "
+                           "fits; POST /api/v1/identification/stop ends a recording"),
+            std::string::npos)
+      << put->body;
+  EXPECT_FALSE(std::filesystem::exists(dir_ / "state" / "calibration.json"));
   std::this_thread::sleep_for(300ms);
   res = send("POST", "/api/v1/identification/stop", json());
   ASSERT_EQ(res->status, 200) << res->body;
+  put = send("PUT", "/api/v1/calibration", calibration);
+  ASSERT_TRUE(put);
+  EXPECT_EQ(put->status, 200) << put->body;
   const json stopped = json::parse(res->body);
   EXPECT_EQ(stopped.at("state"), "stopped") << stopped.dump();
   EXPECT_NE(stopped.at("message").get<std::string>().find("nothing fitted"), std::string::npos);

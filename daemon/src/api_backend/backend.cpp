@@ -93,6 +93,16 @@ void ApiBackend::refuse_unless_plant_ready(const std::string& what) const {
   }
 }
 
+void ApiBackend::refuse_while_identifying(const std::string& what) const {
+  if (const IdentificationState id = supervisor_.identifications().state();
+      id == IdentificationState::kRecording || id == IdentificationState::kFitting) {
+    throw ApiError(409, "identifying",
+                   what +
+                       " is refused while an identification records or fits; POST "
+                       "/api/v1/identification/stop ends a recording");
+  }
+}
+
 json ApiBackend::calibration() {
   const auto [calibration, saved] = supervisor_.calibration().get();
   return json{{"calibration", calibration_to_json(calibration)},
@@ -102,6 +112,8 @@ json ApiBackend::calibration() {
 
 json ApiBackend::put_calibration(const json& document) {
   refuse_when_closing();
+  // A rig's fit corrects the calibration its record was taken under.
+  refuse_while_identifying("a new calibration");
   const auto& plant = loop_.config().plant;
   Calibration calibration;
   try {
@@ -601,12 +613,7 @@ json ApiBackend::start_commissioning(const json& request) {
     (void)stop_trials();  // the commissioning learns on the rig's own model
   }
   refuse_while_learning("commissioning");
-  if (const IdentificationState id = supervisor_.identifications().state();
-      id == IdentificationState::kRecording || id == IdentificationState::kFitting) {
-    throw ApiError(409, "identifying",
-                   "commissioning is refused while an identification records or fits; POST "
-                   "/api/v1/identification/stop first");
-  }
+  refuse_while_identifying("commissioning");
   try {
     supervisor_.commissioning().request(r);
   } catch (const Refused& refused) {

@@ -81,6 +81,8 @@ class ApiBackend final : public api::Backend {
   void refuse_while_finishing(const char* what) const;
   /// 409 plant_not_ready naming why, when the plant cannot be controlled.
   void refuse_unless_plant_ready(const std::string& what) const;
+  /// 409 identifying while an identification records or fits.
+  void refuse_while_identifying(const std::string& what) const;
   struct QSnapshot {
     Eigen::MatrixXd q;
     Eigen::MatrixXi visits;

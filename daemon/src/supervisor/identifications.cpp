@@ -1,8 +1,8 @@
 #include "supervisor/identifications.hpp"
 
 #include <fstream>
+#include <stdexcept>
 
-#include "common/atomic_file.hpp"
 #include "common/clock.hpp"
 #include "common/error.hpp"
 #include "common/log.hpp"
@@ -90,6 +90,7 @@ void Identifications::start(const IdentificationRequest& request) {
     started_at_ = utc_timestamp();
     ended_at_.clear();
     message_.clear();
+    recorded_under_ = calibration_.versioned();
   }
   const std::uint64_t ticket = loop_.post(std::move(command));
   if (ticket == 0) {
@@ -232,7 +233,16 @@ void Identifications::fit(std::unique_ptr<IdentificationRun> run) {
 std::string Identifications::fit_rig(const IdentRecord& record, const IdentificationResult& result,
                                      const ExperimentConfig& config, json& doc) {
   const double configured_rad = config.plant.angle_limit_rad;
-  const Calibration before = calibration_.get().first;
+  const CalibrationState::Versioned recorded = [this] {
+    const MutexLock lock(mutex_);
+    return recorded_under_;
+  }();
+  if (calibration_.versioned().version != recorded.version) {
+    throw std::runtime_error(
+        "calibration.json was replaced while the identification recorded or fitted, so the "
+        "record is not of the calibration in use; nothing saved: identify again");
+  }
+  const Calibration& before = recorded.calibration;
   const IdentifiedLinkage linkage =
       identified_linkage(before, result.command_gain, result.level_offset_rad, configured_rad);
   const auto unusable = validate(linkage.after, config.plant.beam_length_m, configured_rad);
@@ -252,8 +262,13 @@ std::string Identifications::fit_rig(const IdentRecord& record, const Identifica
            ") is not one the servo can drive: " + *unusable + "; calibration.json unchanged";
   }
   const std::filesystem::path kept = dir() / "calibration.before.json";
-  write_file_atomically(kept, calibration_to_json(before).dump(2) + "\n");
-  calibration_.replace(linkage.after, state_dir_ / "calibration.json", loop_.plant());
+  if (!calibration_.replace_unchanged_since(recorded.version, linkage.after,
+                                            state_dir_ / "calibration.json", kept, loop_.plant())) {
+    throw std::runtime_error(
+        "calibration.json was replaced while the fit was saved, so the linkage it found (" +
+        linkage_found_text(linkage) + ") is not applied and " + dir().string() +
+        " holds a fit of the calibration before: identify again");
+  }
   return "linkage corrected (" + linkage_found_text(linkage) +
          "): " + linkage_change_text(linkage) +
          "; calibration.json saved and applied, the one before as " + kept.string();

@@ -102,6 +102,9 @@ class Identifications {
       QBEAM_GUARDED_BY(mutex_);  ///< why it stopped, faulted or failed; the record's timing warning
   std::int64_t fit_started_ns_ QBEAM_GUARDED_BY(mutex_) = 0;
   nlohmann::json result_ QBEAM_GUARDED_BY(mutex_);  ///< identification.json, once completed
+  /// The calibration the newest record was taken under: a rig's fit corrects this one, and only
+  /// while it is still the one in use (a PUT /calibration since then spoils the record).
+  CalibrationState::Versioned recorded_under_ QBEAM_GUARDED_BY(mutex_);
   struct Shown {
     IdentificationState state;
     IdentificationRequest request;
