@@ -17,6 +17,10 @@ and --q-out writes its Q as GET /api/v1/q does, to compare:
 
     qbeamd serve --set serve.start_mode=idle &
     examples/agent_q_learning.py --seed 1 --q-out agent_q.json
+
+--q-in starts from a Q written by --q-out (or by GET /api/v1/q); with --trials 0 the agent only
+tries its greedy policy from the six starts: a table learned in lock-step on the simulated
+plant, tried on a rig on the real clock.
 """
 import argparse
 import json
@@ -62,6 +66,31 @@ class PaperLearner:
         self.q[s, a] = reward + self.gamma * self.q[s_next].max()
         self.visits[s, a] += 1
 
+    def load(self, path):
+        """Q and its visit counts from a file of --q-out's (or GET /api/v1/q's) form."""
+        try:
+            with open(path) as f:
+                document = json.load(f)
+        except (OSError, ValueError) as e:
+            raise ValueError(f"{path}: {e}") from None
+        shape = self.q.shape
+        if not isinstance(document, dict) or "values" not in document:
+            raise ValueError(f"{path}: no 'values' (Q's rows, one per position level)")
+        for key in [k for k in ("values", "visits") if k in document]:
+            try:
+                table = np.array(document[key], dtype=float)
+            except (KeyError, TypeError, ValueError):
+                raise ValueError(f"{path}: {key!r} is not a table of numbers") from None
+            if table.shape != shape:
+                raise ValueError(f"{path}: {key!r} is {'x'.join(map(str, table.shape))}; this "
+                                 f"daemon's grid is {shape[0]} positions x {shape[1]} angles")
+            if not np.isfinite(table).all():
+                raise ValueError(f"{path}: {key!r} holds a value that is not a finite number")
+            if key == "values":
+                self.q = table
+            else:
+                self.visits = table.astype(np.int64)
+
 
 def trial(env, learner, seed=None):
     """One learning trial; how it ended and its length."""
@@ -79,15 +108,18 @@ def trial(env, learner, seed=None):
 
 
 def holds(env, learner):
-    """Whether the greedy policy settles in the goal state from each of the gate's starts."""
+    """From how many of the gate's starts the greedy policy settles in the goal state."""
     settled = 0
     for fraction in GATE_STARTS:
-        obs, _ = env.reset(options={"start_m": fraction * learner.beam_length_m})
+        start_m = fraction * learner.beam_length_m
+        obs, _ = env.reset(options={"start_m": start_m})
         while True:
             a = learner.greedy(learner.state(obs[0]))
             obs, _, terminated, truncated, info = env.step(learner.angles[a])
             if terminated or truncated:
                 settled += info["end"] == "settled"
+                print(f"  from {100 * start_m:.1f} cm: {info['end']} after {info['iteration']} "
+                      "iterations", flush=True)
                 break
     return settled
 
@@ -98,12 +130,17 @@ def main():
                         "$QBEAM_AGENT_SOCKET, else state/agent.sock)")
     parser.add_argument("--clock", choices=("lockstep", "realtime"), default="lockstep")
     parser.add_argument("--seed", type=int, help="seeds the first trial's start and noise")
-    parser.add_argument("--trials", type=int, default=20, help="trials per round (paper: 20)")
+    parser.add_argument("--trials", type=int, default=20,
+                        help="trials per round (paper: 20; 0: only try the greedy policy)")
     parser.add_argument("--rounds", type=int, default=12,
                         help="rounds at most; a fresh Q every 4 (as learn.restart_rounds)")
     parser.add_argument("--q-out", help="write Q and visits as GET /api/v1/q writes them (its "
-                        "values and visits), after the first round")
+                        "values and visits) after each round, before its policy is tried")
+    parser.add_argument("--q-in", help="start from this Q (a file of --q-out's or GET "
+                        "/api/v1/q's); with --trials 0 only the greedy policy is tried")
     args = parser.parse_args()
+    if args.trials < 0 or args.rounds < 1:
+        parser.error("--trials is 0 or more and --rounds 1 or more")
     try:
         env = QbeamEnv(args.socket, clock=args.clock, settle_ends=True, end_stops_end=False)
     except AgentError as e:
@@ -112,6 +149,13 @@ def main():
     print(f"connected: period {w.period_s} s on the {args.clock} clock ({w.plant}), trials of at "
           f"most {w.max_iterations} iterations", flush=True)
     learner = PaperLearner(w.beam_length_m, w.action_limit_rad)
+    if args.q_in:
+        try:
+            learner.load(args.q_in)
+        except ValueError as e:
+            env.close()
+            sys.exit(f"agent_q_learning: --q-in {e}")
+        print(f"from the Q in {args.q_in}", flush=True)
     started = time.monotonic()
     steps = 0
     passed = 0
@@ -125,7 +169,7 @@ def main():
                 steps += iterations
                 print(f"round {round_index + 1}, trial {k + 1}: {end} after {iterations} "
                       "iterations", flush=True)
-            if round_index == 0 and args.q_out:
+            if args.q_out:  # the Q the greedy policy below is tried with
                 with open(args.q_out, "w") as f:
                     json.dump({"values": learner.q.tolist(), "visits": learner.visits.tolist()}, f)
             passed = holds(env, learner)
@@ -133,6 +177,10 @@ def main():
                   f"{len(GATE_STARTS)} starts", flush=True)
             if passed == len(GATE_STARTS):
                 break
+        last = env.last_observation
+        if args.clock == "realtime" and last is not None:
+            print(f"real clock: {last.actions} actions applied ({last.late} of them late), "
+                  f"{last.misses} periods without a fresh one", flush=True)
     except AgentError as e:
         sys.exit(f"agent_q_learning: {e}")
     finally:

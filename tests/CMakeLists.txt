@@ -390,5 +390,14 @@ foreach(case same_q holds realtime refusals pip)
                    $<TARGET_FILE:qbeamd> ${PROJECT_SOURCE_DIR} ${case})
   set_tests_properties(agent.${case} PROPERTIES LABELS agent TIMEOUT 300)
 endforeach()
+# The example's table, learned in lock-step, tried on the emulated Uno on the real clock: labelled
+# uno (alone on the machine, as the other emulated-Uno tests; not in the sanitized builds, which
+# have no qbeam-uno) and started first.
+if(NOT QBEAM_SANITIZE)
+  add_test(NAME agent.uno
+           COMMAND ${QBEAM_SYSTEM_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/agent/agent_test.py
+                   $<TARGET_FILE:qbeamd> ${PROJECT_SOURCE_DIR} uno $<TARGET_FILE:qbeam-uno>)
+  set_tests_properties(agent.uno PROPERTIES LABELS "agent;uno" TIMEOUT 900 PROCESSORS 2 COST 100)
+endif()
 # agent.realtime runs itself once more when the machine stalled the agent past its deadline (its
 # own longest gap between actions says so), and says so.

@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """python/qbeam and examples/agent_q_learning.py against the real qbeamd (docs/AGENTS.md).
 
-    tests/agent/agent_test.py QBEAMD SOURCE_DIR CASE
+    tests/agent/agent_test.py QBEAMD SOURCE_DIR CASE [QBEAM_UNO]
 
 CASE is one of:
   same_q        the example's paper learner, in lock-step, ends its first 20 trials with the Q
@@ -14,8 +14,13 @@ CASE is one of:
   refusals      bad input on the socket and the API gets an error that names it
   pip           `pip install --no-build-isolation ./python` into a fresh venv, then a lock-step
                 episode from that venv's Python
+  uno           the example learns in lock-step on the simulated plant with the real clock's
+                one period of delay, then its greedy policy, on the real clock, settles the
+                emulated Uno's ball (StandardFirmata 2.4 in simavr, QBEAM_UNO) from each of the
+                gate's six starts
 """
 import os
+import re
 import shutil
 import socket
 import struct
@@ -34,7 +39,7 @@ from qbeam_http import call, free_port  # noqa: E402
 class Daemon:
     """qbeamd serve on the simulated plant, idle, with its own state directory."""
 
-    def __init__(self, qbeamd, *sets, sim_speed=None):
+    def __init__(self, qbeamd, *sets, sim_speed=None, serial=None):
         self.dir = tempfile.mkdtemp(prefix="qbeam-agent-")
         self.state = os.path.join(self.dir, "state")
         self.port = free_port()
@@ -44,6 +49,8 @@ class Daemon:
                 "--set", "serve.start_mode=idle", "--set", "serve.rt_priority=10"]
         if sim_speed is not None:
             args += ["--sim-speed", str(sim_speed)]
+        if serial is not None:
+            args += ["--plant", "firmata", "--serial", serial]
         for s in sets:
             args += ["--set", s]
         self.log = open(os.path.join(self.dir, "serve.log"), "w")
@@ -331,8 +338,91 @@ def case_pip(qbeamd, source):
         shutil.rmtree(work, ignore_errors=True)
 
 
+def case_uno(qbeamd, source, uno_exe):
+    """Run once more, alone, only when the agent missed periods (the machine's stall)."""
+    example = str(source / "examples" / "agent_q_learning.py")
+    work = tempfile.mkdtemp(prefix="qbeam-agent-uno-")
+    q_file = os.path.join(work, "q.json")
+    try:
+        # On the real clock an action reaches the plant a period after the reading it answers;
+        # lock-step learns with that delay when the simulated plant has it (a table learned
+        # without it settled the emulated Uno's ball from none of the six starts).
+        daemon = Daemon(qbeamd, "plant.command_delay_s=0.3192")
+        try:
+            run = subprocess.run([sys.executable, example, "--socket", daemon.socket,
+                                  "--seed", "3", "--q-out", q_file],
+                                 capture_output=True, text=True, timeout=600)
+            check(run.returncode == 0, f"it did not learn to hold in simulation: "
+                  f"{run.stdout[-600:]}{run.stderr[-600:]}")
+        finally:
+            daemon.stop()
+        print("learned in lock-step on the simulated plant:", run.stdout.strip().splitlines()[-1])
+        if uno_attempt(qbeamd, source, uno_exe, example, q_file, work) == "stall":
+            print("running once more after the host stall")
+            check(uno_attempt(qbeamd, source, uno_exe, example, q_file, work) != "stall",
+                  "the machine stalled the agent twice")
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+
+
+def uno_attempt(qbeamd, source, uno_exe, example, q_file, work):
+    link = os.path.join(work, "uno")
+    uno = subprocess.Popen([uno_exe, "--firmware",
+                            str(source / "tests" / "uno" / "firmware" /
+                                "StandardFirmata-2.4-uno.hex"), "--link", link],
+                           stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    daemon = None
+    try:
+        for _ in range(200):
+            if os.path.islink(link):
+                break
+            time.sleep(0.05)
+        check(os.path.islink(link), "the emulated Uno made no link")
+        # The paper's period, as the table was learned at; a trial that does not settle in 150
+        # periods (48 s) ends, so that a policy that fails shows it in minutes, not in 1000
+        # periods each.
+        daemon = Daemon(qbeamd, "learn.max_iterations=150", serial=link)
+        deadline = time.monotonic() + 60
+        while not daemon.status()["plant_ready"]:
+            check(time.monotonic() < deadline, f"the rig not ready: {daemon.tail()}")
+            time.sleep(0.2)
+        run = subprocess.run([sys.executable, example, "--socket", daemon.socket,
+                              "--clock", "realtime", "--q-in", q_file, "--trials", "0",
+                              "--rounds", "1"], capture_output=True, text=True, timeout=900)
+        print(run.stdout)
+        counts = re.search(r"real clock: (\d+) actions applied \((\d+) of them late\), (\d+) "
+                           r"periods without a fresh one", run.stdout)
+        check(counts is not None, f"no real-clock counts: {run.stdout[-600:]}{run.stderr[-600:]}")
+        actions, late, misses = map(int, counts.groups())
+        check("connected: period 0.3192 s on the realtime clock (firmata)" in run.stdout,
+              "not the rig's real clock")
+        if run.returncode != 0 and misses > 0:
+            print(f"not held, and the agent missed {misses} periods: a host stall")
+            return "stall"
+        check(run.returncode == 0, f"the policy learned in simulation did not settle the emulated "
+              f"Uno's ball from every start: {run.stderr[-600:]}")
+        check(actions > 6 * 10, f"only {actions} actions applied")
+        # The agent server sees the example's socket close a moment after the example exits.
+        deadline = time.monotonic() + 10
+        while (st := daemon.status())["agent"]["connected"] and time.monotonic() < deadline:
+            time.sleep(0.1)
+        check(st["agent"]["episodes"] == 6, f"episodes {st['agent']['episodes']}")
+        check(st["mode"] == "lqr", f"the LQR holds the ball after the agent left: {st['mode']}")
+        print(f"held on the emulated Uno: {actions} actions, {late} late, {misses} missed")
+        return "ok"
+    finally:
+        if daemon is not None:
+            daemon.stop()
+        uno.terminate()
+        uno.communicate(timeout=10)
+
+
 def main():
     qbeamd, source, case = sys.argv[1], Path(sys.argv[2]), sys.argv[3]
+    if case == "uno":
+        case_uno(qbeamd, source, sys.argv[4])
+        print("PASS")
+        return
     cases = {"same_q": case_same_q, "holds": case_holds, "realtime": case_realtime,
              "refusals": case_refusals, "pip": case_pip}
     cases[case](qbeamd, source)
