@@ -84,9 +84,9 @@ void CommissionOnBoard::commission_and_serve(test::BoardKind kind) {
   const auto& rig = kind == test::BoardKind::fake ? kLightRig : kStickyRig;
   ASSERT_FALSE(experiment_params().apply(options.config, rig)) << "the rig's keys";
   const auto state = dir_ / "state";
-  // A 2:1 linkage levelled at 91°, and a 1.25:1 one at 92° behind the flaws: each first record is
-  // over 25 % off (the beam turns half, and four fifths less the play, of what is commanded) and
-  // is taken again with the corrected calibration.
+  // A 2:1 linkage levelled at 91°, and a 1.25:1 one at 92° behind the flaws: the beam turns half,
+  // and four fifths less the play, of what is commanded. A first record that finds it over 25 %
+  // off is taken again with the corrected calibration (the fake board's always is).
   options.linkage =
       kind == test::BoardKind::fake ? test::Linkage{2.0, 91.0} : test::Linkage{1.25, 92.0};
   if (kind == test::BoardKind::uno) {
@@ -113,7 +113,23 @@ void CommissionOnBoard::commission_and_serve(test::BoardKind kind) {
         "in the goal state after", "commissioned in"}) {
     EXPECT_NE(run.out.find(said), std::string::npos) << said << "\n" << run.out;
   }
-  EXPECT_NE(run.out.find("the record again with the corrected one"), std::string::npos) << run.out;
+  // The first record's fit: how much of each commanded degree the beam turned. Behind the play
+  // it varies from run to run (0.67 and 0.83 on the emulated board), so the rule is checked, not
+  // one outcome of it.
+  const std::string turned = "the beam turned ";
+  const auto at = run.out.find(turned);
+  ASSERT_NE(at, std::string::npos) << run.out;
+  const double first_gain = std::stod(run.out.substr(at + turned.size(), 8));
+  const bool recorded_again =
+      run.out.find("the record again with the corrected one") != std::string::npos;
+  if (std::abs(std::abs(1.0 - first_gain) - 0.25) > 0.001) {  // printed to 0.001
+    EXPECT_EQ(recorded_again, std::abs(1.0 - first_gain) > 0.25)
+        << "the first record found " << first_gain << "\n"
+        << run.out;
+  }
+  if (kind == test::BoardKind::fake) {
+    EXPECT_TRUE(recorded_again) << run.out;
+  }
   // calibration.json has the rig's linkage now and its level, the one before kept. The ratio within
   // the fit's 10 % (docs/MODEL.md, "The linkage"); behind 1.5 servo degrees of play, 1.2 of the
   // beam's at 1.25:1, within 25 %: the play takes part of every step, and the fit sees a linkage
