@@ -132,10 +132,12 @@ void CommissionOnBoard::commission_and_serve(test::BoardKind kind) {
   }
   // calibration.json has the rig's linkage now and its level, the one before kept. The ratio within
   // the fit's 10 % (docs/MODEL.md, "The linkage"); behind 1.5 servo degrees of play, 1.2 of the
-  // beam's at 1.25:1, within 25 %: the play takes part of every step, and the fit sees a linkage
-  // that turns the beam less (1.50 against 1.25 in the run this bound was set on).
+  // beam's at 1.25:1, within 35 %: the play takes part of every step, and the fit sees a linkage
+  // that turns the beam less, by how much varying from run to run (1.50 in the run this bound was
+  // first set on, then 1.21 kept from a first record and 1.58 from a second in two CI runs of
+  // 2026-12-25, each commissioning ending held).
   const json calibration = json::parse(std::ifstream(state / "calibration.json")).at("servo");
-  const double ratio_share = kind == test::BoardKind::fake ? 0.1 : 0.25;
+  const double ratio_share = kind == test::BoardKind::fake ? 0.1 : 0.35;
   EXPECT_NEAR(calibration.at("deg_per_beam_deg").get<double>(),
               options.linkage.servo_deg_per_beam_deg,
               ratio_share * options.linkage.servo_deg_per_beam_deg);
