@@ -33,57 +33,13 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent / "support"))
+from qbeam_daemon import Daemon as SharedDaemon  # noqa: E402
 from qbeam_http import call, free_port  # noqa: E402
 
 
-class Daemon:
-    """qbeamd serve on the simulated plant, idle, with its own state directory."""
-
-    def __init__(self, qbeamd, *sets, sim_speed=None, serial=None):
-        self.dir = tempfile.mkdtemp(prefix="qbeam-agent-")
-        self.state = os.path.join(self.dir, "state")
-        self.port = free_port()
-        self.base = f"http://127.0.0.1:{self.port}"
-        self.socket = os.path.join(self.state, "agent.sock")
-        args = [qbeamd, "serve", "--http", f"127.0.0.1:{self.port}", "--state-dir", self.state,
-                "--set", "serve.start_mode=idle", "--set", "serve.rt_priority=10"]
-        if sim_speed is not None:
-            args += ["--sim-speed", str(sim_speed)]
-        if serial is not None:
-            args += ["--plant", "firmata", "--serial", serial]
-        for s in sets:
-            args += ["--set", s]
-        self.log = open(os.path.join(self.dir, "serve.log"), "w")
-        self.proc = subprocess.Popen(args, stdout=self.log, stderr=subprocess.STDOUT)
-        deadline = time.monotonic() + 30
-        while time.monotonic() < deadline:
-            if self.proc.poll() is not None:
-                raise SystemExit(f"qbeamd exited: {self.tail()}")
-            try:
-                call(self.base, "GET", "/api/v1/status", timeout=2)
-                if os.path.exists(self.socket):
-                    return
-            except (OSError, urllib.error.URLError):
-                pass
-            time.sleep(0.05)
-        raise SystemExit(f"qbeamd did not start: {self.tail()}")
-
-    def status(self):
-        return call(self.base, "GET", "/api/v1/status")
-
-    def tail(self):
-        self.log.flush()
-        with open(os.path.join(self.dir, "serve.log")) as f:
-            return f.read()[-2000:]
-
-    def stop(self):
-        self.proc.terminate()
-        try:
-            self.proc.wait(timeout=20)
-        except subprocess.TimeoutExpired:
-            self.proc.kill()
-        self.log.close()
-        shutil.rmtree(self.dir, ignore_errors=True)
+def Daemon(qbeamd, *sets, **options):
+    """The shared daemon (tests/support/qbeam_daemon.py), at SCHED_FIFO 10 as every case here."""
+    return SharedDaemon(qbeamd, *sets, rt_priority=10, **options)
 
 
 def check(condition, message):

@@ -13,46 +13,21 @@
 """
 import argparse
 import os
-import shutil
-import subprocess
 import sys
-import tempfile
 import time
-import urllib.error
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT / "python"))
 sys.path.insert(0, str(ROOT / "tests" / "support"))
 from qbeam import QbeamEnv  # noqa: E402
-from qbeam_http import call, free_port  # noqa: E402
+from qbeam_daemon import Daemon as SharedDaemon  # noqa: E402
+from qbeam_http import call  # noqa: E402
 
 
-class Daemon:
-    def __init__(self, qbeamd, *sets):
-        self.dir = tempfile.mkdtemp(prefix="qbeam-agent-bench-")
-        self.port = free_port()
-        self.base = f"http://127.0.0.1:{self.port}"
-        self.socket = os.path.join(self.dir, "state", "agent.sock")
-        args = [qbeamd, "serve", "--http", f"127.0.0.1:{self.port}", "--state-dir",
-                os.path.join(self.dir, "state"), "--set", "serve.start_mode=idle"]
-        for s in sets:
-            args += ["--set", s]
-        self.proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        for _ in range(600):
-            try:
-                call(self.base, "GET", "/api/v1/status", timeout=2)
-                if os.path.exists(self.socket):
-                    return
-            except (OSError, urllib.error.URLError):
-                pass
-            time.sleep(0.05)
-        raise SystemExit("qbeamd did not start")
-
-    def stop(self):
-        self.proc.terminate()
-        self.proc.wait(timeout=20)
-        shutil.rmtree(self.dir, ignore_errors=True)
+def Daemon(qbeamd, *sets):
+    """The shared daemon (tests/support/qbeam_daemon.py), at serve's own priority."""
+    return SharedDaemon(qbeamd, *sets, prefix="qbeam-agent-bench-")
 
 
 def pd(obs):
